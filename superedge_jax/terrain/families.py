@@ -1,0 +1,211 @@
+"""Jittable terrain generators, one per family, and the family registry.
+
+Every generator has the signature ``fn(key, difficulty, params, shape, size, cell)`` and
+returns a ``(rows, cols)`` float32 array of heights in metres. ``difficulty`` in [0, 1]
+may be traced (vmapped per env); ``params`` is a dict of static Python numbers.
+Difficulty 0 is flat ground for every family, and each family's roughness grows with
+difficulty. All families keep a flat start area around the terrain centre (radius
+``params['start_radius']``) where the robot is reset, and each declares the height
+bounds it can reach (``height_bounds``) so a scene can check its range before running.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Dict, Tuple
+
+import jax
+import jax.numpy as jnp
+
+from superedge_jax.terrain.heightfield import grid_xy
+
+Array = jax.Array
+
+# Parameters shared by all families.
+COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
+
+DEFAULTS: Dict[str, Dict[str, float]] = {
+    "flat": {},
+    "fractal": {"max_amplitude": 0.35, "octaves": 4, "base_wavelength": 4.0, "persistence": 0.5},
+    "bumps": {"max_height": 0.35, "count": 250, "min_radius": 0.15, "max_radius": 0.6},
+    "stairs": {"max_step": 0.22, "step_width": 0.5, "steps": 4},
+    "slopes": {"max_angle_deg": 35.0, "period": 6.0},
+    "pits": {"max_depth": 0.5, "trenches": 6, "trench_width": 0.4, "pits": 12, "pit_size": 0.8},
+    "periodic_bumps": {"max_amplitude": 0.3, "wavelength": 1.2, "jitter": 0.3},
+}
+
+
+def _with_defaults(name: str, params) -> dict:
+  if name not in DEFAULTS and name != "mixture":
+    raise KeyError(f"unknown terrain family {name!r}; known: {sorted(FAMILIES)}")
+  base = dict(COMMON_DEFAULTS)
+  base.update(DEFAULTS.get(name, {}))
+  for k in (params or {}):
+    if k not in base and name != "mixture":
+      raise KeyError(f"unknown parameter {k!r} for terrain family {name!r}; known: {sorted(base)}")
+  base.update(params or {})
+  return base
+
+
+def _start_mask(shape, size, cell, p):
+  """1 far from the centre, 0 inside the start radius, smooth in between."""
+  x, y = grid_xy(shape, size, cell)
+  r = jnp.sqrt(x**2 + y**2)
+  t = jnp.clip((r - p["start_radius"]) / max(p["start_blend"], 1e-6), 0.0, 1.0)
+  return t * t * (3.0 - 2.0 * t)
+
+
+def _value_noise(key, shape, size, wavelength):
+  """Uniform [-1, 1] lattice noise with the given wavelength, bilinearly upsampled."""
+  n_y = max(2, int(math.ceil(2 * size[1] / wavelength)) + 1)
+  n_x = max(2, int(math.ceil(2 * size[0] / wavelength)) + 1)
+  coarse = jax.random.uniform(key, (n_y, n_x), minval=-1.0, maxval=1.0)
+  return jax.image.resize(coarse, shape, method="linear")
+
+
+def flat(key, difficulty, p, shape, size, cell):
+  del key, difficulty, p, size, cell
+  return jnp.zeros(shape, jnp.float32)
+
+
+def fractal(key, difficulty, p, shape, size, cell):
+  octaves = int(p["octaves"])
+  keys = jax.random.split(key, octaves)
+  total, norm = jnp.zeros(shape), 0.0
+  for i in range(octaves):
+    w = p["persistence"] ** i
+    total = total + w * _value_noise(keys[i], shape, size, p["base_wavelength"] / 2**i)
+    norm += w
+  return difficulty * p["max_amplitude"] * total / norm
+
+
+def bumps(key, difficulty, p, shape, size, cell):
+  n = int(p["count"])
+  k_pos, k_h, k_r = jax.random.split(key, 3)
+  centres = jax.random.uniform(k_pos, (n, 2), minval=-1.0, maxval=1.0) * jnp.asarray(size)
+  heights = jax.random.uniform(k_h, (n,), minval=0.3, maxval=1.0)
+  radii = jax.random.uniform(k_r, (n,), minval=p["min_radius"], maxval=p["max_radius"])
+  x, y = grid_xy(shape, size, cell)
+
+  def one(acc, b):
+    c, h, r = b
+    d2 = (x - c[0])**2 + (y - c[1])**2
+    return jnp.maximum(acc, h * jnp.exp(-0.5 * d2 / r**2)), None
+
+  field, _ = jax.lax.scan(one, jnp.zeros(shape), (centres, heights, radii))
+  return difficulty * p["max_height"] * field
+
+
+def _direction(key, shape, size, cell):
+  theta = jax.random.uniform(key, (), minval=0.0, maxval=2 * jnp.pi)
+  x, y = grid_xy(shape, size, cell)
+  return x * jnp.cos(theta) + y * jnp.sin(theta)
+
+
+def _triangle(d, period):
+  """Triangle wave in [0, period / 2], 0 at d = 0."""
+  m = jnp.mod(d, period)
+  return period / 2 - jnp.abs(m - period / 2)
+
+
+def stairs(key, difficulty, p, shape, size, cell):
+  steps = int(p["steps"])
+  d = _direction(key, shape, size, cell)
+  period = 2 * steps * p["step_width"]
+  level = jnp.minimum(jnp.floor(_triangle(d, period) / p["step_width"]), steps)
+  return difficulty * p["max_step"] * level
+
+
+def slopes(key, difficulty, p, shape, size, cell):
+  d = _direction(key, shape, size, cell)
+  angle = difficulty * jnp.deg2rad(p["max_angle_deg"])
+  return jnp.tan(angle) * _triangle(d, p["period"])
+
+
+def pits(key, difficulty, p, shape, size, cell):
+  k_t, k_p = jax.random.split(key)
+  x, y = grid_xy(shape, size, cell)
+  nt = int(p["trenches"])
+  kt1, kt2 = jax.random.split(k_t)
+  theta = jax.random.uniform(kt1, (nt,), minval=0.0, maxval=jnp.pi)
+  offset = jax.random.uniform(kt2, (nt,), minval=-1.0, maxval=1.0) * max(size)
+  dist = jnp.abs(x[None] * jnp.cos(theta)[:, None, None] + y[None] * jnp.sin(theta)[:, None, None]
+                 - offset[:, None, None])
+  hole = jnp.any(dist < p["trench_width"] / 2, axis=0)
+  npit = int(p["pits"])
+  kp1, kp2 = jax.random.split(k_p)
+  centres = jax.random.uniform(kp1, (npit, 2), minval=-1.0, maxval=1.0) * jnp.asarray(size)
+  side = jax.random.uniform(kp2, (npit,), minval=0.5, maxval=1.0) * p["pit_size"]
+  inside = ((jnp.abs(x[None] - centres[:, 0, None, None]) < side[:, None, None] / 2)
+            & (jnp.abs(y[None] - centres[:, 1, None, None]) < side[:, None, None] / 2))
+  hole = hole | jnp.any(inside, axis=0)
+  return -difficulty * p["max_depth"] * hole.astype(jnp.float32)
+
+
+def periodic_bumps(key, difficulty, p, shape, size, cell):
+  k_phase, k_jit = jax.random.split(key)
+  phase = jax.random.uniform(k_phase, (2,), minval=0.0, maxval=2 * jnp.pi)
+  x, y = grid_xy(shape, size, cell)
+  k = 2 * jnp.pi / p["wavelength"]
+  base = (0.5 + 0.5 * jnp.sin(k * x + phase[0])) * (0.5 + 0.5 * jnp.sin(k * y + phase[1]))
+  mod = 1.0 + p["jitter"] * _value_noise(k_jit, shape, size, p["wavelength"])
+  return difficulty * p["max_amplitude"] * base * mod / (1.0 + p["jitter"])
+
+
+FAMILIES: Dict[str, Callable] = {
+    "flat": flat,
+    "fractal": fractal,
+    "bumps": bumps,
+    "stairs": stairs,
+    "slopes": slopes,
+    "pits": pits,
+    "periodic_bumps": periodic_bumps,
+}
+
+
+def height_bounds(name: str, params=None) -> Tuple[float, float]:
+  """The (min, max) height in metres that family ``name`` can produce at difficulty 1."""
+  p = _with_defaults(name, params)
+  if name == "mixture":
+    bs = [height_bounds(f, p.get("family_params", {}).get(f)) for f in p["families"]]
+    return min(b[0] for b in bs), max(b[1] for b in bs)
+  return {
+      "flat": (0.0, 0.0),
+      "fractal": (-p.get("max_amplitude", 0), p.get("max_amplitude", 0)),
+      "bumps": (0.0, p.get("max_height", 0)),
+      "stairs": (0.0, p.get("max_step", 0) * p.get("steps", 0)),
+      "slopes": (0.0, math.tan(math.radians(p.get("max_angle_deg", 0))) * p.get("period", 0) / 2),
+      "pits": (-p.get("max_depth", 0), 0.0),
+      "periodic_bumps": (0.0, p.get("max_amplitude", 0)),
+  }[name]
+
+
+def mixture(key, difficulty, p, shape, size, cell):
+  """Tiles the square into ``tiles x tiles`` blocks, each from one of ``families``."""
+  names = tuple(p["families"])
+  tiles = int(p.get("tiles", 4))
+  k_choice, *k_fam = jax.random.split(key, len(names) + 1)
+  fields = jnp.stack([
+      FAMILIES[n](k, difficulty, {**_with_defaults(n, p.get("family_params", {}).get(n)),
+                                  "start_radius": 0.0, "start_blend": 1e-6},
+                  shape, size, cell)
+      for n, k in zip(names, k_fam)])
+  choice = jax.random.randint(k_choice, (tiles, tiles), 0, len(names))
+  rows, cols = shape
+  ti = jnp.minimum(jnp.arange(rows) * tiles // rows, tiles - 1)
+  tj = jnp.minimum(jnp.arange(cols) * tiles // cols, tiles - 1)
+  idx = choice[ti[:, None], tj[None, :]]
+  return jnp.take_along_axis(fields, idx[None], axis=0)[0]
+
+
+FAMILIES["mixture"] = mixture
+
+
+def generate(name: str, key, difficulty, shape, size, cell, params=None) -> Array:
+  """Heights for family ``name``: the family's field with the flat start area applied."""
+  if name not in FAMILIES:
+    raise KeyError(f"unknown terrain family {name!r}; known: {sorted(FAMILIES)}")
+  p = _with_defaults(name, params)
+  if name == "mixture" and not p.get("families"):
+    raise ValueError("terrain family 'mixture' needs a non-empty params['families'] list")
+  h = FAMILIES[name](key, jnp.asarray(difficulty, jnp.float32), p, shape, size, cell)
+  return (h * _start_mask(shape, size, cell, p)).astype(jnp.float32)
