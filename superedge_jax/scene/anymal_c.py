@@ -88,7 +88,11 @@ STANDING_JOINTS = (0.0, 0.5235987755982988, -0.7853981,   # LF
                    0.0, 0.5235987755982988, -0.7853981,   # RF
                    0.0, -0.5235987755982988, 0.7853981,   # LH
                    0.0, -0.5235987755982988, 0.7853981)   # RH
-STANDING_HEIGHT = 0.56  # base height of the keyframe over flat ground (before settling)
+STANDING_HEIGHT = 0.56  # base height of the keyframe over flat ground: feet just touching
+# Base height over flat ground once settled under the PD actuators at the standing targets
+# (the kp=100 position servos sag ~4 cm under the robot's weight); tests re-measure it with
+# MuJoCo's C engine.
+SETTLED_BASE_HEIGHT = 0.517
 
 ACTUATOR = {"kp": 100.0, "ctrlrange": (-6.28, 6.28), "forcerange": (-80.0, 80.0)}
 JOINT_DAMPING = 1.0

@@ -106,11 +106,12 @@ class Scene:
 
 
 def build_scene(cfg: Optional[SceneConfig] = None, heightfield: Optional[HeightField] = None) -> Scene:
-  """Compiles the scene. ``heightfield`` (optional) sets the terrain of the C model too."""
+  """Compiles the scene on ``heightfield`` (default: flat ground at z = 0)."""
   cfg = (cfg or SceneConfig()).validate()
   mj_model = mujoco.MjModel.from_xml_string(scene_xml(cfg))
-  if heightfield is not None:
-    set_terrain(mj_model, heightfield, cfg)
+  if heightfield is None:  # flat ground at z = 0 (MuJoCo's zero data would sit at z_min)
+    heightfield = HeightField(jnp.zeros(grid_shape(cfg.size, cfg.cell)), cfg.size, cfg.cell)
+  set_terrain(mj_model, heightfield, cfg)
   name = lambda t, n: mujoco.mj_name2id(mj_model, t, n)
   G = mujoco.mjtObj.mjOBJ_GEOM
   key = mj_model.key("standing")

@@ -1,0 +1,44 @@
+"""Small helpers shared by the experiment scripts (no library logic)."""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+
+import jax
+
+
+def device_info() -> dict:
+  dev = jax.devices()[0]
+  info = {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)),
+          "num_devices": jax.device_count(), "jax": jax.__version__, "host": platform.node(),
+          "cpu_count": os.cpu_count()}
+  return info
+
+
+def device_memory_bytes() -> dict:
+  try:
+    stats = jax.devices()[0].memory_stats() or {}
+  except Exception:  # CPU backends may not report
+    stats = {}
+  return {k: stats[k] for k in ("bytes_in_use", "peak_bytes_in_use", "bytes_limit") if k in stats}
+
+
+def timed(fn, *args, repeats=3):
+  """(compile_s, best_s, out): first call (compile + run), then the best of ``repeats`` warm calls."""
+  t0 = time.perf_counter()
+  out = jax.block_until_ready(fn(*args))
+  compile_s = time.perf_counter() - t0
+  best = float("inf")
+  for _ in range(repeats):
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    best = min(best, time.perf_counter() - t0)
+  return compile_s, best, out
+
+
+def write_json(path, obj):
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  with open(path, "w") as f:
+    json.dump(obj, f, indent=2)

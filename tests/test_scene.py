@@ -1,0 +1,123 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+from superedge_jax.scene import anymal_c
+
+CFG = S.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0)
+SUB = 25  # substeps per compiled call (0.1 s)
+
+
+@pytest.fixture(scope="module")
+def scene():
+  return S.build_scene(CFG)
+
+
+@pytest.fixture(scope="module")
+def step(scene):
+  return jax.jit(S.batched_step(scene, SUB))
+
+
+def _terrains():
+  flat = jnp.zeros(T.grid_shape(CFG.size, CFG.cell))
+  mild = T.generate("fractal", jax.random.key(0), 0.25, flat.shape, CFG.size, CFG.cell,
+                    {"start_radius": 0.0})
+  return flat, mild
+
+
+def _run(step, scene, heights, seconds, z0=None):
+  hd = jnp.stack([S.hfield_data(h, CFG) for h in heights])
+  d = S.standing_data(scene)
+  d = jax.tree.map(lambda x: jnp.stack([x] * len(heights)), d)
+  if z0 is not None:
+    d = d.replace(qpos=d.qpos.at[:, 2].set(jnp.asarray(z0)))
+  traj = []
+  for _ in range(int(round(seconds / (SUB * CFG.timestep)))):
+    d = step(hd, d)
+    traj.append(np.asarray(d.qpos))
+  return d, np.stack(traj)
+
+
+def _c_settled_height():
+  m = S.build_scene(CFG).mj_model
+  d = mujoco.MjData(m)
+  mujoco.mj_resetDataKeyframe(m, d, 0)
+  for _ in range(750):
+    mujoco.mj_step(m, d)
+  return d.qpos[2]
+
+
+def test_model_matches_physical_facts(scene):
+  m = scene.mj_model
+  assert abs(m.body_mass.sum() - 44.97) < 0.05
+  assert m.nu == 12 and m.nq == 19
+  np.testing.assert_allclose(m.actuator_gainprm[:, 0], 100.0)
+  np.testing.assert_allclose(m.site_pos[scene.lidar_site], anymal_c.LIDAR_SITE)
+  for g in scene.foot_geoms:
+    assert m.geom_size[g, 0] == pytest.approx(0.03)
+    assert m.geom_friction[g, 0] == pytest.approx(0.8)
+
+
+def test_stands_on_flat_and_mild_terrain(step, scene):
+  flat, mild = _terrains()
+  d, traj = _run(step, scene, [flat, mild], 2.0)
+  assert np.all(np.isfinite(traj))
+  settled_c = _c_settled_height()
+  assert abs(settled_c - anymal_c.SETTLED_BASE_HEIGHT) < 0.01
+  for i, h in enumerate([flat, mild]):
+    hf = T.HeightField(h, CFG.size, CFG.cell)
+    feet = np.asarray(d.geom_xpos[i])[list(scene.foot_geoms)]
+    ground = np.mean([float(T.height_at(hf, fx, fy)) for fx, fy, _ in feet])  # support height
+    height = traj[-1, i, 2] - ground
+    # upright: base z axis close to world z
+    w, x, y, z = traj[-1, i, 3:7]
+    up_z = 1 - 2 * (x * x + y * y)
+    assert up_z > 0.98
+    assert abs(height - settled_c) < 0.03, (i, height, settled_c)
+    assert np.ptp(traj[-5:, i, 2]) < 0.01  # settled, no oscillation
+
+
+def test_per_env_terrain_in_one_batched_step(step, scene):
+  flat, _ = _terrains()
+  x, y = T.grid_xy(flat.shape, CFG.size, CFG.cell)
+  plateau = jnp.where((jnp.abs(x) < 1.0) & (jnp.abs(y) < 1.0), 0.3, 0.0)
+  z0 = anymal_c.STANDING_HEIGHT + 0.35
+  _, traj = _run(step, scene, [flat, plateau], 1.5, z0=[z0, z0])
+  assert np.all(np.isfinite(traj))
+  diff = traj[-1, 1, 2] - traj[-1, 0, 2]
+  assert abs(diff - 0.3) < 0.03, diff
+
+
+def test_mjx_matches_mujoco_c_open_loop(step, scene):
+  _, mild = _terrains()
+  t = np.arange(10) * SUB * CFG.timestep
+  # Open loop: standing targets from the keyframe, MJX and C from the same state.
+  hd = jnp.stack([S.hfield_data(mild, CFG)] * 2)
+  d = S.standing_data(scene)
+  d = jax.tree.map(lambda x: jnp.stack([x] * 2), d)
+  m = S.build_scene(CFG, T.HeightField(mild, CFG.size, CFG.cell)).mj_model
+  dc = mujoco.MjData(m)
+  mujoco.mj_resetDataKeyframe(m, dc, 0)
+  errs = []
+  for _ in t:
+    d = step(hd, d)
+    for _ in range(SUB):
+      mujoco.mj_step(m, dc)
+    errs.append(np.abs(np.asarray(d.qpos[0, :3]) - dc.qpos[:3]).max())
+  # Base position agrees within 5 mm over 1 s of contact-rich settling (solvers differ in
+  # contact generation for height fields, so exact agreement is not expected).
+  assert max(errs) < 0.005, errs
+  joint_err = np.abs(np.asarray(d.qpos[0, 7:]) - dc.qpos[7:]).max()
+  assert joint_err < 0.02, joint_err
+
+
+def test_heights_outside_scene_range_rejected():
+  flat, _ = _terrains()
+  with pytest.raises(ValueError, match="outside the scene range"):
+    S.check_heights(flat + 5.0, CFG)
+  with pytest.raises(ValueError, match="outside the scene range"):
+    S.check_distribution(T.load_distribution("train"), S.SceneConfig(z_max=0.5))

@@ -1,0 +1,106 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from superedge_jax import terrain as T
+
+SHAPE, SIZE, CELL = (81, 81), (4.0, 4.0), 0.1
+FAMS = [f for f in T.FAMILIES if f not in ("flat", "mixture")]
+
+
+def _gen(name, key, diff, params=None):
+  return T.generate(name, jax.random.key(key), diff, SHAPE, SIZE, CELL, params)
+
+
+@pytest.mark.parametrize("name", FAMS + ["mixture"])
+def test_deterministic_per_key_and_differs_across_keys(name):
+  params = {"families": ["fractal", "bumps", "stairs"]} if name == "mixture" else None
+  a = _gen(name, 0, 0.7, params)
+  b = _gen(name, 0, 0.7, params)
+  c = _gen(name, 1, 0.7, params)
+  np.testing.assert_array_equal(a, b)
+  assert float(jnp.abs(a - c).max()) > 1e-3
+  assert np.all(np.isfinite(np.asarray(a)))
+
+
+@pytest.mark.parametrize("name", FAMS)
+def test_roughness_grows_with_difficulty(name):
+  slopes = []
+  for d in (0.0, 0.3, 0.6, 1.0):
+    hf = T.HeightField(_gen(name, 3, d), SIZE, CELL)
+    slopes.append(float(T.rms_slope(hf)))
+  assert slopes[0] == 0.0
+  assert all(b > a for a, b in zip(slopes, slopes[1:])), slopes
+
+
+@pytest.mark.parametrize("name", FAMS)
+def test_heights_within_declared_bounds_and_start_area_flat(name):
+  lo, hi = T.height_bounds(name)
+  h = np.asarray(_gen(name, 5, 1.0))
+  assert h.min() >= lo - 1e-5 and h.max() <= hi + 1e-5
+  x, y = np.meshgrid(np.linspace(-4, 4, 81), np.linspace(-4, 4, 81))
+  assert np.abs(h[np.hypot(x, y) < 0.95]).max() < 1e-6
+
+
+def test_distributions_load_and_sample_vmapped():
+  train, test = T.load_distribution("train"), T.load_distribution("test")
+  assert "pits" not in train.family_names and "pits" in test.family_names
+  fn = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, train)))
+  s = fn(jax.random.split(jax.random.key(0), 6))
+  assert s.heightfield.data.shape == (6,) + train.shape
+  assert s.component.shape == (6,) and np.all(np.asarray(s.component) < len(train.components))
+  d = np.asarray(s.difficulty)
+  assert np.all((d >= 0) & (d <= 1))
+
+
+def test_bad_distribution_rejected_with_names(tmp_path):
+  with pytest.raises(ValueError, match="unknown family 'lava'"):
+    T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1,
+                              "components": [{"family": "lava"}]})
+  with pytest.raises(ValueError, match="difficulty"):
+    T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1,
+                              "components": [{"family": "bumps", "difficulty": [0.5, 1.5]}]})
+  with pytest.raises(KeyError, match="max_hieght"):
+    T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1,
+                              "components": [{"family": "bumps", "params": {"max_hieght": 1}}]})
+  with pytest.raises(ValueError, match="multiple of cell"):
+    T.distribution_from_dict({"name": "x", "size": [4.03, 4], "cell": 0.1,
+                              "components": [{"family": "bumps"}]})
+  with pytest.raises(FileNotFoundError, match="nope"):
+    T.load_distribution("nope")
+
+
+def test_heightmap_npy_and_png_round_trip(tmp_path):
+  h = np.asarray(_gen("fractal", 2, 1.0), np.float64)
+  np.save(tmp_path / "h.npy", h)
+  hf = T.load_heightmap(tmp_path / "h.npy", cell=CELL)
+  np.testing.assert_allclose(np.asarray(hf.data), h, atol=1e-6)
+  assert hf.size == SIZE and hf.cell == CELL
+  T.save_heightmap_png(hf, tmp_path / "h.png", z_range=(-0.5, 0.5))
+  hf2 = T.load_heightmap(tmp_path / "h.png", cell=CELL, z_range=(-0.5, 0.5))
+  np.testing.assert_allclose(np.asarray(hf2.data), h, atol=1.0 / 65535 + 1e-6)
+
+
+def test_heightmap_loader_rejects_bad_input(tmp_path):
+  bad = np.zeros((10, 10)); bad[3, 4] = np.nan
+  np.save(tmp_path / "nan.npy", bad)
+  with pytest.raises(ValueError, match="non-finite.*row 3, col 4"):
+    T.load_heightmap(tmp_path / "nan.npy", cell=0.1)
+  np.save(tmp_path / "3d.npy", np.zeros((4, 4, 2)))
+  with pytest.raises(ValueError, match="must be 2-D"):
+    T.load_heightmap(tmp_path / "3d.npy", cell=0.1)
+  with pytest.raises(FileNotFoundError):
+    T.load_heightmap(tmp_path / "missing.npy", cell=0.1)
+  with pytest.raises(ValueError, match="z_range"):
+    T.load_heightmap(tmp_path / "3d.npy", cell=0.1, z_range=(0, 1))
+
+
+def test_height_at_matches_vertices_and_triangles():
+  h = np.asarray(_gen("bumps", 4, 1.0))
+  hf = T.HeightField(jnp.asarray(h), SIZE, CELL)
+  # at vertices
+  assert abs(float(T.height_at(hf, -4.0 + 0.1 * 17, -4.0 + 0.1 * 9)) - h[9, 17]) < 1e-5
+  # at the midpoint of the shared diagonal both triangles agree with the mean of its ends
+  x, y = -4.0 + 0.1 * 20.5, -4.0 + 0.1 * 30.5
+  assert abs(float(T.height_at(hf, x, y)) - 0.5 * (h[30, 20] + h[31, 21])) < 1e-5
