@@ -1,0 +1,233 @@
+"""Exact lidar ray casting against a HeightField, and a spinning VLP-16 style scan.
+
+The surface is MuJoCo's height-field geometry: every grid cell split into two triangles
+along its ``(r, c)``-``(r + 1, c + 1)`` diagonal, plus the field's four side walls down to
+its floor. ``cast_ray`` walks the cells the ray's (x, y) projection crosses, in order
+(Amanatides-Woo grid traversal), and tests the two triangles of each: the first cell with
+a hit holds the nearest hit, so nothing is skipped however thin a feature is. It is
+written for one ray; ``cast_rays`` vmaps it over rays (and ``jax.vmap`` over envs).
+
+Misses return ``MISS`` (-1.0) as the distance. Only hits with distance in
+``[min_range, max_range]`` count: anything nearer or farther is a miss.
+
+The robot's own body does not block rays: the caster sees only the terrain (the real
+sensor's self-returns are filtered by a body mask, which this models exactly).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from superedge_jax.terrain.heightfield import HeightField
+
+MISS = -1.0
+_BIG = 1e30
+
+
+class HitBounds(NamedTuple):
+  """Per-terrain data computed once and shared by all rays: the field's z extent."""
+  z_floor: jax.Array
+  z_top: jax.Array
+
+
+def hit_bounds(hf: HeightField, floor: Optional[float] = None) -> HitBounds:
+  """``floor``: bottom of the side walls (MuJoCo: geom z - base depth); default min height."""
+  top = jnp.max(hf.data)
+  bottom = jnp.min(hf.data) if floor is None else jnp.minimum(jnp.asarray(floor, jnp.float32), jnp.min(hf.data))
+  return HitBounds(bottom, top)
+
+
+def _tri(o, v, a, b, c):
+  """Moller-Trumbore ray/triangle distance (double-sided); _BIG when missed."""
+  e1, e2 = b - a, c - a
+  p = jnp.cross(v, e2)
+  det = jnp.dot(e1, p)
+  ok = jnp.abs(det) > 1e-12
+  inv = jnp.where(ok, 1.0 / jnp.where(ok, det, 1.0), 0.0)
+  s = o - a
+  u = jnp.dot(s, p) * inv
+  q = jnp.cross(s, e1)
+  w = jnp.dot(v, q) * inv
+  t = jnp.dot(e2, q) * inv
+  eps = 1e-6
+  hit = ok & (u >= -eps) & (w >= -eps) & (u + w <= 1 + eps)
+  return jnp.where(hit, t, _BIG)
+
+
+def _slab(o, v, lo, hi):
+  """Entry/exit distances of a ray through an axis-aligned box, and the entry axis."""
+  safe = jnp.where(jnp.abs(v) > 1e-12, v, 1e-12)
+  t1, t2 = (lo - o) / safe, (hi - o) / safe
+  tmin, tmax = jnp.minimum(t1, t2), jnp.maximum(t1, t2)
+  # axes the ray is parallel to: inside the slab -> unbounded, outside -> empty
+  par = jnp.abs(v) <= 1e-12
+  inside = (o >= lo) & (o <= hi)
+  tmin = jnp.where(par, jnp.where(inside, -_BIG, _BIG), tmin)
+  tmax = jnp.where(par, jnp.where(inside, _BIG, -_BIG), tmax)
+  return jnp.max(tmin), jnp.min(tmax), jnp.argmax(tmin)
+
+
+def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0):
+  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS."""
+  o = jnp.asarray(origin, jnp.float32)
+  v = jnp.asarray(direction, jnp.float32)
+  sx, sy = hf.size
+  cell = hf.cell
+  nrow, ncol = hf.shape
+  data = hf.data
+  lo = jnp.stack([jnp.float32(-sx), jnp.float32(-sy), bounds.z_floor])
+  hi = jnp.stack([jnp.float32(sx), jnp.float32(sy), bounds.z_top])
+  t_in, t_out, axis = _slab(o, v, lo, hi)
+  t_start = jnp.maximum(t_in, min_range)
+  t_end = jnp.minimum(t_out, max_range)
+
+  # Side walls: a ray that enters through a side face below the border profile hits the wall.
+  pe = o + t_in * v
+  on_x_wall = axis == 0
+  on_y_wall = axis == 1
+  # border profile along the wall (linear between border vertices = triangle edges)
+  fc = jnp.clip((pe[0] + sx) / cell, 0.0, ncol - 1.0)
+  fr = jnp.clip((pe[1] + sy) / cell, 0.0, nrow - 1.0)
+  col_w = jnp.where(pe[0] > 0, ncol - 1, 0)
+  row_w = jnp.where(pe[1] > 0, nrow - 1, 0)
+  r0 = jnp.clip(jnp.floor(fr), 0, nrow - 2).astype(jnp.int32)
+  c0 = jnp.clip(jnp.floor(fc), 0, ncol - 2).astype(jnp.int32)
+  hx = data[r0, col_w] + (fr - r0) * (data[r0 + 1, col_w] - data[r0, col_w])
+  hy = data[row_w, c0] + (fc - c0) * (data[row_w, c0 + 1] - data[row_w, c0])
+  h_wall = jnp.where(on_x_wall, hx, hy)
+  wall_hit = (on_x_wall | on_y_wall) & (t_in >= 0) & (pe[2] <= h_wall) & (t_in <= t_out)
+
+  # Grid traversal in (x, y) from the start point.
+  p0 = o + t_start * v
+  c = jnp.clip(jnp.floor((p0[0] + sx) / cell), 0, ncol - 2).astype(jnp.int32)
+  r = jnp.clip(jnp.floor((p0[1] + sy) / cell), 0, nrow - 2).astype(jnp.int32)
+  step_c = jnp.where(v[0] > 0, 1, -1).astype(jnp.int32)
+  step_r = jnp.where(v[1] > 0, 1, -1).astype(jnp.int32)
+  inv_x = jnp.where(jnp.abs(v[0]) > 1e-12, 1.0 / jnp.where(jnp.abs(v[0]) > 1e-12, v[0], 1.0), _BIG)
+  inv_y = jnp.where(jnp.abs(v[1]) > 1e-12, 1.0 / jnp.where(jnp.abs(v[1]) > 1e-12, v[1], 1.0), _BIG)
+
+  def next_t(idx, step, o_ax, inv, half):
+    b = -half + (idx + jnp.where(step > 0, 1, 0)) * cell
+    return jnp.where(jnp.abs(inv) < _BIG, (b - o_ax) * inv, _BIG)
+
+  tmx = next_t(c, step_c, o[0], inv_x, sx)
+  tmy = next_t(r, step_r, o[1], inv_y, sy)
+  dtx = jnp.where(jnp.abs(inv_x) < _BIG, cell * jnp.abs(inv_x), _BIG)
+  dty = jnp.where(jnp.abs(inv_y) < _BIG, cell * jnp.abs(inv_y), _BIG)
+
+  def vert(rr, cc):
+    return jnp.stack([-sx + cc * cell, -sy + rr * cell, data[rr, cc]])
+
+  def cond(s):
+    r, c, t_lo, tmx, tmy, best, i = s
+    live = (best >= _BIG) & (t_lo <= t_end) & (r >= 0) & (r <= nrow - 2) & (c >= 0) & (c <= ncol - 2)
+    return live & (i < nrow + ncol + 2)
+
+  def body(s):
+    r, c, t_lo, tmx, tmy, best, i = s
+    a, b = vert(r, c), vert(r + 1, c + 1)
+    t1 = _tri(o, v, a, vert(r, c + 1), b)
+    t2 = _tri(o, v, a, b, vert(r + 1, c))
+    t = jnp.minimum(jnp.where(t1 >= t_start, t1, _BIG), jnp.where(t2 >= t_start, t2, _BIG))
+    t = jnp.where(t <= t_end, t, _BIG)
+    go_x = tmx < tmy
+    return (jnp.where(go_x, r, r + step_r), jnp.where(go_x, c + step_c, c),
+            jnp.minimum(tmx, tmy), jnp.where(go_x, tmx + dtx, tmx), jnp.where(go_x, tmy, tmy + dty),
+            t, i + 1)
+
+  init = (r, c, t_start, tmx, tmy, jnp.float32(_BIG), jnp.int32(0))
+  empty = t_start > t_end
+  best = jax.lax.while_loop(cond, body, init)[5]
+  best = jnp.where(wall_hit & (t_in >= min_range) & (t_in <= max_range), t_in, best)
+  best = jnp.where(empty & ~wall_hit, _BIG, best)
+  return jnp.where(best < _BIG, best, MISS)
+
+
+def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None):
+  """Vmapped ``cast_ray`` over rays: origins, directions (N, 3) -> distances (N,)."""
+  b = hit_bounds(hf, floor)
+  origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32), jnp.shape(directions))
+  return jax.vmap(cast_ray, in_axes=(None, None, 0, 0, None, None))(
+      hf, b, origins, jnp.asarray(directions, jnp.float32), min_range, max_range)
+
+
+# ---------------------------------------------------------------------------------------
+# Scan pattern
+
+
+@dataclasses.dataclass(frozen=True)
+class LidarConfig:
+  """A spinning multi-channel lidar (defaults: Velodyne VLP-16 class)."""
+  channels: int = 16
+  min_elevation_deg: float = -15.0
+  max_elevation_deg: float = 15.0
+  azimuth_steps: int = 360        # rays per channel per revolution (360 -> 1 deg)
+  rate_hz: float = 10.0           # revolutions per second; one scan = one revolution
+  min_range: float = 0.3
+  max_range: float = 15.0
+  range_noise: float = 0.0        # std of additive Gaussian range noise, m
+  dropout: float = 0.0            # probability that a return is lost
+  mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
+
+  def validate(self):
+    if self.channels < 1 or self.azimuth_steps < 1:
+      raise ValueError(f"lidar channels and azimuth_steps must be >= 1, got {self.channels}, {self.azimuth_steps}")
+    if not self.min_elevation_deg <= self.max_elevation_deg:
+      raise ValueError(f"lidar min_elevation_deg={self.min_elevation_deg} > max_elevation_deg={self.max_elevation_deg}")
+    if not 0 <= self.min_range < self.max_range:
+      raise ValueError(f"lidar needs 0 <= min_range < max_range, got {self.min_range}, {self.max_range}")
+    if not 0 <= self.dropout < 1 or self.range_noise < 0 or self.rate_hz <= 0:
+      raise ValueError(f"lidar dropout must be in [0, 1), range_noise >= 0, rate_hz > 0; got "
+                       f"{self.dropout}, {self.range_noise}, {self.rate_hz}")
+    return self
+
+  @property
+  def rays_per_scan(self) -> int:
+    return self.channels * self.azimuth_steps
+
+
+def scan_directions(cfg: LidarConfig) -> np.ndarray:
+  """Unit ray directions in the sensor (= base) frame, (channels * azimuth_steps, 3)."""
+  el = np.deg2rad(np.linspace(cfg.min_elevation_deg, cfg.max_elevation_deg, cfg.channels))
+  az = 2 * np.pi * np.arange(cfg.azimuth_steps) / cfg.azimuth_steps
+  E, A = np.meshgrid(el, az, indexing="ij")
+  d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1)
+  return d.reshape(-1, 3).astype(np.float32)
+
+
+def quat_to_mat(q):
+  w, x, y, z = q[0], q[1], q[2], q[3]
+  return jnp.array([
+      [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+class Scan(NamedTuple):
+  points: jax.Array  # (N, 3) world-frame points (undefined where not valid)
+  valid: jax.Array   # (N,) bool: a return within range, not dropped
+  distance: jax.Array  # (N,) measured range (MISS where no return)
+
+
+def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None) -> Scan:
+  """One revolution from the lidar mounted on a base at ``base_pos``/``base_quat`` (w, x, y, z).
+
+  The revolution is taken as instantaneous at the current pose (the base moves a few cm
+  during a 0.1 s revolution at walking speed; motion distortion is not modelled).
+  """
+  R = quat_to_mat(jnp.asarray(base_quat, jnp.float32))
+  origin = jnp.asarray(base_pos, jnp.float32) + R @ jnp.asarray(cfg.mount, jnp.float32)
+  dirs = jnp.asarray(scan_directions(cfg)) @ R.T
+  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor)
+  k_noise, k_drop = jax.random.split(key)
+  hit = dist >= 0
+  noisy = dist + cfg.range_noise * jax.random.normal(k_noise, dist.shape)
+  keep = jax.random.uniform(k_drop, dist.shape) >= cfg.dropout
+  valid = hit & keep & (noisy >= cfg.min_range) & (noisy <= cfg.max_range)
+  measured = jnp.where(valid, noisy, MISS)
+  points = origin + dirs * jnp.where(valid, noisy, 0.0)[:, None]
+  return Scan(points, valid, measured)

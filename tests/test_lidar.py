@@ -1,0 +1,132 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from superedge_jax import lidar as L
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+
+CFG = S.SceneConfig(size=(3.0, 2.0), cell=0.1, z_min=-0.5, z_max=1.2)
+SHAPE = T.grid_shape(CFG.size, CFG.cell)
+
+
+def _terrain(seed):
+  k1, k2, k3 = jax.random.split(jax.random.key(seed), 3)
+  p = {"start_radius": 0.0}
+  h = (T.generate("bumps", k1, 1.0, SHAPE, CFG.size, CFG.cell, p)
+       + T.generate("fractal", k2, 1.0, SHAPE, CFG.size, CFG.cell, p)
+       + T.generate("stairs", k3, 0.5, SHAPE, CFG.size, CFG.cell, p))
+  return T.HeightField(h, CFG.size, CFG.cell)
+
+
+@pytest.fixture(scope="module")
+def caster():
+  floor = CFG.z_min - CFG.base_depth
+  return jax.jit(lambda hf, o, v: L.cast_rays(hf, o, v, 0.0, 100.0, floor=floor))
+
+
+def _random_rays(rng, hf, n):
+  o = np.stack([rng.uniform(-3.6, 3.6, n), rng.uniform(-2.6, 2.6, n), rng.uniform(-0.2, 1.6, n)], -1)
+  ground = np.asarray(jax.vmap(lambda x, y: T.height_at(hf, x, y))(o[:, 0], o[:, 1]))
+  inside = (np.abs(o[:, 0]) <= CFG.size[0]) & (np.abs(o[:, 1]) <= CFG.size[1])
+  o = o[~inside | (o[:, 2] > ground + 1e-3)]  # a lidar is never inside the ground
+  v = rng.normal(size=o.shape)
+  v[:, 2] -= 0.7
+  v /= np.linalg.norm(v, axis=1, keepdims=True)
+  return o.astype(np.float32), v.astype(np.float32)
+
+
+def test_matches_mujoco_mj_ray(caster):
+  rng = np.random.default_rng(0)
+  agree, total, max_err, hits = 0, 0, 0.0, 0
+  gg = np.array([1, 0, 0, 0, 0, 0], np.uint8)  # terrain only (robot geoms are groups 2, 3)
+  gid = np.zeros(1, np.int32)
+  for seed in range(3):
+    hf = _terrain(seed)
+    m = S.build_scene(CFG, hf).mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    o, v = _random_rays(rng, hf, 4500)
+    t = np.asarray(caster(hf, o, v))
+    ref = np.array([mujoco.mj_ray(m, d, o[i].astype(np.float64), v[i].astype(np.float64), gg, 1, -1, gid)
+                    for i in range(len(o))])
+    both = (ref >= 0) & (t >= 0)
+    agree += np.sum((ref >= 0) == (t >= 0))
+    total += len(o)
+    hits += both.sum()
+    max_err = max(max_err, float(np.abs(t[both] - ref[both]).max()))
+    # hit points lie on the surface (rays from inside the extents)
+    p = o[both] + t[both, None] * v[both]
+    ins = (np.abs(p[:, 0]) < CFG.size[0] - 1e-3) & (np.abs(p[:, 1]) < CFG.size[1] - 1e-3)
+    h = np.asarray(jax.vmap(lambda x, y: T.height_at(hf, x, y))(p[ins, 0], p[ins, 1]))
+    assert np.abs(p[ins, 2] - h).max() < 1e-4
+  assert total >= 10000
+  assert agree / total >= 0.999, agree / total
+  assert hits > 3000
+  assert max_err < 1e-3, max_err
+
+
+def test_thin_spike_is_hit_by_grazing_ray(caster):
+  h = jnp.zeros(SHAPE).at[10, 17].set(1.0)  # one vertex 1 m tall at x=-1.3, y=-1.0
+  hf = T.HeightField(h, CFG.size, CFG.cell)
+  # A horizontal ray at 0.9 m passing 1 mm from the spike's apex line: the spike is a thin
+  # pyramid (base 0.2 m wide at z=0, ~0.02 m wide at 0.9 m), so a ray through x=-1.3 hits.
+  o = jnp.array([[-1.3 + 0.001, 1.5, 0.9], [-1.3 + 0.05, 1.5, 0.9]])
+  v = jnp.array([[0.0, -1.0, 0.0], [0.0, -1.0, 0.0]])
+  t = np.asarray(caster(hf, o, v))
+  assert t[0] > 0 and abs(t[0] - 2.5) < 0.02, t
+  assert t[1] == L.MISS  # 5 cm to the side passes the spike at that height
+  m = S.build_scene(CFG, hf).mj_model
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)
+  ref = mujoco.mj_ray(m, d, np.asarray(o[0], np.float64), np.asarray(v[0], np.float64),
+                      np.array([1, 0, 0, 0, 0, 0], np.uint8), 1, -1, np.zeros(1, np.int32))
+  assert abs(ref - t[0]) < 1e-3
+
+
+def test_range_limits_and_miss_sentinel():
+  hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
+  o = jnp.array([[0.0, 0.0, 1.0]] * 3)
+  v = jnp.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
+  t = np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0))
+  assert t[0] == pytest.approx(1.0, abs=1e-6) and t[1] == L.MISS
+  assert float(L.cast_rays(hf, o[:1], v[:1], 0.0, 0.5)[0]) == L.MISS   # beyond max range
+  assert float(L.cast_rays(hf, o[:1], v[:1], 1.5, 5.0)[0]) == L.MISS   # nearer than min range
+
+
+def test_scan_pattern_follows_base_pose_and_reports_valid_points():
+  cfg = L.LidarConfig(azimuth_steps=90, max_range=10.0)
+  hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
+  d = L.scan_directions(cfg)
+  assert d.shape == (16 * 90, 3)
+  el = np.rad2deg(np.arcsin(d[:, 2]))
+  assert el.min() == pytest.approx(-15) and el.max() == pytest.approx(15)
+  yaw = 0.7
+  q = jnp.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+  s = jax.jit(lambda k, p, q: L.scan(k, hf, p, q, cfg))(jax.random.key(0), jnp.array([0.5, 0.2, 0.5]), q)
+  pts = np.asarray(s.points)[np.asarray(s.valid)]
+  assert len(pts) > 0 and np.allclose(pts[:, 2], 0.0, atol=1e-4)  # flat ground
+  # upward channels never hit flat ground
+  assert not np.asarray(s.valid)[d[:, 2] > 0].any()
+  # the sensor sits at the rotated mount: points are symmetric about the sensor's xy
+  mount = np.array([0.5, 0.2]) + np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]) @ np.array(cfg.mount[:2])
+  low = np.asarray(s.valid)[:90]  # channel 0: -15 degrees
+  assert low.sum() > 20
+  r = np.linalg.norm(np.asarray(s.points)[:90][low, :2] - mount, axis=1)
+  expect = (0.5 + cfg.mount[2]) / np.tan(np.deg2rad(15))
+  np.testing.assert_allclose(r, expect, atol=1e-3)
+
+
+def test_noise_and_dropout():
+  cfg = L.LidarConfig(azimuth_steps=180, range_noise=0.02, dropout=0.3)
+  hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
+  q = jnp.array([1.0, 0, 0, 0])
+  clean = L.scan(jax.random.key(1), hf, jnp.array([0.0, 0.0, 0.5]), q, L.LidarConfig(azimuth_steps=180))
+  s = L.scan(jax.random.key(1), hf, jnp.array([0.0, 0.0, 0.5]), q, cfg)
+  frac = np.asarray(s.valid).sum() / np.asarray(clean.valid).sum()
+  assert 0.6 < frac < 0.8
+  both = np.asarray(s.valid & clean.valid)
+  dev = np.asarray(s.distance - clean.distance)[both]
+  assert 0.01 < dev.std() < 0.03
