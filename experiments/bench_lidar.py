@@ -1,0 +1,76 @@
+"""Lidar ray-casting rate, and the cost of one scan of all envs against one control step.
+
+  python experiments/bench_lidar.py --envs 4,16 --azimuths 360
+  python experiments/bench_lidar.py --envs 1024,4096 --azimuths 360,1800 --out bench_lidar.json
+
+Every env has its own rough terrain (train distribution) and its own base pose; one scan
+is one revolution of the 16-channel lidar. The physics control step (``--substeps`` MJX
+steps) is timed in the same run on the same envs, so the ratio is like for like.
+"""
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+
+from experiments.bench_physics import make_batch
+from experiments.common import device_info, device_memory_bytes, timed, write_json
+from superedge_jax import lidar as L
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+
+
+def bench(n_envs, azimuths, substeps, do_physics=True):
+  scene = S.build_scene(S.SceneConfig())
+  cfg = scene.cfg
+  hd, d = make_batch(scene, n_envs)
+  heights = hd.reshape((n_envs,) + scene.hfield_shape) * (cfg.z_max - cfg.z_min) + cfg.z_min
+  lcfg = L.LidarConfig(azimuth_steps=azimuths)
+  key = jax.random.key(0)
+  pos = jnp.concatenate([jax.random.uniform(key, (n_envs, 2), minval=-3, maxval=3),
+                         jnp.full((n_envs, 1), 0.6)], axis=1)
+  quat = jnp.tile(jnp.array([1.0, 0, 0, 0]), (n_envs, 1))
+
+  def scan_all(k, h, p, q):
+    keys = jax.random.split(k, h.shape[0])
+    f = lambda kk, hh, pp, qq: L.scan(kk, T.HeightField(hh, cfg.size, cfg.cell), pp, qq, lcfg,
+                                      floor=cfg.z_min - cfg.base_depth)
+    s = jax.vmap(f)(keys, h, p, q)
+    return s.valid.sum(), s.points
+
+  fn = jax.jit(scan_all)
+  c_s, scan_s, (n_valid, _) = timed(fn, key, heights, pos, quat)
+  rays = n_envs * lcfg.rays_per_scan
+  row = {"envs": n_envs, "rays_per_scan": lcfg.rays_per_scan, "scan_compile_s": c_s, "scan_s": scan_s,
+         "rays_per_s": rays / scan_s, "hit_fraction": float(n_valid) / rays, "memory": device_memory_bytes()}
+  if do_physics:
+    step = jax.jit(S.batched_step(scene, substeps))
+    _, step_s, _ = timed(step, hd, d)
+    row.update({"control_step_s": step_s, "substeps": substeps, "scan_over_control_step": scan_s / step_s})
+  return row
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--envs", default="4,16")
+  ap.add_argument("--azimuths", default="360")
+  ap.add_argument("--substeps", type=int, default=5)
+  ap.add_argument("--out", default=None)
+  args = ap.parse_args(argv)
+  info = device_info()
+  print(f"device: {info['device']} ({info['platform']}), jax {info['jax']}")
+  rows = []
+  for n in [int(x) for x in args.envs.split(",")]:
+    for az in [int(x) for x in args.azimuths.split(",")]:
+      r = bench(n, az, args.substeps)
+      rows.append(r)
+      print(f"envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
+            f"control_step={r['control_step_s'] * 1e3:8.2f} ms  scan/step={r['scan_over_control_step']:.2f}  "
+            f"hits={r['hit_fraction']:.2f}", flush=True)
+  if args.out:
+    write_json(args.out, {"device": info, "results": rows})
+
+
+if __name__ == "__main__":
+  main()
