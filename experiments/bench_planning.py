@@ -1,0 +1,74 @@
+"""Batched A* plans per second, and lazy (LazySP) versus full edge evaluation counts.
+
+  python experiments/bench_planning.py --envs 64 --nodes 500,1000
+  python experiments/bench_planning.py --envs 4096 --nodes 500,1000,2000 --out bench_planning.json
+
+Each env plans from the centre node to its own random border goal. Edge costs: length times
+a per-env risk multiplier (30% of edges cost 1 + Exp(2) times their length, 5% are blocked),
+standing in for the classifier's costs. "full" evaluates every edge then plans once; "lazy"
+evaluates only the edges the current best path uses until that path is fully evaluated.
+"""
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+
+from experiments.common import device_info, timed, write_json
+from superedge_jax import graph as G
+from superedge_jax import planner as P
+
+
+def bench(n_envs, n_nodes, half_extent=10.0, max_path_len=128, seed=0):
+  graph = G.build_graph(half_extent, G.GraphConfig(num_nodes=n_nodes, k=8))
+  k_goal, k_risk, k_mask, k_block = jax.random.split(jax.random.key(seed), 4)
+  goals = jax.vmap(lambda k: G.sample_goal(k, graph))(jax.random.split(k_goal, n_envs))
+  starts = jnp.zeros(n_envs, jnp.int32)
+  e = graph.num_edges
+  risky = jax.random.uniform(k_mask, (n_envs, e)) < 0.3
+  mult = 1.0 + jnp.where(risky, jax.random.exponential(k_risk, (n_envs, e)) * 2.0, 0.0)
+  true = graph.edge_length[None] * mult
+  true = jnp.where(jax.random.uniform(k_block, (n_envs, e)) < 0.05, jnp.inf, true)
+
+  naive = jax.jit(jax.vmap(lambda s, g: P.astar(graph, s, g, graph.edge_length, max_path_len=max_path_len)))
+  full = jax.jit(jax.vmap(lambda s, g, c: P.astar(graph, s, g, c, max_path_len=max_path_len)))
+  lazy = jax.jit(jax.vmap(lambda s, g, c: P.lazy_plan(graph, s, g, graph.edge_length, lambda ids, m: c[ids],
+                                                      max_path_len=max_path_len)))
+  c_naive, t_naive, p_naive = timed(naive, starts, goals)
+  c_full, t_full, p_full = timed(full, starts, goals, true)
+  c_lazy, t_lazy, r_lazy = timed(lazy, starts, goals, true, repeats=1)
+  found = p_full.found
+  same = jnp.where(found, jnp.abs(r_lazy.plan.cost - p_full.cost) <= 1e-4 * p_full.cost, True)
+  return {"envs": n_envs, "nodes": n_nodes, "edges": int(e),
+          "naive_plans_per_s": n_envs / t_naive, "full_cost_plans_per_s": n_envs / t_full,
+          "lazy_plans_per_s": n_envs / t_lazy, "compile_s": c_naive + c_full + c_lazy,
+          "lazy_mean_evaluations": float(jnp.mean(r_lazy.evaluations)),
+          "lazy_mean_rounds": float(jnp.mean(r_lazy.rounds)),
+          "full_evaluations": int(e), "lazy_same_cost_fraction": float(jnp.mean(same)),
+          "found_fraction": float(jnp.mean(found)),
+          "mean_expanded_naive": float(jnp.mean(p_naive.expanded))}
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--envs", type=int, default=64)
+  ap.add_argument("--nodes", default="500,1000")
+  ap.add_argument("--out", default=None)
+  args = ap.parse_args(argv)
+  info = device_info()
+  print(f"device: {info['device']} ({info['platform']}), jax {info['jax']}")
+  rows = []
+  for n in [int(x) for x in args.nodes.split(",")]:
+    r = bench(args.envs, n)
+    rows.append(r)
+    print(f"envs={r['envs']} nodes={n:5d} edges={r['edges']:6d}  naive {r['naive_plans_per_s']:10.0f}/s  "
+          f"full {r['full_cost_plans_per_s']:10.0f}/s  lazy {r['lazy_plans_per_s']:10.0f}/s  "
+          f"lazy evals {r['lazy_mean_evaluations']:.1f} vs {r['full_evaluations']} "
+          f"(same cost {r['lazy_same_cost_fraction']:.3f})", flush=True)
+  if args.out:
+    write_json(args.out, {"device": info, "results": rows})
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+from sklearn import metrics as skm
+
+from superedge_jax import metrics as M
+
+
+def _data(seed, n=200, ties=False):
+  rng = np.random.default_rng(seed)
+  y = (rng.uniform(size=n) < 0.35).astype(np.float32)
+  s = rng.normal(size=n) + 1.2 * y
+  if ties:
+    s = np.round(s, 1)  # many tied scores
+  return y, s.astype(np.float32)
+
+
+@pytest.mark.parametrize("seed,ties", [(0, False), (1, True), (2, True), (3, False)])
+def test_auc_ap_match_sklearn(seed, ties):
+  y, s = _data(seed, ties=ties)
+  assert abs(float(M.roc_auc(y, s)) - skm.roc_auc_score(y, s)) < 1e-6
+  assert abs(float(M.average_precision(y, s)) - skm.average_precision_score(y, s)) < 1e-6
+
+
+@pytest.mark.parametrize("seed,ties", [(4, False), (5, True)])
+def test_curves_match_sklearn(seed, ties):
+  y, s = _data(seed, n=120, ties=ties)
+  c = M.roc_curve(y, s)
+  v = np.asarray(c.valid)
+  fpr, tpr, thr = skm.roc_curve(y, s, drop_intermediate=False)
+  np.testing.assert_allclose(np.asarray(c.x)[v], fpr, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(c.y)[v], tpr, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(c.thresholds)[v][1:], thr[1:], atol=1e-6)
+  p = M.precision_recall_curve(y, s)
+  v = np.asarray(p.valid)
+  prec, rec, thr = skm.precision_recall_curve(y, s)
+  np.testing.assert_allclose(np.asarray(p.y)[v], prec, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(p.x)[v], rec, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(p.thresholds)[v][:-1], thr, atol=1e-6)
+
+
+def test_threshold_metrics_match_sklearn():
+  y, s = _data(6)
+  prob = 1 / (1 + np.exp(-s))
+  t = M.threshold_metrics(y, prob, 0.5)
+  pred = prob >= 0.5
+  assert float(t.accuracy) == pytest.approx(skm.accuracy_score(y, pred), abs=1e-6)
+  assert float(t.precision) == pytest.approx(skm.precision_score(y, pred), abs=1e-6)
+  assert float(t.recall) == pytest.approx(skm.recall_score(y, pred), abs=1e-6)
+  assert float(t.f1) == pytest.approx(skm.f1_score(y, pred), abs=1e-6)
+
+
+def test_evaluate_references_and_single_class_error():
+  y, s = _data(7)
+  r = M.evaluate(y, s)
+  assert r["naive_auc"] == 0.5 and r["naive_ap"] == pytest.approx(y.mean())
+  assert r["auc"] > 0.7
+  with pytest.raises(ValueError, match="single class"):
+    M.evaluate(np.zeros(10), np.arange(10.0))
+  with pytest.raises(ValueError, match="empty"):
+    M.evaluate(np.zeros(0), np.zeros(0))
+  with pytest.raises(ValueError, match="non-finite"):
+    M.evaluate(y, np.where(np.arange(len(y)) == 3, np.nan, s))
