@@ -67,7 +67,7 @@ class ResBlock(nn.Module):
 
 
 class ResCNN(nn.Module):
-  features: int = 32
+  features: int = 16
   blocks: int = 3
   hidden: int = 64
 

@@ -117,3 +117,23 @@ def test_bad_train_config_rejected():
     TR.TrainConfig(loss="hinge").validate()
   with pytest.raises(ValueError, match="val_fraction"):
     TR.TrainConfig(val_fraction=1.5).validate()
+
+
+def test_study_trains_and_evaluates_from_config(tmp_path):
+  from experiments.configs.classifier import get_config
+  from superedge_jax.classifier_study import evaluate_classifiers, train_classifiers
+  cfg = get_config()
+  cfg.models = "linear,mlp"
+  cfg.data.n_train, cfg.data.n_test = 600, 300
+  cfg.train.epochs, cfg.train.batch_size = 2, 64
+  train_classifiers(cfg, tmp_path, log=lambda s: None)
+  summary = evaluate_classifiers(cfg, tmp_path, log=lambda s: None)
+  assert set(summary["models"]) == {"linear", "mlp", "variance"}
+  for f in ("metrics.json", "train_metrics.json", "figures/roc_pr.png", "figures/variance_hist.png",
+            "figures/gallery.png", "figures/auc_vs_lookahead.png"):
+    assert (tmp_path / f).exists(), f
+  details = json.loads((tmp_path / "metrics.json").read_text())["details"]
+  assert set(details["mlp"]["by_lookahead"]) == {"0", "1", "2", "3", "4"}
+  cfg.models = "linear,vgg"
+  with pytest.raises(ValueError, match="config.models: unknown model 'vgg'"):
+    train_classifiers(cfg, tmp_path)

@@ -1,0 +1,22 @@
+"""Train every edge classifier of the config on the training data.
+
+  python -m experiments.train_classifier --config=experiments/configs/classifier.py \
+      --config.train.epochs=5 --config.workdir=runs/clf
+"""
+from absl import app, logging
+from ml_collections import config_flags
+
+from superedge_jax.classifier_study import train_classifiers
+
+_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/classifier.py", lock_config=True)
+
+
+def main(argv):
+  del argv
+  logging.set_verbosity(logging.WARNING)  # orbax logs every checkpoint step at INFO
+  cfg = _CONFIG.value
+  train_classifiers(cfg, cfg.workdir)
+
+
+if __name__ == "__main__":
+  app.run(main)

@@ -1,0 +1,115 @@
+"""Train every edge classifier and evaluate it on the held-out test set (library side of
+``experiments/train_classifier.py`` and ``experiments/evaluate.py``).
+
+``train_classifiers(config, workdir)`` writes ``checkpoints/<model>/`` and
+``train_metrics.json``; ``evaluate_classifiers(config, workdir)`` reloads the checkpoints
+and writes ``metrics.json`` and the figures. Notebooks call the same functions.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from superedge_jax import dataset as D
+from superedge_jax import evaluation as EV
+from superedge_jax import models as M
+from superedge_jax import plots
+from superedge_jax import synthetic as SY
+from superedge_jax import train as TR
+
+
+def _models(config):
+  names = [m.strip() for m in str(config.models).split(",") if m.strip()]
+  if not names:
+    raise ValueError("config.models is empty: name at least one model")
+  for m in names:
+    if m not in M.MODELS:
+      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(M.MODELS)}")
+  return names
+
+
+def validate_config(config):
+  d = config.data
+  if d.source not in ("synthetic", "dataset"):
+    raise ValueError(f"config.data.source must be 'synthetic' or 'dataset', got {d.source!r}")
+  if d.source == "synthetic":
+    for k in ("n_train", "n_test", "grid"):
+      if int(d[k]) < 1:
+        raise ValueError(f"config.data.{k} must be >= 1, got {d[k]}")
+    if int(d.grid) % 4:
+      raise ValueError(f"config.data.grid must be a multiple of 4 (two 2x2 poolings), got {d.grid}")
+  elif not d.train_path or not d.test_path:
+    raise ValueError("config.data.train_path and config.data.test_path are required for source='dataset'")
+  _models(config)
+  train_config(config, "cnn")
+  return config
+
+
+def train_config(config, model: str) -> TR.TrainConfig:
+  t = config.train
+  pw = t.pos_weight
+  return TR.TrainConfig(model=model, loss=t.loss, pos_weight=pw, learning_rate=float(t.learning_rate),
+                        weight_decay=float(t.weight_decay), batch_size=int(t.batch_size), epochs=int(t.epochs),
+                        patience=int(t.patience), val_fraction=float(t.val_fraction), seed=int(t.seed),
+                        spec=TR.InputSpec(**config.spec.to_dict())).validate()
+
+
+def load_data(config):
+  d = config.data
+  if d.source == "synthetic":
+    kw = dict(grid=int(d.grid), max_lookahead=int(d.max_lookahead))
+    k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
+    return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
+  return D.load_examples(d.train_path), D.load_examples(d.test_path)
+
+
+def train_classifiers(config, workdir, log=print) -> dict:
+  validate_config(config)
+  workdir = Path(workdir)
+  train, _ = load_data(config)
+  grid = int(train.heights.shape[-1])
+  out = {}
+  for name in _models(config):
+    cfg = train_config(config, name)
+    res = TR.fit(cfg, train, log=None)
+    TR.save_classifier(workdir / "checkpoints" / name, res.params, cfg, {"grid": grid})
+    out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
+                 "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history}
+    log(f"trained {name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
+        f"val_loss={res.history[res.best_epoch]['val_loss']:.4f} throughput={res.examples_per_s:,.0f} ex/s")
+  (workdir / "train_metrics.json").write_text(json.dumps(out, indent=2))
+  return out
+
+
+def evaluate_classifiers(config, workdir, log=print) -> dict:
+  validate_config(config)
+  workdir = Path(workdir)
+  train, test = load_data(config)
+  scores, results = {}, {}
+  for name in _models(config):
+    predict, cfg, _ = TR.load_classifier(workdir / "checkpoints" / name)
+    s = np.asarray(predict(jax.tree.map(np.asarray, test)))
+    thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
+    scores[name] = s
+    results[name] = EV.grouped_metrics(test, s, thr)
+  var = EV.variance_baseline(train, test)
+  scores["variance"] = var["scores"]
+  results["variance"] = EV.grouped_metrics(test, var["scores"], var["threshold"])
+  y = np.asarray(test.label)
+  summary = {"n_test": int(len(y)), "positive_fraction": float(y.mean()),
+             "naive_auc": 0.5, "naive_ap": float(y.mean()),
+             "models": {k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
+                        for k, v in results.items()}}
+  (workdir / "metrics.json").write_text(json.dumps({"summary": summary, "details": results}, indent=2))
+  figs = workdir / "figures"
+  figs.mkdir(parents=True, exist_ok=True)
+  plots.roc_pr_figure(y, scores, figs / "roc_pr.png")
+  plots.variance_histogram(y, var["scores"], figs / "variance_hist.png")
+  plots.gallery(test, figs / "gallery.png")
+  plots.auc_vs_lookahead(results, figs / "auc_vs_lookahead.png")
+  for k, v in summary["models"].items():
+    log(f"{k:9s} AUC {v['auc']:.3f}  AP {v['ap']:.3f}  (naive AUC 0.500, AP {summary['naive_ap']:.3f})")
+  return summary

@@ -1,0 +1,60 @@
+"""Edge datasets on disk: chunks of ``EdgeBatch`` arrays as ``.npz`` files, written atomically.
+
+A dataset is a folder of ``chunk_00000.npz``, ``chunk_00001.npz``, ... (or a single
+``.npz``). Each chunk is written to a temporary name and renamed, so an interrupted writer
+leaves only complete chunks behind.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from superedge_jax.synthetic import EdgeBatch
+
+FIELDS = EdgeBatch._fields
+
+
+def save_chunk(folder, index: int, batch: EdgeBatch, **extra) -> Path:
+  folder = Path(folder)
+  folder.mkdir(parents=True, exist_ok=True)
+  final = folder / f"chunk_{index:05d}.npz"
+  tmp = folder / f".chunk_{index:05d}.tmp.npz"
+  arrays = {k: np.asarray(v) for k, v in batch._asdict().items()}
+  arrays.update({k: np.asarray(v) for k, v in extra.items()})
+  np.savez(tmp, **arrays)
+  os.replace(tmp, final)
+  return final
+
+
+def _load_one(path: Path) -> dict:
+  try:
+    with np.load(path, allow_pickle=False) as z:
+      d = {k: z[k] for k in z.files}
+  except Exception as e:
+    raise ValueError(f"dataset chunk {path} is unreadable or corrupt: {e}") from e
+  missing = [k for k in FIELDS if k not in d]
+  if missing:
+    raise ValueError(f"dataset chunk {path} lacks fields {missing}")
+  n = len(d["label"])
+  for k in FIELDS:
+    if len(d[k]) != n:
+      raise ValueError(f"dataset chunk {path}: field {k!r} has {len(d[k])} rows, label has {n}")
+  return d
+
+
+def chunk_paths(path):
+  path = Path(path)
+  if not path.exists():
+    raise FileNotFoundError(f"dataset {path} does not exist")
+  return [path] if path.is_file() else sorted(path.glob("chunk_*.npz"))
+
+
+def load_examples(path) -> EdgeBatch:
+  """All examples of a dataset folder (or one .npz) as one EdgeBatch of NumPy arrays."""
+  files = chunk_paths(path)
+  if not files:
+    raise FileNotFoundError(f"dataset folder {path} holds no chunk_*.npz files")
+  parts = [_load_one(f) for f in files]
+  return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
