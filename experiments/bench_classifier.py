@@ -1,0 +1,37 @@
+"""Classifier training throughput (examples/s, warm epochs) for every model on synthetic data.
+
+  python -m experiments.bench_classifier --n=20000 --epochs=3 --out=bench_classifier.json
+"""
+import argparse
+
+import jax
+
+from experiments.common import device_info, write_json
+from superedge_jax import models as M
+from superedge_jax import synthetic as SY
+from superedge_jax import train as TR
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--n", type=int, default=20000)
+  ap.add_argument("--epochs", type=int, default=3)
+  ap.add_argument("--batch_size", type=int, default=256)
+  ap.add_argument("--models", default=",".join(M.MODELS))
+  ap.add_argument("--out", default=None)
+  args = ap.parse_args(argv)
+  info = device_info()
+  print(f"device: {info['device']} ({info['platform']})")
+  data = SY.make_synthetic(jax.random.key(0), args.n)
+  rows = []
+  for m in args.models.split(","):
+    r = TR.fit(TR.TrainConfig(model=m, epochs=args.epochs, batch_size=args.batch_size, patience=args.epochs), data)
+    rows.append({"model": m, "examples_per_s": r.examples_per_s, "params": r.num_params,
+                 "batch_size": args.batch_size, "train_examples": int(args.n * 0.8)})
+    print(f"{m:9s} params={r.num_params:8d}  {r.examples_per_s:12,.0f} examples/s", flush=True)
+  if args.out:
+    write_json(args.out, {"device": info, "results": rows})
+
+
+if __name__ == "__main__":
+  main()

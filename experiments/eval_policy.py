@@ -1,0 +1,37 @@
+"""Evaluate a locomotion policy: fall rate and tracking errors per (terrain family x difficulty).
+
+  python -m experiments.eval_policy --policy=runs/locomotion/policy.npz --out=runs/locomotion/eval.json
+  python -m experiments.eval_policy --envs_per_cell=4 --seconds=4 --half_extent=6   # CPU smoke
+"""
+import json
+
+from absl import app, flags, logging
+
+from superedge_jax.locomotion import load_policy
+from superedge_jax.locomotion.evaluation import EvalConfig, evaluate_policy
+
+flags.DEFINE_string("policy", None, "policy .npz (default: the shipped policy)")
+flags.DEFINE_string("out", None, "write the table as JSON here")
+flags.DEFINE_integer("envs_per_cell", 128, "episodes per (family, difficulty)")
+flags.DEFINE_float("seconds", 20.0, "episode length")
+flags.DEFINE_float("half_extent", 25.0, "terrain half extent (m)")
+flags.DEFINE_string("families", ",".join(EvalConfig.families), "comma-separated families")
+flags.DEFINE_string("difficulties", "0.1,0.3,0.6,1.0", "comma-separated difficulties")
+FLAGS = flags.FLAGS
+
+
+def main(argv):
+  del argv
+  logging.set_verbosity(logging.WARNING)
+  policy, meta = load_policy(FLAGS.policy)
+  cfg = EvalConfig(families=tuple(FLAGS.families.split(",")),
+                   difficulties=tuple(float(x) for x in FLAGS.difficulties.split(",")),
+                   envs_per_cell=FLAGS.envs_per_cell, seconds=FLAGS.seconds, half_extent=FLAGS.half_extent)
+  rows = evaluate_policy(policy, cfg)
+  if FLAGS.out:
+    with open(FLAGS.out, "w") as f:
+      json.dump({"policy": meta, "rows": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+  app.run(main)

@@ -1,0 +1,100 @@
+"""Evaluating a locomotion policy over (terrain family x difficulty): fall rate in fixed-length
+episodes, forward-speed and yaw-rate tracking errors. One jitted ``lax.scan`` over control
+steps, ``vmap`` over all envs of all table cells at once."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+from superedge_jax.lidar import quat_to_mat
+from superedge_jax.locomotion import env as E
+from superedge_jax.locomotion import fall as F
+from superedge_jax.scene import anymal_c
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+  families: Sequence[str] = ("flat", "fractal", "bumps", "stairs", "slopes", "periodic_bumps", "pits")
+  difficulties: Sequence[float] = (0.1, 0.3, 0.6, 1.0)
+  envs_per_cell: int = 128
+  seconds: float = 20.0
+  max_speed: float = 1.0
+  max_yaw_rate: float = 0.5
+  half_extent: float = 25.0   # big enough that 20 s at 1 m/s stays on the terrain
+  warmup_s: float = 1.0       # tracking errors ignore the first second
+  seed: int = 0
+
+
+def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
+  scene = S.build_scene(S.SceneConfig(size=(cfg.half_extent, cfg.half_extent)))
+  env = E.AnymalJoystick(scene)
+  sc = scene.cfg
+  shape = T.grid_shape(sc.size, sc.cell)
+  cells = [(f, d) for f in cfg.families for d in cfg.difficulties if not (f == "flat" and d != cfg.difficulties[0])]
+  n = cfg.envs_per_cell
+  fam_idx = np.repeat(np.arange(len(cells)), n)
+  keys = jax.random.split(jax.random.key(cfg.seed), len(cells) * n * 3).reshape(len(cells), n, 3)
+
+  def terrain(ci):
+    fam, diff = cells[ci]
+    return jax.vmap(lambda k: T.generate(fam, k, diff, shape, sc.size, sc.cell))(keys[ci, :, 0])
+
+  heights = jnp.concatenate([jax.jit(lambda ci=ci: terrain(ci))() for ci in range(len(cells))])
+  S.check_heights(heights, sc)
+  hdata = jax.vmap(lambda h: S.hfield_data(h, sc))(heights)
+  ck = keys[:, :, 1].reshape(-1)
+  u = jax.vmap(lambda k: jax.random.uniform(k, (3,)))(ck)
+  cmd = jnp.stack([u[:, 0] * cfg.max_speed, jnp.zeros_like(u[:, 0]), (2 * u[:, 1] - 1) * cfg.max_yaw_rate], 1)
+  yaw0 = (2 * u[:, 2] - 1) * jnp.pi
+  steps = int(round(cfg.seconds / (env.cfg.n_substeps * sc.timestep)))
+  warm = int(round(cfg.warmup_s / (env.cfg.n_substeps * sc.timestep)))
+  default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
+
+  def run_one(hd, c, yaw, key):
+    m = env.sys.replace(hfield_data=hd)
+    hf = F.heightfield_from_hdata(hd, sc)
+    q = jnp.asarray(scene.qpos_standing, jnp.float32).at[2].add(0.02)
+    q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
+    d = mjx.forward(m, mjx.make_data(m).replace(qpos=q, ctrl=default))
+
+    def step(carry, t):
+      d, last, fell, k = carry
+      k, kn = jax.random.split(k)
+      obs = E.observation(d, last, c, default, kn, env.cfg.obs_noise)
+      act = policy(obs)
+      d2 = d.replace(ctrl=default + env.cfg.action_scale * act)
+      d2 = jax.lax.fori_loop(0, env.cfg.n_substeps, lambda _, dd: mjx.step(m, dd), d2)
+      f = F.fell(hf, d2.qpos[3:7], d2.geom_xpos[env._base_geoms], env._base_r,
+                 d2.geom_xpos[env._knee_geoms], env._knee_r, env.cfg.fall) | ~jnp.all(jnp.isfinite(d2.qpos))
+      fell2 = fell | f
+      R = quat_to_mat(d2.qpos[3:7])
+      v = R.T @ d2.qvel[0:3]
+      ok = (~fell2) & (t >= warm)
+      err = jnp.array([jnp.abs(v[0] - c[0]), jnp.abs(d2.qvel[5] - c[2])]) * ok
+      return (d2, act, fell2, k), (err, ok)
+
+    (d, _, fell, _), (err, ok) = jax.lax.scan(step, (d, jnp.zeros(12), jnp.bool_(False), key), jnp.arange(steps))
+    cnt = jnp.maximum(jnp.sum(ok), 1)
+    return fell, jnp.sum(err, 0) / cnt, jnp.sum(ok) > 0, d.qpos[:2]
+
+  run = jax.jit(jax.vmap(run_one))
+  fell, err, has, xy = run(hdata, cmd, yaw0, keys[:, :, 2].reshape(-1))
+  fell, err, has = np.asarray(fell), np.asarray(err), np.asarray(has)
+  rows = []
+  for ci, (fam, diff) in enumerate(cells):
+    m = fam_idx == ci
+    good = m & has
+    rows.append({"family": fam, "difficulty": float(diff), "episodes": int(m.sum()),
+                 "fall_rate": float(fell[m].mean()),
+                 "forward_speed_error": float(err[good, 0].mean()) if good.any() else float("nan"),
+                 "yaw_rate_error": float(err[good, 1].mean()) if good.any() else float("nan")})
+    log(f"{fam:15s} difficulty {diff:4.2f}: fall rate {rows[-1]['fall_rate']:5.1%}  "
+        f"|vx err| {rows[-1]['forward_speed_error']:.3f} m/s  |wz err| {rows[-1]['yaw_rate_error']:.3f} rad/s")
+  return rows

@@ -1,0 +1,115 @@
+"""Training the locomotion policy with Brax PPO, resumable from its own orbax checkpoints.
+
+``train_policy(config, workdir)`` runs ``brax.training.agents.ppo.train`` on
+:class:`AnymalJoystick` with per-env terrains, friction and mass. Brax writes a checkpoint
+(orbax, step-numbered folder) at every evaluation; a later call with the same workdir
+restores the newest one and trains only the remaining steps, so a long training can run as
+several runs of under ten minutes. Writes ``learning_curve.csv`` / ``.png``,
+``training.json`` (wall-clock, steps/s, device) and the exported ``policy.npz``.
+"""
+from __future__ import annotations
+
+import csv
+import functools
+import json
+import time
+from pathlib import Path
+
+import jax
+
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+from superedge_jax.locomotion import env as E
+from superedge_jax.locomotion import policy_io
+
+
+def ensure_brax_compat():
+  """brax 0.14's PPO calls ``jax.device_put_replicated``, removed from jax's public API in
+  0.10; the implementation still lives in ``jax._src.api``. Called by ``train_policy`` only."""
+  if not hasattr(jax, "device_put_replicated"):
+    from jax._src import api
+    jax.device_put_replicated = api.device_put_replicated
+
+
+def latest_checkpoint(ckpt_dir: Path):
+  if not ckpt_dir.exists():
+    return None, 0
+  steps = sorted(int(p.name) for p in ckpt_dir.iterdir() if p.name.isdigit())
+  if not steps:
+    return None, 0
+  return ckpt_dir / f"{steps[-1]:012d}", steps[-1]
+
+
+def train_policy(config, workdir, log=print) -> dict:
+  ensure_brax_compat()
+  from brax.training.agents.ppo import networks as ppo_networks
+  from brax.training.agents.ppo import train as ppo
+  workdir = Path(workdir).absolute()
+  workdir.mkdir(parents=True, exist_ok=True)
+  ckpt_dir = workdir / "checkpoints"
+  scene = S.build_scene()
+  dist = T.load_distribution(config.terrain)
+  S.check_distribution(dist, scene.cfg)
+  env = E.AnymalJoystick(scene)
+  restore, done_steps = latest_checkpoint(ckpt_dir)
+  remaining = int(config.num_timesteps) - done_steps
+  if remaining <= 0:
+    log(f"training already complete ({done_steps} steps in {ckpt_dir})")
+  p = config.ppo
+  net = dict(policy_hidden_layer_sizes=tuple(p.policy_hidden), value_hidden_layer_sizes=tuple(p.value_hidden))
+  factory = functools.partial(ppo_networks.make_ppo_networks, **net)
+  curve = workdir / "learning_curve.csv"
+  t0 = time.time()
+  rows = []
+
+  def progress(step, metrics):
+    row = {"step": done_steps + int(step), "wall_s": time.time() - t0,
+           "eval_reward": float(metrics.get("eval/episode_reward", float("nan"))),
+           "eval_fell": float(metrics.get("eval/episode_fell", float("nan")))}
+    rows.append(row)
+    new = not curve.exists()
+    with open(curve, "a", newline="") as f:
+      w = csv.DictWriter(f, fieldnames=list(row))
+      if new:
+        w.writeheader()
+      w.writerow(row)
+    log(f"step {row['step']:>10d}  eval reward {row['eval_reward']:8.2f}  wall {row['wall_s']:6.0f}s")
+
+  rand = functools.partial(E.randomize, scene=scene, dist=dist)
+  make_policy, params, _ = ppo.train(
+      environment=env, num_timesteps=max(remaining, 0), num_evals=int(config.num_evals),
+      episode_length=int(p.episode_length), num_envs=int(p.num_envs), batch_size=int(p.batch_size),
+      num_minibatches=int(p.num_minibatches), unroll_length=int(p.unroll_length),
+      num_updates_per_batch=int(p.num_updates_per_batch), learning_rate=float(p.learning_rate),
+      entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), normalize_observations=True,
+      reward_scaling=1.0, clipping_epsilon=0.2, max_grad_norm=1.0, seed=int(config.seed),
+      num_eval_envs=int(p.num_eval_envs), network_factory=factory, randomization_fn=rand,
+      progress_fn=progress, save_checkpoint_path=str(ckpt_dir),
+      restore_checkpoint_path=str(restore) if restore is not None and remaining > 0 else None)
+  wall = time.time() - t0
+  meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, **{k: list(v) for k, v in net.items()},
+          "action_scale": env.cfg.action_scale, "n_substeps": env.cfg.n_substeps,
+          "trained_steps": int(config.num_timesteps), "terrain": config.terrain}
+  policy_io.save_policy(workdir / "policy.npz", params[0], params[1], meta)
+  summary = {"steps_this_run": max(remaining, 0), "total_steps": int(config.num_timesteps), "wall_s": wall,
+             "steps_per_s": max(remaining, 0) / wall if wall > 0 else None,
+             "device": jax.devices()[0].device_kind, "resumed_from": str(restore) if restore else None}
+  (workdir / "training.json").write_text(json.dumps(summary, indent=2))
+  _plot_curve(curve, workdir / "learning_curve.png")
+  return summary
+
+
+def _plot_curve(csv_path: Path, png_path: Path):
+  if not csv_path.exists():
+    return
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  with open(csv_path) as f:
+    rows = list(csv.DictReader(f))
+  if not rows:
+    return
+  fig, ax = plt.subplots(figsize=(6, 4))
+  ax.plot([int(r["step"]) for r in rows], [float(r["eval_reward"]) for r in rows], marker="o")
+  ax.set_xlabel("environment steps"); ax.set_ylabel("eval episode reward"); ax.grid(alpha=0.3)
+  fig.tight_layout(); fig.savefig(png_path, dpi=110); plt.close(fig)
