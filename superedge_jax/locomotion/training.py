@@ -75,6 +75,14 @@ def train_policy(config, workdir, log=print) -> dict:
       w.writerow(row)
     log(f"step {row['step']:>10d}  eval reward {row['eval_reward']:8.2f}  wall {row['wall_s']:6.0f}s")
 
+  meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, **{k: list(v) for k, v in net.items()},
+          "action_scale": env.cfg.action_scale, "n_substeps": env.cfg.n_substeps, "terrain": config.terrain}
+
+  def export(step, make_policy_fn, params):
+    # every evaluation: a run killed mid-way still leaves its latest policy behind
+    del make_policy_fn
+    policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": done_steps + int(step)})
+
   rand = functools.partial(E.randomize, scene=scene, dist=dist)
   make_policy, params, _ = ppo.train(
       environment=env, num_timesteps=max(remaining, 0), num_evals=int(config.num_evals),
@@ -84,13 +92,10 @@ def train_policy(config, workdir, log=print) -> dict:
       entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), normalize_observations=True,
       reward_scaling=1.0, clipping_epsilon=0.2, max_grad_norm=1.0, seed=int(config.seed),
       num_eval_envs=int(p.num_eval_envs), network_factory=factory, randomization_fn=rand,
-      progress_fn=progress, save_checkpoint_path=str(ckpt_dir),
+      progress_fn=progress, policy_params_fn=export, save_checkpoint_path=str(ckpt_dir),
       restore_checkpoint_path=str(restore) if restore is not None and remaining > 0 else None)
   wall = time.time() - t0
-  meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, **{k: list(v) for k, v in net.items()},
-          "action_scale": env.cfg.action_scale, "n_substeps": env.cfg.n_substeps,
-          "trained_steps": int(config.num_timesteps), "terrain": config.terrain}
-  policy_io.save_policy(workdir / "policy.npz", params[0], params[1], meta)
+  policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": int(config.num_timesteps)})
   summary = {"steps_this_run": max(remaining, 0), "total_steps": int(config.num_timesteps), "wall_s": wall,
              "steps_per_s": max(remaining, 0) / wall if wall > 0 else None,
              "device": jax.devices()[0].device_kind, "resumed_from": str(restore) if restore else None}

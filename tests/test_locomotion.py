@@ -1,0 +1,95 @@
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+from superedge_jax.locomotion import env as E
+from superedge_jax.locomotion import fall as F
+from superedge_jax.locomotion import policy_io
+
+CFG = S.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0)
+
+
+@pytest.fixture(scope="module")
+def scene():
+  return S.build_scene(CFG)
+
+
+def _fall_inputs(scene, qpos, hf):
+  m = scene.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = qpos
+  mujoco.mj_kinematics(m, d)
+  b, k = list(scene.base_geoms), list(scene.knee_geoms)
+  return (hf, jnp.asarray(d.qpos[3:7]), jnp.asarray(d.geom_xpos[b]), jnp.asarray(m.geom_size[b, 0]),
+          jnp.asarray(d.geom_xpos[k]), jnp.asarray(m.geom_size[k, 0]))
+
+
+def test_fall_rule_fires_on_back_not_standing(scene):
+  flat = T.HeightField(jnp.zeros(T.grid_shape(CFG.size, CFG.cell)), CFG.size, CFG.cell)
+  standing = scene.qpos_standing.copy()
+  standing[2] = 0.517  # settled height
+  assert not bool(F.fell(*_fall_inputs(scene, standing, flat)))
+  on_back = standing.copy()
+  on_back[2] = 0.12
+  on_back[3:7] = [0.0, 1.0, 0.0, 0.0]  # rolled 180 degrees about x
+  assert bool(F.fell(*_fall_inputs(scene, on_back, flat)))
+  # belly on the ground while still level: body contact fires even without tilt
+  belly = standing.copy()
+  belly[2] = 0.09
+  assert bool(F.fell(*_fall_inputs(scene, belly, flat)))
+  # tilted past 60 degrees but high above ground: tilt fires
+  tilted = standing.copy()
+  tilted[2] = 2.0
+  a = np.deg2rad(70) / 2
+  tilted[3:7] = [np.cos(a), np.sin(a), 0, 0]
+  assert bool(F.fell(*_fall_inputs(scene, tilted, flat)))
+
+
+def test_env_reset_step_through_brax_wrappers(scene):
+  from brax.envs.wrappers import training as W
+  env = E.AnymalJoystick(scene, E.EnvConfig(spawn_range=1.0))
+  dist = T.distribution_from_dict({"name": "t", "size": list(CFG.size), "cell": CFG.cell,
+                                   "components": [{"family": "flat"}, {"family": "bumps", "difficulty": [0.5, 0.5],
+                                                                       "params": {"max_height": 0.2}}]})
+  rand = functools.partial(E.randomize, scene=scene, dist=dist, rng=jax.random.split(jax.random.PRNGKey(0), 3))
+  wenv = W.wrap(env, episode_length=50, action_repeat=1, randomization_fn=rand)
+  state = jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(1), 3))
+  assert state.obs.shape == (3, E.OBS_SIZE)
+  step = jax.jit(wenv.step)
+  for _ in range(10):
+    state = step(state, jnp.zeros((3, E.ACT_SIZE)))
+  assert np.all(np.isfinite(np.asarray(state.obs)))
+  assert np.all(np.asarray(state.done) == 0)  # standing still on mild ground does not fall
+  # the commands include the sampled ranges
+  cmd = np.asarray(jax.vmap(env.sample_command)(jax.random.split(jax.random.key(0), 500)))
+  assert (cmd[:, 0] >= -0.6).all() and (cmd[:, 0] <= 1.0).all()
+  assert (np.abs(cmd).sum(1) == 0).mean() > 0.03  # a share of zero commands
+  assert ((cmd[:, :2] == 0).all(1) & (cmd[:, 2] != 0)).mean() > 0.03  # and of turn-only commands
+
+
+def test_policy_save_load_round_trip(tmp_path):
+  from brax.training import acme
+  from brax.training.acme import running_statistics
+  meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, "policy_hidden_layer_sizes": [16, 16],
+          "value_hidden_layer_sizes": [16]}
+  nets, _, pol = policy_io._templates(meta)
+  norm = running_statistics.init_state(acme.specs.Array((E.OBS_SIZE,), jnp.dtype("float32")))
+  norm = running_statistics.update(norm, jax.random.normal(jax.random.key(0), (64, E.OBS_SIZE)))
+  path = policy_io.save_policy(tmp_path / "p.npz", norm, pol, meta)
+  policy, meta2 = policy_io.load_policy(path)
+  assert meta2 == meta
+  obs = jax.random.normal(jax.random.key(1), (5, E.OBS_SIZE))
+  act = jax.jit(policy)(obs)
+  assert act.shape == (5, E.ACT_SIZE) and np.all(np.abs(np.asarray(act)) <= 1.0)
+  from brax.training.agents.ppo import networks as ppo_networks
+  ref, _ = ppo_networks.make_inference_fn(nets)((norm, pol), deterministic=True)(obs, jax.random.PRNGKey(0))
+  np.testing.assert_allclose(np.asarray(act), np.asarray(ref), atol=1e-6)
+  (tmp_path / "bad.npz").write_bytes(b"garbage")
+  with pytest.raises(ValueError, match="bad.npz"):
+    policy_io.load_policy(tmp_path / "bad.npz")
