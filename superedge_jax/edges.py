@@ -1,0 +1,108 @@
+"""From observations to examples: edge height fields and edge traversal costs.
+
+Edge region: the points whose (x, y) lie within max-norm distance ``R`` of the edge midpoint
+(a square of side 2R; the paper calls it "L1" but describes this square frame), either
+world-aligned as in the paper (``frame="world"``) or rotated so that its x axis runs along
+the edge (``frame="edge"``). The region is binned into ``G x G`` cells; each cell holds the
+mean height of its points relative to ``ref_z`` (the robot's base height at plan time),
+empty cells hold ``fill``, and a second array holds the point count per cell.
+
+Traversal cost: the mean per-sample locomotion cost over the samples taken after the plan
+time whose (x, y) lie within ``corridor_width`` of the edge segment; edges with fewer than
+``min_samples`` such samples are dropped (``keep`` is False). With the paper's cost (fall
+cost on samples after a fall, 0 otherwise) the label is ``mean cost > 0``.
+
+Everything is written for one edge; vmap over the K edges of a plan and over envs.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+FRAMES = ("world", "edge")
+
+
+@dataclasses.dataclass(frozen=True)
+class EdgeConfig:
+  half_side: float = 1.0        # R, m
+  grid: int = 16                # G
+  frame: str = "world"
+  fill: float = 0.0             # value of empty cells (after subtracting ref_z)
+  corridor_width: float = 0.4   # m, for traversal costs
+  min_samples: int = 3
+  fall_cost: float = 10000.0
+
+  def validate(self, terrain_cell: float = None):
+    if self.frame not in FRAMES:
+      raise ValueError(f"edges.frame must be one of {FRAMES}, got {self.frame!r}")
+    if not self.half_side > 0:
+      raise ValueError(f"edges.half_side (R) must be > 0, got {self.half_side}")
+    if int(self.grid) < 1:
+      raise ValueError(f"edges.grid (G) must be >= 1, got {self.grid}")
+    if not self.corridor_width > 0 or int(self.min_samples) < 1:
+      raise ValueError(f"edges.corridor_width must be > 0 and min_samples >= 1, got "
+                       f"{self.corridor_width}, {self.min_samples}")
+    if terrain_cell is not None and 2 * self.half_side / self.grid < terrain_cell / 4:
+      raise ValueError(f"edges.grid={self.grid} over 2R={2 * self.half_side} m gives cells of "
+                       f"{2 * self.half_side / self.grid:.3f} m, under a quarter of the terrain cell "
+                       f"{terrain_cell} m: most cells would be empty")
+    return self
+
+
+def region_coords(points_xy, a, b, cfg: EdgeConfig):
+  """Point coordinates in the edge's region frame (origin at the midpoint)."""
+  mid = 0.5 * (a + b)
+  d = points_xy - mid
+  if cfg.frame == "edge":
+    e = b - a
+    th = jnp.arctan2(e[1], e[0])
+    c, s = jnp.cos(th), jnp.sin(th)
+    d = jnp.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+  return d
+
+
+class EdgeField(NamedTuple):
+  heights: jax.Array  # (G, G) mean relative height per cell (row = region y, col = region x)
+  counts: jax.Array   # (G, G) points per cell
+  n_points: jax.Array  # () points in the region
+
+
+def edge_heightfield(points, valid, a, b, ref_z, cfg: EdgeConfig) -> EdgeField:
+  """Scatter-mean binning of one edge's region from a point cloud (P, 3) with mask (P,)."""
+  g, r = int(cfg.grid), cfg.half_side
+  d = region_coords(points[:, :2], a, b, cfg)
+  inside = valid & (jnp.abs(d[:, 0]) < r) & (jnp.abs(d[:, 1]) < r)
+  ix = jnp.clip(jnp.floor((d[:, 0] + r) / (2 * r) * g), 0, g - 1).astype(jnp.int32)
+  iy = jnp.clip(jnp.floor((d[:, 1] + r) / (2 * r) * g), 0, g - 1).astype(jnp.int32)
+  seg = jnp.where(inside, iy * g + ix, g * g)  # g*g: a dump segment for outside points
+  rel = points[:, 2] - ref_z
+  sums = jax.ops.segment_sum(jnp.where(inside, rel, 0.0), seg, num_segments=g * g + 1)[:-1]
+  cnt = jax.ops.segment_sum(inside.astype(jnp.float32), seg, num_segments=g * g + 1)[:-1]
+  mean = jnp.where(cnt > 0, sums / jnp.maximum(cnt, 1.0), cfg.fill)
+  return EdgeField(mean.reshape(g, g), cnt.reshape(g, g), jnp.sum(inside).astype(jnp.int32))
+
+
+def segment_distance(p, a, b):
+  """Distance from points p (S, 2) to the segment a-b."""
+  ab = b - a
+  t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab), 1e-12), 0.0, 1.0)
+  return jnp.linalg.norm(a + t[:, None] * ab - p, axis=-1)
+
+
+class EdgeCost(NamedTuple):
+  cost: jax.Array       # () mean sample cost in the corridor after the plan time
+  n_samples: jax.Array  # () samples counted
+  keep: jax.Array       # () bool: n_samples >= min_samples
+  label: jax.Array      # () 1.0 if cost > 0 (the robot fell on this edge), else 0.0
+
+
+def edge_traversal_cost(sample_xy, sample_cost, sample_time, sample_valid, a, b, t_plan,
+                        cfg: EdgeConfig) -> EdgeCost:
+  near = segment_distance(sample_xy, a, b) <= cfg.corridor_width
+  use = sample_valid & near & (sample_time > t_plan)
+  n = jnp.sum(use).astype(jnp.int32)
+  cost = jnp.sum(jnp.where(use, sample_cost, 0.0)) / jnp.maximum(n, 1)
+  return EdgeCost(cost, n, n >= cfg.min_samples, (cost > 0).astype(jnp.float32))
