@@ -21,7 +21,7 @@ from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
 
-def bench(n_envs, azimuths, substeps, do_physics=True):
+def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True):
   scene = S.build_scene(S.SceneConfig())
   cfg = scene.cfg
   hd, d = make_batch(scene, n_envs)
@@ -35,14 +35,14 @@ def bench(n_envs, azimuths, substeps, do_physics=True):
   def scan_all(k, h, p, q):
     keys = jax.random.split(k, h.shape[0])
     f = lambda kk, hh, pp, qq: L.scan(kk, T.HeightField(hh, cfg.size, cfg.cell), pp, qq, lcfg,
-                                      floor=cfg.z_min - cfg.base_depth)
+                                      floor=cfg.z_min - cfg.base_depth, skip_blocks=skip_blocks)
     s = jax.vmap(f)(keys, h, p, q)
     return s.valid.sum(), s.points
 
   fn = jax.jit(scan_all)
   c_s, scan_s, (n_valid, _) = timed(fn, key, heights, pos, quat)
   rays = n_envs * lcfg.rays_per_scan
-  row = {"envs": n_envs, "rays_per_scan": lcfg.rays_per_scan, "scan_compile_s": c_s, "scan_s": scan_s,
+  row = {"skip_blocks": skip_blocks, "envs": n_envs, "rays_per_scan": lcfg.rays_per_scan, "scan_compile_s": c_s, "scan_s": scan_s,
          "rays_per_s": rays / scan_s, "hit_fraction": float(n_valid) / rays, "memory": device_memory_bytes()}
   if do_physics:
     step = jax.jit(S.batched_step(scene, substeps))
@@ -56,6 +56,7 @@ def main(argv=None):
   ap.add_argument("--envs", default="4,16")
   ap.add_argument("--azimuths", default="360")
   ap.add_argument("--substeps", type=int, default=5)
+  ap.add_argument("--variants", default="skip,plain", help="skip: block-skipping traversal; plain: cell by cell")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
   info = device_info()
@@ -63,9 +64,10 @@ def main(argv=None):
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:
     for az in [int(x) for x in args.azimuths.split(",")]:
-      r = bench(n, az, args.substeps)
+     for var in args.variants.split(","):
+      r = bench(n, az, args.substeps, skip_blocks=(var == "skip"))
       rows.append(r)
-      print(f"envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
+      print(f"{var:5s} envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
             f"control_step={r['control_step_s'] * 1e3:8.2f} ms  scan/step={r['scan_over_control_step']:.2f}  "
             f"hits={r['hit_fraction']:.2f}", flush=True)
   if args.out:

@@ -28,17 +28,28 @@ MISS = -1.0
 _BIG = 1e30
 
 
+BLOCK = 8  # cells per side of a block in the max-height map used to skip empty space
+
+
 class HitBounds(NamedTuple):
-  """Per-terrain data computed once and shared by all rays: the field's z extent."""
+  """Per-terrain data computed once and shared by all rays: the field's z extent and the
+  highest vertex of every ``BLOCK x BLOCK`` block of cells."""
   z_floor: jax.Array
   z_top: jax.Array
+  block_max: jax.Array  # (ceil((nrow-1)/B), ceil((ncol-1)/B))
 
 
 def hit_bounds(hf: HeightField, floor: Optional[float] = None) -> HitBounds:
   """``floor``: bottom of the side walls (MuJoCo: geom z - base depth); default min height."""
   top = jnp.max(hf.data)
   bottom = jnp.min(hf.data) if floor is None else jnp.minimum(jnp.asarray(floor, jnp.float32), jnp.min(hf.data))
-  return HitBounds(bottom, top)
+  nrow, ncol = hf.shape
+  nbr, nbc = -(-(nrow - 1) // BLOCK), -(-(ncol - 1) // BLOCK)
+  # block (i, j) covers cells [i*B, i*B + B - 1], i.e. vertices [i*B, i*B + B]
+  pad = jnp.pad(hf.data, ((0, nbr * BLOCK + 1 - nrow), (0, nbc * BLOCK + 1 - ncol)), mode="edge")
+  bm = jax.lax.reduce_window(pad, -jnp.inf, jax.lax.max, (BLOCK + 1, BLOCK + 1), (BLOCK, BLOCK), "VALID")
+  # pad the box so that a surface lying exactly on its top (flat ground) is not missed
+  return HitBounds(bottom - 1e-3, top + 1e-3, bm)
 
 
 def _tri(o, v, a, b, c):
@@ -71,8 +82,12 @@ def _slab(o, v, lo, hi):
   return jnp.max(tmin), jnp.min(tmax), jnp.argmax(tmin)
 
 
-def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0):
-  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS."""
+def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
+             skip_blocks: bool = True):
+  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS.
+
+  ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
+  fewer loop iterations for rays over low ground)."""
   o = jnp.asarray(origin, jnp.float32)
   v = jnp.asarray(direction, jnp.float32)
   sx, sy = hf.size
@@ -122,6 +137,8 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
   def vert(rr, cc):
     return jnp.stack([-sx + cc * cell, -sy + rr * cell, data[rr, cc]])
 
+  nb_r, nb_c = bounds.block_max.shape
+
   def cond(s):
     r, c, t_lo, tmx, tmy, best, i = s
     live = (best >= _BIG) & (t_lo <= t_end) & (r >= 0) & (r <= nrow - 2) & (c >= 0) & (c <= ncol - 2)
@@ -129,15 +146,39 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
 
   def body(s):
     r, c, t_lo, tmx, tmy, best, i = s
+    # Block skip: if the ray stays above the block's highest vertex until it leaves the
+    # block, jump to the first cell of the next block instead of visiting each cell.
+    br, bc = r // BLOCK, c // BLOCK
+    bx = -sx + jnp.minimum((bc + jnp.where(step_c > 0, 1, 0)) * BLOCK, ncol - 1) * cell
+    by = -sy + jnp.minimum((br + jnp.where(step_r > 0, 1, 0)) * BLOCK, nrow - 1) * cell
+    tbx = jnp.where(jnp.abs(inv_x) < _BIG, (bx - o[0]) * inv_x, _BIG)
+    tby = jnp.where(jnp.abs(inv_y) < _BIG, (by - o[1]) * inv_y, _BIG)
+    t_bexit = jnp.minimum(tbx, tby)
+    t_b1 = jnp.minimum(t_bexit, t_end)
+    z_low = jnp.minimum(o[2] + t_lo * v[2], o[2] + t_b1 * v[2])
+    skip = skip_blocks & (z_low > bounds.block_max[jnp.clip(br, 0, nb_r - 1), jnp.clip(bc, 0, nb_c - 1)] + 1e-5)
+    exit_x = tbx < tby
+    p_exit = o + t_bexit * v
+    c_s = jnp.where(exit_x, jnp.where(step_c > 0, (bc + 1) * BLOCK, bc * BLOCK - 1),
+                    jnp.clip(jnp.floor((p_exit[0] + sx) / cell), bc * BLOCK, bc * BLOCK + BLOCK - 1)).astype(jnp.int32)
+    r_s = jnp.where(exit_x, jnp.clip(jnp.floor((p_exit[1] + sy) / cell), br * BLOCK, br * BLOCK + BLOCK - 1),
+                    jnp.where(step_r > 0, (br + 1) * BLOCK, br * BLOCK - 1)).astype(jnp.int32)
+    tmx_s = next_t(c_s, step_c, o[0], inv_x, sx)
+    tmy_s = next_t(r_s, step_r, o[1], inv_y, sy)
+    # Otherwise: test this cell's two triangles and step to the next cell.
     a, b = vert(r, c), vert(r + 1, c + 1)
     t1 = _tri(o, v, a, vert(r, c + 1), b)
     t2 = _tri(o, v, a, b, vert(r + 1, c))
     t = jnp.minimum(jnp.where(t1 >= t_start, t1, _BIG), jnp.where(t2 >= t_start, t2, _BIG))
-    t = jnp.where(t <= t_end, t, _BIG)
+    t = jnp.where((t <= t_end) & ~skip, t, _BIG)
     go_x = tmx < tmy
-    return (jnp.where(go_x, r, r + step_r), jnp.where(go_x, c + step_c, c),
-            jnp.minimum(tmx, tmy), jnp.where(go_x, tmx + dtx, tmx), jnp.where(go_x, tmy, tmy + dty),
-            t, i + 1)
+    r_n = jnp.where(go_x, r, r + step_r)
+    c_n = jnp.where(go_x, c + step_c, c)
+    tlo_n = jnp.minimum(tmx, tmy)
+    tmx_n = jnp.where(go_x, tmx + dtx, tmx)
+    tmy_n = jnp.where(go_x, tmy, tmy + dty)
+    return (jnp.where(skip, r_s, r_n), jnp.where(skip, c_s, c_n), jnp.where(skip, t_bexit, tlo_n),
+            jnp.where(skip, tmx_s, tmx_n), jnp.where(skip, tmy_s, tmy_n), t, i + 1)
 
   init = (r, c, t_start, tmx, tmy, jnp.float32(_BIG), jnp.int32(0))
   empty = t_start > t_end
@@ -147,12 +188,13 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
   return jnp.where(best < _BIG, best, MISS)
 
 
-def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None):
+def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
+              skip_blocks: bool = True):
   """Vmapped ``cast_ray`` over rays: origins, directions (N, 3) -> distances (N,)."""
   b = hit_bounds(hf, floor)
   origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32), jnp.shape(directions))
-  return jax.vmap(cast_ray, in_axes=(None, None, 0, 0, None, None))(
-      hf, b, origins, jnp.asarray(directions, jnp.float32), min_range, max_range)
+  one = lambda o, v: cast_ray(hf, b, o, v, min_range, max_range, skip_blocks)
+  return jax.vmap(one)(origins, jnp.asarray(directions, jnp.float32))
 
 
 # ---------------------------------------------------------------------------------------
@@ -213,7 +255,8 @@ class Scan(NamedTuple):
   distance: jax.Array  # (N,) measured range (MISS where no return)
 
 
-def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None) -> Scan:
+def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None,
+         skip_blocks: bool = True) -> Scan:
   """One revolution from the lidar mounted on a base at ``base_pos``/``base_quat`` (w, x, y, z).
 
   The revolution is taken as instantaneous at the current pose (the base moves a few cm
@@ -222,7 +265,7 @@ def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None
   R = quat_to_mat(jnp.asarray(base_quat, jnp.float32))
   origin = jnp.asarray(base_pos, jnp.float32) + R @ jnp.asarray(cfg.mount, jnp.float32)
   dirs = jnp.asarray(scan_directions(cfg)) @ R.T
-  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor)
+  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks)
   k_noise, k_drop = jax.random.split(key)
   hit = dist >= 0
   noisy = dist + cfg.range_noise * jax.random.normal(k_noise, dist.shape)

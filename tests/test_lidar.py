@@ -130,3 +130,23 @@ def test_noise_and_dropout():
   both = np.asarray(s.valid & clean.valid)
   dev = np.asarray(s.distance - clean.distance)[both]
   assert 0.01 < dev.std() < 0.03
+
+
+def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
+  hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
+  rng = np.random.default_rng(5)
+  n = 400
+  o = np.stack([rng.uniform(-2.5, 2.5, n), rng.uniform(-1.5, 1.5, n), np.full(n, 0.7)], 1).astype(np.float32)
+  el = np.deg2rad(rng.uniform(-15, -3, n))
+  az = rng.uniform(0, 2 * np.pi, n)
+  v = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1).astype(np.float32)
+  t = np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0))
+  expect = 0.7 / -v[:, 2]
+  p = o + expect[:, None] * v
+  on = (np.abs(p[:, 0]) < CFG.size[0]) & (np.abs(p[:, 1]) < CFG.size[1])
+  np.testing.assert_allclose(t[on], expect[on], rtol=1e-5)
+  rough = _terrain(7)
+  o2, v2 = _random_rays(rng, rough, 2000)
+  a = np.asarray(L.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=True))
+  b = np.asarray(L.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=False))
+  np.testing.assert_allclose(a, b, atol=1e-5)
