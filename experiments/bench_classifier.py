@@ -6,7 +6,7 @@ import argparse
 
 import jax
 
-from experiments.common import device_info, write_json
+from experiments.common import print_device, save_results
 from superedge_jax import models as M
 from superedge_jax import synthetic as SY
 from superedge_jax import train as TR
@@ -20,8 +20,7 @@ def main(argv=None):
   ap.add_argument("--models", default=",".join(M.MODELS))
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
-  info = device_info()
-  print(f"device: {info['device']} ({info['platform']})")
+  info = print_device()
   data = SY.make_synthetic(jax.random.key(0), args.n)
   rows = []
   for m in args.models.split(","):
@@ -29,8 +28,7 @@ def main(argv=None):
     rows.append({"model": m, "examples_per_s": r.examples_per_s, "params": r.num_params,
                  "batch_size": args.batch_size, "train_examples": int(args.n * 0.8)})
     print(f"{m:9s} params={r.num_params:8d}  {r.examples_per_s:12,.0f} examples/s", flush=True)
-  if args.out:
-    write_json(args.out, {"device": info, "results": rows})
+  save_results(args.out, info, rows)
 
 
 if __name__ == "__main__":

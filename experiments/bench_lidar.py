@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from experiments.bench_physics import make_batch
-from experiments.common import device_info, device_memory_bytes, timed, write_json
+from experiments.common import device_memory_bytes, print_device, save_results, timed
 from superedge_jax import lidar as L
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
@@ -59,8 +59,7 @@ def main(argv=None):
   ap.add_argument("--variants", default="skip,plain", help="skip: block-skipping traversal; plain: cell by cell")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
-  info = device_info()
-  print(f"device: {info['device']} ({info['platform']}), jax {info['jax']}")
+  info = print_device()
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:
     for az in [int(x) for x in args.azimuths.split(",")]:
@@ -70,8 +69,7 @@ def main(argv=None):
       print(f"{var:5s} envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
             f"control_step={r['control_step_s'] * 1e3:8.2f} ms  scan/step={r['scan_over_control_step']:.2f}  "
             f"hits={r['hit_fraction']:.2f}", flush=True)
-  if args.out:
-    write_json(args.out, {"device": info, "results": rows})
+  save_results(args.out, info, rows)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.common import device_info, device_memory_bytes, timed, write_json
+from experiments.common import device_memory_bytes, print_device, save_results, timed
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
@@ -51,8 +51,7 @@ def main(argv=None):
   ap.add_argument("--iterations", type=int, default=4)
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
-  info = device_info()
-  print(f"device: {info['device']} ({info['platform']}), jax {info['jax']}")
+  info = print_device()
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:
     r = bench(n, args.steps, args.iterations)
@@ -60,8 +59,7 @@ def main(argv=None):
     print(f"envs={n:6d}  env-steps/s={r['env_steps_per_s']:12.0f}  compile={r['compile_plus_first_call_s']:6.1f}s "
           f"nan_envs={r['nan_envs']}  peak_mem={r['memory'].get('peak_bytes_in_use', 0) / 2**30:.2f} GiB",
           flush=True)
-  if args.out:
-    write_json(args.out, {"device": info, "results": rows})
+  save_results(args.out, info, rows)
 
 
 if __name__ == "__main__":

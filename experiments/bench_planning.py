@@ -15,7 +15,7 @@ import argparse
 import jax
 import jax.numpy as jnp
 
-from experiments.common import device_info, timed, write_json
+from experiments.common import print_device, save_results, timed
 from superedge_jax import graph as G
 from superedge_jax import planner as P
 
@@ -56,8 +56,7 @@ def main(argv=None):
   ap.add_argument("--nodes", default="500,1000")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
-  info = device_info()
-  print(f"device: {info['device']} ({info['platform']}), jax {info['jax']}")
+  info = print_device()
   rows = []
   for n in [int(x) for x in args.nodes.split(",")]:
     r = bench(args.envs, n)
@@ -66,8 +65,7 @@ def main(argv=None):
           f"full {r['full_cost_plans_per_s']:10.0f}/s  lazy {r['lazy_plans_per_s']:10.0f}/s  "
           f"lazy evals {r['lazy_mean_evaluations']:.1f} vs {r['full_evaluations']} "
           f"(same cost {r['lazy_same_cost_fraction']:.3f})", flush=True)
-  if args.out:
-    write_json(args.out, {"device": info, "results": rows})
+  save_results(args.out, info, rows)
 
 
 if __name__ == "__main__":

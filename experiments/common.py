@@ -42,3 +42,16 @@ def write_json(path, obj):
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
   with open(path, "w") as f:
     json.dump(obj, f, indent=2)
+
+
+def print_device() -> dict:
+  """Prints and returns the device line every benchmark starts with."""
+  info = device_info()
+  print(f"device: {info['device']} ({info['platform']}), jax {info['jax']}", flush=True)
+  return info
+
+
+def save_results(path, info, rows) -> None:
+  """Writes a benchmark's rows with its device info (no-op when ``path`` is None)."""
+  if path:
+    write_json(path, {"device": info, "results": rows})

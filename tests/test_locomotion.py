@@ -93,3 +93,13 @@ def test_policy_save_load_round_trip(tmp_path):
   (tmp_path / "bad.npz").write_bytes(b"garbage")
   with pytest.raises(ValueError, match="bad.npz"):
     policy_io.load_policy(tmp_path / "bad.npz")
+
+
+def test_latest_checkpoint_adds_run_offsets(tmp_path):
+  from superedge_jax.locomotion.training import latest_checkpoint
+  assert latest_checkpoint(tmp_path / "none") == (None, 0)
+  (tmp_path / "run_000000000000" / "000000002048").mkdir(parents=True)
+  (tmp_path / "run_000000000000" / "000000001024").mkdir(parents=True)
+  (tmp_path / "run_000000002048" / "000000003000").mkdir(parents=True)
+  path, steps = latest_checkpoint(tmp_path)
+  assert steps == 5048 and path == tmp_path / "run_000000002048" / "000000003000"

@@ -32,12 +32,18 @@ def ensure_brax_compat():
 
 
 def latest_checkpoint(ckpt_dir: Path):
+  """(folder, total steps) of the newest checkpoint. Brax numbers a run's checkpoints from 0,
+  so each run writes into ``run_<steps done before it>/`` and totals are offset + step."""
+  best = (None, 0)
   if not ckpt_dir.exists():
-    return None, 0
-  steps = sorted(int(p.name) for p in ckpt_dir.iterdir() if p.name.isdigit())
-  if not steps:
-    return None, 0
-  return ckpt_dir / f"{steps[-1]:012d}", steps[-1]
+    return best
+  for run in ckpt_dir.glob("run_*"):
+    if not run.name[4:].isdigit():
+      continue
+    for p in run.iterdir():
+      if p.name.isdigit() and int(run.name[4:]) + int(p.name) > best[1]:
+        best = (p, int(run.name[4:]) + int(p.name))
+  return best
 
 
 def train_policy(config, workdir, log=print) -> dict:
@@ -92,7 +98,7 @@ def train_policy(config, workdir, log=print) -> dict:
       entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), normalize_observations=True,
       reward_scaling=1.0, clipping_epsilon=0.2, max_grad_norm=1.0, seed=int(config.seed),
       num_eval_envs=int(p.num_eval_envs), network_factory=factory, randomization_fn=rand,
-      progress_fn=progress, policy_params_fn=export, save_checkpoint_path=str(ckpt_dir),
+      progress_fn=progress, policy_params_fn=export, save_checkpoint_path=str(ckpt_dir / f"run_{done_steps:012d}"),
       restore_checkpoint_path=str(restore) if restore is not None and remaining > 0 else None)
   wall = time.time() - t0
   policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": int(config.num_timesteps)})
