@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from superedge_jax.rotations import quat_to_mat
 from superedge_jax.terrain.heightfield import HeightField
 
 MISS = -1.0
@@ -239,14 +240,6 @@ def scan_directions(cfg: LidarConfig) -> np.ndarray:
   E, A = np.meshgrid(el, az, indexing="ij")
   d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1)
   return d.reshape(-1, 3).astype(np.float32)
-
-
-def quat_to_mat(q):
-  w, x, y, z = q[0], q[1], q[2], q[3]
-  return jnp.array([
-      [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 class Scan(NamedTuple):

@@ -23,6 +23,7 @@ from mujoco import mjx
 
 from superedge_jax import scene as S
 from superedge_jax.locomotion import fall as F
+from superedge_jax.rotations import quat_to_mat
 from superedge_jax.scene import anymal_c
 from superedge_jax.terrain import distributions as TD
 from superedge_jax.terrain.heightfield import height_at
@@ -172,7 +173,6 @@ class AnymalJoystick(Env):
                        self.cfg.obs_noise if noise else 0.0)
 
   def _rewards(self, data, action, info, contact, first, fell) -> Dict[str, Any]:
-    from superedge_jax.lidar import quat_to_mat
     R = quat_to_mat(data.qpos[3:7])
     v_local = R.T @ data.qvel[0:3]
     w_local = data.qvel[3:6]
@@ -199,7 +199,6 @@ class AnymalJoystick(Env):
 
 def observation(data, last_action, command, default_pose, key, noise: float):
   """The policy's 45-d proprioceptive observation from MJX data (shared with collection)."""
-  from superedge_jax.lidar import quat_to_mat
   R = quat_to_mat(data.qpos[3:7])
   obs = jnp.concatenate([
       data.qvel[3:6],                  # base angular velocity, base frame

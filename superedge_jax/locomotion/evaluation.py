@@ -13,9 +13,9 @@ from mujoco import mjx
 
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
-from superedge_jax.lidar import quat_to_mat
 from superedge_jax.locomotion import env as E
 from superedge_jax.locomotion import fall as F
+from superedge_jax.rotations import quat_to_mat
 from superedge_jax.scene import anymal_c
 
 

@@ -17,7 +17,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from superedge_jax.terrain.heightfield import HeightField, height_at
+from superedge_jax.terrain.heightfield import HeightField, grid_shape, height_at
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +34,6 @@ class FallConfig:
 
 def heightfield_from_hdata(hdata, scene_cfg) -> HeightField:
   """The world-metre HeightField of one env from its flat normalised ``hfield_data``."""
-  from superedge_jax.terrain.heightfield import grid_shape
   rows, cols = grid_shape(scene_cfg.size, scene_cfg.cell)
   h = hdata.reshape(rows, cols) * (scene_cfg.z_max - scene_cfg.z_min) + scene_cfg.z_min
   return HeightField(h, tuple(scene_cfg.size), scene_cfg.cell)
