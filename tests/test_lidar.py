@@ -43,8 +43,9 @@ def test_matches_mujoco_mj_ray(caster):
   agree, total, max_err, hits = 0, 0, 0.0, 0
   gg = np.array([1, 0, 0, 0, 0, 0], np.uint8)  # terrain only (robot geoms are groups 2, 3)
   gid = np.zeros(1, np.int32)
-  for seed in range(3):
-    hf = _terrain(seed)
+  x, y = T.grid_xy(SHAPE, CFG.size, CFG.cell)
+  flat_tiles = T.HeightField(jnp.where((x > 0.5) & (y < 0.0), 0.3, 0.0), CFG.size, CFG.cell)
+  for hf in [_terrain(0), _terrain(1), _terrain(2), flat_tiles]:
     m = S.build_scene(CFG, hf).mj_model
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
