@@ -51,10 +51,36 @@ def chunk_paths(path):
   return [path] if path.is_file() else sorted(path.glob("chunk_*.npz"))
 
 
-def load_examples(path) -> EdgeBatch:
-  """All examples of a dataset folder (or one .npz) as one EdgeBatch of NumPy arrays."""
+def _load_all(path):
   files = chunk_paths(path)
   if not files:
     raise FileNotFoundError(f"dataset folder {path} holds no chunk_*.npz files")
-  parts = [_load_one(f) for f in files]
+  return files, [_load_one(f) for f in files]
+
+
+def load_examples(path) -> EdgeBatch:
+  """All examples of a dataset folder (or one .npz) as one EdgeBatch of NumPy arrays."""
+  _, parts = _load_all(path)
   return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
+
+
+def _fractions(labels, groups):
+  out = {}
+  for g in np.unique(groups):
+    m = groups == g
+    out[str(g.item() if hasattr(g, "item") else g)] = {"count": int(m.sum()), "positive_fraction": float(labels[m].mean())}
+  return out
+
+
+def summarize(path) -> dict:
+  """Counts and positive fractions overall, by look-ahead index and, where the chunks carry
+  a ``family`` field (terrain family name or index per example), by terrain family."""
+  files, parts = _load_all(path)
+  label = np.concatenate([p["label"] for p in parts])
+  look = np.concatenate([p["lookahead"] for p in parts])
+  out = {"chunks": len(files), "examples": int(label.size),
+         "positive_fraction": float(label.mean()) if label.size else None,
+         "by_lookahead": _fractions(label, look) if label.size else {}}
+  if all("family" in p for p in parts) and label.size:
+    out["by_family"] = _fractions(label, np.concatenate([p["family"] for p in parts]))
+  return out

@@ -1,0 +1,36 @@
+import jax
+import numpy as np
+import pytest
+
+from superedge_jax import dataset as D
+from superedge_jax import synthetic as SY
+
+
+def test_chunks_round_trip_and_summary(tmp_path):
+  a = SY.make_synthetic(jax.random.key(0), 50, grid=8)
+  b = SY.make_synthetic(jax.random.key(1), 30, grid=8)
+  D.save_chunk(tmp_path, 0, a, family=np.array(["bumps"] * 25 + ["pits"] * 25))
+  D.save_chunk(tmp_path, 1, b, family=np.array(["pits"] * 30))
+  assert not list(tmp_path.glob(".chunk_*"))  # no temporary files left behind
+  got = D.load_examples(tmp_path)
+  np.testing.assert_array_equal(got.heights, np.concatenate([a.heights, b.heights]))
+  np.testing.assert_array_equal(got.label, np.concatenate([a.label, b.label]))
+  s = D.summarize(tmp_path)
+  y = np.concatenate([a.label, b.label])
+  assert s["examples"] == 80 and s["chunks"] == 2
+  assert s["positive_fraction"] == pytest.approx(float(y.mean()))
+  assert s["by_family"]["pits"]["count"] == 55
+  assert s["by_family"]["bumps"]["positive_fraction"] == pytest.approx(float(np.asarray(a.label[:25]).mean()))
+  look = np.concatenate([a.lookahead, b.lookahead])
+  for k, v in s["by_lookahead"].items():
+    assert v["count"] == int((look == int(k)).sum())
+
+
+def test_corrupt_or_missing_chunks_name_the_file(tmp_path):
+  with pytest.raises(FileNotFoundError, match="does not exist"):
+    D.load_examples(tmp_path / "nope")
+  with pytest.raises(FileNotFoundError, match="no chunk_"):
+    D.load_examples(tmp_path)
+  (tmp_path / "chunk_00000.npz").write_bytes(b"not a zip")
+  with pytest.raises(ValueError, match="chunk_00000.npz"):
+    D.load_examples(tmp_path)
