@@ -135,7 +135,7 @@ class AnymalJoystick(Env):
     rng, k_noise, k_cmd = jax.random.split(state.info["rng"], 3)
     target = self._default + c.action_scale * action
     data = state.pipeline_state.replace(ctrl=target)
-    data = jax.lax.fori_loop(0, c.n_substeps, lambda _, d: mjx.step(self.sys, d), data)
+    data = S.step_n(self.sys, data, c.n_substeps)
     hf = self.terrain()
     info = dict(state.info)
     feet = data.geom_xpos[self._feet]
@@ -143,12 +143,11 @@ class AnymalJoystick(Env):
     first = (info["feet_air_time"] > 0) & contact
     dt = c.n_substeps * self.sys.opt.timestep
     info["feet_air_time"] = info["feet_air_time"] + dt
-    fell = F.fell(hf, data.qpos[3:7], data.geom_xpos[self._base_geoms], self._base_r,
-                  data.geom_xpos[self._knee_geoms], self._knee_r, c.fall)
+    fell = self.fallen(hf, data)
     out = (jnp.abs(data.qpos[0]) > self.scene.cfg.size[0] - 0.6) | (jnp.abs(data.qpos[1]) > self.scene.cfg.size[1] - 0.6)
     nan = ~jnp.all(jnp.isfinite(data.qpos))
     done = fell | out | nan
-    terms = self._rewards(data, action, info, contact, first, done & ~out)
+    terms = self._rewards(data, action, info, feet, dt, contact, first, done & ~out)
     scales = dataclasses.asdict(c.rewards)
     reward = sum(terms[k] * scales[k] for k in scales) * dt
     reward = jnp.where(nan, 0.0, jnp.clip(reward, -10.0, 10.0))
@@ -172,15 +171,19 @@ class AnymalJoystick(Env):
     return observation(data, info["last_act"], info["command"], self._default, key,
                        self.cfg.obs_noise if noise else 0.0)
 
-  def _rewards(self, data, action, info, contact, first, fell) -> Dict[str, Any]:
+  def fallen(self, hf, data) -> jax.Array:
+    """The fall rule (:func:`superedge_jax.locomotion.fall.fell`) for this robot's geoms."""
+    return F.fell(hf, data.qpos[3:7], data.geom_xpos[self._base_geoms], self._base_r,
+                  data.geom_xpos[self._knee_geoms], self._knee_r, self.cfg.fall)
+
+  def _rewards(self, data, action, info, feet, dt, contact, first, fell) -> Dict[str, Any]:
     R = quat_to_mat(data.qpos[3:7])
     v_local = R.T @ data.qvel[0:3]
     w_local = data.qvel[3:6]
     cmd = info["command"]
     sig = self.cfg.tracking_sigma
     up = R[:, 2]
-    dt = self.cfg.n_substeps * self.sys.opt.timestep
-    foot_speed = jnp.linalg.norm(data.geom_xpos[self._feet][:, :2] - info["last_feet"][:, :2], axis=1) / dt
+    foot_speed = jnp.linalg.norm(feet[:, :2] - info["last_feet"][:, :2], axis=1) / dt
     moving = jnp.linalg.norm(cmd) > 0.05
     return {
         "tracking_lin_vel": jnp.exp(-jnp.sum((cmd[:2] - v_local[:2]) ** 2) / sig),

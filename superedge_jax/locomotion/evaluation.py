@@ -70,9 +70,8 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
       obs = E.observation(d, last, c, default, kn, env.cfg.obs_noise)
       act = policy(obs)
       d2 = d.replace(ctrl=default + env.cfg.action_scale * act)
-      d2 = jax.lax.fori_loop(0, env.cfg.n_substeps, lambda _, dd: mjx.step(m, dd), d2)
-      f = F.fell(hf, d2.qpos[3:7], d2.geom_xpos[env._base_geoms], env._base_r,
-                 d2.geom_xpos[env._knee_geoms], env._knee_r, env.cfg.fall) | ~jnp.all(jnp.isfinite(d2.qpos))
+      d2 = S.step_n(m, d2, env.cfg.n_substeps)
+      f = env.fallen(hf, d2) | ~jnp.all(jnp.isfinite(d2.qpos))
       fell2 = fell | f
       R = quat_to_mat(d2.qpos[3:7])
       v = R.T @ d2.qvel[0:3]

@@ -176,12 +176,16 @@ def standing_data(scene: Scene, ground_height=0.0) -> mjx.Data:
   return jax.device_put(d, jax.devices()[0])
 
 
+def step_n(model: mjx.Model, data: mjx.Data, n_substeps: int) -> mjx.Data:
+  """``n_substeps`` MJX physics steps of one env (one control step)."""
+  return jax.lax.fori_loop(0, n_substeps, lambda _, d: mjx.step(model, d), data)
+
+
 def batched_step(scene: Scene, n_substeps: int = 1):
   """A function ``(hdata[B, rows*cols], data[B]) -> data[B]`` running ``n_substeps`` MJX steps."""
   model = scene.mjx_model
 
   def one(hdata, d):
-    m = with_terrain(model, hdata)
-    return jax.lax.fori_loop(0, n_substeps, lambda _, dd: mjx.step(m, dd), d)
+    return step_n(with_terrain(model, hdata), d, n_substeps)
 
   return jax.vmap(one)
