@@ -1,11 +1,13 @@
 """Train the ANYmal C locomotion policy with Brax PPO (resumes from the workdir's checkpoints).
 
   python -m experiments.train_locomotion --config.workdir=runs/locomotion
-  python -m experiments.train_locomotion --config.num_timesteps=60000000   # continue longer
+  python -m experiments.train_locomotion --config.num_timesteps=100000000  # continue longer
+  python -m experiments.train_locomotion --config.time_budget_s=480       # stop cleanly, resume later
 """
 from absl import app, logging
 from ml_collections import config_flags
 
+from experiments.common import enable_compile_cache
 from superedge_jax.locomotion.training import train_policy
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/locomotion.py", lock_config=True)
@@ -15,6 +17,7 @@ def main(argv):
   del argv
   logging.set_verbosity(logging.WARNING)
   cfg = _CONFIG.value
+  print("compilation cache:", enable_compile_cache(cfg.compile_cache))
   print(train_policy(cfg, cfg.workdir))
 
 

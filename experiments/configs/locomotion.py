@@ -9,9 +9,12 @@ def get_config():
   c = ml_collections.ConfigDict()
   c.workdir = "runs/locomotion"
   c.terrain = "locomotion"
-  c.num_timesteps = 30_000_000
-  c.num_evals = 6
+  c.num_timesteps = 80_000_000
+  c.num_evals = 41            # a checkpoint + policy.npz export every 2M steps
   c.seed = 0
+  c.body_collision = False    # feet-only contacts while training (see scene/anymal_c.py)
+  c.time_budget_s = 0.0       # > 0: stop cleanly at the first evaluation after this many s
+  c.compile_cache = ""        # persistent XLA cache folder ("" = ~/.cache/superedge_jax/jax)
   c.ppo = ml_collections.ConfigDict({
       "num_envs": 4096, "batch_size": 256, "num_minibatches": 32, "unroll_length": 20,
       "num_updates_per_batch": 4, "learning_rate": 3e-4, "entropy_cost": 1e-2, "discounting": 0.97,

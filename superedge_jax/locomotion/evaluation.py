@@ -55,33 +55,9 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
   yaw0 = (2 * u[:, 2] - 1) * jnp.pi
   steps = int(round(cfg.seconds / (env.cfg.n_substeps * sc.timestep)))
   warm = int(round(cfg.warmup_s / (env.cfg.n_substeps * sc.timestep)))
-  default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
 
   def run_one(hd, c, yaw, key):
-    m = env.sys.replace(hfield_data=hd)
-    hf = F.heightfield_from_hdata(hd, sc)
-    q = jnp.asarray(scene.qpos_standing, jnp.float32).at[2].add(0.02)
-    q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
-    d = mjx.forward(m, mjx.make_data(m).replace(qpos=q, ctrl=default))
-
-    def step(carry, t):
-      d, last, fell, k = carry
-      k, kn = jax.random.split(k)
-      obs = E.observation(d, last, c, default, kn, env.cfg.obs_noise)
-      act = policy(obs)
-      d2 = d.replace(ctrl=default + env.cfg.action_scale * act)
-      d2 = S.step_n(m, d2, env.cfg.n_substeps)
-      f = env.fallen(hf, d2) | ~jnp.all(jnp.isfinite(d2.qpos))
-      fell2 = fell | f
-      R = quat_to_mat(d2.qpos[3:7])
-      v = R.T @ d2.qvel[0:3]
-      ok = (~fell2) & (t >= warm)
-      err = jnp.array([jnp.abs(v[0] - c[0]), jnp.abs(d2.qvel[5] - c[2])]) * ok
-      return (d2, act, fell2, k), (err, ok)
-
-    (d, _, fell, _), (err, ok) = jax.lax.scan(step, (d, jnp.zeros(12), jnp.bool_(False), key), jnp.arange(steps))
-    cnt = jnp.maximum(jnp.sum(ok), 1)
-    return fell, jnp.sum(err, 0) / cnt, jnp.sum(ok) > 0, d.qpos[:2]
+    return command_rollout(env, policy, hd, c, yaw, key, steps, warm)
 
   run = jax.jit(jax.vmap(run_one))
   fell, err, has, xy = run(hdata, cmd, yaw0, keys[:, :, 2].reshape(-1))
@@ -97,3 +73,37 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
     log(f"{fam:15s} difficulty {diff:4.2f}: fall rate {rows[-1]['fall_rate']:5.1%}  "
         f"|vx err| {rows[-1]['forward_speed_error']:.3f} m/s  |wz err| {rows[-1]['yaw_rate_error']:.3f} rad/s")
   return rows
+
+
+def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, steps: int, warmup_steps: int = 0):
+  """One env from the standing pose at the terrain centre (heading ``yaw``) driven by
+  ``policy`` under a fixed ``command`` (vx, vy, wz) for ``steps`` control steps.
+  Returns (fell, mean |vx error| and |wz error| over the steps after ``warmup_steps`` while
+  upright, whether any such step exists, final base xy). Jittable; vmap over envs."""
+  scene = env.scene
+  sc = scene.cfg
+  default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
+  m = env.sys.replace(hfield_data=hdata)
+  hf = F.heightfield_from_hdata(hdata, sc)
+  q = jnp.asarray(scene.qpos_standing, jnp.float32).at[2].add(0.02)
+  q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
+  d = mjx.forward(m, mjx.make_data(m).replace(qpos=q, ctrl=default))
+
+  def step(carry, t):
+    d, last, fell, k = carry
+    k, kn = jax.random.split(k)
+    obs = E.observation(d, last, command, default, kn, env.cfg.obs_noise)
+    act = policy(obs)
+    d2 = d.replace(ctrl=default + env.cfg.action_scale * act)
+    d2 = S.step_n(m, d2, env.cfg.n_substeps)
+    f = env.fallen(hf, d2) | ~jnp.all(jnp.isfinite(d2.qpos))
+    fell2 = fell | f
+    R = quat_to_mat(d2.qpos[3:7])
+    v = R.T @ d2.qvel[0:3]
+    ok = (~fell2) & (t >= warmup_steps)
+    err = jnp.array([jnp.abs(v[0] - command[0]), jnp.abs(d2.qvel[5] - command[2])]) * ok
+    return (d2, act, fell2, k), (err, ok)
+
+  (d, _, fell, _), (err, ok) = jax.lax.scan(step, (d, jnp.zeros(12), jnp.bool_(False), key), jnp.arange(steps))
+  cnt = jnp.maximum(jnp.sum(ok), 1)
+  return fell, jnp.sum(err, 0) / cnt, jnp.sum(ok) > 0, d.qpos[:2]

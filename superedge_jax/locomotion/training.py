@@ -4,7 +4,11 @@
 :class:`AnymalJoystick` with per-env terrains, friction and mass. Brax writes a checkpoint
 (orbax, step-numbered folder) at every evaluation; a later call with the same workdir
 restores the newest one and trains only the remaining steps, so a long training can run as
-several runs of under ten minutes. Writes ``learning_curve.csv`` / ``.png``,
+several runs of under ten minutes; ``config.time_budget_s`` ends a run cleanly at the first
+evaluation (checkpoint written) after that many seconds. Training uses the scene with
+``body_collision=config.body_collision`` (default False: feet-only contacts, see
+:mod:`superedge_jax.scene.anymal_c` for why that does not change the dynamics before a
+fall). Writes ``learning_curve.csv`` / ``.png``,
 ``training.json`` (wall-clock, steps/s, device) and the exported ``policy.npz``.
 """
 from __future__ import annotations
@@ -46,6 +50,10 @@ def latest_checkpoint(ckpt_dir: Path):
   return best
 
 
+class _TimeBudget(Exception):
+  pass
+
+
 def train_policy(config, workdir, log=print) -> dict:
   ensure_brax_compat()
   from brax.training.agents.ppo import networks as ppo_networks
@@ -53,7 +61,8 @@ def train_policy(config, workdir, log=print) -> dict:
   workdir = Path(workdir).absolute()
   workdir.mkdir(parents=True, exist_ok=True)
   ckpt_dir = workdir / "checkpoints"
-  scene = S.build_scene()
+  scene = S.build_scene(S.SceneConfig(body_collision=bool(config.get("body_collision", False))))
+  budget = float(config.get("time_budget_s", 0) or 0)
   dist = T.load_distribution(config.terrain)
   S.check_distribution(dist, scene.cfg)
   env = E.AnymalJoystick(scene)
@@ -79,10 +88,14 @@ def train_policy(config, workdir, log=print) -> dict:
       if new:
         w.writeheader()
       w.writerow(row)
-    log(f"step {row['step']:>10d}  eval reward {row['eval_reward']:8.2f}  wall {row['wall_s']:6.0f}s")
+    log(f"step {row['step']:>10d}  eval reward {row['eval_reward']:8.2f}  fell {row['eval_fell']:.2f}  "
+        f"wall {row['wall_s']:6.0f}s")
+    if budget and step > 0 and row["wall_s"] > budget:
+      raise _TimeBudget(row["step"])  # Brax has written this step's checkpoint already
 
   meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, **{k: list(v) for k, v in net.items()},
-          "action_scale": env.cfg.action_scale, "n_substeps": env.cfg.n_substeps, "terrain": config.terrain}
+          "action_scale": env.cfg.action_scale, "n_substeps": env.cfg.n_substeps, "terrain": config.terrain,
+          "body_collision_in_training": bool(config.get("body_collision", False))}
 
   def export(step, make_policy_fn, params):
     # every evaluation: a run killed mid-way still leaves its latest policy behind
@@ -90,24 +103,44 @@ def train_policy(config, workdir, log=print) -> dict:
     policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": done_steps + int(step)})
 
   rand = functools.partial(E.randomize, scene=scene, dist=dist)
-  make_policy, params, _ = ppo.train(
-      environment=env, num_timesteps=max(remaining, 0), num_evals=int(config.num_evals),
-      episode_length=int(p.episode_length), num_envs=int(p.num_envs), batch_size=int(p.batch_size),
-      num_minibatches=int(p.num_minibatches), unroll_length=int(p.unroll_length),
-      num_updates_per_batch=int(p.num_updates_per_batch), learning_rate=float(p.learning_rate),
-      entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), normalize_observations=True,
-      reward_scaling=1.0, clipping_epsilon=0.2, max_grad_norm=1.0, seed=int(config.seed),
-      num_eval_envs=int(p.num_eval_envs), network_factory=factory, randomization_fn=rand,
-      progress_fn=progress, policy_params_fn=export, save_checkpoint_path=str(ckpt_dir / f"run_{done_steps:012d}"),
-      restore_checkpoint_path=str(restore) if restore is not None and remaining > 0 else None)
+  trained_to = int(config.num_timesteps)
+  try:
+    _, params, _ = ppo.train(
+        environment=env, num_timesteps=max(remaining, 0), num_evals=int(config.num_evals),
+        episode_length=int(p.episode_length), num_envs=int(p.num_envs), batch_size=int(p.batch_size),
+        num_minibatches=int(p.num_minibatches), unroll_length=int(p.unroll_length),
+        num_updates_per_batch=int(p.num_updates_per_batch), learning_rate=float(p.learning_rate),
+        entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), normalize_observations=True,
+        reward_scaling=1.0, clipping_epsilon=0.2, max_grad_norm=1.0, seed=int(config.seed),
+        num_eval_envs=int(p.num_eval_envs), network_factory=factory, randomization_fn=rand,
+        progress_fn=progress, policy_params_fn=export, save_checkpoint_path=str(ckpt_dir / f"run_{done_steps:012d}"),
+        restore_checkpoint_path=str(restore) if restore is not None and remaining > 0 else None)
+    policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": trained_to})
+  except _TimeBudget as stop:  # policy.npz and the checkpoint of that step exist already
+    trained_to = int(stop.args[0])
+    log(f"time budget {budget:.0f}s reached at step {trained_to}; resume with the same workdir")
   wall = time.time() - t0
-  policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": int(config.num_timesteps)})
-  summary = {"steps_this_run": max(remaining, 0), "total_steps": int(config.num_timesteps), "wall_s": wall,
-             "steps_per_s": max(remaining, 0) / wall if wall > 0 else None,
+  done = max(trained_to - done_steps, 0)
+  rate = _rate(rows)
+  summary = {"steps_this_run": done, "total_steps": trained_to, "target_steps": int(config.num_timesteps),
+             "wall_s": wall, "steps_per_s_overall": done / wall if wall > 0 else None,
+             "steps_per_s_between_evals": rate, "first_eval_wall_s": rows[0]["wall_s"] if rows else None,
+             "body_collision": bool(config.get("body_collision", False)), "num_envs": int(p.num_envs),
              "device": jax.devices()[0].device_kind, "resumed_from": str(restore) if restore else None}
-  (workdir / "training.json").write_text(json.dumps(summary, indent=2))
+  runs = json.loads((workdir / "training.json").read_text()) if (workdir / "training.json").exists() else []
+  runs = runs if isinstance(runs, list) else [runs]
+  (workdir / "training.json").write_text(json.dumps(runs + [summary], indent=2))
+  (workdir / "training_last.json").write_text(json.dumps(summary, indent=2))
   _plot_curve(curve, workdir / "learning_curve.png")
   return summary
+
+
+def _rate(rows):
+  """Env steps per second between the first and the last evaluation of this run (excludes
+  compilation and the first evaluation)."""
+  if len(rows) < 2 or rows[-1]["wall_s"] <= rows[0]["wall_s"]:
+    return None
+  return (rows[-1]["step"] - rows[0]["step"]) / (rows[-1]["wall_s"] - rows[0]["wall_s"])
 
 
 def _plot_curve(csv_path: Path, png_path: Path):

@@ -16,6 +16,11 @@ primitive shapes:
 
 Robot geoms collide with the terrain only (contype 1 / conaffinity 0 on the robot,
 contype 0 / conaffinity 1 on the terrain), so there are no self-collision pairs.
+
+Training the locomotion policy uses ``body_collision=False`` (feet-only contacts, cheaper
+in MJX; BENCHMARKS.md has the rates): the fall rule ends an episode once a base or knee sphere comes within
+its 2 cm margin of the ground, i.e. before that sphere could touch it, so up to the
+termination the dynamics are the same as with body collision on.
 """
 from __future__ import annotations
 
@@ -113,11 +118,11 @@ def _inertial(i) -> str:
           f'diaginertia="{_v(i["diag"])}"/>')
 
 
-def _collide(extra: str = "") -> str:
-  return f'contype="1" conaffinity="0" group="3" {extra}'
+def _collide(enabled: bool = True) -> str:
+  return f'contype="{int(enabled)}" conaffinity="0" group="3"'
 
 
-def _leg(name: str) -> str:
+def _leg(name: str, body_collision: bool) -> str:
   t = LEG_TABLE[name]
   fx, fy, fz = t["foot"]
   foot_attrs = (f'type="sphere" size="{FOOT["radius"]}" pos="{_v(t["foot"])}" priority="1" condim="3" '
@@ -132,7 +137,7 @@ def _leg(name: str) -> str:
           {_inertial(t['thigh_i'])}
           <joint name="{name}_HFE" axis="{_v((t['fe_axis'], 0, 0))}" range="{_v(FULL_RANGE)}"/>
           <geom class="visual" type="capsule" fromto="0 0 0 {_v(KNEE_POS)}" size="0.045" rgba="0.2 0.2 0.2 1"/>
-          <geom name="{name}_KNEE" type="sphere" size="{KNEE_RADIUS}" pos="{_v(KNEE_POS)}" {_collide()}/>
+          <geom name="{name}_KNEE" type="sphere" size="{KNEE_RADIUS}" pos="{_v(KNEE_POS)}" {_collide(body_collision)}/>
           <body name="{name}_SHANK" pos="{_v(KNEE_POS)}">
             {_inertial(t['shank_i'])}
             <joint name="{name}_KFE" axis="{_v((t['fe_axis'], 0, 0))}" range="{_v(FULL_RANGE)}"/>
@@ -144,10 +149,13 @@ def _leg(name: str) -> str:
       </body>"""
 
 
-def robot_body_xml() -> str:
-  """The ``<body name="base">`` element (freejoint, legs, lidar site) as an MJCF string."""
+def robot_body_xml(body_collision: bool = True) -> str:
+  """The ``<body name="base">`` element (freejoint, legs, lidar site) as an MJCF string.
+
+  ``body_collision=False`` keeps the base and knee spheres (the fall rule measures their
+  clearance) but takes them out of collision, leaving the four feet as the only contacts."""
   spheres = "\n".join(
-      f'      <geom name="base_col{i}" type="sphere" size="{BASE_SPHERE_RADIUS}" pos="{_v(p)}" {_collide()}/>'
+      f'      <geom name="base_col{i}" type="sphere" size="{BASE_SPHERE_RADIUS}" pos="{_v(p)}" {_collide(body_collision)}/>'
       for i, p in enumerate(BASE_SPHERES))
   cage = LIDAR_CAGE
   return f"""
@@ -160,7 +168,7 @@ def robot_body_xml() -> str:
       <geom class="visual" type="cylinder" size="{cage['radius']} {cage['half_height']}" pos="{_v(cage['pos'])}" rgba="0.1 0.1 0.1 1"/>
 {spheres}
       <site name="lidar" pos="{_v(LIDAR_SITE)}" size="0.02"/>
-      <site name="imu" pos="0 0 0" size="0.01"/>{''.join(_leg(n) for n in LEGS)}
+      <site name="imu" pos="0 0 0" size="0.01"/>{''.join(_leg(n, body_collision) for n in LEGS)}
     </body>"""
 
 

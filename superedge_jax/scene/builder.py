@@ -33,6 +33,7 @@ class SceneConfig:
   iterations: int = 4                        # 4, not 1: MJX with 1 iteration keeps oscillating
   ls_iterations: int = 4
   impratio: float = 100.0
+  body_collision: bool = True                # False: feet-only contacts (policy training)
 
   def validate(self):
     grid_shape(self.size, self.cell)
@@ -73,7 +74,7 @@ def scene_xml(cfg: SceneConfig) -> str:
     <light pos="0 0 6" dir="0 0 -1" directional="true"/>
     <geom name="terrain" type="hfield" hfield="terrain" pos="0 0 {cfg.z_min}" material="ground"
           contype="0" conaffinity="1" condim="3" friction="1.0 0.005 0.0001"/>
-{anymal_c.robot_body_xml()}
+{anymal_c.robot_body_xml(cfg.body_collision)}
   </worldbody>
   <actuator>
 {anymal_c.actuators_xml()}

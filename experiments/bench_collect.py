@@ -1,0 +1,89 @@
+"""Rate of the full SuperEdge collection loop against physics-only stepping of the same envs.
+
+  python -m experiments.bench_collect --envs 512,2048,8192 --replans 10
+  python -m experiments.bench_collect --envs 2 --replans 2 --azimuths 36      # CPU smoke
+
+Per env count: one chunk to compile, then one warm chunk (another key) timed; in the same
+run, the same envs stepped physics-only (MJX substeps under PD, no policy, lidar, memory,
+planning or binning) for as many control steps. Reports env control steps/s of both and
+their ratio, labelled edges per minute and their positive fraction, device memory per env.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+import numpy as np
+
+from experiments.bench_physics import make_batch
+from experiments.common import device_memory_bytes, print_device, save_results, timed
+from superedge_jax import collect as C
+from superedge_jax import lidar as LI
+from superedge_jax import scene as S
+from superedge_jax.locomotion import load_policy
+
+
+def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy):
+  base = C.CollectConfig()
+  cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
+                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths),
+                            memory=dataclasses.replace(base.memory, policy=memory_policy))
+  col = C.make_collector(policy, cfg)
+  t0 = time.perf_counter()
+  jax.block_until_ready(col.run_chunk(jax.random.key(0)))
+  compile_s = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  edges, samples, rolls, _ = jax.block_until_ready(col.run_chunk(jax.random.key(1)))
+  loop_s = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  lab = jax.block_until_ready(col.label(edges, samples, rolls))
+  ex = C.chunk_examples(col, edges, lab, rolls, 0)
+  label_s = time.perf_counter() - t0
+  mem = device_memory_bytes()
+  control_steps = n_envs * replans * cfg.control_per_replan
+  n_sub = 5
+  hd, d = make_batch(col.scene, n_envs)
+  phys = jax.jit(S.batched_step(col.scene, n_sub * cfg.control_per_replan))
+  _, phys_best, _ = timed(phys, hd, d, repeats=2)
+  phys_rate = n_envs * cfg.control_per_replan / phys_best
+  rate = control_steps / loop_s
+  n = int(ex["label"].size)
+  return {"envs": n_envs, "replans_per_chunk": replans, "rays_per_scan": cfg.lidar.rays_per_scan,
+          "lidar_every": lidar_every, "memory_policy": memory_policy, "compile_plus_first_chunk_s": compile_s,
+          "chunk_s": loop_s, "label_s": label_s, "control_steps_per_s": rate,
+          "physics_only_control_steps_per_s": phys_rate, "ratio_full_to_physics": rate / phys_rate,
+          "labelled_edges": n, "labelled_edges_per_min": 60 * n / (loop_s + label_s),
+          "positive_fraction": float(ex["label"].mean()) if n else None,
+          "rollouts": C.rollout_counts(rolls, edges), "memory": mem,
+          "peak_bytes_per_env": mem.get("peak_bytes_in_use", 0) / n_envs}
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--envs", default="2")
+  ap.add_argument("--replans", type=int, default=10)
+  ap.add_argument("--azimuths", default="180")
+  ap.add_argument("--lidar_every", type=int, default=25)
+  ap.add_argument("--memory", default="ring")
+  ap.add_argument("--policy", default=None)
+  ap.add_argument("--out", default=None)
+  args = ap.parse_args(argv)
+  info = print_device()
+  policy, _ = load_policy(args.policy)
+  rows = []
+  for az in [int(x) for x in args.azimuths.split(",")]:
+    for n in [int(x) for x in args.envs.split(",")]:
+      r = bench(policy, n, args.replans, az, args.lidar_every, args.memory)
+      rows.append(r)
+      print(f"envs={n:5d} rays={r['rays_per_scan']:5d}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
+            f"physics {r['physics_only_control_steps_per_s']:10.0f}  ratio {r['ratio_full_to_physics']:.2f}  "
+            f"edges/min {r['labelled_edges_per_min']:9.0f}  pos {r['positive_fraction']}  "
+            f"compile {r['compile_plus_first_chunk_s']:.0f}s  mem/env {r['peak_bytes_per_env'] / 2**20:.2f} MiB  "
+            f"{r['rollouts']}", flush=True)
+      save_results(args.out, info, rows)
+
+
+if __name__ == "__main__":
+  main()

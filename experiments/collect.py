@@ -1,0 +1,35 @@
+"""Collect a SuperEdge edge dataset with the shipped locomotion policy (resumable).
+
+  python -m experiments.collect --config.out=runs/collect/dataset --config.num_chunks=10
+  python -m experiments.collect --config.collect.num_envs=2 --config.collect.replans_per_chunk=4 \
+      --config.num_chunks=1 --config.out=/tmp/ds                # CPU smoke
+Re-running the same command after an interrupt skips the chunks already written.
+"""
+import json
+
+from absl import app, logging
+from ml_collections import config_flags
+
+from experiments.common import enable_compile_cache
+from superedge_jax import collect as C
+from superedge_jax import dataset as DS
+from superedge_jax.locomotion import load_policy
+
+_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/collect.py", lock_config=True)
+
+
+def main(argv):
+  del argv
+  logging.set_verbosity(logging.WARNING)
+  cfg = _CONFIG.value
+  enable_compile_cache(cfg.compile_cache)
+  ccfg = C.config_from_dict(cfg)
+  policy, _ = load_policy(cfg.policy or None)
+  col = C.make_collector(policy, ccfg)
+  C.collect(col, cfg.out, cfg.num_chunks, cfg.seed)
+  summary = DS.summarize(cfg.out)
+  print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+  app.run(main)

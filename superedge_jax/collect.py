@@ -1,0 +1,425 @@
+"""SuperEdge data collection (the paper's Algorithm 1) for many ANYmal C robots at once.
+
+One *chunk* is one jitted call: every env starts a fresh rollout, then runs rollouts back
+to back for ``replans_per_chunk`` replan periods. The loop is nested ``lax.scan``s with
+static periods (no ``lax.cond`` under ``vmap``)::
+
+  replan period (scan, replans_per_chunk times):
+    reset envs whose rollout ended (fresh terrain, start pose, goal, empty memory)
+    lidar period (scan, control_per_replan / lidar_every times):
+      lidar scan -> point memory
+      (first lidar period only) plan with the naive length cost; the first K edges of the
+        plan -> edge height fields from the memory, including this scan
+      sample period (scan, lidar_every / sample_every times):
+        control step (scan, sample_every times): pure pursuit -> policy -> MJX substeps,
+          end of rollout on goal / fall / stuck / timeout / non-finite state
+        record a sample (x, y, cost, time)
+
+A rollout that ends mid-period keeps its env frozen (masked) until the next replan period
+starts, where the env resets; the idle time is at most one replan period per rollout.
+Labels come after the chunk (:func:`label_chunk`): each recorded edge's traversal cost is
+the mean sample cost in its corridor after its plan time, within the same rollout
+(:func:`superedge_jax.edges.edge_traversal_cost`). Edges are kept when the rollout ended
+inside the chunk (rollouts cut by the chunk's end are dropped, so that no edge is called
+safe only because time ran out), the rollout's state stayed finite, and the edge holds at
+least ``min_samples`` samples. Chunks are independent (own keys from the seed and the chunk
+index), so a resumed collection equals an uninterrupted one.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from superedge_jax import edges as ED
+from superedge_jax import graph as GR
+from superedge_jax import lidar as LI
+from superedge_jax import memory as ME
+from superedge_jax import planner as PL
+from superedge_jax import scene as S
+from superedge_jax import terrain as T
+from superedge_jax import tracker as TR
+from superedge_jax.locomotion import env as E
+from superedge_jax.locomotion import fall as F
+from superedge_jax.scene import anymal_c
+
+# rollout outcomes
+RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE = 0, 1, 2, 3, 4, 5
+OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+  num_envs: int = 2
+  terrain: str = "train"            # terrain distribution (terrains/<name>.json)
+  replans_per_chunk: int = 40       # replan periods per chunk (one jitted call)
+  control_per_replan: int = 50      # control steps (50 Hz) between replans: 1 s
+  lidar_every: int = 25             # control steps between lidar scans: 0.5 s
+  sample_every: int = 5             # control steps between samples: 0.1 s
+  lookahead_edges: int = 4          # K: edges of each plan turned into examples
+  rollout_timeout_s: float = 60.0
+  stuck_window_s: float = 6.0       # stuck: moved less than stuck_progress in this long
+  stuck_progress: float = 0.3
+  max_path_len: int = 64
+  lidar: LI.LidarConfig = LI.LidarConfig(azimuth_steps=180, max_range=10.0)
+  memory: ME.MemoryConfig = ME.MemoryConfig(capacity=16384)
+  edges: ED.EdgeConfig = ED.EdgeConfig()
+  graph: GR.GraphConfig = GR.GraphConfig(num_nodes=400)
+  tracker: TR.TrackerConfig = TR.TrackerConfig(max_speed=0.8, max_yaw_rate=1.0)
+  fall: F.FallConfig = F.FallConfig()
+
+  def validate(self, terrain_cell=None):
+    for name in ("num_envs", "replans_per_chunk", "control_per_replan", "lidar_every", "sample_every",
+                 "lookahead_edges", "max_path_len"):
+      v = getattr(self, name)
+      if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+        raise ValueError(f"collect.{name} must be an integer >= 1, got {v!r}")
+    if self.control_per_replan % self.lidar_every:
+      raise ValueError(f"collect.control_per_replan={self.control_per_replan} must be a multiple of "
+                       f"collect.lidar_every={self.lidar_every}")
+    if self.lidar_every % self.sample_every:
+      raise ValueError(f"collect.lidar_every={self.lidar_every} must be a multiple of "
+                       f"collect.sample_every={self.sample_every}")
+    if self.lookahead_edges > self.max_path_len - 1:
+      raise ValueError(f"collect.lookahead_edges={self.lookahead_edges} exceeds max_path_len - 1")
+    for name in ("rollout_timeout_s", "stuck_window_s", "stuck_progress"):
+      if not getattr(self, name) > 0:
+        raise ValueError(f"collect.{name} must be > 0, got {getattr(self, name)}")
+    self.lidar.validate()
+    self.memory.validate()
+    self.edges.validate(terrain_cell)
+    self.graph.validate()
+    self.fall.validate()
+    return self
+
+
+@struct.dataclass
+class EnvState:
+  data: mjx.Data
+  hdata: jax.Array        # (rows*cols,) this rollout's terrain as MuJoCo hfield data
+  last_act: jax.Array     # (12,)
+  command: jax.Array      # (3,)
+  memory: ME.PointMemory
+  path_xy: jax.Array      # (L, 2)
+  path_valid: jax.Array   # (L,)
+  goal: jax.Array         # () goal node
+  time: jax.Array         # () rollout time, s
+  alive: jax.Array        # () bool: the rollout is running
+  fell_now: jax.Array     # () bool: fell since the last sample
+  outcome: jax.Array      # () int32 outcome code of the current rollout
+  rid: jax.Array          # () int32 rollout index within the chunk
+  stuck: TR.StuckState
+  key: jax.Array
+
+
+class EdgeRecord(NamedTuple):  # one per (replan, env, k)
+  heights: jax.Array
+  counts: jax.Array
+  a: jax.Array
+  b: jax.Array
+  edge_id: jax.Array
+  n_points: jax.Array
+  distance: jax.Array
+  t_plan: jax.Array
+  rid: jax.Array
+  lookahead: jax.Array
+  valid: jax.Array
+
+
+class Sample(NamedTuple):  # one per (sample period, env)
+  xy: jax.Array
+  cost: jax.Array
+  time: jax.Array
+  rid: jax.Array
+  valid: jax.Array
+
+
+class RolloutRecord(NamedTuple):  # one per (rollout index, env)
+  outcome: jax.Array
+  component: jax.Array
+  difficulty: jax.Array
+  goal_xy: jax.Array
+
+
+class Collector(NamedTuple):
+  cfg: CollectConfig
+  scene: S.Scene
+  graph: GR.Graph
+  dist: T.TerrainDistribution
+  run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state)
+  label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
+
+
+def yaw_of(quat):
+  w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+  return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist: T.TerrainDistribution = None,
+                   scene_cfg: S.SceneConfig = None) -> Collector:
+  """Builds the jitted chunk function for ``policy(obs (45,)) -> action (12,)`` on terrains
+  from ``dist`` (default: the distribution named ``cfg.terrain``)."""
+  dist = dist if dist is not None else T.load_distribution(cfg.terrain)
+  scene_cfg = scene_cfg or S.SceneConfig(size=tuple(dist.size), cell=dist.cell)
+  cfg.validate(scene_cfg.cell)
+  scene = S.build_scene(scene_cfg)
+  S.check_distribution(dist, scene.cfg)
+  env = E.AnymalJoystick(scene, E.EnvConfig(fall=cfg.fall))
+  graph = GR.build_graph(tuple(dist.size), cfg.graph)
+  sys = scene.mjx_model
+  sc = scene.cfg
+  ctrl_dt = env.cfg.n_substeps * sc.timestep
+  default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
+  q_stand = jnp.asarray(scene.qpos_standing, jnp.float32)
+  template = jax.device_put(mjx.make_data(sys))
+  floor = sc.z_min - sc.base_depth
+  mem_cfg, e_cfg, tr_cfg = cfg.memory, cfg.edges, cfg.tracker
+  K, L = cfg.lookahead_edges, cfg.max_path_len
+  n_lidar = cfg.control_per_replan // cfg.lidar_every
+  n_sample = cfg.lidar_every // cfg.sample_every
+
+  def terrain_of(s: EnvState):
+    return F.heightfield_from_hdata(s.hdata, sc)
+
+  def fresh(key, rid):
+    k_t, k_yaw, k_goal, k_next = jax.random.split(key, 4)
+    t = T.sample_terrain(k_t, dist)
+    hd = S.hfield_data(t.heightfield.data, sc)
+    yaw = jax.random.uniform(k_yaw, minval=-jnp.pi, maxval=jnp.pi)
+    ground = T.height_at(t.heightfield, 0.0, 0.0)
+    q = q_stand.at[0:2].set(0.0).at[2].set(ground + anymal_c.STANDING_HEIGHT + 0.02)
+    q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
+    d = mjx.forward(sys.replace(hfield_data=hd), template.replace(qpos=q, ctrl=default))
+    goal = GR.sample_goal(k_goal, graph)
+    st = EnvState(d, hd, jnp.zeros(12), jnp.zeros(3), ME.init_memory(mem_cfg), jnp.zeros((L, 2)),
+                  jnp.zeros((L,), bool), goal, jnp.float32(0), jnp.bool_(True), jnp.bool_(False),
+                  jnp.int32(RUNNING), jnp.asarray(rid, jnp.int32), TR.init_stuck(jnp.zeros(2)), k_next)
+    return st, RolloutRecord(jnp.int32(RUNNING), t.component, t.difficulty, graph.nodes[goal])
+
+  def plan(s: EnvState):
+    xy = s.data.qpos[:2]
+    p = PL.astar(graph, GR.nearest_node(graph, xy), s.goal, graph.edge_length, max_path_len=L)
+    valid = p.nodes >= 0
+    path_xy = graph.nodes[jnp.maximum(p.nodes, 0)]
+    a, b = path_xy[:K], path_xy[1:K + 1]
+    ok = valid[1:K + 1] & s.alive
+    ref_z = s.data.qpos[2]
+    fields = jax.vmap(lambda aa, bb: ED.edge_heightfield(s.memory.points, s.memory.valid, aa, bb, ref_z, e_cfg))(a, b)
+    dist_k = jax.vmap(lambda aa, bb: ED.segment_distance(xy[None], aa, bb)[0])(a, b)
+    rec = EdgeRecord(fields.heights.astype(jnp.float16), fields.counts.astype(jnp.float16), a, b,
+                     p.edges[:K], fields.n_points, dist_k, jnp.broadcast_to(s.time, (K,)),
+                     jnp.broadcast_to(s.rid, (K,)), jnp.arange(K, dtype=jnp.int32), ok)
+    return s.replace(path_xy=path_xy, path_valid=valid & p.found), rec
+
+  def lidar(s: EnvState):
+    k, k_scan = jax.random.split(s.key)
+    sc_ = LI.scan(k_scan, terrain_of(s), s.data.qpos[:3], s.data.qpos[3:7], cfg.lidar, floor)
+    mem = ME.insert(s.memory, sc_.points, sc_.valid & s.alive, mem_cfg)
+    return s.replace(memory=mem, key=k)
+
+  def control(s: EnvState):
+    d = s.data
+    pose = jnp.stack([d.qpos[0], d.qpos[1], yaw_of(d.qpos[3:7])])
+    cmd = TR.pure_pursuit(pose, s.path_xy, s.path_valid, tr_cfg)
+    has_path = jnp.any(s.path_valid)
+    command = jnp.array([cmd.forward, 0.0, cmd.yaw_rate]) * has_path
+    k, k_obs = jax.random.split(s.key)
+    obs = E.observation(d, s.last_act, command, default, k_obs, env.cfg.obs_noise)
+    act = policy(obs)
+    m = sys.replace(hfield_data=s.hdata)
+    d2 = S.step_n(m, d.replace(ctrl=default + env.cfg.action_scale * act), env.cfg.n_substeps)
+    t2 = s.time + ctrl_dt
+    finite = jnp.all(jnp.isfinite(d2.qpos)) & jnp.all(jnp.isfinite(d2.qvel))
+    fell = env.fallen(terrain_of(s), d2) & finite
+    reached = TR.goal_reached(d2.qpos[:2], graph.nodes[s.goal], tr_cfg.goal_tolerance) & finite
+    stuck_state, stuck = TR.update_stuck(s.stuck, d2.qpos[:2], t2, cfg.stuck_progress, cfg.stuck_window_s)
+    timeout = t2 >= cfg.rollout_timeout_s
+    outcome = jnp.select([~finite, fell, reached, stuck, timeout],
+                         [NONFINITE, FELL, GOAL, STUCK, TIMEOUT], RUNNING).astype(jnp.int32)
+    new = s.replace(data=d2, last_act=act, command=command, time=t2, stuck=stuck_state, key=k,
+                    alive=outcome == RUNNING, fell_now=s.fell_now | fell, outcome=outcome)
+    # an ended rollout stays frozen (its final pose and outcome) until the next replan
+    return jax.tree.map(lambda n, o: jnp.where(s.alive, n, o), new, s.replace(key=k))
+
+  def sample(s: EnvState, was_alive):
+    rec = Sample(s.data.qpos[:2], jnp.where(s.fell_now, e_cfg.fall_cost, 0.0), s.time, s.rid,
+                 was_alive & (s.outcome != NONFINITE))
+    return s.replace(fell_now=jnp.bool_(False)), rec
+
+  def control_steps(s):
+    s, _ = jax.lax.scan(lambda c, _: (control(c), None), s, None, length=cfg.sample_every)
+    return s
+
+  def sample_period(s, _):
+    was_alive = s.alive | s.fell_now
+    s = control_steps(s)
+    return sample(s, was_alive)
+
+  def lidar_period(s, _):
+    s = lidar(s)
+    return jax.lax.scan(sample_period, s, None, length=n_sample)
+
+  def replan_period(carry, i):
+    s, outcomes = carry
+    # envs whose rollout ended: record its outcome, start the next one
+    ended = ~s.alive
+    outcomes = outcomes.at[s.rid].set(jnp.where(ended, s.outcome, outcomes[s.rid]))
+    st_new, roll_new = fresh(jax.random.fold_in(s.key, i), s.rid + 1)
+    s = jax.tree.map(lambda n, o: jnp.where(ended, n, o), st_new, s)
+    # the first lidar period: scan, then plan on the memory including that scan
+    s = lidar(s)
+    s, edges = plan(s)
+    s, samples = jax.lax.scan(sample_period, s, None, length=n_sample)
+    samples = jax.tree.map(lambda x: x[None], samples)
+    if n_lidar > 1:
+      s, rest = jax.lax.scan(lidar_period, s, None, length=n_lidar - 1)
+      samples = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), samples, rest)
+    return (s, outcomes), (edges, samples, roll_new, ended)
+
+  def run_one(key):
+    s, roll0 = fresh(key, 0)
+    outcomes = jnp.zeros((cfg.replans_per_chunk + 1,), jnp.int32)
+    (s, outcomes), (edges, samples, rolls, started) = jax.lax.scan(
+        replan_period, (s, outcomes), jnp.arange(1, cfg.replans_per_chunk + 1))
+    outcomes = outcomes.at[s.rid].set(s.outcome)  # the last rollout: RUNNING if cut by the chunk end
+    samples = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[3:]), samples)  # (R*lidar*sample, ...)
+    # rollout table: index r holds rollout r's terrain (rollout 0 from the chunk start)
+    rid_started = jnp.cumsum(started.astype(jnp.int32))  # rollout id started at each replan
+    comp = jnp.zeros_like(outcomes).at[jnp.where(started, rid_started, outcomes.shape[0])].set(
+        rolls.component, mode="drop").at[0].set(roll0.component)
+    diff = jnp.zeros(outcomes.shape, jnp.float32).at[jnp.where(started, rid_started, outcomes.shape[0])].set(
+        rolls.difficulty, mode="drop").at[0].set(roll0.difficulty)
+    goal = jnp.zeros(outcomes.shape + (2,)).at[jnp.where(started, rid_started, outcomes.shape[0])].set(
+        rolls.goal_xy, mode="drop").at[0].set(roll0.goal_xy)
+    return edges, samples, RolloutRecord(outcomes, comp, diff, goal), s
+
+  @jax.jit
+  def run_chunk(key):
+    keys = jax.random.split(key, cfg.num_envs)
+    return jax.vmap(run_one)(keys)
+
+  def label_env(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord):
+    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), edges)
+
+    def one(a, b, t_plan, rid):
+      return ED.edge_traversal_cost(samples.xy, samples.cost, samples.time, samples.valid & (samples.rid == rid),
+                                    a, b, t_plan, e_cfg)
+
+    c = jax.vmap(one)(flat.a, flat.b, flat.t_plan, flat.rid)
+    out = rolls.outcome[flat.rid]
+    keep = flat.valid & c.keep & (out != RUNNING) & (out != NONFINITE)
+    return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out,
+            "component": rolls.component[flat.rid], "difficulty": rolls.difficulty[flat.rid]}
+
+  @jax.jit
+  def label(edges, samples, rolls):
+    return jax.lax.map(lambda x: label_env(*x), (edges, samples, rolls), batch_size=min(cfg.num_envs, 64))
+
+  return Collector(cfg, scene, graph, dist, run_chunk, label)
+
+
+def chunk_examples(col: Collector, edges: EdgeRecord, lab: dict, rolls: RolloutRecord, chunk: int) -> dict:
+  """The kept examples of one chunk as NumPy arrays (the dataset's fields, see README)."""
+  g = col.cfg.edges.grid
+  flat = {k: np.asarray(v).reshape((col.cfg.num_envs, -1) + np.asarray(v).shape[3:])
+          for k, v in edges._asdict().items()}
+  lab = {k: np.asarray(v) for k, v in lab.items()}
+  keep = lab["keep"]
+  env_idx = np.broadcast_to(np.arange(col.cfg.num_envs)[:, None], keep.shape)
+  n_r = col.cfg.replans_per_chunk + 1
+  names = np.asarray(col.dist.family_names)
+  comp = lab["component"][keep]
+  out = {
+      "heights": flat["heights"][keep].reshape(-1, g, g), "counts": flat["counts"][keep].reshape(-1, g, g),
+      "label": lab["label"][keep].astype(np.float32), "cost": lab["cost"][keep].astype(np.float32),
+      "lookahead": flat["lookahead"][keep].astype(np.int32), "distance": flat["distance"][keep].astype(np.float32),
+      "n_points": flat["n_points"][keep].astype(np.int32), "n_samples": lab["n_samples"][keep].astype(np.int32),
+      "family": names[comp], "component": comp.astype(np.int32),
+      "difficulty": lab["difficulty"][keep].astype(np.float32),
+      "rollout": ((chunk * col.cfg.num_envs + env_idx[keep]) * n_r + flat["rid"][keep]).astype(np.int64),
+      "edge_a": flat["a"][keep].astype(np.float32), "edge_b": flat["b"][keep].astype(np.float32),
+      "edge_id": flat["edge_id"][keep].astype(np.int32), "t_plan": flat["t_plan"][keep].astype(np.float32),
+      "outcome": lab["outcome"][keep].astype(np.int32),
+  }
+  return out
+
+
+def rollout_counts(rolls: RolloutRecord, edges: EdgeRecord = None) -> dict:
+  """Outcome counts of the rollouts of one chunk (rollout slots never started are skipped)."""
+  out = np.asarray(rolls.outcome)
+  used = np.zeros(out.shape, bool)
+  if edges is not None:
+    rid = np.asarray(edges.rid).reshape(out.shape[0], -1)  # every started rollout planned at least once
+    used[np.arange(out.shape[0])[:, None], rid] = True
+  else:
+    used[:] = True
+  return {name: int(((out == code) & used).sum()) for code, name in enumerate(OUTCOMES)}
+
+
+def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: bool = True, log=print) -> dict:
+  """Runs chunks ``0 .. num_chunks-1`` into ``out_dir`` (one ``chunk_NNNNN.npz`` each, written
+  atomically), skipping chunks already there: a re-run after an interrupt resumes."""
+  import json
+  import time
+  from pathlib import Path
+
+  from superedge_jax import dataset as DS
+  from superedge_jax.synthetic import EdgeBatch
+  if int(num_chunks) < 1:
+    raise ValueError(f"collect num_chunks must be >= 1, got {num_chunks}")
+  out_dir = Path(out_dir)
+  out_dir.mkdir(parents=True, exist_ok=True)
+  root = jax.random.key(int(seed))
+  todo = [c for c in range(int(num_chunks)) if not (out_dir / f"chunk_{c:05d}.npz").exists()]
+  log(f"collect: {num_chunks - len(todo)} of {num_chunks} chunks already in {out_dir}")
+  bar = None
+  if progress:
+    from tqdm import tqdm
+    bar = tqdm(total=len(todo), desc="collect chunks", unit="chunk")
+  stats = []
+  for c in todo:
+    t0 = time.perf_counter()
+    edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
+    lab = col.label(edges, samples, rolls)
+    ex = chunk_examples(col, edges, lab, rolls, c)
+    counts = rollout_counts(rolls, edges)
+    batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
+    DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
+    dt = time.perf_counter() - t0
+    st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
+          "rollouts": counts}
+    stats.append(st)
+    if bar is not None:
+      bar.update(1)
+      bar.set_postfix(examples=st["examples"], pos=st["positives"])
+  if bar is not None:
+    bar.close()
+  meta = {"num_chunks": int(num_chunks), "seed": int(seed), "terrain": col.dist.name,
+          "families": list(col.dist.family_names), "outcomes": list(OUTCOMES),
+          "config": dataclasses.asdict(col.cfg), "this_run": stats}
+  (out_dir / "collect.json").write_text(json.dumps(meta, indent=2, default=str))
+  return meta
+
+
+def config_from_dict(c) -> CollectConfig:
+  """A :class:`CollectConfig` from a nested dict / ConfigDict with sections ``collect``,
+  ``lidar``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
+  ``experiments/configs/collect.py``); unknown keys raise, naming the key."""
+  sections = {"lidar": LI.LidarConfig, "memory": ME.MemoryConfig, "edges": ED.EdgeConfig,
+              "graph": GR.GraphConfig, "tracker": TR.TrackerConfig, "fall": F.FallConfig}
+
+  def build(cls, d, where):
+    d = dict(d)
+    known = {f.name for f in dataclasses.fields(cls)}
+    bad = sorted(set(d) - known)
+    if bad:
+      raise ValueError(f"unknown config key {where}.{bad[0]}; known: {sorted(known)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+  kw = {name: build(cls, c[name], name) for name, cls in sections.items() if name in c}
+  return build(CollectConfig, {**dict(c["collect"]), **kw}, "collect")

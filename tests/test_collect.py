@@ -1,0 +1,130 @@
+"""Data collection: a tiny 2-env collection, labels from real falls, determinism, resume."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from superedge_jax import collect as C
+from superedge_jax import dataset as DS
+from superedge_jax import graph as GR
+from superedge_jax import lidar as LI
+from superedge_jax import memory as ME
+from superedge_jax import terrain as T
+from superedge_jax.edges import EdgeConfig
+
+DIST = T.distribution_from_dict({
+    "name": "tiny", "size": [4.0, 4.0], "cell": 0.1,
+    "components": [{"family": "flat", "weight": 1.0, "difficulty": [0.0, 0.0]},
+                   {"family": "bumps", "weight": 1.0, "difficulty": [0.1, 0.2]}]})
+CFG = C.CollectConfig(
+    num_envs=2, replans_per_chunk=3, control_per_replan=10, lidar_every=5, sample_every=5,
+    lookahead_edges=3, rollout_timeout_s=0.4, max_path_len=24,
+    lidar=LI.LidarConfig(azimuth_steps=24, max_range=5.0), memory=ME.MemoryConfig(capacity=1024),
+    graph=GR.GraphConfig(num_nodes=60, goal_band=1.0), edges=EdgeConfig(min_samples=2))
+FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0  # belly-flop
+
+
+def _stand(obs):
+  return jnp.zeros(12) * obs[0]
+
+
+def _collapse(obs):
+  return FOLD + 0.0 * obs[0]
+
+
+@pytest.fixture(scope="module")
+def standing():
+  return C.make_collector(_stand, CFG, DIST)
+
+
+@pytest.fixture(scope="module")
+def standing_data(standing, tmp_path_factory):
+  out = tmp_path_factory.mktemp("stand")
+  C.collect(standing, out, 2, seed=3, progress=False, log=lambda *a: None)
+  return out
+
+
+def test_records_are_self_consistent(standing, standing_data):
+  b = DS.load_examples(standing_data)
+  with np.load(standing_data / "chunk_00000.npz") as z:
+    ex = {k: z[k] for k in z.files}
+  assert b.label.size > 0
+  np.testing.assert_array_equal(b.label, (b.cost > 0).astype(np.float32))
+  assert np.all(b.label == 0)  # a standing robot never falls
+  assert np.all((b.lookahead >= 0) & (b.lookahead < CFG.lookahead_edges))
+  assert np.all(ex["n_samples"] >= CFG.edges.min_samples)
+  assert np.all(np.isfinite(b.heights)) and np.all(b.distance >= 0)
+  np.testing.assert_array_equal(ex["counts"].reshape(len(ex["label"]), -1).sum(1), ex["n_points"])
+  nodes = np.asarray(standing.graph.nodes)
+  for end in ("edge_a", "edge_b"):  # edge endpoints are graph nodes
+    d = np.min(np.linalg.norm(ex[end][:, None] - nodes[None], axis=-1), axis=1)
+    assert np.all(d < 1e-5)
+  edges = np.asarray(standing.graph.edges)
+  ends = {tuple(sorted(e)) for e in edges.tolist()}
+  ia = np.argmin(np.linalg.norm(ex["edge_a"][:, None] - nodes[None], axis=-1), 1)
+  ib = np.argmin(np.linalg.norm(ex["edge_b"][:, None] - nodes[None], axis=-1), 1)
+  assert all(tuple(sorted(p)) in ends for p in zip(ia.tolist(), ib.tolist()))
+  # every example's rollout ended inside its chunk (timeout or stuck for a robot standing still)
+  assert set(np.unique(ex["outcome"]).tolist()) <= {C.TIMEOUT, C.STUCK}
+  assert set(np.unique(ex["family"]).tolist()) <= {"flat", "bumps"}
+  # the point memory saw the terrain and planned edges hold points (the lidar is blind within
+  # ~2.5 m of a robot standing still, so the near, kept edges of this test may hold none)
+  edges, _, _, state = standing.run_chunk(jax.random.key(0))
+  assert np.all(np.asarray(state.memory.count) > 0)
+  assert np.asarray(edges.n_points)[np.asarray(edges.valid)].max() > 0
+  assert ex["rollout_outcomes"].sum() >= CFG.num_envs
+
+
+def test_same_seed_same_dataset(standing, standing_data, tmp_path):
+  C.collect(standing, tmp_path, 2, seed=3, progress=False, log=lambda *a: None)
+  for name in ("chunk_00000.npz", "chunk_00001.npz"):
+    with np.load(standing_data / name) as a, np.load(tmp_path / name) as b:
+      assert a.files == b.files
+      for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_interrupted_collection_resumes(standing, standing_data, tmp_path):
+  C.collect(standing, tmp_path, 1, seed=3, progress=False, log=lambda *a: None)
+  first = (tmp_path / "chunk_00000.npz").stat().st_mtime_ns
+  (tmp_path / ".chunk_00001.tmp.npz").write_bytes(b"half-written by a killed run")
+  C.collect(standing, tmp_path, 2, seed=3, progress=False, log=lambda *a: None)
+  assert (tmp_path / "chunk_00000.npz").stat().st_mtime_ns == first  # not redone
+  assert sorted(p.name for p in tmp_path.glob("chunk_*.npz")) == ["chunk_00000.npz", "chunk_00001.npz"]
+  a, b = DS.load_examples(standing_data), DS.load_examples(tmp_path)
+  for x, y in zip(a, b):
+    np.testing.assert_array_equal(x, y)
+
+
+def test_real_falls_are_labelled_untraversable():
+  col = C.make_collector(_collapse, dataclasses.replace(CFG, rollout_timeout_s=5.0), DIST)
+  edges, samples, rolls, _ = col.run_chunk(jax.random.key(1))
+  lab = col.label(edges, samples, rolls)
+  ex = C.chunk_examples(col, edges, lab, rolls, 0)
+  assert ex["label"].size > 0
+  assert np.all(ex["outcome"] == C.FELL)
+  # the edge the robot stood on when it collapsed carries the fall cost
+  first = ex["lookahead"] == 0
+  assert first.any() and np.all(ex["label"][first] == 1.0)
+  assert np.all(ex["cost"][ex["label"] == 1] > 0)
+  # one fall sample per fallen rollout, none after it; the rollout cut by the chunk end is dropped
+  s_cost, s_rid, s_ok = np.asarray(samples.cost), np.asarray(samples.rid), np.asarray(samples.valid)
+  out = np.asarray(rolls.outcome)
+  assert np.all(out[:, 0] == C.FELL)
+  for e in range(CFG.num_envs):
+    for r in np.unique(s_rid[e][s_ok[e]]):
+      m = s_ok[e] & (s_rid[e] == r)
+      assert (s_cost[e][m] > 0).sum() == (1 if out[e, r] == C.FELL else 0)
+
+
+def test_config_errors_name_the_key():
+  with pytest.raises(ValueError, match="lidar_every"):
+    C.CollectConfig(control_per_replan=50, lidar_every=20).validate()
+  with pytest.raises(ValueError, match="num_envs"):
+    C.CollectConfig(num_envs=0).validate()
+  with pytest.raises(ValueError, match="half_side"):
+    C.config_from_dict({"collect": {}, "edges": {"half_side": -1.0}}).validate()
+  with pytest.raises(ValueError, match="collect.bogus"):
+    C.config_from_dict({"collect": {"bogus": 1}})
