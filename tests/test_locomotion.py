@@ -53,11 +53,11 @@ def test_fall_rule_fires_on_back_not_standing(scene):
 
 def test_env_reset_step_through_brax_wrappers(scene):
   from brax.envs.wrappers import training as W
-  env = E.AnymalJoystick(scene, E.EnvConfig(spawn_range=1.0))
   dist = T.distribution_from_dict({"name": "t", "size": list(CFG.size), "cell": CFG.cell,
                                    "components": [{"family": "flat"}, {"family": "bumps", "difficulty": [0.5, 0.5],
                                                                        "params": {"max_height": 0.2}}]})
-  rand = functools.partial(E.randomize, scene=scene, dist=dist, rng=jax.random.split(jax.random.PRNGKey(0), 3))
+  env = E.AnymalJoystick(scene, E.EnvConfig(spawn_range=1.0), dist=dist)
+  rand = functools.partial(E.randomize, scene=scene, rng=jax.random.split(jax.random.PRNGKey(0), 3))
   wenv = W.wrap(env, episode_length=50, action_repeat=1, randomization_fn=rand)
   state = jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(1), 3))
   assert state.obs.shape == (3, E.OBS_SIZE)
@@ -66,6 +66,9 @@ def test_env_reset_step_through_brax_wrappers(scene):
     state = step(state, jnp.zeros((3, E.ACT_SIZE)))
   assert np.all(np.isfinite(np.asarray(state.obs)))
   assert np.all(np.asarray(state.done) == 0)  # standing still on mild ground does not fall
+  # each env walks on its own terrain, drawn at reset and carried in the state
+  hd = np.asarray(state.info["hdata"])
+  assert hd.shape == (3, scene.mj_model.hfield_data.size) and len({h.tobytes() for h in hd}) > 1
   # the commands include the sampled ranges
   cmd = np.asarray(jax.vmap(env.sample_command)(jax.random.split(jax.random.key(0), 500)))
   assert (cmd[:, 0] >= -0.6).all() and (cmd[:, 0] <= 1.0).all()

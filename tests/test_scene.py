@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -121,3 +123,38 @@ def test_heights_outside_scene_range_rejected():
     S.check_heights(flat + 5.0, CFG)
   with pytest.raises(ValueError, match="outside the scene range"):
     S.check_distribution(T.load_distribution("train"), S.SceneConfig(z_max=0.5))
+
+
+def test_feet_only_collision_matches_full_model_until_the_fall_rule_fires():
+  """The policy trains on the feet-only model; it must move exactly like the full one until
+  a base or knee sphere comes within the fall rule's 2 cm margin (the episode's end)."""
+  _, mild = _terrains()
+  models = []
+  for body in (True, False):
+    sc = S.build_scene(dataclasses.replace(CFG, body_collision=body), T.HeightField(mild, CFG.size, CFG.cell))
+    models.append((sc, sc.mj_model))
+  (full_sc, full), (_, feet) = models
+  body_geoms = list(full_sc.base_geoms) + list(full_sc.knee_geoms)
+  assert np.all(feet.geom_contype[body_geoms] == 0) and np.all(full.geom_contype[body_geoms] == 1)
+  assert np.all(feet.geom_contype[list(full_sc.foot_geoms)] == 1)
+  fold = np.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1]) * 3.0  # folds the legs: belly-flop
+  radii = full.geom_size[body_geoms, 0]
+  hf = T.HeightField(mild, CFG.size, CFG.cell)
+  ds = [mujoco.MjData(m) for m in (full, feet)]
+  for d, m in zip(ds, (full, feet)):
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.qpos[2] += float(T.height_at(hf, 0.0, 0.0))
+  fired = None
+  for i in range(400):
+    t = i * CFG.timestep
+    ctrl = np.asarray(anymal_c.STANDING_JOINTS) + 0.3 * np.sin(2 * np.pi * 2 * t + np.arange(12)) + fold * min(t, 1.0)
+    for d, m in zip(ds, (full, feet)):
+      d.ctrl[:] = ctrl
+      mujoco.mj_step(m, d)
+    centres = ds[0].geom_xpos[body_geoms]
+    ground = np.array([float(T.height_at(hf, x, y)) for x, y, _ in centres])
+    if np.min(centres[:, 2] - ground - radii) < 0.02:
+      fired = i
+      break
+    np.testing.assert_allclose(ds[1].qpos, ds[0].qpos, atol=1e-6)
+  assert fired is not None  # the scripted collapse does reach the fall rule

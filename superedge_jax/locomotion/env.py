@@ -1,9 +1,13 @@
 """Velocity-command tracking for ANYmal C on the project's terrains, as a Brax ``Env``.
 
-The env holds only static data (scene, ids, config); ``reset(rng)`` and ``step(state,
-action)`` are pure. ``self.sys`` is the MJX model; Brax's domain-randomisation wrapper swaps
-in a per-env model (own terrain ``hfield_data``, friction, base mass) under ``vmap``, so one
-compiled step serves every terrain (see :func:`randomize`).
+The env holds only static data (scene, ids, config, terrain distribution); ``reset(rng)``
+and ``step(state, action)`` are pure. Each env's terrain is drawn from ``dist`` at reset and
+carried in ``state.info["hdata"]`` (MuJoCo hfield data), and every step runs the MJX model
+with that terrain, so one compiled step serves every terrain. Friction and base mass are
+randomised by Brax's domain-randomisation wrapper (:func:`randomize`). The terrain is not
+randomised through that wrapper: it keeps the batched model as a constant of the compiled
+program, which for 4096 envs x 201 x 201 heights is 660 MB baked into the executable
+(5 min compiles, 1.6 GB of compilation cache, measured on an H100).
 
 Observation (45, proprioceptive, with uniform noise): base angular velocity (base frame),
 gravity in the base frame, joint positions minus the standing pose, joint velocities, last
@@ -65,9 +69,12 @@ class EnvConfig:
 
 
 class AnymalJoystick(Env):
-  def __init__(self, scene: S.Scene = None, cfg: EnvConfig = EnvConfig()):
+  def __init__(self, scene: S.Scene = None, cfg: EnvConfig = EnvConfig(), dist: TD.TerrainDistribution = None):
     self.scene = scene or S.build_scene()
     self.cfg = cfg
+    self.dist = dist  # None: every env walks on the scene's own terrain
+    if dist is not None:
+      S.check_distribution(dist, self.scene.cfg)
     self.sys = self.scene.mjx_model
     m = self.scene.mj_model
     self._default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
@@ -91,8 +98,13 @@ class AnymalJoystick(Env):
   def backend(self) -> str:
     return "mjx"
 
-  def terrain(self):
-    return F.heightfield_from_hdata(self.sys.hfield_data, self.scene.cfg)
+  def terrain(self, hdata):
+    return F.heightfield_from_hdata(hdata, self.scene.cfg)
+
+  def sample_hdata(self, rng):
+    if self.dist is None:
+      return self.sys.hfield_data
+    return S.hfield_data(TD.sample_terrain(rng, self.dist).heightfield.data, self.scene.cfg)
 
   def sample_command(self, rng):
     c = self.cfg
@@ -114,16 +126,18 @@ class AnymalJoystick(Env):
     return xy, yaw, ground
 
   def reset(self, rng) -> State:
-    k_spawn, k_cmd, k_next = jax.random.split(rng, 3)
-    hf = self.terrain()
+    k_spawn, k_cmd, k_next, k_terrain = jax.random.split(rng, 4)
+    hdata = self.sample_hdata(k_terrain)
+    sys = self.sys.replace(hfield_data=hdata)
+    hf = self.terrain(hdata)
     xy, yaw, ground = self.spawn(k_spawn, hf)
     qpos = jnp.asarray(self.scene.qpos_standing, jnp.float32)
     qpos = qpos.at[0:2].set(xy).at[2].set(ground + anymal_c.STANDING_HEIGHT + 0.02)
     qpos = qpos.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
-    data = mjx.make_data(self.sys).replace(qpos=qpos, ctrl=self._default)
-    data = mjx.forward(self.sys, data)
+    data = mjx.make_data(sys).replace(qpos=qpos, ctrl=self._default)
+    data = mjx.forward(sys, data)
     info = {"rng": k_next, "command": self.sample_command(k_cmd), "last_act": jnp.zeros(ACT_SIZE),
-            "feet_air_time": jnp.zeros(4), "last_contact": jnp.zeros(4, bool), "step": jnp.int32(0),
+            "feet_air_time": jnp.zeros(4), "last_contact": jnp.zeros(4, bool), "step": jnp.int32(0), "hdata": hdata,
             "last_feet": data.geom_xpos[self._feet],
             "rewards": {k: jnp.float32(0) for k in dataclasses.asdict(self.cfg.rewards)}}
     obs = self.observation(data, info, jax.random.key(0), noise=False)
@@ -135,8 +149,9 @@ class AnymalJoystick(Env):
     rng, k_noise, k_cmd = jax.random.split(state.info["rng"], 3)
     target = self._default + c.action_scale * action
     data = state.pipeline_state.replace(ctrl=target)
-    data = S.step_n(self.sys, data, c.n_substeps)
-    hf = self.terrain()
+    hdata = state.info["hdata"]
+    data = S.step_n(self.sys.replace(hfield_data=hdata), data, c.n_substeps)
+    hf = self.terrain(hdata)
     info = dict(state.info)
     feet = data.geom_xpos[self._feet]
     contact = F.clearance(hf, feet, self._foot_r) < 0.01
@@ -214,22 +229,21 @@ def observation(data, last_action, command, default_pose, key, noise: float):
   return obs + noise * jax.random.uniform(key, obs.shape, minval=-1.0, maxval=1.0)
 
 
-def randomize(sys, rng, scene: S.Scene, dist: TD.TerrainDistribution):
-  """Per-env terrain drawn from ``dist``, friction and base mass.
-  Returns ``(batched_sys, in_axes)`` for Brax's ``DomainRandomizationVmapWrapper``."""
+def randomize(sys, rng, scene: S.Scene):
+  """Per-env friction (x0.6 to x1.25) and base mass (-2 to +5 kg); the terrain is drawn at
+  reset (see the module doc). Returns ``(batched_sys, in_axes)`` for Brax's
+  ``DomainRandomizationVmapWrapper``."""
   base = scene.base_body
 
   @jax.vmap
   def one(key):
-    k_t, k_f, k_m = jax.random.split(key, 3)
-    t = TD.sample_terrain(k_t, dist)
-    hdata = S.hfield_data(t.heightfield.data, scene.cfg)
+    k_f, k_m = jax.random.split(key)
     friction = sys.geom_friction.at[:, 0].multiply(jax.random.uniform(k_f, minval=0.6, maxval=1.25))
     mass = sys.body_mass.at[base].add(jax.random.uniform(k_m, minval=-2.0, maxval=5.0))
-    return hdata, friction, mass
+    return friction, mass
 
-  hdata, friction, mass = one(rng)
+  friction, mass = one(rng)
   in_axes = jax.tree.map(lambda x: None, sys)
-  in_axes = in_axes.tree_replace({"hfield_data": 0, "geom_friction": 0, "body_mass": 0})
-  sys = sys.tree_replace({"hfield_data": hdata, "geom_friction": friction, "body_mass": mass})
+  in_axes = in_axes.tree_replace({"geom_friction": 0, "body_mass": 0})
+  sys = sys.tree_replace({"geom_friction": friction, "body_mass": mass})
   return sys, in_axes

@@ -65,7 +65,7 @@ def train_policy(config, workdir, log=print) -> dict:
   budget = float(config.get("time_budget_s", 0) or 0)
   dist = T.load_distribution(config.terrain)
   S.check_distribution(dist, scene.cfg)
-  env = E.AnymalJoystick(scene)
+  env = E.AnymalJoystick(scene, dist=dist)
   restore, done_steps = latest_checkpoint(ckpt_dir)
   remaining = int(config.num_timesteps) - done_steps
   if remaining <= 0:
@@ -102,7 +102,7 @@ def train_policy(config, workdir, log=print) -> dict:
     del make_policy_fn
     policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": done_steps + int(step)})
 
-  rand = functools.partial(E.randomize, scene=scene, dist=dist)
+  rand = functools.partial(E.randomize, scene=scene)
   trained_to = int(config.num_timesteps)
   try:
     _, params, _ = ppo.train(

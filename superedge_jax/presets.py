@@ -1,0 +1,89 @@
+"""Presets of the main job (``experiments/pipeline.py``, console command ``superedge``).
+
+- ``cpu_demo`` (default): the whole study on a 2-core CPU in about ten minutes;
+- ``tiny``: seconds-to-minutes, for the test suite;
+- ``gpu``: thousands of envs, the full study on one GPU;
+- ``paper``: the paper's data sizes (796 train / 400 test examples drawn from the collection)
+  and then the same study on all collected data.
+"""
+from __future__ import annotations
+
+import ml_collections
+
+PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
+
+
+def collect_sections():
+  """The collection config sections (same keys as ``experiments/configs/collect.py``)."""
+  c = ml_collections.ConfigDict()
+  c.collect = ml_collections.ConfigDict({
+      "num_envs": 16, "terrain": "train", "replans_per_chunk": 30, "control_per_replan": 50,
+      "lidar_every": 25, "sample_every": 5, "lookahead_edges": 4, "rollout_timeout_s": 60.0,
+      "stuck_window_s": 6.0, "stuck_progress": 0.3, "max_path_len": 64,
+  })
+  c.lidar = ml_collections.ConfigDict({
+      "channels": 16, "min_elevation_deg": -15.0, "max_elevation_deg": 15.0, "azimuth_steps": 180,
+      "rate_hz": 10.0, "min_range": 0.3, "max_range": 10.0, "range_noise": 0.0, "dropout": 0.0,
+  })
+  c.memory = ml_collections.ConfigDict({"capacity": 16384, "policy": "ring", "voxel_size": 0.1, "table_factor": 4})
+  c.edges = ml_collections.ConfigDict({
+      "half_side": 1.0, "grid": 16, "frame": "world", "fill": 0.0, "corridor_width": 0.4,
+      "min_samples": 3, "fall_cost": 10000.0,
+  })
+  c.graph = ml_collections.ConfigDict({"num_nodes": 400, "k": 8, "margin": 0.5, "goal_band": 1.5,
+                                       "start_radius": 1.0, "scramble_seed": -1})
+  c.tracker = ml_collections.ConfigDict({"lookahead": 0.8, "max_speed": 0.8, "max_yaw_rate": 1.0,
+                                         "goal_tolerance": 0.5})
+  c.fall = ml_collections.ConfigDict({"max_tilt_deg": 60.0, "contact_margin": 0.02, "knee_contact": True})
+  return c
+
+
+def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
+  preset = preset or "cpu_demo"
+  if preset not in PRESETS:
+    raise ValueError(f"unknown pipeline preset {preset!r}; known: {PRESETS}")
+  c = collect_sections()
+  c.preset = preset
+  c.run_dir = f"runs/{preset}"
+  c.seed = 0
+  c.policy = ""                 # locomotion policy .npz ("" = the shipped policy)
+  c.compile_cache = ""          # "" = ~/.cache/superedge_jax/jax
+  c.test_terrain = "test"       # held-out terrain distribution of the test set
+  c.train_chunks = 2
+  c.test_chunks = 1
+  c.studies = "all"             # "796:400,all": train/test subsets drawn from the data, "all" = everything
+  c.models = "cnn,one_conv,mlp,linear"
+  c.train = ml_collections.ConfigDict({
+      "epochs": 15, "batch_size": 128, "learning_rate": 2e-3, "weight_decay": 1e-4,
+      "loss": "bce", "pos_weight": "balanced", "patience": 5, "val_fraction": 0.2, "seed": 0,
+  })
+  c.spec = ml_collections.ConfigDict({
+      "height_scale": 0.3, "use_counts": True, "count_scale": 8.0, "distance_scale": 5.0, "cost_scale": 10000.0,
+  })
+  c.video = ml_collections.ConfigDict({"enabled": True, "robots": 4, "seconds": 6.0, "width": 480, "height": 360,
+                                       "fps": 25})
+  if preset == "tiny":
+    c.collect.update({"num_envs": 2, "replans_per_chunk": 3, "control_per_replan": 10, "lidar_every": 5,
+                      "sample_every": 5, "rollout_timeout_s": 0.6, "max_path_len": 24})
+    c.lidar.azimuth_steps = 24
+    c.lidar.max_range = 5.0
+    c.memory.capacity = 1024
+    c.graph.num_nodes = 60
+    c.edges.min_samples = 2
+    c.train_chunks, c.test_chunks = 1, 1
+    c.models = "linear"
+    c.train.epochs = 2
+    c.video.update({"robots": 1, "seconds": 0.4, "width": 64, "height": 48})
+  elif preset == "gpu":
+    c.collect.num_envs = 4096
+    c.collect.replans_per_chunk = 40
+    c.train_chunks, c.test_chunks = 12, 4
+    c.models = "cnn,one_conv,mlp,linear,rescnn"
+    c.train.update({"epochs": 30, "batch_size": 1024})
+  elif preset == "paper":
+    c.collect.num_envs = 1024
+    c.train_chunks, c.test_chunks = 4, 2
+    c.studies = "796:400,all"
+    c.models = "cnn,one_conv,mlp,linear,rescnn"
+    c.train.update({"epochs": 30, "batch_size": 128})
+  return c
