@@ -24,7 +24,10 @@ def main(argv):
   cfg = _CONFIG.value
   enable_compile_cache(cfg.compile_cache)
   ccfg = C.config_from_dict(cfg)
-  policy, _ = load_policy(cfg.policy or None)
+  if cfg.policy == "zero":  # a standing stand-in for tests and smoke runs, never a default
+    policy = lambda obs: 0.0 * obs[:12]  # noqa: E731
+  else:
+    policy, _ = load_policy(cfg.policy or None)
   col = C.make_collector(policy, ccfg)
   C.collect(col, cfg.out, cfg.num_chunks, cfg.seed)
   summary = DS.summarize(cfg.out)

@@ -57,11 +57,4 @@ def save_results(path, info, rows) -> None:
     write_json(path, {"device": info, "results": rows})
 
 
-def enable_compile_cache(path: str = "") -> str:
-  """JAX's persistent compilation cache in ``path`` (default ``~/.cache/superedge_jax/jax``,
-  or ``$SUPEREDGE_JAX_CACHE``), so a second run of a script skips recompiling."""
-  path = path or os.environ.get("SUPEREDGE_JAX_CACHE") or os.path.expanduser("~/.cache/superedge_jax/jax")
-  os.makedirs(path, exist_ok=True)
-  jax.config.update("jax_compilation_cache_dir", path)
-  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-  return path
+from superedge_jax.cache import enable_compile_cache  # noqa: E402,F401  (re-exported for the scripts)

@@ -72,6 +72,7 @@ class CollectConfig:
   graph: GR.GraphConfig = GR.GraphConfig(num_nodes=400)
   tracker: TR.TrackerConfig = TR.TrackerConfig(max_speed=0.8, max_yaw_rate=1.0)
   fall: F.FallConfig = F.FallConfig()
+  trace: bool = False               # also record the full qpos at every sample (for videos)
 
   def validate(self, terrain_cell=None):
     for name in ("num_envs", "replans_per_chunk", "control_per_replan", "lidar_every", "sample_every",
@@ -114,6 +115,7 @@ class EnvState:
   outcome: jax.Array      # () int32 outcome code of the current rollout
   rid: jax.Array          # () int32 rollout index within the chunk
   stuck: TR.StuckState
+  walked: jax.Array       # () distance walked in this rollout, m
   key: jax.Array
 
 
@@ -129,6 +131,7 @@ class EdgeRecord(NamedTuple):  # one per (replan, env, k)
   rid: jax.Array
   lookahead: jax.Array
   valid: jax.Array
+  evaluations: jax.Array  # edges the planner evaluated at this replan (0 for the naive planner)
 
 
 class Sample(NamedTuple):  # one per (sample period, env)
@@ -137,6 +140,7 @@ class Sample(NamedTuple):  # one per (sample period, env)
   time: jax.Array
   rid: jax.Array
   valid: jax.Array
+  qpos: jax.Array  # (19,) with cfg.trace, else (0,)
 
 
 class RolloutRecord(NamedTuple):  # one per (rollout index, env)
@@ -144,6 +148,8 @@ class RolloutRecord(NamedTuple):  # one per (rollout index, env)
   component: jax.Array
   difficulty: jax.Array
   goal_xy: jax.Array
+  end_time: jax.Array  # rollout time at its end, s (at the chunk's end for a running one)
+  walked: jax.Array    # distance walked, m
 
 
 class Collector(NamedTuple):
@@ -155,15 +161,30 @@ class Collector(NamedTuple):
   label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
 
 
+def env_sharding(num_envs: int, devices=None):
+  """Envs split evenly over the local devices along a one-axis mesh ``("envs",)``."""
+  devices = list(devices or jax.devices())
+  if num_envs % len(devices):
+    raise ValueError(f"collect.num_envs={num_envs} must be a multiple of the number of devices "
+                     f"({len(devices)}): each device runs the same number of envs")
+  mesh = jax.sharding.Mesh(np.array(devices), ("envs",))
+  return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("envs"))
+
+
 def yaw_of(quat):
   w, x, y, z = quat[0], quat[1], quat[2], quat[3]
   return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist: T.TerrainDistribution = None,
-                   scene_cfg: S.SceneConfig = None) -> Collector:
+                   scene_cfg: S.SceneConfig = None, edge_model=None, nav=None) -> Collector:
   """Builds the jitted chunk function for ``policy(obs (45,)) -> action (12,)`` on terrains
-  from ``dist`` (default: the distribution named ``cfg.terrain``)."""
+  from ``dist`` (default: the distribution named ``cfg.terrain``). With ``edge_model`` (a
+  :class:`superedge_jax.navigate.EdgeModel`) every replan uses the SuperEdge lazy planner
+  (:func:`superedge_jax.navigate.superedge_plan` with ``nav``) instead of the naive one."""
+  if edge_model is not None:
+    from superedge_jax import navigate as NV
+    nav = (nav or NV.NavConfig()).validate()
   dist = dist if dist is not None else T.load_distribution(cfg.terrain)
   scene_cfg = scene_cfg or S.SceneConfig(size=tuple(dist.size), cell=dist.cell)
   cfg.validate(scene_cfg.cell)
@@ -188,7 +209,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
 
   def fresh(key, rid):
     k_t, k_yaw, k_goal, k_next = jax.random.split(key, 4)
-    t = T.sample_terrain(k_t, dist)
+    t = T.sample_terrain(k_t, dist)  # keep in step with first_terrain()
     hd = S.hfield_data(t.heightfield.data, sc)
     yaw = jax.random.uniform(k_yaw, minval=-jnp.pi, maxval=jnp.pi)
     ground = T.height_at(t.heightfield, 0.0, 0.0)
@@ -198,12 +219,20 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     goal = GR.sample_goal(k_goal, graph)
     st = EnvState(d, hd, jnp.zeros(12), jnp.zeros(3), ME.init_memory(mem_cfg), jnp.zeros((L, 2)),
                   jnp.zeros((L,), bool), goal, jnp.float32(0), jnp.bool_(True), jnp.bool_(False),
-                  jnp.int32(RUNNING), jnp.asarray(rid, jnp.int32), TR.init_stuck(jnp.zeros(2)), k_next)
-    return st, RolloutRecord(jnp.int32(RUNNING), t.component, t.difficulty, graph.nodes[goal])
+                  jnp.int32(RUNNING), jnp.asarray(rid, jnp.int32), TR.init_stuck(jnp.zeros(2)), jnp.float32(0), k_next)
+    return st, RolloutRecord(jnp.int32(RUNNING), t.component, t.difficulty, graph.nodes[goal], jnp.float32(0),
+                             jnp.float32(0))
 
   def plan(s: EnvState):
     xy = s.data.qpos[:2]
-    p = PL.astar(graph, GR.nearest_node(graph, xy), s.goal, graph.edge_length, max_path_len=L)
+    start = GR.nearest_node(graph, xy)
+    if edge_model is None:
+      p = PL.astar(graph, start, s.goal, graph.edge_length, max_path_len=L)
+      n_eval = jnp.int32(0)
+    else:
+      res = NV.superedge_plan(graph, s.memory.points, s.memory.valid, xy, s.data.qpos[2], start, s.goal,
+                              edge_model, e_cfg, nav, max_path_len=L)
+      p, n_eval = res.plan, res.evaluations
     valid = p.nodes >= 0
     path_xy = graph.nodes[jnp.maximum(p.nodes, 0)]
     a, b = path_xy[:K], path_xy[1:K + 1]
@@ -213,7 +242,8 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     dist_k = jax.vmap(lambda aa, bb: ED.segment_distance(xy[None], aa, bb)[0])(a, b)
     rec = EdgeRecord(fields.heights.astype(jnp.float16), fields.counts.astype(jnp.float16), a, b,
                      p.edges[:K], fields.n_points, dist_k, jnp.broadcast_to(s.time, (K,)),
-                     jnp.broadcast_to(s.rid, (K,)), jnp.arange(K, dtype=jnp.int32), ok)
+                     jnp.broadcast_to(s.rid, (K,)), jnp.arange(K, dtype=jnp.int32), ok,
+                     jnp.broadcast_to(n_eval * s.alive, (K,)))
     return s.replace(path_xy=path_xy, path_valid=valid & p.found), rec
 
   def lidar(s: EnvState):
@@ -235,20 +265,23 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     d2 = S.step_n(m, d.replace(ctrl=default + env.cfg.action_scale * act), env.cfg.n_substeps)
     t2 = s.time + ctrl_dt
     finite = jnp.all(jnp.isfinite(d2.qpos)) & jnp.all(jnp.isfinite(d2.qvel))
+    # a blown-up step is not kept: the env holds its last finite state until it resets
+    d2 = jax.tree.map(lambda a, b: jnp.where(finite, a, b), d2, d)
     fell = env.fallen(terrain_of(s), d2) & finite
     reached = TR.goal_reached(d2.qpos[:2], graph.nodes[s.goal], tr_cfg.goal_tolerance) & finite
     stuck_state, stuck = TR.update_stuck(s.stuck, d2.qpos[:2], t2, cfg.stuck_progress, cfg.stuck_window_s)
     timeout = t2 >= cfg.rollout_timeout_s
     outcome = jnp.select([~finite, fell, reached, stuck, timeout],
                          [NONFINITE, FELL, GOAL, STUCK, TIMEOUT], RUNNING).astype(jnp.int32)
-    new = s.replace(data=d2, last_act=act, command=command, time=t2, stuck=stuck_state, key=k,
+    step_len = jnp.linalg.norm(d2.qpos[:2] - d.qpos[:2])
+    new = s.replace(data=d2, last_act=act, command=command, time=t2, stuck=stuck_state, key=k, walked=s.walked + step_len,
                     alive=outcome == RUNNING, fell_now=s.fell_now | fell, outcome=outcome)
     # an ended rollout stays frozen (its final pose and outcome) until the next replan
     return jax.tree.map(lambda n, o: jnp.where(s.alive, n, o), new, s.replace(key=k))
 
   def sample(s: EnvState, was_alive):
     rec = Sample(s.data.qpos[:2], jnp.where(s.fell_now, e_cfg.fall_cost, 0.0), s.time, s.rid,
-                 was_alive & (s.outcome != NONFINITE))
+                 was_alive & (s.outcome != NONFINITE), s.data.qpos if cfg.trace else jnp.zeros((0,)))
     return s.replace(fell_now=jnp.bool_(False)), rec
 
   def control_steps(s):
@@ -265,10 +298,12 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     return jax.lax.scan(sample_period, s, None, length=n_sample)
 
   def replan_period(carry, i):
-    s, outcomes = carry
+    s, (outcomes, end_t, walked) = carry
     # envs whose rollout ended: record its outcome, start the next one
     ended = ~s.alive
     outcomes = outcomes.at[s.rid].set(jnp.where(ended, s.outcome, outcomes[s.rid]))
+    end_t = end_t.at[s.rid].set(jnp.where(ended, s.time, end_t[s.rid]))
+    walked = walked.at[s.rid].set(jnp.where(ended, s.walked, walked[s.rid]))
     st_new, roll_new = fresh(jax.random.fold_in(s.key, i), s.rid + 1)
     s = jax.tree.map(lambda n, o: jnp.where(ended, n, o), st_new, s)
     # the first lidar period: scan, then plan on the memory including that scan
@@ -279,15 +314,18 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     if n_lidar > 1:
       s, rest = jax.lax.scan(lidar_period, s, None, length=n_lidar - 1)
       samples = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), samples, rest)
-    return (s, outcomes), (edges, samples, roll_new, ended)
+    return (s, (outcomes, end_t, walked)), (edges, samples, roll_new, ended)
 
   def run_one(key):
     s, roll0 = fresh(key, 0)
-    outcomes = jnp.zeros((cfg.replans_per_chunk + 1,), jnp.int32)
-    (s, outcomes), (edges, samples, rolls, started) = jax.lax.scan(
-        replan_period, (s, outcomes), jnp.arange(1, cfg.replans_per_chunk + 1))
+    n_r = cfg.replans_per_chunk + 1
+    tables = (jnp.zeros((n_r,), jnp.int32), jnp.zeros((n_r,), jnp.float32), jnp.zeros((n_r,), jnp.float32))
+    (s, (outcomes, end_t, walked)), (edges, samples, rolls, started) = jax.lax.scan(
+        replan_period, (s, tables), jnp.arange(1, cfg.replans_per_chunk + 1))
     outcomes = outcomes.at[s.rid].set(s.outcome)  # the last rollout: RUNNING if cut by the chunk end
-    samples = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[3:]), samples)  # (R*lidar*sample, ...)
+    end_t = end_t.at[s.rid].set(s.time)
+    walked = walked.at[s.rid].set(s.walked)
+    samples = jax.tree.map(lambda x: x.reshape((x.shape[0] * x.shape[1] * x.shape[2],) + x.shape[3:]), samples)
     # rollout table: index r holds rollout r's terrain (rollout 0 from the chunk start)
     rid_started = jnp.cumsum(started.astype(jnp.int32))  # rollout id started at each replan
     comp = jnp.zeros_like(outcomes).at[jnp.where(started, rid_started, outcomes.shape[0])].set(
@@ -296,11 +334,15 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
         rolls.difficulty, mode="drop").at[0].set(roll0.difficulty)
     goal = jnp.zeros(outcomes.shape + (2,)).at[jnp.where(started, rid_started, outcomes.shape[0])].set(
         rolls.goal_xy, mode="drop").at[0].set(roll0.goal_xy)
-    return edges, samples, RolloutRecord(outcomes, comp, diff, goal), s
+    return edges, samples, RolloutRecord(outcomes, comp, diff, goal, end_t, walked), s
+
+  shard = env_sharding(cfg.num_envs)
 
   @jax.jit
   def run_chunk(key):
-    keys = jax.random.split(key, cfg.num_envs)
+    # envs are independent: sharding their keys over the devices' "envs" axis lets XLA run
+    # each device's envs locally (the same program and results on 1 or N devices)
+    keys = jax.lax.with_sharding_constraint(jax.random.split(key, cfg.num_envs), shard)
     return jax.vmap(run_one)(keys)
 
   def label_env(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord):
@@ -321,6 +363,18 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     return jax.lax.map(lambda x: label_env(*x), (edges, samples, rolls), batch_size=min(cfg.num_envs, 64))
 
   return Collector(cfg, scene, graph, dist, run_chunk, label)
+
+
+def first_terrain(col: Collector, chunk_key, env: int) -> T.HeightField:
+  """The terrain of rollout 0 of ``env`` in the chunk run with ``chunk_key`` (for rendering)."""
+  key = jax.random.split(chunk_key, col.cfg.num_envs)[env]
+  return T.sample_terrain(jax.random.split(key, 4)[0], col.dist).heightfield
+
+
+def first_goal(col: Collector, chunk_key, env: int) -> jax.Array:
+  """The goal (x, y) of rollout 0 of ``env`` in the chunk run with ``chunk_key``."""
+  key = jax.random.split(chunk_key, col.cfg.num_envs)[env]
+  return col.graph.nodes[GR.sample_goal(jax.random.split(key, 4)[2], col.graph)]
 
 
 def chunk_examples(col: Collector, edges: EdgeRecord, lab: dict, rolls: RolloutRecord, chunk: int) -> dict:

@@ -63,12 +63,14 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.video = ml_collections.ConfigDict({"enabled": True, "robots": 4, "seconds": 6.0, "width": 480, "height": 360,
                                        "fps": 25})
   if preset == "tiny":
+    c.collect.terrain, c.test_terrain = "tiny_train", "tiny_test"
     c.collect.update({"num_envs": 2, "replans_per_chunk": 3, "control_per_replan": 10, "lidar_every": 5,
                       "sample_every": 5, "rollout_timeout_s": 0.6, "max_path_len": 24})
     c.lidar.azimuth_steps = 24
     c.lidar.max_range = 5.0
     c.memory.capacity = 1024
     c.graph.num_nodes = 60
+    c.graph.goal_band = 1.0
     c.edges.min_samples = 2
     c.train_chunks, c.test_chunks = 1, 1
     c.models = "linear"

@@ -59,7 +59,9 @@ def point_at(points, cum, seg_len, s):
   """Point at arc length ``s`` along the polyline (clamped to its ends)."""
   total = cum[-1]
   s = jnp.clip(s, 0.0, total)
-  i = jnp.clip(jnp.searchsorted(cum, s, side="right") - 1, 0, points.shape[0] - 2)
+  # side="left": on a padded path (zero-length segments after the last node) the point at
+  # the full length is the last valid node, not the padding
+  i = jnp.clip(jnp.searchsorted(cum, s, side="left") - 1, 0, points.shape[0] - 2)
   frac = jnp.where(seg_len[i] > 0, (s - cum[i]) / jnp.maximum(seg_len[i], 1e-12), 0.0)
   return points[i] + frac * (points[i + 1] - points[i])
 

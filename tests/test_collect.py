@@ -30,10 +30,6 @@ def _stand(obs):
   return jnp.zeros(12) * obs[0]
 
 
-def _collapse(obs):
-  return FOLD + 0.0 * obs[0]
-
-
 @pytest.fixture(scope="module")
 def standing():
   return C.make_collector(_stand, CFG, DIST)
@@ -98,22 +94,34 @@ def test_interrupted_collection_resumes(standing, standing_data, tmp_path):
     np.testing.assert_array_equal(x, y)
 
 
-def test_real_falls_are_labelled_untraversable():
-  col = C.make_collector(_collapse, dataclasses.replace(CFG, rollout_timeout_s=5.0), DIST)
-  edges, samples, rolls, _ = col.run_chunk(jax.random.key(1))
+def _collapse_or_blow_up(obs):
+  """Envs whose tracker asks for a left turn get a NaN action (a numerical blow-up), the
+  others fold their legs and fall."""
+  return jnp.where(obs[-1] > 0, jnp.nan, FOLD)
+
+
+def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
+  col = C.make_collector(_collapse_or_blow_up, dataclasses.replace(CFG, num_envs=4, rollout_timeout_s=5.0), DIST)
+  edges, samples, rolls, state = col.run_chunk(jax.random.key(1))
   lab = col.label(edges, samples, rolls)
   ex = C.chunk_examples(col, edges, lab, rolls, 0)
+  counts = C.rollout_counts(rolls, edges)
+  assert counts["nonfinite"] > 0 and counts["fell"] > 0
+  assert np.all(np.isfinite(np.asarray(state.data.qpos)))  # blown-up envs hold their last finite state
   assert ex["label"].size > 0
-  assert np.all(ex["outcome"] == C.FELL)
+  assert np.all(ex["outcome"] == C.FELL)  # no example comes from a non-finite rollout
+  out = np.asarray(rolls.outcome)
+  n_r = CFG.replans_per_chunk + 1
+  bad = {e * n_r + r for e, r in zip(*np.nonzero(out == C.NONFINITE))}
+  assert not bad & set(ex["rollout"].tolist())
   # the edge the robot stood on when it collapsed carries the fall cost
   first = ex["lookahead"] == 0
   assert first.any() and np.all(ex["label"][first] == 1.0)
   assert np.all(ex["cost"][ex["label"] == 1] > 0)
   # one fall sample per fallen rollout, none after it; the rollout cut by the chunk end is dropped
   s_cost, s_rid, s_ok = np.asarray(samples.cost), np.asarray(samples.rid), np.asarray(samples.valid)
-  out = np.asarray(rolls.outcome)
-  assert np.all(out[:, 0] == C.FELL)
-  for e in range(CFG.num_envs):
+  assert np.all(np.isin(out[:, 0], (C.FELL, C.NONFINITE)))
+  for e in range(out.shape[0]):
     for r in np.unique(s_rid[e][s_ok[e]]):
       m = s_ok[e] & (s_rid[e] == r)
       assert (s_cost[e][m] > 0).sum() == (1 if out[e, r] == C.FELL else 0)

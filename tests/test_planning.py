@@ -186,3 +186,18 @@ def test_turn_in_place_and_goal_and_stuck():
   assert bool(stuck)
   st, stuck = TR.update_stuck(st, jnp.array([1.0, 0.0]), 7.0, 0.2, 5.0)
   assert not bool(stuck) and float(st.anchor_time) == 7.0
+
+
+def test_pure_pursuit_on_a_padded_path_matches_the_unpadded_one():
+  """Planner paths are fixed-length with -1 padding; the padding must not pull the path's
+  end back to its start (which read as 'arrived' and stopped the robot)."""
+  cfg = TR.TrackerConfig()
+  path = jnp.array([[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]])
+  padded = jnp.concatenate([path, jnp.full((5, 2), 7.0)])
+  valid = jnp.arange(8) < 3
+  for pose in ([0.0, 0.0, 0.0], [0.5, -0.2, 1.0], [1.8, 1.2, 0.3]):
+    a = TR.pure_pursuit(jnp.array(pose), path, jnp.ones(3, bool), cfg)
+    b = TR.pure_pursuit(jnp.array(pose), padded, valid, cfg)
+    for x, y in zip(a, b):
+      np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-5)
+    assert float(b.forward) > 0 or abs(float(b.yaw_rate)) > 0

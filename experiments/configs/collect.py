@@ -11,7 +11,7 @@ def get_config():
   c.out = "runs/collect/dataset"
   c.num_chunks = 10
   c.seed = 0
-  c.policy = ""                 # locomotion policy .npz ("" = the policy shipped in the package)
+  c.policy = ""                 # locomotion policy .npz ("" = the shipped policy; "zero": standing stand-in)
   c.compile_cache = ""          # persistent XLA cache ("" = ~/.cache/superedge_jax/jax)
   c.collect = ml_collections.ConfigDict({
       "num_envs": 4096, "terrain": "train", "replans_per_chunk": 40, "control_per_replan": 50,

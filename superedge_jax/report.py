@@ -1,0 +1,61 @@
+"""``report.md`` of a study run folder, from its ``metrics.json`` content."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _fmt(x, nd=3):
+  return "-" if x is None else (f"{x:.{nd}f}" if isinstance(x, float) else str(x))
+
+
+def _dataset_section(name, s, rollouts):
+  lines = [f"### {name}: {s['examples']} examples in {s['chunks']} chunks, positive fraction "
+           f"{_fmt(s['positive_fraction'])}", "",
+           "rollout outcomes: " + ", ".join(f"{k} {v}" for k, v in rollouts.items() if v), "",
+           "| look-ahead index | examples | positive fraction |", "| ---: | ---: | ---: |"]
+  lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_lookahead"].items()]
+  if "by_family" in s:
+    lines += ["", "| terrain family | examples | positive fraction |", "| --- | ---: | ---: |"]
+    lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_family"].items()]
+  return lines + [""]
+
+
+def _study_section(name, r):
+  lines = [f"### Study `{name}`: {r['n_test']} test examples, positive fraction {_fmt(r['positive_fraction'])}", "",
+           "| model | AUC | AP | accuracy | precision | recall |", "| --- | ---: | ---: | ---: | ---: | ---: |",
+           f"| naive (constant) | 0.500 | {_fmt(r['naive_ap'])} | - | - | - |"]
+  for m, v in r["models"].items():
+    lines.append(f"| {m} | {_fmt(v['auc'])} | {_fmt(v['ap'])} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | "
+                 f"{_fmt(v['recall'])} |")
+  fig = f"studies/{name}/figures"
+  lines += ["", f"![ROC and PR curves]({fig}/roc_pr.png)", "",
+            "Look-ahead analysis (how well far, partly observed edges are judged):", "",
+            f"![AUC against look-ahead index]({fig}/auc_vs_lookahead.png)", ""]
+  if "train" in r:
+    lines += ["| model | parameters | training examples/s | training time (s) |", "| --- | ---: | ---: | ---: |"]
+    lines += [f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} |"
+              for m, v in r["train"].items()]
+  lines += ["", f"Examples: ![gallery]({fig}/gallery.png)", ""]
+  return lines
+
+
+def write_report(run: Path, metrics: dict) -> Path:
+  run = Path(run)
+  hw = metrics["hardware"]
+  d = metrics["dataset"]
+  lines = [f"# SuperEdge study: preset `{metrics['preset']}`", "",
+           f"Hardware: {hw['device']} ({hw['platform']}, {hw['devices']} device(s)), {hw['cpu_count']} CPU cores, "
+           f"jax {hw['jax']}.", "", "## Datasets", ""]
+  lines += _dataset_section("train", d["train"], d["rollouts"]["train"])
+  lines += _dataset_section("test (held-out terrains)", d["test"], d["rollouts"]["test"])
+  lines += ["## Classifiers", "", "AUC / AP on the test set; the naive references are a constant score "
+            "(AUC 0.5, AP = positive fraction). `variance` is the height-variance baseline.", ""]
+  for name, r in metrics["studies"].items():
+    lines += _study_section(name, r)
+  v = metrics["video"]
+  lines += ["## Video", "", f"![robots of a collection chunk]({v['path']})" if v["path"] else "no video", "",
+            f"({v['note']})", "", "## Timings", "", "| stage | seconds |", "| --- | ---: |"]
+  lines += [f"| {k[:-2]} | {val:.1f} |" for k, val in metrics["timings"].items()]
+  path = run / "report.md"
+  path.write_text("\n".join(lines) + "\n")
+  return path

@@ -1,0 +1,196 @@
+"""The main job: collection with the locomotion policy, the datasets, the edge classifiers and
+their ablations trained and evaluated, a video and a report, in one run folder.
+
+``run_study(config)`` (config from :mod:`superedge_jax.presets`) writes under
+``config.run_dir``::
+
+  config.json              the resolved config
+  dataset/train, test      chunked edge datasets (collection resumes from finished chunks)
+  dataset_summary.json     counts and positive fractions (overall, by family, by look-ahead)
+  studies/<name>/          per study: train/test subsets, classifier checkpoints, metrics.json, figures/
+  rollouts.gif             a few robots of a collection chunk (skipped with a note without OpenGL)
+  metrics.json             every study's AUC/AP table, timings, hardware
+  report.md                the report
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import ml_collections
+import numpy as np
+
+from superedge_jax import collect as C
+from superedge_jax import dataset as DS
+from superedge_jax import models as M
+from superedge_jax import presets
+from superedge_jax import terrain as T
+from superedge_jax.synthetic import EdgeBatch
+
+
+def parse_studies(spec: str):
+  """``"796:400,all"`` -> [("796x400", 796, 400), ("all", None, None)]."""
+  out = []
+  for part in [p.strip() for p in str(spec).split(",") if p.strip()]:
+    if part == "all":
+      out.append(("all", None, None))
+      continue
+    try:
+      n_tr, n_te = (int(x) for x in part.split(":"))
+    except ValueError:
+      raise ValueError(f"config.studies: {part!r} is neither 'all' nor 'N_TRAIN:N_TEST'") from None
+    if n_tr < 1 or n_te < 1:
+      raise ValueError(f"config.studies: sizes must be >= 1, got {part!r}")
+    out.append((f"{n_tr}x{n_te}", n_tr, n_te))
+  if not out:
+    raise ValueError("config.studies is empty")
+  return out
+
+
+def classifier_config(c, train_path, test_path, workdir) -> ml_collections.ConfigDict:
+  cc = ml_collections.ConfigDict()
+  cc.workdir = str(workdir)
+  cc.data = ml_collections.ConfigDict({"source": "dataset", "train_path": str(train_path), "test_path": str(test_path),
+                                       "n_train": 1, "n_test": 1, "grid": int(c.edges.grid), "max_lookahead": 4,
+                                       "seed": int(c.seed)})
+  cc.models = c.models
+  cc.train = ml_collections.ConfigDict(c.train.to_dict())
+  cc.spec = ml_collections.ConfigDict(c.spec.to_dict())
+  return cc
+
+
+def validate(c):
+  """Checks every value at start; errors name the config key."""
+  if c.preset not in presets.PRESETS:
+    raise ValueError(f"config.preset: unknown preset {c.preset!r}; known: {presets.PRESETS}")
+  for name in ("train_chunks", "test_chunks"):
+    if int(c[name]) < 1:
+      raise ValueError(f"config.{name} must be >= 1, got {c[name]}")
+  dist = T.load_distribution(c.collect.terrain)
+  test_dist = T.load_distribution(c.test_terrain)
+  if tuple(test_dist.size) != tuple(dist.size) or test_dist.cell != dist.cell:
+    raise ValueError(f"config.test_terrain {c.test_terrain!r} has another size/cell than {c.collect.terrain!r}")
+  ccfg = C.config_from_dict(c).validate(dist.cell)
+  parse_studies(c.studies)
+  for m in [x.strip() for x in str(c.models).split(",") if x.strip()]:
+    if m not in M.MODELS:
+      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(M.MODELS)}")
+  from superedge_jax import classifier_study as CS
+  CS.train_config(classifier_config(c, "-", "-", "-"), "cnn")
+  return ccfg
+
+
+def _subset(batch_dir: Path, n, key, out: Path) -> Path:
+  """A random subset of n examples of a dataset (all when n is None or larger), as one chunk."""
+  if n is None:
+    return batch_dir
+  files = DS.chunk_paths(batch_dir)
+  parts = [dict(np.load(f, allow_pickle=False)) for f in files]
+  keys = [k for k in parts[0] if all(k in p and np.ndim(p[k]) >= 1 and len(p[k]) == len(p["label"]) for p in parts)]
+  data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+  total = len(data["label"])
+  idx = np.sort(np.asarray(jax.random.permutation(key, total))[: min(n, total)])
+  sub = {k: v[idx] for k, v in data.items()}
+  batch = EdgeBatch(*[sub.pop(k) for k in EdgeBatch._fields])
+  for old in out.glob("chunk_*.npz"):
+    old.unlink()
+  DS.save_chunk(out, 0, batch, **sub)
+  return out
+
+
+def _hardware():
+  dev = jax.devices()[0]
+  import os
+  import platform
+  return {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)), "devices": jax.device_count(),
+          "jax": jax.__version__, "cpu_count": os.cpu_count(), "host": platform.node()}
+
+
+def run_study(c, policy=None, log=print) -> dict:
+  """Runs the whole study for config ``c``; ``policy`` (a jittable ``obs -> action``)
+  defaults to the policy file ``c.policy`` or the shipped one."""
+  t_all = time.perf_counter()
+  ccfg = validate(c)
+  run = Path(c.run_dir)
+  run.mkdir(parents=True, exist_ok=True)
+  (run / "config.json").write_text(json.dumps(c.to_dict(), indent=2, default=str))
+  timings = {}
+  if policy is None:
+    from superedge_jax.locomotion import load_policy
+    policy, _ = load_policy(c.policy or None)
+
+  t0 = time.perf_counter()
+  col_train = C.make_collector(policy, ccfg)
+  C.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
+  col_test = C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
+  C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
+  timings["collection_s"] = time.perf_counter() - t0
+  summary = {"train": DS.summarize(run / "dataset" / "train"), "test": DS.summarize(run / "dataset" / "test")}
+  summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
+  (run / "dataset_summary.json").write_text(json.dumps(summary, indent=2))
+  for s in ("train", "test"):
+    lab = DS.load_examples(run / "dataset" / s).label
+    if lab.size == 0 or lab.min() == lab.max():
+      raise RuntimeError(f"the {s} dataset in {run / 'dataset' / s} holds {lab.size} examples of a single class; "
+                         f"collect more (config.{s}_chunks, config.collect.num_envs) or harder terrain")
+
+  from superedge_jax import classifier_study as CS
+  results = {}
+  for i, (name, n_tr, n_te) in enumerate(parse_studies(c.studies)):
+    t0 = time.perf_counter()
+    sd = run / "studies" / name
+    k_tr, k_te = jax.random.split(jax.random.key(int(c.seed) + 100 + i))
+    tr = _subset(run / "dataset" / "train", n_tr, k_tr, sd / "train")
+    te = _subset(run / "dataset" / "test", n_te, k_te, sd / "test")
+    cc = classifier_config(c, tr, te, sd)
+    train_out = CS.train_classifiers(cc, sd, log=log)
+    results[name] = CS.evaluate_classifiers(cc, sd, log=log)
+    results[name]["train"] = {k: {"examples_per_s": v["examples_per_s"], "train_time_s": v["train_time_s"],
+                                  "num_params": v["num_params"]} for k, v in train_out.items()}
+    timings[f"study_{name}_s"] = time.perf_counter() - t0
+
+  t0 = time.perf_counter()
+  video = _video(c, policy, ccfg, run, log)
+  timings["video_s"] = time.perf_counter() - t0
+  timings["total_s"] = time.perf_counter() - t_all
+  metrics = {"preset": c.preset, "hardware": _hardware(), "timings": timings, "dataset": summary,
+             "studies": results, "video": video}
+  (run / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
+  from superedge_jax import report
+  path = report.write_report(run, metrics)
+  best = max(((s, m, v["auc"]) for s, r in results.items() for m, v in r["models"].items()), key=lambda x: x[2])
+  log(f"superedge: report at {path} ({summary['train']['examples']} train / {summary['test']['examples']} test "
+      f"examples; best AUC {best[2]:.3f} by {best[1]} in study {best[0]}; {timings['total_s']:.0f} s)")
+  return metrics
+
+
+def _rollouts(folder: Path) -> dict:
+  tot = np.zeros(len(C.OUTCOMES), np.int64)
+  for f in DS.chunk_paths(folder):
+    with np.load(f) as z:
+      if "rollout_outcomes" in z.files:
+        tot += z["rollout_outcomes"]
+  return {n: int(v) for n, v in zip(C.OUTCOMES, tot)}
+
+
+def _video(c, policy, ccfg, run: Path, log) -> dict:
+  if not c.video.enabled:
+    return {"path": None, "note": "disabled (config.video.enabled=False)"}
+  from superedge_jax import render
+  n = int(c.video.robots)
+  steps = max(1, int(round(float(c.video.seconds) / (ccfg.control_per_replan * 0.02))))
+  vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True)
+  try:
+    col = C.make_collector(policy, vcfg)
+    key = jax.random.key(int(c.seed) + 7)
+    edges, samples, rolls, _ = col.run_chunk(key)
+    lab = col.label(edges, samples, rolls)
+    path = render.render_rollouts(col, key, edges, samples, lab, run / "rollouts.gif", robots=n,
+                                  width=int(c.video.width), height=int(c.video.height), fps=int(c.video.fps))
+    return {"path": path.name, "note": f"MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL', '(unset)')}"}
+  except render.RenderUnavailable as e:
+    log(f"video skipped: {e}")
+    return {"path": None, "note": f"skipped: {e}"}

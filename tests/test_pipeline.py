@@ -1,0 +1,66 @@
+"""The main job end to end on the tiny preset, and its start-up validation."""
+import json
+import os
+import subprocess
+import sys
+
+import jax.numpy as jnp
+import pytest
+
+from superedge_jax import presets, study
+
+FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0
+
+
+def _half_falling(obs):
+  """Stand-in policy (the test never needs a trained one): a robot whose tracker asks it to
+  turn left folds its legs and falls, the others stand (and
+  so never turn), so both classes occur."""
+  return jnp.where(obs[-1] > 0.1, FOLD, 0.0)
+
+
+def test_tiny_pipeline_writes_every_artifact(tmp_path):
+  c = presets.get_config("tiny")
+  c.run_dir = str(tmp_path / "run")
+  c.compile_cache = str(tmp_path / "cache")
+  c.collect.rollout_timeout_s = 0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  c.train_chunks, c.test_chunks = 2, 2
+  c.collect.num_envs = 8
+  lines = []
+  m = study.run_study(c, policy=_half_falling, log=lines.append)
+  run = tmp_path / "run"
+  for rel in ("config.json", "dataset_summary.json", "metrics.json", "report.md", "dataset/train/chunk_00000.npz",
+              "dataset/test/chunk_00001.npz", "studies/all/metrics.json", "studies/all/figures/roc_pr.png",
+              "studies/all/figures/auc_vs_lookahead.png", "studies/all/checkpoints/linear"):
+    assert (run / rel).exists(), rel
+  assert m["video"]["path"] is None or (run / m["video"]["path"]).stat().st_size > 0
+  summary = json.loads((run / "dataset_summary.json").read_text())
+  assert 0 < summary["train"]["positive_fraction"] < 1
+  report = (run / "report.md").read_text()
+  assert "AUC" in report and "linear" in report and "look-ahead" in report.lower()
+  assert lines[-1].startswith("superedge: report at ") and str(run / "report.md") in lines[-1]
+  assert set(m["studies"]["all"]["models"]) == {"linear", "variance"}
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("edges.half_side", -1.0, "half_side"),
+    ("collect.num_envs", 0, "num_envs"),
+    ("edges.grid", 200, "edges.grid"),
+    ("collect.lidar_every", 7, "lidar_every"),
+    ("train_chunks", 0, "train_chunks"),
+])
+def test_bad_values_fail_at_start(key, value, match):
+  c = presets.get_config("tiny")
+  sec, _, name = key.rpartition(".")
+  (c[sec] if sec else c)[name] = value
+  with pytest.raises(ValueError, match=match):
+    study.validate(c)
+
+
+def test_unknown_override_names_the_key(tmp_path):
+  env = dict(os.environ, JAX_PLATFORMS="cpu")
+  r = subprocess.run([sys.executable, "-m", "experiments.pipeline", "--config=experiments/configs/pipeline.py:tiny",
+                      "--config.collect.bogus_key=1", f"--config.run_dir={tmp_path}"],
+                     capture_output=True, text=True, env=env, cwd=os.path.dirname(os.path.dirname(__file__)))
+  assert r.returncode != 0
+  assert "bogus_key" in r.stderr
