@@ -74,7 +74,7 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
     c.edges.min_samples = 2
     c.train_chunks, c.test_chunks = 1, 1
     c.models = "linear"
-    c.train.epochs = 2
+    c.train.update({"epochs": 2, "batch_size": 8})
     c.video.update({"robots": 1, "seconds": 0.4, "width": 64, "height": 48})
   elif preset == "gpu":
     c.collect.num_envs = 4096

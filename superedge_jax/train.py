@@ -36,11 +36,13 @@ class InputSpec:
 
 
 def make_inputs(batch, spec: InputSpec):
-  x = batch.heights[..., None] / spec.height_scale
+  # jnp, not NumPy: a dataset loaded from disk holds NumPy (and float16) arrays, which the
+  # jitted training steps could not index with traced batch indices
+  x = jnp.asarray(batch.heights, jnp.float32)[..., None] / spec.height_scale
   if spec.use_counts:
-    c = jnp.log1p(batch.counts) / jnp.log1p(spec.count_scale)
+    c = jnp.log1p(jnp.asarray(batch.counts, jnp.float32)) / jnp.log1p(spec.count_scale)
     x = jnp.concatenate([x, c[..., None]], axis=-1)
-  aux = (batch.distance / spec.distance_scale)[:, None]
+  aux = (jnp.asarray(batch.distance, jnp.float32) / spec.distance_scale)[:, None]
   return x.astype(jnp.float32), aux.astype(jnp.float32)
 
 
@@ -102,7 +104,8 @@ def take(batch: EdgeBatch, idx) -> EdgeBatch:
 
 
 def _targets(batch, cfg: TrainConfig):
-  return batch.label if cfg.loss == "bce" else batch.cost / cfg.spec.cost_scale
+  y = batch.label if cfg.loss == "bce" else batch.cost / cfg.spec.cost_scale
+  return jnp.asarray(y, jnp.float32)
 
 
 def _example_weights(y, cfg: TrainConfig, pos_w: float):

@@ -1,4 +1,4 @@
 import os
 
-# Tests run on the CPU with one device unless a test sets its own flags in a subprocess.
-os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# headless offscreen rendering for the main job's video (mujoco reads this at import)
+os.environ.setdefault("MUJOCO_GL", "egl")

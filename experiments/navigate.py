@@ -1,0 +1,104 @@
+"""Closed-loop navigation on held-out terrains: the naive planner against SuperEdge (the
+trained classifier as lazy edge evaluator), same terrains, starts and goals.
+
+  python -m experiments.navigate --classifier=runs/gpu/studies/all/checkpoints/cnn --envs=1024
+  python -m experiments.navigate --classifier=... --envs=2 --replans=4 --policy=...     # CPU smoke
+
+Both planners drive the same envs from the same keys; rollout 0 of every env (same terrain,
+start and goal for both) is compared: success (goal) rate, fall rate, time to goal and
+walked length of successful rollouts, edges evaluated per replan against the graph's edge
+count, and the planning time per replan of all envs (jitted, warm).
+"""
+import argparse
+import dataclasses
+import json
+import time
+
+import jax
+import numpy as np
+
+from experiments.common import print_device
+from superedge_jax import collect as C
+from superedge_jax import navigate as NV
+from superedge_jax import train as TRN
+from superedge_jax.locomotion import load_policy
+
+
+def summarize(col, edges, rolls):
+  out = np.asarray(rolls.outcome)[:, 0]
+  ended = out != C.RUNNING
+  goal = out == C.GOAL
+  ev = np.asarray(edges.evaluations)[..., 0]
+  valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
+  t = np.asarray(rolls.end_time)[:, 0]
+  w = np.asarray(rolls.walked)[:, 0]
+  return {"rollouts": int(out.size), "ended": int(ended.sum()), "success_rate": float(goal.mean()),
+          "fall_rate": float((out == C.FELL).mean()), "stuck_rate": float((out == C.STUCK).mean()),
+          "timeout_or_running_rate": float(((out == C.TIMEOUT) | (out == C.RUNNING)).mean()),
+          "time_to_goal_s": float(t[goal].mean()) if goal.any() else None,
+          "path_length_m": float(w[goal].mean()) if goal.any() else None,
+          "evaluations_per_replan": float(ev[valid].mean()) if valid.any() else 0.0,
+          "graph_edges": int(col.graph.num_edges)}
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--classifier", required=True, help="classifier checkpoint folder (bce)")
+  ap.add_argument("--policy", default=None)
+  ap.add_argument("--terrain", default="test")
+  ap.add_argument("--envs", type=int, default=256)
+  ap.add_argument("--replans", type=int, default=60, help="replan periods (1 s) per run: the rollout budget")
+  ap.add_argument("--risk_weight", type=float, default=4.0)
+  ap.add_argument("--block_threshold", type=float, default=0.5)
+  ap.add_argument("--seed", type=int, default=0)
+  ap.add_argument("--out", default=None)
+  a = ap.parse_args(argv)
+  info = print_device()
+  policy, _ = load_policy(a.policy)
+  predict, _, _ = TRN.load_classifier(a.classifier)
+  cfg = dataclasses.replace(C.CollectConfig(), num_envs=a.envs, terrain=a.terrain, replans_per_chunk=a.replans,
+                            rollout_timeout_s=float(a.replans))
+  nav = NV.NavConfig(risk_weight=a.risk_weight, block_threshold=a.block_threshold)
+  key = jax.random.key(a.seed)
+  rows = {}
+  for name, kw in (("naive", {}), ("superedge", {"edge_model": NV.classifier_edge_model(predict), "nav": nav})):
+    col = C.make_collector(policy, cfg, **kw)
+    t0 = time.perf_counter()
+    edges, samples, rolls, state = jax.block_until_ready(col.run_chunk(key))
+    wall = time.perf_counter() - t0
+    r = summarize(col, edges, rolls)
+    r["wall_s_incl_compile"] = wall
+    r["planning_s_per_replan_all_envs"] = _plan_time(col, state, kw)
+    rows[name] = r
+    print(name, json.dumps(r), flush=True)
+  n, s = rows["naive"], rows["superedge"]
+  if n["fall_rate"] > 0:
+    print(f"fall rate x{s['fall_rate'] / n['fall_rate']:.2f}, success {n['success_rate']:.2f} -> {s['success_rate']:.2f}")
+  if a.out:
+    with open(a.out, "w") as f:
+      json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
+
+
+def _plan_time(col, state, kw):
+  """Warm wall-clock of one replan of all envs (the naive A* or the lazy SuperEdge planner)."""
+  from superedge_jax import graph as GR
+  from superedge_jax import planner as PL
+  g, e_cfg = col.graph, col.cfg.edges
+
+  def one(s):
+    xy = s.data.qpos[:2]
+    start = GR.nearest_node(g, xy)
+    if "edge_model" in kw:
+      return NV.superedge_plan(g, s.memory.points, s.memory.valid, xy, s.data.qpos[2], start, s.goal,
+                               kw["edge_model"], e_cfg, kw["nav"], col.cfg.max_path_len).plan.cost
+    return PL.astar(g, start, s.goal, g.edge_length, max_path_len=col.cfg.max_path_len).cost
+
+  f = jax.jit(jax.vmap(one))
+  jax.block_until_ready(f(state))
+  t0 = time.perf_counter()
+  jax.block_until_ready(f(state))
+  return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,84 @@
+"""SuperEdge as lazy edge evaluator: routes around what a classifier marks unsafe, and
+evaluates far fewer edges than the graph holds, alone and inside the collection loop."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from superedge_jax import collect as C
+from superedge_jax import edges as ED
+from superedge_jax import graph as GR
+from superedge_jax import navigate as NV
+from superedge_jax import planner as PL
+
+BOX = (-0.6, 0.6, -1.2, 1.2)  # x0, x1, y0, y1 of a 0.5 m tall block between start and goal
+CELL = 0.05
+
+
+def _tall_patch_model():
+  """Hand-made classifier: an edge is unsafe (p = 1) if its observed region rises 0.25 m."""
+  def predict(h, c, d):
+    return (jnp.max(jnp.where(c > 0, h, -jnp.inf), axis=(1, 2)) > 0.25).astype(jnp.float32)
+  return NV.EdgeModel(predict)
+
+
+def _world_points():
+  xs = np.arange(-4, 4, CELL) + CELL / 2
+  X, Y = np.meshgrid(xs, xs)
+  Z = np.where((X > BOX[0]) & (X < BOX[1]) & (Y > BOX[2]) & (Y < BOX[3]), 0.5, 0.0)
+  return jnp.asarray(np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1), jnp.float32)
+
+
+def _crosses_box(a, b, n=200):
+  t = np.linspace(0, 1, n)[:, None]
+  p = a + t * (b - a)
+  return np.any((p[:, 0] > BOX[0]) & (p[:, 0] < BOX[1]) & (p[:, 1] > BOX[2]) & (p[:, 1] < BOX[3]))
+
+
+@pytest.fixture(scope="module")
+def graph():
+  return GR.build_graph(4.0, GR.GraphConfig(num_nodes=200, k=8))
+
+
+def test_superedge_routes_around_the_obstacle_naive_goes_through(graph):
+  pts = _world_points()
+  valid = jnp.ones(pts.shape[0], bool)
+  nodes = np.asarray(graph.nodes)
+  start = int(np.argmin(np.linalg.norm(nodes - [-3.0, 0.0], axis=1)))
+  goal = int(np.argmin(np.linalg.norm(nodes - [3.0, 0.0], axis=1)))
+  ecfg = ED.EdgeConfig(half_side=0.5, grid=16)
+  naive = PL.astar(graph, start, goal, graph.edge_length)
+  res = jax.jit(lambda: NV.superedge_plan(graph, pts, valid, jnp.asarray(nodes[start]), 0.0, start, goal,
+                                          _tall_patch_model(), ecfg, NV.NavConfig()))()
+  assert bool(naive.found) and bool(res.plan.found)
+
+  def segments(p):
+    path = [int(i) for i in np.asarray(p.nodes) if i >= 0]
+    return [(nodes[i], nodes[j]) for i, j in zip(path[:-1], path[1:])]
+
+  assert any(_crosses_box(a, b) for a, b in segments(naive))
+  assert not any(_crosses_box(a, b) for a, b in segments(res.plan))
+  assert float(res.plan.cost) > float(naive.cost)  # the detour is longer
+  assert 0 < int(res.evaluations) < graph.num_edges // 4  # lazy: a small share of the graph
+
+
+def test_unobserved_edges_keep_their_optimistic_cost():
+  p = jnp.array([0.9, 0.9, 0.1])
+  length = jnp.array([1.0, 1.0, 1.0])
+  c = NV.edge_costs(p, length, jnp.array([True, False, True]), NV.NavConfig(risk_weight=4.0, block_cost=100.0))
+  np.testing.assert_allclose(np.asarray(c), [105.0, 1.0, 1.4], rtol=1e-6)
+  with pytest.raises(ValueError, match="block_threshold"):
+    NV.NavConfig(block_threshold=0.0).validate()
+
+
+def test_lazy_evaluator_in_the_collection_loop():
+  import test_collect as TC  # pytest puts tests/ on sys.path
+  cfg = dataclasses.replace(TC.CFG, rollout_timeout_s=0.3)
+  col = C.make_collector(TC._stand, cfg, TC.DIST, edge_model=_tall_patch_model(), nav=NV.NavConfig(min_points=0))
+  edges, samples, rolls, _ = col.run_chunk(jax.random.key(2))
+  ev = np.asarray(edges.evaluations)[..., 0]  # (envs, replans)
+  valid = np.asarray(edges.valid)[..., 0]
+  assert ev[valid].min() > 0 and ev.max() < col.graph.num_edges
+  assert np.asarray(rolls.end_time).max() > 0
