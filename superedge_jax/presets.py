@@ -60,8 +60,8 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.spec = ml_collections.ConfigDict({
       "height_scale": 0.3, "use_counts": True, "count_scale": 8.0, "distance_scale": 5.0, "cost_scale": 10000.0,
   })
-  c.video = ml_collections.ConfigDict({"enabled": True, "robots": 4, "seconds": 6.0, "width": 480, "height": 360,
-                                       "fps": 25})
+  c.video = ml_collections.ConfigDict({"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240,
+                                       "fps": 10})
   if preset == "tiny":
     c.collect.terrain, c.test_terrain = "tiny_train", "tiny_test"
     c.collect.update({"num_envs": 2, "replans_per_chunk": 3, "control_per_replan": 10, "lidar_every": 5,
