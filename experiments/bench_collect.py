@@ -15,12 +15,10 @@ import dataclasses
 import time
 
 import jax
-import numpy as np
 
 from experiments.bench_physics import make_batch
 from experiments.common import device_memory_bytes, print_device, save_results, timed
 from superedge_jax import collect as C
-from superedge_jax import lidar as LI
 from superedge_jax import scene as S
 from superedge_jax.locomotion import load_policy
 

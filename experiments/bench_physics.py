@@ -10,11 +10,9 @@ compile time and device memory, from warm calls only (the first call compiles).
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from experiments.common import device_memory_bytes, print_device, save_results, timed
 from superedge_jax import scene as S
