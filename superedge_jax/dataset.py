@@ -51,6 +51,11 @@ def chunk_paths(path):
   return [path] if path.is_file() else sorted(path.glob("chunk_*.npz"))
 
 
+def load_chunks(path):
+  """(files, per-chunk dicts of every array, extra fields included), each chunk validated."""
+  return _load_all(path)
+
+
 def _load_all(path):
   files = chunk_paths(path)
   if not files:

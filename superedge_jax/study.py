@@ -87,8 +87,7 @@ def _subset(batch_dir: Path, n, key, out: Path) -> Path:
   """A random subset of n examples of a dataset (all when n is None or larger), as one chunk."""
   if n is None:
     return batch_dir
-  files = DS.chunk_paths(batch_dir)
-  parts = [dict(np.load(f, allow_pickle=False)) for f in files]
+  _, parts = DS.load_chunks(batch_dir)
   keys = [k for k in parts[0] if all(k in p and np.ndim(p[k]) >= 1 and len(p[k]) == len(p["label"]) for p in parts)]
   data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
   total = len(data["label"])
@@ -181,7 +180,10 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
     return {"path": None, "note": "disabled (config.video.enabled=False)"}
   from superedge_jax import render
   n = int(c.video.robots)
-  steps = max(1, int(round(float(c.video.seconds) / (ccfg.control_per_replan * 0.02))))
+  from superedge_jax import scene as S
+  from superedge_jax.locomotion import env as E
+  ctrl_dt = E.EnvConfig().n_substeps * S.SceneConfig().timestep
+  steps = max(1, int(round(float(c.video.seconds) / (ccfg.control_per_replan * ctrl_dt))))
   vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True)
   try:
     col = C.make_collector(policy, vcfg)
