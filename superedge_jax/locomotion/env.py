@@ -42,13 +42,13 @@ class RewardScales:
   tracking_ang_vel: float = 0.8
   lin_vel_z: float = -2.0
   ang_vel_xy: float = -0.05
-  orientation: float = -5.0
-  torques: float = -0.0002
+  orientation: float = -1.0
+  torques: float = -0.00002
   action_rate: float = -0.01
-  feet_air_time: float = 0.2
+  feet_air_time: float = 0.5
   foot_slip: float = -0.1
   stand_still: float = -0.5
-  termination: float = -1.0
+  termination: float = -1.0       # once per episode, not times dt, added after the clip below
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +64,9 @@ class EnvConfig:
   turn_only_prob: float = 0.1
   command_period: int = 250        # control steps between command resamples (5 s)
   spawn_range: float = 6.0         # spawn xy uniformly in [-r, r]^2, m
+  only_positive_rewards: bool = True  # clip the shaped reward of a step at 0 (as legged_gym
+                                      # does): with a negative per-step reward the policy
+                                      # learns that ending the episode early pays
   rewards: RewardScales = RewardScales()
   fall: F.FallConfig = F.FallConfig()
 
@@ -164,8 +167,10 @@ class AnymalJoystick(Env):
     done = fell | out | nan
     terms = self._rewards(data, action, info, feet, dt, contact, first, done & ~out)
     scales = dataclasses.asdict(c.rewards)
-    reward = sum(terms[k] * scales[k] for k in scales) * dt
-    reward = jnp.where(nan, 0.0, jnp.clip(reward, -10.0, 10.0))
+    shaped = sum(terms[k] * scales[k] for k in scales if k != "termination") * dt
+    shaped = jnp.maximum(shaped, 0.0) if c.only_positive_rewards else shaped
+    reward = jnp.clip(shaped + scales["termination"] * terms["termination"], -10.0, 10.0)
+    reward = jnp.where(nan, 0.0, reward)
     info["feet_air_time"] = info["feet_air_time"] * ~contact
     info["last_contact"] = contact
     info["last_act"] = action
