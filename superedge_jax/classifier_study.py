@@ -54,6 +54,7 @@ def train_config(config, model: str) -> TR.TrainConfig:
   return TR.TrainConfig(model=model, loss=t.loss, pos_weight=pw, learning_rate=float(t.learning_rate),
                         weight_decay=float(t.weight_decay), batch_size=int(t.batch_size), epochs=int(t.epochs),
                         patience=int(t.patience), val_fraction=float(t.val_fraction), seed=int(t.seed),
+                        devices=int(t.get("devices", 0)),
                         spec=TR.InputSpec(**config.spec.to_dict())).validate()
 
 

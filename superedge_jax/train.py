@@ -59,6 +59,7 @@ class TrainConfig:
   patience: int = 5
   val_fraction: float = 0.2
   seed: int = 0
+  devices: int = 0              # data-parallel over this many local devices (0: all of them)
   spec: InputSpec = InputSpec()
 
   def validate(self):
@@ -75,6 +76,8 @@ class TrainConfig:
       raise ValueError(f"train.val_fraction must be in (0, 1), got {self.val_fraction}")
     if not self.learning_rate > 0:
       raise ValueError(f"train.learning_rate must be > 0, got {self.learning_rate}")
+    if int(self.devices) < 0:
+      raise ValueError(f"train.devices must be >= 0 (0: all local devices), got {self.devices}")
     return self
 
 
@@ -127,13 +130,34 @@ def make_optimizer(cfg: TrainConfig):
   return optax.adamw(cfg.learning_rate, weight_decay=cfg.weight_decay)
 
 
-def train_epoch(model, tx, loss: str, batch_size: int, state: TrainState, x, aux, y, w, perm):
-  """One pass over the (permuted) data as a ``lax.scan`` of jitted steps; drops the remainder."""
+def batch_sharding(batch_size: int, devices: int = 0):
+  """Minibatches split along their first axis over a one-axis mesh ``("batch",)`` of the
+  first ``devices`` local devices (0: all); None for one device. Parameters and optimiser
+  state stay replicated, so each step is plain data parallelism (XLA all-reduces the
+  gradient)."""
+  avail = jax.local_devices()
+  n = len(avail) if int(devices) == 0 else int(devices)
+  if n > len(avail):
+    raise ValueError(f"train.devices={devices} exceeds the {len(avail)} local devices")
+  if n == 1:
+    return None
+  if batch_size % n:
+    raise ValueError(f"train.batch_size={batch_size} must be a multiple of the {n} devices it is split over")
+  mesh = jax.sharding.Mesh(np.array(avail[:n]), ("batch",))
+  return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def train_epoch(model, tx, loss: str, batch_size: int, state: TrainState, x, aux, y, w, perm, shard=None):
+  """One pass over the (permuted) data as a ``lax.scan`` of jitted steps; drops the remainder.
+  ``shard``: a :func:`batch_sharding` to split each minibatch over devices."""
   nb = perm.shape[0] // batch_size
   idx = perm[: nb * batch_size].reshape(nb, batch_size)
 
   def step(st, ib):
-    l, g = jax.value_and_grad(loss_value, argnums=1)(model, st.params, x[ib], aux[ib], y[ib], w[ib], loss)
+    xb, ab, yb, wb = x[ib], aux[ib], y[ib], w[ib]
+    if shard is not None:
+      xb, ab, yb, wb = (jax.lax.with_sharding_constraint(a, shard) for a in (xb, ab, yb, wb))
+    l, g = jax.value_and_grad(loss_value, argnums=1)(model, st.params, xb, ab, yb, wb, loss)
     upd, opt = tx.update(g, st.opt_state, st.params)
     return TrainState(optax.apply_updates(st.params, upd), opt, st.step + 1), l
 
@@ -178,7 +202,8 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
   state = TrainState(params, tx.init(params), jnp.int32(0))
   xt, at, yt, wt = x[tr], aux[tr], y[tr], w[tr]
   xv, av, yv, wv = x[va], aux[va], y[va], w[va]
-  epoch_fn = jax.jit(lambda st, p: train_epoch(model, tx, cfg.loss, cfg.batch_size, st, xt, at, yt, wt, p))
+  shard = batch_sharding(cfg.batch_size, cfg.devices)
+  epoch_fn = jax.jit(lambda st, p: train_epoch(model, tx, cfg.loss, cfg.batch_size, st, xt, at, yt, wt, p, shard))
   val_fn = jax.jit(lambda p: loss_value(model, p, xv, av, yv, wv, cfg.loss))
   best, best_params, best_epoch, bad, history = np.inf, params, 0, 0, []
   t_train, seen = 0.0, 0

@@ -1,0 +1,39 @@
+"""Classifier training data-parallel over 2 (fake CPU) devices gives the parameters of a
+1-device run for the same seed, and a batch size that does not split is refused."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SCRIPT = r"""
+import json, jax, numpy as np
+from superedge_jax import synthetic as SY, train as TR
+assert len(jax.local_devices()) == 2, jax.local_devices()
+data = SY.make_synthetic(jax.random.key(0), 96, grid=8, max_lookahead=3)
+out = {}
+for d in (1, 2):
+  r = TR.fit(TR.TrainConfig(model="cnn", epochs=3, patience=3, batch_size=16, devices=d), data)
+  out[d] = [np.asarray(x).ravel().tolist() for x in jax.tree.leaves(r.params)]
+  out[f"loss{d}"] = [h["val_loss"] for h in r.history]
+diff = max(float(np.max(np.abs(np.array(a) - np.array(b)))) for a, b in zip(out[1], out[2]))
+try:
+  TR.fit(TR.TrainConfig(model="cnn", epochs=1, batch_size=15, devices=2), data)
+  err = ""
+except ValueError as e:
+  err = str(e)
+print(json.dumps({"diff": diff, "loss1": out["loss1"], "loss2": out["loss2"], "err": err}))
+"""
+
+
+def test_two_device_classifier_training_matches_one_device():
+  env = dict(os.environ, JAX_PLATFORMS="cpu")
+  env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
+  r = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+  assert r.returncode == 0, r.stderr[-3000:]
+  res = json.loads(r.stdout.strip().splitlines()[-1])
+  assert res["diff"] < 1e-4, res
+  assert max(abs(a - b) for a, b in zip(res["loss1"], res["loss2"])) < 1e-4, res
+  assert "batch_size=15" in res["err"] and "2 devices" in res["err"], res["err"]
