@@ -4,13 +4,20 @@
   python -m experiments.collect --config.collect.num_envs=2 --config.collect.replans_per_chunk=4 \
       --config.num_chunks=1 --config.out=/tmp/ds                # CPU smoke
 Re-running the same command after an interrupt skips the chunks already written.
+Several hosts: start the same command on each with ``--config.distributed.num_processes=N
+--config.distributed.process_id=i --config.distributed.coordinator=host0:port`` (or
+``--config.distributed.auto=True`` where ``jax.distributed.initialize()`` finds the
+cluster itself, e.g. SLURM); each process runs its share of the chunks into the shared
+``--config.out``, and process 0 writes the summary after all are done.
 """
 import json
 
 from absl import app, logging
 from ml_collections import config_flags
 
-from experiments.common import enable_compile_cache
+import jax
+
+from experiments.common import enable_compile_cache, init_distributed, wait_for_all_processes
 from superedge_jax import collect as C
 from superedge_jax import dataset as DS
 from superedge_jax.locomotion import load_policy
@@ -23,6 +30,7 @@ def main(argv):
   logging.set_verbosity(logging.WARNING)
   cfg = _CONFIG.value
   enable_compile_cache(cfg.compile_cache)
+  distributed = init_distributed(cfg.distributed)
   ccfg = C.config_from_dict(cfg)
   if cfg.policy == "zero":  # a standing stand-in for tests and smoke runs, never a default
     policy = lambda obs: 0.0 * obs[:12]  # noqa: E731
@@ -30,6 +38,10 @@ def main(argv):
     policy, _ = load_policy(cfg.policy or None)
   col = C.make_collector(policy, ccfg)
   C.collect(col, cfg.out, cfg.num_chunks, cfg.seed)
+  if distributed:
+    wait_for_all_processes("collect_done", cfg.distributed.barrier_timeout_s)
+    if jax.process_index() != 0:
+      return
   summary = DS.summarize(cfg.out)
   print(json.dumps(summary, indent=2))
 

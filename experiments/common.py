@@ -58,3 +58,34 @@ def save_results(path, info, rows) -> None:
 
 
 from superedge_jax.cache import enable_compile_cache  # noqa: E402,F401  (re-exported for the scripts)
+
+
+def init_distributed(d) -> bool:
+  """``jax.distributed.initialize`` from a config section ``distributed`` (auto, coordinator,
+  num_processes, process_id); True when several processes take part. Values are checked."""
+  n, i = int(d.num_processes), int(d.process_id)
+  if d.auto:
+    jax.distributed.initialize()
+    return _local_default()
+  if n < 1 or not 0 <= i < n:
+    raise ValueError(f"distributed.num_processes={n} must be >= 1 and distributed.process_id={i} in [0, {n})")
+  if n == 1:
+    return False
+  if not d.coordinator or ":" not in d.coordinator:
+    raise ValueError(f"distributed.coordinator must be 'host:port' with num_processes={n}, got {d.coordinator!r}")
+  jax.distributed.initialize(coordinator_address=d.coordinator, num_processes=n, process_id=i)
+  return _local_default()
+
+
+def _local_default() -> bool:
+  # each process computes on its own devices only (its chunks); arrays created without a
+  # device would otherwise go to jax.devices()[0], which belongs to process 0
+  jax.config.update("jax_default_device", jax.local_devices()[0])
+  return jax.process_count() > 1
+
+
+def wait_for_all_processes(name: str, timeout_s: float):
+  """A barrier of the ``jax.distributed`` coordination service (no device collective, so
+  processes may arrive hours apart, up to ``timeout_s``)."""
+  from jax._src import distributed
+  distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))

@@ -162,8 +162,10 @@ class Collector(NamedTuple):
 
 
 def env_sharding(num_envs: int, devices=None):
-  """Envs split evenly over the local devices along a one-axis mesh ``("envs",)``."""
-  devices = list(devices or jax.devices())
+  """Envs split evenly over the local devices along a one-axis mesh ``("envs",)``. Local
+  only: with several processes (``jax.distributed``) each runs its own chunks, see
+  :func:`collect`."""
+  devices = list(devices or jax.local_devices())
   if num_envs % len(devices):
     raise ValueError(f"collect.num_envs={num_envs} must be a multiple of the number of devices "
                      f"({len(devices)}): each device runs the same number of envs")
@@ -197,7 +199,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   ctrl_dt = env.cfg.n_substeps * sc.timestep
   default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
   q_stand = jnp.asarray(scene.qpos_standing, jnp.float32)
-  template = jax.device_put(mjx.make_data(sys))
+  template = jax.device_put(mjx.make_data(sys, device=jax.local_devices()[0]))  # this process's own device
   floor = sc.z_min - sc.base_depth
   mem_cfg, e_cfg, tr_cfg = cfg.memory, cfg.edges, cfg.tracker
   K, L = cfg.lookahead_edges, cfg.max_path_len
@@ -415,9 +417,26 @@ def rollout_counts(rolls: RolloutRecord, edges: EdgeRecord = None) -> dict:
   return {name: int(((out == code) & used).sum()) for code, name in enumerate(OUTCOMES)}
 
 
-def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: bool = True, log=print) -> dict:
+def resident_mb():
+  """This process's resident memory now (MB, from /proc/self/statm), None where unavailable."""
+  try:
+    import os
+    with open("/proc/self/statm") as f:
+      return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+  except (OSError, ValueError, IndexError):
+    return None
+
+
+def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: bool = True, log=print,
+            process_index: int = None, process_count: int = None) -> dict:
   """Runs chunks ``0 .. num_chunks-1`` into ``out_dir`` (one ``chunk_NNNNN.npz`` each, written
-  atomically), skipping chunks already there: a re-run after an interrupt resumes."""
+  atomically), skipping chunks already there: a re-run after an interrupt resumes.
+
+  Several processes (hosts, after ``jax.distributed.initialize``; by default
+  ``jax.process_index()`` of ``jax.process_count()``) share one ``out_dir``: process ``i``
+  runs the chunks ``c`` with ``c % count == i`` on its local devices. Chunk keys depend on
+  the seed and the chunk index only, so the dataset is the same for any number of
+  processes and devices. Process ``i > 0`` writes its run log as ``collect.<i>.json``."""
   import json
   import time
   from pathlib import Path
@@ -428,9 +447,14 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     raise ValueError(f"collect num_chunks must be >= 1, got {num_chunks}")
   out_dir = Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
+  pi = jax.process_index() if process_index is None else int(process_index)
+  pc = jax.process_count() if process_count is None else int(process_count)
+  if not 0 <= pi < pc:
+    raise ValueError(f"collect process_index={pi} must be in [0, process_count={pc})")
   root = jax.random.key(int(seed))
-  todo = [c for c in range(int(num_chunks)) if not (out_dir / f"chunk_{c:05d}.npz").exists()]
-  log(f"collect: {num_chunks - len(todo)} of {num_chunks} chunks already in {out_dir}")
+  mine = [c for c in range(int(num_chunks)) if c % pc == pi]
+  todo = [c for c in mine if not (out_dir / f"chunk_{c:05d}.npz").exists()]
+  log(f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}")
   bar = None
   if progress:
     from tqdm import tqdm
@@ -446,7 +470,7 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
     dt = time.perf_counter() - t0
     st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
-          "rollouts": counts}
+          "rollouts": counts, "rss_mb": resident_mb()}
     stats.append(st)
     if bar is not None:
       bar.update(1)
@@ -455,8 +479,9 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     bar.close()
   meta = {"num_chunks": int(num_chunks), "seed": int(seed), "terrain": col.dist.name,
           "families": list(col.dist.family_names), "outcomes": list(OUTCOMES),
-          "config": dataclasses.asdict(col.cfg), "this_run": stats}
-  (out_dir / "collect.json").write_text(json.dumps(meta, indent=2, default=str))
+          "config": dataclasses.asdict(col.cfg), "process": [pi, pc], "this_run": stats}
+  name = "collect.json" if pi == 0 else f"collect.{pi}.json"
+  (out_dir / name).write_text(json.dumps(meta, indent=2, default=str))
   return meta
 
 

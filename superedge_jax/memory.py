@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 POLICIES = ("ring", "voxel")
-_EMPTY = jnp.int32(-1)
+_EMPTY = -1  # a Python constant: no device array (and no backend start) at import
 
 
 @dataclasses.dataclass(frozen=True)

@@ -4,6 +4,8 @@ The sections (collect, lidar, memory, edges, graph, tracker, fall) are the main 
 ``superedge_jax.presets.collect_sections``; the defaults here are GPU-sized. CPU smoke:
 --config.collect.num_envs=2 --config.collect.replans_per_chunk=4 --config.num_chunks=1.
 """
+import ml_collections
+
 from superedge_jax.presets import collect_sections
 
 
@@ -14,6 +16,9 @@ def get_config():
   c.seed = 0
   c.policy = ""                 # locomotion policy .npz ("" = the shipped policy; "zero": standing stand-in)
   c.compile_cache = ""          # persistent XLA cache ("" = ~/.cache/superedge_jax/jax)
+  c.distributed = ml_collections.ConfigDict({  # several processes / hosts (jax.distributed)
+      "auto": False, "coordinator": "", "num_processes": 1, "process_id": 0,
+      "barrier_timeout_s": 24 * 3600.0})
   c.collect.num_envs = 4096
   c.collect.replans_per_chunk = 40
   return c

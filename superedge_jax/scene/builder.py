@@ -117,7 +117,7 @@ def build_scene(cfg: Optional[SceneConfig] = None, heightfield: Optional[HeightF
   G = mujoco.mjtObj.mjOBJ_GEOM
   key = mj_model.key("standing")
   return Scene(
-      cfg=cfg, mj_model=mj_model, mjx_model=mjx.put_model(mj_model, impl="jax"),
+      cfg=cfg, mj_model=mj_model, mjx_model=mjx.put_model(mj_model, device=jax.local_devices()[0], impl="jax"),
       terrain_geom=name(G, "terrain"), base_body=name(mujoco.mjtObj.mjOBJ_BODY, "base"),
       lidar_site=name(mujoco.mjtObj.mjOBJ_SITE, "lidar"),
       foot_geoms=tuple(name(G, f"{l}_FOOT") for l in anymal_c.LEGS),
