@@ -37,3 +37,25 @@ def test_two_device_classifier_training_matches_one_device():
   assert res["diff"] < 1e-4, res
   assert max(abs(a - b) for a, b in zip(res["loss1"], res["loss2"])) < 1e-4, res
   assert "batch_size=15" in res["err"] and "2 devices" in res["err"], res["err"]
+
+
+def test_distributed_config_is_checked_before_joining():
+  import ml_collections
+  import pytest
+
+  from experiments.common import init_distributed
+  base = {"auto": False, "coordinator": "", "num_processes": 1, "process_id": 0, "barrier_timeout_s": 10.0}
+  assert init_distributed(ml_collections.ConfigDict(base)) is False  # one process: nothing to join
+  with pytest.raises(ValueError, match="process_id=2"):
+    init_distributed(ml_collections.ConfigDict({**base, "num_processes": 2, "process_id": 2}))
+  with pytest.raises(ValueError, match="coordinator"):
+    init_distributed(ml_collections.ConfigDict({**base, "num_processes": 2, "coordinator": "nohost"}))
+
+
+def test_batch_sharding_checks_device_counts():
+  import pytest
+
+  from superedge_jax import train as TR
+  assert TR.batch_sharding(16, 1) is None
+  with pytest.raises(ValueError, match="train.devices=99"):
+    TR.batch_sharding(16, 99)
