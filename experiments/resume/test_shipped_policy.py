@@ -1,0 +1,56 @@
+"""The locomotion policy shipped in the package (issue 3): it loads without the training
+code, walks on flat ground under a forward command and stands still under a zero command.
+MJX on CPU, one compiled rollout of 4 s shared by the tests."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from superedge_jax import scene as S
+from superedge_jax.locomotion import env as E
+from superedge_jax.locomotion import load_policy
+from superedge_jax.locomotion.evaluation import command_rollout
+from superedge_jax.locomotion.policy_io import SHIPPED
+
+SECONDS = 4.0
+
+
+@pytest.fixture(scope="module")
+def shipped():
+  return load_policy()
+
+
+@pytest.fixture(scope="module")
+def rollouts(shipped):
+  policy, _ = shipped
+  scene = S.build_scene(S.SceneConfig(size=(6.0, 6.0)))
+  env = E.AnymalJoystick(scene)
+  hdata = scene.mjx_model.hfield_data  # the scene's default: flat ground at z = 0
+  steps = int(round(SECONDS / (env.cfg.n_substeps * scene.cfg.timestep)))
+  commands = jnp.array([[0.8, 0.0, 0.0], [0.0, 0.0, 0.0]], jnp.float32)
+  run = jax.jit(jax.vmap(lambda c, k: command_rollout(env, policy, hdata, c, jnp.float32(0.0), k, steps, 50)))
+  fell, err, _, xy = run(commands, jax.random.split(jax.random.key(0), 2))
+  start = np.asarray(scene.qpos_standing[:2])
+  return np.asarray(fell), np.asarray(err), np.asarray(xy) - start
+
+
+def test_shipped_policy_loads_and_is_jittable(shipped):
+  policy, meta = shipped
+  assert SHIPPED.exists() and SHIPPED.stat().st_size < 5_000_000
+  assert meta["observation_size"] == E.OBS_SIZE and meta["action_size"] == E.ACT_SIZE
+  assert meta["trained_steps"] > 0
+  act = jax.jit(jax.vmap(policy))(jnp.zeros((3, E.OBS_SIZE)))
+  assert act.shape == (3, E.ACT_SIZE) and bool(jnp.all(jnp.isfinite(act)))
+
+
+def test_walks_two_metres_in_four_seconds_at_0_8_m_s(rollouts):
+  fell, err, moved = rollouts
+  assert not fell[0]
+  assert moved[0, 0] >= 2.0, f"walked only {moved[0]} m in {SECONDS} s"
+  assert abs(moved[0, 1]) < 0.5 * moved[0, 0]
+
+
+def test_stands_still_under_a_zero_command(rollouts):
+  fell, _, moved = rollouts
+  assert not fell[1]
+  assert np.linalg.norm(moved[1]) < 0.3, f"drifted {moved[1]} m"
