@@ -52,6 +52,8 @@ def main(argv=None):
   ap.add_argument("--block_threshold", type=float, default=0.5)
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--out", default=None)
+  ap.add_argument("--resume_dir", default=None,
+                  help="write each planner's result here as soon as it is done; a re-run skips those")
   a = ap.parse_args(argv)
   info = print_device()
   policy, _ = load_policy(a.policy)
@@ -60,8 +62,10 @@ def main(argv=None):
                             rollout_timeout_s=float(a.replans))
   nav = NV.NavConfig(risk_weight=a.risk_weight, block_threshold=a.block_threshold)
   key = jax.random.key(a.seed)
-  rows = {}
-  for name, kw in (("naive", {}), ("superedge", {"edge_model": NV.classifier_edge_model(predict), "nav": nav})):
+  planners = {"naive": {}, "superedge": {"edge_model": NV.classifier_edge_model(predict), "nav": nav}}
+
+  def run(name):
+    kw = planners[name]
     col = C.make_collector(policy, cfg, **kw)
     t0 = time.perf_counter()
     edges, samples, rolls, state = jax.block_until_ready(col.run_chunk(key))
@@ -69,14 +73,46 @@ def main(argv=None):
     r = summarize(col, edges, rolls)
     r["wall_s_incl_compile"] = wall
     r["planning_s_per_replan_all_envs"] = _plan_time(col, state, kw)
-    rows[name] = r
     print(name, json.dumps(r), flush=True)
+    return r
+
+  same = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir")}  # what the results depend on
+  rows = resumable_results(list(planners), run, a.resume_dir, same)
   n, s = rows["naive"], rows["superedge"]
   if n["fall_rate"] > 0:
     print(f"fall rate x{s['fall_rate'] / n['fall_rate']:.2f}, success {n['success_rate']:.2f} -> {s['success_rate']:.2f}")
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
+
+
+def resumable_results(names, run, resume_dir, config: dict) -> dict:
+  """``{name: run(name)}``, each result written atomically to ``resume_dir/<name>.json`` with
+  ``config`` as soon as it exists; names already there (for the same config) are loaded,
+  not re-run. A file that is unreadable or from another config raises, naming it."""
+  from pathlib import Path
+  out = {}
+  d = Path(resume_dir) if resume_dir else None
+  if d is not None:
+    d.mkdir(parents=True, exist_ok=True)
+  for name in names:
+    f = d / f"{name}.json" if d is not None else None
+    if f is not None and f.exists():
+      try:
+        saved = json.loads(f.read_text())
+        result, cfg = saved["result"], saved["config"]
+      except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ValueError(f"navigation result {f} is corrupt ({e}); delete it to re-run {name!r}") from e
+      if cfg != config:
+        raise ValueError(f"navigation result {f} was written with another config; use another --resume_dir")
+      out[name] = result
+      continue
+    out[name] = run(name)
+    if f is not None:
+      tmp = f.with_suffix(".tmp")
+      tmp.write_text(json.dumps({"config": config, "result": out[name]}, indent=2))
+      tmp.replace(f)
+  return out
 
 
 def _plan_time(col, state, kw):

@@ -82,3 +82,27 @@ def test_lazy_evaluator_in_the_collection_loop():
   valid = np.asarray(edges.valid)[..., 0]
   assert ev[valid].min() > 0 and ev.max() < col.graph.num_edges
   assert np.asarray(rolls.end_time).max() > 0
+
+
+def test_navigation_results_resume_per_planner(tmp_path):
+  from experiments.navigate import resumable_results
+  calls = []
+
+  def run(name):
+    calls.append(name)
+    if name == "superedge" and len(calls) == 2:
+      raise KeyboardInterrupt  # the run is killed while the second planner runs
+    return {"success_rate": 0.5 if name == "naive" else 0.75}
+
+  cfg = {"envs": 4, "seed": 0}
+  with pytest.raises(KeyboardInterrupt):
+    resumable_results(["naive", "superedge"], run, tmp_path, cfg)
+  assert (tmp_path / "naive.json").exists() and not (tmp_path / "superedge.json").exists()
+  rows = resumable_results(["naive", "superedge"], run, tmp_path, cfg)
+  assert calls == ["naive", "superedge", "superedge"]  # naive was not run again
+  assert rows == {"naive": {"success_rate": 0.5}, "superedge": {"success_rate": 0.75}}
+  with pytest.raises(ValueError, match="another config"):
+    resumable_results(["naive"], run, tmp_path, {"envs": 8, "seed": 0})
+  (tmp_path / "naive.json").write_text("{not json")
+  with pytest.raises(ValueError, match="naive.json"):
+    resumable_results(["naive"], run, tmp_path, cfg)
