@@ -17,10 +17,9 @@ from ml_collections import config_flags
 
 import jax
 
-from experiments.common import enable_compile_cache, init_distributed, wait_for_all_processes
+from experiments.common import enable_compile_cache, init_distributed, policy_from_flag, wait_for_all_processes
 from superedge_jax import collect as C
 from superedge_jax import dataset as DS
-from superedge_jax.locomotion import load_policy
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/collect.py", lock_config=True)
 
@@ -32,11 +31,7 @@ def main(argv):
   enable_compile_cache(cfg.compile_cache)
   distributed = init_distributed(cfg.distributed)
   ccfg = C.config_from_dict(cfg)
-  if cfg.policy == "zero":  # a standing stand-in for tests and smoke runs, never a default
-    policy = lambda obs: 0.0 * obs[:12]  # noqa: E731
-  else:
-    policy, _ = load_policy(cfg.policy or None)
-  col = C.make_collector(policy, ccfg)
+  col = C.make_collector(policy_from_flag(cfg.policy), ccfg)
   C.collect(col, cfg.out, cfg.num_chunks, cfg.seed)
   if distributed:
     wait_for_all_processes("collect_done", cfg.distributed.barrier_timeout_s)

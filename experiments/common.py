@@ -39,9 +39,22 @@ def timed(fn, *args, repeats=3):
 
 
 def write_json(path, obj):
+  """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
+  leaves the old file or the new one, never half of one."""
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-  with open(path, "w") as f:
+  tmp = f"{path}.tmp"
+  with open(tmp, "w") as f:
     json.dump(obj, f, indent=2)
+  os.replace(tmp, path)
+
+
+def policy_from_flag(name: str):
+  """The locomotion policy a script's ``policy`` flag names: "zero" is a standing stand-in
+  for tests and smoke runs (never a default), "" the shipped policy, else a policy file."""
+  if name == "zero":
+    return lambda obs: 0.0 * obs[:12]
+  from superedge_jax.locomotion import load_policy
+  return load_policy(name or None)[0]
 
 
 def print_device() -> dict:

@@ -17,7 +17,7 @@ import time
 import jax
 import numpy as np
 
-from experiments.common import print_device
+from experiments.common import print_device, write_json
 from superedge_jax import collect as C
 from superedge_jax import navigate as NV
 from superedge_jax import train as TRN
@@ -109,9 +109,7 @@ def resumable_results(names, run, resume_dir, config: dict) -> dict:
       continue
     out[name] = run(name)
     if f is not None:
-      tmp = f.with_suffix(".tmp")
-      tmp.write_text(json.dumps({"config": config, "result": out[name]}, indent=2))
-      tmp.replace(f)
+      write_json(f, {"config": config, "result": out[name]})
   return out
 
 

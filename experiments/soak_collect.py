@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.common import enable_compile_cache, print_device
+from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
 from superedge_jax import collect as C
 
 
@@ -31,14 +31,9 @@ def main():
                   "max_path_len": 24},
       "lidar": {"azimuth_steps": 24, "max_range": 5.0}, "memory": {"capacity": 1024},
       "graph": {"num_nodes": 60, "goal_band": 1.0}, "edges": {"min_samples": 2}})
-  if a.policy == "zero":
-    policy = lambda obs: 0.0 * obs[:12]  # noqa: E731
-  else:
-    from superedge_jax.locomotion import load_policy
-    policy, _ = load_policy(a.policy or None)
   out = Path(a.out)
   shutil.rmtree(out / "dataset", ignore_errors=True)
-  col = C.make_collector(policy, cfg)
+  col = C.make_collector(policy_from_flag(a.policy), cfg)
   meta = C.collect(col, out / "dataset", a.chunks, seed=0, progress=False, log=lambda *_: None)
   st = meta["this_run"]
   rss = np.array([s["rss_mb"] for s in st], float)
@@ -50,8 +45,7 @@ def main():
          "rss_mb_max": float(rss.max()), "rss_growth_mb_per_chunk_second_half": slope,
          "wall_s_per_chunk_median": float(np.median([s["wall_s"] for s in st[1:]])) if len(st) > 1 else None,
          "per_chunk": [{"chunk": s["chunk"], "rss_mb": s["rss_mb"], "wall_s": s["wall_s"]} for s in st]}
-  out.mkdir(parents=True, exist_ok=True)
-  (out / "soak.json").write_text(json.dumps(res, indent=2))
+  write_json(out / "soak.json", res)
   print(json.dumps({k: v for k, v in res.items() if k != "per_chunk"}, indent=2))
 
 
