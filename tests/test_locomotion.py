@@ -60,11 +60,17 @@ def test_env_reset_step_through_brax_wrappers(scene):
   rand = functools.partial(E.randomize, scene=scene, rng=jax.random.split(jax.random.PRNGKey(0), 3))
   wenv = W.wrap(env, episode_length=50, action_repeat=1, randomization_fn=rand)
   state = jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(1), 3))
-  assert state.obs.shape == (3, E.OBS_SIZE)
+  assert state.obs["state"].shape == (3, E.OBS_SIZE)  # the policy's input
+  assert state.obs["privileged_state"].shape == (3, E.PRIVILEGED_SIZE)  # the critic's
   step = jax.jit(wenv.step)
   for _ in range(10):
     state = step(state, jnp.zeros((3, E.ACT_SIZE)))
-  assert np.all(np.isfinite(np.asarray(state.obs)))
+  assert all(np.all(np.isfinite(np.asarray(o))) for o in state.obs.values())
+  # the critic's copy is the policy's without noise, then what the robot cannot sense
+  clean = np.asarray(state.obs["privileged_state"][:, :E.OBS_SIZE])
+  assert 0 < np.abs(np.asarray(state.obs["state"]) - clean).max() <= env.cfg.obs_noise + 1e-6
+  height = np.asarray(state.obs["privileged_state"][:, E.OBS_SIZE + 3])
+  assert np.all((height > 0.3) & (height < 0.8)), height  # the standing base above its ground
   assert np.all(np.asarray(state.done) == 0)  # standing still on mild ground does not fall
   # each env walks on its own terrain, drawn at reset and carried in the state
   hd = np.asarray(state.info["hdata"])
@@ -96,6 +102,32 @@ def test_policy_save_load_round_trip(tmp_path):
   (tmp_path / "bad.npz").write_bytes(b"garbage")
   with pytest.raises(ValueError, match="bad.npz"):
     policy_io.load_policy(tmp_path / "bad.npz")
+
+
+def test_exported_policy_of_an_asymmetric_critic_matches_brax(tmp_path):
+  """Trained with a dict observation (policy "state", critic "privileged_state"), the
+  exported file holds the policy's normaliser only and acts as Brax's policy on the dict."""
+  from brax.training import acme
+  from brax.training.acme import running_statistics
+  from brax.training.agents.ppo import networks as ppo_networks
+  sizes = {"state": (E.OBS_SIZE,), "privileged_state": (E.PRIVILEGED_SIZE,)}
+  nets = ppo_networks.make_ppo_networks(sizes, E.ACT_SIZE, preprocess_observations_fn=running_statistics.normalize,
+                                        policy_hidden_layer_sizes=(16, 16), value_hidden_layer_sizes=(16,),
+                                        policy_obs_key="state", value_obs_key="privileged_state")
+  spec = {k: acme.specs.Array(v, jnp.dtype("float32")) for k, v in sizes.items()}
+  norm = running_statistics.init_state(spec)
+  batch = {k: 3.0 + 2.0 * jax.random.normal(jax.random.key(i), (64,) + v) for i, (k, v) in enumerate(sizes.items())}
+  norm = running_statistics.update(norm, batch)
+  pol = nets.policy_network.init(jax.random.PRNGKey(0))
+  obs = {k: jax.random.normal(jax.random.key(7 + i), (5,) + v) for i, (k, v) in enumerate(sizes.items())}
+  ref, _ = ppo_networks.make_inference_fn(nets)((norm, pol), deterministic=True)(obs, jax.random.PRNGKey(0))
+  meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, "policy_hidden_layer_sizes": [16, 16],
+          "value_hidden_layer_sizes": [16]}
+  path = policy_io.save_policy(tmp_path / "p.npz", policy_io.policy_normalizer(norm), pol, meta)
+  with np.load(path) as z:
+    assert not any("privileged" in k for k in z.files)
+  policy, _ = policy_io.load_policy(path)
+  np.testing.assert_allclose(np.asarray(jax.jit(policy)(obs["state"])), np.asarray(ref), atol=1e-6)
 
 
 def test_latest_checkpoint_adds_run_offsets(tmp_path):

@@ -11,7 +11,10 @@ program, which for 4096 envs x 201 x 201 heights is 660 MB baked into the execut
 
 Observation (45, proprioceptive, with uniform noise): base angular velocity (base frame),
 gravity in the base frame, joint positions minus the standing pose, joint velocities, last
-action, command (vx, vy, wz). Action (12): joint position offsets around the standing pose,
+action, command (vx, vy, wz). With ``privileged_critic`` (default) the env's observation is a
+dict: the policy's 45 under "state" and, under "privileged_state", a noise-free copy plus
+quantities the robot cannot sense (base velocity, height above ground, foot contacts and air
+times) that only PPO's value function reads (an asymmetric critic). Action (12): joint position offsets around the standing pose,
 times ``action_scale``, sent to the position servos. Control at 50 Hz (5 x 4 ms substeps).
 Termination: the fall rule of :mod:`superedge_jax.locomotion.fall`, or leaving the terrain.
 """
@@ -33,6 +36,7 @@ from superedge_jax.terrain import distributions as TD
 from superedge_jax.terrain.heightfield import height_at
 
 OBS_SIZE = 45
+PRIVILEGED_SIZE = OBS_SIZE + 12  # + base velocity (3), height above ground (1), foot contacts and air times (8)
 ACT_SIZE = 12
 
 
@@ -67,6 +71,8 @@ class EnvConfig:
   only_positive_rewards: bool = True  # clip the shaped reward of a step at 0 (as legged_gym
                                       # does): with a negative per-step reward the policy
                                       # learns that ending the episode early pays
+  privileged_critic: bool = True  # obs is {"state": the policy's 45, "privileged_state": for the
+                                  # value function only} (see ``AnymalJoystick.observe``)
   rewards: RewardScales = RewardScales()
   fall: F.FallConfig = F.FallConfig()
 
@@ -90,7 +96,9 @@ class AnymalJoystick(Env):
 
   # -- Brax Env interface -----------------------------------------------------------
   @property
-  def observation_size(self) -> int:
+  def observation_size(self):
+    if self.cfg.privileged_critic:
+      return {"state": (OBS_SIZE,), "privileged_state": (PRIVILEGED_SIZE,)}
     return OBS_SIZE
 
   @property
@@ -143,7 +151,7 @@ class AnymalJoystick(Env):
             "feet_air_time": jnp.zeros(4), "last_contact": jnp.zeros(4, bool), "step": jnp.int32(0), "hdata": hdata,
             "last_feet": data.geom_xpos[self._feet],
             "rewards": {k: jnp.float32(0) for k in dataclasses.asdict(self.cfg.rewards)}}
-    obs = self.observation(data, info, jax.random.key(0), noise=False)
+    obs = self.observe(data, info, jax.random.key(0), hf, jnp.ones(4, bool), noise=False)
     metrics = {"fell": jnp.float32(0), **{f"reward/{k}": jnp.float32(0) for k in info["rewards"]}}
     return State(data, obs, jnp.float32(0), jnp.float32(0), metrics, info)
 
@@ -180,16 +188,31 @@ class AnymalJoystick(Env):
     info["command"] = jnp.where(resample, self.sample_command(k_cmd), info["command"])
     info["rng"] = rng
     info["rewards"] = terms
-    obs = self.observation(data, info, k_noise)
+    obs = self.observe(data, info, k_noise, hf, contact)
     metrics = dict(state.metrics)  # wrappers may add their own entries
     metrics.update({"fell": fell.astype(jnp.float32), **{f"reward/{k}": v for k, v in terms.items()}})
-    return state.replace(pipeline_state=data, obs=jnp.where(nan, 0.0, obs), reward=reward,
+    obs = jax.tree.map(lambda o: jnp.where(nan, 0.0, o), obs)
+    return state.replace(pipeline_state=data, obs=obs, reward=reward,
                          done=done.astype(jnp.float32), metrics=metrics, info=info)
 
   # -- observation and rewards --------------------------------------------------------
   def observation(self, data, info, key, noise=True):
     return observation(data, info["last_act"], info["command"], self._default, key,
                        self.cfg.obs_noise if noise else 0.0)
+
+  def observe(self, data, info, key, hf, contact, noise=True):
+    """What the learner sees: the policy's observation, or with ``privileged_critic`` a dict
+    of it ("state") and the value function's input ("privileged_state": the same without
+    noise plus the base velocity in the base frame, base height above the ground, foot
+    contacts and air times; none of which the deployed policy needs)."""
+    obs = self.observation(data, info, key, noise)
+    if not self.cfg.privileged_critic:
+      return obs
+    R = quat_to_mat(data.qpos[3:7])
+    ground = height_at(hf, data.qpos[0], data.qpos[1])
+    priv = jnp.concatenate([self.observation(data, info, key, noise=False), R.T @ data.qvel[0:3],
+                            (data.qpos[2] - ground)[None], contact.astype(jnp.float32), info["feet_air_time"]])
+    return {"state": obs, "privileged_state": priv}
 
   def fallen(self, hf, data) -> jax.Array:
     """The fall rule (:func:`superedge_jax.locomotion.fall.fell`) for this robot's geoms."""

@@ -8,6 +8,7 @@ jittable and vmappable.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import jax
@@ -57,6 +58,15 @@ def _templates(meta):
   norm = running_statistics.init_state(acme.specs.Array((meta["observation_size"],), jnp.dtype("float32")))
   pol = nets.policy_network.init(jax.random.PRNGKey(0))
   return nets, norm, pol
+
+
+def policy_normalizer(normalizer_params, obs_key: str = "state"):
+  """The policy's part of a (possibly dict-observation) normaliser: with an asymmetric
+  critic Brax normalises every observation key, and the exported policy needs only its own."""
+  if not isinstance(normalizer_params.mean, Mapping):
+    return normalizer_params
+  from brax.training.networks import normalizer_select
+  return normalizer_select(normalizer_params, obs_key)
 
 
 def save_policy(path, normalizer_params, policy_params, meta: dict) -> Path:

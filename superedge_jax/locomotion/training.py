@@ -9,7 +9,8 @@ evaluation (checkpoint written) after that many seconds. Training uses the scene
 ``body_collision=config.body_collision`` (default False: feet-only contacts, see
 :mod:`superedge_jax.scene.anymal_c` for why that does not change the dynamics before a
 fall). Writes ``learning_curve.csv`` / ``.png``,
-``training.json`` (wall-clock, steps/s, device) and the exported ``policy.npz``.
+``training.json`` (wall-clock, steps/s, device) and the exported ``policy.npz`` (the policy
+network and the "state" part of the observation normaliser: the privileged critic stays behind).
 """
 from __future__ import annotations
 
@@ -72,7 +73,8 @@ def train_policy(config, workdir, log=print) -> dict:
     log(f"training already complete ({done_steps} steps in {ckpt_dir})")
   p = config.ppo
   net = dict(policy_hidden_layer_sizes=tuple(p.policy_hidden), value_hidden_layer_sizes=tuple(p.value_hidden))
-  factory = functools.partial(ppo_networks.make_ppo_networks, **net)
+  keys = {"policy_obs_key": "state", "value_obs_key": "privileged_state"} if env.cfg.privileged_critic else {}
+  factory = functools.partial(ppo_networks.make_ppo_networks, **net, **keys)
   curve = workdir / "learning_curve.csv"
   t0 = time.time()
   rows = []
@@ -95,12 +97,14 @@ def train_policy(config, workdir, log=print) -> dict:
 
   meta = {"observation_size": E.OBS_SIZE, "action_size": E.ACT_SIZE, **{k: list(v) for k, v in net.items()},
           "action_scale": env.cfg.action_scale, "n_substeps": env.cfg.n_substeps, "terrain": config.terrain,
-          "body_collision_in_training": bool(config.get("body_collision", False))}
+          "body_collision_in_training": bool(config.get("body_collision", False)),
+          "privileged_critic": env.cfg.privileged_critic}
 
   def export(step, make_policy_fn, params):
     # every evaluation: a run killed mid-way still leaves its latest policy behind
     del make_policy_fn
-    policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": done_steps + int(step)})
+    policy_io.save_policy(workdir / "policy.npz", policy_io.policy_normalizer(params[0]), params[1],
+                          {**meta, "trained_steps": done_steps + int(step)})
 
   rand = functools.partial(E.randomize, scene=scene)
   trained_to = int(config.num_timesteps)
@@ -115,7 +119,8 @@ def train_policy(config, workdir, log=print) -> dict:
         num_eval_envs=int(p.num_eval_envs), network_factory=factory, randomization_fn=rand,
         progress_fn=progress, policy_params_fn=export, save_checkpoint_path=str(ckpt_dir / f"run_{done_steps:012d}"),
         restore_checkpoint_path=str(restore) if restore is not None and remaining > 0 else None)
-    policy_io.save_policy(workdir / "policy.npz", params[0], params[1], {**meta, "trained_steps": trained_to})
+    policy_io.save_policy(workdir / "policy.npz", policy_io.policy_normalizer(params[0]), params[1],
+                          {**meta, "trained_steps": trained_to})
   except _TimeBudget as stop:  # policy.npz and the checkpoint of that step exist already
     trained_to = int(stop.args[0])
     log(f"time budget {budget:.0f}s reached at step {trained_to}; resume with the same workdir")
