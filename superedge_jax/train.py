@@ -147,6 +147,22 @@ def batch_sharding(batch_size: int, devices: int = 0):
   return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
+def shard_rows(shard, *arrays):
+  """Places each array with its rows split over ``shard``'s devices (None: unchanged), so a
+  device holds 1/N of the data. Rows are padded to a multiple of the device count with
+  zeros; callers index only the real rows (permutations of ``range(n)``), so the padding is
+  never read and results do not depend on the device count."""
+  if shard is None:
+    return arrays
+  n = shard.mesh.size
+  out = []
+  for a in arrays:
+    pad = (-a.shape[0]) % n
+    a = jnp.pad(a, ((0, pad),) + ((0, 0),) * (a.ndim - 1)) if pad else a
+    out.append(jax.device_put(a, shard))
+  return tuple(out)
+
+
 def train_epoch(model, tx, loss: str, batch_size: int, state: TrainState, x, aux, y, w, perm, shard=None):
   """One pass over the (permuted) data as a ``lax.scan`` of jitted steps; drops the remainder.
   ``shard``: a :func:`batch_sharding` to split each minibatch over devices."""
@@ -200,11 +216,15 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
   tx = make_optimizer(cfg)
   params = model.init(k_init, x[:1], aux[:1])["params"]
   state = TrainState(params, tx.init(params), jnp.int32(0))
-  xt, at, yt, wt = x[tr], aux[tr], y[tr], w[tr]
-  xv, av, yv, wv = x[va], aux[va], y[va], w[va]
   shard = batch_sharding(cfg.batch_size, cfg.devices)
-  epoch_fn = jax.jit(lambda st, p: train_epoch(model, tx, cfg.loss, cfg.batch_size, st, xt, at, yt, wt, p, shard))
-  val_fn = jax.jit(lambda p: loss_value(model, p, xv, av, yv, wv, cfg.loss))
+  # the data are arguments (not constants baked into the executables) and, on N devices,
+  # split by rows over them; the validation loss is a sum over real rows only
+  train_arrays = shard_rows(shard, x[tr], aux[tr], y[tr], w[tr])
+  val_arrays = (x[va], aux[va], y[va], w[va])
+  epoch_jit = jax.jit(lambda st, p, d: train_epoch(model, tx, cfg.loss, cfg.batch_size, st, *d, p, shard))
+  val_jit = jax.jit(lambda p, d: loss_value(model, p, *d, cfg.loss))
+  epoch_fn = lambda st, p: epoch_jit(st, p, train_arrays)  # noqa: E731
+  val_fn = lambda p: val_jit(p, val_arrays)  # noqa: E731
   best, best_params, best_epoch, bad, history = np.inf, params, 0, 0, []
   t_train, seen = 0.0, 0
   for epoch in range(cfg.epochs):

@@ -1,5 +1,6 @@
 """Classifier training data-parallel over 2 (fake CPU) devices gives the parameters of a
-1-device run for the same seed, and a batch size that does not split is refused."""
+1-device run for the same seed (the training rows split over the devices), and a batch size
+that does not split is refused."""
 import json
 import os
 import subprocess
@@ -24,7 +25,11 @@ try:
   err = ""
 except ValueError as e:
   err = str(e)
-print(json.dumps({"diff": diff, "loss1": out["loss1"], "loss2": out["loss2"], "err": err}))
+(rows,) = TR.shard_rows(TR.batch_sharding(16, 2), jax.numpy.arange(77.0))  # odd: one padding row
+held = sorted(sh.data.shape[0] for sh in rows.addressable_shards)
+pad_ok = bool(np.all(np.asarray(rows)[:77] == np.arange(77.0)))
+print(json.dumps({"diff": diff, "loss1": out["loss1"], "loss2": out["loss2"], "err": err, "held": held,
+                  "pad_ok": pad_ok}))
 """
 
 
@@ -37,6 +42,7 @@ def test_two_device_classifier_training_matches_one_device():
   assert res["diff"] < 1e-4, res
   assert max(abs(a - b) for a, b in zip(res["loss1"], res["loss2"])) < 1e-4, res
   assert "batch_size=15" in res["err"] and "2 devices" in res["err"], res["err"]
+  assert res["held"] == [39, 39] and res["pad_ok"], res  # the data are split by rows, not copied
 
 
 def test_distributed_config_is_checked_before_joining():
