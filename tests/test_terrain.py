@@ -77,9 +77,9 @@ def test_heightmap_npy_and_png_round_trip(tmp_path):
   hf = T.load_heightmap(tmp_path / "h.npy", cell=CELL)
   np.testing.assert_allclose(np.asarray(hf.data), h, atol=1e-6)
   assert hf.size == SIZE and hf.cell == CELL
-  T.save_heightmap_png(hf, tmp_path / "h.png", z_range=(-0.5, 0.5))
-  hf2 = T.load_heightmap(tmp_path / "h.png", cell=CELL, z_range=(-0.5, 0.5))
-  np.testing.assert_allclose(np.asarray(hf2.data), h, atol=1.0 / 65535 + 1e-6)
+  T.save_heightmap_png(hf, tmp_path / "h.png", z_range=(-1.0, 1.0))
+  hf2 = T.load_heightmap(tmp_path / "h.png", cell=CELL, z_range=(-1.0, 1.0))
+  np.testing.assert_allclose(np.asarray(hf2.data), h, atol=2.0 / 65535 + 1e-6)
 
 
 def test_heightmap_loader_rejects_bad_input(tmp_path):

@@ -9,8 +9,8 @@ def get_config():
   c = ml_collections.ConfigDict()
   c.workdir = "runs/locomotion"
   c.terrain = "locomotion"
-  c.num_timesteps = 80_000_000
-  c.num_evals = 41            # a checkpoint + policy.npz export every 2M steps
+  c.num_timesteps = 120_000_000
+  c.num_evals = 61            # a checkpoint + policy.npz export every 2M steps
   c.seed = 0
   c.body_collision = False    # feet-only contacts while training (see scene/anymal_c.py)
   c.time_budget_s = 0.0       # > 0: stop cleanly at the first evaluation after this many s

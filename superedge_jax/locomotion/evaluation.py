@@ -101,7 +101,8 @@ def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, ste
     R = quat_to_mat(d2.qpos[3:7])
     v = R.T @ d2.qvel[0:3]
     ok = (~fell2) & (t >= warmup_steps)
-    err = jnp.array([jnp.abs(v[0] - command[0]), jnp.abs(d2.qvel[5] - command[2])]) * ok
+    err = jnp.array([jnp.abs(v[0] - command[0]), jnp.abs(d2.qvel[5] - command[2])])
+    err = jnp.where(ok, err, 0.0)  # not "* ok": a state that blew up after a fall is NaN
     return (d2, act, fell2, k), (err, ok)
 
   (d, _, fell, _), (err, ok) = jax.lax.scan(step, (d, jnp.zeros(12), jnp.bool_(False), key), jnp.arange(steps))

@@ -41,7 +41,7 @@ class Component:
 
   @property
   def param_dict(self):
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.params}
+    return _thaw(self.params) if self.params else {}  # nested too (a mixture's family_params)
 
 
 @struct.dataclass

@@ -25,12 +25,12 @@ COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
 
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "flat": {},
-    "fractal": {"max_amplitude": 0.35, "octaves": 4, "base_wavelength": 4.0, "persistence": 0.5},
-    "bumps": {"max_height": 0.35, "count": 250, "min_radius": 0.15, "max_radius": 0.6},
-    "stairs": {"max_step": 0.22, "step_width": 0.5, "steps": 4},
+    "fractal": {"max_amplitude": 0.8, "octaves": 4, "base_wavelength": 4.0, "persistence": 0.5},
+    "bumps": {"max_height": 0.55, "count": 250, "min_radius": 0.15, "max_radius": 0.6},
+    "stairs": {"max_step": 0.3, "step_width": 0.5, "steps": 4},
     "slopes": {"max_angle_deg": 35.0, "period": 6.0},
     "pits": {"max_depth": 0.5, "trenches": 6, "trench_width": 0.4, "pits": 12, "pit_size": 0.8},
-    "periodic_bumps": {"max_amplitude": 0.3, "wavelength": 1.2, "jitter": 0.3},
+    "periodic_bumps": {"max_amplitude": 0.45, "wavelength": 1.2, "jitter": 0.3},
 }
 
 
