@@ -8,7 +8,7 @@ from superedge_jax import lidar as L
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
-CFG = S.SceneConfig(size=(3.0, 2.0), cell=0.1, z_min=-0.5, z_max=1.2)
+CFG = S.SceneConfig(size=(3.0, 2.0), cell=0.1, z_min=-1.0, z_max=1.6)
 SHAPE = T.grid_shape(CFG.size, CFG.cell)
 
 

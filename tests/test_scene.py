@@ -27,7 +27,7 @@ def step(scene):
 def _terrains():
   flat = jnp.zeros(T.grid_shape(CFG.size, CFG.cell))
   mild = T.generate("fractal", jax.random.key(0), 0.25, flat.shape, CFG.size, CFG.cell,
-                    {"start_radius": 0.0})
+                    {"start_radius": 0.0, "max_amplitude": 0.35})  # 8.75 cm: mild
   return flat, mild
 
 
