@@ -217,8 +217,8 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
   params = model.init(k_init, x[:1], aux[:1])["params"]
   state = TrainState(params, tx.init(params), jnp.int32(0))
   shard = batch_sharding(cfg.batch_size, cfg.devices)
-  # the data are arguments (not constants baked into the executables) and, on N devices,
-  # split by rows over them; the validation loss is a sum over real rows only
+  # the data are arguments (not constants baked into the executables); on N devices the
+  # training rows are split over them (the validation rows stay whole on one device)
   train_arrays = shard_rows(shard, x[tr], aux[tr], y[tr], w[tr])
   val_arrays = (x[va], aux[va], y[va], w[va])
   epoch_jit = jax.jit(lambda st, p, d: train_epoch(model, tx, cfg.loss, cfg.batch_size, st, *d, p, shard))
