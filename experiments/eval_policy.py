@@ -16,6 +16,7 @@ flags.DEFINE_integer("envs_per_cell", 128, "episodes per (family, difficulty)")
 flags.DEFINE_float("seconds", 20.0, "episode length")
 flags.DEFINE_float("half_extent", 25.0, "terrain half extent (m)")
 flags.DEFINE_string("families", ",".join(EvalConfig.families), "comma-separated families")
+flags.DEFINE_string("params", "{}", 'JSON {family: {param: value}} over the family defaults, e.g. \'{"bumps": {"max_height": 0.7}}\'')
 flags.DEFINE_string("difficulties", "0.1,0.3,0.6,1.0", "comma-separated difficulties")
 FLAGS = flags.FLAGS
 
@@ -23,14 +24,18 @@ FLAGS = flags.FLAGS
 def main(argv):
   del argv
   logging.set_verbosity(logging.WARNING)
+  try:
+    params = json.loads(FLAGS.params)
+  except json.JSONDecodeError as e:
+    raise app.UsageError(f"--params is not JSON ({e}): {FLAGS.params!r}")
   policy, meta = load_policy(FLAGS.policy)
   cfg = EvalConfig(families=tuple(FLAGS.families.split(",")),
                    difficulties=tuple(float(x) for x in FLAGS.difficulties.split(",")),
-                   envs_per_cell=FLAGS.envs_per_cell, seconds=FLAGS.seconds, half_extent=FLAGS.half_extent)
+                   envs_per_cell=FLAGS.envs_per_cell, family_params=params, seconds=FLAGS.seconds, half_extent=FLAGS.half_extent)
   rows = evaluate_policy(policy, cfg)
   if FLAGS.out:
     with open(FLAGS.out, "w") as f:
-      json.dump({"policy": meta, "rows": rows}, f, indent=2)
+      json.dump({"policy": meta, "params": params, "rows": rows}, f, indent=2)
 
 
 if __name__ == "__main__":

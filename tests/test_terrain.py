@@ -104,3 +104,21 @@ def test_height_at_matches_vertices_and_triangles():
   # at the midpoint of the shared diagonal both triangles agree with the mean of its ends
   x, y = -4.0 + 0.1 * 20.5, -4.0 + 0.1 * 30.5
   assert abs(float(T.height_at(hf, x, y)) - 0.5 * (h[30, 20] + h[31, 21])) < 1e-5
+
+
+def test_scattered_features_keep_their_density_on_a_larger_field():
+  """Bumps and pits are densities: a field of 4x the area holds about 4x the bump volume
+  and about 4x the pit area (counts would dilute them on the 50 m evaluation field)."""
+  from superedge_jax.terrain import families as FAM
+  cell = 0.1
+  out = {}
+  for half in (5.0, 10.0):
+    shape = T.grid_shape((half, half), cell)
+    b = T.generate("bumps", jax.random.key(3), 1.0, shape, (half, half), cell, {"start_radius": 0.0})
+    p = T.generate("pits", jax.random.key(3), 1.0, shape, (half, half), cell, {"start_radius": 0.0})
+    out[half] = (float(jnp.sum(b)) * cell**2, float(jnp.mean(p < 0)))
+  assert 2.5 < out[10.0][0] / out[5.0][0] < 6.0           # bump volume grows with the area
+  assert 0.4 < out[10.0][1] / out[5.0][1] < 2.5           # pit area fraction stays about the same
+  assert FAM.scattered_count(0.625, 400.0, "density") == 250
+  with pytest.raises(ValueError, match="density=-1"):
+    T.generate("bumps", jax.random.key(0), 1.0, (11, 11), (0.5, 0.5), 0.1, {"density": -1.0})

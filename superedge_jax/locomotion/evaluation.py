@@ -4,7 +4,7 @@ steps, ``vmap`` over all envs of all table cells at once."""
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from typing import Mapping, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -30,6 +30,7 @@ class EvalConfig:
   half_extent: float = 25.0   # big enough that 20 s at 1 m/s stays on the terrain
   warmup_s: float = 1.0       # tracking errors ignore the first second
   seed: int = 0
+  family_params: Optional[Mapping[str, Mapping[str, float]]] = None  # {family: params} over the defaults
 
 
 def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
@@ -37,6 +38,9 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
   env = E.AnymalJoystick(scene)
   sc = scene.cfg
   shape = T.grid_shape(sc.size, sc.cell)
+  unknown = sorted(set(cfg.family_params or {}) - set(cfg.families))
+  if unknown:
+    raise ValueError(f"EvalConfig.family_params names families {unknown} that are not evaluated ({cfg.families})")
   cells = [(f, d) for f in cfg.families for d in cfg.difficulties if not (f == "flat" and d != cfg.difficulties[0])]
   n = cfg.envs_per_cell
   fam_idx = np.repeat(np.arange(len(cells)), n)
@@ -44,7 +48,8 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
 
   def terrain(ci):
     fam, diff = cells[ci]
-    return jax.vmap(lambda k: T.generate(fam, k, diff, shape, sc.size, sc.cell))(keys[ci, :, 0])
+    params = dict((cfg.family_params or {}).get(fam, {}))
+    return jax.vmap(lambda k: T.generate(fam, k, diff, shape, sc.size, sc.cell, params))(keys[ci, :, 0])
 
   heights = jnp.concatenate([jax.jit(lambda ci=ci: terrain(ci))() for ci in range(len(cells))])
   S.check_heights(heights, sc)

@@ -7,6 +7,9 @@ Difficulty 0 is flat ground for every family, and each family's roughness grows 
 difficulty. All families keep a flat start area around the terrain centre (radius
 ``params['start_radius']``) where the robot is reset, and each declares the height
 bounds it can reach (``height_bounds``) so a scene can check its range before running.
+Features that are scattered (bumps, pits, trenches) are given as densities, not counts, so
+a larger field (the 50 x 50 m evaluation field) has the same terrain per square metre as
+the 20 x 20 m collection field.
 """
 from __future__ import annotations
 
@@ -26,12 +29,22 @@ COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "flat": {},
     "fractal": {"max_amplitude": 0.8, "octaves": 4, "base_wavelength": 4.0, "persistence": 0.5},
-    "bumps": {"max_height": 0.55, "count": 250, "min_radius": 0.15, "max_radius": 0.6},
+    "bumps": {"max_height": 0.55, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6},
     "stairs": {"max_step": 0.3, "step_width": 0.5, "steps": 4},
     "slopes": {"max_angle_deg": 35.0, "period": 6.0},
-    "pits": {"max_depth": 0.5, "trenches": 6, "trench_width": 0.4, "pits": 12, "pit_size": 0.8},
+    "pits": {"max_depth": 0.5, "trench_density": 0.3, "trench_width": 0.4, "pit_density": 0.03, "pit_size": 0.8},
     "periodic_bumps": {"max_amplitude": 0.45, "wavelength": 1.2, "jitter": 0.3},
 }
+# Units of the density parameters: bumps per m^2 (``density``), pits per m^2
+# (``pit_density``), trenches per metre of the field's longer side (``trench_density``).
+# 0.625, 0.03 and 0.3 are the 250 bumps, 12 pits and 6 trenches of a 20 x 20 m field.
+
+
+def scattered_count(density, extent: float, what: str) -> int:
+  """The number of scattered features for ``density`` over ``extent`` (m^2 or m): at least 1."""
+  if not (isinstance(density, (int, float)) and math.isfinite(density) and density >= 0):
+    raise ValueError(f"terrain parameter {what}={density!r} must be a finite number >= 0")
+  return max(1, int(round(density * extent)))
 
 
 def _with_defaults(name: str, params) -> dict:
@@ -79,7 +92,7 @@ def fractal(key, difficulty, p, shape, size, cell):
 
 
 def bumps(key, difficulty, p, shape, size, cell):
-  n = int(p["count"])
+  n = scattered_count(p["density"], 4 * size[0] * size[1], "density")
   k_pos, k_h, k_r = jax.random.split(key, 3)
   centres = jax.random.uniform(k_pos, (n, 2), minval=-1.0, maxval=1.0) * jnp.asarray(size)
   heights = jax.random.uniform(k_h, (n,), minval=0.3, maxval=1.0)
@@ -124,14 +137,14 @@ def slopes(key, difficulty, p, shape, size, cell):
 def pits(key, difficulty, p, shape, size, cell):
   k_t, k_p = jax.random.split(key)
   x, y = grid_xy(shape, size, cell)
-  nt = int(p["trenches"])
+  nt = scattered_count(p["trench_density"], 2 * max(size), "trench_density")
   kt1, kt2 = jax.random.split(k_t)
   theta = jax.random.uniform(kt1, (nt,), minval=0.0, maxval=jnp.pi)
   offset = jax.random.uniform(kt2, (nt,), minval=-1.0, maxval=1.0) * max(size)
   dist = jnp.abs(x[None] * jnp.cos(theta)[:, None, None] + y[None] * jnp.sin(theta)[:, None, None]
                  - offset[:, None, None])
   hole = jnp.any(dist < p["trench_width"] / 2, axis=0)
-  npit = int(p["pits"])
+  npit = scattered_count(p["pit_density"], 4 * size[0] * size[1], "pit_density")
   kp1, kp2 = jax.random.split(k_p)
   centres = jax.random.uniform(kp1, (npit, 2), minval=-1.0, maxval=1.0) * jnp.asarray(size)
   side = jax.random.uniform(kp2, (npit,), minval=0.5, maxval=1.0) * p["pit_size"]
