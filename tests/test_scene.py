@@ -27,7 +27,8 @@ def step(scene):
 def _terrains():
   flat = jnp.zeros(T.grid_shape(CFG.size, CFG.cell))
   mild = T.generate("fractal", jax.random.key(0), 0.25, flat.shape, CFG.size, CFG.cell,
-                    {"start_radius": 0.0, "max_amplitude": 0.35})  # 8.75 cm: mild
+                    {"start_radius": 0.0, "max_amplitude": 0.35, "base_wavelength": 4.0,
+                     "persistence": 0.5})  # 8.75 cm on 4 m hills: mild
   return flat, mild
 
 

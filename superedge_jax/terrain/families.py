@@ -28,16 +28,16 @@ COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
 
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "flat": {},
-    "fractal": {"max_amplitude": 0.8, "octaves": 4, "base_wavelength": 4.0, "persistence": 0.5},
-    "bumps": {"max_height": 0.55, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6},
-    "stairs": {"max_step": 0.3, "step_width": 0.5, "steps": 4},
-    "slopes": {"max_angle_deg": 35.0, "period": 6.0},
-    "pits": {"max_depth": 0.5, "trench_density": 0.3, "trench_width": 0.4, "pit_density": 0.03, "pit_size": 0.8},
-    "periodic_bumps": {"max_amplitude": 0.45, "wavelength": 1.2, "jitter": 0.3},
+    "fractal": {"max_amplitude": 1.0, "octaves": 4, "base_wavelength": 2.0, "persistence": 0.6},
+    "bumps": {"max_height": 0.65, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6},
+    "stairs": {"max_step": 0.25, "step_width": 0.35, "steps": 4},
+    "slopes": {"max_angle_deg": 39.0, "period": 6.0},
+    "pits": {"max_depth": 0.5, "trench_density": 0.4, "trench_width": 0.4, "pit_density": 0.05, "pit_size": 0.8},
+    "periodic_bumps": {"max_amplitude": 0.5, "wavelength": 1.2, "jitter": 0.3},
 }
 # Units of the density parameters: bumps per m^2 (``density``), pits per m^2
 # (``pit_density``), trenches per metre of the field's longer side (``trench_density``).
-# 0.625, 0.03 and 0.3 are the 250 bumps, 12 pits and 6 trenches of a 20 x 20 m field.
+# 0.625, 0.05 and 0.4 are 250 bumps, 20 pits and 8 trenches on a 20 x 20 m field.
 
 
 def scattered_count(density, extent: float, what: str) -> int:
