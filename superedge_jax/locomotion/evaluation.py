@@ -34,13 +34,13 @@ class EvalConfig:
 
 
 def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
+  unknown = sorted(set(cfg.family_params or {}) - set(cfg.families))
+  if unknown:
+    raise ValueError(f"EvalConfig.family_params names families {unknown} that are not evaluated ({cfg.families})")
   scene = S.build_scene(S.SceneConfig(size=(cfg.half_extent, cfg.half_extent)))
   env = E.AnymalJoystick(scene)
   sc = scene.cfg
   shape = T.grid_shape(sc.size, sc.cell)
-  unknown = sorted(set(cfg.family_params or {}) - set(cfg.families))
-  if unknown:
-    raise ValueError(f"EvalConfig.family_params names families {unknown} that are not evaluated ({cfg.families})")
   cells = [(f, d) for f in cfg.families for d in cfg.difficulties if not (f == "flat" and d != cfg.difficulties[0])]
   n = cfg.envs_per_cell
   fam_idx = np.repeat(np.arange(len(cells)), n)
