@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from superedge_jax.collect import OUTCOMES
 from superedge_jax.dataset import summarize
 
 
@@ -13,9 +14,9 @@ def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("path")
   args = ap.parse_args(argv)
-  s = summarize(args.path)
+  s = summarize(args.path, OUTCOMES)
   print(f"{s['examples']} examples in {s['chunks']} chunks, positive fraction {s['positive_fraction']}")
-  for name in ("by_lookahead", "by_family"):
+  for name in ("by_lookahead", "by_family", "by_outcome"):
     for k, v in s.get(name, {}).items():
       print(f"  {name[3:]:9s} {k:>16s}: {v['count']:8d} examples, {v['positive_fraction']:.3f} positive")
   p = Path(args.path)

@@ -282,7 +282,10 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     return jax.tree.map(lambda n, o: jnp.where(s.alive, n, o), new, s.replace(key=k))
 
   def sample(s: EnvState, was_alive):
-    rec = Sample(s.data.qpos[:2], jnp.where(s.fell_now, e_cfg.fall_cost, 0.0), s.time, s.rid,
+    # the sample at which the rollout ended (was_alive and now not alive) carries the failure's cost
+    ended_stuck = was_alive & (s.outcome == STUCK)
+    cost = jnp.where(s.fell_now, e_cfg.fall_cost, jnp.where(ended_stuck, e_cfg.stuck_cost, 0.0))
+    rec = Sample(s.data.qpos[:2], cost, s.time, s.rid,
                  was_alive & (s.outcome != NONFINITE), s.data.qpos if cfg.trace else jnp.zeros((0,)))
     return s.replace(fell_now=jnp.bool_(False)), rec
 

@@ -77,9 +77,11 @@ def _fractions(labels, groups):
   return out
 
 
-def summarize(path) -> dict:
+def summarize(path, outcome_names=None) -> dict:
   """Counts and positive fractions overall, by look-ahead index and, where the chunks carry
-  a ``family`` field (terrain family name or index per example), by terrain family."""
+  them, by terrain family (``family``: name or index per example) and by how the example's
+  rollout ended (``outcome``: a code, shown as ``outcome_names[code]`` when given). With
+  fall-or-stuck labels, ``by_outcome`` tells which failure the positives come from."""
   files, parts = _load_all(path)
   label = np.concatenate([p["label"] for p in parts])
   look = np.concatenate([p["lookahead"] for p in parts])
@@ -88,4 +90,12 @@ def summarize(path) -> dict:
          "by_lookahead": _fractions(label, look) if label.size else {}}
   if all("family" in p for p in parts) and label.size:
     out["by_family"] = _fractions(label, np.concatenate([p["family"] for p in parts]))
+  if all("outcome" in p for p in parts) and label.size:
+    code = np.concatenate([p["outcome"] for p in parts])
+    if outcome_names is not None:
+      if code.min() < 0 or code.max() >= len(outcome_names):
+        raise ValueError(f"dataset {path}: outcome codes {sorted(set(code.tolist()))} outside "
+                         f"0..{len(outcome_names) - 1} of {tuple(outcome_names)}")
+      code = np.asarray(outcome_names)[code]
+    out["by_outcome"] = _fractions(label, code)
   return out

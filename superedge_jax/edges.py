@@ -9,8 +9,13 @@ empty cells hold ``fill``, and a second array holds the point count per cell.
 
 Traversal cost: the mean per-sample locomotion cost over the samples taken after the plan
 time whose (x, y) lie within ``corridor_width`` of the edge segment; edges with fewer than
-``min_samples`` such samples are dropped (``keep`` is False). With the paper's cost (fall
-cost on samples after a fall, 0 otherwise) the label is ``mean cost > 0``.
+``min_samples`` such samples are dropped (``keep`` is False). The per-sample cost is the
+paper's: ``fall_cost`` on the sample where the rollout ends in a fall, 0 otherwise; by default
+the sample where it ends *stuck* (no progress for the stuck window) also carries a cost
+(``stuck_cost``), since an edge the robot cannot get across is untraversable for the planner
+as much as one it falls on. The label is ``mean cost > 0``: the rollout failed on this edge.
+``stuck_cost=0`` gives the paper's fall-only labels; the dataset's ``outcome`` field tells the
+two failures apart either way.
 
 Everything is written for one edge; vmap over the K edges of a plan and over envs.
 """
@@ -21,6 +26,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 FRAMES = ("world", "edge")
 
@@ -33,7 +39,8 @@ class EdgeConfig:
   fill: float = 0.0             # value of empty cells (after subtracting ref_z)
   corridor_width: float = 0.4   # m, for traversal costs
   min_samples: int = 3
-  fall_cost: float = 10000.0
+  fall_cost: float = 10000.0     # cost of the sample where a rollout ends in a fall
+  stuck_cost: float = 10000.0    # ... and where it ends stuck (0: fall-only labels, as in the paper)
 
   def validate(self, terrain_cell: float = None):
     if self.frame not in FRAMES:
@@ -45,6 +52,12 @@ class EdgeConfig:
     if not self.corridor_width > 0 or int(self.min_samples) < 1:
       raise ValueError(f"edges.corridor_width must be > 0 and min_samples >= 1, got "
                        f"{self.corridor_width}, {self.min_samples}")
+    for name in ("fall_cost", "stuck_cost"):
+      v = getattr(self, name)
+      if not (np.isfinite(v) and v >= 0):
+        raise ValueError(f"edges.{name} must be finite and >= 0, got {v!r}")
+    if not self.fall_cost > 0:
+      raise ValueError(f"edges.fall_cost must be > 0 (a fall is the failure labels mark), got {self.fall_cost!r}")
     if terrain_cell is not None and 2 * self.half_side / self.grid < terrain_cell / 4:
       raise ValueError(f"edges.grid={self.grid} over 2R={2 * self.half_side} m gives cells of "
                        f"{2 * self.half_side / self.grid:.3f} m, under a quarter of the terrain cell "
@@ -96,7 +109,7 @@ class EdgeCost(NamedTuple):
   cost: jax.Array       # () mean sample cost in the corridor after the plan time
   n_samples: jax.Array  # () samples counted
   keep: jax.Array       # () bool: n_samples >= min_samples
-  label: jax.Array      # () 1.0 if cost > 0 (the robot fell on this edge), else 0.0
+  label: jax.Array      # () 1.0 if cost > 0 (the rollout failed on this edge), else 0.0
 
 
 def edge_traversal_cost(sample_xy, sample_cost, sample_time, sample_valid, a, b, t_plan,

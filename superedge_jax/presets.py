@@ -28,7 +28,7 @@ def collect_sections():
   c.memory = ml_collections.ConfigDict({"capacity": 16384, "policy": "ring", "voxel_size": 0.1, "table_factor": 4})
   c.edges = ml_collections.ConfigDict({
       "half_side": 1.0, "grid": 16, "frame": "world", "fill": 0.0, "corridor_width": 0.4,
-      "min_samples": 3, "fall_cost": 10000.0,
+      "min_samples": 3, "fall_cost": 10000.0, "stuck_cost": 10000.0,
   })
   c.graph = ml_collections.ConfigDict({"num_nodes": 400, "k": 8, "margin": 0.5, "goal_band": 1.5,
                                        "start_radius": 1.0, "scramble_seed": -1})

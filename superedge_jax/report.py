@@ -17,6 +17,9 @@ def _dataset_section(name, s, rollouts):
   if "by_family" in s:
     lines += ["", "| terrain family | examples | positive fraction |", "| --- | ---: | ---: |"]
     lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_family"].items()]
+  if "by_outcome" in s:
+    lines += ["", "| how the example's rollout ended | examples | positive fraction |", "| --- | ---: | ---: |"]
+    lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_outcome"].items()]
   return lines + [""]
 
 

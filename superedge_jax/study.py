@@ -127,7 +127,7 @@ def run_study(c, policy=None, log=print) -> dict:
   col_test = C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
   C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
   timings["collection_s"] = time.perf_counter() - t0
-  summary = {"train": DS.summarize(run / "dataset" / "train"), "test": DS.summarize(run / "dataset" / "test")}
+  summary = {k: DS.summarize(run / "dataset" / k, C.OUTCOMES) for k in ("train", "test")}
   summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
   (run / "dataset_summary.json").write_text(json.dumps(summary, indent=2))
   for s in ("train", "test"):

@@ -20,9 +20,9 @@ DIST = T.distribution_from_dict({
                    {"family": "bumps", "weight": 1.0, "difficulty": [0.1, 0.2]}]})
 CFG = C.CollectConfig(
     num_envs=2, replans_per_chunk=3, control_per_replan=10, lidar_every=5, sample_every=5,
-    lookahead_edges=3, rollout_timeout_s=0.4, max_path_len=24,
+    lookahead_edges=3, rollout_timeout_s=0.4, stuck_window_s=0.25, max_path_len=24,
     lidar=LI.LidarConfig(azimuth_steps=24, max_range=5.0), memory=ME.MemoryConfig(capacity=1024),
-    graph=GR.GraphConfig(num_nodes=60, goal_band=1.0), edges=EdgeConfig(min_samples=2))
+    graph=GR.GraphConfig(num_nodes=60, goal_band=1.0), edges=EdgeConfig(min_samples=2, stuck_cost=5000.0))
 FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0  # belly-flop
 
 
@@ -48,7 +48,12 @@ def test_records_are_self_consistent(standing, standing_data):
     ex = {k: z[k] for k in z.files}
   assert b.label.size > 0
   np.testing.assert_array_equal(b.label, (b.cost > 0).astype(np.float32))
-  assert np.all(b.label == 0)  # a standing robot never falls
+  # a standing robot never falls; it gets stuck (no progress in the 0.25 s window) before the
+  # 0.4 s timeout, and the edges it stands on carry the stuck cost on the one sample where the
+  # rollout ended: label 1 exactly for the stuck rollouts
+  np.testing.assert_array_equal(ex["label"], (ex["outcome"] == C.STUCK).astype(np.float32))
+  assert (ex["outcome"] == C.STUCK).any()
+  np.testing.assert_allclose((ex["cost"] * ex["n_samples"])[ex["label"] == 1], CFG.edges.stuck_cost, rtol=1e-6)
   assert np.all((b.lookahead >= 0) & (b.lookahead < CFG.lookahead_edges))
   assert np.all(ex["n_samples"] >= CFG.edges.min_samples)
   assert np.all(np.isfinite(b.heights)) and np.all(b.distance >= 0)
@@ -101,7 +106,8 @@ def _collapse_or_blow_up(obs):
 
 
 def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
-  col = C.make_collector(_collapse_or_blow_up, dataclasses.replace(CFG, num_envs=4, rollout_timeout_s=5.0), DIST)
+  col = C.make_collector(_collapse_or_blow_up, dataclasses.replace(CFG, num_envs=4, rollout_timeout_s=5.0,
+                                                                    stuck_window_s=6.0), DIST)
   edges, samples, rolls, state = col.run_chunk(jax.random.key(1))
   lab = col.label(edges, samples, rolls)
   ex = C.chunk_examples(col, edges, lab, rolls, 0)
@@ -118,6 +124,7 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
   first = ex["lookahead"] == 0
   assert first.any() and np.all(ex["label"][first] == 1.0)
   assert np.all(ex["cost"][ex["label"] == 1] > 0)
+  np.testing.assert_allclose((ex["cost"] * ex["n_samples"])[ex["label"] == 1], CFG.edges.fall_cost, rtol=1e-6)
   # one fall sample per fallen rollout, none after it; the rollout cut by the chunk end is dropped
   s_cost, s_rid, s_ok = np.asarray(samples.cost), np.asarray(samples.rid), np.asarray(samples.valid)
   assert np.all(np.isin(out[:, 0], (C.FELL, C.NONFINITE)))

@@ -21,6 +21,18 @@ def test_chunks_round_trip_and_summary(tmp_path):
   assert s["positive_fraction"] == pytest.approx(float(y.mean()))
   assert s["by_family"]["pits"]["count"] == 55
   assert s["by_family"]["bumps"]["positive_fraction"] == pytest.approx(float(np.asarray(a.label[:25]).mean()))
+  assert "by_outcome" not in s  # these chunks carry no outcome field
+  D.save_chunk(tmp_path, 2, b, family=np.array(["pits"] * 30), outcome=np.array([2] * 10 + [3] * 20))
+  names = ("running", "goal", "fell", "stuck")
+  s3 = D.summarize(tmp_path, names)
+  assert "by_outcome" not in s3  # chunks 0 and 1 lack it
+  for f in tmp_path.glob("chunk_0000[01].npz"):
+    f.unlink()
+  s3 = D.summarize(tmp_path, names)
+  assert s3["by_outcome"]["fell"] == {"count": 10, "positive_fraction": pytest.approx(float(b.label[:10].mean()))}
+  assert s3["by_outcome"]["stuck"]["count"] == 20
+  with pytest.raises(ValueError, match=r"outcome codes \[2, 3\] outside 0..1"):
+    D.summarize(tmp_path, names[:2])
   look = np.concatenate([a.lookahead, b.lookahead])
   for k, v in s["by_lookahead"].items():
     assert v["count"] == int((look == int(k)).sum())
