@@ -29,9 +29,12 @@ def rollouts(shipped):
   steps = int(round(SECONDS / (env.cfg.n_substeps * scene.cfg.timestep)))
   commands = jnp.array([[0.8, 0.0, 0.0], [0.0, 0.0, 0.0]], jnp.float32)
   run = jax.jit(jax.vmap(lambda c, k: command_rollout(env, policy, hdata, c, jnp.float32(0.0), k, steps, 50)))
-  fell, err, _, xy = run(commands, jax.random.split(jax.random.key(0), 2))
+  r = run(commands, jax.random.split(jax.random.key(0), 2))
   start = np.asarray(scene.qpos_standing[:2])
-  return np.asarray(fell), np.asarray(err), np.asarray(xy) - start
+  moved = np.asarray(r.xy) - start
+  # forward progress (integrated base-frame speed) agrees with the displacement of a straight walk
+  assert abs(float(r.progress[0]) - moved[0, 0]) < 0.15 * max(moved[0, 0], 1.0), (r.progress, moved)
+  return np.asarray(r.fell), np.asarray(r.err), moved
 
 
 def test_shipped_policy_loads_and_is_jittable(shipped):
@@ -54,3 +57,16 @@ def test_stands_still_under_a_zero_command(rollouts):
   fell, _, moved = rollouts
   assert not fell[1]
   assert np.linalg.norm(moved[1]) < 0.3, f"drifted {moved[1]} m"
+
+
+def test_evaluation_table_counts_a_robot_that_stands_still_as_stalled():
+  """A policy that only holds the standing pose does not fall on flat ground and makes no
+  forward progress, so every episode commanded forward is a stall and none is a fall."""
+  from superedge_jax.locomotion.evaluation import EvalConfig, evaluate_policy
+  cfg = EvalConfig(families=("flat",), difficulties=(0.1,), envs_per_cell=3, seconds=0.6, half_extent=4.0,
+                   warmup_s=0.2, min_speed=0.5, stall_min_speed=0.3)
+  rows = evaluate_policy(lambda obs: jnp.zeros(E.ACT_SIZE) * obs[0], cfg, log=lambda *a: None)
+  assert len(rows) == 1 and rows[0]["episodes"] == 3
+  assert rows[0]["fall_rate"] == 0.0 and rows[0]["stall_rate"] == 1.0 and rows[0]["failure_rate"] == 1.0
+  with pytest.raises(ValueError, match="stall_fraction"):
+    evaluate_policy(lambda obs: obs, EvalConfig(stall_fraction=1.5))

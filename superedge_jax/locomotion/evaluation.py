@@ -1,10 +1,12 @@
 """Evaluating a locomotion policy over (terrain family x difficulty): fall rate in fixed-length
-episodes, forward-speed and yaw-rate tracking errors. One jitted ``lax.scan`` over control
-steps, ``vmap`` over all envs of all table cells at once."""
+episodes, forward-speed and yaw-rate tracking errors, and the stall rate (episodes that did not
+fall but covered under half the commanded forward distance: the "stuck" failure of data
+collection). One jitted ``lax.scan`` over control steps, ``vmap`` over all envs of all table
+cells at once."""
 from __future__ import annotations
 
 import dataclasses
-from typing import Mapping, Optional, Sequence
+from typing import Mapping, NamedTuple, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -26,9 +28,12 @@ class EvalConfig:
   envs_per_cell: int = 128
   seconds: float = 20.0
   max_speed: float = 1.0
+  min_speed: float = 0.0      # forward commands uniform in [min_speed, max_speed]
   max_yaw_rate: float = 0.5
   half_extent: float = 25.0   # big enough that 20 s at 1 m/s stays on the terrain
   warmup_s: float = 1.0       # tracking errors ignore the first second
+  stall_min_speed: float = 0.3  # stalls are judged on episodes commanded at least this fast
+  stall_fraction: float = 0.5   # stalled: forward progress under this share of the commanded
   seed: int = 0
   family_params: Optional[Mapping[str, Mapping[str, float]]] = None  # {family: params} over the defaults
 
@@ -37,6 +42,11 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
   unknown = sorted(set(cfg.family_params or {}) - set(cfg.families))
   if unknown:
     raise ValueError(f"EvalConfig.family_params names families {unknown} that are not evaluated ({cfg.families})")
+  if not 0 <= cfg.min_speed <= cfg.max_speed:
+    raise ValueError(f"EvalConfig needs 0 <= min_speed <= max_speed, got {cfg.min_speed!r}, {cfg.max_speed!r}")
+  if not 0 < cfg.stall_fraction <= 1 or not cfg.stall_min_speed >= 0:
+    raise ValueError(f"EvalConfig.stall_fraction must be in (0, 1] and stall_min_speed >= 0, got "
+                     f"{cfg.stall_fraction!r}, {cfg.stall_min_speed!r}")
   scene = S.build_scene(S.SceneConfig(size=(cfg.half_extent, cfg.half_extent)))
   env = E.AnymalJoystick(scene)
   sc = scene.cfg
@@ -56,7 +66,7 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
   hdata = jax.vmap(lambda h: S.hfield_data(h, sc))(heights)
   ck = keys[:, :, 1].reshape(-1)
   u = jax.vmap(lambda k: jax.random.uniform(k, (3,)))(ck)
-  cmd = jnp.stack([u[:, 0] * cfg.max_speed, jnp.zeros_like(u[:, 0]), (2 * u[:, 1] - 1) * cfg.max_yaw_rate], 1)
+  cmd = jnp.stack([cfg.min_speed + u[:, 0] * (cfg.max_speed - cfg.min_speed), jnp.zeros_like(u[:, 0]), (2 * u[:, 1] - 1) * cfg.max_yaw_rate], 1)
   yaw0 = (2 * u[:, 2] - 1) * jnp.pi
   steps = int(round(cfg.seconds / (env.cfg.n_substeps * sc.timestep)))
   warm = int(round(cfg.warmup_s / (env.cfg.n_substeps * sc.timestep)))
@@ -65,26 +75,39 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
     return command_rollout(env, policy, hd, c, yaw, key, steps, warm)
 
   run = jax.jit(jax.vmap(run_one))
-  fell, err, has, xy = run(hdata, cmd, yaw0, keys[:, :, 2].reshape(-1))
-  fell, err, has = np.asarray(fell), np.asarray(err), np.asarray(has)
+  res = run(hdata, cmd, yaw0, keys[:, :, 2].reshape(-1))
+  fell, err, has = np.asarray(res.fell), np.asarray(res.err), np.asarray(res.has_steps)
+  vx = np.asarray(cmd[:, 0])
+  judged = vx >= cfg.stall_min_speed
+  stalled = judged & ~fell & (np.asarray(res.progress) < cfg.stall_fraction * vx * cfg.seconds)
   rows = []
   for ci, (fam, diff) in enumerate(cells):
     m = fam_idx == ci
     good = m & has
     rows.append({"family": fam, "difficulty": float(diff), "episodes": int(m.sum()),
                  "fall_rate": float(fell[m].mean()),
+                 "stall_rate": float(stalled[m].mean()), "failure_rate": float((fell | stalled)[m].mean()),
                  "forward_speed_error": float(err[good, 0].mean()) if good.any() else float("nan"),
                  "yaw_rate_error": float(err[good, 1].mean()) if good.any() else float("nan")})
     log(f"{fam:15s} difficulty {diff:4.2f}: fall rate {rows[-1]['fall_rate']:5.1%}  "
+        f"stall {rows[-1]['stall_rate']:5.1%}  "
         f"|vx err| {rows[-1]['forward_speed_error']:.3f} m/s  |wz err| {rows[-1]['yaw_rate_error']:.3f} rad/s")
   return rows
 
 
-def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, steps: int, warmup_steps: int = 0):
+class CommandRollout(NamedTuple):
+  fell: jax.Array       # () bool
+  err: jax.Array        # (2,) mean |vx error|, |wz error| over the steps after the warm-up while upright
+  has_steps: jax.Array  # () bool: any such step exists
+  xy: jax.Array         # (2,) final base xy
+  progress: jax.Array   # () forward progress: integral of the base-frame forward speed while upright, m
+
+
+def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, steps: int,
+                    warmup_steps: int = 0) -> CommandRollout:
   """One env from the standing pose at the terrain centre (heading ``yaw``) driven by
   ``policy`` under a fixed ``command`` (vx, vy, wz) for ``steps`` control steps.
-  Returns (fell, mean |vx error| and |wz error| over the steps after ``warmup_steps`` while
-  upright, whether any such step exists, final base xy). Jittable; vmap over envs."""
+  Jittable; vmap over envs. Sliding backwards counts against ``progress``."""
   scene = env.scene
   sc = scene.cfg
   default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
@@ -94,8 +117,10 @@ def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, ste
   q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
   d = mjx.forward(m, mjx.make_data(m).replace(qpos=q, ctrl=default))
 
+  ctrl_dt = env.cfg.n_substeps * sc.timestep
+
   def step(carry, t):
-    d, last, fell, k = carry
+    d, last, fell, prog, k = carry
     k, kn = jax.random.split(k)
     obs = E.observation(d, last, command, default, kn, env.cfg.obs_noise)
     act = policy(obs)
@@ -108,8 +133,10 @@ def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, ste
     ok = (~fell2) & (t >= warmup_steps)
     err = jnp.array([jnp.abs(v[0] - command[0]), jnp.abs(d2.qvel[5] - command[2])])
     err = jnp.where(ok, err, 0.0)  # not "* ok": a state that blew up after a fall is NaN
-    return (d2, act, fell2, k), (err, ok)
+    prog = prog + jnp.where(fell2, 0.0, v[0] * ctrl_dt)
+    return (d2, act, fell2, prog, k), (err, ok)
 
-  (d, _, fell, _), (err, ok) = jax.lax.scan(step, (d, jnp.zeros(12), jnp.bool_(False), key), jnp.arange(steps))
+  init = (d, jnp.zeros(12), jnp.bool_(False), jnp.float32(0), key)
+  (d, _, fell, prog, _), (err, ok) = jax.lax.scan(step, init, jnp.arange(steps))
   cnt = jnp.maximum(jnp.sum(ok), 1)
-  return fell, jnp.sum(err, 0) / cnt, jnp.sum(ok) > 0, d.qpos[:2]
+  return CommandRollout(fell, jnp.sum(err, 0) / cnt, jnp.sum(ok) > 0, d.qpos[:2], prog)
