@@ -3,7 +3,8 @@
 At each replan the robot plans with LazySP (:func:`superedge_jax.planner.lazy_plan`) on
 optimistic edge costs (the edge lengths); each round, the unevaluated edges of the current
 best path become edge height fields from the robot's current point memory and go through
-the trained classifier in one batch. An evaluated edge costs
+the trained classifier in one batch (at most ``eval_batch`` of them, in path order). An
+evaluated edge costs
 
   length * (1 + risk_weight * p)       if p <= block_threshold,
   length * (1 + risk_weight) + block_cost   otherwise (blocked, kept finite so that a goal
@@ -34,11 +35,14 @@ class NavConfig:
   block_cost: float = 1000.0
   min_points: int = 10
   max_rounds: int = 32
+  eval_batch: int = 16          # edges judged per LazySP round (the path's first unevaluated ones)
 
   def validate(self):
     if self.risk_weight < 0 or not 0 < self.block_threshold <= 1 or self.block_cost < 0:
       raise ValueError(f"navigate: risk_weight >= 0, block_threshold in (0, 1], block_cost >= 0 required; got "
                        f"{self.risk_weight}, {self.block_threshold}, {self.block_cost}")
+    if int(self.eval_batch) < 1:
+      raise ValueError(f"navigate: eval_batch >= 1 required; got {self.eval_batch}")
     if int(self.min_points) < 0 or int(self.max_rounds) < 1:
       raise ValueError(f"navigate: min_points >= 0 and max_rounds >= 1 required; got {self.min_points}, "
                        f"{self.max_rounds}")
@@ -83,4 +87,4 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
     return edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
 
   return PL.lazy_plan(graph, start, goal, graph.edge_length, evaluate, max_path_len=max_path_len,
-                      max_rounds=cfg.max_rounds)
+                      max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1))

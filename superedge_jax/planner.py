@@ -102,15 +102,24 @@ class LazyResult(NamedTuple):
 
 
 def lazy_plan(graph: Graph, start, goal, optimistic_cost, evaluate: Callable, heuristic_weight=1.0,
-              max_path_len: int = 128, max_rounds: int = 64, evaluated=None, cost_estimate=None) -> LazyResult:
+              max_path_len: int = 128, max_rounds: int = 64, evaluated=None, cost_estimate=None,
+              eval_batch: int = None) -> LazyResult:
   """LazySP: plan on optimistic costs, evaluate the path's unevaluated edges in one batch,
   update, and replan until the best path is fully evaluated.
 
-  ``evaluate(edge_ids (L-1,), mask (L-1,)) -> costs (L-1,)`` is the batched edge evaluator
-  (e.g. the SuperEdge classifier on edge height fields); only masked entries are used.
+  ``evaluate(edge_ids (B,), mask (B,)) -> costs (B,)`` is the batched edge evaluator (e.g.
+  the SuperEdge classifier on edge height fields); only masked entries are used. ``B`` is
+  ``eval_batch``: each round evaluates the first ``B`` unevaluated edges of the path in path
+  order (LazySP's "forward" selector); ``None`` means all of them (``B = max_path_len - 1``).
+  The evaluator's work per round is B edges whatever the mask, so a B near the usual number
+  of path edges saves work when the padded path bound is long. The result is optimal for any
+  B once the path is fully evaluated (``rounds < max_rounds``).
   Each true cost must be >= its optimistic cost for the result to be optimal.
   ``evaluated`` / ``cost_estimate`` carry knowledge from an earlier call (replanning).
   """
+  nb = max_path_len - 1 if eval_batch is None else int(eval_batch)
+  if not 1 <= nb <= max_path_len - 1:
+    raise ValueError(f"lazy_plan: eval_batch must be in [1, max_path_len - 1 = {max_path_len - 1}], got {eval_batch!r}")
   e = graph.num_edges
   est0 = jnp.asarray(optimistic_cost if cost_estimate is None else cost_estimate, jnp.float32)
   ev0 = jnp.zeros((e,), bool) if evaluated is None else evaluated
@@ -126,6 +135,9 @@ def lazy_plan(graph: Graph, start, goal, optimistic_cost, evaluate: Callable, he
     est, ev, p, n_eval, rounds, _ = s
     pe = p.edges
     need = (pe >= 0) & ~ev[jnp.maximum(pe, 0)] & p.found
+    if nb < need.shape[0]:  # the first nb needed edges, in path order (a stable sort keeps it)
+      sel = jnp.argsort(~need, stable=True)[:nb]
+      pe, need = pe[sel], need[sel]
     costs = evaluate(jnp.maximum(pe, 0), need)
     tgt = jnp.where(need, pe, e)
     est = est.at[tgt].set(costs, mode="drop")

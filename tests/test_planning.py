@@ -110,7 +110,8 @@ def test_path_longer_than_bound_is_not_found(graph):
   assert not bool(p.found)
 
 
-def test_lazy_evaluator_same_cost_fewer_evaluations(graph):
+@pytest.mark.parametrize("eval_batch", [None, 3])
+def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch):
   rng = np.random.default_rng(3)
   length = graph.edge_length
   b = 32
@@ -121,7 +122,10 @@ def test_lazy_evaluator_same_cost_fewer_evaluations(graph):
   goals = jnp.asarray(rng.choice(np.asarray(graph.goal_nodes), b), jnp.int32)
 
   def lazy(s, g, tc):
-    return P.lazy_plan(graph, s, g, length, lambda e, m: tc[e], max_path_len=N_NODES)
+    def evaluate(e, m):
+      assert e.shape == m.shape == ((N_NODES - 1,) if eval_batch is None else (eval_batch,))
+      return tc[e]
+    return P.lazy_plan(graph, s, g, length, evaluate, max_path_len=N_NODES, max_rounds=256, eval_batch=eval_batch)
 
   res = jax.jit(jax.vmap(lazy))(starts, goals, true)
   full = jax.jit(jax.vmap(lambda s, g, tc: P.astar(graph, s, g, tc, max_path_len=N_NODES)))(starts, goals, true)
@@ -135,6 +139,9 @@ def test_lazy_evaluator_same_cost_fewer_evaluations(graph):
   for i in np.nonzero(f)[0]:
     pe = np.asarray(res.plan.edges[i])
     assert np.asarray(res.evaluated[i])[pe[pe >= 0]].all()
+  assert np.asarray(res.rounds).max() < 256
+  with pytest.raises(ValueError, match="eval_batch"):
+    P.lazy_plan(graph, 0, 1, length, lambda e, m: length[e], max_path_len=8, eval_batch=8)
 
 
 def _drive(path_xy, pose, cfg, dt=0.02, steps=1500):
