@@ -21,12 +21,12 @@ from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
 
-def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True):
+def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method="traverse", max_range=15.0):
   scene = S.build_scene(S.SceneConfig())
   cfg = scene.cfg
   hd, d = make_batch(scene, n_envs)
   heights = hd.reshape((n_envs,) + scene.hfield_shape) * (cfg.z_max - cfg.z_min) + cfg.z_min
-  lcfg = L.LidarConfig(azimuth_steps=azimuths)
+  lcfg = L.LidarConfig(azimuth_steps=azimuths, max_range=max_range, method=method)
   key = jax.random.key(0)
   pos = jnp.concatenate([jax.random.uniform(key, (n_envs, 2), minval=-3, maxval=3),
                          jnp.full((n_envs, 1), 0.6)], axis=1)
@@ -42,7 +42,7 @@ def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True):
   fn = jax.jit(scan_all)
   c_s, scan_s, (n_valid, _) = timed(fn, key, heights, pos, quat)
   rays = n_envs * lcfg.rays_per_scan
-  row = {"skip_blocks": skip_blocks, "envs": n_envs, "rays_per_scan": lcfg.rays_per_scan, "scan_compile_s": c_s, "scan_s": scan_s,
+  row = {"skip_blocks": skip_blocks, "method": method, "max_range": max_range, "envs": n_envs, "rays_per_scan": lcfg.rays_per_scan, "scan_compile_s": c_s, "scan_s": scan_s,
          "rays_per_s": rays / scan_s, "hit_fraction": float(n_valid) / rays, "memory": device_memory_bytes()}
   if do_physics:
     step = jax.jit(S.batched_step(scene, substeps))
@@ -56,7 +56,9 @@ def main(argv=None):
   ap.add_argument("--envs", default="4,16")
   ap.add_argument("--azimuths", default="360")
   ap.add_argument("--substeps", type=int, default=5)
-  ap.add_argument("--variants", default="skip,plain", help="skip: block-skipping traversal; plain: cell by cell")
+  ap.add_argument("--variants", default="skip,plain,columns",
+                  help="skip: block-skipping traversal; plain: cell by cell; columns: fixed work per ray")
+  ap.add_argument("--max_range", type=float, default=15.0, help="lidar max range, m (the collection uses 10)")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
   info = print_device()
@@ -64,9 +66,12 @@ def main(argv=None):
   for n in [int(x) for x in args.envs.split(",")]:
     for az in [int(x) for x in args.azimuths.split(",")]:
      for var in args.variants.split(","):
-      r = bench(n, az, args.substeps, skip_blocks=(var == "skip"))
+      if var not in ("skip", "plain", "columns"):
+        raise SystemExit(f"unknown --variants entry {var!r} (skip, plain, columns)")
+      r = bench(n, az, args.substeps, skip_blocks=(var == "skip"), max_range=args.max_range,
+                method="columns" if var == "columns" else "traverse")
       rows.append(r)
-      print(f"{var:5s} envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
+      print(f"{var:7s} envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
             f"control_step={r['control_step_s'] * 1e3:8.2f} ms  scan/step={r['scan_over_control_step']:.2f}  "
             f"hits={r['hit_fraction']:.2f}", flush=True)
   save_results(args.out, info, rows)

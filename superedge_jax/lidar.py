@@ -83,14 +83,9 @@ def _slab(o, v, lo, hi):
   return jnp.max(tmin), jnp.min(tmax), jnp.argmax(tmin)
 
 
-def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
-             skip_blocks: bool = True):
-  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS.
-
-  ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
-  fewer loop iterations for rays over low ground)."""
-  o = jnp.asarray(origin, jnp.float32)
-  v = jnp.asarray(direction, jnp.float32)
+def _entry(hf: HeightField, bounds: HitBounds, o, v, min_range, max_range):
+  """The ray's entry into / exit from the field's box, the [start, end] distances to search,
+  and whether it enters through a side wall below the border profile (a wall hit)."""
   sx, sy = hf.size
   cell = hf.cell
   nrow, ncol = hf.shape
@@ -116,6 +111,28 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
   hy = data[row_w, c0] + (fc - c0) * (data[row_w, c0 + 1] - data[row_w, c0])
   h_wall = jnp.where(on_x_wall, hx, hy)
   wall_hit = (on_x_wall | on_y_wall) & (t_in >= 0) & (pe[2] <= h_wall) & (t_in <= t_out)
+  return t_in, t_out, t_start, t_end, wall_hit
+
+
+def _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range):
+  best = jnp.where(wall_hit & (t_in >= min_range) & (t_in <= max_range), t_in, best)
+  best = jnp.where((t_start > t_end) & ~wall_hit, _BIG, best)
+  return jnp.where(best < _BIG, best, MISS)
+
+
+def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
+             skip_blocks: bool = True):
+  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS.
+
+  ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
+  fewer loop iterations for rays over low ground)."""
+  o = jnp.asarray(origin, jnp.float32)
+  v = jnp.asarray(direction, jnp.float32)
+  sx, sy = hf.size
+  cell = hf.cell
+  nrow, ncol = hf.shape
+  data = hf.data
+  t_in, t_out, t_start, t_end, wall_hit = _entry(hf, bounds, o, v, min_range, max_range)
 
   # Grid traversal in (x, y) from the start point.
   p0 = o + t_start * v
@@ -182,19 +199,97 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
             jnp.where(skip, tmx_s, tmx_n), jnp.where(skip, tmy_s, tmy_n), t, i + 1)
 
   init = (r, c, t_start, tmx, tmy, jnp.float32(_BIG), jnp.int32(0))
-  empty = t_start > t_end
   best = jax.lax.while_loop(cond, body, init)[5]
-  best = jnp.where(wall_hit & (t_in >= min_range) & (t_in <= max_range), t_in, best)
-  best = jnp.where(empty & ~wall_hit, _BIG, best)
-  return jnp.where(best < _BIG, best, MISS)
+  return _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range)
+
+
+def column_count(hf: HeightField, max_range: float) -> int:
+  """Static bound on the grid columns (along the ray's major axis) a ray of ``max_range``
+  crosses: its major-axis extent is at most max_range / cell cells, plus the two partial ends."""
+  return int(min(np.ceil(max_range / hf.cell) + 2, max(hf.shape) - 1))
+
+
+def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
+                     chunk: int = 8):
+  """Same result as :func:`cast_ray`, without a data-dependent loop: the cells a ray crosses
+  are enumerated in closed form. Along its major axis (x or y, whichever its direction has
+  more of) the ray crosses at most ``column_count`` columns of cells, and inside one column
+  it spans at most two cells of the minor axis (the ones at its entry and exit). Both cells'
+  triangles are tested for every column, a fixed ``4 * column_count`` ray/triangle tests per
+  ray in a ``lax.scan`` over ``chunk`` columns at a time; the nearest hit in range wins.
+  Every tested triangle is part of the surface and every crossed cell is tested, so this is
+  exact. Under ``vmap`` every ray does the same work (no ray waits for the longest one)."""
+  o = jnp.asarray(origin, jnp.float32)
+  v = jnp.asarray(direction, jnp.float32)
+  sx, sy = hf.size
+  cell = hf.cell
+  nrow, ncol = hf.shape
+  data = hf.data
+  t_in, t_out, t_start, t_end, wall_hit = _entry(hf, bounds, o, v, min_range, max_range)
+  n_col = column_count(hf, max_range)
+  n_chunks = -(-n_col // chunk)
+  # grid coordinates (column, row) of the ray: g(t) = g0 + t * dg
+  g0 = jnp.stack([(o[0] + sx) / cell, (o[1] + sy) / cell])
+  dg = v[:2] / cell
+  major_x = jnp.abs(dg[0]) >= jnp.abs(dg[1])
+  a0, da = jnp.where(major_x, g0[0], g0[1]), jnp.where(major_x, dg[0], dg[1])
+  m0, dm = jnp.where(major_x, g0[1], g0[0]), jnp.where(major_x, dg[1], dg[0])
+  n_major = jnp.where(major_x, ncol, nrow) - 1  # cells along the major axis
+  n_minor = jnp.where(major_x, nrow, ncol) - 1
+  moving = jnp.abs(da) > 1e-9  # else a vertical ray: one cell, the start cell
+  step = jnp.where(da >= 0, 1, -1).astype(jnp.int32)
+  j0 = jnp.floor(a0 + t_start * da).astype(jnp.int32)
+  safe_da = jnp.where(moving, da, 1.0)
+
+  def vert(rr, cc):
+    return jnp.stack([-sx + cc * cell, -sy + rr * cell, data[rr, cc]])
+
+  def cell_hit(j, m):
+    c = jnp.clip(jnp.where(major_x, j, m), 0, ncol - 2)
+    r = jnp.clip(jnp.where(major_x, m, j), 0, nrow - 2)
+    a, b = vert(r, c), vert(r + 1, c + 1)
+    t1 = _tri(o, v, a, vert(r, c + 1), b)
+    t2 = _tri(o, v, a, b, vert(r + 1, c))
+    t = jnp.minimum(jnp.where(t1 >= t_start, t1, _BIG), jnp.where(t2 >= t_start, t2, _BIG))
+    return jnp.where(t <= t_end, t, _BIG)
+
+  def column(k):
+    j = j0 + step * k
+    # the part of [t_start, t_end] inside column j (major coordinate in [j, j + 1])
+    ta, tb = (j - a0) / safe_da, (j + 1 - a0) / safe_da
+    lo = jnp.where(moving, jnp.maximum(jnp.minimum(ta, tb), t_start), t_start)
+    hi = jnp.where(moving, jnp.minimum(jnp.maximum(ta, tb), t_end), t_end)
+    used = (lo <= hi) & (j >= 0) & (j < n_major) & (moving | (k == 0))
+    m_lo = jnp.floor(m0 + lo * dm).astype(jnp.int32)
+    m_hi = jnp.floor(m0 + hi * dm).astype(jnp.int32)
+    t = jnp.minimum(jnp.where((m_lo >= 0) & (m_lo < n_minor), cell_hit(j, m_lo), _BIG),
+                    jnp.where((m_hi >= 0) & (m_hi < n_minor), cell_hit(j, m_hi), _BIG))
+    return jnp.where(used, t, _BIG)
+
+  def body(best, ks):
+    return jnp.minimum(best, jnp.min(jax.vmap(column)(ks))), None
+
+  ks = jnp.arange(n_chunks * chunk, dtype=jnp.int32).reshape(n_chunks, chunk)
+  best = jax.lax.scan(body, jnp.float32(_BIG), ks)[0]
+  return _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range)
+
+
+METHODS = ("traverse", "columns")
 
 
 def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
-              skip_blocks: bool = True):
-  """Vmapped ``cast_ray`` over rays: origins, directions (N, 3) -> distances (N,)."""
+              skip_blocks: bool = True, method: str = "traverse"):
+  """Vmapped caster over rays: origins, directions (N, 3) -> distances (N,). ``method``:
+  ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit) or ``"columns"``
+  (:func:`cast_ray_columns`, a fixed amount of work per ray); the two agree exactly."""
+  if method not in METHODS:
+    raise ValueError(f"lidar method must be one of {METHODS}, got {method!r}")
   b = hit_bounds(hf, floor)
   origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32), jnp.shape(directions))
-  one = lambda o, v: cast_ray(hf, b, o, v, min_range, max_range, skip_blocks)
+  if method == "columns":
+    one = lambda o, v: cast_ray_columns(hf, b, o, v, min_range, max_range)
+  else:
+    one = lambda o, v: cast_ray(hf, b, o, v, min_range, max_range, skip_blocks)
   return jax.vmap(one)(origins, jnp.asarray(directions, jnp.float32))
 
 
@@ -215,6 +310,7 @@ class LidarConfig:
   range_noise: float = 0.0        # std of additive Gaussian range noise, m
   dropout: float = 0.0            # probability that a return is lost
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
+  method: str = "traverse"        # ray caster: "traverse" (cell by cell) or "columns" (fixed work per ray)
 
   def validate(self):
     if self.channels < 1 or self.azimuth_steps < 1:
@@ -223,6 +319,8 @@ class LidarConfig:
       raise ValueError(f"lidar min_elevation_deg={self.min_elevation_deg} > max_elevation_deg={self.max_elevation_deg}")
     if not 0 <= self.min_range < self.max_range:
       raise ValueError(f"lidar needs 0 <= min_range < max_range, got {self.min_range}, {self.max_range}")
+    if self.method not in METHODS:
+      raise ValueError(f"lidar.method must be one of {METHODS}, got {self.method!r}")
     if not 0 <= self.dropout < 1 or self.range_noise < 0 or self.rate_hz <= 0:
       raise ValueError(f"lidar dropout must be in [0, 1), range_noise >= 0, rate_hz > 0; got "
                        f"{self.dropout}, {self.range_noise}, {self.rate_hz}")
@@ -258,7 +356,7 @@ def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None
   R = quat_to_mat(jnp.asarray(base_quat, jnp.float32))
   origin = jnp.asarray(base_pos, jnp.float32) + R @ jnp.asarray(cfg.mount, jnp.float32)
   dirs = jnp.asarray(scan_directions(cfg)) @ R.T
-  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks)
+  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks, cfg.method)
   k_noise, k_drop = jax.random.split(key)
   hit = dist >= 0
   noisy = dist + cfg.range_noise * jax.random.normal(k_noise, dist.shape)

@@ -21,10 +21,10 @@ def _terrain(seed):
   return T.HeightField(h, CFG.size, CFG.cell)
 
 
-@pytest.fixture(scope="module")
-def caster():
+@pytest.fixture(scope="module", params=L.METHODS)
+def caster(request):
   floor = CFG.z_min - CFG.base_depth
-  return jax.jit(lambda hf, o, v: L.cast_rays(hf, o, v, 0.0, 100.0, floor=floor))
+  return jax.jit(lambda hf, o, v: L.cast_rays(hf, o, v, 0.0, 100.0, floor=floor, method=request.param))
 
 
 def _random_rays(rng, hf, n):
@@ -151,3 +151,12 @@ def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
   a = np.asarray(L.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=True))
   b = np.asarray(L.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=False))
   np.testing.assert_allclose(a, b, atol=1e-5)
+  # the fixed-work column caster gives the same distances, also with range limits that cut
+  # rays short (max_range 2 m bounds its column count) and on flat ground
+  for lo, hi in [(0.0, 100.0), (0.3, 2.0)]:
+    ref = np.asarray(L.cast_rays(rough, o2, v2, lo, hi))
+    col = np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="columns"))
+    np.testing.assert_allclose(col, ref, atol=1e-5)
+  np.testing.assert_allclose(np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0, method="columns")), t, atol=1e-5)
+  with pytest.raises(ValueError, match="method"):
+    L.cast_rays(hf, o, v, method="march")
