@@ -23,10 +23,10 @@ from superedge_jax import scene as S
 from superedge_jax.locomotion import load_policy
 
 
-def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy):
+def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="traverse"):
   base = C.CollectConfig()
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
-                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths),
+                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method),
                             memory=dataclasses.replace(base.memory, policy=memory_policy))
   col = C.make_collector(policy, cfg)
   t0 = time.perf_counter()
@@ -49,7 +49,7 @@ def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy):
   rate = control_steps / loop_s
   n = int(ex["label"].size)
   return {"envs": n_envs, "replans_per_chunk": replans, "rays_per_scan": cfg.lidar.rays_per_scan,
-          "lidar_every": lidar_every, "memory_policy": memory_policy, "compile_plus_first_chunk_s": compile_s,
+          "lidar_every": lidar_every, "lidar_method": lidar_method, "memory_policy": memory_policy, "compile_plus_first_chunk_s": compile_s,
           "chunk_s": loop_s, "label_s": label_s, "control_steps_per_s": rate,
           "physics_only_control_steps_per_s": phys_rate, "ratio_full_to_physics": rate / phys_rate,
           "labelled_edges": n, "labelled_edges_per_min": 60 * n / (loop_s + label_s),
@@ -65,6 +65,7 @@ def main(argv=None):
   ap.add_argument("--azimuths", default="180")
   ap.add_argument("--lidar_every", type=int, default=25)
   ap.add_argument("--memory", default="ring")
+  ap.add_argument("--lidar_method", default="traverse", help="comma-separated lidar casters (traverse, columns)")
   ap.add_argument("--policy", default=None)
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
@@ -72,10 +73,10 @@ def main(argv=None):
   policy, _ = load_policy(args.policy)
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:
-    for n in [int(x) for x in args.envs.split(",")]:
-      r = bench(policy, n, args.replans, az, args.lidar_every, args.memory)
+    for n, meth in [(int(x), m) for x in args.envs.split(",") for m in args.lidar_method.split(",")]:
+      r = bench(policy, n, args.replans, az, args.lidar_every, args.memory, meth)
       rows.append(r)
-      print(f"envs={n:5d} rays={r['rays_per_scan']:5d}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
+      print(f"{meth:8s} envs={n:5d} rays={r['rays_per_scan']:5d}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
             f"physics {r['physics_only_control_steps_per_s']:10.0f}  ratio {r['ratio_full_to_physics']:.2f}  "
             f"edges/min {r['labelled_edges_per_min']:9.0f}  pos {r['positive_fraction']}  "
             f"compile {r['compile_plus_first_chunk_s']:.0f}s  mem/env {r['peak_bytes_per_env'] / 2**20:.2f} MiB  "
