@@ -2,10 +2,12 @@
 trained classifier as lazy edge evaluator), same terrains, starts and goals.
 
   python -m experiments.navigate --classifier=runs/gpu/studies/all/checkpoints/cnn --envs=1024
-  python -m experiments.navigate --classifier=... --envs=2 --replans=4 --policy=...     # CPU smoke
+  python -m experiments.navigate --classifier=... --envs=2 --replans=4 --policy=zero     # CPU smoke
 
 Both planners drive the same envs from the same keys; rollout 0 of every env (same terrain,
-start and goal for both) is compared: success (goal) rate, fall rate, time to goal and
+start and goal for both) is compared (with ``--env_chunks K`` the envs run in K jitted
+calls of envs/K each, every finished chunk saved under ``--resume_dir``, so a killed run
+resumes inside a planner): success (goal) rate, fall rate, time to goal and
 walked length of successful rollouts, edges evaluated per replan against the graph's edge
 count, and the planning time per replan of all envs (jitted, warm).
 """
@@ -17,34 +19,41 @@ import time
 import jax
 import numpy as np
 
-from experiments.common import print_device, write_json
+from experiments.common import policy_from_flag, print_device, write_json
 from superedge_jax import collect as C
 from superedge_jax import navigate as NV
 from superedge_jax import train as TRN
-from superedge_jax.locomotion import load_policy
 
 
-def summarize(col, edges, rolls):
-  out = np.asarray(rolls.outcome)[:, 0]
+def chunk_record(edges, rolls) -> dict:
+  """What the summary needs of one env chunk's run, as JSON-able lists: rollout 0 of every env."""
+  valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
+  ev = np.asarray(edges.evaluations)[..., 0]
+  return {"outcome": np.asarray(rolls.outcome)[:, 0].tolist(), "end_time": np.asarray(rolls.end_time)[:, 0].tolist(),
+          "walked": np.asarray(rolls.walked)[:, 0].tolist(), "evaluations_sum": float(ev[valid].sum()),
+          "evaluations_count": int(valid.sum())}
+
+
+def summarize(records, graph_edges: int) -> dict:
+  out = np.concatenate([np.asarray(r["outcome"], np.int32) for r in records])
+  t = np.concatenate([np.asarray(r["end_time"], np.float64) for r in records])
+  w = np.concatenate([np.asarray(r["walked"], np.float64) for r in records])
+  n_ev = sum(r["evaluations_count"] for r in records)
   ended = out != C.RUNNING
   goal = out == C.GOAL
-  ev = np.asarray(edges.evaluations)[..., 0]
-  valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
-  t = np.asarray(rolls.end_time)[:, 0]
-  w = np.asarray(rolls.walked)[:, 0]
   return {"rollouts": int(out.size), "ended": int(ended.sum()), "success_rate": float(goal.mean()),
           "fall_rate": float((out == C.FELL).mean()), "stuck_rate": float((out == C.STUCK).mean()),
           "timeout_or_running_rate": float(((out == C.TIMEOUT) | (out == C.RUNNING)).mean()),
           "time_to_goal_s": float(t[goal].mean()) if goal.any() else None,
           "path_length_m": float(w[goal].mean()) if goal.any() else None,
-          "evaluations_per_replan": float(ev[valid].mean()) if valid.any() else 0.0,
-          "graph_edges": int(col.graph.num_edges)}
+          "evaluations_per_replan": sum(r["evaluations_sum"] for r in records) / n_ev if n_ev else 0.0,
+          "graph_edges": int(graph_edges)}
 
 
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--classifier", required=True, help="classifier checkpoint folder (bce)")
-  ap.add_argument("--policy", default=None)
+  ap.add_argument("--policy", default="", help='locomotion policy .npz ("" = shipped; "zero": standing stand-in for smoke runs)')
   ap.add_argument("--terrain", default="test")
   ap.add_argument("--envs", type=int, default=256)
   ap.add_argument("--replans", type=int, default=60, help="replan periods (1 s) per run: the rollout budget")
@@ -53,30 +62,48 @@ def main(argv=None):
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--out", default=None)
   ap.add_argument("--resume_dir", default=None,
-                  help="write each planner's result here as soon as it is done; a re-run skips those")
+                  help="write each planner's result (and each env chunk's) here as soon as it is done; a re-run skips those")
+  ap.add_argument("--env_chunks", type=int, default=1,
+                  help="run each planner's envs in this many chunks, one jitted call each (resumable one by one)")
   a = ap.parse_args(argv)
+  if a.env_chunks < 1 or a.envs % a.env_chunks:
+    raise SystemExit(f"--env_chunks={a.env_chunks} must be >= 1 and divide --envs={a.envs}")
   info = print_device()
-  policy, _ = load_policy(a.policy)
+  policy = policy_from_flag(a.policy or "")
   predict, _, _ = TRN.load_classifier(a.classifier)
-  cfg = dataclasses.replace(C.CollectConfig(), num_envs=a.envs, terrain=a.terrain, replans_per_chunk=a.replans,
-                            rollout_timeout_s=float(a.replans))
+  cfg = dataclasses.replace(C.CollectConfig(), num_envs=a.envs // a.env_chunks, terrain=a.terrain,
+                            replans_per_chunk=a.replans, rollout_timeout_s=float(a.replans))
   nav = NV.NavConfig(risk_weight=a.risk_weight, block_threshold=a.block_threshold)
   key = jax.random.key(a.seed)
   planners = {"naive": {}, "superedge": {"edge_model": NV.classifier_edge_model(predict), "nav": nav}}
 
+  same = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir")}  # what the results depend on
+
   def run(name):
     kw = planners[name]
     col = C.make_collector(policy, cfg, **kw)
-    t0 = time.perf_counter()
-    edges, samples, rolls, state = jax.block_until_ready(col.run_chunk(key))
-    wall = time.perf_counter() - t0
-    r = summarize(col, edges, rolls)
-    r["wall_s_incl_compile"] = wall
-    r["planning_s_per_replan_all_envs"] = _plan_time(col, state, kw)
+    last = {}
+
+    def run_part(part):  # env chunk c: its own keys (the same for both planners)
+      c = int(part.rsplit(".", 1)[1])
+      t0 = time.perf_counter()
+      edges, _, rolls, last["state"] = jax.block_until_ready(
+          col.run_chunk(key if a.env_chunks == 1 else jax.random.fold_in(key, c)))
+      rec = chunk_record(edges, rolls)
+      rec["wall_s"] = time.perf_counter() - t0
+      print(f"{name} env chunk {c + 1}/{a.env_chunks}: {rec['wall_s']:.1f} s", flush=True)
+      return rec
+
+    parts = resumable_results([f"{name}.{c}" for c in range(a.env_chunks)], run_part, a.resume_dir, same)
+    r = summarize(list(parts.values()), col.graph.num_edges)
+    r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
+    if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
+      _, _, _, last["state"] = col.run_chunk(key)
+    r["planning_s_per_replan_all_envs"] = _plan_time(col, last["state"], kw)
+    r["planning_envs"] = cfg.num_envs  # the envs of one chunk: the batch the planning time is for
     print(name, json.dumps(r), flush=True)
     return r
 
-  same = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir")}  # what the results depend on
   rows = resumable_results(list(planners), run, a.resume_dir, same)
   n, s = rows["naive"], rows["superedge"]
   if n["fall_rate"] > 0:

@@ -106,3 +106,24 @@ def test_navigation_results_resume_per_planner(tmp_path):
   (tmp_path / "naive.json").write_text("{not json")
   with pytest.raises(ValueError, match="naive.json"):
     resumable_results(["naive"], run, tmp_path, cfg)
+
+
+def test_navigation_summary_of_env_chunks_equals_one_chunk():
+  from experiments.navigate import main, summarize
+  rng = np.random.default_rng(0)
+  out = rng.integers(0, len(C.OUTCOMES), 12)
+  t, w = rng.uniform(1, 60, 12), rng.uniform(0, 12, 12)
+
+  def rec(sl, ev_sum, ev_n):
+    return {"outcome": out[sl].tolist(), "end_time": t[sl].tolist(), "walked": w[sl].tolist(),
+            "evaluations_sum": ev_sum, "evaluations_count": ev_n}
+
+  whole = summarize([rec(slice(0, 12), 90.0, 9)], 100)
+  parts = summarize([rec(slice(0, 5), 30.0, 4), rec(slice(5, 12), 60.0, 5)], 100)
+  assert parts == pytest.approx(whole)
+  goal = out == C.GOAL
+  assert whole["success_rate"] == pytest.approx(goal.mean()) and whole["evaluations_per_replan"] == 10.0
+  if goal.any():
+    assert whole["time_to_goal_s"] == pytest.approx(t[goal].mean())
+  with pytest.raises(SystemExit, match="env_chunks=3"):
+    main(["--classifier=unused", "--envs=4", "--env_chunks=3"])
