@@ -83,9 +83,11 @@ def _slab(o, v, lo, hi):
   return jnp.max(tmin), jnp.min(tmax), jnp.argmax(tmin)
 
 
-def _entry(hf: HeightField, bounds: HitBounds, o, v, min_range, max_range):
-  """The ray's entry into / exit from the field's box, the [start, end] distances to search,
-  and whether it enters through a side wall below the border profile (a wall hit)."""
+def _entry(hf: HeightField, bounds: HitBounds, origin, direction, min_range, max_range):
+  """(o, v) as float32, the ray's entry distance into the field's box, the [start, end]
+  distances to search, and whether it enters through a side wall below the border profile."""
+  o = jnp.asarray(origin, jnp.float32)
+  v = jnp.asarray(direction, jnp.float32)
   sx, sy = hf.size
   cell = hf.cell
   nrow, ncol = hf.shape
@@ -111,7 +113,20 @@ def _entry(hf: HeightField, bounds: HitBounds, o, v, min_range, max_range):
   hy = data[row_w, c0] + (fc - c0) * (data[row_w, c0 + 1] - data[row_w, c0])
   h_wall = jnp.where(on_x_wall, hx, hy)
   wall_hit = (on_x_wall | on_y_wall) & (t_in >= 0) & (pe[2] <= h_wall) & (t_in <= t_out)
-  return t_in, t_out, t_start, t_end, wall_hit
+  return o, v, t_in, t_start, t_end, wall_hit
+
+
+def _cell_t(hf: HeightField, o, v, r, c, t_start):
+  """Nearest distance >= t_start at which the ray meets cell (r, c)'s two triangles (_BIG if none)."""
+  (sx, sy), cell, data = hf.size, hf.cell, hf.data
+
+  def vert(rr, cc):
+    return jnp.stack([-sx + cc * cell, -sy + rr * cell, data[rr, cc]])
+
+  a, b = vert(r, c), vert(r + 1, c + 1)
+  t1 = _tri(o, v, a, vert(r, c + 1), b)
+  t2 = _tri(o, v, a, b, vert(r + 1, c))
+  return jnp.minimum(jnp.where(t1 >= t_start, t1, _BIG), jnp.where(t2 >= t_start, t2, _BIG))
 
 
 def _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range):
@@ -126,13 +141,8 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
 
   ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
   fewer loop iterations for rays over low ground)."""
-  o = jnp.asarray(origin, jnp.float32)
-  v = jnp.asarray(direction, jnp.float32)
-  sx, sy = hf.size
-  cell = hf.cell
-  nrow, ncol = hf.shape
-  data = hf.data
-  t_in, t_out, t_start, t_end, wall_hit = _entry(hf, bounds, o, v, min_range, max_range)
+  o, v, t_in, t_start, t_end, wall_hit = _entry(hf, bounds, origin, direction, min_range, max_range)
+  (sx, sy), cell, (nrow, ncol) = hf.size, hf.cell, hf.shape
 
   # Grid traversal in (x, y) from the start point.
   p0 = o + t_start * v
@@ -151,9 +161,6 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
   tmy = next_t(r, step_r, o[1], inv_y, sy)
   dtx = jnp.where(jnp.abs(inv_x) < _BIG, cell * jnp.abs(inv_x), _BIG)
   dty = jnp.where(jnp.abs(inv_y) < _BIG, cell * jnp.abs(inv_y), _BIG)
-
-  def vert(rr, cc):
-    return jnp.stack([-sx + cc * cell, -sy + rr * cell, data[rr, cc]])
 
   nb_r, nb_c = bounds.block_max.shape
 
@@ -184,10 +191,7 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
     tmx_s = next_t(c_s, step_c, o[0], inv_x, sx)
     tmy_s = next_t(r_s, step_r, o[1], inv_y, sy)
     # Otherwise: test this cell's two triangles and step to the next cell.
-    a, b = vert(r, c), vert(r + 1, c + 1)
-    t1 = _tri(o, v, a, vert(r, c + 1), b)
-    t2 = _tri(o, v, a, b, vert(r + 1, c))
-    t = jnp.minimum(jnp.where(t1 >= t_start, t1, _BIG), jnp.where(t2 >= t_start, t2, _BIG))
+    t = _cell_t(hf, o, v, r, c, t_start)
     t = jnp.where((t <= t_end) & ~skip, t, _BIG)
     go_x = tmx < tmy
     r_n = jnp.where(go_x, r, r + step_r)
@@ -219,13 +223,8 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
   ray in a ``lax.scan`` over ``chunk`` columns at a time; the nearest hit in range wins.
   Every tested triangle is part of the surface and every crossed cell is tested, so this is
   exact. Under ``vmap`` every ray does the same work (no ray waits for the longest one)."""
-  o = jnp.asarray(origin, jnp.float32)
-  v = jnp.asarray(direction, jnp.float32)
-  sx, sy = hf.size
-  cell = hf.cell
-  nrow, ncol = hf.shape
-  data = hf.data
-  t_in, t_out, t_start, t_end, wall_hit = _entry(hf, bounds, o, v, min_range, max_range)
+  o, v, t_in, t_start, t_end, wall_hit = _entry(hf, bounds, origin, direction, min_range, max_range)
+  (sx, sy), cell, (nrow, ncol) = hf.size, hf.cell, hf.shape
   n_col = column_count(hf, max_range)
   n_chunks = -(-n_col // chunk)
   # grid coordinates (column, row) of the ray: g(t) = g0 + t * dg
@@ -241,16 +240,10 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
   j0 = jnp.floor(a0 + t_start * da).astype(jnp.int32)
   safe_da = jnp.where(moving, da, 1.0)
 
-  def vert(rr, cc):
-    return jnp.stack([-sx + cc * cell, -sy + rr * cell, data[rr, cc]])
-
   def cell_hit(j, m):
     c = jnp.clip(jnp.where(major_x, j, m), 0, ncol - 2)
     r = jnp.clip(jnp.where(major_x, m, j), 0, nrow - 2)
-    a, b = vert(r, c), vert(r + 1, c + 1)
-    t1 = _tri(o, v, a, vert(r, c + 1), b)
-    t2 = _tri(o, v, a, b, vert(r + 1, c))
-    t = jnp.minimum(jnp.where(t1 >= t_start, t1, _BIG), jnp.where(t2 >= t_start, t2, _BIG))
+    t = _cell_t(hf, o, v, r, c, t_start)
     return jnp.where(t <= t_end, t, _BIG)
 
   def column(k):
