@@ -63,6 +63,9 @@ def main(argv=None):
   ap.add_argument("--out", default=None)
   ap.add_argument("--resume_dir", default=None,
                   help="write each planner's result (and each env chunk's) here as soon as it is done; a re-run skips those")
+  ap.add_argument("--config_from", default=None,
+                  help="a run folder's config.json (or the folder): take its collection sections (lidar, memory, "
+                       "edges, graph, tracker, fall, periods), i.e. the settings its classifier was trained under")
   ap.add_argument("--env_chunks", type=int, default=1,
                   help="run each planner's envs in this many chunks, one jitted call each (resumable one by one)")
   a = ap.parse_args(argv)
@@ -71,7 +74,7 @@ def main(argv=None):
   info = print_device()
   policy = policy_from_flag(a.policy or "")
   predict, _, _ = TRN.load_classifier(a.classifier)
-  cfg = dataclasses.replace(C.CollectConfig(), num_envs=a.envs // a.env_chunks, terrain=a.terrain,
+  cfg = dataclasses.replace(run_collect_config(a.config_from), num_envs=a.envs // a.env_chunks, terrain=a.terrain,
                             replans_per_chunk=a.replans, rollout_timeout_s=float(a.replans))
   nav = NV.NavConfig(risk_weight=a.risk_weight, block_threshold=a.block_threshold)
   key = jax.random.key(a.seed)
@@ -111,6 +114,25 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
+
+
+def run_collect_config(path) -> C.CollectConfig:
+  """The collection config of a main-job run (its ``config.json``, or the run folder), or the
+  defaults when ``path`` is None."""
+  if path is None:
+    return C.CollectConfig()
+  from pathlib import Path
+  f = Path(path) / "config.json" if Path(path).is_dir() else Path(path)
+  if not f.exists():
+    raise FileNotFoundError(f"--config_from: {f} does not exist")
+  try:
+    c = json.loads(f.read_text())
+  except json.JSONDecodeError as e:
+    raise ValueError(f"--config_from: {f} is not JSON ({e})") from e
+  if "collect" not in c:
+    raise ValueError(f"--config_from: {f} has no 'collect' section (not a main-job config.json)")
+  return C.config_from_dict({k: c[k] for k in ("collect", "lidar", "memory", "edges", "graph", "tracker", "fall")
+                             if k in c})
 
 
 def resumable_results(names, run, resume_dir, config: dict) -> dict:

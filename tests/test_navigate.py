@@ -127,3 +127,36 @@ def test_navigation_summary_of_env_chunks_equals_one_chunk():
     assert whole["time_to_goal_s"] == pytest.approx(t[goal].mean())
   with pytest.raises(SystemExit, match="env_chunks=3"):
     main(["--classifier=unused", "--envs=4", "--env_chunks=3"])
+
+
+def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
+  from experiments import ablations as AB
+  from superedge_jax import study
+  c = AB.variant_config("tiny", "voxel", tmp_path, ["collect.num_envs=4", "models=linear,mlp"])
+  assert c.memory.policy == "voxel" and c.collect.num_envs == 4 and c.models == "linear,mlp"
+  assert c.run_dir == str(tmp_path / "voxel") and not c.video.enabled
+  study.validate(c)
+  assert AB.variant_config("tiny", "no_counts", tmp_path).spec.use_counts is False
+  assert AB.ordered(["no_counts", "voxel"]) == ["base", "no_counts", "voxel"]  # its data come from base
+  with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
+    AB.variant_config("tiny", "sparse", tmp_path)
+  with pytest.raises(ValueError, match="collect.envs"):
+    AB.variant_config("tiny", "base", tmp_path, ["collect.envs=4"])
+  md = AB.table({"base": {"models": {"cnn": {"auc": 0.7, "ap": 0.4}}, "navigation": {"success_rate": 0.5,
+                                                                                        "fall_rate": 0.25}},
+                 "no_counts": {"models": {"cnn": {"auc": 0.65, "ap": 0.35}}}})
+  assert "| base | 0.700 / 0.400 | 0.50 / 0.25 |" in md and "| no_counts | 0.650 / 0.350 | - |" in md
+
+
+def test_navigation_takes_a_runs_collection_settings(tmp_path):
+  import json as _json
+  from experiments.navigate import run_collect_config
+  from superedge_jax import presets
+  c = presets.get_config("tiny")
+  c.memory.policy, c.graph.num_nodes = "voxel", 77
+  (tmp_path / "config.json").write_text(_json.dumps(c.to_dict()))
+  cfg = run_collect_config(tmp_path)
+  assert cfg.memory.policy == "voxel" and cfg.graph.num_nodes == 77 and cfg.lidar.azimuth_steps == 24
+  assert run_collect_config(None) == C.CollectConfig()
+  with pytest.raises(FileNotFoundError, match="nothere"):
+    run_collect_config(tmp_path / "nothere.json")

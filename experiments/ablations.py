@@ -1,0 +1,142 @@
+"""The paper's proposed studies as config switches of the main job: one run folder per variant,
+then a table of test AUC / AP per model (and, with ``--nav_envs``, the navigation comparison
+with each variant's CNN under that variant's own collection settings).
+
+  python -m experiments.ablations --preset=gpu --root=runs/ablations --nav_envs=1024
+  python -m experiments.ablations --preset=tiny --variants=base,no_counts --root=/tmp/abl   # CPU smoke
+
+Variants (``--variants``, comma-separated; ``base`` is the preset itself):
+  voxel, small_memory, voxel_small_memory   point memory: voxel pruning / a quarter of the capacity
+  edge_frame                                edge-aligned patches instead of world-aligned
+  no_counts                                 the CNN without the point-count channel
+  nodes_200, nodes_800                      graph resolution (the preset has 400 nodes)
+  regression                                cost regression (MSE) instead of fall classification
+Variants that change only training (no_counts, regression) reuse ``base``'s dataset (a
+symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
+folder resumes like the main job (finished chunks are kept), and a finished variant is not
+re-run. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+VARIANTS = {
+    "base": {},
+    "voxel": {"memory.policy": "voxel"},
+    "small_memory": {"memory.capacity": 4096},
+    "voxel_small_memory": {"memory.policy": "voxel", "memory.capacity": 4096},
+    "edge_frame": {"edges.frame": "edge"},
+    "no_counts": {"spec.use_counts": False},
+    "nodes_200": {"graph.num_nodes": 200},
+    "nodes_800": {"graph.num_nodes": 800},
+    "regression": {"train.loss": "mse"},
+}
+TRAINING_ONLY = ("no_counts", "regression")
+
+
+def variant_config(preset: str, name: str, root: Path, overrides=()):
+  """The main job's config for one variant: the preset, then ``overrides`` (``key=value``
+  strings for every variant), then the variant's own switches."""
+  from superedge_jax import presets
+  if name not in VARIANTS:
+    raise ValueError(f"unknown ablation variant {name!r}; known: {sorted(VARIANTS)}")
+  c = presets.get_config(preset)
+  c.run_dir = str(root / name)
+  c.video.enabled = False
+  for item in overrides:
+    key, sep, value = item.partition("=")
+    if not sep:
+      raise ValueError(f"--set entries are key=value, got {item!r}")
+    try:
+      value = json.loads(value)  # numbers, true/false, lists; anything else stays a string
+    except json.JSONDecodeError:
+      pass
+    _set(c, key, value)
+  for key, value in VARIANTS[name].items():
+    _set(c, key, value)
+  return c
+
+
+def _set(c, dotted: str, value):
+  *path, leaf = dotted.split(".")
+  node = c
+  for p in path:
+    if p not in node:
+      raise ValueError(f"unknown config key {dotted!r}")
+    node = node[p]
+  if leaf not in node:
+    raise ValueError(f"unknown config key {dotted!r}")
+  node[leaf] = value
+
+
+def ordered(names):
+  """The variants in run order: ``base`` first when a training-only variant needs its data."""
+  names = list(dict.fromkeys(names))
+  if any(n in TRAINING_ONLY for n in names) and "base" not in names:
+    names.insert(0, "base")
+  return sorted(names, key=lambda n: n != "base")
+
+
+def table(rows: dict) -> str:
+  models = sorted({m for r in rows.values() for m in r["models"]})
+  head = "| variant | " + " | ".join(f"{m} AUC / AP" for m in models) + " | navigation: success / fall |"
+  lines = [head, "| --- |" + " ---: |" * (len(models) + 1)]
+  for name, r in rows.items():
+    cells = [f"{r['models'][m]['auc']:.3f} / {r['models'][m]['ap']:.3f}" if m in r["models"] else "-" for m in models]
+    nav = r.get("navigation")
+    nav_s = f"{nav['success_rate']:.2f} / {nav['fall_rate']:.2f}" if nav else "-"
+    lines.append(f"| {name} | " + " | ".join(cells) + f" | {nav_s} |")
+  return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--preset", default="cpu_demo")
+  ap.add_argument("--variants", default=",".join(VARIANTS))
+  ap.add_argument("--root", default="runs/ablations")
+  ap.add_argument("--set", action="append", default=[], help="key=value for every variant, e.g. collect.num_envs=2048")
+  ap.add_argument("--nav_envs", type=int, default=0, help="navigation envs per variant (0: no navigation)")
+  ap.add_argument("--nav_replans", type=int, default=60)
+  a = ap.parse_args(argv)
+  root = Path(a.root)
+  names = ordered([v.strip() for v in a.variants.split(",") if v.strip()])
+  configs = {n: variant_config(a.preset, n, root, a.set) for n in names}  # every config checked before any run
+  from superedge_jax import study
+  from superedge_jax.cache import enable_compile_cache
+  for c in configs.values():
+    study.validate(c)
+  enable_compile_cache(configs[names[0]].compile_cache)
+  rows = {}
+  for n in names:
+    c = configs[n]
+    run = Path(c.run_dir)
+    if n in TRAINING_ONLY and not (run / "dataset").exists():
+      run.mkdir(parents=True, exist_ok=True)
+      (run / "dataset").symlink_to((root / "base" / "dataset").resolve(), target_is_directory=True)
+    if not (run / "metrics.json").exists():
+      print(f"== ablation {n}: {VARIANTS[n] or 'the preset'}", flush=True)
+      study.run_study(c)
+    metrics = json.loads((run / "metrics.json").read_text())
+    st = metrics["studies"]["all"] if "all" in metrics["studies"] else next(iter(metrics["studies"].values()))
+    r = {"switches": VARIANTS[n], "models": {m: {"auc": v["auc"], "ap": v["ap"]} for m, v in st["models"].items()}}
+    if a.nav_envs > 0 and n != "regression":  # the planner takes fall probabilities
+      from experiments import navigate
+      out = run / "nav.json"
+      if not out.exists():
+        navigate.main([f"--classifier={run / 'studies' / 'all' / 'checkpoints' / 'cnn'}", f"--envs={a.nav_envs}",
+                       f"--replans={a.nav_replans}", f"--config_from={run}", f"--out={out}",
+                       f"--resume_dir={run / 'nav'}", f"--policy={c.policy}"])
+      nav = json.loads(out.read_text())["results"]
+      r["navigation"] = nav["superedge"]
+      r["navigation_naive"] = nav["naive"]
+    rows[n] = r
+    from experiments.common import write_json
+    write_json(root / "ablations.json", {"preset": a.preset, "set": a.set, "variants": rows})
+    (root / "ablations.md").write_text(table(rows))
+  print(table(rows))
+
+
+if __name__ == "__main__":
+  main()
