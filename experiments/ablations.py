@@ -8,7 +8,8 @@ with each variant's CNN under that variant's own collection settings).
 Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   voxel, small_memory, voxel_small_memory   point memory: voxel pruning / a quarter of the capacity
   edge_frame                                edge-aligned patches instead of world-aligned
-  no_counts                                 the CNN without the point-count channel
+  no_counts                                 without the point-count channel (changes the models that
+                                            read it, rescnn; the paper's models read heights only)
   nodes_200, nodes_800                      graph resolution (the preset has 400 nodes)
   regression                                cost regression (MSE) instead of fall classification
 Variants that change only training (no_counts, regression) reuse ``base``'s dataset (a
