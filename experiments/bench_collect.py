@@ -25,7 +25,9 @@ from superedge_jax.locomotion import load_policy
 
 def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="traverse"):
   base = C.CollectConfig()
+  # a chunk of `replans` 1 s periods holds rollouts of at most that long (make_collector checks it)
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
+                            rollout_timeout_s=min(base.rollout_timeout_s, float(replans)),
                             lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method),
                             memory=dataclasses.replace(base.memory, policy=memory_policy))
   col = C.make_collector(policy, cfg)

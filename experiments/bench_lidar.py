@@ -74,7 +74,7 @@ def main(argv=None):
       print(f"{var:7s} envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
             f"control_step={r['control_step_s'] * 1e3:8.2f} ms  scan/step={r['scan_over_control_step']:.2f}  "
             f"hits={r['hit_fraction']:.2f}", flush=True)
-  save_results(args.out, info, rows)
+      save_results(args.out, info, rows)  # after every row: a run stopped at its time limit keeps them
 
 
 if __name__ == "__main__":

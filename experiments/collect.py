@@ -1,7 +1,7 @@
 """Collect a SuperEdge edge dataset with the shipped locomotion policy (resumable).
 
   python -m experiments.collect --config.out=runs/collect/dataset --config.num_chunks=10
-  python -m experiments.collect --config.collect.num_envs=2 --config.collect.replans_per_chunk=4 \
+  python -m experiments.collect --config.collect.num_envs=2 --config.collect.replans_per_chunk=4 --config.collect.rollout_timeout_s=4 \
       --config.num_chunks=1 --config.out=/tmp/ds                # CPU smoke
 Re-running the same command after an interrupt skips the chunks already written.
 Several hosts: start the same command on each with ``--config.distributed.num_processes=N

@@ -27,7 +27,8 @@ def main():
   info = print_device()
   cfg = C.config_from_dict({
       "collect": {"num_envs": a.envs, "terrain": "tiny_train", "replans_per_chunk": a.replans,
-                  "control_per_replan": 10, "lidar_every": 5, "sample_every": 5, "rollout_timeout_s": 0.6,
+                  "control_per_replan": 10, "lidar_every": 5, "sample_every": 5,
+                  "rollout_timeout_s": min(0.6, a.replans * 0.2),  # at most a chunk (10 control steps of 0.02 s each)
                   "max_path_len": 24},
       "lidar": {"azimuth_steps": 24, "max_range": 5.0}, "memory": {"capacity": 1024},
       "graph": {"num_nodes": 60, "goal_band": 1.0}, "edges": {"min_samples": 2}})

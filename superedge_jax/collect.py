@@ -62,7 +62,7 @@ class CollectConfig:
   lidar_every: int = 25             # control steps between lidar scans: 0.5 s
   sample_every: int = 5             # control steps between samples: 0.1 s
   lookahead_edges: int = 4          # K: edges of each plan turned into examples
-  rollout_timeout_s: float = 60.0
+  rollout_timeout_s: float = 30.0   # at most the chunk's length (checked): a longer rollout could never end in one
   stuck_window_s: float = 6.0       # stuck: moved less than stuck_progress in this long
   stuck_progress: float = 0.3
   max_path_len: int = 64
@@ -197,6 +197,13 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   sys = scene.mjx_model
   sc = scene.cfg
   ctrl_dt = env.cfg.n_substeps * sc.timestep
+  chunk_s = cfg.replans_per_chunk * cfg.control_per_replan * ctrl_dt
+  if cfg.rollout_timeout_s > chunk_s + 1e-6:
+    # rollouts cut by the chunk's end are dropped, so one that may run longer than a chunk
+    # could never be labelled: the timeout would never fire and long rollouts would be lost
+    raise ValueError(f"collect.rollout_timeout_s={cfg.rollout_timeout_s} exceeds the chunk's {chunk_s:g} s "
+                     f"(collect.replans_per_chunk={cfg.replans_per_chunk} x control_per_replan="
+                     f"{cfg.control_per_replan} x {ctrl_dt:g} s)")
   default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
   q_stand = jnp.asarray(scene.qpos_standing, jnp.float32)
   template = jax.device_put(mjx.make_data(sys, device=jax.local_devices()[0]))  # this process's own device

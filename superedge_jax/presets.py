@@ -18,7 +18,7 @@ def collect_sections():
   c = ml_collections.ConfigDict()
   c.collect = ml_collections.ConfigDict({
       "num_envs": 16, "terrain": "train", "replans_per_chunk": 30, "control_per_replan": 50,
-      "lidar_every": 25, "sample_every": 5, "lookahead_edges": 4, "rollout_timeout_s": 60.0,
+      "lidar_every": 25, "sample_every": 5, "lookahead_edges": 4, "rollout_timeout_s": 30.0,
       "stuck_window_s": 6.0, "stuck_progress": 0.3, "max_path_len": 64,
   })
   c.lidar = ml_collections.ConfigDict({

@@ -184,7 +184,8 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
   from superedge_jax.locomotion import env as E
   ctrl_dt = E.EnvConfig().n_substeps * S.SceneConfig().timestep
   steps = max(1, int(round(float(c.video.seconds) / (ccfg.control_per_replan * ctrl_dt))))
-  vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True)
+  vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True,  # a short chunk: the GIF's
+                             rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * ccfg.control_per_replan * ctrl_dt))
   try:
     col = C.make_collector(policy, vcfg)
     key = jax.random.key(int(c.seed) + 7)

@@ -106,7 +106,7 @@ def _collapse_or_blow_up(obs):
 
 
 def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
-  col = C.make_collector(_collapse_or_blow_up, dataclasses.replace(CFG, num_envs=4, rollout_timeout_s=5.0,
+  col = C.make_collector(_collapse_or_blow_up, dataclasses.replace(CFG, num_envs=4, rollout_timeout_s=0.6,
                                                                     stuck_window_s=6.0), DIST)
   edges, samples, rolls, state = col.run_chunk(jax.random.key(1))
   lab = col.label(edges, samples, rolls)
@@ -143,3 +143,6 @@ def test_config_errors_name_the_key():
     C.config_from_dict({"collect": {}, "edges": {"half_side": -1.0}}).validate()
   with pytest.raises(ValueError, match="collect.bogus"):
     C.config_from_dict({"collect": {"bogus": 1}})
+  # a rollout allowed to run longer than a chunk could never end inside one (and be labelled)
+  with pytest.raises(ValueError, match=r"rollout_timeout_s=5.0 exceeds the chunk's 0.6 s"):
+    C.make_collector(_stand, dataclasses.replace(CFG, rollout_timeout_s=5.0), DIST)

@@ -2,7 +2,7 @@
 
 The sections (collect, lidar, memory, edges, graph, tracker, fall) are the main job's, from
 ``superedge_jax.presets.collect_sections``; the defaults here are GPU-sized. CPU smoke:
---config.collect.num_envs=2 --config.collect.replans_per_chunk=4 --config.num_chunks=1.
+--config.collect.num_envs=2 --config.collect.replans_per_chunk=4 --config.collect.rollout_timeout_s=4 --config.num_chunks=1.
 """
 import ml_collections
 
