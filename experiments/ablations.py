@@ -23,6 +23,8 @@ import argparse
 import json
 from pathlib import Path
 
+from experiments.common import write_json
+
 VARIANTS = {
     "base": {},
     "voxel": {"memory.policy": "voxel"},
@@ -120,20 +122,20 @@ def main(argv=None):
       print(f"== ablation {n}: {VARIANTS[n] or 'the preset'}", flush=True)
       study.run_study(c)
     metrics = json.loads((run / "metrics.json").read_text())
-    st = metrics["studies"]["all"] if "all" in metrics["studies"] else next(iter(metrics["studies"].values()))
+    study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
+    st = metrics["studies"][study_name]
     r = {"switches": VARIANTS[n], "models": {m: {"auc": v["auc"], "ap": v["ap"]} for m, v in st["models"].items()}}
     if a.nav_envs > 0 and n != "regression":  # the planner takes fall probabilities
       from experiments import navigate
       out = run / "nav.json"
       if not out.exists():
-        navigate.main([f"--classifier={run / 'studies' / 'all' / 'checkpoints' / 'cnn'}", f"--envs={a.nav_envs}",
+        navigate.main([f"--classifier={run / 'studies' / study_name / 'checkpoints' / 'cnn'}", f"--envs={a.nav_envs}",
                        f"--replans={a.nav_replans}", f"--config_from={run}", f"--out={out}",
                        f"--resume_dir={run / 'nav'}", f"--policy={c.policy}"])
       nav = json.loads(out.read_text())["results"]
       r["navigation"] = nav["superedge"]
       r["navigation_naive"] = nav["naive"]
     rows[n] = r
-    from experiments.common import write_json
     write_json(root / "ablations.json", {"preset": a.preset, "set": a.set, "variants": rows})
     (root / "ablations.md").write_text(table(rows))
   print(table(rows))

@@ -131,8 +131,7 @@ def run_collect_config(path) -> C.CollectConfig:
     raise ValueError(f"--config_from: {f} is not JSON ({e})") from e
   if "collect" not in c:
     raise ValueError(f"--config_from: {f} has no 'collect' section (not a main-job config.json)")
-  return C.config_from_dict({k: c[k] for k in ("collect", "lidar", "memory", "edges", "graph", "tracker", "fall")
-                             if k in c})
+  return C.config_from_dict(c)  # reads the collection sections only
 
 
 def resumable_results(names, run, resume_dir, config: dict) -> dict:
