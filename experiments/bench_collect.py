@@ -65,7 +65,7 @@ def main(argv=None):
   ap.add_argument("--envs", default="2")
   ap.add_argument("--replans", type=int, default=10)
   ap.add_argument("--azimuths", default="180")
-  ap.add_argument("--lidar_every", type=int, default=25)
+  ap.add_argument("--lidar_every", default="25", help="comma-separated control steps between scans")
   ap.add_argument("--memory", default="ring")
   ap.add_argument("--lidar_method", default="traverse", help="comma-separated lidar casters (traverse, columns)")
   ap.add_argument("--policy", default=None)
@@ -75,10 +75,11 @@ def main(argv=None):
   policy, _ = load_policy(args.policy)
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:
-    for n, meth in [(int(x), m) for x in args.envs.split(",") for m in args.lidar_method.split(",")]:
-      r = bench(policy, n, args.replans, az, args.lidar_every, args.memory, meth)
+    for n, meth, every in [(int(x), m, int(e)) for x in args.envs.split(",") for m in args.lidar_method.split(",")
+                           for e in args.lidar_every.split(",")]:
+      r = bench(policy, n, args.replans, az, every, args.memory, meth)
       rows.append(r)
-      print(f"{meth:8s} envs={n:5d} rays={r['rays_per_scan']:5d}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
+      print(f"{meth:8s} envs={n:5d} rays={r['rays_per_scan']:5d} lidar_every={every}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
             f"physics {r['physics_only_control_steps_per_s']:10.0f}  ratio {r['ratio_full_to_physics']:.2f}  "
             f"edges/min {r['labelled_edges_per_min']:9.0f}  pos {r['positive_fraction']}  "
             f"compile {r['compile_plus_first_chunk_s']:.0f}s  mem/env {r['peak_bytes_per_env'] / 2**20:.2f} MiB  "
