@@ -23,7 +23,7 @@ from superedge_jax import scene as S
 from superedge_jax.locomotion import load_policy
 
 
-def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="traverse"):
+def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="compact"):
   base = C.CollectConfig()
   # a chunk of `replans` 1 s periods holds rollouts of at most that long (make_collector checks it)
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
@@ -67,7 +67,7 @@ def main(argv=None):
   ap.add_argument("--azimuths", default="180")
   ap.add_argument("--lidar_every", default="25", help="comma-separated control steps between scans")
   ap.add_argument("--memory", default="ring")
-  ap.add_argument("--lidar_method", default="traverse", help="comma-separated lidar casters (traverse, columns)")
+  ap.add_argument("--lidar_method", default="compact", help="comma-separated lidar casters (compact, traverse, columns)")
   ap.add_argument("--policy", default=None)
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)

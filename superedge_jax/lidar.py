@@ -135,16 +135,43 @@ def _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range):
   return jnp.where(best < _BIG, best, MISS)
 
 
-def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
-             skip_blocks: bool = True):
-  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS.
+class _Ray(NamedTuple):
+  """Per-ray constants of the grid traversal."""
+  o: jax.Array
+  v: jax.Array
+  t_in: jax.Array
+  t_start: jax.Array
+  t_end: jax.Array
+  wall_hit: jax.Array
+  step_c: jax.Array
+  step_r: jax.Array
+  inv_x: jax.Array
+  inv_y: jax.Array
+  dtx: jax.Array
+  dty: jax.Array
 
-  ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
-  fewer loop iterations for rays over low ground)."""
+
+class _Walk(NamedTuple):
+  """Per-ray state of the grid traversal: current cell, entry distance into it, distances to
+  the next x / y cell boundary, nearest hit so far, iterations done."""
+  r: jax.Array
+  c: jax.Array
+  t_lo: jax.Array
+  tmx: jax.Array
+  tmy: jax.Array
+  best: jax.Array
+  i: jax.Array
+
+
+def _next_t(hf: HeightField, idx, step, o_ax, inv, half):
+  b = -half + (idx + jnp.where(step > 0, 1, 0)) * hf.cell
+  return jnp.where(jnp.abs(inv) < _BIG, (b - o_ax) * inv, _BIG)
+
+
+def _walk_start(hf: HeightField, bounds: HitBounds, origin, direction, min_range, max_range):
+  """The traversal's constants and its state at the ray's start point, for one ray."""
   o, v, t_in, t_start, t_end, wall_hit = _entry(hf, bounds, origin, direction, min_range, max_range)
   (sx, sy), cell, (nrow, ncol) = hf.size, hf.cell, hf.shape
-
-  # Grid traversal in (x, y) from the start point.
   p0 = o + t_start * v
   c = jnp.clip(jnp.floor((p0[0] + sx) / cell), 0, ncol - 2).astype(jnp.int32)
   r = jnp.clip(jnp.floor((p0[1] + sy) / cell), 0, nrow - 2).astype(jnp.int32)
@@ -152,59 +179,118 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
   step_r = jnp.where(v[1] > 0, 1, -1).astype(jnp.int32)
   inv_x = jnp.where(jnp.abs(v[0]) > 1e-12, 1.0 / jnp.where(jnp.abs(v[0]) > 1e-12, v[0], 1.0), _BIG)
   inv_y = jnp.where(jnp.abs(v[1]) > 1e-12, 1.0 / jnp.where(jnp.abs(v[1]) > 1e-12, v[1], 1.0), _BIG)
-
-  def next_t(idx, step, o_ax, inv, half):
-    b = -half + (idx + jnp.where(step > 0, 1, 0)) * cell
-    return jnp.where(jnp.abs(inv) < _BIG, (b - o_ax) * inv, _BIG)
-
-  tmx = next_t(c, step_c, o[0], inv_x, sx)
-  tmy = next_t(r, step_r, o[1], inv_y, sy)
   dtx = jnp.where(jnp.abs(inv_x) < _BIG, cell * jnp.abs(inv_x), _BIG)
   dty = jnp.where(jnp.abs(inv_y) < _BIG, cell * jnp.abs(inv_y), _BIG)
+  ray = _Ray(o, v, t_in, t_start, t_end, wall_hit, step_c, step_r, inv_x, inv_y, dtx, dty)
+  walk = _Walk(r, c, t_start, _next_t(hf, c, step_c, o[0], inv_x, sx), _next_t(hf, r, step_r, o[1], inv_y, sy),
+               jnp.float32(_BIG), jnp.int32(0))
+  return ray, walk
 
+
+def _max_iters(hf: HeightField) -> int:
+  return hf.shape[0] + hf.shape[1] + 2
+
+
+def _walk_live(hf: HeightField, ray: _Ray, w: _Walk):
+  """Whether the traversal of a ray still has cells to visit (no hit yet, inside the field
+  and its search interval, under the iteration bound)."""
+  nrow, ncol = hf.shape
+  return ((w.best >= _BIG) & (w.t_lo <= ray.t_end) & (w.r >= 0) & (w.r <= nrow - 2) & (w.c >= 0)
+          & (w.c <= ncol - 2) & (w.i < _max_iters(hf)))
+
+
+def _walk_step(hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blocks: bool) -> _Walk:
+  """One iteration: skip the current block if the ray passes above it, else test the
+  current cell's triangles and step to the next cell."""
+  (sx, sy), cell, (nrow, ncol) = hf.size, hf.cell, hf.shape
+  o, inv_x, inv_y, step_c, step_r = ray.o, ray.inv_x, ray.inv_y, ray.step_c, ray.step_r
+  v = ray.v
+  r, c = w.r, w.c
   nb_r, nb_c = bounds.block_max.shape
+  # Block skip: if the ray stays above the block's highest vertex until it leaves the
+  # block, jump to the first cell of the next block instead of visiting each cell.
+  br, bc = r // BLOCK, c // BLOCK
+  bx = -sx + jnp.minimum((bc + jnp.where(step_c > 0, 1, 0)) * BLOCK, ncol - 1) * cell
+  by = -sy + jnp.minimum((br + jnp.where(step_r > 0, 1, 0)) * BLOCK, nrow - 1) * cell
+  tbx = jnp.where(jnp.abs(inv_x) < _BIG, (bx - o[0]) * inv_x, _BIG)
+  tby = jnp.where(jnp.abs(inv_y) < _BIG, (by - o[1]) * inv_y, _BIG)
+  t_bexit = jnp.minimum(tbx, tby)
+  t_b1 = jnp.minimum(t_bexit, ray.t_end)
+  z_low = jnp.minimum(o[2] + w.t_lo * v[2], o[2] + t_b1 * v[2])
+  skip = skip_blocks & (z_low > bounds.block_max[jnp.clip(br, 0, nb_r - 1), jnp.clip(bc, 0, nb_c - 1)] + 1e-5)
+  exit_x = tbx < tby
+  p_exit = o + t_bexit * v
+  c_s = jnp.where(exit_x, jnp.where(step_c > 0, (bc + 1) * BLOCK, bc * BLOCK - 1),
+                  jnp.clip(jnp.floor((p_exit[0] + sx) / cell), bc * BLOCK, bc * BLOCK + BLOCK - 1)).astype(jnp.int32)
+  r_s = jnp.where(exit_x, jnp.clip(jnp.floor((p_exit[1] + sy) / cell), br * BLOCK, br * BLOCK + BLOCK - 1),
+                  jnp.where(step_r > 0, (br + 1) * BLOCK, br * BLOCK - 1)).astype(jnp.int32)
+  tmx_s = _next_t(hf, c_s, step_c, o[0], inv_x, sx)
+  tmy_s = _next_t(hf, r_s, step_r, o[1], inv_y, sy)
+  # Otherwise: test this cell's two triangles and step to the next cell.
+  t = _cell_t(hf, o, v, r, c, ray.t_start)
+  t = jnp.where((t <= ray.t_end) & ~skip, t, _BIG)
+  go_x = w.tmx < w.tmy
+  r_n = jnp.where(go_x, r, r + step_r)
+  c_n = jnp.where(go_x, c + step_c, c)
+  tlo_n = jnp.minimum(w.tmx, w.tmy)
+  tmx_n = jnp.where(go_x, w.tmx + ray.dtx, w.tmx)
+  tmy_n = jnp.where(go_x, w.tmy, w.tmy + ray.dty)
+  return _Walk(jnp.where(skip, r_s, r_n), jnp.where(skip, c_s, c_n), jnp.where(skip, t_bexit, tlo_n),
+               jnp.where(skip, tmx_s, tmx_n), jnp.where(skip, tmy_s, tmy_n), t, w.i + 1)
 
-  def cond(s):
-    r, c, t_lo, tmx, tmy, best, i = s
-    live = (best >= _BIG) & (t_lo <= t_end) & (r >= 0) & (r <= nrow - 2) & (c >= 0) & (c <= ncol - 2)
-    return live & (i < nrow + ncol + 2)
 
-  def body(s):
-    r, c, t_lo, tmx, tmy, best, i = s
-    # Block skip: if the ray stays above the block's highest vertex until it leaves the
-    # block, jump to the first cell of the next block instead of visiting each cell.
-    br, bc = r // BLOCK, c // BLOCK
-    bx = -sx + jnp.minimum((bc + jnp.where(step_c > 0, 1, 0)) * BLOCK, ncol - 1) * cell
-    by = -sy + jnp.minimum((br + jnp.where(step_r > 0, 1, 0)) * BLOCK, nrow - 1) * cell
-    tbx = jnp.where(jnp.abs(inv_x) < _BIG, (bx - o[0]) * inv_x, _BIG)
-    tby = jnp.where(jnp.abs(inv_y) < _BIG, (by - o[1]) * inv_y, _BIG)
-    t_bexit = jnp.minimum(tbx, tby)
-    t_b1 = jnp.minimum(t_bexit, t_end)
-    z_low = jnp.minimum(o[2] + t_lo * v[2], o[2] + t_b1 * v[2])
-    skip = skip_blocks & (z_low > bounds.block_max[jnp.clip(br, 0, nb_r - 1), jnp.clip(bc, 0, nb_c - 1)] + 1e-5)
-    exit_x = tbx < tby
-    p_exit = o + t_bexit * v
-    c_s = jnp.where(exit_x, jnp.where(step_c > 0, (bc + 1) * BLOCK, bc * BLOCK - 1),
-                    jnp.clip(jnp.floor((p_exit[0] + sx) / cell), bc * BLOCK, bc * BLOCK + BLOCK - 1)).astype(jnp.int32)
-    r_s = jnp.where(exit_x, jnp.clip(jnp.floor((p_exit[1] + sy) / cell), br * BLOCK, br * BLOCK + BLOCK - 1),
-                    jnp.where(step_r > 0, (br + 1) * BLOCK, br * BLOCK - 1)).astype(jnp.int32)
-    tmx_s = next_t(c_s, step_c, o[0], inv_x, sx)
-    tmy_s = next_t(r_s, step_r, o[1], inv_y, sy)
-    # Otherwise: test this cell's two triangles and step to the next cell.
-    t = _cell_t(hf, o, v, r, c, t_start)
-    t = jnp.where((t <= t_end) & ~skip, t, _BIG)
-    go_x = tmx < tmy
-    r_n = jnp.where(go_x, r, r + step_r)
-    c_n = jnp.where(go_x, c + step_c, c)
-    tlo_n = jnp.minimum(tmx, tmy)
-    tmx_n = jnp.where(go_x, tmx + dtx, tmx)
-    tmy_n = jnp.where(go_x, tmy, tmy + dty)
-    return (jnp.where(skip, r_s, r_n), jnp.where(skip, c_s, c_n), jnp.where(skip, t_bexit, tlo_n),
-            jnp.where(skip, tmx_s, tmx_n), jnp.where(skip, tmy_s, tmy_n), t, i + 1)
+def _walk(hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blocks: bool, max_iters=None) -> _Walk:
+  """Run the traversal of one ray until it is done (or has made ``max_iters`` iterations)."""
+  cap = _max_iters(hf) if max_iters is None else max_iters
+  return jax.lax.while_loop(lambda s: _walk_live(hf, ray, s) & (s.i < cap),
+                            lambda s: _walk_step(hf, bounds, ray, s, skip_blocks), w)
 
-  init = (r, c, t_start, tmx, tmy, jnp.float32(_BIG), jnp.int32(0))
-  best = jax.lax.while_loop(cond, body, init)[5]
-  return _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range)
+
+def _walk_finish(ray: _Ray, w: _Walk, min_range, max_range):
+  return _finish(w.best, ray.t_in, ray.t_start, ray.t_end, ray.wall_hit, min_range, max_range)
+
+
+def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
+             skip_blocks: bool = True):
+  """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS.
+
+  ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
+  fewer loop iterations for rays over low ground)."""
+  ray, w = _walk_start(hf, bounds, origin, direction, min_range, max_range)
+  return _walk_finish(ray, _walk(hf, bounds, ray, w, skip_blocks), min_range, max_range)
+
+
+def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, min_range=0.0, max_range=100.0,
+                      skip_blocks: bool = True, first_iters: int = 16, batch: int = 0):
+  """:func:`cast_ray` for many rays, compacting the slow ones. Under ``vmap`` a traversal
+  loop runs as long as its longest ray, and most rays end (hit, or leave the field or the
+  range) in a few iterations. So every ray first makes at most ``first_iters`` iterations;
+  the rays still going are then gathered, ``batch`` at a time (default: an eighth of the
+  rays), and each batch traverses to the end. Every ray makes exactly the iterations it
+  would alone, so the result equals :func:`cast_ray`'s; the batches repeat until no ray is
+  left, however many there are."""
+  n = directions.shape[0]
+  batch = int(batch) if batch else max(1, -(-n // 8))
+  if first_iters < 0 or batch < 1:
+    raise ValueError(f"compact lidar needs first_iters >= 0 and batch >= 1, got {first_iters}, {batch}")
+  ray, w = jax.vmap(lambda o, v: _walk_start(hf, bounds, o, v, min_range, max_range))(origins, directions)
+  w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks, first_iters))(ray, w)
+  live = jax.vmap(lambda r_, w_: _walk_live(hf, r_, w_))(ray, w)
+
+  def more(s):
+    return jnp.any(s[1])
+
+  def one_batch(s):
+    w, live = s
+    idx = jnp.nonzero(live, size=batch, fill_value=n)[0]
+    take = jnp.minimum(idx, n - 1)
+    sub_ray = jax.tree.map(lambda a: a[take], ray)
+    sub_w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks))(sub_ray, jax.tree.map(lambda a: a[take], w))
+    w = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), w, sub_w)
+    return w, live.at[idx].set(False, mode="drop")
+
+  w = jax.lax.while_loop(more, one_batch, (w, live))[0]
+  return jax.vmap(lambda r_, w_: _walk_finish(r_, w_, min_range, max_range))(ray, w)
 
 
 def column_count(hf: HeightField, max_range: float) -> int:
@@ -267,23 +353,27 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
   return _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range)
 
 
-METHODS = ("traverse", "columns")
+METHODS = ("traverse", "columns", "compact")
 
 
 def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
               skip_blocks: bool = True, method: str = "traverse"):
   """Vmapped caster over rays: origins, directions (N, 3) -> distances (N,). ``method``:
-  ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit) or ``"columns"``
-  (:func:`cast_ray_columns`, a fixed amount of work per ray); the two agree exactly."""
+  ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit), ``"columns"``
+  (:func:`cast_ray_columns`, a fixed amount of work per ray) or ``"compact"``
+  (:func:`cast_rays_compact`, the traversal with the slow rays gathered); all agree exactly."""
   if method not in METHODS:
     raise ValueError(f"lidar method must be one of {METHODS}, got {method!r}")
   b = hit_bounds(hf, floor)
   origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32), jnp.shape(directions))
+  directions = jnp.asarray(directions, jnp.float32)
+  if method == "compact":
+    return cast_rays_compact(hf, b, origins, directions, min_range, max_range, skip_blocks)
   if method == "columns":
     one = lambda o, v: cast_ray_columns(hf, b, o, v, min_range, max_range)
   else:
     one = lambda o, v: cast_ray(hf, b, o, v, min_range, max_range, skip_blocks)
-  return jax.vmap(one)(origins, jnp.asarray(directions, jnp.float32))
+  return jax.vmap(one)(origins, directions)
 
 
 # ---------------------------------------------------------------------------------------
@@ -303,7 +393,8 @@ class LidarConfig:
   range_noise: float = 0.0        # std of additive Gaussian range noise, m
   dropout: float = 0.0            # probability that a return is lost
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
-  method: str = "traverse"        # ray caster: "traverse" (cell by cell) or "columns" (fixed work per ray)
+  method: str = "compact"         # ray caster: "compact" (traversal, slow rays gathered after a few
+                                  # steps), "traverse" (cell by cell) or "columns" (fixed work per ray)
 
   def validate(self):
     if self.channels < 1 or self.azimuth_steps < 1:

@@ -157,6 +157,21 @@ def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
     ref = np.asarray(L.cast_rays(rough, o2, v2, lo, hi))
     col = np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="columns"))
     np.testing.assert_allclose(col, ref, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="compact")), ref, atol=1e-5)
   np.testing.assert_allclose(np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0, method="columns")), t, atol=1e-5)
   with pytest.raises(ValueError, match="method"):
     L.cast_rays(hf, o, v, method="march")
+
+
+def test_compact_caster_finishes_every_ray_in_small_batches():
+  """With 2 first iterations and batches of 7 rays, most of the 2,000 rays go through many
+  gathered batches; every one must come back with the traversal's distance."""
+  rough = _terrain(11)
+  o, v = _random_rays(np.random.default_rng(5), rough, 2000)
+  b = L.hit_bounds(rough)
+  ref = np.asarray(L.cast_rays(rough, o, v, 0.3, 8.0))
+  got = np.asarray(jax.jit(lambda o, v: L.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, batch=7))(o, v))
+  assert (ref >= 0).mean() > 0.3 and (ref < 0).mean() > 0.05  # hits and misses both present
+  np.testing.assert_allclose(got, ref, atol=1e-5)
+  with pytest.raises(ValueError, match="batch"):
+    L.cast_rays_compact(rough, b, o, v, batch=-1)
