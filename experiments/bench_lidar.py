@@ -21,6 +21,11 @@ from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
 
+# --variants name -> (LidarConfig.method, skip_blocks)
+VARIANTS = {"skip": ("traverse", True), "plain": ("traverse", False), "columns": ("columns", True),
+            "compact": ("compact", True)}
+
+
 def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method="traverse", max_range=15.0):
   scene = S.build_scene(S.SceneConfig())
   cfg = scene.cfg
@@ -56,7 +61,7 @@ def main(argv=None):
   ap.add_argument("--envs", default="4,16")
   ap.add_argument("--azimuths", default="360")
   ap.add_argument("--substeps", type=int, default=5)
-  ap.add_argument("--variants", default="skip,plain,columns,compact",
+  ap.add_argument("--variants", default=",".join(VARIANTS),
                   help="skip: block-skipping traversal; plain: cell by cell; columns: fixed work per ray; "
                        "compact: block-skipping traversal, slow rays gathered")
   ap.add_argument("--max_range", type=float, default=15.0, help="lidar max range, m (the collection uses 10)")
@@ -67,10 +72,10 @@ def main(argv=None):
   for n in [int(x) for x in args.envs.split(",")]:
     for az in [int(x) for x in args.azimuths.split(",")]:
      for var in args.variants.split(","):
-      if var not in ("skip", "plain", "columns", "compact"):
-        raise SystemExit(f"unknown --variants entry {var!r} (skip, plain, columns, compact)")
-      r = bench(n, az, args.substeps, skip_blocks=(var != "plain"), max_range=args.max_range,
-                method=var if var in ("columns", "compact") else "traverse")
+      if var not in VARIANTS:
+        raise SystemExit(f"unknown --variants entry {var!r} ({', '.join(VARIANTS)})")
+      method, skip_blocks = VARIANTS[var]
+      r = bench(n, az, args.substeps, skip_blocks=skip_blocks, max_range=args.max_range, method=method)
       rows.append(r)
       print(f"{var:7s} envs={n:5d} rays/scan={r['rays_per_scan']:6d}  rays/s={r['rays_per_s']:.3e}  scan={r['scan_s'] * 1e3:8.2f} ms "
             f"control_step={r['control_step_s'] * 1e3:8.2f} ms  scan/step={r['scan_over_control_step']:.2f}  "
