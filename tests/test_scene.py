@@ -159,3 +159,52 @@ def test_feet_only_collision_matches_full_model_until_the_fall_rule_fires():
       break
     np.testing.assert_allclose(ds[1].qpos, ds[0].qpos, atol=1e-6)
   assert fired is not None  # the scripted collapse does reach the fall rule
+
+
+# The last finite state of a rollout that blew up in a CPU collection (cpu_demo preset, seed
+# 0, chunk 0, env 12, t = 5.2 s, robot upright, LF foot 3.6 cm into the terrain) when the
+# foot's solimp dmax was 1: MJX's Newton solver returned NaN accelerations from it.
+_DEEP_FOOT = {
+    "qpos": [0.7602664828300476, -1.01898193359375, 0.6043099164962769, 0.9629434943199158,
+             -0.021289488300681114, -0.011404203251004219, -0.26861971616744995, 0.018468501046299934,
+             0.8709430694580078, -0.44900625944137573, 0.019928447902202606, 0.6970981955528259,
+             -1.0021471977233887, 0.009093716740608215, -0.3899458348751068, 1.1358083486557007,
+             0.17887666821479797, -0.4002920389175415, 0.6511169672012329],
+    "qvel": [-0.006407951004803181, -0.15267281234264374, 0.12745751440525055, -0.03531254827976227,
+             0.97877037525177, -0.26617103815078735, 0.4295603632926941, 2.7100493907928467,
+             -7.04845666885376, 0.11839291453361511, -4.9208574295043945, 7.303824424743652,
+             -3.918635845184326, -3.615312337875366, -6.7058539390563965, -0.4166491627693176,
+             0.7919535636901855, -2.9496357440948486],
+    "ctrl": [-0.18884870409965515, 0.5340664982795715, -1.2301881313323975, 0.311119019985199,
+             0.6471070051193237, -0.6725749969482422, -0.04003546014428139, -0.22060653567314148,
+             0.9578956365585327, -0.05718463659286499, -0.28141140937805176, 0.7809881567955017],
+    "qacc_warmstart": [8.171453475952148, -0.022347308695316315, -6.560878753662109, -8.681015968322754,
+                       -2.241786479949951, -2.782456398010254, -55.110599517822266, 506.2071838378906,
+                       -420.8491516113281, 8.362211227416992, 500.3007507324219, -1129.8634033203125,
+                       43.814788818359375, 167.8816680908203, -1370.1644287109375, -69.81029510498047,
+                       -55.15235137939453, 191.91146850585938],
+}
+
+
+def test_deep_foot_contact_steps_finite_and_bounded():
+  dist = T.load_distribution("train")
+  key = jax.random.split(jax.random.split(jax.random.fold_in(jax.random.key(0), 0), 16)[12], 4)[0]
+  hf = T.sample_terrain(key, dist).heightfield
+  sc = S.build_scene(S.SceneConfig(size=tuple(dist.size), cell=dist.cell))
+  m = sc.mjx_model.replace(hfield_data=S.hfield_data(hf.data, sc.cfg))
+  d = S.standing_data(sc).replace(**{k: jnp.asarray(v, jnp.float32) for k, v in _DEEP_FOOT.items()})
+  lf = sc.foot_geoms[0]
+  assert sc.mj_model.geom_solimp[lf, 1] < 1.0
+  d2 = jax.jit(lambda m, d: S.step_n(m, d, 5))(m, d)  # one control step
+  assert np.all(np.isfinite(np.asarray(d2.qacc))) and np.all(np.isfinite(np.asarray(d2.qpos)))
+  # the foot's constraint stays in the range a float32 Cholesky handles
+  assert float(np.max(np.asarray(d2._impl.efc_D))) < 1e5
+  # and the step is a plausible one: MuJoCo's C engine from the same state moves the base alike
+  mj = sc.mj_model
+  S.set_terrain(mj, hf, sc.cfg)
+  dc = mujoco.MjData(mj)
+  for k, v in _DEEP_FOOT.items():
+    getattr(dc, k)[:] = v
+  for _ in range(5):
+    mujoco.mj_step(mj, dc)
+  np.testing.assert_allclose(np.asarray(d2.qpos[:3]), dc.qpos[:3], atol=0.01)

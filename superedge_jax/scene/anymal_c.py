@@ -101,7 +101,13 @@ SETTLED_BASE_HEIGHT = 0.517
 
 ACTUATOR = {"kp": 100.0, "ctrlrange": (-6.28, 6.28), "forcerange": (-80.0, 80.0)}
 JOINT_DAMPING = 1.0
-FOOT = {"radius": 0.03, "friction": (0.8, 0.02, 0.01), "solimp": (0.015, 1.0, 0.031),
+# Foot contact: the reference's soft solimp, but with dmax 0.99 instead of 1. At dmax 1 a foot
+# sunk past the 3.1 cm width gets impedance 0.9999 (constraint D ~1e6, ~1e5 x a normal
+# contact's) and MJX's float32 Newton step (a Cholesky of M + J'DJ) returns NaN: 9% of the
+# ended rollouts of a CPU collection blew up that way while the robot walked upright.
+# MuJoCo's float64 C engine steps the same state. 0.99 bounds D at ~1.7e4; below the width
+# the impedance curve moves by at most 1%.
+FOOT = {"radius": 0.03, "friction": (0.8, 0.02, 0.01), "solimp": (0.015, 0.99, 0.031),
         "solref": (0.02, 1.0)}
 BASE_SPHERES = ((-0.45, 0.0, 0.0), (-0.225, 0.0, 0.0), (0.0, 0.0, 0.0), (0.225, 0.0, 0.0),
                 (0.45, 0.0, 0.0))
