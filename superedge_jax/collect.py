@@ -415,15 +415,13 @@ def chunk_examples(col: Collector, edges: EdgeRecord, lab: dict, rolls: RolloutR
   return out
 
 
-def rollout_counts(rolls: RolloutRecord, edges: EdgeRecord = None) -> dict:
-  """Outcome counts of the rollouts of one chunk (rollout slots never started are skipped)."""
+def rollout_counts(rolls: RolloutRecord, edges: EdgeRecord) -> dict:
+  """Outcome counts of the rollouts of one chunk (rollout slots never started are skipped:
+  ``edges`` tells which were, since every started rollout planned at least once)."""
   out = np.asarray(rolls.outcome)
   used = np.zeros(out.shape, bool)
-  if edges is not None:
-    rid = np.asarray(edges.rid).reshape(out.shape[0], -1)  # every started rollout planned at least once
-    used[np.arange(out.shape[0])[:, None], rid] = True
-  else:
-    used[:] = True
+  rid = np.asarray(edges.rid).reshape(out.shape[0], -1)
+  used[np.arange(out.shape[0])[:, None], rid] = True
   return {name: int(((out == code) & used).sum()) for code, name in enumerate(OUTCOMES)}
 
 
