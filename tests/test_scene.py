@@ -188,6 +188,7 @@ _DEEP_FOOT = {
 
 def test_deep_foot_contact_steps_finite_and_bounded():
   dist = T.load_distribution("train")
+  # that rollout's terrain, by collect.first_terrain's key path (chunk key -> env 12 of 16)
   key = jax.random.split(jax.random.split(jax.random.fold_in(jax.random.key(0), 0), 16)[12], 4)[0]
   hf = T.sample_terrain(key, dist).heightfield
   sc = S.build_scene(S.SceneConfig(size=tuple(dist.size), cell=dist.cell))
