@@ -8,6 +8,7 @@ import pytest
 
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
+from superedge_jax.locomotion.env import EnvConfig
 from superedge_jax.scene import anymal_c
 
 CFG = S.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0)
@@ -191,21 +192,19 @@ def test_deep_foot_contact_steps_finite_and_bounded():
   # that rollout's terrain, by collect.first_terrain's key path (chunk key -> env 12 of 16)
   key = jax.random.split(jax.random.split(jax.random.fold_in(jax.random.key(0), 0), 16)[12], 4)[0]
   hf = T.sample_terrain(key, dist).heightfield
-  sc = S.build_scene(S.SceneConfig(size=tuple(dist.size), cell=dist.cell))
-  m = sc.mjx_model.replace(hfield_data=S.hfield_data(hf.data, sc.cfg))
+  sc = S.build_scene(S.SceneConfig(size=tuple(dist.size), cell=dist.cell), hf)  # C and MJX models on hf
   d = S.standing_data(sc).replace(**{k: jnp.asarray(v, jnp.float32) for k, v in _DEEP_FOOT.items()})
   lf = sc.foot_geoms[0]
   assert sc.mj_model.geom_solimp[lf, 1] < 1.0
-  d2 = jax.jit(lambda m, d: S.step_n(m, d, 5))(m, d)  # one control step
+  n_sub = EnvConfig().n_substeps
+  d2 = jax.jit(lambda m, d: S.step_n(m, d, n_sub))(sc.mjx_model, d)  # one control step
   assert np.all(np.isfinite(np.asarray(d2.qacc))) and np.all(np.isfinite(np.asarray(d2.qpos)))
   # the foot's constraint stays in the range a float32 Cholesky handles
   assert float(np.max(np.asarray(d2._impl.efc_D))) < 1e5
   # and the step is a plausible one: MuJoCo's C engine from the same state moves the base alike
-  mj = sc.mj_model
-  S.set_terrain(mj, hf, sc.cfg)
-  dc = mujoco.MjData(mj)
+  dc = mujoco.MjData(sc.mj_model)
   for k, v in _DEEP_FOOT.items():
     getattr(dc, k)[:] = v
-  for _ in range(5):
-    mujoco.mj_step(mj, dc)
+  for _ in range(n_sub):
+    mujoco.mj_step(sc.mj_model, dc)
   np.testing.assert_allclose(np.asarray(d2.qpos[:3]), dc.qpos[:3], atol=0.01)
