@@ -73,12 +73,27 @@ def train_classifiers(config, workdir, log=print) -> dict:
   train, _ = load_data(config)
   grid = int(train.heights.shape[-1])
   out = {}
+  # the training data's fingerprint: a model trained on the same data with the same config is
+  # kept on a re-run (an interrupted study resumes with the next model)
+  data_key = {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
+              "height_sum": float(np.sum(np.asarray(train.heights, np.float64)))}
   for name in _models(config):
     cfg = train_config(config, name)
+    done = workdir / "checkpoints" / f"{name}.trained.json"
+    key = {"config": TR._config_dict(cfg), "data": data_key}
+    if done.exists() and (workdir / "checkpoints" / name).exists():
+      prev = json.loads(done.read_text())
+      if json.loads(json.dumps(key, default=str)) == prev["key"]:
+        out[name] = prev["result"]
+        log(f"kept    {name:9s} (trained before on the same data and config: {done})")
+        continue
     res = TR.fit(cfg, train, log=None)
     TR.save_classifier(workdir / "checkpoints" / name, res.params, cfg, {"grid": grid})
     out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
                  "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history}
+    tmp = done.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"key": key, "result": out[name]}, default=str))
+    tmp.replace(done)
     log(f"trained {name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
         f"val_loss={res.history[res.best_epoch]['val_loss']:.4f} throughput={res.examples_per_s:,.0f} ex/s")
   (workdir / "train_metrics.json").write_text(json.dumps(out, indent=2))

@@ -119,7 +119,7 @@ def test_bad_train_config_rejected():
     TR.TrainConfig(val_fraction=1.5).validate()
 
 
-def test_study_trains_and_evaluates_from_config(tmp_path):
+def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   from experiments.configs.classifier import get_config
   from superedge_jax.classifier_study import evaluate_classifiers, train_classifiers
   cfg = get_config()
@@ -134,6 +134,25 @@ def test_study_trains_and_evaluates_from_config(tmp_path):
     assert (tmp_path / f).exists(), f
   details = json.loads((tmp_path / "metrics.json").read_text())["details"]
   assert set(details["mlp"]["by_lookahead"]) == {"0", "1", "2", "3", "4"}
+  # a re-run on the same data and config keeps the trained models (an interrupted study resumes)
+  logs, fits = [], []
+  real_fit = TR.fit
+
+  def counting_fit(c, *a, **k):
+    fits.append(c.model)
+    return real_fit(c, *a, **k)
+
+  monkeypatch.setattr(TR, "fit", counting_fit)
+  before = json.loads((tmp_path / "train_metrics.json").read_text())
+  again = train_classifiers(cfg, tmp_path, log=logs.append)
+  assert fits == [] and sum(m.startswith("kept") for m in logs) == 2
+  assert again == before
+  cfg.train.epochs = 3                      # another config: trained again
+  train_classifiers(cfg, tmp_path, log=logs.append)
+  assert fits == ["linear", "mlp"]
+  cfg.data.n_train = 500                    # other data, same config: trained again
+  train_classifiers(cfg, tmp_path, log=logs.append)
+  assert fits == ["linear", "mlp"] * 2
   cfg.models = "linear,vgg"
   with pytest.raises(ValueError, match="config.models: unknown model 'vgg'"):
     train_classifiers(cfg, tmp_path)

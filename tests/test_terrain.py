@@ -122,3 +122,28 @@ def test_scattered_features_keep_their_density_on_a_larger_field():
   assert FAM.scattered_count(0.625, 400.0, "density") == 250
   with pytest.raises(ValueError, match="density=-1"):
     T.generate("bumps", jax.random.key(0), 1.0, (11, 11), (0.5, 0.5), 0.1, {"density": -1.0})
+
+
+@pytest.mark.parametrize("shape,size", [((81, 81), (4.0, 4.0)), ((41, 121), (6.0, 2.0)), ((9, 9), (0.4, 0.4))])
+def test_windowed_bumps_equal_every_bump_on_the_whole_field(shape, size):
+  """The generator evaluates each bump only near its centre (BUMP_CUTOFF largest radii);
+  a plain NumPy sum over the whole field of every bump agrees within the cutoff's bound,
+  also for bumps at the border and for a field smaller than one window."""
+  from superedge_jax.terrain import families as FAM
+  p = {**FAM.COMMON_DEFAULTS, **FAM.DEFAULTS["bumps"], "start_radius": 0.0, "density": 2.0}
+  key = jax.random.key(7)
+  got = np.asarray(T.generate("bumps", key, 1.0, shape, size, CELL, p), np.float64)
+  n = FAM.scattered_count(p["density"], 4 * size[0] * size[1], "density")
+  k_pos, k_h, k_r = jax.random.split(key, 3)
+  c = np.asarray(jax.random.uniform(k_pos, (n, 2), minval=-1.0, maxval=1.0)) * np.asarray(size)
+  h = np.asarray(jax.random.uniform(k_h, (n,), minval=0.3, maxval=1.0))
+  r = np.asarray(jax.random.uniform(k_r, (n,), minval=p["min_radius"], maxval=p["max_radius"]))
+  x = -size[0] + CELL * np.arange(shape[1])
+  y = -size[1] + CELL * np.arange(shape[0])
+  d2 = (x[None, None, :] - c[:, 0, None, None])**2 + (y[None, :, None] - c[:, 1, None, None])**2
+  want = p["max_height"] * np.max(h[:, None, None] * np.exp(-0.5 * d2 / r[:, None, None]**2), axis=0)
+  t = np.clip(np.hypot(x[None, :], y[:, None]) / p["start_blend"], 0.0, 1.0)  # the start area's blend
+  want = want * t * t * (3.0 - 2.0 * t)
+  bound = p["max_height"] * np.exp(-0.5 * FAM.BUMP_CUTOFF**2) + 1e-6
+  assert want.max() > 0.1
+  np.testing.assert_allclose(got, want, atol=bound, rtol=0)

@@ -91,18 +91,33 @@ def fractal(key, difficulty, p, shape, size, cell):
   return difficulty * p["max_amplitude"] * total / norm
 
 
+# A bump is evaluated on the window of cells within BUMP_CUTOFF of its field's largest radius
+# around its centre; beyond it the Gaussian is below exp(-BUMP_CUTOFF**2 / 2) = 3.7e-6 of its
+# height (2.4 um at the largest height). Evaluating every bump on the whole field made the
+# collection's terrain resets cost more than a tenth of its physics (250 passes over the field).
+BUMP_CUTOFF = 5.0
+
+
 def bumps(key, difficulty, p, shape, size, cell):
   n = scattered_count(p["density"], 4 * size[0] * size[1], "density")
   k_pos, k_h, k_r = jax.random.split(key, 3)
   centres = jax.random.uniform(k_pos, (n, 2), minval=-1.0, maxval=1.0) * jnp.asarray(size)
   heights = jax.random.uniform(k_h, (n,), minval=0.3, maxval=1.0)
   radii = jax.random.uniform(k_r, (n,), minval=p["min_radius"], maxval=p["max_radius"])
-  x, y = grid_xy(shape, size, cell)
+  rows, cols = shape
+  half = int(math.ceil(BUMP_CUTOFF * p["max_radius"] / cell))
+  w_r, w_c = min(2 * half + 1, rows), min(2 * half + 1, cols)
 
   def one(acc, b):
     c, h, r = b
-    d2 = (x - c[0])**2 + (y - c[1])**2
-    return jnp.maximum(acc, h * jnp.exp(-0.5 * d2 / r**2)), None
+    # the window's corner, kept inside the field (a window as large as the field starts at 0)
+    c0 = jnp.clip(jnp.round((c[0] + size[0]) / cell).astype(jnp.int32) - half, 0, cols - w_c)
+    r0 = jnp.clip(jnp.round((c[1] + size[1]) / cell).astype(jnp.int32) - half, 0, rows - w_r)
+    x = -size[0] + cell * (c0 + jnp.arange(w_c, dtype=jnp.int32)).astype(jnp.float32)
+    y = -size[1] + cell * (r0 + jnp.arange(w_r, dtype=jnp.int32)).astype(jnp.float32)
+    d2 = (x[None, :] - c[0])**2 + (y[:, None] - c[1])**2
+    win = jax.lax.dynamic_slice(acc, (r0, c0), (w_r, w_c))
+    return jax.lax.dynamic_update_slice(acc, jnp.maximum(win, h * jnp.exp(-0.5 * d2 / r**2)), (r0, c0)), None
 
   field, _ = jax.lax.scan(one, jnp.zeros(shape), (centres, heights, radii))
   return difficulty * p["max_height"] * field
