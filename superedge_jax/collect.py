@@ -159,6 +159,10 @@ class Collector(NamedTuple):
   dist: T.TerrainDistribution
   run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state)
   label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
+  # the loop's per-env stages, unjitted, for profiling (experiments/bench_collect_parts.py):
+  # fresh(key, rid) -> (EnvState, RolloutRecord); lidar(s) -> s; plan(s) -> (s, EdgeRecord);
+  # control(s) -> s (one control step: pursuit, policy, substeps, end rules)
+  parts: dict = None
 
 
 def env_sharding(num_envs: int, devices=None):
@@ -374,7 +378,8 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   def label(edges, samples, rolls):
     return jax.lax.map(lambda x: label_env(*x), (edges, samples, rolls), batch_size=min(cfg.num_envs, 64))
 
-  return Collector(cfg, scene, graph, dist, run_chunk, label)
+  parts = {"fresh": fresh, "lidar": lidar, "plan": plan, "control": control}
+  return Collector(cfg, scene, graph, dist, run_chunk, label, parts)
 
 
 def first_terrain(col: Collector, chunk_key, env: int) -> T.HeightField:

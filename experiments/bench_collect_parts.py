@@ -1,0 +1,97 @@
+"""Where the collection loop's time goes: its stages timed one by one on the same envs.
+
+  python -m experiments.bench_collect_parts --envs 8192
+  python -m experiments.bench_collect_parts --envs 4 --repeats 1      # CPU smoke
+
+Each per-env stage of the loop (``Collector.parts``) is jitted on its own, vmapped over one
+batch of env states (fresh rollouts, one scan in memory, one plan), timed warm and scaled
+to one replan period (``control_per_replan`` control steps): the terrain draw and reset of
+every env (``fresh``, as the loop does each replan), the scans of the period (lidar + memory
+insert), the plan (A* and the edge height fields of the first K edges), the period's control
+steps (pure pursuit, observation, policy, MJX substeps, fall / goal / stuck rules and the
+masks), and physics alone (the same substeps under PD, from the standing robots as
+``bench_collect``'s physics-only rows, and from the walking robots at the period's end).
+Control minus physics is the control step's own overhead. What the stages leave out (scan
+carries, sampling, bookkeeping) is the full loop's period (``bench_collect``) minus their sum.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import jax
+
+from experiments.common import print_device, save_results, timed
+from superedge_jax import collect as C
+from superedge_jax import scene as S
+from superedge_jax.locomotion import load_policy
+
+
+def bench(policy, n_envs, lidar_every, azimuths, repeats):
+  base = C.CollectConfig()
+  cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every,
+                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths))
+  col = C.make_collector(policy, cfg)
+  P = col.parts
+  n_ctrl = cfg.control_per_replan
+  n_sub = 5
+  keys = jax.random.split(jax.random.key(0), n_envs)
+  fresh = jax.jit(jax.vmap(lambda k: P["fresh"](k, 0)[0]))
+  lidar = jax.jit(jax.vmap(P["lidar"]))
+  plan = jax.jit(jax.vmap(lambda s: P["plan"](s)[0]))
+
+  def period(s):
+    return jax.lax.scan(lambda c, _: (P["control"](c), None), s, None, length=n_ctrl)[0]
+
+  control = jax.jit(jax.vmap(period))
+  physics = jax.jit(S.batched_step(col.scene, n_sub * n_ctrl))
+  rows = {}
+  c, t, s = timed(fresh, keys, repeats=repeats)
+  rows["fresh"] = (c, t)
+  c, t, s = timed(lidar, s, repeats=repeats)
+  rows["lidar"] = (c, t * (n_ctrl // lidar_every))
+  c, t, s = timed(plan, s, repeats=repeats)
+  rows["plan"] = (c, t)
+  c, t, s_walk = timed(control, s, repeats=repeats)
+  rows["control"] = (c, t)
+  c, t, _ = timed(physics, s.hdata, s.data, repeats=repeats)
+  rows["physics"] = (c, t)
+  # the same substeps from the walking robots at the period's end (their last joint targets held):
+  # MJX's solver stops early once converged, so standing robots may step faster than walking ones
+  _, t, _ = timed(physics, s_walk.hdata, s_walk.data, repeats=repeats)
+  rows["physics_walking"] = (0.0, t)
+  stages = rows["fresh"][1] + rows["lidar"][1] + rows["plan"][1] + rows["control"][1]
+  per_replan = {k: v[1] for k, v in rows.items()}
+  per_replan["control_minus_physics"] = rows["control"][1] - rows["physics"][1]
+  per_replan["control_minus_physics_walking"] = rows["control"][1] - rows["physics_walking"][1]
+  per_replan["stages_sum"] = stages
+  return {"envs": n_envs, "lidar_every": lidar_every, "rays_per_scan": cfg.lidar.rays_per_scan,
+          "control_steps_per_replan": n_ctrl, "seconds_per_replan": per_replan,
+          "compile_s": {k: v[0] for k, v in rows.items()},
+          "share_of_stages": {k: per_replan[k] / stages for k in ("fresh", "lidar", "plan", "control")},
+          "stages_over_physics": stages / rows["physics"][1]}
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--envs", default="4")
+  ap.add_argument("--lidar_every", type=int, default=25)
+  ap.add_argument("--azimuths", type=int, default=180)
+  ap.add_argument("--repeats", type=int, default=3)
+  ap.add_argument("--policy", default=None)
+  ap.add_argument("--out", default=None)
+  args = ap.parse_args(argv)
+  info = print_device()
+  policy, _ = load_policy(args.policy)
+  rows = []
+  for n in [int(x) for x in args.envs.split(",")]:
+    r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats)
+    rows.append(r)
+    sec = r["seconds_per_replan"]
+    print(f"envs={n:5d} per replan period (s): " + "  ".join(f"{k} {v:.4f}" for k, v in sec.items())
+          + f"  stages/physics {r['stages_over_physics']:.2f}", flush=True)
+    save_results(args.out, info, rows)
+
+
+if __name__ == "__main__":
+  main()
