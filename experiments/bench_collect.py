@@ -17,10 +17,9 @@ import time
 import jax
 
 from experiments.bench_physics import make_batch
-from experiments.common import device_memory_bytes, print_device, save_results, timed
+from experiments.common import device_memory_bytes, save_results, start_policy_bench, timed
 from superedge_jax import collect as C
 from superedge_jax import scene as S
-from superedge_jax.locomotion import load_policy
 
 
 def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="compact"):
@@ -68,11 +67,7 @@ def main(argv=None):
   ap.add_argument("--lidar_every", default="25", help="comma-separated control steps between scans")
   ap.add_argument("--memory", default="ring")
   ap.add_argument("--lidar_method", default="compact", help="comma-separated lidar casters (compact, traverse, columns)")
-  ap.add_argument("--policy", default=None)
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
-  info = print_device()
-  policy, _ = load_policy(args.policy)
+  args, info, policy = start_policy_bench(ap, argv)
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:
     for n, meth, every in [(int(x), m, int(e)) for x in args.envs.split(",") for m in args.lidar_method.split(",")

@@ -21,10 +21,9 @@ import dataclasses
 
 import jax
 
-from experiments.common import print_device, save_results, timed
+from experiments.common import save_results, start_policy_bench, timed
 from superedge_jax import collect as C
 from superedge_jax import scene as S
-from superedge_jax.locomotion import load_policy
 
 
 def bench(policy, n_envs, lidar_every, azimuths, repeats):
@@ -78,11 +77,7 @@ def main(argv=None):
   ap.add_argument("--lidar_every", type=int, default=25)
   ap.add_argument("--azimuths", type=int, default=180)
   ap.add_argument("--repeats", type=int, default=3)
-  ap.add_argument("--policy", default=None)
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
-  info = print_device()
-  policy, _ = load_policy(args.policy)
+  args, info, policy = start_policy_bench(ap, argv)
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:
     r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats)

@@ -64,6 +64,18 @@ def print_device() -> dict:
   return info
 
 
+def start_policy_bench(ap, argv):
+  """Adds ``--policy`` and ``--out`` to a benchmark's parser, parses ``argv``, prints the
+  device and loads the policy: ``(args, device info, policy)``."""
+  ap.add_argument("--policy", default=None, help="locomotion policy .npz (default: the shipped one)")
+  ap.add_argument("--out", default=None, help="JSON file for the rows")
+  args = ap.parse_args(argv)
+  info = print_device()
+  from superedge_jax.locomotion import load_policy
+  policy, _ = load_policy(args.policy)
+  return args, info, policy
+
+
 def save_results(path, info, rows) -> None:
   """Writes a benchmark's rows with its device info (no-op when ``path`` is None)."""
   if path:
