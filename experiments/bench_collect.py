@@ -20,6 +20,7 @@ from experiments.bench_physics import make_batch
 from experiments.common import device_memory_bytes, save_results, start_policy_bench, timed
 from superedge_jax import collect as C
 from superedge_jax import scene as S
+from superedge_jax.locomotion import env as E
 
 
 def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="compact"):
@@ -42,7 +43,7 @@ def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_m
   label_s = time.perf_counter() - t0
   mem = device_memory_bytes()
   control_steps = n_envs * replans * cfg.control_per_replan
-  n_sub = 5
+  n_sub = E.EnvConfig().n_substeps  # the collector's physics substeps per control step
   hd, d = make_batch(col.scene, n_envs)
   phys = jax.jit(S.batched_step(col.scene, n_sub * cfg.control_per_replan))
   _, phys_best, _ = timed(phys, hd, d, repeats=2)

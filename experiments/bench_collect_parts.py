@@ -24,6 +24,7 @@ import jax
 from experiments.common import save_results, start_policy_bench, timed
 from superedge_jax import collect as C
 from superedge_jax import scene as S
+from superedge_jax.locomotion import env as E
 
 
 def bench(policy, n_envs, lidar_every, azimuths, repeats):
@@ -33,7 +34,7 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats):
   col = C.make_collector(policy, cfg)
   P = col.parts
   n_ctrl = cfg.control_per_replan
-  n_sub = 5
+  n_sub = E.EnvConfig().n_substeps  # the collector's physics substeps per control step
   keys = jax.random.split(jax.random.key(0), n_envs)
   fresh = jax.jit(jax.vmap(lambda k: P["fresh"](k, 0)[0]))
   lidar = jax.jit(jax.vmap(P["lidar"]))
