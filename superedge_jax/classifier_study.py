@@ -76,7 +76,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
   # the training data's fingerprint: a model trained on the same data with the same config is
   # kept on a re-run (an interrupted study resumes with the next model)
   data_key = {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
-              "height_sum": float(np.sum(np.asarray(train.heights, np.float64)))}
+              "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
   for name in _models(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
