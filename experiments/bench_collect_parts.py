@@ -58,8 +58,8 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats):
   rows["physics"] = (c, t)
   # the same substeps from the walking robots at the period's end (their last joint targets held):
   # MJX's solver stops early once converged, so standing robots may step faster than walking ones
-  _, t, _ = timed(physics, s_walk.hdata, s_walk.data, repeats=repeats)
-  rows["physics_walking"] = (0.0, t)
+  c, t, _ = timed(physics, s_walk.hdata, s_walk.data, repeats=repeats)
+  rows["physics_walking"] = (c, t)   # same shapes: its first call reuses the compiled physics
   stages = rows["fresh"][1] + rows["lidar"][1] + rows["plan"][1] + rows["control"][1]
   per_replan = {k: v[1] for k, v in rows.items()}
   per_replan["control_minus_physics"] = rows["control"][1] - rows["physics"][1]
