@@ -3,6 +3,7 @@ trained classifier as lazy edge evaluator), same terrains, starts and goals.
 
   python -m experiments.navigate --classifier=runs/gpu/studies/all/checkpoints/cnn --envs=1024
   python -m experiments.navigate --classifier=... --envs=2 --replans=4 --policy=zero     # CPU smoke
+  python -m experiments.navigate --classifier=... --terrain=nav_test --risk_weight=4,20   # a weight sweep
 
 Both planners drive the same envs from the same keys; rollout 0 of every env (same terrain,
 start and goal for both) is compared (with ``--env_chunks K`` the envs run in K jitted
@@ -19,7 +20,7 @@ import time
 import jax
 import numpy as np
 
-from experiments.common import policy_from_flag, print_device, write_json
+from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
 from superedge_jax import collect as C
 from superedge_jax import navigate as NV
 from superedge_jax import train as TRN
@@ -57,7 +58,9 @@ def main(argv=None):
   ap.add_argument("--terrain", default="test")
   ap.add_argument("--envs", type=int, default=256)
   ap.add_argument("--replans", type=int, default=60, help="replan periods (1 s) per run: the rollout budget")
-  ap.add_argument("--risk_weight", type=float, default=4.0)
+  ap.add_argument("--risk_weight", default="4",
+                  help="edge risk weight; a comma list runs one SuperEdge planner per weight "
+                       "(named superedge_w<weight>; a single weight: superedge)")
   ap.add_argument("--block_threshold", type=float, default=0.5)
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--out", default=None)
@@ -71,16 +74,29 @@ def main(argv=None):
   a = ap.parse_args(argv)
   if a.env_chunks < 1 or a.envs % a.env_chunks:
     raise SystemExit(f"--env_chunks={a.env_chunks} must be >= 1 and divide --envs={a.envs}")
+  try:
+    weights = [float(w) for w in str(a.risk_weight).split(",")]
+  except ValueError:
+    raise SystemExit(f"--risk_weight={a.risk_weight!r} must be a number or a comma list of numbers") from None
+  navs = {(f"superedge_w{w:g}" if len(weights) > 1 else "superedge"):
+          NV.NavConfig(risk_weight=w, block_threshold=a.block_threshold).validate() for w in weights}
+  enable_compile_cache()
   info = print_device()
   policy = policy_from_flag(a.policy or "")
   predict, _, _ = TRN.load_classifier(a.classifier)
   cfg = dataclasses.replace(run_collect_config(a.config_from), num_envs=a.envs // a.env_chunks, terrain=a.terrain,
                             replans_per_chunk=a.replans, rollout_timeout_s=float(a.replans))
-  nav = NV.NavConfig(risk_weight=a.risk_weight, block_threshold=a.block_threshold)
   key = jax.random.key(a.seed)
-  planners = {"naive": {}, "superedge": {"edge_model": NV.classifier_edge_model(predict), "nav": nav}}
+  model = NV.classifier_edge_model(predict)
+  planners = {"naive": {}, **{n: {"edge_model": model, "nav": nav} for n, nav in navs.items()}}
 
-  same = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir")}  # what the results depend on
+  def same(name):  # what a planner's results depend on
+    c = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir", "risk_weight", "block_threshold")}
+    planner = name if name in planners else name.rsplit(".", 1)[0]  # "<planner>.<env chunk>"
+    if planner != "naive":
+      nav = planners[planner]["nav"]
+      c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
+    return c
 
   def run(name):
     kw = planners[name]
@@ -108,9 +124,12 @@ def main(argv=None):
     return r
 
   rows = resumable_results(list(planners), run, a.resume_dir, same)
-  n, s = rows["naive"], rows["superedge"]
-  if n["fall_rate"] > 0:
-    print(f"fall rate x{s['fall_rate'] / n['fall_rate']:.2f}, success {n['success_rate']:.2f} -> {s['success_rate']:.2f}")
+  n = rows["naive"]
+  for name in navs:
+    s = rows[name]
+    ratio = f"x{s['fall_rate'] / n['fall_rate']:.2f}" if n["fall_rate"] > 0 else "(naive: no falls)"
+    print(f"{name}: fall rate {n['fall_rate']:.3f} -> {s['fall_rate']:.3f} {ratio}, "
+          f"success {n['success_rate']:.2f} -> {s['success_rate']:.2f}")
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
@@ -134,30 +153,32 @@ def run_collect_config(path) -> C.CollectConfig:
   return C.config_from_dict(c)  # reads the collection sections only
 
 
-def resumable_results(names, run, resume_dir, config: dict) -> dict:
+def resumable_results(names, run, resume_dir, config) -> dict:
   """``{name: run(name)}``, each result written atomically to ``resume_dir/<name>.json`` with
-  ``config`` as soon as it exists; names already there (for the same config) are loaded,
-  not re-run. A file that is unreadable or from another config raises, naming it."""
+  its config (``config``: a dict, or ``config(name) -> dict``) as soon as it exists; names
+  already there (for the same config) are loaded, not re-run. A file that is unreadable or
+  from another config raises, naming it."""
   from pathlib import Path
   out = {}
   d = Path(resume_dir) if resume_dir else None
   if d is not None:
     d.mkdir(parents=True, exist_ok=True)
   for name in names:
+    cfg = config(name) if callable(config) else config
     f = d / f"{name}.json" if d is not None else None
     if f is not None and f.exists():
       try:
         saved = json.loads(f.read_text())
-        result, cfg = saved["result"], saved["config"]
+        result, saved_cfg = saved["result"], saved["config"]
       except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise ValueError(f"navigation result {f} is corrupt ({e}); delete it to re-run {name!r}") from e
-      if cfg != config:
+      if saved_cfg != cfg:
         raise ValueError(f"navigation result {f} was written with another config; use another --resume_dir")
       out[name] = result
       continue
     out[name] = run(name)
     if f is not None:
-      write_json(f, {"config": config, "result": out[name]})
+      write_json(f, {"config": cfg, "result": out[name]})
   return out
 
 

@@ -480,8 +480,9 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     ex = chunk_examples(col, edges, lab, rolls, c)
     counts = rollout_counts(rolls, edges)
     batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
-    DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
-    dt = time.perf_counter() - t0
+    dt = time.perf_counter() - t0  # the chunk's run and labels (the first one's includes the compile)
+    DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]),
+                  wall_s=np.float64(dt))
     st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
           "rollouts": counts, "rss_mb": resident_mb()}
     stats.append(st)

@@ -57,7 +57,10 @@ def write_report(run: Path, metrics: dict) -> Path:
     lines += _study_section(name, r)
   v = metrics["video"]
   lines += ["## Video", "", f"![robots of a collection chunk]({v['path']})" if v["path"] else "no video", "",
-            f"({v['note']})", "", "## Timings", "", "| stage | seconds |", "| --- | ---: |"]
+            f"({v['note']})", "", "## Timings", "",
+            "Seconds of this run of the folder; `collection_chunks` sums the wall times the dataset's chunks "
+            "took when they were collected (by this run or an earlier, resumed one), compile included.", "",
+            "| stage | seconds |", "| --- | ---: |"]
   lines += [f"| {k[:-2]} | {val:.1f} |" for k, val in metrics["timings"].items()]
   path = run / "report.md"
   path.write_text("\n".join(lines) + "\n")

@@ -127,6 +127,10 @@ def run_study(c, policy=None, log=print) -> dict:
   col_test = C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
   C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
   timings["collection_s"] = time.perf_counter() - t0
+  # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
+  # what the whole collection cost (a chunk's run and labels; the first chunk of each run
+  # includes the compile)
+  timings["collection_chunks_s"] = sum(_chunk_wall_s(run / "dataset" / s) for s in ("train", "test"))
   summary = {k: DS.summarize(run / "dataset" / k, C.OUTCOMES) for k in ("train", "test")}
   summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
   (run / "dataset_summary.json").write_text(json.dumps(summary, indent=2))
@@ -164,6 +168,15 @@ def run_study(c, policy=None, log=print) -> dict:
   log(f"superedge: report at {path} ({summary['train']['examples']} train / {summary['test']['examples']} test "
       f"examples; best AUC {best[2]:.3f} by {best[1]} in study {best[0]}; {timings['total_s']:.0f} s)")
   return metrics
+
+
+def _chunk_wall_s(folder: Path) -> float:
+  tot = 0.0
+  for f in DS.chunk_paths(folder):
+    with np.load(f) as z:
+      if "wall_s" in z.files:  # chunks written before the field existed count 0
+        tot += float(z["wall_s"])
+  return tot
 
 
 def _rollouts(folder: Path) -> dict:

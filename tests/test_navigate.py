@@ -108,6 +108,28 @@ def test_navigation_results_resume_per_planner(tmp_path):
     resumable_results(["naive"], run, tmp_path, cfg)
 
 
+def test_navigation_weight_sweep_resumes_each_planner_under_its_own_config(tmp_path):
+  from experiments.navigate import main, resumable_results
+  calls = []
+
+  def run(name):
+    calls.append(name)
+    return {"n": len(calls)}
+
+  def config(w):  # the naive planner's results do not depend on the risk weight
+    return lambda name: {"envs": 4} if name == "naive" else {"envs": 4, "risk_weight": w}
+
+  resumable_results(["naive", "superedge_w4"], run, tmp_path, config(4.0))
+  rows = resumable_results(["naive", "superedge_w4", "superedge_w20"], run, tmp_path, config(4.0))
+  assert calls == ["naive", "superedge_w4", "superedge_w20"] and rows["superedge_w20"] == {"n": 3}
+  with pytest.raises(ValueError, match="superedge_w4.json"):
+    resumable_results(["naive", "superedge_w4"], run, tmp_path, config(8.0))
+  with pytest.raises(SystemExit, match="risk_weight"):
+    main(["--classifier=unused", "--envs=4", "--risk_weight=4,x"])
+  with pytest.raises(ValueError, match="risk_weight"):
+    main(["--classifier=unused", "--envs=4", "--risk_weight=-1"])
+
+
 def test_navigation_summary_of_env_chunks_equals_one_chunk():
   from experiments.navigate import main, summarize
   rng = np.random.default_rng(0)

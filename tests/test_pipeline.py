@@ -40,6 +40,15 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   assert "AUC" in report and "linear" in report and "look-ahead" in report.lower()
   assert lines[-1].startswith("superedge: report at ") and str(run / "report.md") in lines[-1]
   assert set(m["studies"]["all"]["models"]) == {"linear", "variance"}
+  # a re-run resumes (every chunk and model is on disk) and still reports what the chunks cost
+  first = m["timings"]["collection_chunks_s"]
+  assert 0 < first <= m["timings"]["collection_s"]
+  c.video.enabled = False
+  m2 = study.run_study(c, policy=_half_falling, log=lines.append)
+  assert m2["timings"]["collection_chunks_s"] == pytest.approx(first)
+  assert m2["timings"]["collection_s"] < first
+  assert m2["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(m["studies"]["all"]["models"]["linear"]["auc"])
+  assert "collection_chunks" in (run / "report.md").read_text()
 
 
 @pytest.mark.parametrize("key, value, match", [

@@ -54,6 +54,24 @@ def test_distributions_load_and_sample_vmapped():
   assert np.all((d >= 0) & (d <= 1))
 
 
+def test_every_shipped_distribution_fits_the_scene_and_nav_test_leaves_flat_tiles():
+  from pathlib import Path
+
+  from superedge_jax import scene as S
+  names = sorted(p.stem for p in (Path(__file__).parents[1] / "terrains").glob("*.json"))
+  assert {"train", "test", "nav_test"} <= set(names)
+  for n in names:
+    d = T.load_distribution(n)
+    S.check_distribution(d, S.SceneConfig(size=tuple(d.size), cell=d.cell))
+  nav = T.load_distribution("nav_test")
+  h = np.asarray(jax.jit(jax.vmap(lambda k: T.sample_terrain(k, nav).heightfield.data))(
+      jax.random.split(jax.random.key(3), 32)))
+  tiles = h[:, :200, :200].reshape(32, 4, 50, 4, 50)[:, :, 5:45, :, 5:45]  # inside 4 x 4 tiles of 5 m
+  flat = np.abs(tiles).max(axis=(2, 4)) < 1e-6
+  assert 0.4 < flat.mean() < 0.6  # even odds of flat ground and a hazard (512 tiles)
+  assert (np.abs(tiles).max(axis=(2, 4)) > 0.05).mean() > 0.3  # the others are real hazards
+
+
 def test_bad_distribution_rejected_with_names(tmp_path):
   with pytest.raises(ValueError, match="unknown family 'lava'"):
     T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1,
