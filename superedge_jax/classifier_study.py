@@ -45,6 +45,7 @@ def validate_config(config):
     raise ValueError("config.data.train_path and config.data.test_path are required for source='dataset'")
   _models(config)
   train_config(config, "cnn")
+  label_of(config)
   return config
 
 
@@ -61,10 +62,22 @@ def train_config(config, model: str) -> TR.TrainConfig:
 def load_data(config):
   d = config.data
   if d.source == "synthetic":
+    if label_of(config) != "failure":
+      raise ValueError(f"config.train.label={label_of(config)!r} needs data.source='dataset' (the synthetic set "
+                       f"has no rollout outcomes)")
     kw = dict(grid=int(d.grid), max_lookahead=int(d.max_lookahead))
     k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
     return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
-  return D.load_examples(d.train_path), D.load_examples(d.test_path)
+  label = label_of(config)
+  return D.load_labelled(d.train_path, label), D.load_labelled(d.test_path, label)
+
+
+def label_of(config) -> str:
+  """``config.train.label`` (default "failure": fell or stuck, as collected; "fall": falls only)."""
+  label = config.train.get("label", "failure")
+  if label not in D.LABELS:
+    raise ValueError(f"config.train.label must be one of {D.LABELS}, got {label!r}")
+  return label
 
 
 def train_classifiers(config, workdir, log=print) -> dict:
@@ -80,7 +93,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
   for name in _models(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
-    key = {"config": TR._config_dict(cfg), "data": data_key}
+    key = {"config": TR._config_dict(cfg), "data": data_key, "label": label_of(config)}
     if done.exists() and (workdir / "checkpoints" / name).exists():
       prev = json.loads(done.read_text())
       if json.loads(json.dumps(key, default=str)) == prev["key"]:

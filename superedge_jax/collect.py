@@ -48,9 +48,8 @@ from superedge_jax.locomotion import env as E
 from superedge_jax.locomotion import fall as F
 from superedge_jax.scene import anymal_c
 
-# rollout outcomes
-RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE = 0, 1, 2, 3, 4, 5
-OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
+# rollout outcomes (the codes of the dataset's ``outcome`` field)
+from superedge_jax.dataset import FELL, GOAL, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
 
 
 @dataclasses.dataclass(frozen=True)

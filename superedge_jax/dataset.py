@@ -15,6 +15,13 @@ from superedge_jax.synthetic import EdgeBatch
 
 FIELDS = EdgeBatch._fields
 
+# the rollout outcome codes of the ``outcome`` field (how an example's rollout ended)
+RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE = 0, 1, 2, 3, 4, 5
+OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
+# what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
+# as collected); "fall" = it fell there (the paper's labels, from the ``outcome`` field)
+LABELS = ("failure", "fall")
+
 
 def save_chunk(folder, index: int, batch: EdgeBatch, **extra) -> Path:
   folder = Path(folder)
@@ -67,6 +74,22 @@ def load_examples(path) -> EdgeBatch:
   """All examples of a dataset folder (or one .npz) as one EdgeBatch of NumPy arrays."""
   _, parts = _load_all(path)
   return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
+
+
+def load_labelled(path, label: str = "failure") -> EdgeBatch:
+  """``load_examples`` with the labels of ``label`` (see ``LABELS``): "fall" keeps a positive
+  only where its rollout ended in a fall, the same labels a collection with
+  ``edges.stuck_cost=0`` writes, so one dataset serves both."""
+  if label not in LABELS:
+    raise ValueError(f"label {label!r} unknown; known: {LABELS}")
+  if label == "failure":
+    return load_examples(path)
+  _, parts = _load_all(path)
+  if not all("outcome" in p for p in parts):
+    raise ValueError(f"dataset {path} has chunks without the 'outcome' field, needed for label='fall'")
+  b = EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
+  fell = np.concatenate([p["outcome"] for p in parts]) == FELL
+  return b._replace(label=(b.label * fell).astype(b.label.dtype))
 
 
 def _fractions(labels, groups):

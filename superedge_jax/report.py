@@ -51,7 +51,11 @@ def write_report(run: Path, metrics: dict) -> Path:
            f"jax {hw['jax']}.", "", "## Datasets", ""]
   lines += _dataset_section("train", d["train"], d["rollouts"]["train"])
   lines += _dataset_section("test (held-out terrains)", d["test"], d["rollouts"]["test"])
-  lines += ["## Classifiers", "", "AUC / AP on the test set; the naive references are a constant score "
+  what = {"failure": "the rollout failed on the edge (fell or got stuck)",
+          "fall": "the rollout fell on the edge (falls only; stuck edges count as negatives)"}
+  lab = metrics.get("label", "failure")
+  lines += ["## Classifiers", "", f"Positive label (`train.label={lab}`): {what.get(lab, lab)}.", "",
+            "AUC / AP on the test set; the naive references are a constant score "
             "(AUC 0.5, AP = positive fraction). `variance` is the height-variance baseline.", ""]
   for name, r in metrics["studies"].items():
     lines += _study_section(name, r)

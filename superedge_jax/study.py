@@ -80,6 +80,7 @@ def validate(c):
       raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(M.MODELS)}")
   from superedge_jax import classifier_study as CS
   CS.train_config(classifier_config(c, "-", "-", "-"), "cnn")
+  CS.label_of(classifier_config(c, "-", "-", "-"))
   return ccfg
 
 
@@ -160,6 +161,7 @@ def run_study(c, policy=None, log=print) -> dict:
   timings["video_s"] = time.perf_counter() - t0
   timings["total_s"] = time.perf_counter() - t_all
   metrics = {"preset": c.preset, "hardware": _hardware(), "timings": timings, "dataset": summary,
+             "label": CS.label_of(classifier_config(c, "-", "-", "-")),
              "studies": results, "video": video}
   (run / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
   from superedge_jax import report

@@ -46,3 +46,20 @@ def test_corrupt_or_missing_chunks_name_the_file(tmp_path):
   (tmp_path / "chunk_00000.npz").write_bytes(b"not a zip")
   with pytest.raises(ValueError, match="chunk_00000.npz"):
     D.load_examples(tmp_path)
+
+
+def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
+  a = SY.make_synthetic(jax.random.key(2), 40, grid=8)
+  out = np.array([D.FELL] * 15 + [D.STUCK] * 15 + [D.GOAL] * 10)
+  D.save_chunk(tmp_path / "d", 0, a, outcome=out)
+  y = np.asarray(a.label)
+  assert y[:30].sum() > 0 and y[15:30].sum() > 0  # both failures have positives to tell apart
+  fall = D.load_labelled(tmp_path / "d", "fall")
+  np.testing.assert_array_equal(fall.label, np.where(out == D.FELL, y, 0))
+  np.testing.assert_array_equal(fall.heights, a.heights)
+  np.testing.assert_array_equal(D.load_labelled(tmp_path / "d").label, y)  # "failure": as collected
+  with pytest.raises(ValueError, match="'crash' unknown"):
+    D.load_labelled(tmp_path / "d", "crash")
+  D.save_chunk(tmp_path / "e", 0, a)
+  with pytest.raises(ValueError, match="without the 'outcome' field"):
+    D.load_labelled(tmp_path / "e", "fall")

@@ -156,3 +156,7 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   cfg.models = "linear,vgg"
   with pytest.raises(ValueError, match="config.models: unknown model 'vgg'"):
     train_classifiers(cfg, tmp_path)
+  cfg.models = "linear"
+  cfg.train.label = "fall"                  # falls only: needs a collected dataset's outcomes
+  with pytest.raises(ValueError, match="train.label='fall' needs data.source='dataset'"):
+    train_classifiers(cfg, tmp_path)
