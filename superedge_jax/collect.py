@@ -472,6 +472,10 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     from tqdm import tqdm
     bar = tqdm(total=len(todo), desc="collect chunks", unit="chunk")
   stats = []
+  # each chunk's wall time (run and labels; a run's first chunk includes the compile), kept
+  # across resumed runs, outside the chunks so that the same seed gives the same files
+  times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
+  chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
   for c in todo:
     t0 = time.perf_counter()
     edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
@@ -480,11 +484,12 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     counts = rollout_counts(rolls, edges)
     batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
     dt = time.perf_counter() - t0  # the chunk's run and labels (the first one's includes the compile)
-    DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]),
-                  wall_s=np.float64(dt))
+    DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
     st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
           "rollouts": counts, "rss_mb": resident_mb()}
     stats.append(st)
+    chunk_times[str(c)] = dt
+    _write_json(times_file, chunk_times)  # after every chunk: a killed run keeps its chunks' times
     if bar is not None:
       bar.update(1)
       bar.set_postfix(examples=st["examples"], pos=st["positives"])
@@ -496,6 +501,27 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   name = "collect.json" if pi == 0 else f"collect.{pi}.json"
   (out_dir / name).write_text(json.dumps(meta, indent=2, default=str))
   return meta
+
+
+def _write_json(path, obj) -> None:
+  import json
+  import os
+  tmp = path.with_name(f".{path.name}.tmp")
+  tmp.write_text(json.dumps(obj, indent=2))
+  os.replace(tmp, path)
+
+
+def chunk_seconds(out_dir) -> float:
+  """The wall time the chunks now in ``out_dir`` took to collect, by whichever run (or
+  process) wrote them (``chunk_times*.json``); chunks without a recorded time count 0."""
+  import json
+  from pathlib import Path
+  out_dir = Path(out_dir)
+  present = {p.stem.split("_")[1].lstrip("0") or "0" for p in out_dir.glob("chunk_*.npz")}
+  times = {}
+  for f in sorted(out_dir.glob("chunk_times*.json")):
+    times.update(json.loads(f.read_text()))
+  return float(sum(v for k, v in times.items() if k in present))
 
 
 def config_from_dict(c) -> CollectConfig:

@@ -131,7 +131,7 @@ def run_study(c, policy=None, log=print) -> dict:
   # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
   # what the whole collection cost (a chunk's run and labels; the first chunk of each run
   # includes the compile)
-  timings["collection_chunks_s"] = sum(_chunk_wall_s(run / "dataset" / s) for s in ("train", "test"))
+  timings["collection_chunks_s"] = sum(C.chunk_seconds(run / "dataset" / s) for s in ("train", "test"))
   summary = {k: DS.summarize(run / "dataset" / k, C.OUTCOMES) for k in ("train", "test")}
   summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
   (run / "dataset_summary.json").write_text(json.dumps(summary, indent=2))
@@ -170,15 +170,6 @@ def run_study(c, policy=None, log=print) -> dict:
   log(f"superedge: report at {path} ({summary['train']['examples']} train / {summary['test']['examples']} test "
       f"examples; best AUC {best[2]:.3f} by {best[1]} in study {best[0]}; {timings['total_s']:.0f} s)")
   return metrics
-
-
-def _chunk_wall_s(folder: Path) -> float:
-  tot = 0.0
-  for f in DS.chunk_paths(folder):
-    with np.load(f) as z:
-      if "wall_s" in z.files:  # chunks written before the field existed count 0
-        tot += float(z["wall_s"])
-  return tot
 
 
 def _rollouts(folder: Path) -> dict:
