@@ -1,7 +1,6 @@
 """Small helpers shared by the experiment scripts (no library logic)."""
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time
@@ -38,14 +37,7 @@ def timed(fn, *args, repeats=3):
   return compile_s, best, out
 
 
-def write_json(path, obj):
-  """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
-  leaves the old file or the new one, never half of one."""
-  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-  tmp = f"{path}.tmp"
-  with open(tmp, "w") as f:
-    json.dump(obj, f, indent=2)
-  os.replace(tmp, path)
+from superedge_jax.dataset import write_json  # noqa: E402,F401  (re-exported for the scripts)
 
 
 def policy_from_flag(name: str):

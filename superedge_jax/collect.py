@@ -489,7 +489,7 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
           "rollouts": counts, "rss_mb": resident_mb()}
     stats.append(st)
     chunk_times[str(c)] = dt
-    _write_json(times_file, chunk_times)  # after every chunk: a killed run keeps its chunks' times
+    DS.write_json(times_file, chunk_times)  # after every chunk: a killed run keeps its chunks' times
     if bar is not None:
       bar.update(1)
       bar.set_postfix(examples=st["examples"], pos=st["positives"])
@@ -501,14 +501,6 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   name = "collect.json" if pi == 0 else f"collect.{pi}.json"
   (out_dir / name).write_text(json.dumps(meta, indent=2, default=str))
   return meta
-
-
-def _write_json(path, obj) -> None:
-  import json
-  import os
-  tmp = path.with_name(f".{path.name}.tmp")
-  tmp.write_text(json.dumps(obj, indent=2))
-  os.replace(tmp, path)
 
 
 def chunk_seconds(out_dir) -> float:

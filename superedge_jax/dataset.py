@@ -23,6 +23,17 @@ OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
 LABELS = ("failure", "fall")
 
 
+def write_json(path, obj) -> None:
+  """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
+  leaves the old file or the new one, never half of one."""
+  import json
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  tmp = f"{path}.tmp"
+  with open(tmp, "w") as f:
+    json.dump(obj, f, indent=2)
+  os.replace(tmp, path)
+
+
 def save_chunk(folder, index: int, batch: EdgeBatch, **extra) -> Path:
   folder = Path(folder)
   folder.mkdir(parents=True, exist_ok=True)
@@ -73,6 +84,10 @@ def _load_all(path):
 def load_examples(path) -> EdgeBatch:
   """All examples of a dataset folder (or one .npz) as one EdgeBatch of NumPy arrays."""
   _, parts = _load_all(path)
+  return _batch(parts)
+
+
+def _batch(parts) -> EdgeBatch:
   return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
 
 
@@ -87,7 +102,7 @@ def load_labelled(path, label: str = "failure") -> EdgeBatch:
   _, parts = _load_all(path)
   if not all("outcome" in p for p in parts):
     raise ValueError(f"dataset {path} has chunks without the 'outcome' field, needed for label='fall'")
-  b = EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
+  b = _batch(parts)
   fell = np.concatenate([p["outcome"] for p in parts]) == FELL
   return b._replace(label=(b.label * fell).astype(b.label.dtype))
 
