@@ -472,7 +472,7 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     from tqdm import tqdm
     bar = tqdm(total=len(todo), desc="collect chunks", unit="chunk")
   stats = []
-  # each chunk's wall time (run and labels; a run's first chunk includes the compile), kept
+  # each chunk's wall time (run, labels and write; a run's first chunk includes the compile), kept
   # across resumed runs, outside the chunks so that the same seed gives the same files
   times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
   chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
@@ -483,8 +483,8 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     ex = chunk_examples(col, edges, lab, rolls, c)
     counts = rollout_counts(rolls, edges)
     batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
-    dt = time.perf_counter() - t0  # the chunk's run and labels (the first one's includes the compile)
     DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
+    dt = time.perf_counter() - t0
     st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
           "rollouts": counts, "rss_mb": resident_mb()}
     stats.append(st)
@@ -508,8 +508,10 @@ def chunk_seconds(out_dir) -> float:
   process) wrote them (``chunk_times*.json``); chunks without a recorded time count 0."""
   import json
   from pathlib import Path
+
+  from superedge_jax import dataset as DS
   out_dir = Path(out_dir)
-  present = {p.stem.split("_")[1].lstrip("0") or "0" for p in out_dir.glob("chunk_*.npz")}
+  present = {str(int(p.stem[len("chunk_"):])) for p in DS.chunk_paths(out_dir)}  # chunk_00012 -> "12"
   times = {}
   for f in sorted(out_dir.glob("chunk_times*.json")):
     times.update(json.loads(f.read_text()))
