@@ -4,6 +4,8 @@ with each variant's CNN under that variant's own collection settings).
 
   python -m experiments.ablations --preset=gpu --root=runs/ablations --nav_envs=1024
   python -m experiments.ablations --preset=tiny --variants=base,no_counts --root=/tmp/abl   # CPU smoke
+  python -m experiments.ablations --preset=gpu --variants=base,fall_labels --nav_envs=1024 \
+    --nav_args="--terrain=nav_test --risk_weight=20"
 
 Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   voxel, small_memory, voxel_small_memory   point memory: voxel pruning / a quarter of the capacity
@@ -12,7 +14,9 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
                                             read it, rescnn; the paper's models read heights only)
   nodes_200, nodes_800                      graph resolution (the preset has 400 nodes)
   regression                                cost regression (MSE) instead of fall classification
-Variants that change only training (no_counts, regression) reuse ``base``'s dataset (a
+  fall_labels                               trained and tested on fall-only labels (a stuck
+                                            rollout's edges negative), from the same dataset
+Variants that change only training (no_counts, regression, fall_labels) reuse ``base``'s dataset (a
 symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
 re-run. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
@@ -35,8 +39,9 @@ VARIANTS = {
     "nodes_200": {"graph.num_nodes": 200},
     "nodes_800": {"graph.num_nodes": 800},
     "regression": {"train.loss": "mse"},
+    "fall_labels": {"train.label": "fall"},
 }
-TRAINING_ONLY = ("no_counts", "regression")
+TRAINING_ONLY = ("no_counts", "regression", "fall_labels")
 
 
 def variant_config(preset: str, name: str, root: Path, overrides=()):
@@ -102,7 +107,12 @@ def main(argv=None):
   ap.add_argument("--set", action="append", default=[], help="key=value for every variant, e.g. collect.num_envs=2048")
   ap.add_argument("--nav_envs", type=int, default=0, help="navigation envs per variant (0: no navigation)")
   ap.add_argument("--nav_replans", type=int, default=60)
+  ap.add_argument("--nav_args", default="", help="more navigate flags for every variant, space-separated, e.g. "
+                                                 "'--terrain=nav_test --risk_weight=20' (one weight)")
   a = ap.parse_args(argv)
+  nav_args = a.nav_args.split()
+  if any(x.startswith(("--risk_weight=", "--risk_weight ")) and "," in x for x in nav_args):
+    raise SystemExit(f"--nav_args takes one --risk_weight per run, got {a.nav_args!r}")
   root = Path(a.root)
   names = ordered([v.strip() for v in a.variants.split(",") if v.strip()])
   configs = {n: variant_config(a.preset, n, root, a.set) for n in names}  # every config checked before any run
@@ -131,7 +141,7 @@ def main(argv=None):
       if not out.exists():
         navigate.main([f"--classifier={run / 'studies' / study_name / 'checkpoints' / 'cnn'}", f"--envs={a.nav_envs}",
                        f"--replans={a.nav_replans}", f"--config_from={run}", f"--out={out}",
-                       f"--resume_dir={run / 'nav'}", f"--policy={c.policy}"])
+                       f"--resume_dir={run / 'nav'}", f"--policy={c.policy}", *nav_args])
       nav = json.loads(out.read_text())["results"]
       r["navigation"] = nav["superedge"]
       r["navigation_naive"] = nav["naive"]

@@ -23,8 +23,10 @@ from superedge_jax import scene as S
 from superedge_jax.locomotion import env as E
 
 
-def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="compact"):
+def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="tiered", reset_fraction=None):
   base = C.CollectConfig()
+  if reset_fraction is not None:
+    base = dataclasses.replace(base, reset_fraction=reset_fraction)
   # a chunk of `replans` 1 s periods holds rollouts of at most that long (make_collector checks it)
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
                             rollout_timeout_s=min(base.rollout_timeout_s, float(replans)),
@@ -51,7 +53,7 @@ def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_m
   rate = control_steps / loop_s
   n = int(ex["label"].size)
   return {"envs": n_envs, "replans_per_chunk": replans, "rays_per_scan": cfg.lidar.rays_per_scan,
-          "lidar_every": lidar_every, "lidar_method": lidar_method, "memory_policy": memory_policy, "compile_plus_first_chunk_s": compile_s,
+          "lidar_every": lidar_every, "lidar_method": lidar_method, "reset_fraction": cfg.reset_fraction, "memory_policy": memory_policy, "compile_plus_first_chunk_s": compile_s,
           "chunk_s": loop_s, "label_s": label_s, "control_steps_per_s": rate,
           "physics_only_control_steps_per_s": phys_rate, "ratio_full_to_physics": rate / phys_rate,
           "labelled_edges": n, "labelled_edges_per_min": 60 * n / (loop_s + label_s),
@@ -67,15 +69,20 @@ def main(argv=None):
   ap.add_argument("--azimuths", default="180")
   ap.add_argument("--lidar_every", default="25", help="comma-separated control steps between scans")
   ap.add_argument("--memory", default="ring")
-  ap.add_argument("--lidar_method", default="compact", help="comma-separated lidar casters (compact, traverse, columns)")
+  ap.add_argument("--lidar_method", default="tiered", help="comma-separated lidar casters (compact, tiered, traverse, columns)")
+  ap.add_argument("--variants", default=None,
+                  help="comma-separated caster:reset_fraction pairs run instead of --lidar_method (e.g. "
+                       "compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)")
   args, info, policy = start_policy_bench(ap, argv)
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:
-    for n, meth, every in [(int(x), m, int(e)) for x in args.envs.split(",") for m in args.lidar_method.split(",")
-                           for e in args.lidar_every.split(",")]:
-      r = bench(policy, n, args.replans, az, every, args.memory, meth)
+    variants = ([(v.split(":")[0], float(v.split(":")[1])) for v in args.variants.split(",")] if args.variants
+                else [(m, None) for m in args.lidar_method.split(",")])
+    for n, (meth, rf), every in [(int(x), v, int(e)) for x in args.envs.split(",") for v in variants
+                                 for e in args.lidar_every.split(",")]:
+      r = bench(policy, n, args.replans, az, every, args.memory, meth, rf)
       rows.append(r)
-      print(f"{meth:8s} envs={n:5d} rays={r['rays_per_scan']:5d} lidar_every={every}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
+      print(f"{meth:8s} reset_fraction={r['reset_fraction']:g} envs={n:5d} rays={r['rays_per_scan']:5d} lidar_every={every}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
             f"physics {r['physics_only_control_steps_per_s']:10.0f}  ratio {r['ratio_full_to_physics']:.2f}  "
             f"edges/min {r['labelled_edges_per_min']:9.0f}  pos {r['positive_fraction']}  "
             f"compile {r['compile_plus_first_chunk_s']:.0f}s  mem/env {r['peak_bytes_per_env'] / 2**20:.2f} MiB  "

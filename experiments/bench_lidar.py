@@ -23,7 +23,7 @@ from superedge_jax import terrain as T
 
 # --variants name -> (LidarConfig.method, skip_blocks)
 VARIANTS = {"skip": ("traverse", True), "plain": ("traverse", False), "columns": ("columns", True),
-            "compact": ("compact", True)}
+            "compact": ("compact", True), "tiered": ("tiered", True)}
 
 
 def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method="traverse", max_range=15.0):
@@ -63,7 +63,8 @@ def main(argv=None):
   ap.add_argument("--substeps", type=int, default=5)
   ap.add_argument("--variants", default=",".join(VARIANTS),
                   help="skip: block-skipping traversal; plain: cell by cell; columns: fixed work per ray; "
-                       "compact: block-skipping traversal, slow rays gathered")
+                       "compact: block-skipping traversal, slow rays gathered; tiered: the same, gathered "
+                       "in shrinking batches")
   ap.add_argument("--max_range", type=float, default=15.0, help="lidar max range, m (the collection uses 10)")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)

@@ -4,9 +4,11 @@ One *chunk* is one jitted call: every env starts a fresh rollout, then runs roll
 to back for ``replans_per_chunk`` replan periods. The loop is nested ``lax.scan``s with
 static periods (no ``lax.cond`` under ``vmap``)::
 
-  replan period (scan, replans_per_chunk times):
-    reset envs whose rollout ended (fresh terrain, start pose, goal, empty memory)
-    lidar period (scan, control_per_replan / lidar_every times):
+  replan period (scan over the batch, replans_per_chunk times):
+    reset envs whose rollout ended (fresh terrain, start pose, goal, empty memory): only
+      those envs draw, gathered in blocks of ceil(reset_fraction * num_envs) by a
+      ``while_loop`` at the batch level (under ``vmap`` every env would draw every replan)
+    (per env, vmapped) lidar period (scan, control_per_replan / lidar_every times):
       lidar scan -> point memory
       (first lidar period only) plan with the naive length cost; the first K edges of the
         plan -> edge height fields from the memory, including this scan
@@ -28,6 +30,7 @@ index), so a resumed collection equals an uninterrupted one.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable, NamedTuple
 
 import jax
@@ -65,6 +68,10 @@ class CollectConfig:
   stuck_window_s: float = 6.0       # stuck: moved less than stuck_progress in this long
   stuck_progress: float = 0.3
   max_path_len: int = 64
+  # every replan, the envs whose rollout ended draw their next terrain, start and goal, in
+  # blocks of ceil(reset_fraction * num_envs) envs (a loop of as many blocks as needed);
+  # 0: every env draws every replan and keeps the draw where its rollout ended (same data)
+  reset_fraction: float = 0.0625
   lidar: LI.LidarConfig = LI.LidarConfig(azimuth_steps=180, max_range=10.0)
   memory: ME.MemoryConfig = ME.MemoryConfig(capacity=16384)
   edges: ED.EdgeConfig = ED.EdgeConfig()
@@ -87,6 +94,8 @@ class CollectConfig:
                        f"collect.sample_every={self.sample_every}")
     if self.lookahead_edges > self.max_path_len - 1:
       raise ValueError(f"collect.lookahead_edges={self.lookahead_edges} exceeds max_path_len - 1")
+    if not 0.0 <= self.reset_fraction <= 1.0:
+      raise ValueError(f"collect.reset_fraction must be in [0, 1], got {self.reset_fraction!r}")
     for name in ("rollout_timeout_s", "stuck_window_s", "stuck_progress"):
       if not getattr(self, name) > 0:
         raise ValueError(f"collect.{name} must be > 0, got {getattr(self, name)}")
@@ -312,15 +321,16 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     s = lidar(s)
     return jax.lax.scan(sample_period, s, None, length=n_sample)
 
-  def replan_period(carry, i):
-    s, (outcomes, end_t, walked) = carry
-    # envs whose rollout ended: record its outcome, start the next one
+  def end_record(s: EnvState, tables):
+    # envs whose rollout ended: record its outcome (the next one starts at this replan)
+    outcomes, end_t, walked = tables
     ended = ~s.alive
     outcomes = outcomes.at[s.rid].set(jnp.where(ended, s.outcome, outcomes[s.rid]))
     end_t = end_t.at[s.rid].set(jnp.where(ended, s.time, end_t[s.rid]))
     walked = walked.at[s.rid].set(jnp.where(ended, s.walked, walked[s.rid]))
-    st_new, roll_new = fresh(jax.random.fold_in(s.key, i), s.rid + 1)
-    s = jax.tree.map(lambda n, o: jnp.where(ended, n, o), st_new, s)
+    return outcomes, end_t, walked
+
+  def period(s: EnvState):
     # the first lidar period: scan, then plan on the memory including that scan
     s = lidar(s)
     s, edges = plan(s)
@@ -329,14 +339,50 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     if n_lidar > 1:
       s, rest = jax.lax.scan(lidar_period, s, None, length=n_lidar - 1)
       samples = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), samples, rest)
-    return (s, (outcomes, end_t, walked)), (edges, samples, roll_new, ended)
+    return s, (edges, samples)
 
-  def run_one(key):
-    s, roll0 = fresh(key, 0)
-    n_r = cfg.replans_per_chunk + 1
-    tables = (jnp.zeros((n_r,), jnp.int32), jnp.zeros((n_r,), jnp.float32), jnp.zeros((n_r,), jnp.float32))
-    (s, (outcomes, end_t, walked)), (edges, samples, rolls, started) = jax.lax.scan(
-        replan_period, (s, tables), jnp.arange(1, cfg.replans_per_chunk + 1))
+  def fresh_for(s: EnvState, i):  # env s's next rollout, drawn at replan i
+    return fresh(jax.random.fold_in(s.key, i), s.rid + 1)
+
+  n_envs = cfg.num_envs
+  block = int(math.ceil(cfg.reset_fraction * n_envs)) if cfg.reset_fraction > 0 else 0
+
+  def reset_every_env(s, i):  # every env draws; kept where its rollout ended
+    st_new, roll_new = jax.vmap(fresh_for, (0, None))(s, i)
+    keep = jax.vmap(lambda e, n, o: jax.tree.map(lambda a, b: jnp.where(e, a, b), n, o))
+    return keep(~s.alive, st_new, s), roll_new
+
+  def reset_ended_envs(s, i):  # only the ended envs draw, `block` at a time
+    ended = ~s.alive
+    n_blocks = -(-n_envs // block)
+    order = jnp.nonzero(ended, size=n_blocks * block, fill_value=n_envs)[0]  # ended envs first
+    count = jnp.sum(ended)
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), s)
+    _, roll_shape = jax.eval_shape(fresh_for, one, jax.ShapeDtypeStruct((), jnp.int32))
+    roll0 = jax.tree.map(lambda x: jnp.zeros((n_envs,) + x.shape, x.dtype), roll_shape)
+
+    def body(c):
+      j, s, roll = c
+      idx = jax.lax.dynamic_slice(order, (j * block,), (block,))  # n_envs: padding
+      src = jax.tree.map(lambda x: x[jnp.minimum(idx, n_envs - 1)], s)
+      new, r = jax.vmap(fresh_for, (0, None))(src, i)
+      s = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), s, new)
+      roll = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), roll, r)
+      return j + 1, s, roll
+
+    _, s, roll = jax.lax.while_loop(lambda c: c[0] * block < count, body, (jnp.int32(0), s, roll0))
+    return s, roll
+
+  def replan_period(carry, i):  # all envs: the resets at the batch level, the rest per env
+    s, tables = carry
+    started = ~s.alive
+    tables = jax.vmap(end_record)(s, tables)
+    s, roll_new = (reset_ended_envs if block else reset_every_env)(s, i)
+    s, (edges, samples) = jax.vmap(period)(s)
+    return (s, tables), (edges, samples, roll_new, started)
+
+  def finish(s, tables, edges, samples, rolls, started, roll0):  # one env, after the chunk
+    outcomes, end_t, walked = tables
     outcomes = outcomes.at[s.rid].set(s.outcome)  # the last rollout: RUNNING if cut by the chunk end
     end_t = end_t.at[s.rid].set(s.time)
     walked = walked.at[s.rid].set(s.walked)
@@ -356,9 +402,17 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   @jax.jit
   def run_chunk(key):
     # envs are independent: sharding their keys over the devices' "envs" axis lets XLA run
-    # each device's envs locally (the same program and results on 1 or N devices)
+    # each device's per-env work locally (the same program and results on 1 or N devices)
     keys = jax.lax.with_sharding_constraint(jax.random.split(key, cfg.num_envs), shard)
-    return jax.vmap(run_one)(keys)
+    s, roll0 = jax.vmap(fresh, (0, None))(keys, 0)
+    n_r = cfg.replans_per_chunk + 1
+    tables = (jnp.zeros((n_envs, n_r), jnp.int32), jnp.zeros((n_envs, n_r), jnp.float32),
+              jnp.zeros((n_envs, n_r), jnp.float32))
+    (s, tables), (edges, samples, rolls, started) = jax.lax.scan(
+        replan_period, (s, tables), jnp.arange(1, cfg.replans_per_chunk + 1))
+    env_major = lambda t: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), t)  # (replans, envs) -> (envs, replans)
+    return jax.vmap(finish)(s, tables, env_major(edges), env_major(samples), env_major(rolls), env_major(started),
+                            roll0)
 
   def label_env(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord):
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), edges)

@@ -261,36 +261,60 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
 
 
 def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, min_range=0.0, max_range=100.0,
-                      skip_blocks: bool = True, first_iters: int = 16, batch: int = 0):
+                      skip_blocks: bool = True, first_iters: int = 16, batch: int = 0, levels=None):
   """:func:`cast_ray` for many rays, compacting the slow ones. Under ``vmap`` a traversal
   loop runs as long as its longest ray, and most rays end (hit, or leave the field or the
   range) in a few iterations. So every ray first makes at most ``first_iters`` iterations;
   the rays still going are then gathered, ``batch`` at a time (default: an eighth of the
   rays), and each batch traverses to the end. Every ray makes exactly the iterations it
   would alone, so the result equals :func:`cast_ray`'s; the batches repeat until no ray is
-  left, however many there are."""
+  left, however many there are.
+
+  ``levels``: instead of one gathering level, a sequence of ``(batch, cap)`` levels; level
+  j gathers the rays still going with fewer than ``cap`` iterations, ``batch`` at a time,
+  and runs each batch up to ``cap`` iterations in all; the last level's cap is ``None``
+  (to the end). Smaller batches for the rarer, longer rays keep the lanes that wait on the
+  longest ray few (see :func:`tiered_levels`)."""
   n = directions.shape[0]
-  batch = int(batch) if batch else max(1, -(-n // 8))
-  if first_iters < 0 or batch < 1:
-    raise ValueError(f"compact lidar needs first_iters >= 0 and batch >= 1, got {first_iters}, {batch}")
+  if levels is None:
+    levels = ((int(batch) if batch else max(1, -(-n // 8)), None),)
+  levels = tuple((int(b), None if c is None else int(c)) for b, c in levels)
+  if first_iters < 0 or not levels or any(b < 1 for b, _ in levels) or levels[-1][1] is not None:
+    raise ValueError(f"compact lidar needs first_iters >= 0, every level's batch >= 1 and a last level "
+                     f"without a cap; got first_iters={first_iters}, batch={batch}, levels={levels}")
+  caps = [first_iters] + [c for _, c in levels[:-1]]
+  if any(b <= a for a, b in zip(caps, caps[1:])):
+    raise ValueError(f"compact lidar level caps must grow past first_iters={first_iters}, got levels={levels}")
   ray, w = jax.vmap(lambda o, v: _walk_start(hf, bounds, o, v, min_range, max_range))(origins, directions)
   w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks, first_iters))(ray, w)
-  live = jax.vmap(lambda r_, w_: _walk_live(hf, r_, w_))(ray, w)
 
-  def more(s):
-    return jnp.any(s[1])
+  for size, cap in levels:
+    size = min(size, n)
+    pending = jax.vmap(lambda r_, w_: _walk_live(hf, r_, w_))(ray, w)
+    if cap is not None:
+      pending = pending & (w.i < cap)
 
-  def one_batch(s):
-    w, live = s
-    idx = jnp.nonzero(live, size=batch, fill_value=n)[0]
-    take = jnp.minimum(idx, n - 1)
-    sub_ray = jax.tree.map(lambda a: a[take], ray)
-    sub_w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks))(sub_ray, jax.tree.map(lambda a: a[take], w))
-    w = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), w, sub_w)
-    return w, live.at[idx].set(False, mode="drop")
+    def one_batch(s, size=size, cap=cap):
+      w, pending = s
+      idx = jnp.nonzero(pending, size=size, fill_value=n)[0]
+      take = jnp.minimum(idx, n - 1)
+      sub_ray = jax.tree.map(lambda a: a[take], ray)
+      sub_w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks, cap))(
+          sub_ray, jax.tree.map(lambda a: a[take], w))
+      w = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), w, sub_w)
+      return w, pending.at[idx].set(False, mode="drop")
 
-  w = jax.lax.while_loop(more, one_batch, (w, live))[0]
+    w = jax.lax.while_loop(lambda s: jnp.any(s[1]), one_batch, (w, pending))[0]
   return jax.vmap(lambda r_, w_: _walk_finish(r_, w_, min_range, max_range))(ray, w)
+
+
+def tiered_levels(n: int, first_iters: int = 16):
+  """The ``"tiered"`` caster's levels for ``n`` rays: a quarter of the rays up to 3 x
+  ``first_iters`` iterations, a sixteenth up to 7 x, a sixty-fourth to the end (on rough
+  fields about a quarter of a scan's rays outlive 16 iterations, a few percent 48, under
+  1% 112)."""
+  q = lambda d: max(1, -(-n // d))
+  return ((q(4), 3 * first_iters), (q(16), 7 * first_iters), (q(64), None))
 
 
 def column_count(hf: HeightField, max_range: float) -> int:
@@ -353,15 +377,16 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
   return _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range)
 
 
-METHODS = ("traverse", "columns", "compact")
+METHODS = ("traverse", "columns", "compact", "tiered")
 
 
 def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
               skip_blocks: bool = True, method: str = "traverse"):
   """Vmapped caster over rays: origins, directions (N, 3) -> distances (N,). ``method``:
   ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit), ``"columns"``
-  (:func:`cast_ray_columns`, a fixed amount of work per ray) or ``"compact"``
-  (:func:`cast_rays_compact`, the traversal with the slow rays gathered); all agree exactly."""
+  (:func:`cast_ray_columns`, a fixed amount of work per ray), ``"compact"``
+  (:func:`cast_rays_compact`, the traversal with the slow rays gathered) or ``"tiered"``
+  (the same, gathered in shrinking batches by :func:`tiered_levels`); all agree exactly."""
   if method not in METHODS:
     raise ValueError(f"lidar method must be one of {METHODS}, got {method!r}")
   b = hit_bounds(hf, floor)
@@ -369,6 +394,9 @@ def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100
   directions = jnp.asarray(directions, jnp.float32)
   if method == "compact":
     return cast_rays_compact(hf, b, origins, directions, min_range, max_range, skip_blocks)
+  if method == "tiered":
+    return cast_rays_compact(hf, b, origins, directions, min_range, max_range, skip_blocks,
+                             levels=tiered_levels(directions.shape[0]))
   if method == "columns":
     one = lambda o, v: cast_ray_columns(hf, b, o, v, min_range, max_range)
   else:
@@ -393,8 +421,9 @@ class LidarConfig:
   range_noise: float = 0.0        # std of additive Gaussian range noise, m
   dropout: float = 0.0            # probability that a return is lost
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
-  method: str = "compact"         # ray caster: "compact" (traversal, slow rays gathered after a few
-                                  # steps), "traverse" (cell by cell) or "columns" (fixed work per ray)
+  method: str = "tiered"          # ray caster: "tiered" (traversal, slow rays gathered after a few
+                                  # steps in shrinking batches), "compact" (the same in one batch size),
+                                  # "traverse" (cell by cell) or "columns" (fixed work per ray)
 
   def validate(self):
     if self.channels < 1 or self.azimuth_steps < 1:

@@ -134,7 +134,27 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
       assert (s_cost[e][m] > 0).sum() == (1 if out[e, r] == C.FELL else 0)
 
 
+def test_resetting_only_the_ended_envs_equals_every_env_drawing(standing):
+  # the default draws terrains only for the envs whose rollout ended, one env a block here
+  # (2 envs: up to two blocks a replan); reset_fraction=0 draws for every env and keeps the
+  # draws of the ended ones: the same chunk
+  every = C.make_collector(_stand, dataclasses.replace(CFG, reset_fraction=0.0), DIST)
+  key = jax.random.key(5)
+  a, b = standing.run_chunk(key), every.run_chunk(key)
+  # every env's first rollout ended and the next one started (both at one replan: two blocks)
+  assert np.all(np.asarray(a[2].outcome)[:, 0] != C.RUNNING) and np.all(np.asarray(a[3].rid) >= 1)
+  data = lambda x: jax.random.key_data(x) if jnp.issubdtype(x.dtype, jax.dtypes.prng_key) else x
+  for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+    x, y = np.asarray(data(x)), np.asarray(data(y))
+    if np.issubdtype(x.dtype, np.floating):
+      np.testing.assert_allclose(x.astype(np.float64), y.astype(np.float64), rtol=1e-5, atol=1e-5)
+    else:
+      np.testing.assert_array_equal(x, y)
+
+
 def test_config_errors_name_the_key():
+  with pytest.raises(ValueError, match="reset_fraction"):
+    C.CollectConfig(reset_fraction=1.5).validate()
   with pytest.raises(ValueError, match="lidar_every"):
     C.CollectConfig(control_per_replan=50, lidar_every=20).validate()
   with pytest.raises(ValueError, match="num_envs"):

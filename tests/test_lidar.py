@@ -157,7 +157,8 @@ def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
     ref = np.asarray(L.cast_rays(rough, o2, v2, lo, hi))
     col = np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="columns"))
     np.testing.assert_allclose(col, ref, atol=1e-5)
-    np.testing.assert_allclose(np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="compact")), ref, atol=1e-5)
+    for m in ("compact", "tiered"):
+      np.testing.assert_allclose(np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method=m)), ref, atol=1e-5)
   np.testing.assert_allclose(np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0, method="columns")), t, atol=1e-5)
   with pytest.raises(ValueError, match="method"):
     L.cast_rays(hf, o, v, method="march")
@@ -173,5 +174,14 @@ def test_compact_caster_finishes_every_ray_in_small_batches():
   got = np.asarray(jax.jit(lambda o, v: L.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, batch=7))(o, v))
   assert (ref >= 0).mean() > 0.3 and (ref < 0).mean() > 0.05  # hits and misses both present
   np.testing.assert_allclose(got, ref, atol=1e-5)
+  # three levels of tiny batches (5 rays to 4 iterations, 3 to 9, 2 to the end): every ray
+  # passes through several levels and many batches of each
+  tiers = ((5, 4), (3, 9), (2, None))
+  got = np.asarray(jax.jit(lambda o, v: L.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, levels=tiers))(o, v))
+  np.testing.assert_allclose(got, ref, atol=1e-5)
   with pytest.raises(ValueError, match="batch"):
     L.cast_rays_compact(rough, b, o, v, batch=-1)
+  with pytest.raises(ValueError, match="without a cap"):
+    L.cast_rays_compact(rough, b, o, v, levels=((5, 4),))
+  with pytest.raises(ValueError, match="caps must grow"):
+    L.cast_rays_compact(rough, b, o, v, first_iters=8, levels=((5, 4), (2, None)))

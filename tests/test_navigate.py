@@ -160,6 +160,10 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   study.validate(c)
   assert AB.variant_config("tiny", "no_counts", tmp_path).spec.use_counts is False
   assert AB.ordered(["no_counts", "voxel"]) == ["base", "no_counts", "voxel"]  # its data come from base
+  assert AB.variant_config("tiny", "fall_labels", tmp_path).train.label == "fall"
+  assert AB.ordered(["fall_labels"]) == ["base", "fall_labels"]
+  with pytest.raises(SystemExit, match="one --risk_weight"):
+    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
   with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
     AB.variant_config("tiny", "sparse", tmp_path)
   with pytest.raises(ValueError, match="collect.envs"):
