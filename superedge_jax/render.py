@@ -23,6 +23,18 @@ class RenderUnavailable(RuntimeError):
   pass
 
 
+def check_available(width: int = 64, height: int = 48) -> None:
+  """Raises :class:`RenderUnavailable` (with the reason) where MuJoCo's offscreen renderer
+  cannot start, so that a caller can skip the work of a video before doing it."""
+  backend = os.environ.get("MUJOCO_GL", "(unset)")
+  m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1 1 0.1' type='plane'/></worldbody></mujoco>")
+  try:
+    r = mujoco.Renderer(m, int(height), int(width))
+  except Exception as err:  # no GL context for this backend
+    raise RenderUnavailable(f"MuJoCo offscreen rendering failed with MUJOCO_GL={backend}: {err}") from err
+  r.close()
+
+
 def _edge_geom(scn, a, b, za, zb, rgba, width=0.04):
   if scn.ngeom >= scn.maxgeom:
     return

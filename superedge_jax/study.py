@@ -193,6 +193,7 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
   vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True,  # a short chunk: the GIF's
                              rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * ccfg.control_per_replan * ctrl_dt))
   try:
+    render.check_available(int(c.video.width), int(c.video.height))  # before the trace chunk's compile
     col = C.make_collector(policy, vcfg)
     key = jax.random.key(int(c.seed) + 7)
     edges, samples, rolls, _ = col.run_chunk(key)
