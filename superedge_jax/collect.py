@@ -5,9 +5,10 @@ to back for ``replans_per_chunk`` replan periods. The loop is nested ``lax.scan`
 static periods (no ``lax.cond`` under ``vmap``)::
 
   replan period (scan over the batch, replans_per_chunk times):
-    reset envs whose rollout ended (fresh terrain, start pose, goal, empty memory): only
-      those envs draw, gathered in blocks of ceil(reset_fraction * num_envs) by a
-      ``while_loop`` at the batch level (under ``vmap`` every env would draw every replan)
+    reset envs whose rollout ended (fresh terrain, start pose, goal, empty memory): every
+      env draws and keeps the draw if its rollout ended, or (reset_fraction > 0) only those
+      envs draw, gathered in blocks of ceil(reset_fraction * num_envs) by a ``while_loop``
+      at the batch level
     (per env, vmapped) lidar period (scan, control_per_replan / lidar_every times):
       lidar scan -> point memory
       (first lidar period only) plan with the naive length cost; the first K edges of the
@@ -68,10 +69,11 @@ class CollectConfig:
   stuck_window_s: float = 6.0       # stuck: moved less than stuck_progress in this long
   stuck_progress: float = 0.3
   max_path_len: int = 64
-  # every replan, the envs whose rollout ended draw their next terrain, start and goal, in
-  # blocks of ceil(reset_fraction * num_envs) envs (a loop of as many blocks as needed);
-  # 0: every env draws every replan and keeps the draw where its rollout ended (same data)
-  reset_fraction: float = 0.0625
+  # > 0: every replan, only the envs whose rollout ended draw their next terrain, start and
+  # goal, in blocks of ceil(reset_fraction * num_envs) envs (a loop of as many blocks as
+  # needed); 0: every env draws every replan and keeps the draw where its rollout ended.
+  # Same data either way; 0 stays the default until a GPU measurement shows the blocks pay
+  reset_fraction: float = 0.0
   lidar: LI.LidarConfig = LI.LidarConfig(azimuth_steps=180, max_range=10.0)
   memory: ME.MemoryConfig = ME.MemoryConfig(capacity=16384)
   edges: ED.EdgeConfig = ED.EdgeConfig()

@@ -19,7 +19,7 @@ def collect_sections():
   c.collect = ml_collections.ConfigDict({
       "num_envs": 16, "terrain": "train", "replans_per_chunk": 30, "control_per_replan": 50,
       "lidar_every": 25, "sample_every": 5, "lookahead_edges": 4, "rollout_timeout_s": 30.0,
-      "stuck_window_s": 6.0, "stuck_progress": 0.3, "max_path_len": 64, "reset_fraction": 0.0625,
+      "stuck_window_s": 6.0, "stuck_progress": 0.3, "max_path_len": 64, "reset_fraction": 0.0,
   })
   c.lidar = ml_collections.ConfigDict({
       "channels": 16, "min_elevation_deg": -15.0, "max_elevation_deg": 15.0, "azimuth_steps": 180,

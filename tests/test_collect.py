@@ -20,7 +20,7 @@ DIST = T.distribution_from_dict({
                    {"family": "bumps", "weight": 1.0, "difficulty": [0.1, 0.2]}]})
 CFG = C.CollectConfig(
     num_envs=2, replans_per_chunk=3, control_per_replan=10, lidar_every=5, sample_every=5,
-    lookahead_edges=3, rollout_timeout_s=0.4, stuck_window_s=0.25, max_path_len=24,
+    lookahead_edges=3, rollout_timeout_s=0.4, stuck_window_s=0.25, max_path_len=24, reset_fraction=0.5,
     lidar=LI.LidarConfig(azimuth_steps=24, max_range=5.0), memory=ME.MemoryConfig(capacity=1024),
     graph=GR.GraphConfig(num_nodes=60, goal_band=1.0), edges=EdgeConfig(min_samples=2, stuck_cost=5000.0))
 FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0  # belly-flop
@@ -135,8 +135,8 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
 
 
 def test_resetting_only_the_ended_envs_equals_every_env_drawing(standing):
-  # the default draws terrains only for the envs whose rollout ended, one env a block here
-  # (2 envs: up to two blocks a replan); reset_fraction=0 draws for every env and keeps the
+  # CFG draws terrains only for the envs whose rollout ended, one env a block (2 envs: up to
+  # two blocks a replan); reset_fraction=0 (the default) draws for every env and keeps the
   # draws of the ended ones: the same chunk
   every = C.make_collector(_stand, dataclasses.replace(CFG, reset_fraction=0.0), DIST)
   key = jax.random.key(5)
