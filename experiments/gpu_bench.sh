@@ -4,11 +4,11 @@
 # Writes lidar8192.json/.log: one scan of 8192 envs (16 x 180 rays, 10 m, as the collection)
 # with the one-batch compacted caster against the tiered one; then collect8192.json/.log: the
 # full loop against physics-only at 8192 envs, the session-10 loop (compacted caster, every
-# env drawing a terrain every replan) against the tiered caster with terrains drawn only for
-# the ended envs (reset_fraction 1/16), and the tiered caster alone. A killed step leaves
-# the rows it finished.
+# env drawing a terrain every replan) against the tiered caster (the default now), then the
+# tiered caster with terrains drawn only for the ended envs (reset_fraction 1/16). A killed
+# step leaves the rows it finished.
 out=$1
 timeout "${LIDAR_LIMIT:-120}" python -m experiments.bench_lidar --envs 8192 --azimuths 180 --max_range 10 \
   --variants compact,tiered --out "$out/lidar8192.json" 2>&1 | grep -v -i warn | tee "$out/lidar8192.log"
 timeout "${BENCH_LIMIT:-420}" python -m experiments.bench_collect --envs 8192 --replans 10 --azimuths 180 \
-  --variants compact:0,tiered:0.0625,tiered:0 --out "$out/collect8192.json" 2>&1 | grep -v -i warn | tee "$out/collect8192.log"
+  --variants compact:0,tiered:0,tiered:0.0625 --out "$out/collect8192.json" 2>&1 | grep -v -i warn | tee "$out/collect8192.log"

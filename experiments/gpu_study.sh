@@ -8,7 +8,8 @@
 # last one stopped. Writes into the output folder (8 files at most): pipeline.log, report.md,
 # metrics.json, dataset_summary.json, figures.tar, cnn.tar (the CNN checkpoint), nav.json, nav.log.
 # NAV_ARGS adds navigate flags, e.g. NAV_ARGS="--terrain=nav_test --risk_weight=4,20". The
-# fall-only study of the next GPU session (issue 9), on one warm machine:
+# fall-only study together with the training-only ablations is experiments/gpu_ablations.sh
+# (issue 9's next GPU step); the fall-only study alone, on one warm machine:
 #   RUN_DIR=runs/gpu_fall NAV_ENVS=1024 NAV_ARGS="--terrain=nav_test --risk_weight=4,20" bash experiments/gpu_study.sh \
 #     "$OUT" --config.collect.num_envs=2048 --config.train_chunks=3 --config.test_chunks=1 \
 #     --config.models=cnn,one_conv,mlp,linear --config.train.epochs=10 --config.train.label=fall
