@@ -111,7 +111,7 @@ def main(argv=None):
                                                  "'--terrain=nav_test --risk_weight=20' (one weight)")
   a = ap.parse_args(argv)
   nav_args = a.nav_args.split()
-  if any(x.startswith(("--risk_weight=", "--risk_weight ")) and "," in x for x in nav_args):
+  if any(x.startswith("--risk_weight=") and "," in x for x in nav_args):
     raise SystemExit(f"--nav_args takes one --risk_weight per run, got {a.nav_args!r}")
   root = Path(a.root)
   names = ordered([v.strip() for v in a.variants.split(",") if v.strip()])

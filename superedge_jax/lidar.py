@@ -310,9 +310,8 @@ def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, m
 
 def tiered_levels(n: int, first_iters: int = 16):
   """The ``"tiered"`` caster's levels for ``n`` rays: a quarter of the rays up to 3 x
-  ``first_iters`` iterations, a sixteenth up to 7 x, a sixty-fourth to the end (on rough
-  fields about a quarter of a scan's rays outlive 16 iterations, a few percent 48, under
-  1% 112)."""
+  ``first_iters`` iterations, a sixteenth up to 7 x, a sixty-fourth to the end (on 8 train
+  fields, 0-23% of a scan's rays outlived 16 iterations, 0-5% 48 and 0-2% 100)."""
   q = lambda d: max(1, -(-n // d))
   return ((q(4), 3 * first_iters), (q(16), 7 * first_iters), (q(64), None))
 

@@ -23,16 +23,20 @@ class RenderUnavailable(RuntimeError):
   pass
 
 
+def _renderer(m, height: int, width: int):
+  """MuJoCo's offscreen renderer for model ``m``, or :class:`RenderUnavailable` with the reason."""
+  try:
+    return mujoco.Renderer(m, int(height), int(width))
+  except Exception as err:  # no GL context for this backend
+    raise RenderUnavailable(f"MuJoCo offscreen rendering failed with MUJOCO_GL="
+                            f"{os.environ.get('MUJOCO_GL', '(unset)')}: {err}") from err
+
+
 def check_available(width: int = 64, height: int = 48) -> None:
   """Raises :class:`RenderUnavailable` (with the reason) where MuJoCo's offscreen renderer
   cannot start, so that a caller can skip the work of a video before doing it."""
-  backend = os.environ.get("MUJOCO_GL", "(unset)")
   m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1 1 0.1' type='plane'/></worldbody></mujoco>")
-  try:
-    r = mujoco.Renderer(m, int(height), int(width))
-  except Exception as err:  # no GL context for this backend
-    raise RenderUnavailable(f"MuJoCo offscreen rendering failed with MUJOCO_GL={backend}: {err}") from err
-  r.close()
+  _renderer(m, height, width).close()
 
 
 def _edge_geom(scn, a, b, za, zb, rgba, width=0.04):
@@ -61,17 +65,13 @@ def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=3
   if samples.qpos.shape[-1] == 0:
     raise ValueError("render_rollouts needs a chunk collected with CollectConfig(trace=True)")
   robots = min(int(robots), col.cfg.num_envs)
-  backend = os.environ.get("MUJOCO_GL", "(unset)")
   panels = []
   K = col.cfg.lookahead_edges
   for e in range(robots):
     hf = C.first_terrain(col, chunk_key, e)
     scene = S.build_scene(col.scene.cfg, hf)
     m = scene.mj_model
-    try:
-      r = mujoco.Renderer(m, height, width)
-    except Exception as err:  # no GL context for this backend
-      raise RenderUnavailable(f"MuJoCo offscreen rendering failed with MUJOCO_GL={backend}: {err}") from err
+    r = _renderer(m, height, width)
     d = mujoco.MjData(m)
     s_ok = np.asarray(samples.valid[e]) & (np.asarray(samples.rid[e]) == 0)
     q = np.asarray(samples.qpos[e])[s_ok]
