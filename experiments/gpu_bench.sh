@@ -11,4 +11,4 @@ out=$1
 timeout "${LIDAR_LIMIT:-120}" python -m experiments.bench_lidar --envs 8192 --azimuths 180 --max_range 10 \
   --variants compact,tiered --out "$out/lidar8192.json" 2>&1 | grep -v -i warn | tee "$out/lidar8192.log"
 timeout "${BENCH_LIMIT:-420}" python -m experiments.bench_collect --envs 8192 --replans 10 --azimuths 180 \
-  --variants compact:0,tiered:0,tiered:0.0625 --out "$out/collect8192.json" 2>&1 | grep -v -i warn | tee "$out/collect8192.log"
+  --variants "${COLLECT_VARIANTS:-compact:0,tiered:0,tiered:0.0625}" --out "$out/collect8192.json" 2>&1 | grep -v -i warn | tee "$out/collect8192.log"
