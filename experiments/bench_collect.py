@@ -25,10 +25,9 @@ from superedge_jax.locomotion import env as E
 
 def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="tiered", reset_fraction=None):
   base = C.CollectConfig()
-  if reset_fraction is not None:
-    base = dataclasses.replace(base, reset_fraction=reset_fraction)
   # a chunk of `replans` 1 s periods holds rollouts of at most that long (make_collector checks it)
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
+                            reset_fraction=base.reset_fraction if reset_fraction is None else reset_fraction,
                             rollout_timeout_s=min(base.rollout_timeout_s, float(replans)),
                             lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method),
                             memory=dataclasses.replace(base.memory, policy=memory_policy))
@@ -74,10 +73,9 @@ def main(argv=None):
                   help="comma-separated caster:reset_fraction pairs run instead of --lidar_method (e.g. "
                        "compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)")
   args, info, policy = start_policy_bench(ap, argv)
+  variants = (_variants(args.variants) if args.variants else [(m, None) for m in args.lidar_method.split(",")])
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:
-    variants = ([(v.split(":")[0], float(v.split(":")[1])) for v in args.variants.split(",")] if args.variants
-                else [(m, None) for m in args.lidar_method.split(",")])
     for n, (meth, rf), every in [(int(x), v, int(e)) for x in args.envs.split(",") for v in variants
                                  for e in args.lidar_every.split(",")]:
       r = bench(policy, n, args.replans, az, every, args.memory, meth, rf)
@@ -88,6 +86,20 @@ def main(argv=None):
             f"compile {r['compile_plus_first_chunk_s']:.0f}s  mem/env {r['peak_bytes_per_env'] / 2**20:.2f} MiB  "
             f"{r['rollouts']}", flush=True)
       save_results(args.out, info, rows)
+
+
+def _variants(spec: str):
+  """``"compact:0,tiered:0.0625"`` -> [("compact", 0.0), ("tiered", 0.0625)]; a bad entry raises, naming it."""
+  out = []
+  for v in spec.split(","):
+    meth, _, rf = v.partition(":")
+    try:
+      if not meth:
+        raise ValueError
+      out.append((meth, float(rf)))
+    except ValueError:
+      raise SystemExit(f"--variants entry {v!r} is not caster:reset_fraction (e.g. tiered:0.0625)") from None
+  return out
 
 
 if __name__ == "__main__":
