@@ -108,11 +108,11 @@ def main(argv=None):
   ap.add_argument("--nav_envs", type=int, default=0, help="navigation envs per variant (0: no navigation)")
   ap.add_argument("--nav_replans", type=int, default=60)
   ap.add_argument("--nav_args", default="", help="more navigate flags for every variant, space-separated, e.g. "
-                                                 "'--terrain=nav_test --risk_weight=20' (one weight)")
+                                                 "'--terrain=nav_test --risk_weight=20' (one weight, one threshold)")
   a = ap.parse_args(argv)
   nav_args = a.nav_args.split()
-  if any(x.startswith("--risk_weight=") and "," in x for x in nav_args):
-    raise SystemExit(f"--nav_args takes one --risk_weight per run, got {a.nav_args!r}")
+  if any(x.startswith(("--risk_weight=", "--block_threshold=")) and "," in x for x in nav_args):
+    raise SystemExit(f"--nav_args takes one --risk_weight and one --block_threshold per run, got {a.nav_args!r}")
   root = Path(a.root)
   names = ordered([v.strip() for v in a.variants.split(",") if v.strip()])
   configs = {n: variant_config(a.preset, n, root, a.set) for n in names}  # every config checked before any run

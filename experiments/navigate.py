@@ -4,6 +4,7 @@ trained classifier as lazy edge evaluator), same terrains, starts and goals.
   python -m experiments.navigate --classifier=runs/gpu/studies/all/checkpoints/cnn --envs=1024
   python -m experiments.navigate --classifier=... --envs=2 --replans=4 --policy=zero     # CPU smoke
   python -m experiments.navigate --classifier=... --terrain=nav_test --risk_weight=4,20   # a weight sweep
+  python -m experiments.navigate --classifier=... --risk_weight=20 --block_threshold=0.5,0.1   # a threshold sweep
 
 Both planners drive the same envs from the same keys; rollout 0 of every env (same terrain,
 start and goal for both) is compared (with ``--env_chunks K`` the envs run in K jitted
@@ -61,7 +62,9 @@ def main(argv=None):
   ap.add_argument("--risk_weight", default="4",
                   help="edge risk weight; a comma list runs one SuperEdge planner per weight "
                        "(named superedge_w<weight>; a single weight: superedge)")
-  ap.add_argument("--block_threshold", type=float, default=0.5)
+  ap.add_argument("--block_threshold", default="0.5",
+                  help="p above which an edge is blocked; a comma list sweeps it too (with --risk_weight: every pair, "
+                       "named superedge[_w<weight>][_b<threshold>])")
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--out", default=None)
   ap.add_argument("--resume_dir", default=None,
@@ -74,12 +77,12 @@ def main(argv=None):
   a = ap.parse_args(argv)
   if a.env_chunks < 1 or a.envs % a.env_chunks:
     raise SystemExit(f"--env_chunks={a.env_chunks} must be >= 1 and divide --envs={a.envs}")
-  try:
-    weights = [float(w) for w in str(a.risk_weight).split(",")]
-  except ValueError:
-    raise SystemExit(f"--risk_weight={a.risk_weight!r} must be a number or a comma list of numbers") from None
-  navs = {(f"superedge_w{w:g}" if len(weights) > 1 else "superedge"):
-          NV.NavConfig(risk_weight=w, block_threshold=a.block_threshold).validate() for w in weights}
+  weights, thresholds = _numbers("--risk_weight", a.risk_weight), _numbers("--block_threshold", a.block_threshold)
+  navs = {}
+  for w in weights:
+    for t in thresholds:
+      name = "superedge" + (f"_w{w:g}" if len(weights) > 1 else "") + (f"_b{t:g}" if len(thresholds) > 1 else "")
+      navs[name] = NV.NavConfig(risk_weight=w, block_threshold=t).validate()
   enable_compile_cache()
   info = print_device()
   policy = policy_from_flag(a.policy or "")
@@ -133,6 +136,14 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
+
+
+def _numbers(flag, text) -> list:
+  """A flag's comma list of numbers, or a SystemExit naming the flag and its value."""
+  try:
+    return [float(v) for v in str(text).split(",")]
+  except ValueError:
+    raise SystemExit(f"{flag}={text!r} must be a number or a comma list of numbers") from None
 
 
 def run_collect_config(path) -> C.CollectConfig:

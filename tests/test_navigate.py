@@ -128,6 +128,10 @@ def test_navigation_weight_sweep_resumes_each_planner_under_its_own_config(tmp_p
     main(["--classifier=unused", "--envs=4", "--risk_weight=4,x"])
   with pytest.raises(ValueError, match="risk_weight"):
     main(["--classifier=unused", "--envs=4", "--risk_weight=-1"])
+  with pytest.raises(SystemExit, match="block_threshold='0.5,y'"):
+    main(["--classifier=unused", "--envs=4", "--block_threshold=0.5,y"])
+  with pytest.raises(ValueError, match="block_threshold"):
+    main(["--classifier=unused", "--envs=4", "--risk_weight=4,20", "--block_threshold=0.5,0"])
 
 
 def test_navigation_summary_of_env_chunks_equals_one_chunk():
@@ -164,6 +168,8 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   assert AB.ordered(["fall_labels"]) == ["base", "fall_labels"]
   with pytest.raises(SystemExit, match="one --risk_weight"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
+  with pytest.raises(SystemExit, match="one --block_threshold"):
+    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--block_threshold=0.5,0.1"])
   with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
     AB.variant_config("tiny", "sparse", tmp_path)
   with pytest.raises(ValueError, match="collect.envs"):
