@@ -4,8 +4,8 @@
 # 1. experiments.ablations on the gpu preset cut to one call (2048 envs, 3 + 1 chunks, 10
 #    epochs): base, fall_labels (fall-only labels), no_counts (without the point-count channel:
 #    rescnn reads it) and regression (cost regression), all on base's dataset.
-# 2. (NAV_ENVS > 0) navigation on nav_test with fall_labels' CNN: naive and a sweep of the block
-#    threshold (NAV_THRESHOLDS, default 0.5,0.2,0.05) at risk weight NAV_WEIGHTS (default 20).
+# 2. (NAV_ENVS > 0) navigation on nav_test with fall_labels' CNN: naive and a sweep of the
+#    risk weight (NAV_WEIGHTS, default 20,100) and block threshold (NAV_THRESHOLDS, 0.5,0.1), every pair.
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
 # metrics.json, report.md, figures), nav_fall.json, nav_fall.log.
@@ -23,5 +23,5 @@ tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */metrics.json */rep
 v=${NAV_VARIANT:-fall_labels}
 timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/cnn" \
   --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain=nav_test \
-  --risk_weight="${NAV_WEIGHTS:-20}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.2,0.05}" --out="$out/nav_$v.json" --resume_dir="$root/$v/nav_sweep" 2>&1 \
+  --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_$v.json" --resume_dir="$root/$v/nav_sweep" 2>&1 \
   | grep -v -i warning | tee -a "$out/nav_$v.log"
