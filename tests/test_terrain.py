@@ -43,6 +43,17 @@ def test_heights_within_declared_bounds_and_start_area_flat(name):
   assert np.abs(h[np.hypot(x, y) < 0.95]).max() < 1e-6
 
 
+@pytest.mark.parametrize("name", ["bumps", "stairs", "slopes"])
+def test_down_mirrors_the_profile_below_ground_and_rejects_other_values(name):
+  up, down = _gen(name, 4, 0.8), _gen(name, 4, 0.8, {"down": 1})
+  np.testing.assert_allclose(np.asarray(down), -np.asarray(up), atol=1e-6)
+  assert float(up.max()) > 0.1  # a real profile, climbed from the start area with down = 0
+  lo, hi = T.height_bounds(name, {"down": 1})
+  assert (lo, hi) == (-T.height_bounds(name)[1], 0.0)
+  with pytest.raises(ValueError, match="down=0.5"):
+    _gen(name, 4, 0.8, {"down": 0.5})
+
+
 def test_distributions_load_and_sample_vmapped():
   train, test = T.load_distribution("train"), T.load_distribution("test")
   assert "pits" not in train.family_names and "pits" in test.family_names

@@ -29,15 +29,18 @@ COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "flat": {},
     "fractal": {"max_amplitude": 1.0, "octaves": 4, "base_wavelength": 2.0, "persistence": 0.6},
-    "bumps": {"max_height": 0.65, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6},
-    "stairs": {"max_step": 0.25, "step_width": 0.35, "steps": 4},
-    "slopes": {"max_angle_deg": 39.0, "period": 6.0},
+    "bumps": {"max_height": 0.65, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6, "down": 0.0},
+    "stairs": {"max_step": 0.25, "step_width": 0.35, "steps": 4, "down": 0.0},
+    "slopes": {"max_angle_deg": 39.0, "period": 6.0, "down": 0.0},
     "pits": {"max_depth": 0.5, "trench_density": 0.4, "trench_width": 0.4, "pit_density": 0.05, "pit_size": 0.8},
     "periodic_bumps": {"max_amplitude": 0.5, "wavelength": 1.2, "jitter": 0.3},
 }
 # Units of the density parameters: bumps per m^2 (``density``), pits per m^2
 # (``pit_density``), trenches per metre of the field's longer side (``trench_density``).
 # 0.625, 0.05 and 0.4 are 250 bumps, 20 pits and 8 trenches on a 20 x 20 m field.
+# ``down`` (bumps, stairs, slopes): 0 raises the features above the ground (stairs and
+# slopes climb first from the start line), 1 mirrors them below it (dents; stairs and
+# slopes descend first).
 
 
 def scattered_count(density, extent: float, what: str) -> int:
@@ -120,7 +123,7 @@ def bumps(key, difficulty, p, shape, size, cell):
     return jax.lax.dynamic_update_slice(acc, jnp.maximum(win, h * jnp.exp(-0.5 * d2 / r**2)), (r0, c0)), None
 
   field, _ = jax.lax.scan(one, jnp.zeros(shape), (centres, heights, radii))
-  return difficulty * p["max_height"] * field
+  return _sign(p) * difficulty * p["max_height"] * field
 
 
 def _direction(key, shape, size, cell):
@@ -135,18 +138,25 @@ def _triangle(d, period):
   return period / 2 - jnp.abs(m - period / 2)
 
 
+def _sign(p) -> float:
+  """+1 (above the ground) or -1 (mirrored below it) from the family's ``down`` flag (0 or 1)."""
+  if p["down"] not in (0, 1):
+    raise ValueError(f"terrain parameter down={p['down']!r} must be 0 (above the ground) or 1 (mirrored below it)")
+  return -1.0 if p["down"] else 1.0
+
+
 def stairs(key, difficulty, p, shape, size, cell):
   steps = int(p["steps"])
   d = _direction(key, shape, size, cell)
   period = 2 * steps * p["step_width"]
   level = jnp.minimum(jnp.floor(_triangle(d, period) / p["step_width"]), steps)
-  return difficulty * p["max_step"] * level
+  return _sign(p) * difficulty * p["max_step"] * level
 
 
 def slopes(key, difficulty, p, shape, size, cell):
   d = _direction(key, shape, size, cell)
   angle = difficulty * jnp.deg2rad(p["max_angle_deg"])
-  return jnp.tan(angle) * _triangle(d, p["period"])
+  return _sign(p) * jnp.tan(angle) * _triangle(d, p["period"])
 
 
 def pits(key, difficulty, p, shape, size, cell):
@@ -196,12 +206,15 @@ def height_bounds(name: str, params=None) -> Tuple[float, float]:
   if name == "mixture":
     bs = [height_bounds(f, p.get("family_params", {}).get(f)) for f in p["families"]]
     return min(b[0] for b in bs), max(b[1] for b in bs)
+  def signed(lo_hi):  # bumps, stairs and slopes mirrored below the ground with down = 1
+    return (-lo_hi[1], 0.0) if p.get("down") else lo_hi
+
   return {
       "flat": (0.0, 0.0),
       "fractal": (-p.get("max_amplitude", 0), p.get("max_amplitude", 0)),
-      "bumps": (0.0, p.get("max_height", 0)),
-      "stairs": (0.0, p.get("max_step", 0) * p.get("steps", 0)),
-      "slopes": (0.0, math.tan(math.radians(p.get("max_angle_deg", 0))) * p.get("period", 0) / 2),
+      "bumps": signed((0.0, p.get("max_height", 0))),
+      "stairs": signed((0.0, p.get("max_step", 0) * p.get("steps", 0))),
+      "slopes": signed((0.0, math.tan(math.radians(p.get("max_angle_deg", 0))) * p.get("period", 0) / 2)),
       "pits": (-p.get("max_depth", 0), 0.0),
       "periodic_bumps": (0.0, p.get("max_amplitude", 0)),
   }[name]
