@@ -202,7 +202,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     from superedge_jax import navigate as NV
     nav = (nav or NV.NavConfig()).validate()
   dist = dist if dist is not None else T.load_distribution(cfg.terrain)
-  scene_cfg = scene_cfg or S.SceneConfig(size=tuple(dist.size), cell=dist.cell)
+  scene_cfg = scene_cfg or S.widened(S.SceneConfig(size=tuple(dist.size), cell=dist.cell), *dist.height_bounds())
   cfg.validate(scene_cfg.cell)
   scene = S.build_scene(scene_cfg)
   S.check_distribution(dist, scene.cfg)

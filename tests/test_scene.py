@@ -125,6 +125,15 @@ def test_heights_outside_scene_range_rejected():
     S.check_heights(flat + 5.0, CFG)
   with pytest.raises(ValueError, match="outside the scene range"):
     S.check_distribution(T.load_distribution("train"), S.SceneConfig(z_max=0.5))
+  # a scene widened to a distribution's bounds holds it, and a wide enough one is kept as it is
+  deep = T.distribution_from_dict({"name": "deep", "size": [10, 10], "cell": 0.1,
+                                   "components": [{"family": "slopes", "params": {"down": 1}}]})
+  with pytest.raises(ValueError, match="outside the scene range"):
+    S.check_distribution(deep, S.SceneConfig())
+  wide = S.widened(S.SceneConfig(), *deep.height_bounds())
+  S.check_distribution(deep, wide)
+  assert (wide.z_min, wide.z_max) == (deep.height_bounds()[0], 2.5) and wide.z_min < -2
+  assert S.widened(S.SceneConfig(), -0.5, 1.0) == S.SceneConfig()
 
 
 def test_feet_only_collision_matches_full_model_until_the_fall_rule_fires():

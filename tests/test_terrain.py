@@ -54,6 +54,17 @@ def test_down_mirrors_the_profile_below_ground_and_rejects_other_values(name):
     _gen(name, 4, 0.8, {"down": 0.5})
 
 
+def test_components_named_apart_and_duplicates_rejected():
+  comps = [{"family": "stairs"}, {"family": "stairs", "params": {"down": 1}}]
+  with pytest.raises(ValueError, match=r"share the name\(s\) \['stairs'\]"):
+    T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1, "components": comps})
+  comps[1]["name"] = "stairs_down"
+  d = T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1, "components": comps})
+  assert d.family_names == ("stairs", "stairs_down") and d.height_bounds() == (-1.0, 1.0)
+  with pytest.raises(ValueError, match="name must be a string"):
+    T.distribution_from_dict({"name": "x", "size": [4, 4], "cell": 0.1, "components": [{"family": "flat", "name": 3}]})
+
+
 def test_distributions_load_and_sample_vmapped():
   train, test = T.load_distribution("train"), T.load_distribution("test")
   assert "pits" not in train.family_names and "pits" in test.family_names

@@ -47,11 +47,10 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
   if not 0 < cfg.stall_fraction <= 1 or not cfg.stall_min_speed >= 0:
     raise ValueError(f"EvalConfig.stall_fraction must be in (0, 1] and stall_min_speed >= 0, got "
                      f"{cfg.stall_fraction!r}, {cfg.stall_min_speed!r}")
-  base = S.SceneConfig(size=(cfg.half_extent, cfg.half_extent))
   bounds = [T.height_bounds(f, (cfg.family_params or {}).get(f)) for f in cfg.families]
   # the scene's height range widened to hold every evaluated family at difficulty 1
-  scene = S.build_scene(dataclasses.replace(base, z_min=min([base.z_min] + [b[0] for b in bounds]),
-                                            z_max=max([base.z_max] + [b[1] for b in bounds])))
+  scene = S.build_scene(S.widened(S.SceneConfig(size=(cfg.half_extent, cfg.half_extent)),
+                                  min(b[0] for b in bounds), max(b[1] for b in bounds)))
   env = E.AnymalJoystick(scene)
   sc = scene.cfg
   shape = T.grid_shape(sc.size, sc.cell)

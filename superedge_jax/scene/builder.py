@@ -136,6 +136,11 @@ def check_heights(heights, cfg: SceneConfig, what: str = "terrain") -> None:
                      f"[z_min={cfg.z_min}, z_max={cfg.z_max}]; widen SceneConfig.z_min/z_max")
 
 
+def widened(cfg: SceneConfig, lo: float, hi: float) -> SceneConfig:
+  """``cfg`` with its height range widened (never narrowed) to hold heights in [lo, hi]."""
+  return dataclasses.replace(cfg, z_min=min(cfg.z_min, float(lo)), z_max=max(cfg.z_max, float(hi)))
+
+
 def check_distribution(dist, cfg: SceneConfig) -> None:
   """Static check that a terrain distribution fits the scene (grid and height range)."""
   if tuple(dist.size) != tuple(cfg.size) or abs(dist.cell - cfg.cell) > 1e-9:

@@ -38,6 +38,11 @@ class Component:
   weight: float
   difficulty: Tuple[float, float]
   params: Tuple[Tuple[str, object], ...]  # hashable, static
+  label: str = ""  # the component's name in datasets and summaries ("": the family's)
+
+  @property
+  def name(self) -> str:
+    return self.label or self.family
 
   @property
   def param_dict(self):
@@ -57,7 +62,8 @@ class TerrainDistribution:
 
   @property
   def family_names(self):
-    return tuple(c.family for c in self.components)
+    """Each component's name (its ``name`` in the file, else its family), as datasets record it."""
+    return tuple(c.name for c in self.components)
 
   def height_bounds(self):
     bs = [families.height_bounds(c.family, c.param_dict) for c in self.components]
@@ -106,7 +112,15 @@ def distribution_from_dict(d: dict, source: str = "<dict>") -> TerrainDistributi
                        f"0 <= lo <= hi <= 1, got {[lo, hi]}")
     params = c.get("params", {})
     families._with_defaults(fam, params)  # validates the parameter names
-    comps.append(Component(fam, w, (lo, hi), _freeze(params)))
+    label = c.get("name", "")
+    if not isinstance(label, str):
+      raise ValueError(f"terrain distribution {source}: component {i} name must be a string, got {label!r}")
+    comps.append(Component(fam, w, (lo, hi), _freeze(params), label))
+  names = [c.name for c in comps]
+  dup = sorted({n for n in names if names.count(n) > 1})
+  if dup:
+    raise ValueError(f"terrain distribution {source}: components share the name(s) {dup}; give each a distinct "
+                     f"\"name\" (e.g. \"stairs_down\") so that datasets can tell them apart")
   return TerrainDistribution(d["name"], size, cell, tuple(comps))
 
 
