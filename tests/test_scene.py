@@ -196,8 +196,19 @@ _DEEP_FOOT = {
 }
 
 
+_TRAIN_S8 = {"name": "train_s8", "size": [10.0, 10.0], "cell": 0.1, "components": [
+    {"family": "flat", "weight": 0.5, "difficulty": [0.0, 0.0]},
+    {"family": "fractal", "weight": 1.0, "difficulty": [0.0, 1.0]},
+    {"family": "bumps", "weight": 1.0, "difficulty": [0.0, 1.0], "params": {"max_radius": 0.6}},
+    {"family": "stairs", "weight": 1.0, "difficulty": [0.0, 1.0]},
+    {"family": "slopes", "weight": 1.0, "difficulty": [0.0, 1.0], "params": {"period": 6.0}},
+    {"family": "periodic_bumps", "weight": 1.0, "difficulty": [0.0, 1.0], "params": {"wavelength": 1.2}},
+    {"family": "mixture", "weight": 1.0, "difficulty": [0.0, 1.0],
+     "params": {"families": ["fractal", "bumps", "stairs", "periodic_bumps"], "tiles": 4}}]}
+
+
 def test_deep_foot_contact_steps_finite_and_bounded():
-  dist = T.load_distribution("train")
+  dist = T.distribution_from_dict(_TRAIN_S8)  # the training distribution of session 8, where it was found
   # that rollout's terrain, by collect.first_terrain's key path (chunk key -> env 12 of 16)
   key = jax.random.split(jax.random.split(jax.random.fold_in(jax.random.key(0), 0), 16)[12], 4)[0]
   hf = T.sample_terrain(key, dist).heightfield

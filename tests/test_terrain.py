@@ -84,7 +84,8 @@ def test_every_shipped_distribution_fits_the_scene_and_nav_test_leaves_flat_tile
   assert {"train", "test", "nav_test"} <= set(names)
   for n in names:
     d = T.load_distribution(n)
-    S.check_distribution(d, S.SceneConfig(size=tuple(d.size), cell=d.cell))
+    S.check_distribution(d, S.widened(S.SceneConfig(size=tuple(d.size), cell=d.cell), *d.height_bounds()))
+    assert d.height_bounds()[0] >= -3.0 and d.height_bounds()[1] <= 3.0  # a scene a few metres deep
   nav = T.load_distribution("nav_test")
   h = np.asarray(jax.jit(jax.vmap(lambda k: T.sample_terrain(k, nav).heightfield.data))(
       jax.random.split(jax.random.key(3), 32)))
