@@ -125,7 +125,8 @@ def run_study(c, policy=None, log=print) -> dict:
   t0 = time.perf_counter()
   col_train = C.make_collector(policy, ccfg)
   C.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
-  col_test = C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
+  col_test = (col_train if c.test_terrain == ccfg.terrain  # the same program: no second compile
+              else C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain)))
   C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
   timings["collection_s"] = time.perf_counter() - t0
   # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say

@@ -26,6 +26,9 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   c.collect.rollout_timeout_s = 0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
   c.train_chunks, c.test_chunks = 2, 2
   c.collect.num_envs = 8
+  # the test set on the training terrains (other keys): the study reuses the training
+  # collector instead of compiling a second one
+  c.test_terrain = c.collect.terrain
   lines = []
   m = study.run_study(c, policy=_half_falling, log=lines.append)
   run = tmp_path / "run"
