@@ -18,6 +18,7 @@ flags.DEFINE_float("half_extent", 25.0, "terrain half extent (m)")
 flags.DEFINE_string("families", ",".join(EvalConfig.families), "comma-separated families")
 flags.DEFINE_string("params", "{}", 'JSON {family: {param: value}} over the family defaults, e.g. \'{"bumps": {"max_height": 0.7}}\'')
 flags.DEFINE_string("difficulties", "0.1,0.3,0.6,1.0", "comma-separated difficulties")
+flags.DEFINE_integer("seed", 0, "PRNG seed of the terrains, commands and start headings")
 FLAGS = flags.FLAGS
 
 
@@ -31,7 +32,8 @@ def main(argv):
   policy, meta = load_policy(FLAGS.policy)
   cfg = EvalConfig(families=tuple(FLAGS.families.split(",")),
                    difficulties=tuple(float(x) for x in FLAGS.difficulties.split(",")),
-                   envs_per_cell=FLAGS.envs_per_cell, family_params=params, seconds=FLAGS.seconds, half_extent=FLAGS.half_extent)
+                   envs_per_cell=FLAGS.envs_per_cell, family_params=params, seconds=FLAGS.seconds, half_extent=FLAGS.half_extent,
+                   seed=FLAGS.seed)
   rows = evaluate_policy(policy, cfg)
   if FLAGS.out:
     with open(FLAGS.out, "w") as f:
