@@ -192,3 +192,31 @@ def test_navigation_takes_a_runs_collection_settings(tmp_path):
   assert run_collect_config(None) == C.CollectConfig()
   with pytest.raises(FileNotFoundError, match="nothere"):
     run_collect_config(tmp_path / "nothere.json")
+
+
+def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
+  from experiments.hazard_risk import edge_probabilities, edge_tiles, main
+  size, cell = (4.0, 4.0), 0.1
+  g = GR.build_graph(size, GR.GraphConfig(num_nodes=80, k=6))
+  x = -4.0 + np.arange(81) * cell
+  X, Y = np.meshgrid(x, x)
+  heights = jnp.asarray(np.where((X > -1e-6) & (Y > -1e-6), 0.5, 0.0), jnp.float32)  # tile (1, 1) of 2 x 2 raised
+
+  def unsafe_above(h, c, d):  # relative to the ground under the edge's first node + the base height
+    return (jnp.max(jnp.where(c > 0, h, -jnp.inf), axis=(1, 2)) > -0.3).astype(jnp.float32)
+
+  p = np.asarray(jax.jit(lambda h: edge_probabilities(NV.EdgeModel(unsafe_above), g, h, size, cell,
+                                                      ED.EdgeConfig(half_side=0.5, grid=8)))(heights))
+  tr, tc = edge_tiles(g, size, 2)
+  a, b = np.asarray(g.nodes)[np.asarray(g.edges)[:, 0]], np.asarray(g.nodes)[np.asarray(g.edges)[:, 1]]
+  np.testing.assert_array_equal(tr[0], (a[:, 1] >= 0).astype(int))  # first sample: the first node's tile
+  np.testing.assert_array_equal(tc[-1], (b[:, 0] >= 0).astype(int))
+  lo = np.maximum(a, b).max(1) < -0.6  # both ends well inside the flat quadrant (-x, -y), > R from the block
+  on = np.minimum(a, b).min(1) > 1.0   # both ends on the raised tile
+  assert lo.sum() > 3 and on.sum() > 3
+  assert np.all(p[lo] == 0.0)
+  assert np.all(p[on] == 0.0)  # on top of the block, its region is level with the robot: not risky
+  climb = ~((tr[0] == 1) & (tc[0] == 1)) & (tr[-1] == 1) & (tc[-1] == 1)  # from off the block onto it
+  assert climb.sum() > 3 and np.all(p[climb] == 1.0)  # an edge that climbs onto it sees it rise
+  with pytest.raises(SystemExit, match="'test'.*mixture"):
+    main(["--classifier=unused", "--terrain=test"])

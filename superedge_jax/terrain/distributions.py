@@ -148,9 +148,20 @@ class TerrainSample:
   difficulty: jax.Array
 
 
+def _keys(key):
+  """(component, difficulty, field) keys of one draw."""
+  return jax.random.split(key, 3)
+
+
+def field_key(key) -> jax.Array:
+  """The key ``sample_terrain(key, ...)`` hands its component's family (for
+  ``families.mixture_tiles``: which family each tile of a drawn mixture holds)."""
+  return _keys(key)[2]
+
+
 def sample_terrain(key, dist: TerrainDistribution) -> TerrainSample:
   """Draws one terrain from ``dist``. Jittable; vmap over keys for a batch."""
-  k_comp, k_diff, k_field = jax.random.split(key, 3)
+  k_comp, k_diff, k_field = _keys(key)
   weights = jnp.asarray([c.weight for c in dist.components], jnp.float32)
   comp = jax.random.categorical(k_comp, jnp.log(weights))
   lo = jnp.asarray([c.difficulty[0] for c in dist.components])[comp]

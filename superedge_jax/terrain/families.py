@@ -220,17 +220,25 @@ def height_bounds(name: str, params=None) -> Tuple[float, float]:
   }[name]
 
 
+def mixture_tiles(key, p) -> Array:
+  """(tiles, tiles) index into ``p["families"]`` of each tile of the mixture drawn from ``key``
+  (row = y, column = x, from the field's (-x, -y) corner)."""
+  names = tuple(p["families"])
+  tiles = int(p.get("tiles", 4))
+  return jax.random.randint(jax.random.split(key, len(names) + 1)[0], (tiles, tiles), 0, len(names))
+
+
 def mixture(key, difficulty, p, shape, size, cell):
   """Tiles the square into ``tiles x tiles`` blocks, each from one of ``families``."""
   names = tuple(p["families"])
   tiles = int(p.get("tiles", 4))
-  k_choice, *k_fam = jax.random.split(key, len(names) + 1)
+  k_fam = jax.random.split(key, len(names) + 1)[1:]
   fields = jnp.stack([
       FAMILIES[n](k, difficulty, {**_with_defaults(n, p.get("family_params", {}).get(n)),
                                   "start_radius": 0.0, "start_blend": 1e-6},
                   shape, size, cell)
       for n, k in zip(names, k_fam)])
-  choice = jax.random.randint(k_choice, (tiles, tiles), 0, len(names))
+  choice = mixture_tiles(key, p)
   rows, cols = shape
   ti = jnp.minimum(jnp.arange(rows) * tiles // rows, tiles - 1)
   tj = jnp.minimum(jnp.arange(cols) * tiles // cols, tiles - 1)

@@ -1,0 +1,100 @@
+"""What a trained classifier predicts over each kind of tile of a tiled distribution
+(``nav_test``), with every field fully observed: the upper bound of what the navigation can
+avoid. Each graph edge is binned from the field's grid vertices (every vertex a point), its
+reference height the ground under its first node plus the standing base height, at zero
+distance from the robot; an edge belongs to a tile kind when it crosses that kind's tiles
+and only flat ones besides.
+
+  python -m experiments.hazard_risk --classifier=runs/gpu/studies/all/checkpoints/cnn --fields=16
+"""
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from experiments.common import write_json
+from superedge_jax import collect as C
+from superedge_jax import edges as ED
+from superedge_jax import graph as GR
+from superedge_jax import navigate as NV
+from superedge_jax import terrain as T
+from superedge_jax import train as TRN
+from superedge_jax.scene.anymal_c import STANDING_HEIGHT
+
+THRESHOLDS = (0.05, 0.1, 0.2, 0.5)
+
+
+def edge_probabilities(model, graph, heights, size, cell, edge_cfg, batch=64):
+  """p of every graph edge on one fully observed field (rows, cols)."""
+  rows, cols = heights.shape
+  x, y = np.meshgrid(-size[0] + np.arange(cols) * cell, -size[1] + np.arange(rows) * cell)
+  pts = jnp.stack([jnp.asarray(x).ravel(), jnp.asarray(y).ravel(), heights.ravel()], 1)
+  valid = jnp.ones(pts.shape[0], bool)
+  a, b = graph.nodes[graph.edges[:, 0]], graph.nodes[graph.edges[:, 1]]
+
+  def one(ab):
+    aa, bb = ab
+    ground = T.height_at(T.HeightField(heights, size, cell), aa[0], aa[1])
+    f = ED.edge_heightfield(pts, valid, aa, bb, ground + STANDING_HEIGHT, edge_cfg)
+    return f.heights, f.counts
+
+  h, c = jax.lax.map(one, (a, b), batch_size=batch)
+  return model.predict(h, c, jnp.zeros(h.shape[0]))
+
+
+def edge_tiles(graph, size, tiles, samples=21):
+  """(samples, E) tile (row, column) indices along every edge."""
+  a = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 0]]
+  b = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 1]]
+  s = np.linspace(0.0, 1.0, samples)[:, None, None]
+  xy = a[None] + s * (b - a)[None]
+  tc = np.clip(((xy[..., 0] + size[0]) / (2 * size[0]) * tiles).astype(int), 0, tiles - 1)
+  tr = np.clip(((xy[..., 1] + size[1]) / (2 * size[1]) * tiles).astype(int), 0, tiles - 1)
+  return tr, tc
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--classifier", required=True, help="classifier checkpoint folder (bce)")
+  ap.add_argument("--terrain", default="nav_test", help="a distribution of one tiled mixture component")
+  ap.add_argument("--fields", type=int, default=16)
+  ap.add_argument("--seed", type=int, default=7)
+  ap.add_argument("--out", default=None)
+  a = ap.parse_args(argv)
+  dist = T.load_distribution(a.terrain)
+  if len(dist.components) != 1 or dist.components[0].family != "mixture":
+    raise SystemExit(f"--terrain={a.terrain!r} must have one component of family 'mixture', "
+                     f"got {[c.family for c in dist.components]}")
+  if a.fields < 1:
+    raise SystemExit(f"--fields={a.fields} must be >= 1")
+  p = dist.components[0].param_dict
+  names = list(p["families"])
+  predict, _, _ = TRN.load_classifier(a.classifier)
+  model = NV.classifier_edge_model(predict)
+  cfg = C.CollectConfig()
+  graph = GR.build_graph(tuple(dist.size), cfg.graph)
+  keys = jax.random.split(jax.random.key(a.seed), a.fields)
+  fields = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data))(keys)
+  tiles = np.stack([np.asarray(T.mixture_tiles(T.field_key(k), p)) for k in keys])  # (F, t, t)
+  tr, tc = edge_tiles(graph, dist.size, tiles.shape[1])
+  prob = jax.jit(lambda h: edge_probabilities(model, graph, h, dist.size, dist.cell, cfg.edges))
+  probs = np.stack([np.asarray(prob(h)) for h in fields])  # (F, E)
+  kinds = [n for n in dict.fromkeys(names) if n != "flat"]
+  rows = {}
+  for kind in ["flat"] + kinds:
+    sel = []
+    for f in range(a.fields):
+      on = np.asarray(names)[tiles[f][tr, tc]]  # (samples, E) family name under each sample
+      sel.append((on == "flat").all(0) if kind == "flat" else ((on == kind).any(0) & np.isin(on, ["flat", kind]).all(0)))
+    pk = probs[np.stack(sel)]
+    rows[kind] = {"edges": int(pk.size), "median_p": float(np.median(pk)) if pk.size else None,
+                  **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS}}
+    print(kind, json.dumps(rows[kind]), flush=True)
+  if a.out:
+    write_json(a.out, {"config": vars(a), "rows": rows})
+
+
+if __name__ == "__main__":
+  main()
