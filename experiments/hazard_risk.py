@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments.common import write_json
-from superedge_jax import collect as C
+from experiments.navigate import run_collect_config
 from superedge_jax import edges as ED
 from superedge_jax import graph as GR
 from superedge_jax import navigate as NV
@@ -62,6 +62,8 @@ def main(argv=None):
   ap.add_argument("--fields", type=int, default=16)
   ap.add_argument("--seed", type=int, default=7)
   ap.add_argument("--out", default=None)
+  ap.add_argument("--config_from", default=None,
+                  help="the classifier's run folder or config.json: its graph and edge settings (R, G) instead of the defaults")
   a = ap.parse_args(argv)
   dist = T.load_distribution(a.terrain)
   if len(dist.components) != 1 or dist.components[0].family != "mixture":
@@ -73,7 +75,7 @@ def main(argv=None):
   names = list(p["families"])
   predict, _, _ = TRN.load_classifier(a.classifier)
   model = NV.classifier_edge_model(predict)
-  cfg = C.CollectConfig()
+  cfg = run_collect_config(a.config_from)
   graph = GR.build_graph(tuple(dist.size), cfg.graph)
   keys = jax.random.split(jax.random.key(a.seed), a.fields)
   fields = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data))(keys)
