@@ -84,13 +84,11 @@ def main(argv=None):
   prob = jax.jit(lambda h: edge_probabilities(model, graph, h, dist.size, dist.cell, cfg.edges))
   probs = np.stack([np.asarray(prob(h)) for h in fields])  # (F, E)
   kinds = [n for n in dict.fromkeys(names) if n != "flat"]
+  on = np.asarray(names)[tiles[:, tr, tc]]  # (F, samples, E) family name under each sample of each edge
   rows = {}
   for kind in ["flat"] + kinds:
-    sel = []
-    for f in range(a.fields):
-      on = np.asarray(names)[tiles[f][tr, tc]]  # (samples, E) family name under each sample
-      sel.append((on == "flat").all(0) if kind == "flat" else ((on == kind).any(0) & np.isin(on, ["flat", kind]).all(0)))
-    pk = probs[np.stack(sel)]
+    sel = (on == "flat").all(1) if kind == "flat" else ((on == kind).any(1) & np.isin(on, ["flat", kind]).all(1))
+    pk = probs[sel]
     rows[kind] = {"edges": int(pk.size), "median_p": float(np.median(pk)) if pk.size else None,
                   **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS}}
     print(kind, json.dumps(rows[kind]), flush=True)
