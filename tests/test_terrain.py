@@ -54,6 +54,19 @@ def test_down_mirrors_the_profile_below_ground_and_rejects_other_values(name):
     _gen(name, 4, 0.8, {"down": 0.5})
 
 
+def test_fractal_crest_lowers_the_hills_below_the_start_area():
+  base, crest = np.asarray(_gen("fractal", 6, 0.8)), np.asarray(_gen("fractal", 6, 0.8, {"crest": 0.5}))
+  x, y = np.meshgrid(np.linspace(-4, 4, 81), np.linspace(-4, 4, 81))
+  far = np.hypot(x, y) > 1.5  # outside the start blend: the same hills, 0.5 x 0.8 x 1 m lower
+  np.testing.assert_allclose(crest[far], base[far] - 0.4, atol=1e-5)
+  assert np.abs(crest[np.hypot(x, y) < 0.95]).max() < 1e-6  # the start area stays at 0
+  lo, hi = T.height_bounds("fractal", {"crest": 0.5})
+  assert (lo, hi) == (-1.5, 0.5) and crest.min() >= lo and crest.max() <= hi
+  for bad in (-0.1, 1.5, "high"):
+    with pytest.raises(ValueError, match=f"crest={bad!r}"):
+      _gen("fractal", 6, 0.8, {"crest": bad})
+
+
 def test_components_named_apart_and_duplicates_rejected():
   comps = [{"family": "stairs"}, {"family": "stairs", "params": {"down": 1}}]
   with pytest.raises(ValueError, match=r"share the name\(s\) \['stairs'\]"):

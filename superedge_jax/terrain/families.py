@@ -28,7 +28,7 @@ COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
 
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "flat": {},
-    "fractal": {"max_amplitude": 1.0, "octaves": 4, "base_wavelength": 2.0, "persistence": 0.6},
+    "fractal": {"max_amplitude": 1.0, "octaves": 4, "base_wavelength": 2.0, "persistence": 0.6, "crest": 0.0},
     "bumps": {"max_height": 0.65, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6, "down": 0.0},
     "stairs": {"max_step": 0.25, "step_width": 0.35, "steps": 4, "down": 0.0},
     "slopes": {"max_angle_deg": 39.0, "period": 6.0, "down": 0.0},
@@ -41,6 +41,8 @@ DEFAULTS: Dict[str, Dict[str, float]] = {
 # ``down`` (bumps, stairs, slopes): 0 raises the features above the ground (stairs and
 # slopes climb first from the start line), 1 mirrors them below it (dents; stairs and
 # slopes descend first).
+# ``crest`` (fractal, in [0, 1]): the hills lowered by crest x their amplitude, so that the
+# flat start area sits that much above its surroundings (a crest walked down from).
 
 
 def scattered_count(density, extent: float, what: str) -> int:
@@ -91,7 +93,10 @@ def fractal(key, difficulty, p, shape, size, cell):
     w = p["persistence"] ** i
     total = total + w * _value_noise(keys[i], shape, size, p["base_wavelength"] / 2**i)
     norm += w
-  return difficulty * p["max_amplitude"] * total / norm
+  crest = p["crest"]
+  if not (isinstance(crest, (int, float)) and 0.0 <= crest <= 1.0):
+    raise ValueError(f"terrain parameter crest={crest!r} must be a number in [0, 1]")
+  return difficulty * p["max_amplitude"] * (total / norm - crest)
 
 
 # A bump is evaluated on the window of cells within BUMP_CUTOFF of its field's largest radius
@@ -211,7 +216,8 @@ def height_bounds(name: str, params=None) -> Tuple[float, float]:
 
   return {
       "flat": (0.0, 0.0),
-      "fractal": (-p.get("max_amplitude", 0), p.get("max_amplitude", 0)),
+      "fractal": (-p.get("max_amplitude", 0) * (1 + p.get("crest", 0)),
+                  p.get("max_amplitude", 0) * (1 - p.get("crest", 0))),
       "bumps": signed((0.0, p.get("max_height", 0))),
       "stairs": signed((0.0, p.get("max_step", 0) * p.get("steps", 0))),
       "slopes": signed((0.0, math.tan(math.radians(p.get("max_angle_deg", 0))) * p.get("period", 0) / 2)),
