@@ -1,12 +1,13 @@
 """Evaluating a locomotion policy over (terrain family x difficulty): fall rate in fixed-length
 episodes, forward-speed and yaw-rate tracking errors, and the stall rate (episodes that did not
 fall but covered under half the commanded forward distance: the "stuck" failure of data
-collection). One jitted ``lax.scan`` over control steps, ``vmap`` over all envs of all table
+collection). ``distribution_cells`` evaluates the components of a terrain distribution instead
+(each with its own parameters and name), with their weighted mean per difficulty. One jitted ``lax.scan`` over control steps, ``vmap`` over all envs of all table
 cells at once."""
 from __future__ import annotations
 
 import dataclasses
-from typing import Mapping, NamedTuple, Optional, Sequence
+from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -36,32 +37,71 @@ class EvalConfig:
   stall_fraction: float = 0.5   # stalled: forward progress under this share of the commanded
   seed: int = 0
   family_params: Optional[Mapping[str, Mapping[str, float]]] = None  # {family: params} over the defaults
+  # (name, family, params, weight) per evaluated terrain; when set, it replaces ``families`` and
+  # ``family_params`` (``distribution_cells`` builds it from a terrain distribution)
+  components: Optional[Sequence[Tuple[str, str, Mapping, float]]] = None
+
+
+def distribution_cells(dist: T.TerrainDistribution) -> Tuple[Tuple[str, str, Mapping, float], ...]:
+  """``EvalConfig.components`` for every component of ``dist``: its name, family, parameters
+  and weight (its difficulty range is not used: the evaluation sets the difficulties)."""
+  return tuple((c.name, c.family, c.param_dict, float(c.weight)) for c in dist.components)
+
+
+def _weighted_rows(rows, comps, difficulties):
+  """Per difficulty, the component rows' means weighted by component weight (flat's one row
+  stands for every difficulty)."""
+  weight = {name: w for name, _, _, w in comps}
+  out = []
+  for diff in difficulties:
+    sel = [r for r in rows if r["difficulty"] == float(diff) or r["family"] == "flat"]
+    ws = np.array([weight[r["component"]] for r in sel])
+    row = {"family": "weighted", "component": "weighted", "difficulty": float(diff),
+           "episodes": int(sum(r["episodes"] for r in sel))}
+    for k in ("fall_rate", "stall_rate", "failure_rate", "forward_speed_error", "yaw_rate_error"):
+      row[k] = float(np.sum(ws * np.array([r[k] for r in sel])) / ws.sum())
+    out.append(row)
+  return out
 
 
 def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
-  unknown = sorted(set(cfg.family_params or {}) - set(cfg.families))
-  if unknown:
-    raise ValueError(f"EvalConfig.family_params names families {unknown} that are not evaluated ({cfg.families})")
+  """One row per (terrain, difficulty) (flat: one row): fall, stall and failure rates, mean
+  |vx| and |wz| errors; with ``cfg.components``, one more row per difficulty ("weighted"): the
+  component rows' means weighted by the components' weights."""
+  if cfg.components is not None:
+    comps = tuple(cfg.components)
+    names = [c[0] for c in comps]
+    if not comps or len(set(names)) != len(names):
+      raise ValueError(f"EvalConfig.components needs distinct names, got {names}")
+    if cfg.family_params:
+      raise ValueError("EvalConfig takes family_params or components, not both (a component carries its params)")
+    if any(not (isinstance(c[3], (int, float)) and c[3] > 0) for c in comps):
+      raise ValueError(f"EvalConfig.components weights must be > 0, got {[c[3] for c in comps]}")
+  else:
+    unknown = sorted(set(cfg.family_params or {}) - set(cfg.families))
+    if unknown:
+      raise ValueError(f"EvalConfig.family_params names families {unknown} that are not evaluated ({cfg.families})")
+    comps = tuple((f, f, dict((cfg.family_params or {}).get(f, {})), 1.0) for f in cfg.families)
   if not 0 <= cfg.min_speed <= cfg.max_speed:
     raise ValueError(f"EvalConfig needs 0 <= min_speed <= max_speed, got {cfg.min_speed!r}, {cfg.max_speed!r}")
   if not 0 < cfg.stall_fraction <= 1 or not cfg.stall_min_speed >= 0:
     raise ValueError(f"EvalConfig.stall_fraction must be in (0, 1] and stall_min_speed >= 0, got "
                      f"{cfg.stall_fraction!r}, {cfg.stall_min_speed!r}")
-  bounds = [T.height_bounds(f, (cfg.family_params or {}).get(f)) for f in cfg.families]
+  bounds = [T.height_bounds(fam, params) for _, fam, params, _ in comps]
   # the scene's height range widened to hold every evaluated family at difficulty 1
   scene = S.build_scene(S.widened(S.SceneConfig(size=(cfg.half_extent, cfg.half_extent)),
                                   min(b[0] for b in bounds), max(b[1] for b in bounds)))
   env = E.AnymalJoystick(scene)
   sc = scene.cfg
   shape = T.grid_shape(sc.size, sc.cell)
-  cells = [(f, d) for f in cfg.families for d in cfg.difficulties if not (f == "flat" and d != cfg.difficulties[0])]
+  cells = [(c, d) for c in comps for d in cfg.difficulties if not (c[1] == "flat" and d != cfg.difficulties[0])]
   n = cfg.envs_per_cell
   fam_idx = np.repeat(np.arange(len(cells)), n)
   keys = jax.random.split(jax.random.key(cfg.seed), len(cells) * n * 3).reshape(len(cells), n, 3)
 
   def terrain(ci):
-    fam, diff = cells[ci]
-    params = dict((cfg.family_params or {}).get(fam, {}))
+    (_, fam, params, _), diff = cells[ci]
+    params = dict(params)
     return jax.vmap(lambda k: T.generate(fam, k, diff, shape, sc.size, sc.cell, params))(keys[ci, :, 0])
 
   heights = jnp.concatenate([jax.jit(lambda ci=ci: terrain(ci))() for ci in range(len(cells))])
@@ -84,17 +124,20 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
   judged = vx >= cfg.stall_min_speed
   stalled = judged & ~fell & (np.asarray(res.progress) < cfg.stall_fraction * vx * cfg.seconds)
   rows = []
-  for ci, (fam, diff) in enumerate(cells):
+  for ci, ((name, fam, _, _), diff) in enumerate(cells):
     m = fam_idx == ci
     good = m & has
-    rows.append({"family": fam, "difficulty": float(diff), "episodes": int(m.sum()),
+    rows.append({"family": fam, "component": name, "difficulty": float(diff), "episodes": int(m.sum()),
                  "fall_rate": float(fell[m].mean()),
                  "stall_rate": float(stalled[m].mean()), "failure_rate": float((fell | stalled)[m].mean()),
                  "forward_speed_error": float(err[good, 0].mean()) if good.any() else float("nan"),
                  "yaw_rate_error": float(err[good, 1].mean()) if good.any() else float("nan")})
-    log(f"{fam:15s} difficulty {diff:4.2f}: fall rate {rows[-1]['fall_rate']:5.1%}  "
-        f"stall {rows[-1]['stall_rate']:5.1%}  "
-        f"|vx err| {rows[-1]['forward_speed_error']:.3f} m/s  |wz err| {rows[-1]['yaw_rate_error']:.3f} rad/s")
+  if cfg.components is not None:
+    rows += _weighted_rows(rows, comps, cfg.difficulties)
+  for r in rows:
+    log(f"{r['component']:15s} difficulty {r['difficulty']:4.2f}: fall rate {r['fall_rate']:5.1%}  "
+        f"stall {r['stall_rate']:5.1%}  "
+        f"|vx err| {r['forward_speed_error']:.3f} m/s  |wz err| {r['yaw_rate_error']:.3f} rad/s")
   return rows
 
 
