@@ -10,7 +10,7 @@ from absl import app, flags, logging
 
 from superedge_jax import terrain as T
 from superedge_jax.locomotion import load_policy
-from superedge_jax.locomotion.evaluation import EvalConfig, distribution_cells, evaluate_policy
+from superedge_jax.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
 
 flags.DEFINE_string("policy", None, "policy .npz (default: the shipped policy)")
 flags.DEFINE_string("out", None, "write the table as JSON here")
@@ -37,7 +37,7 @@ def main(argv):
   if FLAGS.distribution:
     if params or FLAGS["families"].present:
       raise app.UsageError("--distribution takes its components' families and params; drop --families / --params")
-    comps = distribution_cells(T.load_distribution(FLAGS.distribution))
+    comps = distribution_components(T.load_distribution(FLAGS.distribution))
   policy, meta = load_policy(FLAGS.policy)
   cfg = EvalConfig(families=tuple(FLAGS.families.split(",")), components=comps,
                    difficulties=tuple(float(x) for x in FLAGS.difficulties.split(",")),

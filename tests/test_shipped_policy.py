@@ -61,12 +61,27 @@ def test_stands_still_under_a_zero_command(rollouts):
 
 def test_evaluation_table_counts_a_robot_that_stands_still_as_stalled():
   """A policy that only holds the standing pose does not fall on flat ground and makes no
-  forward progress, so every episode commanded forward is a stall and none is a fall."""
-  from superedge_jax.locomotion.evaluation import EvalConfig, evaluate_policy
-  cfg = EvalConfig(families=("flat",), difficulties=(0.1,), envs_per_cell=3, seconds=0.6, half_extent=4.0,
+  forward progress, so every episode commanded forward is a stall and none is a fall. Evaluated
+  as a distribution's components (flat, and shallow dents named apart), whose weighted row is
+  the weight-averaged component rows."""
+  from superedge_jax import terrain as T
+  from superedge_jax.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
+  train = distribution_components(T.load_distribution("train"))
+  assert [c[0] for c in train] == list(T.load_distribution("train").family_names)
+  assert ("fractal_crest", "fractal", {"crest": 0.5, "start_blend": 1.5}, 0.5) in train
+  comps = (("flat", "flat", {}, 1.0), ("dents", "bumps", {"down": 1}, 3.0))
+  cfg = EvalConfig(components=comps, difficulties=(0.1,), envs_per_cell=3, seconds=0.6, half_extent=4.0,
                    warmup_s=0.2, min_speed=0.5, stall_min_speed=0.3)
   rows = evaluate_policy(lambda obs: jnp.zeros(E.ACT_SIZE) * obs[0], cfg, log=lambda *a: None)
-  assert len(rows) == 1 and rows[0]["episodes"] == 3
+  assert [r["component"] for r in rows] == ["flat", "dents", "weighted"]
+  assert rows[1]["family"] == "bumps" and rows[2]["episodes"] == 6 and rows[0]["episodes"] == 3
   assert rows[0]["fall_rate"] == 0.0 and rows[0]["stall_rate"] == 1.0 and rows[0]["failure_rate"] == 1.0
+  for k in ("fall_rate", "stall_rate", "forward_speed_error"):
+    assert rows[2][k] == pytest.approx((rows[0][k] + 3 * rows[1][k]) / 4)
+  for bad, match in (((comps[0], comps[0]), "distinct names"), (((*comps[0][:3], 0.0),), "weights must be > 0")):
+    with pytest.raises(ValueError, match=match):
+      evaluate_policy(lambda obs: obs, EvalConfig(components=bad))
+  with pytest.raises(ValueError, match="not both"):
+    evaluate_policy(lambda obs: obs, EvalConfig(components=comps, family_params={"flat": {}}))
   with pytest.raises(ValueError, match="stall_fraction"):
     evaluate_policy(lambda obs: obs, EvalConfig(stall_fraction=1.5))

@@ -1,8 +1,9 @@
 """Evaluating a locomotion policy over (terrain family x difficulty): fall rate in fixed-length
 episodes, forward-speed and yaw-rate tracking errors, and the stall rate (episodes that did not
 fall but covered under half the commanded forward distance: the "stuck" failure of data
-collection). ``distribution_cells`` evaluates the components of a terrain distribution instead
-(each with its own parameters and name), with their weighted mean per difficulty. One jitted ``lax.scan`` over control steps, ``vmap`` over all envs of all table
+collection). With ``distribution_components`` it evaluates the components of a terrain
+distribution instead (each with its own parameters and name), and their weighted mean per
+difficulty. One jitted ``lax.scan`` over control steps, ``vmap`` over all envs of all table
 cells at once."""
 from __future__ import annotations
 
@@ -38,11 +39,11 @@ class EvalConfig:
   seed: int = 0
   family_params: Optional[Mapping[str, Mapping[str, float]]] = None  # {family: params} over the defaults
   # (name, family, params, weight) per evaluated terrain; when set, it replaces ``families`` and
-  # ``family_params`` (``distribution_cells`` builds it from a terrain distribution)
+  # ``family_params`` (``distribution_components`` builds it from a terrain distribution)
   components: Optional[Sequence[Tuple[str, str, Mapping, float]]] = None
 
 
-def distribution_cells(dist: T.TerrainDistribution) -> Tuple[Tuple[str, str, Mapping, float], ...]:
+def distribution_components(dist: T.TerrainDistribution) -> Tuple[Tuple[str, str, Mapping, float], ...]:
   """``EvalConfig.components`` for every component of ``dist``: its name, family, parameters
   and weight (its difficulty range is not used: the evaluation sets the difficulties)."""
   return tuple((c.name, c.family, c.param_dict, float(c.weight)) for c in dist.components)
@@ -72,7 +73,7 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
     comps = tuple(cfg.components)
     names = [c[0] for c in comps]
     if not comps or len(set(names)) != len(names):
-      raise ValueError(f"EvalConfig.components needs distinct names, got {names}")
+      raise ValueError(f"EvalConfig.components needs one or more components with distinct names, got {names}")
     if cfg.family_params:
       raise ValueError("EvalConfig takes family_params or components, not both (a component carries its params)")
     if any(not (isinstance(c[3], (int, float)) and c[3] > 0) for c in comps):
