@@ -28,9 +28,8 @@ THRESHOLDS = (0.05, 0.1, 0.2, 0.5)
 
 def edge_probabilities(model, graph, heights, size, cell, edge_cfg, batch=64):
   """p of every graph edge on one fully observed field (rows, cols)."""
-  rows, cols = heights.shape
-  x, y = np.meshgrid(-size[0] + np.arange(cols) * cell, -size[1] + np.arange(rows) * cell)
-  pts = jnp.stack([jnp.asarray(x).ravel(), jnp.asarray(y).ravel(), heights.ravel()], 1)
+  x, y = T.grid_xy(heights.shape, size, cell)
+  pts = jnp.stack([x.ravel(), y.ravel(), heights.ravel()], 1)
   valid = jnp.ones(pts.shape[0], bool)
   a, b = graph.nodes[graph.edges[:, 0]], graph.nodes[graph.edges[:, 1]]
 
