@@ -48,10 +48,8 @@ def edge_tiles(graph, size, tiles, samples=21):
   a = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 0]]
   b = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 1]]
   s = np.linspace(0.0, 1.0, samples)[:, None, None]
-  xy = a[None] + s * (b - a)[None]
-  tc = np.clip(((xy[..., 0] + size[0]) / (2 * size[0]) * tiles).astype(int), 0, tiles - 1)
-  tr = np.clip(((xy[..., 1] + size[1]) / (2 * size[1]) * tiles).astype(int), 0, tiles - 1)
-  return tr, tc
+  tr, tc = T.tile_of(a[None] + s * (b - a)[None], size, tiles)
+  return np.asarray(tr), np.asarray(tc)
 
 
 def main(argv=None):

@@ -24,16 +24,50 @@ import numpy as np
 from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
 from superedge_jax import collect as C
 from superedge_jax import navigate as NV
+from superedge_jax import terrain as T
 from superedge_jax import train as TRN
 
 
-def chunk_record(edges, rolls) -> dict:
-  """What the summary needs of one env chunk's run, as JSON-able lists: rollout 0 of every env."""
+def chunk_record(edges, rolls, end_tile=None) -> dict:
+  """What the summary needs of one env chunk's run, as JSON-able lists: rollout 0 of every env
+  (``end_tile``: the tile kind it ended on, see :func:`end_tiles`)."""
   valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
   ev = np.asarray(edges.evaluations)[..., 0]
-  return {"outcome": np.asarray(rolls.outcome)[:, 0].tolist(), "end_time": np.asarray(rolls.end_time)[:, 0].tolist(),
-          "walked": np.asarray(rolls.walked)[:, 0].tolist(), "evaluations_sum": float(ev[valid].sum()),
-          "evaluations_count": int(valid.sum())}
+  rec = {"outcome": np.asarray(rolls.outcome)[:, 0].tolist(), "end_time": np.asarray(rolls.end_time)[:, 0].tolist(),
+         "walked": np.asarray(rolls.walked)[:, 0].tolist(), "evaluations_sum": float(ev[valid].sum()),
+         "evaluations_count": int(valid.sum())}
+  if end_tile is not None:
+    rec["end_tile"] = list(end_tile)
+  return rec
+
+
+def end_xy(samples) -> np.ndarray:
+  """(envs, 2) base (x, y) at the last sample of every env's rollout 0 (where it fell, got
+  stuck or reached its goal; where it is for a rollout still running)."""
+  mask = np.asarray(samples.valid) & (np.asarray(samples.rid) == 0)
+  if not mask.any(1).all():
+    raise ValueError(f"rollout 0 has no sample in envs {np.flatnonzero(~mask.any(1)).tolist()}")
+  last = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
+  return np.asarray(samples.xy)[np.arange(mask.shape[0]), last]
+
+
+def end_tiles(dist, chunk_key, samples):
+  """The family of the tile each env's rollout 0 ended on, for a distribution of one tiled
+  ``mixture`` component (``nav_test``); None for any other distribution."""
+  if len(dist.components) != 1 or dist.components[0].family != "mixture":
+    return None
+  p = dist.components[0].param_dict
+  xy = end_xy(samples)
+  keys = C.first_terrain_keys(chunk_key, xy.shape[0])
+  grid = np.asarray(jax.vmap(lambda k: T.mixture_tiles(T.field_key(k), p))(keys))  # (envs, tiles, tiles)
+  r, c = (np.asarray(v) for v in T.tile_of(xy, dist.size, grid.shape[1]))
+  return np.asarray(p["families"])[grid[np.arange(xy.shape[0]), r, c]].tolist()
+
+
+def outcomes_by_tile(outcome, tile) -> dict:
+  """{tile kind: {outcome name: rollouts that ended so on a tile of that kind}}."""
+  return {kind: {name: int(((outcome == code) & (tile == kind)).sum()) for code, name in enumerate(C.OUTCOMES)}
+          for kind in dict.fromkeys(tile.tolist())}
 
 
 def summarize(records, graph_edges: int) -> dict:
@@ -49,7 +83,9 @@ def summarize(records, graph_edges: int) -> dict:
           "time_to_goal_s": float(t[goal].mean()) if goal.any() else None,
           "path_length_m": float(w[goal].mean()) if goal.any() else None,
           "evaluations_per_replan": sum(r["evaluations_sum"] for r in records) / n_ev if n_ev else 0.0,
-          "graph_edges": int(graph_edges)}
+          "graph_edges": int(graph_edges),
+          **({"outcomes_by_end_tile": outcomes_by_tile(out, np.concatenate([r["end_tile"] for r in records]))}
+             if all("end_tile" in r for r in records) else {})}
 
 
 def main(argv=None):
@@ -109,9 +145,9 @@ def main(argv=None):
     def run_part(part):  # env chunk c: its own keys (the same for both planners)
       c = int(part.rsplit(".", 1)[1])
       t0 = time.perf_counter()
-      edges, _, rolls, last["state"] = jax.block_until_ready(
-          col.run_chunk(key if a.env_chunks == 1 else jax.random.fold_in(key, c)))
-      rec = chunk_record(edges, rolls)
+      ck = key if a.env_chunks == 1 else jax.random.fold_in(key, c)
+      edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk(ck))
+      rec = chunk_record(edges, rolls, end_tiles(col.dist, ck, samples))
       rec["wall_s"] = time.perf_counter() - t0
       print(f"{name} env chunk {c + 1}/{a.env_chunks}: {rec['wall_s']:.1f} s", flush=True)
       return rec

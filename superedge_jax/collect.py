@@ -232,7 +232,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
 
   def fresh(key, rid):
     k_t, k_yaw, k_goal, k_next = jax.random.split(key, 4)
-    t = T.sample_terrain(k_t, dist)  # keep in step with first_terrain()
+    t = T.sample_terrain(k_t, dist)  # keep in step with first_terrain_keys()
     hd = S.hfield_data(t.heightfield.data, sc)
     yaw = jax.random.uniform(k_yaw, minval=-jnp.pi, maxval=jnp.pi)
     ground = T.height_at(t.heightfield, 0.0, 0.0)
@@ -437,10 +437,15 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   return Collector(cfg, scene, graph, dist, run_chunk, label, parts)
 
 
+def first_terrain_keys(chunk_key, num_envs: int) -> jax.Array:
+  """The keys ``T.sample_terrain`` draws rollout 0's terrain of every env from, in the chunk
+  run with ``chunk_key`` (keep in step with run_chunk and fresh)."""
+  return jax.vmap(lambda k: jax.random.split(k, 4)[0])(jax.random.split(chunk_key, num_envs))
+
+
 def first_terrain(col: Collector, chunk_key, env: int) -> T.HeightField:
   """The terrain of rollout 0 of ``env`` in the chunk run with ``chunk_key`` (for rendering)."""
-  key = jax.random.split(chunk_key, col.cfg.num_envs)[env]
-  return T.sample_terrain(jax.random.split(key, 4)[0], col.dist).heightfield
+  return T.sample_terrain(first_terrain_keys(chunk_key, col.cfg.num_envs)[env], col.dist).heightfield
 
 
 def first_goal(col: Collector, chunk_key, env: int) -> jax.Array:

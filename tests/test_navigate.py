@@ -220,3 +220,36 @@ def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
   assert climb.sum() > 3 and np.all(p[climb] == 1.0)  # an edge that climbs onto it sees it rise
   with pytest.raises(SystemExit, match="'test'.*mixture"):
     main(["--classifier=unused", "--terrain=test"])
+
+
+def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
+  from experiments.navigate import end_tiles, summarize
+  from superedge_jax import terrain as T
+  dist = T.distribution_from_dict({"name": "two_tiles", "size": [4.0, 4.0], "cell": 0.1, "components": [
+      {"family": "mixture", "weight": 1.0, "difficulty": [1.0, 1.0],
+       "params": {"families": ["flat", "stairs"], "tiles": 2}}]})
+  n, key = 8, jax.random.key(3)
+  centres = np.array([[-2.0, -2.0], [2.0, -2.0], [-2.0, 2.0], [2.0, 2.0]])  # tile centres (x, y)
+  pick = np.arange(n) % 4
+  # 6 samples per env: rollout 0 until sample 3 (its last one at a tile centre), then rollout 1
+  xy = np.zeros((n, 6, 2), np.float32)
+  xy[:, 3] = centres[pick]
+  xy[:, 4:] = -centres[pick][:, None]  # rollout 1's samples are elsewhere: they must not count
+  rid = np.broadcast_to(np.array([0, 0, 0, 0, 1, 1]), (n, 6))
+  samples = C.Sample(xy, np.zeros((n, 6)), np.zeros((n, 6)), rid, np.ones((n, 6), bool), np.zeros((n, 6, 0)))
+  kinds = end_tiles(dist, key, samples)
+  fields = jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data)(C.first_terrain_keys(key, n))
+  for e in range(n):  # the field's own heights around that centre: level on flat tiles only
+    (x, y), h = centres[pick[e]], np.asarray(fields[e])
+    c, r = int(round((x + 4.0) / 0.1)), int(round((y + 4.0) / 0.1))
+    patch = h[r - 8:r + 9, c - 8:c + 9]
+    assert kinds[e] == ("flat" if np.ptp(patch) == 0.0 else "stairs"), (e, kinds[e], np.ptp(patch))
+  assert set(kinds) == {"flat", "stairs"}
+  out = np.array([C.FELL, C.GOAL, C.STUCK, C.FELL, C.FELL, C.GOAL, C.STUCK, C.FELL])
+  rec = lambda sl: {"outcome": out[sl].tolist(), "end_time": [1.0] * len(out[sl]), "walked": [1.0] * len(out[sl]),
+                    "evaluations_sum": 0.0, "evaluations_count": 0, "end_tile": kinds[sl]}
+  by = summarize([rec(slice(0, 3)), rec(slice(3, 8))], 10)["outcomes_by_end_tile"]
+  for kind in ("flat", "stairs"):
+    assert by[kind]["fell"] == sum(1 for o, k in zip(out, kinds) if o == C.FELL and k == kind)
+  assert sum(sum(v.values()) for v in by.values()) == n
+  assert end_tiles(T.load_distribution("test"), key, samples) is None  # not one tiled mixture

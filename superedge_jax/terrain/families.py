@@ -234,6 +234,15 @@ def mixture_tiles(key, p) -> Array:
   return jax.random.randint(jax.random.split(key, len(names) + 1)[0], (tiles, tiles), 0, len(names))
 
 
+def tile_of(xy, size, tiles: int):
+  """(row, column) of the mixture tile under world points ``xy`` (..., 2) of a field of
+  half-extents ``size``, clipped to the field (row = y, column = x, as mixture_tiles)."""
+  xy = jnp.asarray(xy, jnp.float32)
+  col = jnp.floor((xy[..., 0] + size[0]) / (2 * size[0]) * tiles).astype(jnp.int32)
+  row = jnp.floor((xy[..., 1] + size[1]) / (2 * size[1]) * tiles).astype(jnp.int32)
+  return jnp.clip(row, 0, tiles - 1), jnp.clip(col, 0, tiles - 1)
+
+
 def mixture(key, difficulty, p, shape, size, cell):
   """Tiles the square into ``tiles x tiles`` blocks, each from one of ``families``."""
   names = tuple(p["families"])
