@@ -63,12 +63,12 @@ def main(argv=None):
                   help="the classifier's run folder or config.json: its graph and edge settings (R, G) instead of the defaults")
   a = ap.parse_args(argv)
   dist = T.load_distribution(a.terrain)
-  if len(dist.components) != 1 or dist.components[0].family != "mixture":
+  p = T.tiled_mixture(dist)
+  if p is None:
     raise SystemExit(f"--terrain={a.terrain!r} must have one component of family 'mixture', "
                      f"got {[c.family for c in dist.components]}")
   if a.fields < 1:
     raise SystemExit(f"--fields={a.fields} must be >= 1")
-  p = dist.components[0].param_dict
   names = list(p["families"])
   predict, _, _ = TRN.load_classifier(a.classifier)
   model = NV.classifier_edge_model(predict)
@@ -76,7 +76,7 @@ def main(argv=None):
   graph = GR.build_graph(tuple(dist.size), cfg.graph)
   keys = jax.random.split(jax.random.key(a.seed), a.fields)
   fields = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data))(keys)
-  tiles = np.stack([np.asarray(T.mixture_tiles(T.field_key(k), p)) for k in keys])  # (F, t, t)
+  tiles = np.asarray(jax.vmap(lambda k: T.sample_tiles(k, dist))(keys))  # (F, t, t)
   tr, tc = edge_tiles(graph, dist.size, tiles.shape[1])
   prob = jax.jit(lambda h: edge_probabilities(model, graph, h, dist.size, dist.cell, cfg.edges))
   probs = np.stack([np.asarray(prob(h)) for h in fields])  # (F, E)

@@ -54,12 +54,12 @@ def end_xy(samples) -> np.ndarray:
 def end_tiles(dist, chunk_key, samples):
   """The family of the tile each env's rollout 0 ended on, for a distribution of one tiled
   ``mixture`` component (``nav_test``); None for any other distribution."""
-  if len(dist.components) != 1 or dist.components[0].family != "mixture":
+  p = T.tiled_mixture(dist)
+  if p is None:
     return None
-  p = dist.components[0].param_dict
   xy = end_xy(samples)
   keys = C.first_terrain_keys(chunk_key, xy.shape[0])
-  grid = np.asarray(jax.vmap(lambda k: T.mixture_tiles(T.field_key(k), p))(keys))  # (envs, tiles, tiles)
+  grid = np.asarray(jax.vmap(lambda k: T.sample_tiles(k, dist))(keys))  # (envs, tiles, tiles)
   r, c = (np.asarray(v) for v in T.tile_of(xy, dist.size, grid.shape[1]))
   return np.asarray(p["families"])[grid[np.arange(xy.shape[0]), r, c]].tolist()
 

@@ -437,10 +437,16 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   return Collector(cfg, scene, graph, dist, run_chunk, label, parts)
 
 
+def _first_keys(chunk_key, num_envs: int) -> jax.Array:
+  """(envs, 4) keys of every env's rollout 0 in the chunk run with ``chunk_key``: terrain, yaw,
+  goal, next (keep in step with run_chunk and fresh)."""
+  return jax.vmap(lambda k: jax.random.split(k, 4))(jax.random.split(chunk_key, num_envs))
+
+
 def first_terrain_keys(chunk_key, num_envs: int) -> jax.Array:
   """The keys ``T.sample_terrain`` draws rollout 0's terrain of every env from, in the chunk
-  run with ``chunk_key`` (keep in step with run_chunk and fresh)."""
-  return jax.vmap(lambda k: jax.random.split(k, 4)[0])(jax.random.split(chunk_key, num_envs))
+  run with ``chunk_key``."""
+  return _first_keys(chunk_key, num_envs)[:, 0]
 
 
 def first_terrain(col: Collector, chunk_key, env: int) -> T.HeightField:
@@ -450,8 +456,7 @@ def first_terrain(col: Collector, chunk_key, env: int) -> T.HeightField:
 
 def first_goal(col: Collector, chunk_key, env: int) -> jax.Array:
   """The goal (x, y) of rollout 0 of ``env`` in the chunk run with ``chunk_key``."""
-  key = jax.random.split(chunk_key, col.cfg.num_envs)[env]
-  return col.graph.nodes[GR.sample_goal(jax.random.split(key, 4)[2], col.graph)]
+  return col.graph.nodes[GR.sample_goal(_first_keys(chunk_key, col.cfg.num_envs)[env, 2], col.graph)]
 
 
 def chunk_examples(col: Collector, edges: EdgeRecord, lab: dict, rolls: RolloutRecord, chunk: int) -> dict:

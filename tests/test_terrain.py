@@ -106,11 +106,14 @@ def test_every_shipped_distribution_fits_the_scene_and_nav_test_leaves_flat_tile
   flat = np.abs(tiles).max(axis=(2, 4)) < 1e-6
   assert 0.4 < flat.mean() < 0.6  # even odds of flat ground and a hazard (512 tiles)
   assert (np.abs(tiles).max(axis=(2, 4)) > 0.05).mean() > 0.3  # the others are real hazards
-  # mixture_tiles names each tile's family: the flat ones are flat, nearly all others are not
-  p = nav.components[0].param_dict
-  chosen = np.asarray(p["families"])[np.stack([np.asarray(T.mixture_tiles(T.field_key(k), p))
-                                               for k in jax.random.split(jax.random.key(3), 32)])]
+  # sample_tiles names each tile's family: the flat ones are flat, nearly all others are not
+  p = T.tiled_mixture(nav)
+  chosen = np.asarray(p["families"])[np.asarray(jax.vmap(lambda k: T.sample_tiles(k, nav))(
+      jax.random.split(jax.random.key(3), 32)))]
   assert np.all(flat[chosen == "flat"]) and (~flat[chosen != "flat"]).mean() > 0.9
+  assert T.tiled_mixture(T.load_distribution("test")) is None
+  with pytest.raises(ValueError, match="'test' is not one mixture component"):
+    T.sample_tiles(jax.random.key(0), T.load_distribution("test"))
 
 
 def test_bad_distribution_rejected_with_names(tmp_path):

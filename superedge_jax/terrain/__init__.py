@@ -4,5 +4,5 @@ from superedge_jax.terrain.heightfield import (HeightField, grid_shape, grid_xy,
 from superedge_jax.terrain.families import FAMILIES, DEFAULTS, generate, height_bounds, mixture_tiles, tile_of
 from superedge_jax.terrain.distributions import (TerrainDistribution, TerrainSample,
                                                  distribution_from_dict, field_key, load_distribution,
-                                                 sample_terrain, terrains_dir)
+                                                 sample_terrain, sample_tiles, terrains_dir, tiled_mixture)
 from superedge_jax.terrain.io import load_heightmap, save_heightmap_png

@@ -159,6 +159,23 @@ def field_key(key) -> jax.Array:
   return _keys(key)[2]
 
 
+def tiled_mixture(dist: TerrainDistribution):
+  """The params of ``dist``'s component when it is one tiled ``mixture`` (``nav_test``), else None."""
+  if len(dist.components) != 1 or dist.components[0].family != "mixture":
+    return None
+  return dist.components[0].param_dict
+
+
+def sample_tiles(key, dist: TerrainDistribution) -> jax.Array:
+  """(tiles, tiles) index into the mixture's ``families`` of each tile of the terrain
+  ``sample_terrain(key, dist)`` draws, for a ``dist`` of one tiled mixture component."""
+  p = tiled_mixture(dist)
+  if p is None:
+    raise ValueError(f"terrain distribution {dist.name!r} is not one mixture component: "
+                     f"{[c.family for c in dist.components]}")
+  return families.mixture_tiles(field_key(key), p)
+
+
 def sample_terrain(key, dist: TerrainDistribution) -> TerrainSample:
   """Draws one terrain from ``dist``. Jittable; vmap over keys for a batch."""
   k_comp, k_diff, k_field = _keys(key)
