@@ -18,6 +18,7 @@ from experiments.common import write_json
 from experiments.navigate import run_collect_config
 from superedge_jax import edges as ED
 from superedge_jax import graph as GR
+from superedge_jax import lidar as LI
 from superedge_jax import navigate as NV
 from superedge_jax import terrain as T
 from superedge_jax import train as TRN
@@ -43,6 +44,29 @@ def edge_probabilities(model, graph, heights, size, cell, edge_cfg, batch=64):
   return model.predict(h, c, jnp.zeros(h.shape[0]))
 
 
+def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cfg, scans=4, step=0.5):
+  """One edge as a robot walking straight at it sees it: the points of ``scans`` lidar
+  revolutions taken from ``distance``, ``distance + step``, ... metres before its first node
+  ``a`` on the line through ``b`` (base at the standing height over the ground there, heading
+  along the edge), binned with the last pose's base height as reference. Returns the edge
+  field (the robot's memory then holds only these scans) and the distance to the edge."""
+  hf = T.HeightField(heights, size, cell)
+  u = (b - a) / jnp.maximum(jnp.linalg.norm(b - a), 1e-6)
+  yaw = jnp.arctan2(u[1], u[0])
+  quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+  back = distance + step * jnp.arange(scans, dtype=jnp.float32)[::-1]  # farthest first
+
+  def one(d):
+    xy = a - d * u
+    pos = jnp.array([xy[0], xy[1], T.height_at(hf, xy[0], xy[1]) + STANDING_HEIGHT])
+    sc = LI.scan(jax.random.key(0), hf, pos, quat, lidar_cfg)
+    return sc.points, sc.valid, pos[2]
+
+  pts, ok, z = jax.vmap(one)(back)
+  f = ED.edge_heightfield(pts.reshape(-1, 3), ok.reshape(-1), a, b, z[-1], edge_cfg)
+  return f, distance
+
+
 def edge_tiles(graph, size, tiles, samples=21):
   """(samples, E) tile (row, column) indices along every edge."""
   a = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 0]]
@@ -61,7 +85,19 @@ def main(argv=None):
   ap.add_argument("--out", default=None)
   ap.add_argument("--config_from", default=None,
                   help="the classifier's run folder or config.json: its graph and edge settings (R, G) instead of the defaults")
+  ap.add_argument("--observe_from", default="",
+                  help="comma-separated distances (m): also judge each kind's edges as seen by the lidar of a "
+                       "robot walking at them from that far (approach_observation), not fully observed")
+  ap.add_argument("--scans", type=int, default=4, help="with --observe_from: revolutions, 0.5 m apart")
+  ap.add_argument("--edges_per_kind", type=int, default=200, help="with --observe_from: edges drawn per tile kind")
   a = ap.parse_args(argv)
+  try:
+    distances = [float(x) for x in a.observe_from.split(",") if x.strip()]
+  except ValueError:
+    raise SystemExit(f"--observe_from={a.observe_from!r} must be comma-separated distances in metres")
+  if any(not d >= 0 for d in distances) or a.scans < 1 or a.edges_per_kind < 1:
+    raise SystemExit(f"--observe_from distances must be >= 0, --scans and --edges_per_kind >= 1; got "
+                     f"{a.observe_from!r}, {a.scans}, {a.edges_per_kind}")
   dist = T.load_distribution(a.terrain)
   p = T.tiled_mixture(dist)
   if p is None:
@@ -89,8 +125,46 @@ def main(argv=None):
     rows[kind] = {"edges": int(pk.size), "median_p": float(np.median(pk)) if pk.size else None,
                   **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS}}
     print(kind, json.dumps(rows[kind]), flush=True)
+  observed = observed_rows(a, distances, model, graph, fields, dist, cfg, on, names, kinds) if distances else {}
   if a.out:
-    write_json(a.out, {"config": vars(a), "rows": rows})
+    write_json(a.out, {"config": vars(a), "rows": rows, "observed_from": observed})
+
+
+def observed_rows(a, distances, model, graph, fields, dist, cfg, on, names, kinds):
+  """Per tile kind and distance: the share of drawn edges the planner counts as observed
+  (>= NavConfig.min_points points), and of those with p above each threshold."""
+  min_points = NV.NavConfig().min_points
+  rng = np.random.default_rng(a.seed)
+  nodes = np.asarray(graph.nodes)
+  ends = np.asarray(graph.edges)
+
+  @jax.jit
+  def judge(fi, ei, d):
+    def one(args):
+      f_, e_ = args
+      fld, _ = approach_observation(fields[f_], tuple(dist.size), dist.cell, jnp.asarray(nodes)[ends[:, 0]][e_],
+                                    jnp.asarray(nodes)[ends[:, 1]][e_], d, cfg.lidar, cfg.edges, a.scans)
+      return fld.heights, fld.counts, fld.n_points
+    h, c, n = jax.lax.map(one, (fi, ei), batch_size=32)
+    return model.predict(h, c, jnp.zeros(h.shape[0])), n
+
+  out = {}
+  for kind in ["flat"] + kinds:
+    sel = (on == "flat").all(1) if kind == "flat" else ((on == kind).any(1) & np.isin(on, ["flat", kind]).all(1))
+    fi, ei = np.nonzero(sel)
+    if fi.size == 0:
+      continue
+    pick = rng.choice(fi.size, size=min(a.edges_per_kind, fi.size), replace=False)
+    fi, ei = jnp.asarray(fi[pick], jnp.int32), jnp.asarray(ei[pick], jnp.int32)
+    out[kind] = {}
+    for d in distances:
+      p, n = (np.asarray(x) for x in judge(fi, ei, jnp.float32(d)))
+      seen = n >= min_points
+      row = {"edges": int(p.size), "observed": float(seen.mean()), "median_points": float(np.median(n)),
+             **{f"observed_and_p>{t:g}": float((seen & (p > t)).mean()) for t in THRESHOLDS}}
+      out[kind][f"{d:g}"] = row
+      print(f"{kind} from {d:g} m", json.dumps(row), flush=True)
+  return out
 
 
 if __name__ == "__main__":
