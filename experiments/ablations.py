@@ -16,6 +16,8 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   regression                                cost regression (MSE) instead of fall classification
   fall_labels                               trained and tested on fall-only labels (a stuck
                                             rollout's edges negative), from the same dataset
+  with_pits                                 collected on ``train_pits``: the training terrains plus
+                                            trenches and pits of other sizes than the test sets'
 Variants that change only training (no_counts, regression, fall_labels) reuse ``base``'s dataset (a
 symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
@@ -40,6 +42,7 @@ VARIANTS = {
     "nodes_800": {"graph.num_nodes": 800},
     "regression": {"train.loss": "mse"},
     "fall_labels": {"train.label": "fall"},
+    "with_pits": {"collect.terrain": "train_pits"},
 }
 TRAINING_ONLY = ("no_counts", "regression", "fall_labels")
 

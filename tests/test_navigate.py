@@ -166,6 +166,9 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   assert AB.ordered(["no_counts", "voxel"]) == ["base", "no_counts", "voxel"]  # its data come from base
   assert AB.variant_config("tiny", "fall_labels", tmp_path).train.label == "fall"
   assert AB.ordered(["fall_labels"]) == ["base", "fall_labels"]
+  pits = AB.variant_config("gpu", "with_pits", tmp_path)  # its own data, from the terrains with pits
+  assert pits.collect.terrain == "train_pits" and AB.ordered(["with_pits"]) == ["with_pits"]
+  study.validate(pits)
   with pytest.raises(SystemExit, match="one --risk_weight"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
   with pytest.raises(SystemExit, match="one --block_threshold"):
