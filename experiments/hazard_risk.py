@@ -25,6 +25,7 @@ from superedge_jax import train as TRN
 from superedge_jax.scene.anymal_c import STANDING_HEIGHT
 
 THRESHOLDS = (0.05, 0.1, 0.2, 0.5)
+SPREAD = 0.15  # m: a rise or drop along an edge that counts as a hazard seen or there
 
 
 def edge_probabilities(model, graph, heights, size, cell, edge_cfg, batch=64):
@@ -65,6 +66,28 @@ def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cf
   pts, ok, z = jax.vmap(one)(back)
   f = ED.edge_heightfield(pts.reshape(-1, 3), ok.reshape(-1), a, b, z[-1], edge_cfg)
   return f, distance
+
+
+def corridor_spread(field, a, b, edge_cfg, width=0.3):
+  """Max minus min of the observed cell heights of an edge field whose cell centres lie within
+  ``width`` of the edge segment (0 when fewer than two such cells hold points)."""
+  g, r = int(edge_cfg.grid), edge_cfg.half_side
+  cc = (jnp.arange(g) + 0.5) / g * 2 * r - r
+  cx, cy = jnp.meshgrid(cc, cc)  # [row = region y, col = region x]
+  ends = ED.region_coords(jnp.stack([a, b]), a, b, edge_cfg)
+  near = ED.segment_distance(jnp.stack([cx.ravel(), cy.ravel()], 1), ends[0], ends[1]).reshape(g, g) < width
+  seen = near & (field.counts > 0)
+  hi = jnp.max(jnp.where(seen, field.heights, -jnp.inf))
+  lo = jnp.min(jnp.where(seen, field.heights, jnp.inf))
+  return jnp.where(jnp.sum(seen) >= 2, hi - lo, 0.0)
+
+
+def ground_spread(heights, size, cell, a, b, samples=41):
+  """Max minus min of the terrain height along the segment a-b (the ground truth)."""
+  hf = T.HeightField(heights, size, cell)
+  xy = a[None] + jnp.linspace(0.0, 1.0, samples)[:, None] * (b - a)[None]
+  z = jax.vmap(lambda q: T.height_at(hf, q[0], q[1]))(xy)
+  return jnp.max(z) - jnp.min(z)
 
 
 def edge_tiles(graph, size, tiles, samples=21):
@@ -125,28 +148,31 @@ def main(argv=None):
     rows[kind] = {"edges": int(pk.size), "median_p": float(np.median(pk)) if pk.size else None,
                   **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS}}
     print(kind, json.dumps(rows[kind]), flush=True)
-  observed = observed_rows(a, distances, model, graph, fields, dist, cfg, on, names, kinds) if distances else {}
+  observed = observed_rows(a, distances, model, graph, fields, dist, cfg, on, kinds) if distances else {}
   if a.out:
     write_json(a.out, {"config": vars(a), "rows": rows, "observed_from": observed})
 
 
-def observed_rows(a, distances, model, graph, fields, dist, cfg, on, names, kinds):
-  """Per tile kind and distance: the share of drawn edges the planner counts as observed
-  (>= NavConfig.min_points points), and of those with p above each threshold."""
+def observed_rows(a, distances, model, graph, fields, dist, cfg, on, kinds):
+  """Per tile kind: the share of the drawn edges whose ground rises or falls by more than
+  SPREAD along them, then per distance the share the planner counts as observed (>=
+  NavConfig.min_points points), whose observed heights spread by more than SPREAD near the
+  edge (``corridor_spread``), and observed with p above each threshold."""
   min_points = NV.NavConfig().min_points
   rng = np.random.default_rng(a.seed)
-  nodes = np.asarray(graph.nodes)
-  ends = np.asarray(graph.edges)
+  a_xy, b_xy = graph.nodes[graph.edges[:, 0]], graph.nodes[graph.edges[:, 1]]
 
   @jax.jit
   def judge(fi, ei, d):
     def one(args):
       f_, e_ = args
-      fld, _ = approach_observation(fields[f_], tuple(dist.size), dist.cell, jnp.asarray(nodes)[ends[:, 0]][e_],
-                                    jnp.asarray(nodes)[ends[:, 1]][e_], d, cfg.lidar, cfg.edges, a.scans)
-      return fld.heights, fld.counts, fld.n_points
-    h, c, n = jax.lax.map(one, (fi, ei), batch_size=32)
-    return model.predict(h, c, jnp.zeros(h.shape[0])), n
+      fld, _ = approach_observation(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_], d, cfg.lidar,
+                                    cfg.edges, a.scans)
+      return fld.heights, fld.counts, fld.n_points, corridor_spread(fld, a_xy[e_], b_xy[e_], cfg.edges)
+    h, c, n, sp = jax.lax.map(one, (fi, ei), batch_size=32)
+    return model.predict(h, c, jnp.zeros(h.shape[0])), n, sp
+
+  truth = jax.jit(jax.vmap(lambda f_, e_: ground_spread(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_])))
 
   out = {}
   for kind in ["flat"] + kinds:
@@ -156,11 +182,13 @@ def observed_rows(a, distances, model, graph, fields, dist, cfg, on, names, kind
       continue
     pick = rng.choice(fi.size, size=min(a.edges_per_kind, fi.size), replace=False)
     fi, ei = jnp.asarray(fi[pick], jnp.int32), jnp.asarray(ei[pick], jnp.int32)
-    out[kind] = {}
+    out[kind] = {f"ground_spread>{SPREAD:g}": float((np.asarray(truth(fi, ei)) > SPREAD).mean())}
+    print(kind, json.dumps(out[kind]), flush=True)
     for d in distances:
-      p, n = (np.asarray(x) for x in judge(fi, ei, jnp.float32(d)))
+      p, n, sp = (np.asarray(x) for x in judge(fi, ei, jnp.float32(d)))
       seen = n >= min_points
       row = {"edges": int(p.size), "observed": float(seen.mean()), "median_points": float(np.median(n)),
+             f"observed_spread>{SPREAD:g}": float((seen & (sp > SPREAD)).mean()),
              **{f"observed_and_p>{t:g}": float((seen & (p > t)).mean()) for t in THRESHOLDS}}
       out[kind][f"{d:g}"] = row
       print(f"{kind} from {d:g} m", json.dumps(row), flush=True)

@@ -284,3 +284,34 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   assert seen[rows_y < reach - 0.15].any()  # ... which the scans from 2.5 and 3 m do see
   with pytest.raises(SystemExit, match="observe_from"):
     main(["--classifier=unused", "--observe_from=-1"])
+
+
+def test_corridor_and_ground_spread_against_numpy():
+  from experiments.hazard_risk import corridor_spread, ground_spread
+  rng = np.random.default_rng(0)
+  h = rng.normal(size=(8, 8)).astype(np.float32)
+  c = (rng.uniform(size=(8, 8)) < 0.6).astype(np.float32)
+  for frame in ("world", "edge"):
+    ec = ED.EdgeConfig(half_side=1.0, grid=8, frame=frame)
+    a, b = jnp.array([2.0, 1.0]), jnp.array([2.6, 1.8])
+    got = float(corridor_spread(ED.EdgeField(jnp.asarray(h), jnp.asarray(c), jnp.int32(0)), a, b, ec))
+    centre = (np.arange(8) + 0.5) / 8 * 2.0 - 1.0
+    half = np.linalg.norm(np.asarray(b - a)) / 2
+    if frame == "world":
+      sa, sb = np.asarray(a - (a + b) / 2), np.asarray(b - (a + b) / 2)
+    else:
+      sa, sb = np.array([-half, 0.0]), np.array([half, 0.0])
+    keep = []
+    for i in range(8):      # row: region y
+      for j in range(8):    # column: region x
+        q = np.array([centre[j], centre[i]])
+        t = np.clip(np.dot(q - sa, sb - sa) / np.dot(sb - sa, sb - sa), 0, 1)
+        if np.linalg.norm(sa + t * (sb - sa) - q) < 0.3 and c[i, j] > 0:
+          keep.append(h[i, j])
+    assert len(keep) >= 2
+    assert got == pytest.approx(max(keep) - min(keep), abs=1e-6), frame
+  # a 0.3 m step across x = 0: an edge over it spreads by the step, one beside it not at all
+  x = -2.0 + np.arange(41) * 0.1
+  step = jnp.asarray(np.where(x[None, :] >= 0.0, 0.3, 0.0).repeat(41, 0), jnp.float32)
+  assert float(ground_spread(step, (2.0, 2.0), 0.1, jnp.array([-1.0, 0.0]), jnp.array([1.0, 0.5]))) == pytest.approx(0.3, abs=1e-5)
+  assert float(ground_spread(step, (2.0, 2.0), 0.1, jnp.array([0.5, -1.0]), jnp.array([1.5, 1.0]))) == pytest.approx(0.0, abs=1e-6)
