@@ -8,6 +8,7 @@ and only flat ones besides.
   python -m experiments.hazard_risk --classifier=runs/gpu/studies/all/checkpoints/cnn --fields=16
 """
 import argparse
+import dataclasses
 import json
 
 import jax
@@ -113,6 +114,8 @@ def main(argv=None):
                        "robot walking at them from that far (approach_observation), not fully observed")
   ap.add_argument("--scans", type=int, default=4, help="with --observe_from: revolutions, 0.5 m apart")
   ap.add_argument("--edges_per_kind", type=int, default=200, help="with --observe_from: edges drawn per tile kind")
+  ap.add_argument("--lidar_pitch_deg", type=float, default=None,
+                  help="with --observe_from: the lidar tilted forward by this much (the classifier saw a level one)")
   a = ap.parse_args(argv)
   try:
     distances = [float(x) for x in a.observe_from.split(",") if x.strip()]
@@ -132,6 +135,11 @@ def main(argv=None):
   predict, _, _ = TRN.load_classifier(a.classifier)
   model = NV.classifier_edge_model(predict)
   cfg = run_collect_config(a.config_from)
+  if a.lidar_pitch_deg is not None:
+    try:
+      cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, pitch_deg=a.lidar_pitch_deg).validate())
+    except ValueError as e:
+      raise SystemExit(f"--lidar_pitch_deg={a.lidar_pitch_deg}: {e}")
   graph = GR.build_graph(tuple(dist.size), cfg.graph)
   keys = jax.random.split(jax.random.key(a.seed), a.fields)
   fields = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data))(keys)

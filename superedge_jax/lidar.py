@@ -420,6 +420,8 @@ class LidarConfig:
   range_noise: float = 0.0        # std of additive Gaussian range noise, m
   dropout: float = 0.0            # probability that a return is lost
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
+  pitch_deg: float = 0.0          # the spin axis tilted forward by this much (> 0: the front rays
+                                  # look down; ANYmal C's lidar sits level, 0)
   method: str = "tiered"          # ray caster: "tiered" (traversal, slow rays gathered after a few
                                   # steps in shrinking batches), "compact" (the same in one batch size),
                                   # "traverse" (cell by cell) or "columns" (fixed work per ray)
@@ -433,6 +435,8 @@ class LidarConfig:
       raise ValueError(f"lidar needs 0 <= min_range < max_range, got {self.min_range}, {self.max_range}")
     if self.method not in METHODS:
       raise ValueError(f"lidar.method must be one of {METHODS}, got {self.method!r}")
+    if not -90.0 < self.pitch_deg < 90.0:
+      raise ValueError(f"lidar pitch_deg must be in (-90, 90), got {self.pitch_deg!r}")
     if not 0 <= self.dropout < 1 or self.range_noise < 0 or self.rate_hz <= 0:
       raise ValueError(f"lidar dropout must be in [0, 1), range_noise >= 0, rate_hz > 0; got "
                        f"{self.dropout}, {self.range_noise}, {self.rate_hz}")
@@ -444,12 +448,15 @@ class LidarConfig:
 
 
 def scan_directions(cfg: LidarConfig) -> np.ndarray:
-  """Unit ray directions in the sensor (= base) frame, (channels * azimuth_steps, 3)."""
+  """Unit ray directions in the base frame, (channels * azimuth_steps, 3): the sensor's pattern
+  pitched forward (about the base y axis) by ``cfg.pitch_deg``."""
   el = np.deg2rad(np.linspace(cfg.min_elevation_deg, cfg.max_elevation_deg, cfg.channels))
   az = 2 * np.pi * np.arange(cfg.azimuth_steps) / cfg.azimuth_steps
   E, A = np.meshgrid(el, az, indexing="ij")
-  d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1)
-  return d.reshape(-1, 3).astype(np.float32)
+  d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
+  th = np.deg2rad(cfg.pitch_deg)
+  pitch = np.array([[np.cos(th), 0.0, np.sin(th)], [0.0, 1.0, 0.0], [-np.sin(th), 0.0, np.cos(th)]])
+  return (d @ pitch.T).astype(np.float32)
 
 
 class Scan(NamedTuple):

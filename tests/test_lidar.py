@@ -120,6 +120,21 @@ def test_scan_pattern_follows_base_pose_and_reports_valid_points():
   np.testing.assert_allclose(r, expect, atol=1e-3)
 
 
+def test_pitched_lidar_looks_down_ahead_and_up_behind():
+  flat = L.scan_directions(L.LidarConfig(azimuth_steps=8))
+  d = L.scan_directions(L.LidarConfig(azimuth_steps=8, pitch_deg=20.0))
+  np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-6)
+  el = np.rad2deg(np.arcsin(np.clip(d[:, 2], -1, 1))).reshape(16, 8)  # azimuth 0 = ahead, 4 = behind
+  np.testing.assert_allclose(el[:, 0], np.linspace(-35, -5, 16), atol=1e-4)
+  np.testing.assert_allclose(el[:, 4], np.linspace(5, 35, 16), atol=1e-4)
+  # sideways (azimuth 90 deg) a ray keeps its heading across and its height shrinks by cos(pitch)
+  side = d.reshape(16, 8, 3)[:, 2]
+  np.testing.assert_allclose(side[:, 2], flat.reshape(16, 8, 3)[:, 2, 2] * np.cos(np.deg2rad(20.0)), atol=1e-6)
+  np.testing.assert_allclose(side[:, 1], flat.reshape(16, 8, 3)[:, 2, 1], atol=1e-6)
+  with pytest.raises(ValueError, match="pitch_deg.*95"):
+    L.LidarConfig(pitch_deg=95.0).validate()
+
+
 def test_noise_and_dropout():
   cfg = L.LidarConfig(azimuth_steps=180, range_noise=0.02, dropout=0.3)
   hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)

@@ -284,6 +284,8 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   assert seen[rows_y < reach - 0.15].any()  # ... which the scans from 2.5 and 3 m do see
   with pytest.raises(SystemExit, match="observe_from"):
     main(["--classifier=unused", "--observe_from=-1"])
+  pitched, _ = approach_observation(heights, size, cell, a, b, 2.0, dataclasses.replace(lid, pitch_deg=10.0), ecfg, scans=1)
+  assert np.asarray(pitched.counts)[rows_y < reach - 0.15].any()  # tilted down, the lidar sees nearer ground
 
 
 def test_corridor_and_ground_spread_against_numpy():
