@@ -18,6 +18,8 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
                                             rollout's edges negative), from the same dataset
   with_pits                                 collected on ``train_pits``: the training terrains plus
                                             trenches and pits of other sizes than the test sets'
+  lidar_pitch20                             the lidar tilted forward by 20 deg (sees the ground from
+                                            0.6 m ahead of the base instead of 2.3 m, and less far)
 Variants that change only training (no_counts, regression, fall_labels) reuse ``base``'s dataset (a
 symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
@@ -43,6 +45,7 @@ VARIANTS = {
     "regression": {"train.loss": "mse"},
     "fall_labels": {"train.label": "fall"},
     "with_pits": {"collect.terrain": "train_pits"},
+    "lidar_pitch20": {"lidar.pitch_deg": 20.0},
 }
 TRAINING_ONLY = ("no_counts", "regression", "fall_labels")
 

@@ -169,6 +169,8 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   pits = AB.variant_config("gpu", "with_pits", tmp_path)  # its own data, from the terrains with pits
   assert pits.collect.terrain == "train_pits" and AB.ordered(["with_pits"]) == ["with_pits"]
   study.validate(pits)
+  tilt = AB.variant_config("tiny", "lidar_pitch20", tmp_path)
+  assert tilt.lidar.pitch_deg == 20.0 and C.config_from_dict(tilt).lidar.pitch_deg == 20.0
   with pytest.raises(SystemExit, match="one --risk_weight"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
   with pytest.raises(SystemExit, match="one --block_threshold"):
