@@ -6,6 +6,10 @@ distance from the robot; an edge belongs to a tile kind when it crosses that kin
 and only flat ones besides.
 
   python -m experiments.hazard_risk --classifier=runs/gpu/studies/all/checkpoints/cnn --fields=16
+
+With ``--observe_from=1,2,3`` each kind's edges are also judged as the lidar of a robot walking
+at them from that far sees them (``approach_observation``), with the share whose observed
+heights show a rise or drop, against the share whose ground has one.
 """
 import argparse
 import dataclasses
@@ -50,8 +54,8 @@ def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cf
   """One edge as a robot walking straight at it sees it: the points of ``scans`` lidar
   revolutions taken from ``distance``, ``distance + step``, ... metres before its first node
   ``a`` on the line through ``b`` (base at the standing height over the ground there, heading
-  along the edge), binned with the last pose's base height as reference. Returns the edge
-  field (the robot's memory then holds only these scans) and the distance to the edge."""
+  along the edge), binned with the last pose's base height as reference: the edge field of a
+  memory that holds only these scans."""
   hf = T.HeightField(heights, size, cell)
   u = (b - a) / jnp.maximum(jnp.linalg.norm(b - a), 1e-6)
   yaw = jnp.arctan2(u[1], u[0])
@@ -65,8 +69,7 @@ def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cf
     return sc.points, sc.valid, pos[2]
 
   pts, ok, z = jax.vmap(one)(back)
-  f = ED.edge_heightfield(pts.reshape(-1, 3), ok.reshape(-1), a, b, z[-1], edge_cfg)
-  return f, distance
+  return ED.edge_heightfield(pts.reshape(-1, 3), ok.reshape(-1), a, b, z[-1], edge_cfg)
 
 
 def corridor_spread(field, a, b, edge_cfg, width=0.3):
@@ -174,7 +177,7 @@ def observed_rows(a, distances, model, graph, fields, dist, cfg, on, kinds):
   def judge(fi, ei, d):
     def one(args):
       f_, e_ = args
-      fld, _ = approach_observation(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_], d, cfg.lidar,
+      fld = approach_observation(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_], d, cfg.lidar,
                                     cfg.edges, a.scans)
       return fld.heights, fld.counts, fld.n_points, corridor_spread(fld, a_xy[e_], b_xy[e_], cfg.edges)
     h, c, n, sp = jax.lax.map(one, (fi, ei), batch_size=32)

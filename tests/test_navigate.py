@@ -269,14 +269,14 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   lid = LI.LidarConfig(azimuth_steps=90, max_range=8.0)
   ecfg = ED.EdgeConfig(half_side=1.0, grid=8)
   a, b = jnp.array([0.5, -1.0]), jnp.array([0.5, 0.0])  # heading +y
-  f, d = approach_observation(heights, size, cell, a, b, 2.0, lid, ecfg, scans=3)
+  f = approach_observation(heights, size, cell, a, b, 2.0, lid, ecfg, scans=3)
   seen = np.asarray(f.counts) > 0
-  assert float(d) == 2.0 and int(f.n_points) > 10 and seen.any()
+  assert int(f.n_points) > 10 and seen.any()
   # flat ground, the reference the base over it: every observed cell at minus the standing height
   np.testing.assert_allclose(np.asarray(f.heights)[seen], -STANDING_HEIGHT, atol=1e-5)
   # one scan, 2 m before a on the line through b: the lowest ray meets the ground only beyond
   # (mount height) / tan(15 deg) of the lidar (mounted behind the base), so the near rows stay empty
-  one, _ = approach_observation(heights, size, cell, a, b, 2.0, lid, ecfg, scans=1)
+  one = approach_observation(heights, size, cell, a, b, 2.0, lid, ecfg, scans=1)
   assert 0 < int(one.n_points) < int(f.n_points)  # the farther scans add points
   mount = STANDING_HEIGHT + LI.LidarConfig().mount[2]
   reach = -1.0 - 2.0 + (mount / np.tan(np.deg2rad(15.0)) + LI.LidarConfig().mount[0])  # y of the nearest ground hit
@@ -286,7 +286,7 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   assert seen[rows_y < reach - 0.15].any()  # ... which the scans from 2.5 and 3 m do see
   with pytest.raises(SystemExit, match="observe_from"):
     main(["--classifier=unused", "--observe_from=-1"])
-  pitched, _ = approach_observation(heights, size, cell, a, b, 2.0, dataclasses.replace(lid, pitch_deg=10.0), ecfg, scans=1)
+  pitched = approach_observation(heights, size, cell, a, b, 2.0, dataclasses.replace(lid, pitch_deg=10.0), ecfg, scans=1)
   assert np.asarray(pitched.counts)[rows_y < reach - 0.15].any()  # tilted down, the lidar sees nearer ground
 
 
