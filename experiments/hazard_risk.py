@@ -50,6 +50,15 @@ def edge_probabilities(model, graph, heights, size, cell, edge_cfg, batch=64):
   return model.predict(h, c, jnp.zeros(h.shape[0]))
 
 
+def kind_edges(on, kind):
+  """(F, E) mask of the edges of a tile kind, from ``on`` (F, samples, E), the family name under
+  each sample of each edge: for "flat", edges on flat tiles only; for a hazard, edges that
+  cross its tiles and only flat ones besides."""
+  if kind == "flat":
+    return (on == "flat").all(1)
+  return (on == kind).any(1) & np.isin(on, ["flat", kind]).all(1)
+
+
 def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cfg, scans=4, step=0.5):
   """One edge as a robot walking straight at it sees it: the points of ``scans`` lidar
   revolutions taken from ``distance``, ``distance + step``, ... metres before its first node
@@ -154,7 +163,7 @@ def main(argv=None):
   on = np.asarray(names)[tiles[:, tr, tc]]  # (F, samples, E) family name under each sample of each edge
   rows = {}
   for kind in ["flat"] + kinds:
-    sel = (on == "flat").all(1) if kind == "flat" else ((on == kind).any(1) & np.isin(on, ["flat", kind]).all(1))
+    sel = kind_edges(on, kind)
     pk = probs[sel]
     rows[kind] = {"edges": int(pk.size), "median_p": float(np.median(pk)) if pk.size else None,
                   **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS}}
@@ -178,7 +187,7 @@ def observed_rows(a, distances, model, graph, fields, dist, cfg, on, kinds):
     def one(args):
       f_, e_ = args
       fld = approach_observation(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_], d, cfg.lidar,
-                                    cfg.edges, a.scans)
+                                 cfg.edges, a.scans)
       return fld.heights, fld.counts, fld.n_points, corridor_spread(fld, a_xy[e_], b_xy[e_], cfg.edges)
     h, c, n, sp = jax.lax.map(one, (fi, ei), batch_size=32)
     return model.predict(h, c, jnp.zeros(h.shape[0])), n, sp
@@ -187,7 +196,7 @@ def observed_rows(a, distances, model, graph, fields, dist, cfg, on, kinds):
 
   out = {}
   for kind in ["flat"] + kinds:
-    sel = (on == "flat").all(1) if kind == "flat" else ((on == kind).any(1) & np.isin(on, ["flat", kind]).all(1))
+    sel = kind_edges(on, kind)
     fi, ei = np.nonzero(sel)
     if fi.size == 0:
       continue
