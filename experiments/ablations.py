@@ -20,6 +20,7 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
                                             trenches and pits of other sizes than the test sets'
   lidar_pitch20                             the lidar tilted forward by 20 deg (sees the ground from
                                             0.6 m ahead of the base instead of 2.3 m, and less far)
+  pits_pitch20                              both: collected on ``train_pits`` with the lidar tilted 20 deg
 Variants that change only training (no_counts, regression, fall_labels) reuse ``base``'s dataset (a
 symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
@@ -46,6 +47,7 @@ VARIANTS = {
     "fall_labels": {"train.label": "fall"},
     "with_pits": {"collect.terrain": "train_pits"},
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
+    "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
 TRAINING_ONLY = ("no_counts", "regression", "fall_labels")
 

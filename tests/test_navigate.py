@@ -171,6 +171,8 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   study.validate(pits)
   tilt = AB.variant_config("tiny", "lidar_pitch20", tmp_path)
   assert tilt.lidar.pitch_deg == 20.0 and C.config_from_dict(tilt).lidar.pitch_deg == 20.0
+  both = AB.variant_config("tiny", "pits_pitch20", tmp_path)
+  assert both.collect.terrain == "train_pits" and both.lidar.pitch_deg == 20.0
   with pytest.raises(SystemExit, match="one --risk_weight"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
   with pytest.raises(SystemExit, match="one --block_threshold"):
