@@ -8,7 +8,10 @@
 #    risk weight (NAV_WEIGHTS, default 20,100) and block threshold (NAV_THRESHOLDS, 0.5,0.1), every pair.
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
-# metrics.json, report.md, figures), nav_fall.json, nav_fall.log.
+# metrics.json, report.md, figures), nav_<variant>.json, nav_<variant>.log.
+# The next run owed (issue 9; the best CPU-sized preview, session 16):
+#   VARIANTS=pits_pitch20 MODELS=cnn NAV_ENVS=1024 NAV_VARIANT=pits_pitch20 NAV_WEIGHTS=20,100 \
+#     NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 set -o pipefail
 out=$1
 root=${ROOT:-runs/abl}
