@@ -4,7 +4,7 @@
 # 1. experiments.ablations on the gpu preset cut to one call (2048 envs, 3 + 1 chunks, 10
 #    epochs): base, fall_labels (fall-only labels), no_counts (without the point-count channel:
 #    rescnn reads it) and regression (cost regression), all on base's dataset.
-# 2. (NAV_ENVS > 0) navigation on nav_test with fall_labels' CNN: naive and a sweep of the
+# 2. (NAV_ENVS > 0) navigation on nav_test with NAV_VARIANT's CNN (default fall_labels): naive and a sweep of the
 #    risk weight (NAV_WEIGHTS, default 20,100) and block threshold (NAV_THRESHOLDS, 0.5,0.1), every pair.
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
