@@ -1,0 +1,130 @@
+"""Pool navigation runs of several seeds and compare two planners on the paired rollouts.
+
+  python -m experiments.nav_pool --runs runs/nav_s0,runs/nav_s1,runs/nav_s2 --planner superedge
+  python -m experiments.nav_pool --runs ... --planner superedge_w20 --out pooled.json
+
+``--runs``: the ``--resume_dir`` folders of ``experiments.navigate`` runs that differ only in
+``--seed`` (and ``--envs``, ``--env_chunks``); each holds every planner's per-env records (``<planner>.<env chunk>.json``).
+The baseline's and the planner's rollout 0 of one env share terrain, start and goal, so the
+two are compared as pairs: the pooled summary of each (as navigate's), Wilson 95% intervals
+of the success and fall rates, the planner-to-baseline ratio of both rates with a paired
+bootstrap 95% interval over envs, and exact McNemar p-values of the fall and success pairs.
+"""
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from experiments.common import write_json
+from experiments.navigate import summarize
+from superedge_jax import collect as C
+from superedge_jax import nav_stats as NS
+
+
+def load_records(run_dir, planner):
+  """The env-chunk records of one planner in one run folder, in chunk order, and their config."""
+  d = Path(run_dir)
+  files = sorted(d.glob(f"{planner}.*.json"), key=lambda f: int(f.name.rsplit(".", 2)[1]))
+  files = [f for f in files if f.name.rsplit(".", 2)[1].isdigit()]
+  if not files:
+    raise FileNotFoundError(f"no records of planner {planner!r} in {d} (expected {planner}.0.json)")
+  saved = [json.loads(f.read_text()) for f in files]
+  chunks = [int(f.name.rsplit(".", 2)[1]) for f in files]
+  if chunks != list(range(len(files))):
+    raise ValueError(f"planner {planner!r} in {d} has env chunks {chunks}, not 0..{len(files) - 1}")
+  cfgs = [s["config"] for s in saved]
+  if any(c != cfgs[0] for c in cfgs):
+    raise ValueError(f"planner {planner!r} in {d}: its env chunks were written under different configs")
+  n_chunks = cfgs[0].get("env_chunks", 1)
+  if len(files) != n_chunks:
+    raise ValueError(f"planner {planner!r} in {d} has {len(files)} of its {n_chunks} env chunks: the run is unfinished")
+  return [s["result"] for s in saved], cfgs[0]
+
+
+# what may differ between pooled runs: which rollouts they sample, not how they run
+_SAMPLE_KEYS = ("seed", "envs", "env_chunks")
+
+
+def _setting(cfg):  # what must agree between a run's planners (everything but the planner's own knobs)
+  return {k: v for k, v in cfg.items() if k not in ("risk_weight", "block_threshold")}
+
+
+def _graph_edges(run_dir, planner) -> int:
+  """The graph's edge count from a planner's summary in a run folder (0 when it has none)."""
+  f = Path(run_dir) / f"{planner}.json"
+  return int(json.loads(f.read_text())["result"]["graph_edges"]) if f.exists() else 0
+
+
+def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000) -> dict:
+  """Pooled, paired comparison of ``planner`` against ``baseline`` over ``run_dirs``."""
+  if not run_dirs:
+    raise ValueError("nav_pool needs at least one run folder")
+  recs = {baseline: [], planner: []}
+  seen, ref = {}, None
+  for d in run_dirs:
+    base_rec, base_cfg = load_records(d, baseline)
+    plan_rec, plan_cfg = load_records(d, planner)
+    if _setting(base_cfg) != _setting(plan_cfg):
+      raise ValueError(f"{d}: {baseline!r} and {planner!r} ran under different settings "
+                       f"({_setting(base_cfg)} against {_setting(plan_cfg)})")
+    s = base_cfg["seed"]
+    if s in seen:
+      raise ValueError(f"{d} and {seen[s]} are both seed {s}: their rollouts are the same ones, pooled twice")
+    seen[s] = d
+    other = {k: v for k, v in plan_cfg.items() if k not in _SAMPLE_KEYS}
+    if ref is None:
+      ref = (d, other)
+    elif other != ref[1]:
+      raise ValueError(f"{d} differs from {ref[0]} in more than the seed and env count: {other} against {ref[1]}")
+    recs[baseline] += base_rec
+    recs[planner] += plan_rec
+  out = {k: np.concatenate([np.asarray(r["outcome"], np.int32) for r in v]) for k, v in recs.items()}
+  if out[baseline].size != out[planner].size:
+    raise ValueError(f"{baseline!r} has {out[baseline].size} rollouts and {planner!r} {out[planner].size}: not paired")
+  res = {"runs": [str(d) for d in run_dirs], "seeds": sorted(seen), "baseline": baseline, "planner": planner,
+         "setting": ref[1], "summary": {}}
+  for k, v in recs.items():
+    sm = summarize(v, _graph_edges(run_dirs[0], k))
+    n = int(out[k].size)
+    sm["success_interval"] = NS.wilson_interval(int((out[k] == C.GOAL).sum()), n)
+    sm["fall_interval"] = NS.wilson_interval(int((out[k] == C.FELL).sum()), n)
+    res["summary"][k] = sm
+  for name, code in (("fall", C.FELL), ("success", C.GOAL)):
+    a, b = out[baseline] == code, out[planner] == code
+    res[f"{name}_ratio"] = NS.paired_bootstrap_ratio(a, b, seed=seed, n_boot=n_boot)
+    res[f"{name}_mcnemar"] = NS.mcnemar_exact(a, b)
+  return res
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--runs", required=True, help="comma-separated navigate --resume_dir folders, one per seed")
+  ap.add_argument("--planner", default="superedge", help="the planner's name in those folders (e.g. superedge_w20)")
+  ap.add_argument("--baseline", default="naive")
+  ap.add_argument("--boot", type=int, default=10000, help="bootstrap resamples")
+  ap.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+  ap.add_argument("--out", default=None)
+  a = ap.parse_args(argv)
+  runs = [r for r in a.runs.split(",") if r]
+  res = pool(runs, a.planner, a.baseline, seed=a.seed, n_boot=a.boot)
+  n = res["summary"][a.baseline]["rollouts"]
+  print(f"{len(runs)} runs (seeds {res['seeds']}), {n} paired rollouts")
+  for k in (a.baseline, a.planner):
+    s = res["summary"][k]
+    lo, hi = s["success_interval"]
+    flo, fhi = s["fall_interval"]
+    print(f"{k:>16s}: success {s['success_rate']:.3f} [{lo:.3f}, {hi:.3f}]  falls {s['fall_rate']:.3f} "
+          f"[{flo:.3f}, {fhi:.3f}]  stuck {s['stuck_rate']:.3f}  timeout {s['timeout_or_running_rate']:.3f}")
+  for name in ("fall", "success"):
+    r, m = res[f"{name}_ratio"], res[f"{name}_mcnemar"]
+    iv = f"[{r['low']:.2f}, {r['high']:.2f}]" if r["low"] is not None else "[undefined]"
+    ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "undefined"
+    print(f"{name} ratio {a.planner}/{a.baseline} {ratio} {iv}; McNemar: {m['only_first']} only {a.baseline}, "
+          f"{m['only_second']} only {a.planner}, p = {m['p_value']:.2g}")
+  if a.out:
+    write_json(a.out, res)
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,91 @@
+"""Paired statistics of navigation outcomes, and pooling navigate runs of several seeds."""
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from experiments import nav_pool
+from superedge_jax import collect as C
+from superedge_jax import nav_stats as NS
+
+
+@pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (10, 10), (17, 64), (41, 128)])
+def test_wilson_interval_matches_scipy(k, n):
+  ref = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+  np.testing.assert_allclose(NS.wilson_interval(k, n), (ref.low, ref.high), atol=1e-6)
+
+
+def test_mcnemar_exact_matches_scipys_binomial_test():
+  rng = np.random.default_rng(3)
+  for _ in range(5):
+    a, b = rng.random(80) < 0.4, rng.random(80) < 0.2
+    m = NS.mcnemar_exact(a, b)
+    assert (m["only_first"], m["only_second"]) == (int((a & ~b).sum()), int((~a & b).sum()))
+    ref = stats.binomtest(m["only_first"], m["only_first"] + m["only_second"], 0.5).pvalue
+    assert m["p_value"] == pytest.approx(ref, rel=1e-9)
+  assert NS.mcnemar_exact([True, False], [True, False])["p_value"] == 1.0  # no discordant pair
+
+
+def test_paired_bootstrap_ratio():
+  a = np.array([1, 1, 1, 1, 0, 0, 0, 0, 1, 1], bool)
+  b = np.array([1, 0, 0, 0, 0, 0, 0, 0, 1, 0], bool)
+  r = NS.paired_bootstrap_ratio(a, b, seed=1, n_boot=2000)
+  assert r["ratio"] == pytest.approx(2 / 6)
+  assert r["low"] <= r["ratio"] <= r["high"] and 0 <= r["low"] and r["high"] <= 1  # b only where a
+  assert r == NS.paired_bootstrap_ratio(a, b, seed=1, n_boot=2000)  # the seed fixes it
+  none = NS.paired_bootstrap_ratio(np.zeros(4, bool), np.ones(4, bool), n_boot=10)
+  assert none["ratio"] is None and none["undefined_resamples"] == 10
+
+
+def test_bad_inputs_name_the_values():
+  with pytest.raises(ValueError, match="k=5, n=4"):
+    NS.wilson_interval(5, 4)
+  with pytest.raises(ValueError, match="3 and 2"):
+    NS.mcnemar_exact([1, 0, 1], [1, 0])
+  with pytest.raises(ValueError, match="n_boot"):
+    NS.paired_bootstrap_ratio([1], [1], n_boot=0)
+
+
+def _run(d, seed, naive, superedge, chunks=1, **extra):
+  """A navigate resume folder with hand-made per-env outcomes, in ``chunks`` env chunks."""
+  d.mkdir()
+  cfg = {"classifier": "c", "terrain": "nav_test", "envs": len(naive), "replans": 60, "seed": seed,
+         "env_chunks": chunks, **extra}
+  for name, out, more in (("naive", naive, {}), ("superedge", superedge, {"risk_weight": 20.0, "block_threshold": 0.5})):
+    for c, part in enumerate(np.array_split(np.asarray(out), chunks)):
+      rec = {"outcome": part.tolist(), "end_time": [10.0] * part.size, "walked": [5.0] * part.size,
+             "evaluations_sum": 30.0 * part.size, "evaluations_count": part.size, "wall_s": 1.0}
+      (d / f"{name}.{c}.json").write_text(json.dumps({"config": {**cfg, **more}, "result": rec}))
+  return d
+
+
+G, F, S, T = C.GOAL, C.FELL, C.STUCK, C.TIMEOUT
+
+
+def test_pool_counts_and_pairs_over_seeds(tmp_path):
+  r0 = _run(tmp_path / "s0", 0, [F, F, G, S], [G, T, G, S])
+  r1 = _run(tmp_path / "s1", 1, [F, G, F, F, S, G], [F, G, G, T, S, G], chunks=2)
+  res = nav_pool.pool([r0, r1], "superedge", n_boot=200)
+  nv, se = res["summary"]["naive"], res["summary"]["superedge"]
+  assert nv["rollouts"] == se["rollouts"] == 10 and res["seeds"] == [0, 1]
+  assert nv["fall_rate"] == pytest.approx(5 / 10) and se["fall_rate"] == pytest.approx(1 / 10)
+  assert nv["success_rate"] == pytest.approx(3 / 10) and se["success_rate"] == pytest.approx(5 / 10)
+  assert res["fall_ratio"]["ratio"] == pytest.approx(0.2)
+  assert (res["fall_mcnemar"]["only_first"], res["fall_mcnemar"]["only_second"]) == (4, 0)
+  assert (res["success_mcnemar"]["only_first"], res["success_mcnemar"]["only_second"]) == (0, 2)
+  assert nv["fall_interval"] == NS.wilson_interval(5, 10)
+
+
+def test_pool_refuses_runs_that_are_not_independent_seeds_of_one_setting(tmp_path):
+  r0 = _run(tmp_path / "a", 0, [F, G], [G, G])
+  with pytest.raises(ValueError, match="both seed 0"):
+    nav_pool.pool([r0, _run(tmp_path / "b", 0, [F, G], [G, G])], "superedge")
+  with pytest.raises(ValueError, match="more than the seed and env count"):
+    nav_pool.pool([r0, _run(tmp_path / "c", 1, [F, G], [G, G], replans=30)], "superedge")
+  with pytest.raises(FileNotFoundError, match="superedge_w4"):
+    nav_pool.pool([r0], "superedge_w4")
+  part = _run(tmp_path / "d", 2, [F, G, G, G], [G, G, G, G], chunks=2)
+  (part / "superedge.1.json").unlink()
+  with pytest.raises(ValueError, match="1 of its 2 env chunks"):
+    nav_pool.pool([part], "superedge")
