@@ -27,17 +27,17 @@ from superedge_jax import scene as S
 from superedge_jax.locomotion import env as E
 
 
-def bench(policy, n_envs, lidar_every, azimuths, repeats):
+def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="tiered"):
   base = C.CollectConfig()
   cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every,
-                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths))
+                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method))
   col = C.make_collector(policy, cfg)
   P = col.parts
   n_ctrl = cfg.control_per_replan
   n_sub = E.EnvConfig().n_substeps  # the collector's physics substeps per control step
   keys = jax.random.split(jax.random.key(0), n_envs)
   fresh = jax.jit(jax.vmap(lambda k: P["fresh"](k, 0)[0]))
-  lidar = jax.jit(jax.vmap(P["lidar"]))
+  lidar = jax.jit(P["lidar_batch"])  # every env's scan: vmapped, or pooled (lidar.method)
   plan = jax.jit(jax.vmap(lambda s: P["plan"](s)[0]))
 
   def period(s):
@@ -65,7 +65,7 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats):
   per_replan["control_minus_physics"] = rows["control"][1] - rows["physics"][1]
   per_replan["control_minus_physics_walking"] = rows["control"][1] - rows["physics_walking"][1]
   per_replan["stages_sum"] = stages
-  return {"envs": n_envs, "lidar_every": lidar_every, "rays_per_scan": cfg.lidar.rays_per_scan,
+  return {"envs": n_envs, "lidar_every": lidar_every, "lidar_method": lidar_method, "rays_per_scan": cfg.lidar.rays_per_scan,
           "control_steps_per_replan": n_ctrl, "seconds_per_replan": per_replan,
           "compile_s": {k: v[0] for k, v in rows.items()},
           "share_of_stages": {k: per_replan[k] / stages for k in ("fresh", "lidar", "plan", "control")},
@@ -78,10 +78,11 @@ def main(argv=None):
   ap.add_argument("--lidar_every", type=int, default=25)
   ap.add_argument("--azimuths", type=int, default=180)
   ap.add_argument("--repeats", type=int, default=3)
+  ap.add_argument("--lidar_method", default="tiered", help="the lidar caster (tiered, pooled, compact, ...)")
   args, info, policy = start_policy_bench(ap, argv)
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:
-    r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats)
+    r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats, args.lidar_method)
     rows.append(r)
     sec = r["seconds_per_replan"]
     print(f"envs={n:5d} per replan period (s): " + "  ".join(f"{k} {v:.4f}" for k, v in sec.items())

@@ -23,7 +23,7 @@ from superedge_jax import terrain as T
 
 # --variants name -> (LidarConfig.method, skip_blocks)
 VARIANTS = {"skip": ("traverse", True), "plain": ("traverse", False), "columns": ("columns", True),
-            "compact": ("compact", True), "tiered": ("tiered", True)}
+            "compact": ("compact", True), "tiered": ("tiered", True), "pooled": ("pooled", True)}
 
 
 def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method="traverse", max_range=15.0):
@@ -39,9 +39,8 @@ def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method=
 
   def scan_all(k, h, p, q):
     keys = jax.random.split(k, h.shape[0])
-    f = lambda kk, hh, pp, qq: L.scan(kk, T.HeightField(hh, cfg.size, cfg.cell), pp, qq, lcfg,
-                                      floor=cfg.z_min - cfg.base_depth, skip_blocks=skip_blocks)
-    s = jax.vmap(f)(keys, h, p, q)
+    s = L.scan_batch(keys, T.HeightField(h, cfg.size, cfg.cell), p, q, lcfg, floor=cfg.z_min - cfg.base_depth,
+                     skip_blocks=skip_blocks)  # every env's scan: vmapped, or pooled
     return s.valid.sum(), s.points
 
   fn = jax.jit(scan_all)

@@ -170,7 +170,8 @@ class Collector(NamedTuple):
   run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state)
   label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
   # the loop's per-env stages, unjitted, for profiling (experiments/bench_collect_parts.py):
-  # fresh(key, rid) -> (EnvState, RolloutRecord); lidar(s) -> s; plan(s) -> (s, EdgeRecord);
+  # fresh(key, rid) -> (EnvState, RolloutRecord); lidar(s) -> s (one env's scan), lidar_batch(s)
+  # -> s (every env's, batched: how the loop scans); plan(s) -> (s, EdgeRecord);
   # control(s) -> s (one control step: pursuit, policy, substeps, end rules)
   parts: dict = None
 
@@ -275,6 +276,15 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     mem = ME.insert(s.memory, sc_.points, sc_.valid & s.alive, mem_cfg)
     return s.replace(memory=mem, key=k)
 
+  def lidar_batch(s: EnvState):  # every env's scan (the same as vmap(lidar); "pooled" casts them together)
+    if cfg.lidar.method != "pooled":
+      return jax.vmap(lidar)(s)
+    ks = jax.vmap(jax.random.split)(s.key)
+    hfs = jax.vmap(terrain_of)(s)
+    sc_ = LI.scan_batch(ks[:, 1], hfs, s.data.qpos[:, :3], s.data.qpos[:, 3:7], cfg.lidar, floor)
+    mem = jax.vmap(lambda m, p, v, a: ME.insert(m, p, v & a, mem_cfg))(s.memory, sc_.points, sc_.valid, s.alive)
+    return s.replace(memory=mem, key=ks[:, 0])
+
   def control(s: EnvState):
     d = s.data
     pose = jnp.stack([d.qpos[0], d.qpos[1], yaw_of(d.qpos[3:7])])
@@ -319,9 +329,11 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     s = control_steps(s)
     return sample(s, was_alive)
 
-  def lidar_period(s, _):
-    s = lidar(s)
-    return jax.lax.scan(sample_period, s, None, length=n_sample)
+  def sample_periods(s):  # every env's sample periods of one lidar period
+    return jax.vmap(lambda x: jax.lax.scan(sample_period, x, None, length=n_sample))(s)
+
+  def lidar_period(s, _):  # all envs: the scans at the batch level, the rest per env
+    return sample_periods(lidar_batch(s))
 
   def end_record(s: EnvState, tables):
     # envs whose rollout ended: record its outcome (the next one starts at this replan)
@@ -332,15 +344,15 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     walked = walked.at[s.rid].set(jnp.where(ended, s.walked, walked[s.rid]))
     return outcomes, end_t, walked
 
-  def period(s: EnvState):
+  def period(s: EnvState):  # all envs, one replan period
     # the first lidar period: scan, then plan on the memory including that scan
-    s = lidar(s)
-    s, edges = plan(s)
-    s, samples = jax.lax.scan(sample_period, s, None, length=n_sample)
-    samples = jax.tree.map(lambda x: x[None], samples)
+    s = lidar_batch(s)
+    s, edges = jax.vmap(plan)(s)
+    s, samples = sample_periods(s)
+    samples = jax.tree.map(lambda x: x[:, None], samples)  # (envs, lidar periods, samples, ...)
     if n_lidar > 1:
       s, rest = jax.lax.scan(lidar_period, s, None, length=n_lidar - 1)
-      samples = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), samples, rest)
+      samples = jax.tree.map(lambda a, b: jnp.concatenate([a, jnp.swapaxes(b, 0, 1)], 1), samples, rest)
     return s, (edges, samples)
 
   def fresh_for(s: EnvState, i):  # env s's next rollout, drawn at replan i
@@ -380,7 +392,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     started = ~s.alive
     tables = jax.vmap(end_record)(s, tables)
     s, roll_new = (reset_ended_envs if block else reset_every_env)(s, i)
-    s, (edges, samples) = jax.vmap(period)(s)
+    s, (edges, samples) = period(s)
     return (s, tables), (edges, samples, roll_new, started)
 
   def finish(s, tables, edges, samples, rolls, started, roll0):  # one env, after the chunk
@@ -433,7 +445,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   def label(edges, samples, rolls):
     return jax.lax.map(lambda x: label_env(*x), (edges, samples, rolls), batch_size=min(cfg.num_envs, 64))
 
-  parts = {"fresh": fresh, "lidar": lidar, "plan": plan, "control": control}
+  parts = {"fresh": fresh, "lidar": lidar, "lidar_batch": lidar_batch, "plan": plan, "control": control}
   return Collector(cfg, scene, graph, dist, run_chunk, label, parts)
 
 

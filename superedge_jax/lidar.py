@@ -276,6 +276,12 @@ def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, m
   (to the end). Smaller batches for the rarer, longer rays keep the lanes that wait on the
   longest ray few (see :func:`tiered_levels`)."""
   n = directions.shape[0]
+  levels = _check_levels(n, first_iters, batch, levels)
+  return _compacted(lambda e: (hf, bounds), jnp.zeros((n,), jnp.int32), origins, directions, min_range,
+                    max_range, skip_blocks, first_iters, levels)
+
+
+def _check_levels(n, first_iters, batch, levels):
   if levels is None:
     levels = ((int(batch) if batch else max(1, -(-n // 8)), None),)
   levels = tuple((int(b), None if c is None else int(c)) for b, c in levels)
@@ -285,12 +291,34 @@ def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, m
   caps = [first_iters] + [c for _, c in levels[:-1]]
   if any(b <= a for a, b in zip(caps, caps[1:])):
     raise ValueError(f"compact lidar level caps must grow past first_iters={first_iters}, got levels={levels}")
-  ray, w = jax.vmap(lambda o, v: _walk_start(hf, bounds, o, v, min_range, max_range))(origins, directions)
-  w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks, first_iters))(ray, w)
+  return levels
+
+
+def _compacted(view, env, origins, directions, min_range, max_range, skip_blocks, first_iters, levels):
+  """The compacted traversal of rays ``(N, 3)``; ray i sees the field ``view(env[i])``, a
+  ``(HeightField, HitBounds)`` pair (one field for :func:`cast_rays_compact`, the field of
+  the ray's env for :func:`cast_rays_pooled`)."""
+  n = directions.shape[0]
+
+  def start(e, o, v):
+    h, b = view(e)
+    return _walk_start(h, b, o, v, min_range, max_range)
+
+  def walk(cap):
+    def one(e, r_, w_):
+      h, b = view(e)
+      return _walk(h, b, r_, w_, skip_blocks, cap)
+    return jax.vmap(one)
+
+  def live(e, r_, w_):
+    return _walk_live(view(e)[0], r_, w_)
+
+  ray, w = jax.vmap(start)(env, origins, directions)
+  w = walk(first_iters)(env, ray, w)
 
   for size, cap in levels:
     size = min(size, n)
-    pending = jax.vmap(lambda r_, w_: _walk_live(hf, r_, w_))(ray, w)
+    pending = jax.vmap(live)(env, ray, w)
     if cap is not None:
       pending = pending & (w.i < cap)
 
@@ -298,14 +326,68 @@ def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, m
       w, pending = s
       idx = jnp.nonzero(pending, size=size, fill_value=n)[0]
       take = jnp.minimum(idx, n - 1)
-      sub_ray = jax.tree.map(lambda a: a[take], ray)
-      sub_w = jax.vmap(lambda r_, w_: _walk(hf, bounds, r_, w_, skip_blocks, cap))(
-          sub_ray, jax.tree.map(lambda a: a[take], w))
+      sub_w = walk(cap)(env[take], jax.tree.map(lambda a: a[take], ray), jax.tree.map(lambda a: a[take], w))
       w = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), w, sub_w)
       return w, pending.at[idx].set(False, mode="drop")
 
     w = jax.lax.while_loop(lambda s: jnp.any(s[1]), one_batch, (w, pending))[0]
   return jax.vmap(lambda r_, w_: _walk_finish(r_, w_, min_range, max_range))(ray, w)
+
+
+class _EnvRows:
+  """Indexing view of env ``e``'s slice of a batched array: ``v[i, j]`` is ``a[e, i, j]``
+  (one gather, with ``e`` traced per ray), so rays of many envs share one batched field."""
+
+  def __init__(self, a, e):
+    self.a, self.e = a, e
+
+  @property
+  def shape(self):
+    return self.a.shape[1:]
+
+  def __getitem__(self, idx):
+    return self.a[(self.e,) + tuple(idx)]
+
+
+def pooled_levels(n: int):
+  """The ``"pooled"`` caster's levels for ``n`` rays in all (every env's): no first pass,
+  then half of the rays to 8 iterations, a quarter to 16, a twelfth to 32, a sixty-fourth
+  to the end. Over the rays of many envs these fractions are averages (on 64 train fields
+  at random poses, 40-45% of the rays were live at the start, 15-17% outlived 8
+  iterations, 5-6% 16 and under 1% 32), not the worst env's as in a per-env caster."""
+  q = lambda d: max(1, -(-n // d))
+  return ((q(2), 8), (q(4), 16), (q(12), 32), (q(64), None))
+
+
+def cast_rays_pooled(hfs: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
+                     skip_blocks: bool = True, first_iters: int = 0, levels=None):
+  """:func:`cast_rays` of many envs at once, their rays compacted together: ``hfs`` holds one
+  field per env (data ``(E, rows, cols)``), ``origins`` ``(E, 3)`` or ``(E, N, 3)``,
+  ``directions`` ``(E, N, 3)``; returns ``(E, N)`` distances, equal to :func:`cast_ray`'s.
+
+  A per-env compacted caster under ``vmap`` gathers each env's slow rays in batches sized
+  for that env, and the batch loop runs as often as the worst env needs; here the slow rays
+  of all envs are gathered together (``levels``, default :func:`pooled_levels` of the
+  ``E * N`` rays), so the batches follow the average env. Each ray reads its own env's
+  field and bounds. On several devices the gathers cross the env shards: meant for one."""
+  data = jnp.asarray(hfs.data, jnp.float32)
+  if data.ndim != 3 or jnp.ndim(directions) != 3 or directions.shape[0] != data.shape[0]:
+    raise ValueError(f"cast_rays_pooled needs fields (E, rows, cols) and directions (E, N, 3) of one E, got "
+                     f"{tuple(data.shape)} and {tuple(jnp.shape(directions))}")
+  n_env, n = directions.shape[:2]
+  b = jax.vmap(lambda d: hit_bounds(HeightField(data=d, size=hfs.size, cell=hfs.cell), floor))(data)
+  env = jnp.repeat(jnp.arange(n_env, dtype=jnp.int32), n)
+  origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32).reshape(n_env, -1, 3), directions.shape)
+
+  def view(e):
+    return (HeightField(data=_EnvRows(data, e), size=hfs.size, cell=hfs.cell),
+            HitBounds(b.z_floor[e], b.z_top[e], _EnvRows(b.block_max, e)))
+
+  total = n_env * n
+  levels = _check_levels(total, first_iters, 0, pooled_levels(total) if levels is None else levels)
+  d = _compacted(view, env, origins.reshape(total, 3), jnp.asarray(directions, jnp.float32).reshape(total, 3),
+                 min_range, max_range, skip_blocks, first_iters, levels)
+  return d.reshape(n_env, n)
 
 
 def tiered_levels(n: int, first_iters: int = 16):
@@ -376,7 +458,7 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
   return _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range)
 
 
-METHODS = ("traverse", "columns", "compact", "tiered")
+METHODS = ("traverse", "columns", "compact", "tiered", "pooled")
 
 
 def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
@@ -385,12 +467,17 @@ def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100
   ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit), ``"columns"``
   (:func:`cast_ray_columns`, a fixed amount of work per ray), ``"compact"``
   (:func:`cast_rays_compact`, the traversal with the slow rays gathered) or ``"tiered"``
-  (the same, gathered in shrinking batches by :func:`tiered_levels`); all agree exactly."""
+  (the same, gathered in shrinking batches by :func:`tiered_levels`) or ``"pooled"``
+  (:func:`cast_rays_pooled`; its gathering pays over many envs' rays at once, see
+  :func:`scan_batch`); all agree exactly."""
   if method not in METHODS:
     raise ValueError(f"lidar method must be one of {METHODS}, got {method!r}")
-  b = hit_bounds(hf, floor)
   origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32), jnp.shape(directions))
   directions = jnp.asarray(directions, jnp.float32)
+  if method == "pooled":
+    one_env = HeightField(data=jnp.asarray(hf.data)[None], size=hf.size, cell=hf.cell)
+    return cast_rays_pooled(one_env, origins[None], directions[None], min_range, max_range, floor, skip_blocks)[0]
+  b = hit_bounds(hf, floor)
   if method == "compact":
     return cast_rays_compact(hf, b, origins, directions, min_range, max_range, skip_blocks)
   if method == "tiered":
@@ -424,7 +511,8 @@ class LidarConfig:
                                   # look down; ANYmal C's lidar sits level, 0)
   method: str = "tiered"          # ray caster: "tiered" (traversal, slow rays gathered after a few
                                   # steps in shrinking batches), "compact" (the same in one batch size),
-                                  # "traverse" (cell by cell) or "columns" (fixed work per ray)
+                                  # "traverse" (cell by cell), "columns" (fixed work per ray) or
+                                  # "pooled" (as tiered, the slow rays of all envs gathered together)
 
   def validate(self):
     if self.channels < 1 or self.azimuth_steps < 1:
@@ -465,17 +553,15 @@ class Scan(NamedTuple):
   distance: jax.Array  # (N,) measured range (MISS where no return)
 
 
-def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None,
-         skip_blocks: bool = True) -> Scan:
-  """One revolution from the lidar mounted on a base at ``base_pos``/``base_quat`` (w, x, y, z).
-
-  The revolution is taken as instantaneous at the current pose (the base moves a few cm
-  during a 0.1 s revolution at walking speed; motion distortion is not modelled).
-  """
+def _pose_rays(base_pos, base_quat, cfg: LidarConfig):
+  """The scan's origin (3,) and world-frame ray directions (N, 3) at a base pose."""
   R = quat_to_mat(jnp.asarray(base_quat, jnp.float32))
   origin = jnp.asarray(base_pos, jnp.float32) + R @ jnp.asarray(cfg.mount, jnp.float32)
-  dirs = jnp.asarray(scan_directions(cfg)) @ R.T
-  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks, cfg.method)
+  return origin, jnp.asarray(scan_directions(cfg)) @ R.T
+
+
+def _returns(key, origin, dirs, dist, cfg: LidarConfig) -> Scan:
+  """Range noise and dropout applied to exact distances, and the returns as points."""
   k_noise, k_drop = jax.random.split(key)
   hit = dist >= 0
   noisy = dist + cfg.range_noise * jax.random.normal(k_noise, dist.shape)
@@ -484,3 +570,28 @@ def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None
   measured = jnp.where(valid, noisy, MISS)
   points = origin + dirs * jnp.where(valid, noisy, 0.0)[:, None]
   return Scan(points, valid, measured)
+
+
+def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None,
+         skip_blocks: bool = True) -> Scan:
+  """One revolution from the lidar mounted on a base at ``base_pos``/``base_quat`` (w, x, y, z).
+
+  The revolution is taken as instantaneous at the current pose (the base moves a few cm
+  during a 0.1 s revolution at walking speed; motion distortion is not modelled).
+  """
+  origin, dirs = _pose_rays(base_pos, base_quat, cfg)
+  dist = cast_rays(hf, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks, cfg.method)
+  return _returns(key, origin, dirs, dist, cfg)
+
+
+def scan_batch(keys, hfs: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None,
+               skip_blocks: bool = True) -> Scan:
+  """:func:`scan` of E envs (keys (E,), fields (E, rows, cols), poses (E, 3) / (E, 4)), the
+  same as ``jax.vmap(scan)``; with ``cfg.method == "pooled"`` the rays of all envs are
+  cast together (:func:`cast_rays_pooled`)."""
+  if cfg.method != "pooled":
+    return jax.vmap(lambda k, d, p, q: scan(k, HeightField(data=d, size=hfs.size, cell=hfs.cell), p, q, cfg,
+                                            floor, skip_blocks))(keys, hfs.data, base_pos, base_quat)
+  origin, dirs = jax.vmap(lambda p, q: _pose_rays(p, q, cfg))(base_pos, base_quat)
+  dist = cast_rays_pooled(hfs, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks)
+  return jax.vmap(lambda k, o, v, d: _returns(k, o, v, d, cfg))(keys, origin, dirs, dist)

@@ -134,11 +134,13 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
       assert (s_cost[e][m] > 0).sum() == (1 if out[e, r] == C.FELL else 0)
 
 
-def test_resetting_only_the_ended_envs_equals_every_env_drawing(standing):
+def test_ended_env_resets_and_pooled_scans_equal_every_env_drawing_and_per_env_scans(standing):
   # CFG draws terrains only for the envs whose rollout ended, one env a block (2 envs: up to
-  # two blocks a replan); reset_fraction=0 (the default) draws for every env and keeps the
-  # draws of the ended ones: the same chunk
-  every = C.make_collector(_stand, dataclasses.replace(CFG, reset_fraction=0.0), DIST)
+  # two blocks a replan), and scans each env with the per-env tiered caster; reset_fraction=0
+  # (the default) draws for every env and keeps the draws of the ended ones, and the pooled
+  # caster casts both envs' rays together at the batch level: the same chunk
+  every = C.make_collector(_stand, dataclasses.replace(CFG, reset_fraction=0.0, lidar=dataclasses.replace(
+      CFG.lidar, method="pooled")), DIST)
   key = jax.random.key(5)
   a, b = standing.run_chunk(key), every.run_chunk(key)
   # every env's first rollout ended and the next one started (both at one replan: two blocks)

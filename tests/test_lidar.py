@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -172,11 +174,39 @@ def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
     ref = np.asarray(L.cast_rays(rough, o2, v2, lo, hi))
     col = np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="columns"))
     np.testing.assert_allclose(col, ref, atol=1e-5)
-    for m in ("compact", "tiered"):
+    for m in ("compact", "tiered", "pooled"):
       np.testing.assert_allclose(np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method=m)), ref, atol=1e-5)
   np.testing.assert_allclose(np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0, method="columns")), t, atol=1e-5)
   with pytest.raises(ValueError, match="method"):
     L.cast_rays(hf, o, v, method="march")
+
+
+def test_pooled_caster_reads_each_rays_own_field_in_small_batches():
+  """Three different fields (flat, rough, rough): the pooled caster, with tiny batches that
+  send rays of all three envs through many gathered batches together, gives each ray its
+  own field's traversal distance; scan_batch pooled equals vmapped per-env scans."""
+  fields = [T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell), _terrain(3), _terrain(4)]
+  rng = np.random.default_rng(8)
+  o, v = zip(*[_random_rays(rng, f, 600) for f in fields])
+  n = min(len(x) for x in o)
+  o, v = np.stack([x[:n] for x in o]), np.stack([x[:n] for x in v])
+  ref = np.stack([np.asarray(L.cast_rays(f, oo, vv, 0.3, 8.0)) for f, oo, vv in zip(fields, o, v)])
+  hfs = T.HeightField(jnp.stack([f.data for f in fields]), CFG.size, CFG.cell)
+  for levels in (None, ((7, 3), (5, 9), (3, None))):
+    got = np.asarray(jax.jit(lambda o, v: L.cast_rays_pooled(hfs, o, v, 0.3, 8.0, levels=levels))(o, v))
+    np.testing.assert_allclose(got, ref, atol=1e-5)
+  assert (ref[1:] >= 0).mean() > 0.3 and (ref < 0).mean() > 0.05
+  cfg = L.LidarConfig(azimuth_steps=24, max_range=5.0, range_noise=0.01, dropout=0.1)
+  keys = jax.random.split(jax.random.key(1), 3)
+  pos = jnp.array([[0.0, 0.0, 1.0], [1.0, -0.5, 1.4], [-1.5, 1.0, 1.2]])
+  quat = jnp.tile(jnp.array([0.96, 0.0, 0.1, 0.26]), (3, 1))
+  quat = quat / jnp.linalg.norm(quat, axis=1, keepdims=True)
+  per_env = L.scan_batch(keys, hfs, pos, quat, cfg)
+  pooled = L.scan_batch(keys, hfs, pos, quat, dataclasses.replace(cfg, method="pooled"))
+  np.testing.assert_array_equal(np.asarray(pooled.valid), np.asarray(per_env.valid))
+  np.testing.assert_allclose(np.asarray(pooled.distance), np.asarray(per_env.distance), atol=1e-5)
+  with pytest.raises(ValueError, match=r"\(3, 41, 61\)"):
+    L.cast_rays_pooled(hfs, o[0], v[0])
 
 
 def test_compact_caster_finishes_every_ray_in_small_batches():
