@@ -14,7 +14,7 @@ import argparse
 import jax
 import jax.numpy as jnp
 
-from experiments.bench_physics import make_batch
+from experiments.bench_physics import make_batch, train_scene
 from experiments.common import device_memory_bytes, print_device, save_results, timed
 from superedge_jax import lidar as L
 from superedge_jax import scene as S
@@ -27,7 +27,7 @@ VARIANTS = {"skip": ("traverse", True), "plain": ("traverse", False), "columns":
 
 
 def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method="traverse", max_range=15.0):
-  scene = S.build_scene(S.SceneConfig())
+  scene = train_scene()
   cfg = scene.cfg
   hd, d = make_batch(scene, n_envs)
   heights = hd.reshape((n_envs,) + scene.hfield_shape) * (cfg.z_max - cfg.z_min) + cfg.z_min
@@ -63,7 +63,7 @@ def main(argv=None):
   ap.add_argument("--variants", default=",".join(VARIANTS),
                   help="skip: block-skipping traversal; plain: cell by cell; columns: fixed work per ray; "
                        "compact: block-skipping traversal, slow rays gathered; tiered: the same, gathered "
-                       "in shrinking batches")
+                       "in shrinking batches; pooled: as tiered, the slow rays of all envs gathered together")
   ap.add_argument("--max_range", type=float, default=15.0, help="lidar max range, m (the collection uses 10)")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)

@@ -19,6 +19,12 @@ from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
 
+def train_scene(**kw):
+  """The scene of the ``train`` terrains (its height range widened to theirs, as the collector's)."""
+  dist = T.load_distribution("train")
+  return S.build_scene(S.widened(S.SceneConfig(size=tuple(dist.size), cell=dist.cell, **kw), *dist.height_bounds()))
+
+
 def make_batch(scene, n_envs, seed=0):
   dist = T.load_distribution("train")
   S.check_distribution(dist, scene.cfg)
@@ -31,7 +37,7 @@ def make_batch(scene, n_envs, seed=0):
 
 
 def bench(n_envs, steps, iterations):
-  scene = S.build_scene(S.SceneConfig(iterations=iterations))
+  scene = train_scene(iterations=iterations)
   hd, d = make_batch(scene, n_envs)
   step = jax.jit(S.batched_step(scene, steps))
   compile_s, best, out = timed(step, hd, d, repeats=3)
