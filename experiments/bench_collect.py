@@ -23,7 +23,7 @@ from superedge_jax import scene as S
 from superedge_jax.locomotion import env as E
 
 
-def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="tiered", reset_fraction=None):
+def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="pooled", reset_fraction=None):
   base = C.CollectConfig()
   # a chunk of `replans` 1 s periods holds rollouts of at most that long (make_collector checks it)
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
@@ -68,7 +68,7 @@ def main(argv=None):
   ap.add_argument("--azimuths", default="180")
   ap.add_argument("--lidar_every", default="25", help="comma-separated control steps between scans")
   ap.add_argument("--memory", default="ring")
-  ap.add_argument("--lidar_method", default="tiered", help="comma-separated lidar casters (compact, tiered, traverse, columns)")
+  ap.add_argument("--lidar_method", default="pooled", help="comma-separated lidar casters (pooled, tiered, compact, traverse, columns)")
   ap.add_argument("--variants", default=None,
                   help="comma-separated caster:reset_fraction pairs run instead of --lidar_method (e.g. "
                        "compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)")

@@ -27,7 +27,7 @@ from superedge_jax import scene as S
 from superedge_jax.locomotion import env as E
 
 
-def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="tiered"):
+def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled"):
   base = C.CollectConfig()
   cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every,
                             lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method))
@@ -78,7 +78,7 @@ def main(argv=None):
   ap.add_argument("--lidar_every", type=int, default=25)
   ap.add_argument("--azimuths", type=int, default=180)
   ap.add_argument("--repeats", type=int, default=3)
-  ap.add_argument("--lidar_method", default="tiered", help="the lidar caster (tiered, pooled, compact, ...)")
+  ap.add_argument("--lidar_method", default="pooled", help="the lidar caster (pooled, tiered, compact, ...)")
   args, info, policy = start_policy_bench(ap, argv)
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:

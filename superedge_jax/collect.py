@@ -9,8 +9,10 @@ static periods (no ``lax.cond`` under ``vmap``)::
       env draws and keeps the draw if its rollout ended, or (reset_fraction > 0) only those
       envs draw, gathered in blocks of ceil(reset_fraction * num_envs) by a ``while_loop``
       at the batch level
-    (per env, vmapped) lidar period (scan, control_per_replan / lidar_every times):
-      lidar scan -> point memory
+    lidar period (scan over the batch, control_per_replan / lidar_every times):
+      lidar scan of every env -> point memory (vmapped per env, or with lidar.method
+        "pooled" the rays of all envs cast together)
+      (per env, vmapped from here)
       (first lidar period only) plan with the naive length cost; the first K edges of the
         plan -> edge height fields from the memory, including this scan
       sample period (scan, lidar_every / sample_every times):

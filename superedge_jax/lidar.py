@@ -509,10 +509,11 @@ class LidarConfig:
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
   pitch_deg: float = 0.0          # the spin axis tilted forward by this much (> 0: the front rays
                                   # look down; ANYmal C's lidar sits level, 0)
-  method: str = "tiered"          # ray caster: "tiered" (traversal, slow rays gathered after a few
-                                  # steps in shrinking batches), "compact" (the same in one batch size),
-                                  # "traverse" (cell by cell), "columns" (fixed work per ray) or
-                                  # "pooled" (as tiered, the slow rays of all envs gathered together)
+  method: str = "pooled"          # ray caster: "pooled" (traversal, the rays of all envs of a batch
+                                  # gathered together in shrinking batches, see scan_batch; meant for
+                                  # envs on one device), "tiered" (the same per env: slow rays gathered
+                                  # after a few steps), "compact" (per env, one batch size),
+                                  # "traverse" (cell by cell) or "columns" (fixed work per ray)
 
   def validate(self):
     if self.channels < 1 or self.azimuth_steps < 1:

@@ -24,7 +24,7 @@ def collect_sections():
   c.lidar = ml_collections.ConfigDict({
       "channels": 16, "min_elevation_deg": -15.0, "max_elevation_deg": 15.0, "azimuth_steps": 180,
       "rate_hz": 10.0, "min_range": 0.3, "max_range": 10.0, "range_noise": 0.0, "dropout": 0.0,
-      "method": "tiered", "pitch_deg": 0.0,
+      "method": "pooled", "pitch_deg": 0.0,
   })
   c.memory = ml_collections.ConfigDict({"capacity": 16384, "policy": "ring", "voxel_size": 0.1, "table_factor": 4})
   c.edges = ml_collections.ConfigDict({

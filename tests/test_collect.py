@@ -136,11 +136,12 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
 
 def test_ended_env_resets_and_pooled_scans_equal_every_env_drawing_and_per_env_scans(standing):
   # CFG draws terrains only for the envs whose rollout ended, one env a block (2 envs: up to
-  # two blocks a replan), and scans each env with the per-env tiered caster; reset_fraction=0
-  # (the default) draws for every env and keeps the draws of the ended ones, and the pooled
-  # caster casts both envs' rays together at the batch level: the same chunk
+  # two blocks a replan), and casts both envs' rays together (the default pooled caster);
+  # reset_fraction=0 (the default) draws for every env and keeps the draws of the ended ones,
+  # and the tiered caster scans each env on its own: the same chunk
+  assert CFG.lidar.method == "pooled"
   every = C.make_collector(_stand, dataclasses.replace(CFG, reset_fraction=0.0, lidar=dataclasses.replace(
-      CFG.lidar, method="pooled")), DIST)
+      CFG.lidar, method="tiered")), DIST)
   key = jax.random.key(5)
   a, b = standing.run_chunk(key), every.run_chunk(key)
   # every env's first rollout ended and the next one started (both at one replan: two blocks)
