@@ -466,7 +466,7 @@ def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100
   """Vmapped caster over rays: origins, directions (N, 3) -> distances (N,). ``method``:
   ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit), ``"columns"``
   (:func:`cast_ray_columns`, a fixed amount of work per ray), ``"compact"``
-  (:func:`cast_rays_compact`, the traversal with the slow rays gathered) or ``"tiered"``
+  (:func:`cast_rays_compact`, the traversal with the slow rays gathered), ``"tiered"``
   (the same, gathered in shrinking batches by :func:`tiered_levels`) or ``"pooled"``
   (:func:`cast_rays_pooled`; its gathering pays over many envs' rays at once, see
   :func:`scan_batch`); all agree exactly."""
