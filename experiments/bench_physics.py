@@ -21,8 +21,7 @@ from superedge_jax import terrain as T
 
 def train_scene(**kw):
   """The scene of the ``train`` terrains (its height range widened to theirs, as the collector's)."""
-  dist = T.load_distribution("train")
-  return S.build_scene(S.widened(S.SceneConfig(size=tuple(dist.size), cell=dist.cell, **kw), *dist.height_bounds()))
+  return S.build_scene(S.scene_config_for(T.load_distribution("train"), **kw))
 
 
 def make_batch(scene, n_envs, seed=0):

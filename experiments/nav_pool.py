@@ -25,12 +25,12 @@ from superedge_jax import nav_stats as NS
 def load_records(run_dir, planner):
   """The env-chunk records of one planner in one run folder, in chunk order, and their config."""
   d = Path(run_dir)
-  files = sorted(d.glob(f"{planner}.*.json"), key=lambda f: int(f.name.rsplit(".", 2)[1]))
-  files = [f for f in files if f.name.rsplit(".", 2)[1].isdigit()]
-  if not files:
+  by_chunk = {int(f.name.rsplit(".", 2)[1]): f for f in d.glob(f"{planner}.*.json") if f.name.rsplit(".", 2)[1].isdigit()}
+  if not by_chunk:
     raise FileNotFoundError(f"no records of planner {planner!r} in {d} (expected {planner}.0.json)")
+  chunks = sorted(by_chunk)
+  files = [by_chunk[c] for c in chunks]
   saved = [json.loads(f.read_text()) for f in files]
-  chunks = [int(f.name.rsplit(".", 2)[1]) for f in files]
   if chunks != list(range(len(files))):
     raise ValueError(f"planner {planner!r} in {d} has env chunks {chunks}, not 0..{len(files) - 1}")
   cfgs = [s["config"] for s in saved]

@@ -172,8 +172,8 @@ class Collector(NamedTuple):
   run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state)
   label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
   # the loop's per-env stages, unjitted, for profiling (experiments/bench_collect_parts.py):
-  # fresh(key, rid) -> (EnvState, RolloutRecord); lidar(s) -> s (one env's scan), lidar_batch(s)
-  # -> s (every env's, batched: how the loop scans); plan(s) -> (s, EdgeRecord);
+  # fresh(key, rid) -> (EnvState, RolloutRecord); lidar_batch(s) -> s (every env's scan, s
+  # batched: how the loop scans); plan(s) -> (s, EdgeRecord);
   # control(s) -> s (one control step: pursuit, policy, substeps, end rules)
   parts: dict = None
 
@@ -205,7 +205,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     from superedge_jax import navigate as NV
     nav = (nav or NV.NavConfig()).validate()
   dist = dist if dist is not None else T.load_distribution(cfg.terrain)
-  scene_cfg = scene_cfg or S.widened(S.SceneConfig(size=tuple(dist.size), cell=dist.cell), *dist.height_bounds())
+  scene_cfg = scene_cfg or S.scene_config_for(dist)
   cfg.validate(scene_cfg.cell)
   scene = S.build_scene(scene_cfg)
   S.check_distribution(dist, scene.cfg)
@@ -272,15 +272,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
                      jnp.broadcast_to(n_eval * s.alive, (K,)))
     return s.replace(path_xy=path_xy, path_valid=valid & p.found), rec
 
-  def lidar(s: EnvState):
-    k, k_scan = jax.random.split(s.key)
-    sc_ = LI.scan(k_scan, terrain_of(s), s.data.qpos[:3], s.data.qpos[3:7], cfg.lidar, floor)
-    mem = ME.insert(s.memory, sc_.points, sc_.valid & s.alive, mem_cfg)
-    return s.replace(memory=mem, key=k)
-
-  def lidar_batch(s: EnvState):  # every env's scan (the same as vmap(lidar); "pooled" casts them together)
-    if cfg.lidar.method != "pooled":
-      return jax.vmap(lidar)(s)
+  def lidar_batch(s: EnvState):  # every env's scan into its memory (vmapped, or "pooled": cast together)
     ks = jax.vmap(jax.random.split)(s.key)
     hfs = jax.vmap(terrain_of)(s)
     sc_ = LI.scan_batch(ks[:, 1], hfs, s.data.qpos[:, :3], s.data.qpos[:, 3:7], cfg.lidar, floor)
@@ -447,7 +439,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   def label(edges, samples, rolls):
     return jax.lax.map(lambda x: label_env(*x), (edges, samples, rolls), batch_size=min(cfg.num_envs, 64))
 
-  parts = {"fresh": fresh, "lidar": lidar, "lidar_batch": lidar_batch, "plan": plan, "control": control}
+  parts = {"fresh": fresh, "lidar_batch": lidar_batch, "plan": plan, "control": control}
   return Collector(cfg, scene, graph, dist, run_chunk, label, parts)
 
 

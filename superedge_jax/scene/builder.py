@@ -141,6 +141,12 @@ def widened(cfg: SceneConfig, lo: float, hi: float) -> SceneConfig:
   return dataclasses.replace(cfg, z_min=min(cfg.z_min, float(lo)), z_max=max(cfg.z_max, float(hi)))
 
 
+def scene_config_for(dist, **kw) -> SceneConfig:
+  """The scene config of a terrain distribution's grid (``kw``: other SceneConfig fields), its
+  height range widened to the distribution's."""
+  return widened(SceneConfig(size=tuple(dist.size), cell=dist.cell, **kw), *dist.height_bounds())
+
+
 def check_distribution(dist, cfg: SceneConfig) -> None:
   """Static check that a terrain distribution fits the scene (grid and height range)."""
   if tuple(dist.size) != tuple(cfg.size) or abs(dist.cell - cfg.cell) > 1e-9:
