@@ -13,7 +13,12 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   no_counts                                 without the point-count channel (changes the models that
                                             read it, rescnn; the paper's models read heights only)
   nodes_200, nodes_800                      graph resolution (the preset has 400 nodes)
-  regression                                cost regression (MSE) instead of fall classification
+  regression                                cost regression (MSE) of the failure cost instead of fall
+                                            classification
+  energy_regression, tracking_regression    regression of the energy per metre of edge / the mean
+                                            speed-tracking error on it (both with the failure's cost
+                                            left out); navigation reads a regression's predicted cost
+                                            through navigate's --cost_offset / --cost_scale defaults
   fall_labels                               trained and tested on fall-only labels (a stuck
                                             rollout's edges negative), from the same dataset
   with_pits                                 collected on ``train_pits``: the training terrains plus
@@ -21,7 +26,7 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   lidar_pitch20                             the lidar tilted forward by 20 deg (sees the ground from
                                             0.6 m ahead of the base instead of 2.3 m, and less far)
   pits_pitch20                              both: collected on ``train_pits`` with the lidar tilted 20 deg
-Variants that change only training (no_counts, regression, fall_labels) reuse ``base``'s dataset (a
+Variants that change only training (no_counts, the regressions, fall_labels) reuse ``base``'s dataset (a
 symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
 re-run. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
@@ -34,6 +39,9 @@ from pathlib import Path
 
 from experiments.common import write_json
 
+# the regressions' target scales (train.py learns target / spec.cost_scale): about a typical
+# edge's value, so that the normalised targets are of order 1
+ENERGY_SCALE, TRACKING_SCALE = 300.0, 0.2
 VARIANTS = {
     "base": {},
     "voxel": {"memory.policy": "voxel"},
@@ -44,12 +52,14 @@ VARIANTS = {
     "nodes_200": {"graph.num_nodes": 200},
     "nodes_800": {"graph.num_nodes": 800},
     "regression": {"train.loss": "mse"},
+    "energy_regression": {"train.loss": "mse", "train.target": "energy", "spec.cost_scale": ENERGY_SCALE},
+    "tracking_regression": {"train.loss": "mse", "train.target": "tracking", "spec.cost_scale": TRACKING_SCALE},
     "fall_labels": {"train.label": "fall"},
     "with_pits": {"collect.terrain": "train_pits"},
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
-TRAINING_ONLY = ("no_counts", "regression", "fall_labels")
+TRAINING_ONLY = ("no_counts", "regression", "energy_regression", "tracking_regression", "fall_labels")
 
 
 def variant_config(preset: str, name: str, root: Path, overrides=()):
@@ -143,7 +153,7 @@ def main(argv=None):
     study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
     st = metrics["studies"][study_name]
     r = {"switches": VARIANTS[n], "models": {m: {"auc": v["auc"], "ap": v["ap"]} for m, v in st["models"].items()}}
-    if a.nav_envs > 0 and n != "regression":  # the planner takes fall probabilities
+    if a.nav_envs > 0:  # a regression's cost is read through navigate's cost_offset / cost_scale defaults
       from experiments import navigate
       out = run / "nav.json"
       if not out.exists():

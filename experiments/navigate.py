@@ -90,7 +90,8 @@ def summarize(records, graph_edges: int) -> dict:
 
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--classifier", required=True, help="classifier checkpoint folder (bce)")
+  ap.add_argument("--classifier", required=True,
+                  help="classifier checkpoint folder: a fall classifier (bce) or a cost regression (mse; see --cost_scale)")
   ap.add_argument("--policy", default="", help='locomotion policy .npz ("" = shipped; "zero": standing stand-in for smoke runs)')
   ap.add_argument("--terrain", default="test")
   ap.add_argument("--envs", type=int, default=256)
@@ -101,6 +102,11 @@ def main(argv=None):
   ap.add_argument("--block_threshold", default="0.5",
                   help="p above which an edge is blocked; a comma list sweeps it too (with --risk_weight: every pair, "
                        "named superedge[_w<weight>][_b<threshold>])")
+  ap.add_argument("--cost_offset", type=float, default=None,
+                  help="regression models: the cost of a typical edge (default: the median of its training targets)")
+  ap.add_argument("--cost_scale", type=float, default=None,
+                  help="regression models: p = max(cost - cost_offset, 0) / cost_scale takes the place of the fall "
+                       "probability (default: the 90th minus the 50th percentile of its training targets)")
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--out", default=None)
   ap.add_argument("--resume_dir", default=None,
@@ -114,15 +120,20 @@ def main(argv=None):
   if a.env_chunks < 1 or a.envs % a.env_chunks:
     raise SystemExit(f"--env_chunks={a.env_chunks} must be >= 1 and divide --envs={a.envs}")
   weights, thresholds = _numbers("--risk_weight", a.risk_weight), _numbers("--block_threshold", a.block_threshold)
+  for w in weights:  # the flags' values are checked before the checkpoint is read
+    for t in thresholds:
+      NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0).validate()
+  predict, tcfg, _ = TRN.load_classifier(a.classifier)
+  a.cost_offset, a.cost_scale = cost_reading(a.classifier, tcfg.loss, a.cost_offset, a.cost_scale)
   navs = {}
   for w in weights:
     for t in thresholds:
       name = "superedge" + (f"_w{w:g}" if len(weights) > 1 else "") + (f"_b{t:g}" if len(thresholds) > 1 else "")
-      navs[name] = NV.NavConfig(risk_weight=w, block_threshold=t).validate()
+      navs[name] = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=a.cost_scale,
+                                cost_offset=a.cost_offset).validate()
   enable_compile_cache()
   info = print_device()
   policy = policy_from_flag(a.policy or "")
-  predict, _, _ = TRN.load_classifier(a.classifier)
   cfg = dataclasses.replace(run_collect_config(a.config_from), num_envs=a.envs // a.env_chunks, terrain=a.terrain,
                             replans_per_chunk=a.replans, rollout_timeout_s=float(a.replans))
   key = jax.random.key(a.seed)
@@ -172,6 +183,26 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
+
+
+def cost_reading(checkpoint, loss: str, offset, scale):
+  """(cost_offset, cost_scale) for NavConfig: (0, 0) for a classifier (whose flags must then
+  be unset), else the flags or the defaults from the regression's training targets."""
+  if loss != "mse":
+    if offset is not None or scale is not None:
+      raise SystemExit(f"--cost_offset / --cost_scale are for regression checkpoints; {checkpoint} is a {loss!r} "
+                       f"classifier")
+    return 0.0, 0.0
+  from pathlib import Path
+  q = json.loads((Path(checkpoint) / TRN.CONFIG_FILE).read_text())["extra"].get("target_quantiles")
+  if q is None and (offset is None or scale is None):
+    raise SystemExit(f"{checkpoint} holds no training-target quantiles (trained before session 18): "
+                     f"give --cost_offset and --cost_scale")
+  offset = q["q50"] if offset is None else offset
+  scale = q["q90"] - q["q50"] if scale is None else scale
+  if not scale > 0:
+    raise SystemExit(f"--cost_scale must be > 0, got {scale} (from {checkpoint}'s training targets: {q})")
+  return float(offset), float(scale)
 
 
 def _numbers(flag, text) -> list:

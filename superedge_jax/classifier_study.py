@@ -46,6 +46,7 @@ def validate_config(config):
   _models(config)
   train_config(config, "cnn")
   label_of(config)
+  target_of(config)
   return config
 
 
@@ -62,14 +63,14 @@ def train_config(config, model: str) -> TR.TrainConfig:
 def load_data(config):
   d = config.data
   if d.source == "synthetic":
-    if label_of(config) != "failure":
-      raise ValueError(f"config.train.label={label_of(config)!r} needs data.source='dataset' (the synthetic set "
-                       f"has no rollout outcomes)")
+    if label_of(config) != "failure" or target_of(config) != "cost":
+      raise ValueError(f"config.train.label={label_of(config)!r} / target={target_of(config)!r} need "
+                       f"data.source='dataset' (the synthetic set has no rollout outcomes or efforts)")
     kw = dict(grid=int(d.grid), max_lookahead=int(d.max_lookahead))
     k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
     return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
-  label = label_of(config)
-  return D.load_labelled(d.train_path, label), D.load_labelled(d.test_path, label)
+  label, target = label_of(config), target_of(config)
+  return D.load_labelled(d.train_path, label, target), D.load_labelled(d.test_path, label, target)
 
 
 def label_of(config) -> str:
@@ -78,6 +79,18 @@ def label_of(config) -> str:
   if label not in D.LABELS:
     raise ValueError(f"config.train.label must be one of {D.LABELS}, got {label!r}")
   return label
+
+
+def target_of(config) -> str:
+  """``config.train.target``, what a regression (loss "mse") learns (default "cost": the
+  failure cost as collected; "energy": J per metre of edge; "tracking": m/s)."""
+  target = config.train.get("target", "cost")
+  if target not in D.TARGETS:
+    raise ValueError(f"config.train.target must be one of {D.TARGETS}, got {target!r}")
+  if target != "cost" and config.train.loss != "mse":
+    raise ValueError(f"config.train.target={target!r} is a regression target: it needs config.train.loss='mse', "
+                     f"got {config.train.loss!r}")
+  return target
 
 
 def train_classifiers(config, workdir, log=print) -> dict:
@@ -93,7 +106,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
   for name in _models(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
-    key = {"config": TR._config_dict(cfg), "data": data_key, "label": label_of(config)}
+    key = {"config": TR._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config)}
     if done.exists() and (workdir / "checkpoints" / name).exists():
       prev = json.loads(done.read_text())
       if json.loads(json.dumps(key, default=str)) == prev["key"]:
@@ -101,7 +114,12 @@ def train_classifiers(config, workdir, log=print) -> dict:
         log(f"kept    {name:9s} (trained before on the same data and config: {done})")
         continue
     res = TR.fit(cfg, train, log=None)
-    TR.save_classifier(workdir / "checkpoints" / name, res.params, cfg, {"grid": grid})
+    extra = {"grid": grid}
+    if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
+      y = np.asarray(train.cost, np.float64)
+      extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
+                                                               for q in (10, 50, 90)})
+    TR.save_classifier(workdir / "checkpoints" / name, res.params, cfg, extra)
     out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
                  "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history}
     tmp = done.with_suffix(".tmp")
@@ -124,6 +142,8 @@ def evaluate_classifiers(config, workdir, log=print) -> dict:
     thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
     scores[name] = s
     results[name] = EV.grouped_metrics(test, s, thr)
+    if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
+      results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
   var = EV.variance_baseline(train, test)
   scores["variance"] = var["scores"]
   results["variance"] = EV.grouped_metrics(test, var["scores"], var["threshold"])

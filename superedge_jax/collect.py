@@ -18,7 +18,7 @@ static periods (no ``lax.cond`` under ``vmap``)::
       sample period (scan, lidar_every / sample_every times):
         control step (scan, sample_every times): pure pursuit -> policy -> MJX substeps,
           end of rollout on goal / fall / stuck / timeout / non-finite state
-        record a sample (x, y, cost, time)
+        record a sample (x, y, cost, time, energy and speed-tracking error of the period)
 
 A rollout that ends mid-period keeps its env frozen (masked) until the next replan period
 starts, where the env resets; the idle time is at most one replan period per rollout.
@@ -43,6 +43,7 @@ from flax import struct
 from mujoco import mjx
 
 from superedge_jax import edges as ED
+from superedge_jax import effort as EF
 from superedge_jax import graph as GR
 from superedge_jax import lidar as LI
 from superedge_jax import memory as ME
@@ -128,6 +129,8 @@ class EnvState:
   rid: jax.Array          # () int32 rollout index within the chunk
   stuck: TR.StuckState
   walked: jax.Array       # () distance walked in this rollout, m
+  energy: jax.Array       # () actuators' mechanical energy since the last sample, J
+  track: jax.Array        # () time integral of the speed-tracking error since the last sample, m
   key: jax.Array
 
 
@@ -153,6 +156,8 @@ class Sample(NamedTuple):  # one per (sample period, env)
   rid: jax.Array
   valid: jax.Array
   qpos: jax.Array  # (19,) with cfg.trace, else (0,)
+  energy: jax.Array    # actuators' mechanical energy over the sample period, J (effort.py)
+  tracking: jax.Array  # mean speed-tracking error over the sample period, m/s
 
 
 class RolloutRecord(NamedTuple):  # one per (rollout index, env)
@@ -229,6 +234,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   K, L = cfg.lookahead_edges, cfg.max_path_len
   n_lidar = cfg.control_per_replan // cfg.lidar_every
   n_sample = cfg.lidar_every // cfg.sample_every
+  sample_s = cfg.sample_every * ctrl_dt
 
   def terrain_of(s: EnvState):
     return F.heightfield_from_hdata(s.hdata, sc)
@@ -245,7 +251,8 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     goal = GR.sample_goal(k_goal, graph)
     st = EnvState(d, hd, jnp.zeros(12), jnp.zeros(3), ME.init_memory(mem_cfg), jnp.zeros((L, 2)),
                   jnp.zeros((L,), bool), goal, jnp.float32(0), jnp.bool_(True), jnp.bool_(False),
-                  jnp.int32(RUNNING), jnp.asarray(rid, jnp.int32), TR.init_stuck(jnp.zeros(2)), jnp.float32(0), k_next)
+                  jnp.int32(RUNNING), jnp.asarray(rid, jnp.int32), TR.init_stuck(jnp.zeros(2)), jnp.float32(0), jnp.float32(0),
+                  jnp.float32(0), k_next)
     return st, RolloutRecord(jnp.int32(RUNNING), t.component, t.difficulty, graph.nodes[goal], jnp.float32(0),
                              jnp.float32(0))
 
@@ -301,7 +308,10 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     outcome = jnp.select([~finite, fell, reached, stuck, timeout],
                          [NONFINITE, FELL, GOAL, STUCK, TIMEOUT], RUNNING).astype(jnp.int32)
     step_len = jnp.linalg.norm(d2.qpos[:2] - d.qpos[:2])
+    energy = s.energy + EF.mechanical_power(d2) * ctrl_dt
+    track = s.track + EF.tracking_error(d2, command) * ctrl_dt
     new = s.replace(data=d2, last_act=act, command=command, time=t2, stuck=stuck_state, key=k, walked=s.walked + step_len,
+                    energy=energy, track=track,
                     alive=outcome == RUNNING, fell_now=s.fell_now | fell, outcome=outcome)
     # an ended rollout stays frozen (its final pose and outcome) until the next replan
     return jax.tree.map(lambda n, o: jnp.where(s.alive, n, o), new, s.replace(key=k))
@@ -311,8 +321,9 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     ended_stuck = was_alive & (s.outcome == STUCK)
     cost = jnp.where(s.fell_now, e_cfg.fall_cost, jnp.where(ended_stuck, e_cfg.stuck_cost, 0.0))
     rec = Sample(s.data.qpos[:2], cost, s.time, s.rid,
-                 was_alive & (s.outcome != NONFINITE), s.data.qpos if cfg.trace else jnp.zeros((0,)))
-    return s.replace(fell_now=jnp.bool_(False)), rec
+                 was_alive & (s.outcome != NONFINITE), s.data.qpos if cfg.trace else jnp.zeros((0,)),
+                 s.energy, s.track / sample_s)
+    return s.replace(fell_now=jnp.bool_(False), energy=jnp.float32(0), track=jnp.float32(0)), rec
 
   def control_steps(s):
     s, _ = jax.lax.scan(lambda c, _: (control(c), None), s, None, length=cfg.sample_every)
@@ -426,13 +437,15 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), edges)
 
     def one(a, b, t_plan, rid):
-      return ED.edge_traversal_cost(samples.xy, samples.cost, samples.time, samples.valid & (samples.rid == rid),
-                                    a, b, t_plan, e_cfg)
+      ok = samples.valid & (samples.rid == rid)
+      return (ED.edge_traversal_cost(samples.xy, samples.cost, samples.time, ok, a, b, t_plan, e_cfg),
+              ED.edge_effort(samples.xy, samples.energy, samples.tracking, samples.time, ok, a, b, t_plan, e_cfg))
 
-    c = jax.vmap(one)(flat.a, flat.b, flat.t_plan, flat.rid)
+    c, eff = jax.vmap(one)(flat.a, flat.b, flat.t_plan, flat.rid)
     out = rolls.outcome[flat.rid]
     keep = flat.valid & c.keep & (out != RUNNING) & (out != NONFINITE)
     return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out,
+            "energy": eff.energy_per_m, "tracking": eff.tracking,
             "component": rolls.component[flat.rid], "difficulty": rolls.difficulty[flat.rid]}
 
   @jax.jit
@@ -479,6 +492,7 @@ def chunk_examples(col: Collector, edges: EdgeRecord, lab: dict, rolls: RolloutR
   out = {
       "heights": flat["heights"][keep].reshape(-1, g, g), "counts": flat["counts"][keep].reshape(-1, g, g),
       "label": lab["label"][keep].astype(np.float32), "cost": lab["cost"][keep].astype(np.float32),
+      "energy": lab["energy"][keep].astype(np.float32), "tracking": lab["tracking"][keep].astype(np.float32),
       "lookahead": flat["lookahead"][keep].astype(np.int32), "distance": flat["distance"][keep].astype(np.float32),
       "n_points": flat["n_points"][keep].astype(np.int32), "n_samples": lab["n_samples"][keep].astype(np.int32),
       "family": names[comp], "component": comp.astype(np.int32),

@@ -21,6 +21,11 @@ OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
 # what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
 # as collected); "fall" = it fell there (the paper's labels, from the ``outcome`` field)
 LABELS = ("failure", "fall")
+# what a regression model learns (the EdgeBatch's ``cost`` when loaded): "cost" = the failure
+# cost as collected (the mean sample cost in the edge's corridor); "energy" = the actuators'
+# mechanical energy spent in the corridor per metre of edge, J/m; "tracking" = the mean
+# speed-tracking error there, m/s (the dataset fields of those names)
+TARGETS = ("cost", "energy", "tracking")
 
 
 def write_json(path, obj) -> None:
@@ -91,20 +96,31 @@ def _batch(parts) -> EdgeBatch:
   return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
 
 
-def load_labelled(path, label: str = "failure") -> EdgeBatch:
-  """``load_examples`` with the labels of ``label`` (see ``LABELS``): "fall" keeps a positive
-  only where its rollout ended in a fall, the same labels a collection with
-  ``edges.stuck_cost=0`` writes, so one dataset serves both."""
+def load_labelled(path, label: str = "failure", target: str = "cost") -> EdgeBatch:
+  """``load_examples`` with the labels of ``label`` (see ``LABELS``) and the regression target
+  ``target`` in the ``cost`` field (see ``TARGETS``): "fall" keeps a positive only where its
+  rollout ended in a fall, the same labels a collection with ``edges.stuck_cost=0`` writes,
+  so one dataset serves both."""
   if label not in LABELS:
     raise ValueError(f"label {label!r} unknown; known: {LABELS}")
-  if label == "failure":
+  if target not in TARGETS:
+    raise ValueError(f"target {target!r} unknown; known: {TARGETS}")
+  if label == "failure" and target == "cost":
     return load_examples(path)
   _, parts = _load_all(path)
-  if not all("outcome" in p for p in parts):
-    raise ValueError(f"dataset {path} has chunks without the 'outcome' field, needed for label='fall'")
   b = _batch(parts)
-  fell = np.concatenate([p["outcome"] for p in parts]) == FELL
-  return b._replace(label=(b.label * fell).astype(b.label.dtype))
+  need = {"outcome": "label='fall'"} if label == "fall" else {}
+  if target != "cost":
+    need[target] = f"target={target!r} (datasets collected before session 18 lack it)"
+  for field, why in need.items():
+    if not all(field in p for p in parts):
+      raise ValueError(f"dataset {path} has chunks without the {field!r} field, needed for {why}")
+  if label == "fall":
+    fell = np.concatenate([p["outcome"] for p in parts]) == FELL
+    b = b._replace(label=(b.label * fell).astype(b.label.dtype))
+  if target != "cost":
+    b = b._replace(cost=np.concatenate([p[target] for p in parts]).astype(b.cost.dtype))
+  return b
 
 
 def _fractions(labels, groups):

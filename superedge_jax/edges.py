@@ -112,10 +112,32 @@ class EdgeCost(NamedTuple):
   label: jax.Array      # () 1.0 if cost > 0 (the rollout failed on this edge), else 0.0
 
 
+def _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg: EdgeConfig):
+  """(S,) bool: the samples that count for edge a-b: valid, within the corridor, after t_plan."""
+  near = segment_distance(sample_xy, a, b) <= cfg.corridor_width
+  return sample_valid & near & (sample_time > t_plan)
+
+
 def edge_traversal_cost(sample_xy, sample_cost, sample_time, sample_valid, a, b, t_plan,
                         cfg: EdgeConfig) -> EdgeCost:
-  near = segment_distance(sample_xy, a, b) <= cfg.corridor_width
-  use = sample_valid & near & (sample_time > t_plan)
+  use = _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg)
   n = jnp.sum(use).astype(jnp.int32)
   cost = jnp.sum(jnp.where(use, sample_cost, 0.0)) / jnp.maximum(n, 1)
   return EdgeCost(cost, n, n >= cfg.min_samples, (cost > 0).astype(jnp.float32))
+
+
+class EdgeEffort(NamedTuple):
+  energy_per_m: jax.Array  # () the samples' energy in the corridor / the edge's length, J/m
+  tracking: jax.Array      # () mean of the samples' speed-tracking errors in the corridor, m/s
+
+
+def edge_effort(sample_xy, sample_energy, sample_tracking, sample_time, sample_valid, a, b, t_plan,
+                cfg: EdgeConfig) -> EdgeEffort:
+  """The effort the robot spent on edge a-b, over the same samples as
+  :func:`edge_traversal_cost`: the energy of those sample periods per metre of edge (time
+  spent stalling on the edge counts), and their mean speed-tracking error (0 without samples)."""
+  use = _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg)
+  n = jnp.maximum(jnp.sum(use), 1)
+  length = jnp.maximum(jnp.linalg.norm(b - a), 1e-6)
+  return EdgeEffort(jnp.sum(jnp.where(use, sample_energy, 0.0)) / length,
+                    jnp.sum(jnp.where(use, sample_tracking, 0.0)) / n)

@@ -56,3 +56,31 @@ def grouped_metrics(batch, scores, threshold) -> Dict:
     m = (frac >= lo) & (frac < hi)
     out["by_completeness"][f"{lo:.2f}-{min(hi, 1.0):.2f}"] = _safe(y[m], s[m], threshold)
   return out
+
+
+def _ranks(x):
+  """Average ranks (ties share the mean of their ranks), 1-based."""
+  x = np.asarray(x, np.float64)
+  order = np.argsort(x, kind="mergesort")
+  r = np.empty(len(x))
+  r[order] = np.arange(1, len(x) + 1)
+  _, inv, cnt = np.unique(x, return_inverse=True, return_counts=True)
+  sums = np.bincount(inv, weights=r)
+  return (sums / cnt)[inv]
+
+
+def regression_metrics(target, pred) -> Dict:
+  """A regression's fit to its target: MAE, RMSE, R^2 (1 - SSE / SST; None for a constant
+  target) and Spearman's rank correlation (None where either side is constant)."""
+  y = np.asarray(target, np.float64)
+  p = np.asarray(pred, np.float64)
+  if y.shape != p.shape or y.ndim != 1 or len(y) == 0:
+    raise ValueError(f"regression_metrics: target {y.shape} and prediction {p.shape} must be equal, non-empty 1-D")
+  err = p - y
+  sst = float(np.sum((y - y.mean()) ** 2))
+  ry, rp = _ranks(y), _ranks(p)
+  const = np.ptp(y) == 0 or np.ptp(p) == 0
+  return {"n": int(len(y)), "mae": float(np.mean(np.abs(err))), "rmse": float(np.sqrt(np.mean(err ** 2))),
+          "r2": 1.0 - float(np.sum(err ** 2)) / sst if sst > 0 else None,
+          "spearman": None if const else float(np.corrcoef(ry, rp)[0, 1]),
+          "target_mean": float(y.mean())}

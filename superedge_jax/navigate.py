@@ -10,7 +10,11 @@ evaluated edge costs
   length * (1 + risk_weight) + block_cost   otherwise (blocked, kept finite so that a goal
                                               behind only risky edges is still reachable),
 
-with p the predicted fall probability. Unobserved edges (fewer than ``min_points`` points in
+with p the predicted fall probability. A regression model (``cost_scale`` > 0) predicts a
+cost c instead (a failure cost, the energy per metre or the speed-tracking error, see
+``dataset.TARGETS``); p is then its excess over the typical edge, p = max(c - cost_offset, 0)
+/ cost_scale, so that the same weights and block rule apply (the threshold may exceed 1).
+Unobserved edges (fewer than ``min_points`` points in
 their region) keep their optimistic cost: the robot does not avoid what it has not seen,
 and judges the edge again at the next replan once it has. Since every evaluated cost is at
 least the edge length, LazySP's result is the best path under these costs.
@@ -36,11 +40,17 @@ class NavConfig:
   min_points: int = 10
   max_rounds: int = 32
   eval_batch: int = 16          # edges judged per LazySP round (the path's first unevaluated ones)
+  cost_scale: float = 0.0       # 0: the model gives probabilities; > 0: a regression's cost, see above
+  cost_offset: float = 0.0
 
   def validate(self):
-    if self.risk_weight < 0 or not 0 < self.block_threshold <= 1 or self.block_cost < 0:
-      raise ValueError(f"navigate: risk_weight >= 0, block_threshold in (0, 1], block_cost >= 0 required; got "
+    top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
+    if self.risk_weight < 0 or not self.block_threshold > 0 or self.block_cost < 0 or (
+        self.cost_scale == 0 and self.block_threshold > 1):
+      raise ValueError(f"navigate: risk_weight >= 0, block_threshold > 0{top}, block_cost >= 0 required; got "
                        f"{self.risk_weight}, {self.block_threshold}, {self.block_cost}")
+    if not self.cost_scale >= 0:
+      raise ValueError(f"navigate: cost_scale >= 0 required (0: probabilities), got {self.cost_scale}")
     if int(self.eval_batch) < 1:
       raise ValueError(f"navigate: eval_batch >= 1 required; got {self.eval_batch}")
     if int(self.min_points) < 0 or int(self.max_rounds) < 1:
@@ -66,6 +76,8 @@ def classifier_edge_model(predict_batch) -> EdgeModel:
 
 
 def edge_costs(p, length, observed, cfg: NavConfig):
+  if cfg.cost_scale > 0:  # a regression's cost -> its excess over the typical edge
+    p = jnp.maximum(p - cfg.cost_offset, 0.0) / cfg.cost_scale
   risky = length * (1.0 + cfg.risk_weight * p)
   blocked = length * (1.0 + cfg.risk_weight) + cfg.block_cost
   return jnp.where(observed, jnp.where(p > cfg.block_threshold, blocked, risky), length)

@@ -163,6 +163,7 @@ def run_study(c, policy=None, log=print) -> dict:
   timings["total_s"] = time.perf_counter() - t_all
   metrics = {"preset": c.preset, "hardware": _hardware(), "timings": timings, "dataset": summary,
              "label": CS.label_of(classifier_config(c, "-", "-", "-")),
+             "target": CS.target_of(classifier_config(c, "-", "-", "-")) if c.train.loss == "mse" else None,
              "studies": results, "video": video}
   (run / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
   from superedge_jax import report

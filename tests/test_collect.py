@@ -58,6 +58,12 @@ def test_records_are_self_consistent(standing, standing_data):
   assert np.all(ex["n_samples"] >= CFG.edges.min_samples)
   assert np.all(np.isfinite(b.heights)) and np.all(b.distance >= 0)
   np.testing.assert_array_equal(ex["counts"].reshape(len(ex["label"]), -1).sum(1), ex["n_points"])
+  # the efforts: finite and >= 0; the regression targets load in place of the failure cost
+  assert np.all(np.isfinite(ex["energy"]) & (ex["energy"] >= 0) & (ex["tracking"] >= 0))
+  every = [np.load(f) for f in sorted(standing_data.glob("chunk_*.npz"))]
+  for target in ("energy", "tracking"):
+    np.testing.assert_array_equal(DS.load_labelled(standing_data, "failure", target).cost,
+                                  np.concatenate([z[target] for z in every]))
   nodes = np.asarray(standing.graph.nodes)
   for end in ("edge_a", "edge_b"):  # edge endpoints are graph nodes
     d = np.min(np.linalg.norm(ex[end][:, None] - nodes[None], axis=-1), axis=1)
@@ -125,6 +131,28 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
   assert first.any() and np.all(ex["label"][first] == 1.0)
   assert np.all(ex["cost"][ex["label"] == 1] > 0)
   np.testing.assert_allclose((ex["cost"] * ex["n_samples"])[ex["label"] == 1], CFG.edges.fall_cost, rtol=1e-6)
+  # each edge's energy per metre and mean tracking error, from the samples, in NumPy
+  def fl(x):  # (envs, replans, K, ...) -> (envs, replans * K, ...), as the labels
+    x = np.asarray(x)
+    return x.reshape(x.shape[0], -1, *x.shape[3:])
+
+  A, B, TP, RID = fl(edges.a), fl(edges.b), fl(edges.t_plan), fl(edges.rid)
+  sx, st = np.asarray(samples.xy), np.asarray(samples.time)
+  sv = np.asarray(samples.valid)
+  se, sk = np.asarray(samples.energy), np.asarray(samples.tracking)
+  le, lt = np.asarray(lab["energy"]), np.asarray(lab["tracking"])
+  checked = 0
+  for e in range(A.shape[0]):
+    for i in range(A.shape[1]):
+      a, b = A[e, i], B[e, i]
+      u = np.clip(np.sum((sx[e] - a) * (b - a), -1) / np.sum((b - a) ** 2), 0, 1)
+      dist = np.linalg.norm(a + u[:, None] * (b - a) - sx[e], axis=-1)
+      use = sv[e] & (np.asarray(samples.rid)[e] == RID[e, i]) & (dist <= CFG.edges.corridor_width) & (st[e] > TP[e, i])
+      if use.any():
+        np.testing.assert_allclose(le[e, i], se[e][use].sum() / np.linalg.norm(b - a), rtol=1e-4)
+        np.testing.assert_allclose(lt[e, i], sk[e][use].mean(), rtol=1e-4)
+        checked += 1
+  assert checked > 0 and np.all(se[~sv] == 0)  # ended envs spend nothing
   # one fall sample per fallen rollout, none after it; the rollout cut by the chunk end is dropped
   s_cost, s_rid, s_ok = np.asarray(samples.cost), np.asarray(samples.rid), np.asarray(samples.valid)
   assert np.all(np.isin(out[:, 0], (C.FELL, C.NONFINITE)))

@@ -243,7 +243,8 @@ def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
   xy[:, 3] = centres[pick]
   xy[:, 4:] = -centres[pick][:, None]  # rollout 1's samples are elsewhere: they must not count
   rid = np.broadcast_to(np.array([0, 0, 0, 0, 1, 1]), (n, 6))
-  samples = C.Sample(xy, np.zeros((n, 6)), np.zeros((n, 6)), rid, np.ones((n, 6), bool), np.zeros((n, 6, 0)))
+  samples = C.Sample(xy, np.zeros((n, 6)), np.zeros((n, 6)), rid, np.ones((n, 6), bool), np.zeros((n, 6, 0)),
+                     np.zeros((n, 6)), np.zeros((n, 6)))
   kinds = end_tiles(dist, key, samples)
   fields = jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data)(C.first_terrain_keys(key, n))
   for e in range(n):  # the field's own heights around that centre: level on flat tiles only
