@@ -160,3 +160,65 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   cfg.train.label = "fall"                  # falls only: needs a collected dataset's outcomes
   with pytest.raises(ValueError, match="train.label='fall' needs data.source='dataset'"):
     train_classifiers(cfg, tmp_path)
+
+
+def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_path):
+  from experiments.configs.classifier import get_config
+  from experiments.navigate import cost_reading
+  from superedge_jax import dataset as DS
+  from superedge_jax.classifier_study import evaluate_classifiers, train_classifiers
+  train, test = (jax.tree.map(lambda a: np.asarray(a[:n]), b) for b, n in zip(data, (600, 300)))
+  rng = np.random.default_rng(0)
+  # an effort target that grows with the field's relief, so that it can be learnt
+  effort = lambda b: (200.0 + 800.0 * np.ptp(b.heights.reshape(len(b.label), -1), axis=1)
+                      + rng.normal(0, 5.0, len(b.label))).astype(np.float32)
+  e_tr, e_te = effort(train), effort(test)
+  DS.save_chunk(tmp_path / "train", 0, train, energy=e_tr)
+  DS.save_chunk(tmp_path / "test", 0, test, energy=e_te)
+  cfg = get_config()
+  cfg.models = "mlp"
+  cfg.data.update(source="dataset", train_path=str(tmp_path / "train"), test_path=str(tmp_path / "test"))
+  cfg.train.update(epochs=3, batch_size=64, loss="mse", target="energy", pos_weight="none")
+  cfg.spec.cost_scale = 300.0
+  train_classifiers(cfg, tmp_path / "study", log=lambda s: None)
+  evaluate_classifiers(cfg, tmp_path / "study", log=lambda s: None)
+  reg = json.loads((tmp_path / "study" / "metrics.json").read_text())["details"]["mlp"]["regression"]
+  assert reg["n"] == 300 and abs(reg["target_mean"] - float(e_te.mean())) < 1e-3 and reg["mae"] > 0
+  ckpt = tmp_path / "study" / "checkpoints" / "mlp"
+  extra = json.loads((ckpt / TR.CONFIG_FILE).read_text())["extra"]
+  assert extra["target"] == "energy"
+  np.testing.assert_allclose([extra["target_quantiles"][k] for k in ("q10", "q50", "q90")],
+                             np.quantile(e_tr.astype(np.float64), [0.1, 0.5, 0.9]), rtol=1e-6)
+  off, scale = cost_reading(ckpt, "mse", None, None)
+  assert off == extra["target_quantiles"]["q50"] and scale == extra["target_quantiles"]["q90"] - off
+  assert cost_reading(ckpt, "mse", 10.0, 5.0) == (10.0, 5.0)
+  with pytest.raises(SystemExit, match="regression checkpoints"):
+    cost_reading(ckpt, "bce", 1.0, None)
+  # a regression target needs the regression loss, and a dataset that holds it
+  cfg.train.loss = "bce"
+  with pytest.raises(ValueError, match="train.target='energy'"):
+    train_classifiers(cfg, tmp_path / "bad", log=lambda s: None)
+  cfg.train.update(loss="mse", target="tracking")
+  with pytest.raises(ValueError, match="'tracking' field"):
+    train_classifiers(cfg, tmp_path / "bad", log=lambda s: None)
+  cfg.train.target = "torque"
+  with pytest.raises(ValueError, match="train.target must be one of"):
+    train_classifiers(cfg, tmp_path / "bad", log=lambda s: None)
+
+
+def test_regression_metrics_match_sklearn_and_scipy():
+  from scipy.stats import spearmanr
+  from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
+  from superedge_jax.evaluation import regression_metrics
+  rng = np.random.default_rng(2)
+  y = np.round(rng.gamma(2.0, 100.0, 500), 0)  # ties in the target
+  p = y + rng.normal(0, 40.0, 500)
+  m = regression_metrics(y, p)
+  np.testing.assert_allclose(m["mae"], mean_absolute_error(y, p), rtol=1e-12)
+  np.testing.assert_allclose(m["rmse"], np.sqrt(mean_squared_error(y, p)), rtol=1e-12)
+  np.testing.assert_allclose(m["r2"], r2_score(y, p), rtol=1e-12)
+  np.testing.assert_allclose(m["spearman"], spearmanr(y, p).statistic, rtol=1e-10)
+  const = regression_metrics(np.ones(4), np.arange(4.0))
+  assert const["r2"] is None and const["spearman"] is None
+  with pytest.raises(ValueError, match="must be equal"):
+    regression_metrics(np.ones(3), np.ones(4))

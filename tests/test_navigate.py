@@ -71,6 +71,15 @@ def test_unobserved_edges_keep_their_optimistic_cost():
   np.testing.assert_allclose(np.asarray(c), [105.0, 1.0, 1.4], rtol=1e-6)
   with pytest.raises(ValueError, match="block_threshold"):
     NV.NavConfig(block_threshold=0.0).validate()
+  # a regression's cost: its excess over cost_offset in units of cost_scale takes p's place
+  reg = NV.NavConfig(risk_weight=4.0, block_cost=100.0, cost_offset=50.0, cost_scale=100.0, block_threshold=2.0)
+  c = NV.edge_costs(jnp.array([20.0, 150.0, 400.0, 400.0]), jnp.array([2.0, 1.0, 1.0, 1.0]),
+                    jnp.array([True, True, True, False]), reg.validate())
+  np.testing.assert_allclose(np.asarray(c), [2.0, 5.0, 105.0, 1.0], rtol=1e-6)
+  with pytest.raises(ValueError, match="<= 1 for a probability model"):
+    NV.NavConfig(block_threshold=2.0).validate()
+  with pytest.raises(ValueError, match="cost_scale"):
+    NV.NavConfig(cost_scale=-1.0).validate()
 
 
 def test_lazy_evaluator_in_the_collection_loop():
@@ -166,6 +175,10 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   assert AB.ordered(["no_counts", "voxel"]) == ["base", "no_counts", "voxel"]  # its data come from base
   assert AB.variant_config("tiny", "fall_labels", tmp_path).train.label == "fall"
   assert AB.ordered(["fall_labels"]) == ["base", "fall_labels"]
+  energy = AB.variant_config("tiny", "energy_regression", tmp_path)
+  assert (energy.train.loss, energy.train.target, energy.spec.cost_scale) == ("mse", "energy", AB.ENERGY_SCALE)
+  study.validate(energy)
+  assert AB.ordered(["tracking_regression"]) == ["base", "tracking_regression"]
   pits = AB.variant_config("gpu", "with_pits", tmp_path)  # its own data, from the terrains with pits
   assert pits.collect.terrain == "train_pits" and AB.ordered(["with_pits"]) == ["with_pits"]
   study.validate(pits)
