@@ -106,14 +106,20 @@ def ordered(names):
 
 
 def table(rows: dict) -> str:
+  """AUC / AP per model (a regression's predicted cost ranks the failure labels), the CNN's
+  fit to its own regression target where it has one (R^2 / Spearman), the navigation."""
   models = sorted({m for r in rows.values() for m in r["models"]})
-  head = "| variant | " + " | ".join(f"{m} AUC / AP" for m in models) + " | navigation: success / fall |"
-  lines = [head, "| --- |" + " ---: |" * (len(models) + 1)]
+  head = ("| variant | " + " | ".join(f"{m} AUC / AP" for m in models) + " | cnn regression R^2 / Spearman "
+          "| navigation: success / fall |")
+  lines = [head, "| --- |" + " ---: |" * (len(models) + 2)]
+  num = lambda x: "-" if x is None else f"{x:.3f}"
   for name, r in rows.items():
     cells = [f"{r['models'][m]['auc']:.3f} / {r['models'][m]['ap']:.3f}" if m in r["models"] else "-" for m in models]
+    reg = r["models"].get("cnn", {}).get("regression")
+    reg_s = f"{num(reg['r2'])} / {num(reg['spearman'])}" if reg else "-"
     nav = r.get("navigation")
     nav_s = f"{nav['success_rate']:.2f} / {nav['fall_rate']:.2f}" if nav else "-"
-    lines.append(f"| {name} | " + " | ".join(cells) + f" | {nav_s} |")
+    lines.append(f"| {name} | " + " | ".join(cells) + f" | {reg_s} | {nav_s} |")
   return "\n".join(lines) + "\n"
 
 
@@ -152,7 +158,8 @@ def main(argv=None):
     metrics = json.loads((run / "metrics.json").read_text())
     study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
     st = metrics["studies"][study_name]
-    r = {"switches": VARIANTS[n], "models": {m: {"auc": v["auc"], "ap": v["ap"]} for m, v in st["models"].items()}}
+    r = {"switches": VARIANTS[n], "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
+                                             for m, v in st["models"].items()}}
     if a.nav_envs > 0:  # a regression's cost is read through navigate's cost_offset / cost_scale defaults
       from experiments import navigate
       out = run / "nav.json"

@@ -152,6 +152,9 @@ def evaluate_classifiers(config, workdir, log=print) -> dict:
              "naive_auc": 0.5, "naive_ap": float(y.mean()),
              "models": {k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
                         for k, v in results.items()}}
+  for k, v in results.items():
+    if "regression" in v:
+      summary["models"][k]["regression"] = v["regression"]
   (workdir / "metrics.json").write_text(json.dumps({"summary": summary, "details": results}, indent=2))
   figs = workdir / "figures"
   figs.mkdir(parents=True, exist_ok=True)

@@ -196,8 +196,11 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
     AB.variant_config("tiny", "base", tmp_path, ["collect.envs=4"])
   md = AB.table({"base": {"models": {"cnn": {"auc": 0.7, "ap": 0.4}}, "navigation": {"success_rate": 0.5,
                                                                                         "fall_rate": 0.25}},
-                 "no_counts": {"models": {"cnn": {"auc": 0.65, "ap": 0.35}}}})
-  assert "| base | 0.700 / 0.400 | 0.50 / 0.25 |" in md and "| no_counts | 0.650 / 0.350 | - |" in md
+                 "no_counts": {"models": {"cnn": {"auc": 0.65, "ap": 0.35}}},
+                 "energy_regression": {"models": {"cnn": {"auc": 0.6, "ap": 0.3,
+                                                          "regression": {"r2": 0.25, "spearman": None}}}}})
+  assert "| base | 0.700 / 0.400 | - | 0.50 / 0.25 |" in md and "| no_counts | 0.650 / 0.350 | - | - |" in md
+  assert "| energy_regression | 0.600 / 0.300 | 0.250 / - | - |" in md
 
 
 def test_navigation_takes_a_runs_collection_settings(tmp_path):
