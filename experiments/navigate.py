@@ -140,10 +140,17 @@ def main(argv=None):
   model = NV.classifier_edge_model(predict)
   planners = {"naive": {}, **{n: {"edge_model": model, "nav": nav} for n, nav in navs.items()}}
 
-  def same(name):  # what a planner's results depend on
-    c = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir", "risk_weight", "block_threshold")}
+  collect_key = json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
+
+  def same(name):  # what a planner's results depend on: the collection settings, not the folder they came from
+    c = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir", "risk_weight", "block_threshold",
+                                                        "config_from")}
+    c["collect"] = collect_key
     planner = name if name in planners else name.rsplit(".", 1)[0]  # "<planner>.<env chunk>"
-    if planner != "naive":
+    if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
+      for k in ("classifier", "cost_offset", "cost_scale"):
+        c.pop(k)
+    else:
       nav = planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
     return c
