@@ -190,6 +190,11 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
+    from pathlib import Path
+    from superedge_jax import plots
+    fig = Path(a.out).with_suffix(".png")
+    plots.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {a.replans} s each")
+    print(f"navigation figure: {fig}")
 
 
 def cost_reading(checkpoint, loss: str, offset, scale):

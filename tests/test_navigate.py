@@ -338,3 +338,17 @@ def test_corridor_and_ground_spread_against_numpy():
   step = jnp.asarray(np.where(x[None, :] >= 0.0, 0.3, 0.0).repeat(41, 0), jnp.float32)
   assert float(ground_spread(step, (2.0, 2.0), 0.1, jnp.array([-1.0, 0.0]), jnp.array([1.0, 0.5]))) == pytest.approx(0.3, abs=1e-5)
   assert float(ground_spread(step, (2.0, 2.0), 0.1, jnp.array([0.5, -1.0]), jnp.array([1.5, 1.0]))) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_navigation_figure_draws_every_planner(tmp_path):
+  from superedge_jax import plots
+  row = lambda s, f, t: {"rollouts": 64, "success_rate": s, "fall_rate": f, "stuck_rate": 1 - s - f - t,
+                         "timeout_or_running_rate": t, "time_to_goal_s": 20.0 if s else None,
+                         "path_length_m": 10.0 if s else None, "evaluations_per_replan": 120.0 * (s > 0.3),
+                         "graph_edges": 1790}
+  path = tmp_path / "nav.png"
+  plots.navigation_figure({"naive": row(0.3, 0.25, 0.0), "superedge": row(0.4, 0.1, 0.3),
+                           "none_arrived": row(0.0, 0.5, 0.0)}, path, title="test")
+  import matplotlib.image as mpimg
+  img = mpimg.imread(path)
+  assert img.shape[0] > 300 and img.shape[1] > 1000 and img[..., :3].std() > 0.05
