@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.common import write_json
-from experiments.navigate import summarize
+from experiments.navigate import SUPEREDGE_KEYS, summarize
 from superedge_jax import collect as C
 from superedge_jax import nav_stats as NS
 
@@ -46,8 +46,8 @@ def load_records(run_dir, planner):
 _SAMPLE_KEYS = ("seed", "envs", "env_chunks")
 
 
-def _setting(cfg):  # what must agree between a run's planners (everything but the planner's own knobs)
-  return {k: v for k, v in cfg.items() if k not in ("risk_weight", "block_threshold")}
+def _setting(cfg):  # what must agree between a run's planners (everything but SuperEdge's own knobs)
+  return {k: v for k, v in cfg.items() if k not in SUPEREDGE_KEYS}
 
 
 def _graph_edges(run_dir, planner) -> int:

@@ -148,8 +148,8 @@ def main(argv=None):
     c["collect"] = collect_key
     planner = name if name in planners else name.rsplit(".", 1)[0]  # "<planner>.<env chunk>"
     if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
-      for k in ("classifier", "cost_offset", "cost_scale"):
-        c.pop(k)
+      for k in SUPEREDGE_KEYS:
+        c.pop(k, None)
     else:
       nav = planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
@@ -195,6 +195,10 @@ def main(argv=None):
     fig = Path(a.out).with_suffix(".png")
     plots.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {a.replans} s each")
     print(f"navigation figure: {fig}")
+
+
+# the flags that only the SuperEdge planners' results depend on (left out of the naive one's key)
+SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold")
 
 
 def cost_reading(checkpoint, loss: str, offset, scale):

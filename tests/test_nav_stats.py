@@ -50,9 +50,9 @@ def test_bad_inputs_name_the_values():
 def _run(d, seed, naive, superedge, chunks=1, **extra):
   """A navigate resume folder with hand-made per-env outcomes, in ``chunks`` env chunks."""
   d.mkdir()
-  cfg = {"classifier": "c", "terrain": "nav_test", "envs": len(naive), "replans": 60, "seed": seed,
-         "env_chunks": chunks, **extra}
-  for name, out, more in (("naive", naive, {}), ("superedge", superedge, {"risk_weight": 20.0, "block_threshold": 0.5})):
+  cfg = {"terrain": "nav_test", "envs": len(naive), "replans": 60, "seed": seed, "env_chunks": chunks, **extra}
+  own = {"classifier": "c", "cost_offset": 0.0, "cost_scale": 0.0, "risk_weight": 20.0, "block_threshold": 0.5}
+  for name, out, more in (("naive", naive, {}), ("superedge", superedge, own)):
     for c, part in enumerate(np.array_split(np.asarray(out), chunks)):
       rec = {"outcome": part.tolist(), "end_time": [10.0] * part.size, "walked": [5.0] * part.size,
              "evaluations_sum": 30.0 * part.size, "evaluations_count": part.size, "wall_s": 1.0}
