@@ -49,7 +49,8 @@ def _assert_same_dataset(ref, other):
       assert a.files == b.files
       for k in a.files:
         if a[k].dtype.kind == "f":
-          np.testing.assert_allclose(a[k], b[k], atol=1e-4, err_msg=f"{n}:{k}")
+          # rtol too: the energies (J/m, hundreds) are float32 sums whose last bits follow the program's fusion
+          np.testing.assert_allclose(a[k], b[k], rtol=1e-5, atol=1e-4, err_msg=f"{n}:{k}")
         else:
           np.testing.assert_array_equal(a[k], b[k], err_msg=f"{n}:{k}")
 
