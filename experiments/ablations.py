@@ -94,7 +94,11 @@ def _set(c, dotted: str, value):
     node = node[p]
   if leaf not in node:
     raise ValueError(f"unknown config key {dotted!r}")
-  node[leaf] = value
+  try:
+    node[leaf] = value
+  except TypeError as e:  # ml_collections keeps a field's type: --set video.enabled=False is a string
+    raise ValueError(f"--set {dotted}={value!r}: the config holds {type(node[leaf]).__name__} "
+                     f"{node[leaf]!r} there (values are JSON: true / false, numbers, quoted strings)") from e
 
 
 def ordered(names):

@@ -194,6 +194,8 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
     AB.variant_config("tiny", "sparse", tmp_path)
   with pytest.raises(ValueError, match="collect.envs"):
     AB.variant_config("tiny", "base", tmp_path, ["collect.envs=4"])
+  with pytest.raises(ValueError, match=r"video.enabled='False': the config holds bool"):
+    AB.variant_config("tiny", "base", tmp_path, ["video.enabled=False"])  # JSON's false is meant
   md = AB.table({"base": {"models": {"cnn": {"auc": 0.7, "ap": 0.4}}, "navigation": {"success_rate": 0.5,
                                                                                         "fall_rate": 0.25}},
                  "no_counts": {"models": {"cnn": {"auc": 0.65, "ap": 0.35}}},
