@@ -26,8 +26,11 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   lidar_pitch20                             the lidar tilted forward by 20 deg (sees the ground from
                                             0.6 m ahead of the base instead of 2.3 m, and less far)
   pits_pitch20                              both: collected on ``train_pits`` with the lidar tilted 20 deg
-Variants that change only training (no_counts, the regressions, fall_labels) reuse ``base``'s dataset (a
-symbolic link), so ``base`` runs first whenever one of them is asked for. Every variant's
+Variants combine with ``+`` (``pits_pitch20+voxel+edge_frame``: every part's switches; two parts
+that set one key to different values are an error). Variants that change only training (no_counts,
+the regressions, fall_labels) reuse ``base``'s dataset (a symbolic link), and a combination reuses
+the dataset of its other parts (``voxel+no_counts`` trains on ``voxel``'s), so that variant runs
+first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
 re-run. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
 """
@@ -66,8 +69,7 @@ def variant_config(preset: str, name: str, root: Path, overrides=()):
   """The main job's config for one variant: the preset, then ``overrides`` (``key=value``
   strings for every variant), then the variant's own switches."""
   from superedge_jax import presets
-  if name not in VARIANTS:
-    raise ValueError(f"unknown ablation variant {name!r}; known: {sorted(VARIANTS)}")
+  own = switches(name)
   c = presets.get_config(preset)
   c.run_dir = str(root / name)
   c.video.enabled = False
@@ -80,9 +82,33 @@ def variant_config(preset: str, name: str, root: Path, overrides=()):
     except json.JSONDecodeError:
       pass
     _set(c, key, value)
-  for key, value in VARIANTS[name].items():
+  for key, value in own.items():
     _set(c, key, value)
   return c
+
+
+def switches(name: str) -> dict:
+  """A variant's config switches; ``a+b`` has the switches of both ``a`` and ``b``."""
+  out, owner = {}, {}
+  for part in name.split("+"):
+    if part not in VARIANTS:
+      where = f" in {name!r}" if part != name else ""
+      raise ValueError(f"unknown ablation variant {part!r}{where}; known: {sorted(VARIANTS)} (combine with '+')")
+    for key, value in VARIANTS[part].items():
+      if key in out and out[key] != value:
+        raise ValueError(f"ablation variant {name!r}: {owner[key]!r} sets {key}={out[key]!r} but {part!r} sets "
+                         f"{key}={value!r}")
+      out[key], owner[key] = value, part
+  return out
+
+
+def data_source(name: str) -> str:
+  """The variant whose dataset ``name`` trains on: itself, or, where some of its parts change only
+  training, the combination of its other parts (``base`` if none is left)."""
+  parts = name.split("+")
+  if not any(p in TRAINING_ONLY for p in parts):
+    return name
+  return "+".join(p for p in parts if p not in TRAINING_ONLY and p != "base") or "base"
 
 
 def _set(c, dotted: str, value):
@@ -102,11 +128,16 @@ def _set(c, dotted: str, value):
 
 
 def ordered(names):
-  """The variants in run order: ``base`` first when a training-only variant needs its data."""
-  names = list(dict.fromkeys(names))
-  if any(n in TRAINING_ONLY for n in names) and "base" not in names:
-    names.insert(0, "base")
-  return sorted(names, key=lambda n: n != "base")
+  """The variants in run order: ``base`` first, and each variant whose dataset another one
+  trains on before that one (added when not asked for)."""
+  out = []
+  for n in dict.fromkeys(names):
+    src = data_source(n)
+    if src != n and src not in out:
+      out.append(src)
+    if n not in out:
+      out.append(n)
+  return sorted(out, key=lambda n: n != "base")
 
 
 def table(rows: dict) -> str:
@@ -153,16 +184,16 @@ def main(argv=None):
   for n in names:
     c = configs[n]
     run = Path(c.run_dir)
-    if n in TRAINING_ONLY and not (run / "dataset").exists():
+    if data_source(n) != n and not (run / "dataset").exists():
       run.mkdir(parents=True, exist_ok=True)
-      (run / "dataset").symlink_to((root / "base" / "dataset").resolve(), target_is_directory=True)
+      (run / "dataset").symlink_to((root / data_source(n) / "dataset").resolve(), target_is_directory=True)
     if not (run / "metrics.json").exists():
-      print(f"== ablation {n}: {VARIANTS[n] or 'the preset'}", flush=True)
+      print(f"== ablation {n}: {switches(n) or 'the preset'}", flush=True)
       study.run_study(c)
     metrics = json.loads((run / "metrics.json").read_text())
     study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
     st = metrics["studies"][study_name]
-    r = {"switches": VARIANTS[n], "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
+    r = {"switches": switches(n), "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
                                              for m, v in st["models"].items()}}
     if a.nav_envs > 0:  # a regression's cost is read through navigate's cost_offset / cost_scale defaults
       from experiments import navigate

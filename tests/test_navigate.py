@@ -186,6 +186,20 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   assert tilt.lidar.pitch_deg == 20.0 and C.config_from_dict(tilt).lidar.pitch_deg == 20.0
   both = AB.variant_config("tiny", "pits_pitch20", tmp_path)
   assert both.collect.terrain == "train_pits" and both.lidar.pitch_deg == 20.0
+  combo = AB.variant_config("gpu", "pits_pitch20+voxel+edge_frame", tmp_path)  # every part's switches
+  assert (combo.collect.terrain, combo.lidar.pitch_deg, combo.memory.policy, combo.edges.frame) == (
+      "train_pits", 20.0, "voxel", "edge")
+  assert combo.run_dir == str(tmp_path / "pits_pitch20+voxel+edge_frame")
+  study.validate(combo)
+  assert AB.variant_config("tiny", "pits_pitch20+lidar_pitch20", tmp_path).lidar.pitch_deg == 20.0  # agree
+  # a training-only part trains on the dataset of the other parts, which runs first
+  assert AB.ordered(["voxel+no_counts", "no_counts"]) == ["base", "voxel", "voxel+no_counts", "no_counts"]
+  assert AB.data_source("regression+fall_labels") == "base" and AB.data_source("voxel+edge_frame") == "voxel+edge_frame"
+  assert AB.variant_config("tiny", "voxel+no_counts", tmp_path).spec.use_counts is False
+  with pytest.raises(ValueError, match=r"'nodes_200' sets graph.num_nodes=200 but 'nodes_800' sets graph.num_nodes=800"):
+    AB.variant_config("tiny", "nodes_200+nodes_800", tmp_path)
+  with pytest.raises(ValueError, match=r"unknown ablation variant 'sparse' in 'voxel\+sparse'"):
+    AB.variant_config("tiny", "voxel+sparse", tmp_path)
   with pytest.raises(SystemExit, match="one --risk_weight"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
   with pytest.raises(SystemExit, match="one --block_threshold"):
