@@ -9,8 +9,9 @@
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
 # metrics.json, report.md, figures), nav_<variant>.json, nav_<variant>.log.
-# The next run owed (issue 9; the best CPU-sized preview, session 16):
-#   VARIANTS=pits_pitch20 MODELS=cnn NAV_ENVS=1024 NAV_VARIANT=pits_pitch20 NAV_WEIGHTS=20,100 \
+# The next run owed (issue 9; the best CPU-sized preview, session 19: pits_pitch20 with the voxel
+# memory; variants combine with '+'):
+#   VARIANTS=pits_pitch20+voxel MODELS=cnn NAV_ENVS=1024 NAV_VARIANT=pits_pitch20+voxel NAV_WEIGHTS=20 \
 #     NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 set -o pipefail
 out=$1
