@@ -183,17 +183,17 @@ def main(argv=None):
   rows = {}
   for n in names:
     c = configs[n]
-    run = Path(c.run_dir)
-    if data_source(n) != n and not (run / "dataset").exists():
+    run, src, own = Path(c.run_dir), data_source(n), switches(n)
+    if src != n and not (run / "dataset").exists():
       run.mkdir(parents=True, exist_ok=True)
-      (run / "dataset").symlink_to((root / data_source(n) / "dataset").resolve(), target_is_directory=True)
+      (run / "dataset").symlink_to((root / src / "dataset").resolve(), target_is_directory=True)
     if not (run / "metrics.json").exists():
-      print(f"== ablation {n}: {switches(n) or 'the preset'}", flush=True)
+      print(f"== ablation {n}: {own or 'the preset'}", flush=True)
       study.run_study(c)
     metrics = json.loads((run / "metrics.json").read_text())
     study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
     st = metrics["studies"][study_name]
-    r = {"switches": switches(n), "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
+    r = {"switches": own, "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
                                              for m, v in st["models"].items()}}
     if a.nav_envs > 0:  # a regression's cost is read through navigate's cost_offset / cost_scale defaults
       from experiments import navigate
