@@ -152,6 +152,8 @@ def evaluate_classifiers(config, workdir, log=print) -> dict:
              "naive_auc": 0.5, "naive_ap": float(y.mean()),
              "models": {k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
                         for k, v in results.items()}}
+  summary["by_distance"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_distance"].items()}
+                            for k, v in results.items()}
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]
@@ -162,6 +164,7 @@ def evaluate_classifiers(config, workdir, log=print) -> dict:
   plots.variance_histogram(y, var["scores"], figs / "variance_hist.png")
   plots.gallery(test, figs / "gallery.png")
   plots.auc_vs_lookahead(results, figs / "auc_vs_lookahead.png")
+  plots.auc_vs_distance(results, figs / "auc_vs_distance.png")
   for k, v in summary["models"].items():
     log(f"{k:9s} AUC {v['auc']:.3f}  AP {v['ap']:.3f}  (naive AUC 0.500, AP {summary['naive_ap']:.3f})")
   return summary

@@ -1,5 +1,6 @@
-"""Evaluating edge classifiers on a test set: overall, by look-ahead index, and by how much
-of the edge region was observed; the variance baseline's threshold is fit on training data."""
+"""Evaluating edge classifiers on a test set: overall, by look-ahead index, by distance from the
+robot at plan time, and by how much of the edge region was observed; the variance baseline's
+threshold is fit on training data."""
 from __future__ import annotations
 
 from typing import Dict
@@ -11,6 +12,11 @@ from superedge_jax import metrics as ME
 from superedge_jax import models as M
 
 COMPLETENESS_BINS = (0.0, 0.25, 0.5, 0.75, 1.0001)
+DISTANCE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, np.inf)  # m, robot to edge at plan time
+
+
+def distance_bin_names(bins=DISTANCE_BINS):
+  return [f"{lo:g}-{hi:g}" for lo, hi in zip(bins[:-1], bins[1:])]
 
 
 def observed_fraction(batch) -> np.ndarray:
@@ -42,15 +48,29 @@ def _safe(labels, scores, threshold):
   return ME.evaluate(y, scores, threshold)
 
 
-def grouped_metrics(batch, scores, threshold) -> Dict:
-  """Metrics overall, per look-ahead index and per observed-fraction bin."""
+def grouped_metrics(batch, scores, threshold, distance_bins=DISTANCE_BINS) -> Dict:
+  """Metrics overall, per look-ahead index, per distance bin (``distance_bins``: increasing
+  edges in m, the last may be inf; bin ``lo-hi`` holds lo <= distance < hi) and per
+  observed-fraction bin. Every example falls in one bin of each grouping, or it is an error."""
   y = np.asarray(batch.label)
   s = np.asarray(scores)
-  out = {"overall": ME.evaluate(y, s, threshold, what="test labels"), "by_lookahead": {}, "by_completeness": {}}
+  out = {"overall": ME.evaluate(y, s, threshold, what="test labels"), "by_lookahead": {}, "by_distance": {},
+         "by_completeness": {}}
   look = np.asarray(batch.lookahead)
   for k in np.unique(look):
     m = look == k
     out["by_lookahead"][str(int(k))] = _safe(y[m], s[m], threshold)
+  edges = np.asarray(distance_bins, np.float64)
+  if edges.ndim != 1 or len(edges) < 2 or np.any(np.diff(edges) <= 0) or np.isnan(edges).any():
+    raise ValueError(f"grouped_metrics: distance_bins {tuple(distance_bins)} must be >= 2 increasing edges")
+  dist = np.asarray(batch.distance, np.float64)
+  outside = ~((dist >= edges[0]) & (dist < edges[-1]))
+  if outside.any():
+    raise ValueError(f"grouped_metrics: {int(outside.sum())} distances outside the bins "
+                     f"[{edges[0]:g}, {edges[-1]:g}), e.g. {dist[outside][0]!r}")
+  for name, lo, hi in zip(distance_bin_names(edges), edges[:-1], edges[1:]):
+    m = (dist >= lo) & (dist < hi)
+    out["by_distance"][name] = _safe(y[m], s[m], threshold)
   frac = observed_fraction(batch)
   for lo, hi in zip(COMPLETENESS_BINS[:-1], COMPLETENESS_BINS[1:]):
     m = (frac >= lo) & (frac < hi)

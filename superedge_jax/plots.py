@@ -72,6 +72,21 @@ def auc_vs_lookahead(results: Dict[str, Dict], path):
   fig.tight_layout(); fig.savefig(path, dpi=120); plt.close(fig)
 
 
+def auc_vs_distance(results: Dict[str, Dict], path):
+  """ROC AUC of each model per distance bin (``grouped_metrics``' ``by_distance``); a bin
+  with one class only is left out of its line."""
+  fig, ax = plt.subplots(figsize=(5.5, 4))
+  for name, r in results.items():
+    bins = list(r["by_distance"])
+    auc = [r["by_distance"][b].get("auc", np.nan) for b in bins]
+    ax.plot(np.arange(len(bins)), auc, marker="o", label=name)
+  ax.set_xticks(np.arange(len(bins)), [f"{b} m" for b in bins], fontsize=7)
+  ax.axhline(0.5, color="k", ls="--", lw=0.8)
+  ax.set_xlabel("robot-to-edge distance at plan time"); ax.set_ylabel("ROC AUC")
+  ax.legend(fontsize=7); ax.grid(alpha=0.3)
+  fig.tight_layout(); fig.savefig(path, dpi=120); plt.close(fig)
+
+
 def navigation_figure(rows: Dict[str, Dict], path, title: str = ""):
   """The planners of one navigation run side by side (``rows``: navigate's summaries): how
   the rollouts ended (success and falls with Wilson 95% intervals), time to goal and path

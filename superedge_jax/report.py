@@ -34,6 +34,15 @@ def _study_section(name, r):
   lines += ["", f"![ROC and PR curves]({fig}/roc_pr.png)", "",
             "Look-ahead analysis (how well far, partly observed edges are judged):", "",
             f"![AUC against look-ahead index]({fig}/auc_vs_lookahead.png)", ""]
+  if "by_distance" in r:  # metrics.json of runs before the distance breakdown have none
+    per = r["by_distance"]
+    bins = list(next(iter(per.values())))
+    first = next(iter(per.values()))
+    lines += ["AUC by robot-to-edge distance at plan time:", "", "| model | " + " | ".join(f"{b} m" for b in bins) + " |",
+              "| --- |" + " ---: |" * len(bins),
+              "| test examples | " + " | ".join(str(first[b]["n"]) for b in bins) + " |"]
+    lines += [f"| {m} | " + " | ".join(_fmt(v[b]["auc"]) for b in bins) + " |" for m, v in per.items()]
+    lines += ["", f"![AUC against distance]({fig}/auc_vs_distance.png)", ""]
   if "train" in r:
     lines += ["| model | parameters | training examples/s | training time (s) |", "| --- | ---: | ---: | ---: |"]
     lines += [f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} |"

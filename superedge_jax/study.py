@@ -206,3 +206,33 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
   except render.RenderUnavailable as e:
     log(f"video skipped: {e}")
     return {"path": None, "note": f"skipped: {e}"}
+
+
+def reevaluate(run, log=print) -> dict:
+  """Evaluates the trained classifiers of a finished run folder again with this version's
+  evaluation (new groupings such as ``by_distance``, new figures) and rewrites its studies'
+  ``metrics.json``, the run's ``metrics.json`` and ``report.md``; datasets, checkpoints,
+  timings and training figures stay as they were."""
+  run = Path(run)
+  for f in ("config.json", "metrics.json"):
+    if not (run / f).exists():
+      raise FileNotFoundError(f"reevaluate: {run / f} is missing; {run} is not a finished study run")
+  c = ml_collections.ConfigDict(json.loads((run / "config.json").read_text()))
+  metrics = json.loads((run / "metrics.json").read_text())
+  from superedge_jax import classifier_study as CS
+  for name, n_tr, n_te in parse_studies(c.studies):
+    sd = run / "studies" / name
+    if name not in metrics["studies"]:
+      raise ValueError(f"reevaluate: study {name!r} of {run / 'config.json'} has no results in {run / 'metrics.json'}")
+    tr = sd / "train" if n_tr is not None else run / "dataset" / "train"
+    te = sd / "test" if n_te is not None else run / "dataset" / "test"
+    new = CS.evaluate_classifiers(classifier_config(c, tr, te, sd), sd, log=log)
+    if "train" in metrics["studies"][name]:
+      new["train"] = metrics["studies"][name]["train"]
+    metrics["studies"][name] = new
+  tmp = run / "metrics.json.tmp"
+  tmp.write_text(json.dumps(metrics, indent=2, default=str))
+  tmp.replace(run / "metrics.json")
+  from superedge_jax import report
+  report.write_report(run, metrics)
+  return metrics

@@ -60,3 +60,30 @@ def test_evaluate_references_and_single_class_error():
     M.evaluate(np.zeros(0), np.zeros(0))
   with pytest.raises(ValueError, match="non-finite"):
     M.evaluate(y, np.where(np.arange(len(y)) == 3, np.nan, s))
+
+
+def test_grouped_metrics_by_distance_match_sklearn_on_each_bin():
+  from superedge_jax import evaluation as EV
+  from superedge_jax.synthetic import EdgeBatch
+  rng = np.random.default_rng(7)
+  n = 400
+  y, s = _data(8, n=n)
+  dist = rng.uniform(0.0, 7.0, size=n).astype(np.float32)
+  dist[:3] = (0.0, 1.0, 6.0)  # bin edges go to the bin above
+  batch = EdgeBatch(heights=np.zeros((n, 2, 2), np.float32), counts=np.ones((n, 2, 2), np.float32), label=y,
+                    cost=y, lookahead=rng.integers(0, 3, size=n).astype(np.int32), distance=dist)
+  out = EV.grouped_metrics(batch, s, 0.5)
+  assert list(out["by_distance"]) == ["0-1", "1-2", "2-3", "3-4", "4-6", "6-inf"]
+  assert sum(r["n"] for r in out["by_distance"].values()) == n
+  for (lo, hi), r in zip([(0, 1), (1, 2), (2, 3), (3, 4), (4, 6), (6, np.inf)], out["by_distance"].values()):
+    m = (dist >= lo) & (dist < hi)
+    assert r["n"] == int(m.sum())
+    assert abs(r["auc"] - skm.roc_auc_score(y[m], s[m])) < 1e-6
+    assert abs(r["ap"] - skm.average_precision_score(y[m], s[m])) < 1e-6
+  # a bin of one class only is reported, not dropped; a distance outside the bins is an error
+  one = EV.grouped_metrics(batch._replace(label=np.where(dist < 1.0, 0.0, y)), s, 0.5)["by_distance"]["0-1"]
+  assert "auc" not in one and one["n"] == int((dist < 1.0).sum())
+  with pytest.raises(ValueError, match="outside the bins"):
+    EV.grouped_metrics(batch._replace(distance=np.where(np.arange(n) == 5, -0.5, dist)), s, 0.5)
+  with pytest.raises(ValueError, match="distance_bins"):
+    EV.grouped_metrics(batch, s, 0.5, distance_bins=(0.0, 2.0, 1.0))

@@ -130,7 +130,7 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   summary = evaluate_classifiers(cfg, tmp_path, log=lambda s: None)
   assert set(summary["models"]) == {"linear", "mlp", "variance"}
   for f in ("metrics.json", "train_metrics.json", "figures/roc_pr.png", "figures/variance_hist.png",
-            "figures/gallery.png", "figures/auc_vs_lookahead.png"):
+            "figures/gallery.png", "figures/auc_vs_lookahead.png", "figures/auc_vs_distance.png"):
     assert (tmp_path / f).exists(), f
   details = json.loads((tmp_path / "metrics.json").read_text())["details"]
   assert set(details["mlp"]["by_lookahead"]) == {"0", "1", "2", "3", "4"}

@@ -34,13 +34,15 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   run = tmp_path / "run"
   for rel in ("config.json", "dataset_summary.json", "metrics.json", "report.md", "dataset/train/chunk_00000.npz",
               "dataset/test/chunk_00001.npz", "studies/all/metrics.json", "studies/all/figures/roc_pr.png",
-              "studies/all/figures/auc_vs_lookahead.png", "studies/all/checkpoints/linear"):
+              "studies/all/figures/auc_vs_lookahead.png", "studies/all/figures/auc_vs_distance.png",
+              "studies/all/checkpoints/linear"):
     assert (run / rel).exists(), rel
   assert m["video"]["path"] is None or (run / m["video"]["path"]).stat().st_size > 0
   summary = json.loads((run / "dataset_summary.json").read_text())
   assert 0 < summary["train"]["positive_fraction"] < 1
   report = (run / "report.md").read_text()
   assert "AUC" in report and "linear" in report and "look-ahead" in report.lower()
+  assert "AUC by robot-to-edge distance" in report
   assert lines[-1].startswith("superedge: report at ") and str(run / "report.md") in lines[-1]
   assert set(m["studies"]["all"]["models"]) == {"linear", "variance"}
   # a re-run resumes (every chunk and model is on disk) and still reports what the chunks cost
@@ -52,6 +54,15 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   assert m2["timings"]["collection_s"] < first
   assert m2["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(m["studies"]["all"]["models"]["linear"]["auc"])
   assert "collection_chunks" in (run / "report.md").read_text()
+  # evaluating the finished run again (after an evaluation change) gives the same scores and
+  # keeps the run's timings; a folder that is not a finished run is named in the error
+  (run / "report.md").unlink()
+  m3 = study.reevaluate(run, log=lines.append)
+  assert m3["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(m2["studies"]["all"]["models"]["linear"]["auc"])
+  assert m3["timings"] == m2["timings"] and m3["studies"]["all"]["train"] == m2["studies"]["all"]["train"]
+  assert "AUC by robot-to-edge distance" in (run / "report.md").read_text()
+  with pytest.raises(FileNotFoundError, match="not a finished study run"):
+    study.reevaluate(tmp_path / "cache")
 
 
 @pytest.mark.parametrize("key, value, match", [
