@@ -9,6 +9,7 @@ with each variant's CNN under that variant's own collection settings).
 
 Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   voxel, small_memory, voxel_small_memory   point memory: voxel pruning / a quarter of the capacity
+  large_memory                              four times the capacity (65,536 points)
   edge_frame                                edge-aligned patches instead of world-aligned
   no_counts                                 without the point-count channel (changes the models that
                                             read it, rescnn; the paper's models read heights only)
@@ -50,6 +51,7 @@ VARIANTS = {
     "voxel": {"memory.policy": "voxel"},
     "small_memory": {"memory.capacity": 4096},
     "voxel_small_memory": {"memory.policy": "voxel", "memory.capacity": 4096},
+    "large_memory": {"memory.capacity": 65536},
     "edge_frame": {"edges.frame": "edge"},
     "no_counts": {"spec.use_counts": False},
     "nodes_200": {"graph.num_nodes": 200},

@@ -192,6 +192,10 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   assert combo.run_dir == str(tmp_path / "pits_pitch20+voxel+edge_frame")
   study.validate(combo)
   assert AB.variant_config("tiny", "pits_pitch20+lidar_pitch20", tmp_path).lidar.pitch_deg == 20.0  # agree
+  big = AB.variant_config("gpu", "voxel+large_memory", tmp_path)
+  assert (big.memory.policy, big.memory.capacity) == ("voxel", 65536) and C.config_from_dict(big).memory.capacity == 65536
+  with pytest.raises(ValueError, match="'small_memory' sets memory.capacity=4096 but 'large_memory'"):
+    AB.variant_config("tiny", "small_memory+large_memory", tmp_path)
   # a training-only part trains on the dataset of the other parts, which runs first
   assert AB.ordered(["voxel+no_counts", "no_counts"]) == ["base", "voxel", "voxel+no_counts", "no_counts"]
   assert AB.data_source("regression+fall_labels") == "base" and AB.data_source("voxel+edge_frame") == "voxel+edge_frame"
