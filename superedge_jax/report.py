@@ -36,8 +36,8 @@ def _study_section(name, r):
             f"![AUC against look-ahead index]({fig}/auc_vs_lookahead.png)", ""]
   if "by_distance" in r:  # metrics.json of runs before the distance breakdown have none
     per = r["by_distance"]
-    bins = list(next(iter(per.values())))
     first = next(iter(per.values()))
+    bins = list(first)
     lines += ["AUC by robot-to-edge distance at plan time:", "", "| model | " + " | ".join(f"{b} m" for b in bins) + " |",
               "| --- |" + " ---: |" * len(bins),
               "| test examples | " + " | ".join(str(first[b]["n"]) for b in bins) + " |"]
