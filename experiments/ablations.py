@@ -1,6 +1,6 @@
 """The paper's proposed studies as config switches of the main job: one run folder per variant,
 then a table of test AUC / AP per model (and, with ``--nav_envs``, the navigation comparison
-with each variant's CNN under that variant's own collection settings).
+with each variant's CNN (``nav_model``) under that variant's own collection settings).
 
   python -m experiments.ablations --preset=gpu --root=runs/ablations --nav_envs=1024
   python -m experiments.ablations --preset=tiny --variants=base,no_counts --root=/tmp/abl   # CPU smoke
@@ -13,6 +13,8 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   edge_frame                                edge-aligned patches instead of world-aligned
   no_counts                                 without the point-count channel (changes the models that
                                             read it, rescnn; the paper's models read heights only)
+  counts_cnn                                the paper's CNN over heights and the point-count channel
+                                            (model cnn_counts, from base's dataset) against base's cnn
   nodes_200, nodes_800                      graph resolution (the preset has 400 nodes)
   regression                                cost regression (MSE) of the failure cost instead of fall
                                             classification
@@ -54,6 +56,7 @@ VARIANTS = {
     "large_memory": {"memory.capacity": 65536},
     "edge_frame": {"edges.frame": "edge"},
     "no_counts": {"spec.use_counts": False},
+    "counts_cnn": {"models": "cnn_counts"},
     "nodes_200": {"graph.num_nodes": 200},
     "nodes_800": {"graph.num_nodes": 800},
     "regression": {"train.loss": "mse"},
@@ -64,7 +67,7 @@ VARIANTS = {
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
-TRAINING_ONLY = ("no_counts", "regression", "energy_regression", "tracking_regression", "fall_labels")
+TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels")
 
 
 def variant_config(preset: str, name: str, root: Path, overrides=()):
@@ -160,6 +163,13 @@ def table(rows: dict) -> str:
   return "\n".join(lines) + "\n"
 
 
+def nav_model(c) -> str:
+  """The model a variant navigates with: its ``cnn``, or its first model when it trains no
+  ``cnn`` (``counts_cnn`` trains ``cnn_counts`` only)."""
+  models = [m.strip() for m in str(c.models).split(",") if m.strip()]
+  return "cnn" if "cnn" in models else models[0]
+
+
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--preset", default="cpu_demo")
@@ -200,11 +210,14 @@ def main(argv=None):
     if a.nav_envs > 0:  # a regression's cost is read through navigate's cost_offset / cost_scale defaults
       from experiments import navigate
       out = run / "nav.json"
+      model = nav_model(c)
       if not out.exists():
-        navigate.main([f"--classifier={run / 'studies' / study_name / 'checkpoints' / 'cnn'}", f"--envs={a.nav_envs}",
+        print(f"== navigation {n} with its {model}", flush=True)
+        navigate.main([f"--classifier={run / 'studies' / study_name / 'checkpoints' / model}", f"--envs={a.nav_envs}",
                        f"--replans={a.nav_replans}", f"--config_from={run}", f"--out={out}",
                        f"--resume_dir={run / 'nav'}", f"--policy={c.policy}", *nav_args])
       nav = json.loads(out.read_text())["results"]
+      r["nav_model"] = model
       r["navigation"] = nav["superedge"]
       r["navigation_naive"] = nav["naive"]
     rows[n] = r

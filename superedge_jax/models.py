@@ -7,11 +7,14 @@ Registry ``MODELS``: the paper's CNN and its three ablations, and one stronger m
 - ``one_conv``: the last conv layer removed;
 - ``mlp``: no conv layers (flattened heights into the 3 FC layers);
 - ``linear``: one linear layer (a single-layer perceptron);
+- ``cnn_counts`` (beyond the paper): the paper's CNN over every input channel (the heights
+  and, with ``spec.use_counts``, the point-count channel), so that the count channel's worth
+  is measured on the paper's architecture (``cnn`` against ``cnn_counts``);
 - ``rescnn`` (beyond the paper): a small residual CNN over the height and point-count
   channels, with the look-ahead distance fed to its head.
 
 All map ``(x (N, G, G, C), aux (N, A)) -> logits (N,)``; the paper's models read channel 0
-only and ignore ``aux``. The variance baseline is not trained: its score is the variance
+only and ignore ``aux``; ``cnn_counts`` ignores ``aux`` too. The variance baseline is not trained: its score is the variance
 of the observed cells' heights (``variance_score``), thresholded for hard decisions.
 """
 from __future__ import annotations
@@ -26,10 +29,11 @@ import jax.numpy as jnp
 class PaperCNN(nn.Module):
   conv_features: Sequence[int] = (16, 32)
   hidden: Sequence[int] = (128, 64)
+  all_channels: bool = False  # the paper's: heights (channel 0) only
 
   @nn.compact
   def __call__(self, x, aux=None):
-    h = x[..., :1]
+    h = x if self.all_channels else x[..., :1]
     for f in self.conv_features:
       h = nn.relu(nn.Conv(f, (3, 3), padding="SAME")(h))
       h = nn.max_pool(h, (2, 2), strides=(2, 2))
@@ -90,6 +94,7 @@ MODELS = {
     "one_conv": lambda **kw: PaperCNN(conv_features=(16,), **kw),
     "mlp": lambda **kw: MLP(**kw),
     "linear": lambda **kw: Linear(**kw),
+    "cnn_counts": lambda **kw: PaperCNN(all_channels=True, **kw),
     "rescnn": lambda **kw: ResCNN(**kw),
 }
 PAPER_MODELS = ("cnn", "one_conv", "mlp", "linear")

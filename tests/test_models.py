@@ -36,6 +36,7 @@ def _cnn_params(g):
     ("one_conv", (9 * 16 + 16) + ((G // 2) ** 2 * 16 * 128 + 128) + (128 * 64 + 64) + 65),
     ("mlp", (G * G * 128 + 128) + (128 * 64 + 64) + 65),
     ("linear", G * G + 1),
+    ("cnn_counts", _cnn_params(G) + 9 * 16),  # its first conv reads two channels
     ("rescnn", None),
 ])
 def test_output_shape_and_parameter_count(name, expected):
@@ -60,6 +61,12 @@ def test_paper_models_ignore_count_channel():
   a = model.apply({"params": params}, x, jnp.zeros((3, 1)))
   b = model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.ones((3, 1)))
   np.testing.assert_allclose(a, b)
+  # cnn_counts reads the count channel (but not the distance)
+  model = M.make_model("cnn_counts")
+  params = model.init(jax.random.key(1), x, jnp.zeros((3, 1)))["params"]
+  a = model.apply({"params": params}, x, jnp.zeros((3, 1)))
+  assert not np.allclose(a, model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.zeros((3, 1))))
+  np.testing.assert_allclose(a, model.apply({"params": params}, x, jnp.ones((3, 1))))
 
 
 def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):

@@ -172,6 +172,11 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   assert c.run_dir == str(tmp_path / "voxel") and not c.video.enabled
   study.validate(c)
   assert AB.variant_config("tiny", "no_counts", tmp_path).spec.use_counts is False
+  counts = AB.variant_config("tiny", "counts_cnn", tmp_path, ["models=cnn"])  # the variant's own models win
+  assert counts.models == "cnn_counts" and counts.spec.use_counts and AB.nav_model(counts) == "cnn_counts"
+  assert AB.ordered(["counts_cnn"]) == ["base", "counts_cnn"] and AB.nav_model(AB.variant_config("tiny", "base", tmp_path,
+                                                                                              ["models=mlp,cnn"])) == "cnn"
+  study.validate(counts)
   assert AB.ordered(["no_counts", "voxel"]) == ["base", "no_counts", "voxel"]  # its data come from base
   assert AB.variant_config("tiny", "fall_labels", tmp_path).train.label == "fall"
   assert AB.ordered(["fall_labels"]) == ["base", "fall_labels"]
