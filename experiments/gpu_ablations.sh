@@ -9,10 +9,13 @@
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
 # metrics.json, report.md, figures), nav_<variant>.json, nav_<variant>.log.
-# The next run owed (issue 9; the best CPU-sized preview, session 19: pits_pitch20 with the voxel
-# memory; variants combine with '+'):
+# NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
+# The next runs owed (issue 9; the best CPU-sized previews: pits_pitch20 with the voxel memory,
+# session 19, and the count channel on the paper's CNN, session 21; variants combine with '+'):
 #   VARIANTS=pits_pitch20+voxel MODELS=cnn NAV_ENVS=1024 NAV_VARIANT=pits_pitch20+voxel NAV_WEIGHTS=20 \
 #     NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
+#   VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+counts_cnn MODELS=cnn NAV_ENVS=1024 NAV_MODEL=cnn_counts \
+#     NAV_VARIANT=pits_pitch20+voxel+counts_cnn NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 set -o pipefail
 out=$1
 root=${ROOT:-runs/abl}
@@ -25,7 +28,7 @@ tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */metrics.json */rep
 [ $rc -eq 0 ] || { echo "ablations stopped (exit $rc); the same command resumes them from $root"; exit $rc; }
 [ "${NAV_ENVS:-0}" -gt 0 ] || exit 0
 v=${NAV_VARIANT:-fall_labels}
-timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/cnn" \
+timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/${NAV_MODEL:-cnn}" \
   --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain=nav_test \
   --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_$v.json" --resume_dir="$root/$v/nav_sweep" 2>&1 \
   | grep -v -i warning | tee -a "$out/nav_$v.log"
