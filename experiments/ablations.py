@@ -166,7 +166,8 @@ def table(rows: dict) -> str:
 def nav_model(c) -> str:
   """The model a variant navigates with: its ``cnn``, or its first model when it trains no
   ``cnn`` (``counts_cnn`` trains ``cnn_counts`` only)."""
-  models = [m.strip() for m in str(c.models).split(",") if m.strip()]
+  from superedge_jax.classifier_study import _models
+  models = _models(c)
   return "cnn" if "cnn" in models else models[0]
 
 

@@ -230,9 +230,7 @@ def reevaluate(run, log=print) -> dict:
     if "train" in metrics["studies"][name]:
       new["train"] = metrics["studies"][name]["train"]
     metrics["studies"][name] = new
-  tmp = run / "metrics.json.tmp"
-  tmp.write_text(json.dumps(metrics, indent=2, default=str))
-  tmp.replace(run / "metrics.json")
+  DS.write_json(run / "metrics.json", metrics)
   from superedge_jax import report
   report.write_report(run, metrics)
   return metrics
