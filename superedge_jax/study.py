@@ -25,7 +25,6 @@ import numpy as np
 
 from superedge_jax import collect as C
 from superedge_jax import dataset as DS
-from superedge_jax import models as M
 from superedge_jax import presets
 from superedge_jax import terrain as T
 from superedge_jax.synthetic import EdgeBatch
@@ -75,20 +74,26 @@ def validate(c):
     raise ValueError(f"config.test_terrain {c.test_terrain!r} has another size/cell than {c.collect.terrain!r}")
   ccfg = C.config_from_dict(c).validate(dist.cell)
   parse_studies(c.studies)
-  for m in [x.strip() for x in str(c.models).split(",") if x.strip()]:
-    if m not in M.MODELS:
-      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(M.MODELS)}")
   from superedge_jax import classifier_study as CS
+  CS._models(c)
   CS.train_config(classifier_config(c, "-", "-", "-"), "cnn")
   CS.label_of(classifier_config(c, "-", "-", "-"))
   return ccfg
 
 
-def _subset(batch_dir: Path, n, key, out: Path) -> Path:
-  """A random subset of n examples of a dataset (all when n is None or larger), as one chunk."""
+def _study_data(run: Path, name: str, split: str, n) -> Path:
+  """The data folder of split ``split`` of study ``name``: the run's dataset when the study
+  takes all of it (``n`` None), else the study's own one-chunk subset."""
+  return run / "dataset" / split if n is None else run / "studies" / name / split
+
+
+def _subset(run: Path, name: str, split: str, n, key) -> Path:
+  """Writes (for n not None) a random subset of n examples of the run's ``split`` dataset (all
+  when larger) as one chunk in the study's folder; returns the study's data folder."""
+  out = _study_data(run, name, split, n)
   if n is None:
-    return batch_dir
-  _, parts = DS.load_chunks(batch_dir)
+    return out
+  _, parts = DS.load_chunks(run / "dataset" / split)
   keys = [k for k in parts[0] if all(k in p and np.ndim(p[k]) >= 1 and len(p[k]) == len(p["label"]) for p in parts)]
   data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
   total = len(data["label"])
@@ -148,8 +153,8 @@ def run_study(c, policy=None, log=print) -> dict:
     t0 = time.perf_counter()
     sd = run / "studies" / name
     k_tr, k_te = jax.random.split(jax.random.key(int(c.seed) + 100 + i))
-    tr = _subset(run / "dataset" / "train", n_tr, k_tr, sd / "train")
-    te = _subset(run / "dataset" / "test", n_te, k_te, sd / "test")
+    tr = _subset(run, name, "train", n_tr, k_tr)
+    te = _subset(run, name, "test", n_te, k_te)
     cc = classifier_config(c, tr, te, sd)
     train_out = CS.train_classifiers(cc, sd, log=log)
     results[name] = CS.evaluate_classifiers(cc, sd, log=log)
@@ -224,8 +229,7 @@ def reevaluate(run, log=print) -> dict:
     sd = run / "studies" / name
     if name not in metrics["studies"]:
       raise ValueError(f"reevaluate: study {name!r} of {run / 'config.json'} has no results in {run / 'metrics.json'}")
-    tr = sd / "train" if n_tr is not None else run / "dataset" / "train"
-    te = sd / "test" if n_te is not None else run / "dataset" / "test"
+    tr, te = _study_data(run, name, "train", n_tr), _study_data(run, name, "test", n_te)
     new = CS.evaluate_classifiers(classifier_config(c, tr, te, sd), sd, log=log)
     if "train" in metrics["studies"][name]:
       new["train"] = metrics["studies"][name]["train"]
