@@ -72,6 +72,8 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
     ("collect.lidar_every", 7, "lidar_every"),
     ("train_chunks", 0, "train_chunks"),
     ("train.label", "crash", "train.label"),
+    ("models", "cnn,vgg", "unknown model 'vgg'"),
+    ("models", " , ", "config.models is empty"),
 ])
 def test_bad_values_fail_at_start(key, value, match):
   c = presets.get_config("tiny")
