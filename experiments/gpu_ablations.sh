@@ -17,7 +17,7 @@
 #   VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+counts_cnn MODELS=cnn NAV_ENVS=1024 NAV_MODEL=cnn_counts \
 #     NAV_VARIANT=pits_pitch20+voxel+counts_cnn NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 # If only one fits, run the second: over three CPU seeds (session 22) the count channel cut
-# SuperEdge's falls x0.35 against the heights-only CNN, the only variant clear of the target.
+# SuperEdge's falls x0.35 against the heights-only CNN and met the target with both intervals clear of 1.
 set -o pipefail
 out=$1
 root=${ROOT:-runs/abl}
