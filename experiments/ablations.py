@@ -166,8 +166,8 @@ def table(rows: dict) -> str:
 def nav_model(c) -> str:
   """The model a variant navigates with: its ``cnn``, or its first model when it trains no
   ``cnn`` (``counts_cnn`` trains ``cnn_counts`` only)."""
-  from superedge_jax.classifier_study import _models
-  models = _models(c)
+  from superedge_jax.classifier_study import models_of
+  models = models_of(c)
   return "cnn" if "cnn" in models else models[0]
 
 

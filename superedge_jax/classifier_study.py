@@ -21,7 +21,8 @@ from superedge_jax import synthetic as SY
 from superedge_jax import train as TR
 
 
-def _models(config):
+def models_of(config):
+  """The model names of ``config.models`` (comma-separated), each checked against ``models.MODELS``."""
   names = [m.strip() for m in str(config.models).split(",") if m.strip()]
   if not names:
     raise ValueError("config.models is empty: name at least one model")
@@ -43,7 +44,7 @@ def validate_config(config):
       raise ValueError(f"config.data.grid must be a multiple of 4 (two 2x2 poolings), got {d.grid}")
   elif not d.train_path or not d.test_path:
     raise ValueError("config.data.train_path and config.data.test_path are required for source='dataset'")
-  _models(config)
+  models_of(config)
   train_config(config, "cnn")
   label_of(config)
   target_of(config)
@@ -103,7 +104,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
   # kept on a re-run (an interrupted study resumes with the next model)
   data_key = {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
               "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
-  for name in _models(config):
+  for name in models_of(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
     key = {"config": TR._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config)}
@@ -136,7 +137,7 @@ def evaluate_classifiers(config, workdir, log=print) -> dict:
   workdir = Path(workdir)
   train, test = load_data(config)
   scores, results = {}, {}
-  for name in _models(config):
+  for name in models_of(config):
     predict, cfg, _ = TR.load_classifier(workdir / "checkpoints" / name)
     s = np.asarray(predict(jax.tree.map(np.asarray, test)))
     thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))

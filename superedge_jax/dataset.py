@@ -28,14 +28,14 @@ LABELS = ("failure", "fall")
 TARGETS = ("cost", "energy", "tracking")
 
 
-def write_json(path, obj) -> None:
+def write_json(path, obj, default=None) -> None:
   """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
-  leaves the old file or the new one, never half of one."""
+  leaves the old file or the new one, never half of one. ``default`` as in ``json.dump``."""
   import json
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
   tmp = f"{path}.tmp"
   with open(tmp, "w") as f:
-    json.dump(obj, f, indent=2)
+    json.dump(obj, f, indent=2, default=default)
   os.replace(tmp, path)
 
 

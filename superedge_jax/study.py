@@ -75,7 +75,7 @@ def validate(c):
   ccfg = C.config_from_dict(c).validate(dist.cell)
   parse_studies(c.studies)
   from superedge_jax import classifier_study as CS
-  CS._models(c)
+  CS.models_of(c)
   CS.train_config(classifier_config(c, "-", "-", "-"), "cnn")
   CS.label_of(classifier_config(c, "-", "-", "-"))
   return ccfg
@@ -170,7 +170,7 @@ def run_study(c, policy=None, log=print) -> dict:
              "label": CS.label_of(classifier_config(c, "-", "-", "-")),
              "target": CS.target_of(classifier_config(c, "-", "-", "-")) if c.train.loss == "mse" else None,
              "studies": results, "video": video}
-  (run / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
+  DS.write_json(run / "metrics.json", metrics, default=str)
   from superedge_jax import report
   path = report.write_report(run, metrics)
   best = max(((s, m, v["auc"]) for s, r in results.items() for m, v in r["models"].items()), key=lambda x: x[2])
