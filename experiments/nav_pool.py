@@ -2,6 +2,8 @@
 
   python -m experiments.nav_pool --runs runs/nav_s0,runs/nav_s1,runs/nav_s2 --planner superedge
   python -m experiments.nav_pool --runs ... --planner superedge_w20 --out pooled.json
+  python -m experiments.nav_pool --runs runs/counts/nav_s0,runs/counts/nav_s1 --planner superedge \
+    --baseline superedge --baseline_runs runs/base/nav_s0,runs/base/nav_s1   # two classifiers
 
 ``--runs``: the ``--resume_dir`` folders of ``experiments.navigate`` runs that differ only in
 ``--seed`` (and ``--envs``, ``--env_chunks``); each holds every planner's per-env records (``<planner>.<env chunk>.json``).
@@ -9,6 +11,10 @@ The baseline's and the planner's rollout 0 of one env share terrain, start and g
 two are compared as pairs: the pooled summary of each (as navigate's), Wilson 95% intervals
 of the success and fall rates, the planner-to-baseline ratio of both rates with a paired
 bootstrap 95% interval over envs, and exact McNemar p-values of the fall and success pairs.
+``--baseline_runs`` takes the baseline's records from other folders, one per ``--runs`` folder
+and in the same order (the same seeds and settings but SuperEdge's own knobs): it pairs, say,
+two classifiers' SuperEdge runs. Where the two planners have one name, the baseline's summary is
+keyed ``<name> (baseline)``.
 """
 import argparse
 import json
@@ -56,17 +62,26 @@ def _graph_edges(run_dir, planner) -> int:
   return int(json.loads(f.read_text())["result"]["graph_edges"]) if f.exists() else 0
 
 
-def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000) -> dict:
-  """Pooled, paired comparison of ``planner`` against ``baseline`` over ``run_dirs``."""
+def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_runs=None) -> dict:
+  """Pooled, paired comparison of ``planner`` against ``baseline`` over ``run_dirs`` (the
+  baseline's records from ``baseline_runs``, one folder per run folder, where given)."""
   if not run_dirs:
     raise ValueError("nav_pool needs at least one run folder")
-  recs = {baseline: [], planner: []}
+  base_dirs = list(run_dirs) if baseline_runs is None else list(baseline_runs)
+  if len(base_dirs) != len(run_dirs):
+    raise ValueError(f"{len(base_dirs)} baseline run folders for {len(run_dirs)} run folders: give one per run, "
+                     f"in the same order")
+  if baseline == planner and all(Path(b).resolve() == Path(d).resolve() for b, d in zip(base_dirs, run_dirs)):
+    raise ValueError(f"baseline and planner are both {planner!r} in the same folders: give --baseline_runs")
+  bkey = baseline if baseline != planner else f"{baseline} (baseline)"
+  recs = {bkey: [], planner: []}
   seen, ref = {}, None
-  for d in run_dirs:
-    base_rec, base_cfg = load_records(d, baseline)
+  for d, bd in zip(run_dirs, base_dirs):
+    base_rec, base_cfg = load_records(bd, baseline)
     plan_rec, plan_cfg = load_records(d, planner)
+    where = str(d) if bd == d else f"{bd} and {d}"
     if _setting(base_cfg) != _setting(plan_cfg):
-      raise ValueError(f"{d}: {baseline!r} and {planner!r} ran under different settings "
+      raise ValueError(f"{where}: {baseline!r} and {planner!r} ran under different settings "
                        f"({_setting(base_cfg)} against {_setting(plan_cfg)})")
     s = base_cfg["seed"]
     if s in seen:
@@ -77,21 +92,21 @@ def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000) -> dict:
       ref = (d, other)
     elif other != ref[1]:
       raise ValueError(f"{d} differs from {ref[0]} in more than the seed and env count: {other} against {ref[1]}")
-    recs[baseline] += base_rec
+    recs[bkey] += base_rec
     recs[planner] += plan_rec
   out = {k: np.concatenate([np.asarray(r["outcome"], np.int32) for r in v]) for k, v in recs.items()}
-  if out[baseline].size != out[planner].size:
-    raise ValueError(f"{baseline!r} has {out[baseline].size} rollouts and {planner!r} {out[planner].size}: not paired")
-  res = {"runs": [str(d) for d in run_dirs], "seeds": sorted(seen), "baseline": baseline, "planner": planner,
-         "setting": ref[1], "summary": {}}
+  if out[bkey].size != out[planner].size:
+    raise ValueError(f"{baseline!r} has {out[bkey].size} rollouts and {planner!r} {out[planner].size}: not paired")
+  res = {"runs": [str(d) for d in run_dirs], "baseline_runs": [str(d) for d in base_dirs], "seeds": sorted(seen),
+         "baseline": bkey, "planner": planner, "setting": ref[1], "summary": {}}
   for k, v in recs.items():
-    sm = summarize(v, _graph_edges(run_dirs[0], k))
+    sm = summarize(v, _graph_edges(base_dirs[0], baseline) if k == bkey else _graph_edges(run_dirs[0], k))
     n = int(out[k].size)
     sm["success_interval"] = NS.wilson_interval(int((out[k] == C.GOAL).sum()), n)
     sm["fall_interval"] = NS.wilson_interval(int((out[k] == C.FELL).sum()), n)
     res["summary"][k] = sm
   for name, code in (("fall", C.FELL), ("success", C.GOAL)):
-    a, b = out[baseline] == code, out[planner] == code
+    a, b = out[bkey] == code, out[planner] == code
     res[f"{name}_ratio"] = NS.paired_bootstrap_ratio(a, b, seed=seed, n_boot=n_boot)
     res[f"{name}_mcnemar"] = NS.mcnemar_exact(a, b)
   return res
@@ -102,15 +117,19 @@ def main(argv=None):
   ap.add_argument("--runs", required=True, help="comma-separated navigate --resume_dir folders, one per seed")
   ap.add_argument("--planner", default="superedge", help="the planner's name in those folders (e.g. superedge_w20)")
   ap.add_argument("--baseline", default="naive")
+  ap.add_argument("--baseline_runs", default=None,
+                  help="comma-separated folders to read the baseline from, one per --runs folder (default: those)")
   ap.add_argument("--boot", type=int, default=10000, help="bootstrap resamples")
   ap.add_argument("--seed", type=int, default=0, help="bootstrap seed")
   ap.add_argument("--out", default=None)
   a = ap.parse_args(argv)
   runs = [r for r in a.runs.split(",") if r]
-  res = pool(runs, a.planner, a.baseline, seed=a.seed, n_boot=a.boot)
-  n = res["summary"][a.baseline]["rollouts"]
+  base_runs = None if a.baseline_runs is None else [r for r in a.baseline_runs.split(",") if r]
+  res = pool(runs, a.planner, a.baseline, seed=a.seed, n_boot=a.boot, baseline_runs=base_runs)
+  bkey = res["baseline"]
+  n = res["summary"][bkey]["rollouts"]
   print(f"{len(runs)} runs (seeds {res['seeds']}), {n} paired rollouts")
-  for k in (a.baseline, a.planner):
+  for k in (bkey, a.planner):
     s = res["summary"][k]
     lo, hi = s["success_interval"]
     flo, fhi = s["fall_interval"]
@@ -120,7 +139,7 @@ def main(argv=None):
     r, m = res[f"{name}_ratio"], res[f"{name}_mcnemar"]
     iv = f"[{r['low']:.2f}, {r['high']:.2f}]" if r["low"] is not None else "[undefined]"
     ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "undefined"
-    print(f"{name} ratio {a.planner}/{a.baseline} {ratio} {iv}; McNemar: {m['only_first']} only {a.baseline}, "
+    print(f"{name} ratio {a.planner}/{bkey} {ratio} {iv}; McNemar: {m['only_first']} only {bkey}, "
           f"{m['only_second']} only {a.planner}, p = {m['p_value']:.2g}")
   if a.out:
     write_json(a.out, res)

@@ -89,3 +89,23 @@ def test_pool_refuses_runs_that_are_not_independent_seeds_of_one_setting(tmp_pat
   (part / "superedge.1.json").unlink()
   with pytest.raises(ValueError, match="1 of its 2 env chunks"):
     nav_pool.pool([part], "superedge")
+
+
+def test_pool_pairs_two_superedge_runs_across_folders(tmp_path):
+  # the same seeds' rollouts with two classifiers: each folder's "superedge", one the baseline
+  a0, a1 = _run(tmp_path / "a0", 0, [F, F, G], [F, G, G]), _run(tmp_path / "a1", 1, [F, G], [F, S])
+  b0, b1 = _run(tmp_path / "b0", 0, [F, F, G], [G, G, G]), _run(tmp_path / "b1", 1, [F, G], [G, G])
+  res = nav_pool.pool([b0, b1], "superedge", baseline="superedge", baseline_runs=[a0, a1], n_boot=200)
+  assert res["baseline"] == "superedge (baseline)" and res["seeds"] == [0, 1]
+  base, plan = res["summary"]["superedge (baseline)"], res["summary"]["superedge"]
+  assert base["fall_rate"] == pytest.approx(2 / 5) and plan["fall_rate"] == pytest.approx(0.0)
+  assert (res["fall_mcnemar"]["only_first"], res["fall_mcnemar"]["only_second"]) == (2, 0)
+  assert (res["success_mcnemar"]["only_first"], res["success_mcnemar"]["only_second"]) == (0, 3)
+  # the same as pooling each folder's naive against it: naive is read from --runs by default
+  assert nav_pool.pool([b0, b1], "superedge", n_boot=200)["summary"]["naive"]["fall_rate"] == pytest.approx(3 / 5)
+  with pytest.raises(ValueError, match="1 baseline run folders for 2 run folders"):
+    nav_pool.pool([b0, b1], "superedge", baseline="superedge", baseline_runs=[a0])
+  with pytest.raises(ValueError, match="same folders: give --baseline_runs"):
+    nav_pool.pool([b0], "superedge", baseline="superedge")
+  with pytest.raises(ValueError, match="different settings"):  # seed 1 against seed 0: not paired
+    nav_pool.pool([b0], "superedge", baseline="superedge", baseline_runs=[a1])
