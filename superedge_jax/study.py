@@ -76,8 +76,9 @@ def validate(c):
   parse_studies(c.studies)
   from superedge_jax import classifier_study as CS
   CS.models_of(c)
-  CS.train_config(classifier_config(c, "-", "-", "-"), "cnn")
-  CS.label_of(classifier_config(c, "-", "-", "-"))
+  cc = classifier_config(c, "-", "-", "-")  # the training sections alone: no data paths yet
+  CS.train_config(cc, "cnn")
+  CS.label_of(cc)
   return ccfg
 
 
@@ -121,7 +122,7 @@ def run_study(c, policy=None, log=print) -> dict:
   ccfg = validate(c)
   run = Path(c.run_dir)
   run.mkdir(parents=True, exist_ok=True)
-  (run / "config.json").write_text(json.dumps(c.to_dict(), indent=2, default=str))
+  DS.write_json(run / "config.json", c.to_dict(), default=str)
   timings = {}
   if policy is None:
     from superedge_jax.locomotion import load_policy
@@ -140,7 +141,7 @@ def run_study(c, policy=None, log=print) -> dict:
   timings["collection_chunks_s"] = sum(C.chunk_seconds(run / "dataset" / s) for s in ("train", "test"))
   summary = {k: DS.summarize(run / "dataset" / k, C.OUTCOMES) for k in ("train", "test")}
   summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
-  (run / "dataset_summary.json").write_text(json.dumps(summary, indent=2))
+  DS.write_json(run / "dataset_summary.json", summary)
   for s in ("train", "test"):
     lab = DS.load_examples(run / "dataset" / s).label
     if lab.size == 0 or lab.min() == lab.max():
@@ -166,9 +167,9 @@ def run_study(c, policy=None, log=print) -> dict:
   video = _video(c, policy, ccfg, run, log)
   timings["video_s"] = time.perf_counter() - t0
   timings["total_s"] = time.perf_counter() - t_all
+  cc = classifier_config(c, "-", "-", "-")
   metrics = {"preset": c.preset, "hardware": _hardware(), "timings": timings, "dataset": summary,
-             "label": CS.label_of(classifier_config(c, "-", "-", "-")),
-             "target": CS.target_of(classifier_config(c, "-", "-", "-")) if c.train.loss == "mse" else None,
+             "label": CS.label_of(cc), "target": CS.target_of(cc) if c.train.loss == "mse" else None,
              "studies": results, "video": video}
   DS.write_json(run / "metrics.json", metrics, default=str)
   from superedge_jax import report
