@@ -18,6 +18,10 @@
 #     NAV_VARIANT=pits_pitch20+voxel+counts_cnn NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 # If only one fits, run the second: over three CPU seeds (session 22) the count channel cut
 # SuperEdge's falls x0.35 against the heights-only CNN and met the target with both intervals clear of 1.
+# Third, the count channel on rescnn (session 23's CPU preview: with counts falls x0.47 of naive,
+# without x0.67), in its own root (a variant with a metrics.json is not re-run under other MODELS):
+#   ROOT=runs/abl_rescnn VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+no_counts MODELS=rescnn NAV_ENVS=1024 \
+#     NAV_MODEL=rescnn NAV_VARIANT=pits_pitch20+voxel NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 set -o pipefail
 out=$1
 root=${ROOT:-runs/abl}
