@@ -75,10 +75,7 @@ def validate(c):
   ccfg = C.config_from_dict(c).validate(dist.cell)
   parse_studies(c.studies)
   from superedge_jax import classifier_study as CS
-  CS.models_of(c)
-  cc = classifier_config(c, "-", "-", "-")  # the training sections alone: no data paths yet
-  CS.train_config(cc, "cnn")
-  CS.label_of(cc)
+  CS.validate_config(classifier_config(c, "-", "-", "-"))  # models and training sections; no data paths yet
   return ccfg
 
 

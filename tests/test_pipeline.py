@@ -74,6 +74,8 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
     ("train.label", "crash", "train.label"),
     ("models", "cnn,vgg", "unknown model 'vgg'"),
     ("models", " , ", "config.models is empty"),
+    ("train.target", "speed", "train.target must be one of"),
+    ("train.target", "energy", "needs config.train.loss='mse'"),
 ])
 def test_bad_values_fail_at_start(key, value, match):
   c = presets.get_config("tiny")
