@@ -99,8 +99,9 @@ def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_run
     raise ValueError(f"{baseline!r} has {out[bkey].size} rollouts and {planner!r} {out[planner].size}: not paired")
   res = {"runs": [str(d) for d in run_dirs], "baseline_runs": [str(d) for d in base_dirs], "seeds": sorted(seen),
          "baseline": bkey, "planner": planner, "setting": ref[1], "summary": {}}
+  edges = {bkey: _graph_edges(base_dirs[0], baseline), planner: _graph_edges(run_dirs[0], planner)}
   for k, v in recs.items():
-    sm = summarize(v, _graph_edges(base_dirs[0], baseline) if k == bkey else _graph_edges(run_dirs[0], k))
+    sm = summarize(v, edges[k])
     n = int(out[k].size)
     sm["success_interval"] = NS.wilson_interval(int((out[k] == C.GOAL).sum()), n)
     sm["fall_interval"] = NS.wilson_interval(int((out[k] == C.FELL).sum()), n)
