@@ -35,7 +35,10 @@ the regressions, fall_labels) reuse ``base``'s dataset (a symbolic link), and a 
 the dataset of its other parts (``voxel+no_counts`` trains on ``voxel``'s), so that variant runs
 first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
-re-run. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
+re-run; asked for more models (``--set models=...``) it trains only the new ones; any other change
+to a finished variant's settings is an error naming it. Navigation writes
+``<variant>/nav_<model>.json`` (resume folder ``nav_<model>/``); the naive planner's results are
+shared between a variant's models. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
 """
 from __future__ import annotations
 
@@ -163,6 +166,33 @@ def table(rows: dict) -> str:
   return "\n".join(lines) + "\n"
 
 
+def to_run(name: str, c, run: Path):
+  """The config to run variant ``name`` under, or None where ``run`` holds its finished results
+  under the same config. A finished run asked for models it has not trained runs again with
+  its models and the new ones (the trained ones are kept, the new ones trained); any other
+  change is an error naming it."""
+  if not (run / "metrics.json").exists():
+    return c
+  from superedge_jax import study
+  from superedge_jax.classifier_study import models_of
+  import ml_collections
+  old = json.loads((run / "config.json").read_text())
+  changes = study.config_changes(old, c)
+  if not changes:
+    return None
+  if {k for k, _, _ in changes} != {"models"}:
+    said = "; ".join(f"{k}: {o!r} there, {v!r} now" for k, o, v in changes if k != "models")
+    raise ValueError(f"ablation {name!r}: {run} finished under other settings ({said}); use another --root, or "
+                     f"delete {run / 'metrics.json'} to run it again under these")
+  have = models_of(ml_collections.ConfigDict(old))
+  new = [m for m in models_of(c) if m not in have]
+  if not new:  # the models asked for are among those trained
+    return None
+  todo = ml_collections.ConfigDict(c.to_dict())
+  todo.models = ",".join(have + new)
+  return todo
+
+
 def nav_model(c) -> str:
   """The model a variant navigates with: its ``cnn``, or its first model when it trains no
   ``cnn`` (``counts_cnn`` trains ``cnn_counts`` only)."""
@@ -200,9 +230,10 @@ def main(argv=None):
     if src != n and not (run / "dataset").exists():
       run.mkdir(parents=True, exist_ok=True)
       (run / "dataset").symlink_to((root / src / "dataset").resolve(), target_is_directory=True)
-    if not (run / "metrics.json").exists():
-      print(f"== ablation {n}: {own or 'the preset'}", flush=True)
-      study.run_study(c)
+    todo = to_run(n, c, run)
+    if todo is not None:
+      print(f"== ablation {n}: {own or 'the preset'} (models {todo.models})", flush=True)
+      study.run_study(todo)
     metrics = json.loads((run / "metrics.json").read_text())
     study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
     st = metrics["studies"][study_name]
@@ -210,13 +241,15 @@ def main(argv=None):
                                              for m, v in st["models"].items()}}
     if a.nav_envs > 0:  # a regression's cost is read through navigate's cost_offset / cost_scale defaults
       from experiments import navigate
-      out = run / "nav.json"
       model = nav_model(c)
-      if not out.exists():
-        print(f"== navigation {n} with its {model}", flush=True)
-        navigate.main([f"--classifier={run / 'studies' / study_name / 'checkpoints' / model}", f"--envs={a.nav_envs}",
-                       f"--replans={a.nav_replans}", f"--config_from={run}", f"--out={out}",
-                       f"--resume_dir={run / 'nav'}", f"--policy={c.policy}", *nav_args])
+      out, resume = run / f"nav_{model}.json", run / f"nav_{model}"
+      args = [f"--classifier={run / 'studies' / study_name / 'checkpoints' / model}", f"--envs={a.nav_envs}",
+              f"--replans={a.nav_replans}", f"--config_from={run}", f"--out={out}", f"--resume_dir={resume}",
+              f"--policy={c.policy}", *nav_args]
+      if not navigate.written_with(out, args):
+        print(f"== navigation {n} with its {model}", flush=True)  # the naive planner's results are shared
+        others = [f"--naive_from={d}" for d in sorted(run.glob("nav_*")) if d.is_dir() and d != resume]
+        navigate.main(args + others)
       nav = json.loads(out.read_text())["results"]
       r["nav_model"] = model
       r["navigation"] = nav["superedge"]

@@ -8,7 +8,7 @@
 #    risk weight (NAV_WEIGHTS, default 20,100) and block threshold (NAV_THRESHOLDS, 0.5,0.1), every pair.
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
-# metrics.json, report.md, figures), nav_<variant>.json, nav_<variant>.log.
+# metrics.json, report.md, figures), nav_<variant>_<model>.json, nav_<variant>.log.
 # NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
 # The next runs owed (issue 9; the best CPU-sized previews: pits_pitch20 with the voxel memory,
 # session 19, and the count channel on the paper's CNN, session 21; variants combine with '+'):
@@ -19,8 +19,9 @@
 # If only one fits, run the second: over three CPU seeds (session 22) the count channel cut
 # SuperEdge's falls x0.35 against the heights-only CNN and met the target with both intervals clear of 1.
 # Third, the count channel on rescnn (session 23's CPU preview: with counts falls x0.47 of naive,
-# without x0.67), in its own root (a variant with a metrics.json is not re-run under other MODELS):
-#   ROOT=runs/abl_rescnn VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+no_counts MODELS=rescnn NAV_ENVS=1024 \
+# without x0.67). In the same root it reuses the first command's dataset: a finished variant asked
+# for other MODELS trains only the new ones, and the naive navigation is taken from the cnn's:
+#   VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+no_counts MODELS=rescnn NAV_ENVS=1024 \
 #     NAV_MODEL=rescnn NAV_VARIANT=pits_pitch20+voxel NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
 set -o pipefail
 out=$1
@@ -34,7 +35,9 @@ tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */metrics.json */rep
 [ $rc -eq 0 ] || { echo "ablations stopped (exit $rc); the same command resumes them from $root"; exit $rc; }
 [ "${NAV_ENVS:-0}" -gt 0 ] || exit 0
 v=${NAV_VARIANT:-fall_labels}
-timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/${NAV_MODEL:-cnn}" \
+m=${NAV_MODEL:-cnn}
+shared=$(for d in "$root/$v"/nav_sweep_*; do [ -d "$d" ] && [ "$d" != "$root/$v/nav_sweep_$m" ] && echo "--naive_from=$d"; done)
+timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/$m" \
   --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain=nav_test \
-  --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_$v.json" --resume_dir="$root/$v/nav_sweep" 2>&1 \
-  | grep -v -i warning | tee -a "$out/nav_$v.log"
+  --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_${v}_$m.json" \
+  --resume_dir="$root/$v/nav_sweep_$m" $shared 2>&1 | grep -v -i warning | tee -a "$out/nav_$v.log"

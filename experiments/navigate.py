@@ -88,7 +88,7 @@ def summarize(records, graph_edges: int) -> dict:
              if all("end_tile" in r for r in records) else {})}
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--classifier", required=True,
                   help="classifier checkpoint folder: a fall classifier (bce) or a cost regression (mse; see --cost_scale)")
@@ -111,12 +111,30 @@ def main(argv=None):
   ap.add_argument("--out", default=None)
   ap.add_argument("--resume_dir", default=None,
                   help="write each planner's result (and each env chunk's) here as soon as it is done; a re-run skips those")
+  ap.add_argument("--naive_from", action="append", default=[],
+                  help="another --resume_dir (repeatable) whose naive results are taken where written under the same "
+                       "settings (the naive planner reads no classifier); one written under others is passed over")
   ap.add_argument("--config_from", default=None,
                   help="a run folder's config.json (or the folder): take its collection sections (lidar, memory, "
                        "edges, graph, tracker, fall, periods), i.e. the settings its classifier was trained under")
   ap.add_argument("--env_chunks", type=int, default=1,
                   help="run each planner's envs in this many chunks, one jitted call each (resumable one by one)")
-  a = ap.parse_args(argv)
+  return ap
+
+
+def written_with(out, argv) -> bool:
+  """Whether the results file ``out`` (``--out``) was written by a run with the flags ``argv``
+  (``--naive_from`` aside; the cost reading where ``argv`` leaves it to the checkpoint)."""
+  from pathlib import Path
+  if not Path(out).exists():
+    return False
+  saved, asked = json.loads(Path(out).read_text())["config"], vars(parser().parse_args(argv))
+  return all(saved.get(k) == v for k, v in asked.items()
+             if k != "naive_from" and not (k in ("cost_offset", "cost_scale") and v is None))
+
+
+def main(argv=None):
+  a = parser().parse_args(argv)
   if a.env_chunks < 1 or a.envs % a.env_chunks:
     raise SystemExit(f"--env_chunks={a.env_chunks} must be >= 1 and divide --envs={a.envs}")
   weights, thresholds = _numbers("--risk_weight", a.risk_weight), _numbers("--block_threshold", a.block_threshold)
@@ -144,7 +162,7 @@ def main(argv=None):
 
   def same(name):  # what a planner's results depend on: the collection settings, not the folder they came from
     c = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir", "risk_weight", "block_threshold",
-                                                        "config_from")}
+                                                        "config_from", "naive_from")}
     c["collect"] = collect_key
     planner = name if name in planners else name.rsplit(".", 1)[0]  # "<planner>.<env chunk>"
     if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
@@ -154,6 +172,9 @@ def main(argv=None):
       nav = planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
     return c
+
+  def is_naive(name):  # "naive" or one of its env chunks "naive.<c>"
+    return name.split(".", 1)[0] == "naive"
 
   def run(name):
     kw = planners[name]
@@ -170,7 +191,8 @@ def main(argv=None):
       print(f"{name} env chunk {c + 1}/{a.env_chunks}: {rec['wall_s']:.1f} s", flush=True)
       return rec
 
-    parts = resumable_results([f"{name}.{c}" for c in range(a.env_chunks)], run_part, a.resume_dir, same)
+    parts = resumable_results([f"{name}.{c}" for c in range(a.env_chunks)], run_part, a.resume_dir, same,
+                              a.naive_from, is_naive)
     r = summarize(list(parts.values()), col.graph.num_edges)
     r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
     if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
@@ -180,7 +202,7 @@ def main(argv=None):
     print(name, json.dumps(r), flush=True)
     return r
 
-  rows = resumable_results(list(planners), run, a.resume_dir, same)
+  rows = resumable_results(list(planners), run, a.resume_dir, same, a.naive_from, is_naive)
   n = rows["naive"]
   for name in navs:
     s = rows[name]
@@ -247,11 +269,22 @@ def run_collect_config(path) -> C.CollectConfig:
   return C.config_from_dict(c)  # reads the collection sections only
 
 
-def resumable_results(names, run, resume_dir, config) -> dict:
+def _saved_result(f, name):
+  """(result, config) of a result file, or a ValueError naming it when it is unreadable."""
+  try:
+    saved = json.loads(f.read_text())
+    return saved["result"], saved["config"]
+  except (json.JSONDecodeError, KeyError, TypeError) as e:
+    raise ValueError(f"navigation result {f} is corrupt ({e}); delete it to re-run {name!r}") from e
+
+
+def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lambda name: True, log=print) -> dict:
   """``{name: run(name)}``, each result written atomically to ``resume_dir/<name>.json`` with
   its config (``config``: a dict, or ``config(name) -> dict``) as soon as it exists; names
   already there (for the same config) are loaded, not re-run. A file that is unreadable or
-  from another config raises, naming it."""
+  from another config raises, naming it. A name with ``shared(name)`` missing there is taken
+  from the first folder of ``shared_from`` holding it under the same config (and copied into
+  ``resume_dir``); one there under another config is passed over, with a note."""
   from pathlib import Path
   out = {}
   d = Path(resume_dir) if resume_dir else None
@@ -261,16 +294,21 @@ def resumable_results(names, run, resume_dir, config) -> dict:
     cfg = config(name) if callable(config) else config
     f = d / f"{name}.json" if d is not None else None
     if f is not None and f.exists():
-      try:
-        saved = json.loads(f.read_text())
-        result, saved_cfg = saved["result"], saved["config"]
-      except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise ValueError(f"navigation result {f} is corrupt ({e}); delete it to re-run {name!r}") from e
+      result, saved_cfg = _saved_result(f, name)
       if saved_cfg != cfg:
         raise ValueError(f"navigation result {f} was written with another config; use another --resume_dir")
       out[name] = result
       continue
-    out[name] = run(name)
+    for other in [Path(x) / f"{name}.json" for x in shared_from] if shared(name) else []:
+      if other.exists():
+        result, saved_cfg = _saved_result(other, name)
+        if saved_cfg == cfg:
+          out[name] = result
+          log(f"{name}: taken from {other} (written with the same config)")
+          break
+        log(f"{name}: {other} was written with another config; not taken")
+    if name not in out:
+      out[name] = run(name)
     if f is not None:
       write_json(f, {"config": cfg, "result": out[name]})
   return out

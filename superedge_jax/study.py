@@ -79,6 +79,43 @@ def validate(c):
   return ccfg
 
 
+# the config keys a run's dataset depends on: a run folder holding chunks resumes under the same
+DATA_KEYS = ("collect", "lidar", "memory", "edges", "graph", "tracker", "fall", "seed", "policy", "test_terrain")
+
+
+def config_changes(old, new, keys=None) -> list:
+  """``[(dotted key, old value, new value)]`` where two configs (dicts or ConfigDicts, compared
+  as JSON) differ, over the top-level ``keys`` (default: all); a key on one side only counts,
+  with ``None`` for the missing value."""
+  def flat(d, pre=""):
+    out = {}
+    for k, v in d.items():
+      if isinstance(v, dict):
+        out.update(flat(v, f"{pre}{k}."))
+      else:
+        out[f"{pre}{k}"] = v
+    return out
+
+  a, b = (flat(json.loads(json.dumps(x.to_dict() if hasattr(x, "to_dict") else x, default=str))) for x in (old, new))
+  top = lambda k: k.split(".", 1)[0]
+  return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
+          if (keys is None or top(k) in keys) and a.get(k) != b.get(k)]
+
+
+def check_resume(c, run: Path):
+  """Raises when ``run`` holds dataset chunks collected under other settings (``DATA_KEYS`` of
+  its ``config.json``) than ``c``'s, naming each changed key: resuming would mix two datasets."""
+  f = run / "config.json"
+  splits = [run / "dataset" / s for s in ("train", "test")]
+  if not f.exists() or not any(d.exists() and DS.chunk_paths(d) for d in splits):
+    return
+  changes = config_changes(json.loads(f.read_text()), c, DATA_KEYS)
+  if changes:
+    said = "; ".join(f"{k}: {o!r} there, {n!r} now" for k, o, n in changes)
+    raise ValueError(f"{run / 'dataset'} was collected under other settings ({said}); resuming would mix two "
+                     f"datasets: use another run_dir, or delete that dataset")
+
+
 def _study_data(run: Path, name: str, split: str, n) -> Path:
   """The data folder of split ``split`` of study ``name``: the run's dataset when the study
   takes all of it (``n`` None), else the study's own one-chunk subset."""
@@ -118,6 +155,7 @@ def run_study(c, policy=None, log=print) -> dict:
   t_all = time.perf_counter()
   ccfg = validate(c)
   run = Path(c.run_dir)
+  check_resume(c, run)
   run.mkdir(parents=True, exist_ok=True)
   DS.write_json(run / "config.json", c.to_dict(), default=str)
   timings = {}

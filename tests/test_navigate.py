@@ -112,6 +112,13 @@ def test_navigation_results_resume_per_planner(tmp_path):
   assert rows == {"naive": {"success_rate": 0.5}, "superedge": {"success_rate": 0.75}}
   with pytest.raises(ValueError, match="another config"):
     resumable_results(["naive"], run, tmp_path, {"envs": 8, "seed": 0})
+  # another resume folder takes the shared (naive) result from this one, under the same config only
+  notes, naive_only = [], lambda name: name == "naive"
+  rows = resumable_results(["naive", "superedge"], run, tmp_path / "b", cfg, [tmp_path], naive_only, notes.append)
+  assert calls == ["naive", "superedge", "superedge", "superedge"] and rows["naive"] == {"success_rate": 0.5}
+  assert (tmp_path / "b" / "naive.json").exists() and "taken from" in notes[0]
+  resumable_results(["naive"], run, tmp_path / "c", {"envs": 8, "seed": 0}, [tmp_path], naive_only, notes.append)
+  assert calls[-1] == "naive" and "another config; not taken" in notes[-1]
   (tmp_path / "naive.json").write_text("{not json")
   with pytest.raises(ValueError, match="naive.json"):
     resumable_results(["naive"], run, tmp_path, cfg)
@@ -226,6 +233,37 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
                                                           "regression": {"r2": 0.25, "spearman": None}}}}})
   assert "| base | 0.700 / 0.400 | - | 0.50 / 0.25 |" in md and "| no_counts | 0.650 / 0.350 | - | - |" in md
   assert "| energy_regression | 0.600 / 0.300 | 0.250 / - | - |" in md
+
+
+def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_their_settings(tmp_path):
+  import json as _json
+  from experiments import ablations as AB
+  from experiments import navigate as NAVX
+  from superedge_jax import study
+  c = AB.variant_config("tiny", "voxel", tmp_path, ["models=linear"])
+  run = tmp_path / "voxel"
+  assert AB.to_run("voxel", c, run) is c  # nothing there yet
+  run.mkdir()
+  (run / "config.json").write_text(_json.dumps(c.to_dict()))
+  (run / "metrics.json").write_text("{}")
+  assert AB.to_run("voxel", c, run) is None  # finished under the same settings
+  assert AB.to_run("voxel", AB.variant_config("tiny", "voxel", tmp_path, ["models=mlp,linear"]), run).models == "linear,mlp"
+  with pytest.raises(ValueError, match=r"memory.capacity: 1024 there, 2048 now.*another --root"):
+    AB.to_run("voxel", AB.variant_config("tiny", "voxel", tmp_path, ["memory.capacity=2048"]), run)
+  assert study.config_changes({"a": {"b": 1}, "c": 2}, {"a": {"b": 1, "d": 3}, "c": 2}) == [("a.d", None, 3)]
+  study.check_resume(AB.variant_config("tiny", "base", tmp_path), run)  # no chunks yet: anything goes
+  (run / "dataset" / "train").mkdir(parents=True)
+  (run / "dataset" / "train" / "chunk_00000.npz").write_bytes(b"")
+  study.check_resume(AB.variant_config("tiny", "voxel", tmp_path, ["models=mlp", "train.epochs=9"]), run)
+  with pytest.raises(ValueError, match=r"memory.policy: 'voxel' there, 'ring' now.*mix two datasets"):
+    study.check_resume(AB.variant_config("tiny", "base", tmp_path), run)
+  args = ["--classifier=ck/cnn", "--envs=4", f"--out={tmp_path / 'nav.json'}"]
+  assert not NAVX.written_with(tmp_path / "nav.json", args)
+  saved = {**vars(NAVX.parser().parse_args(args + ["--naive_from=x"])), "cost_offset": 0.0, "cost_scale": 0.0}
+  (tmp_path / "nav.json").write_text(_json.dumps({"config": saved, "results": {}}))
+  assert NAVX.written_with(tmp_path / "nav.json", args)  # the cost reading came from the checkpoint
+  assert not NAVX.written_with(tmp_path / "nav.json", args[:1] + ["--envs=8"] + args[2:])
+  assert not NAVX.written_with(tmp_path / "nav.json", ["--classifier=ck/rescnn"] + args[1:])
 
 
 def test_navigation_takes_a_runs_collection_settings(tmp_path):

@@ -54,6 +54,10 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   assert m2["timings"]["collection_s"] < first
   assert m2["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(m["studies"]["all"]["models"]["linear"]["auc"])
   assert "collection_chunks" in (run / "report.md").read_text()
+  c.memory.policy = "voxel"  # other collection settings on the same chunks: an error before any work
+  with pytest.raises(ValueError, match=r"memory.policy: 'ring' there, 'voxel' now"):
+    study.run_study(c, policy=_half_falling, log=lines.append)
+  c.memory.policy = "ring"
   # evaluating the finished run again (after an evaluation change) gives the same scores and
   # keeps the run's timings; a folder that is not a finished run is named in the error
   (run / "report.md").unlink()
