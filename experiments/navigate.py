@@ -95,7 +95,7 @@ def parser() -> argparse.ArgumentParser:
   ap.add_argument("--policy", default="", help='locomotion policy .npz ("" = shipped; "zero": standing stand-in for smoke runs)')
   ap.add_argument("--terrain", default="test")
   ap.add_argument("--envs", type=int, default=256)
-  ap.add_argument("--replans", type=int, default=60, help="replan periods (1 s) per run: the rollout budget")
+  ap.add_argument("--replans", type=int, default=60, help="replan periods per run (1 s each under the presets' control_per_replan=50): the rollout budget")
   ap.add_argument("--risk_weight", default="4",
                   help="edge risk weight; a comma list runs one SuperEdge planner per weight "
                        "(named superedge_w<weight>; a single weight: superedge)")
@@ -152,8 +152,8 @@ def main(argv=None):
   enable_compile_cache()
   info = print_device()
   policy = policy_from_flag(a.policy or "")
-  cfg = dataclasses.replace(run_collect_config(a.config_from), num_envs=a.envs // a.env_chunks, terrain=a.terrain,
-                            replans_per_chunk=a.replans, rollout_timeout_s=float(a.replans))
+  cfg = collect_config(a)
+  budget_s = cfg.rollout_timeout_s
   key = jax.random.key(a.seed)
   model = NV.classifier_edge_model(predict)
   planners = {"naive": {}, **{n: {"edge_model": model, "nav": nav} for n, nav in navs.items()}}
@@ -215,7 +215,7 @@ def main(argv=None):
     from pathlib import Path
     from superedge_jax import plots
     fig = Path(a.out).with_suffix(".png")
-    plots.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {a.replans} s each")
+    plots.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {budget_s:g} s each")
     print(f"navigation figure: {fig}")
 
 
@@ -249,6 +249,16 @@ def _numbers(flag, text) -> list:
     return [float(v) for v in str(text).split(",")]
   except ValueError:
     raise SystemExit(f"{flag}={text!r} must be a number or a comma list of numbers") from None
+
+
+def collect_config(a) -> C.CollectConfig:
+  """The navigation's collection config for parsed flags ``a``: the ``--config_from`` run's,
+  one chunk of ``--replans`` replan periods per env chunk, each rollout given the whole chunk
+  (``--replans`` times the run's own replan period: 1 s under the presets' 50 control steps,
+  0.2 s under the tiny preset's 10)."""
+  base = run_collect_config(a.config_from)
+  return dataclasses.replace(base, num_envs=a.envs // a.env_chunks, terrain=a.terrain, replans_per_chunk=a.replans,
+                             rollout_timeout_s=a.replans * C.replan_period_s(base))
 
 
 def run_collect_config(path) -> C.CollectConfig:

@@ -183,6 +183,16 @@ class Collector(NamedTuple):
   parts: dict = None
 
 
+def control_dt(scene_cfg: S.SceneConfig = None) -> float:
+  """Seconds per control step: the locomotion env's physics substeps times the scene's timestep."""
+  return E.EnvConfig().n_substeps * (scene_cfg or S.SceneConfig()).timestep
+
+
+def replan_period_s(cfg: CollectConfig, scene_cfg: S.SceneConfig = None) -> float:
+  """Seconds between replans: ``cfg.control_per_replan`` control steps."""
+  return cfg.control_per_replan * control_dt(scene_cfg)
+
+
 def env_sharding(num_envs: int, devices=None):
   """Envs split evenly over the local devices along a one-axis mesh ``("envs",)``. Local
   only: with several processes (``jax.distributed``) each runs its own chunks, see
@@ -218,7 +228,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   graph = GR.build_graph(tuple(dist.size), cfg.graph)
   sys = scene.mjx_model
   sc = scene.cfg
-  ctrl_dt = env.cfg.n_substeps * sc.timestep
+  ctrl_dt = control_dt(sc)
   chunk_s = cfg.replans_per_chunk * cfg.control_per_replan * ctrl_dt
   if cfg.rollout_timeout_s > chunk_s + 1e-6:
     # rollouts cut by the chunk's end are dropped, so one that may run longer than a chunk

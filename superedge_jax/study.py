@@ -229,12 +229,10 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
     return {"path": None, "note": "disabled (config.video.enabled=False)"}
   from superedge_jax import render
   n = int(c.video.robots)
-  from superedge_jax import scene as S
-  from superedge_jax.locomotion import env as E
-  ctrl_dt = E.EnvConfig().n_substeps * S.SceneConfig().timestep
-  steps = max(1, int(round(float(c.video.seconds) / (ccfg.control_per_replan * ctrl_dt))))
+  period = C.replan_period_s(ccfg)
+  steps = max(1, int(round(float(c.video.seconds) / period)))
   vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True,  # a short chunk: the GIF's
-                             rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * ccfg.control_per_replan * ctrl_dt))
+                             rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * period))
   try:
     render.check_available(int(c.video.width), int(c.video.height))  # before the trace chunk's compile
     col = C.make_collector(policy, vcfg)

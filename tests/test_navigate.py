@@ -278,6 +278,14 @@ def test_navigation_takes_a_runs_collection_settings(tmp_path):
   assert run_collect_config(None) == C.CollectConfig()
   with pytest.raises(FileNotFoundError, match="nothere"):
     run_collect_config(tmp_path / "nothere.json")
+  # each rollout gets the run's own --replans replan periods: 0.2 s each under the tiny preset's
+  # 10 control steps (was --replans seconds, over the chunk, which make_collector refuses)
+  from experiments.navigate import collect_config, parser
+  nav = collect_config(parser().parse_args(["--classifier=x", "--envs=4", "--env_chunks=2", "--replans=3",
+                                            f"--config_from={tmp_path}", "--terrain=tiny_test"]))
+  assert (nav.num_envs, nav.replans_per_chunk, nav.terrain, nav.memory.policy) == (2, 3, "tiny_test", "voxel")
+  assert nav.rollout_timeout_s == pytest.approx(3 * 10 * 0.02) == 3 * C.replan_period_s(cfg)
+  assert collect_config(parser().parse_args(["--classifier=x"])).rollout_timeout_s == pytest.approx(60.0)
 
 
 def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
