@@ -25,10 +25,10 @@ from superedge_jax.locomotion import env as E
 
 def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="pooled", reset_fraction=None):
   base = C.CollectConfig()
-  # a chunk of `replans` 1 s periods holds rollouts of at most that long (make_collector checks it)
+  # a chunk of `replans` replan periods (1 s each) holds rollouts of at most that long (make_collector checks it)
   cfg = dataclasses.replace(base, num_envs=n_envs, replans_per_chunk=replans, lidar_every=lidar_every,
                             reset_fraction=base.reset_fraction if reset_fraction is None else reset_fraction,
-                            rollout_timeout_s=min(base.rollout_timeout_s, float(replans)),
+                            rollout_timeout_s=min(base.rollout_timeout_s, replans * C.replan_period_s(base)),
                             lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method),
                             memory=dataclasses.replace(base.memory, policy=memory_policy))
   col = C.make_collector(policy, cfg)
