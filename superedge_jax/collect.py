@@ -257,7 +257,10 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     ground = T.height_at(t.heightfield, 0.0, 0.0)
     q = q_stand.at[0:2].set(0.0).at[2].set(ground + anymal_c.STANDING_HEIGHT + 0.02)
     q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
-    d = mjx.forward(sys.replace(hfield_data=hd), template.replace(qpos=q, ctrl=default))
+    # the body and geom poses only: the first control step's mjx.step runs the whole forward
+    # pass (contacts, constraints, solver) from qpos, qvel and ctrl alone, so a full
+    # mjx.forward here changed no result and put a second forward pass in the program
+    d = mjx.kinematics(sys.replace(hfield_data=hd), template.replace(qpos=q, ctrl=default))
     goal = GR.sample_goal(k_goal, graph)
     st = EnvState(d, hd, jnp.zeros(12), jnp.zeros(3), ME.init_memory(mem_cfg), jnp.zeros((L, 2)),
                   jnp.zeros((L,), bool), goal, jnp.float32(0), jnp.bool_(True), jnp.bool_(False),
@@ -347,8 +350,6 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   def sample_periods(s):  # every env's sample periods of one lidar period
     return jax.vmap(lambda x: jax.lax.scan(sample_period, x, None, length=n_sample))(s)
 
-  def lidar_period(s, _):  # all envs: the scans at the batch level, the rest per env
-    return sample_periods(lidar_batch(s))
 
   def end_record(s: EnvState, tables):
     # envs whose rollout ended: record its outcome (the next one starts at this replan)
@@ -359,15 +360,22 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     walked = walked.at[s.rid].set(jnp.where(ended, s.walked, walked[s.rid]))
     return outcomes, end_t, walked
 
-  def period(s: EnvState):  # all envs, one replan period
-    # the first lidar period: scan, then plan on the memory including that scan
-    s = lidar_batch(s)
-    s, edges = jax.vmap(plan)(s)
-    s, samples = sample_periods(s)
-    samples = jax.tree.map(lambda x: x[:, None], samples)  # (envs, lidar periods, samples, ...)
-    if n_lidar > 1:
-      s, rest = jax.lax.scan(lidar_period, s, None, length=n_lidar - 1)
-      samples = jax.tree.map(lambda a, b: jnp.concatenate([a, jnp.swapaxes(b, 0, 1)], 1), samples, rest)
+  def period(s: EnvState):  # all envs, one replan period of n_lidar lidar periods
+    # each lidar period scans at the batch level, then walks its sample periods per env; the
+    # first one plans between the two, on the memory including its scan. One scan over the
+    # lidar periods with the plan under a batch-level cond (one predicate for all envs: a
+    # branch, not a select) puts the lidar and control steps in the program once, not twice
+    # (a first lidar period unrolled before the scan of the others doubled the compile).
+    def lidar_period(c, j):
+      s, edges = c
+      s = lidar_batch(s)
+      s, edges = jax.lax.cond(j == 0, jax.vmap(plan), lambda x: (x, edges), s)
+      s, samples = sample_periods(s)
+      return (s, edges), samples
+
+    edges0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(jax.vmap(plan), s)[1])
+    (s, edges), samples = jax.lax.scan(lidar_period, (s, edges0), jnp.arange(n_lidar))
+    samples = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), samples)  # (envs, lidar periods, samples, ...)
     return s, (edges, samples)
 
   def fresh_for(s: EnvState, i):  # env s's next rollout, drawn at replan i
