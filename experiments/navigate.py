@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import json
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -117,6 +118,11 @@ def parser() -> argparse.ArgumentParser:
   ap.add_argument("--config_from", default=None,
                   help="a run folder's config.json (or the folder): take its collection sections (lidar, memory, "
                        "edges, graph, tracker, fall, periods), i.e. the settings its classifier was trained under")
+  ap.add_argument("--examples_dir", default=None,
+                  help="also write the labelled examples of the edges each planner's robots planned (edge height "
+                       "fields from their memory at plan time, labelled by their own walk) as a dataset per planner, "
+                       "<dir>/<planner>/chunk_<env chunk>.npz: the edges a planner's routes lead over, to evaluate "
+                       "classifiers on (experiments.evaluate --run=<study run> --test_path=<dir>/superedge --out=...)")
   ap.add_argument("--env_chunks", type=int, default=1,
                   help="run each planner's envs in this many chunks, one jitted call each (resumable one by one)")
   return ap
@@ -125,7 +131,6 @@ def parser() -> argparse.ArgumentParser:
 def written_with(out, argv) -> bool:
   """Whether the results file ``out`` (``--out``) was written by a run with the flags ``argv``
   (``--naive_from`` aside; the cost reading where ``argv`` leaves it to the checkpoint)."""
-  from pathlib import Path
   if not Path(out).exists():
     return False
   saved, asked = json.loads(Path(out).read_text())["config"], vars(parser().parse_args(argv))
@@ -162,7 +167,7 @@ def main(argv=None):
 
   def same(name):  # what a planner's results depend on: the collection settings, not the folder they came from
     c = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir", "risk_weight", "block_threshold",
-                                                        "config_from", "naive_from")}
+                                                        "config_from", "naive_from", "examples_dir")}
     c["collect"] = collect_key
     planner = name if name in planners else name.rsplit(".", 1)[0]  # "<planner>.<env chunk>"
     if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
@@ -187,12 +192,14 @@ def main(argv=None):
       ck = key if a.env_chunks == 1 else jax.random.fold_in(key, c)
       edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk(ck))
       rec = chunk_record(edges, rolls, end_tiles(col.dist, ck, samples))
+      if a.examples_dir:
+        C.save_labelled(col, Path(a.examples_dir) / name, c, edges, samples, rolls)
       rec["wall_s"] = time.perf_counter() - t0
       print(f"{name} env chunk {c + 1}/{a.env_chunks}: {rec['wall_s']:.1f} s", flush=True)
       return rec
 
     parts = resumable_results([f"{name}.{c}" for c in range(a.env_chunks)], run_part, a.resume_dir, same,
-                              a.naive_from, is_naive)
+                              a.naive_from, is_naive, complete=has_examples)
     r = summarize(list(parts.values()), col.graph.num_edges)
     r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
     if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
@@ -202,7 +209,14 @@ def main(argv=None):
     print(name, json.dumps(r), flush=True)
     return r
 
-  rows = resumable_results(list(planners), run, a.resume_dir, same, a.naive_from, is_naive)
+  def has_examples(name):  # a record ("<planner>" or "<planner>.<env chunk>") is taken only with its examples
+    if not a.examples_dir:
+      return True
+    planner = name if name in planners else name.rsplit(".", 1)[0]  # names may hold dots: superedge_b0.5
+    chunks = range(a.env_chunks) if name in planners else [int(name.rsplit(".", 1)[1])]
+    return all((Path(a.examples_dir) / planner / f"chunk_{i:05d}.npz").exists() for i in chunks)
+
+  rows = resumable_results(list(planners), run, a.resume_dir, same, a.naive_from, is_naive, complete=has_examples)
   n = rows["naive"]
   for name in navs:
     s = rows[name]
@@ -212,7 +226,6 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
-    from pathlib import Path
     from superedge_jax import plots
     fig = Path(a.out).with_suffix(".png")
     plots.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {budget_s:g} s each")
@@ -231,7 +244,6 @@ def cost_reading(checkpoint, loss: str, offset, scale):
       raise SystemExit(f"--cost_offset / --cost_scale are for regression checkpoints; {checkpoint} is a {loss!r} "
                        f"classifier")
     return 0.0, 0.0
-  from pathlib import Path
   q = json.loads((Path(checkpoint) / TRN.CONFIG_FILE).read_text())["extra"].get("target_quantiles")
   if q is None and (offset is None or scale is None):
     raise SystemExit(f"{checkpoint} holds no training-target quantiles (trained before session 18): "
@@ -266,7 +278,6 @@ def run_collect_config(path) -> C.CollectConfig:
   defaults when ``path`` is None."""
   if path is None:
     return C.CollectConfig()
-  from pathlib import Path
   f = Path(path) / "config.json" if Path(path).is_dir() else Path(path)
   if not f.exists():
     raise FileNotFoundError(f"--config_from: {f} does not exist")
@@ -288,14 +299,15 @@ def _saved_result(f, name):
     raise ValueError(f"navigation result {f} is corrupt ({e}); delete it to re-run {name!r}") from e
 
 
-def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lambda name: True, log=print) -> dict:
+def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lambda name: True, log=print,
+                      complete=lambda name: True) -> dict:
   """``{name: run(name)}``, each result written atomically to ``resume_dir/<name>.json`` with
   its config (``config``: a dict, or ``config(name) -> dict``) as soon as it exists; names
   already there (for the same config) are loaded, not re-run. A file that is unreadable or
   from another config raises, naming it. A name with ``shared(name)`` missing there is taken
   from the first folder of ``shared_from`` holding it under the same config (and copied into
-  ``resume_dir``); one there under another config is passed over, with a note."""
-  from pathlib import Path
+  ``resume_dir``); one there under another config is passed over, with a note. A name with
+  ``complete(name)`` false (its other outputs are missing) is run again whatever is on disk."""
   out = {}
   d = Path(resume_dir) if resume_dir else None
   if d is not None:
@@ -307,9 +319,10 @@ def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lam
       result, saved_cfg = _saved_result(f, name)
       if saved_cfg != cfg:
         raise ValueError(f"navigation result {f} was written with another config; use another --resume_dir")
-      out[name] = result
-      continue
-    for other in [Path(x) / f"{name}.json" for x in shared_from] if shared(name) else []:
+      if complete(name):
+        out[name] = result
+        continue
+    for other in [Path(x) / f"{name}.json" for x in shared_from] if shared(name) and complete(name) else []:
       if other.exists():
         result, saved_cfg = _saved_result(other, name)
         if saved_cfg == cfg:

@@ -132,9 +132,14 @@ def train_classifiers(config, workdir, log=print) -> dict:
   return out
 
 
-def evaluate_classifiers(config, workdir, log=print) -> dict:
+def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
+  """Scores the models of ``config`` trained under ``workdir/checkpoints`` (and the height-
+  variance baseline) on its test data; writes ``metrics.json`` and figures to ``out``
+  (default: ``workdir``)."""
   validate_config(config)
   workdir = Path(workdir)
+  out = workdir if out is None else Path(out)
+  out.mkdir(parents=True, exist_ok=True)
   train, test = load_data(config)
   scores, results = {}, {}
   for name in models_of(config):
@@ -158,8 +163,8 @@ def evaluate_classifiers(config, workdir, log=print) -> dict:
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]
-  (workdir / "metrics.json").write_text(json.dumps({"summary": summary, "details": results}, indent=2))
-  figs = workdir / "figures"
+  (out / "metrics.json").write_text(json.dumps({"summary": summary, "details": results}, indent=2))
+  figs = out / "figures"
   figs.mkdir(parents=True, exist_ok=True)
   plots.roc_pr_figure(y, scores, figs / "roc_pr.png")
   plots.variance_histogram(y, var["scores"], figs / "variance_hist.png")

@@ -317,7 +317,10 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
     fell = env.fallen(terrain_of(s), d2) & finite
     reached = TR.goal_reached(d2.qpos[:2], graph.nodes[s.goal], tr_cfg.goal_tolerance) & finite
     stuck_state, stuck = TR.update_stuck(s.stuck, d2.qpos[:2], t2, cfg.stuck_progress, cfg.stuck_window_s)
-    timeout = t2 >= cfg.rollout_timeout_s
+    # on the control step whose nominal time reaches the timeout: the float32 sum of ctrl_dt's
+    # drifts (30 steps of 0.02 s can sum to just under 0.6), and a timeout at the chunk's length
+    # that missed its last step left the rollout running, its edges unlabelled
+    timeout = t2 >= cfg.rollout_timeout_s - 0.5 * ctrl_dt
     outcome = jnp.select([~finite, fell, reached, stuck, timeout],
                          [NONFINITE, FELL, GOAL, STUCK, TIMEOUT], RUNNING).astype(jnp.int32)
     step_len = jnp.linalg.norm(d2.qpos[:2] - d.qpos[:2])
@@ -523,6 +526,19 @@ def chunk_examples(col: Collector, edges: EdgeRecord, lab: dict, rolls: RolloutR
   return out
 
 
+def save_labelled(col: Collector, out_dir, chunk: int, edges: EdgeRecord, samples, rolls: RolloutRecord):
+  """Labels one chunk's edges and writes its kept examples (with the chunk's rollout outcome
+  counts) atomically as ``out_dir/chunk_<chunk>.npz``; returns (its EdgeBatch, the counts)."""
+  from superedge_jax import dataset as DS
+  from superedge_jax.synthetic import EdgeBatch
+  lab = col.label(edges, samples, rolls)
+  ex = chunk_examples(col, edges, lab, rolls, chunk)
+  counts = rollout_counts(rolls, edges)
+  batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
+  DS.save_chunk(out_dir, chunk, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
+  return batch, counts
+
+
 def rollout_counts(rolls: RolloutRecord, edges: EdgeRecord) -> dict:
   """Outcome counts of the rollouts of one chunk (rollout slots never started are skipped:
   ``edges`` tells which were, since every started rollout planned at least once)."""
@@ -558,7 +574,6 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   from pathlib import Path
 
   from superedge_jax import dataset as DS
-  from superedge_jax.synthetic import EdgeBatch
   if int(num_chunks) < 1:
     raise ValueError(f"collect num_chunks must be >= 1, got {num_chunks}")
   out_dir = Path(out_dir)
@@ -583,11 +598,7 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   for c in todo:
     t0 = time.perf_counter()
     edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
-    lab = col.label(edges, samples, rolls)
-    ex = chunk_examples(col, edges, lab, rolls, c)
-    counts = rollout_counts(rolls, edges)
-    batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
-    DS.save_chunk(out_dir, c, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
+    batch, counts = save_labelled(col, out_dir, c, edges, samples, rolls)
     dt = time.perf_counter() - t0
     st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
           "rollouts": counts, "rss_mb": resident_mb()}

@@ -247,6 +247,28 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
     return {"path": None, "note": f"skipped: {e}"}
 
 
+def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
+  """Scores the classifiers of study ``study`` of a finished run folder on another labelled
+  dataset folder ``test_path`` (e.g. the edges a SuperEdge planner's own robots planned and
+  walked: ``experiments/navigate.py --examples_dir``); thresholds and the variance baseline
+  come from the study's training data. Writes ``metrics.json`` and figures to ``out``; the
+  run is left as it is."""
+  run, test_path = Path(run), Path(test_path)
+  for f in ("config.json", "metrics.json"):
+    if not (run / f).exists():
+      raise FileNotFoundError(f"evaluate_on: {run / f} is missing; {run} is not a finished study run")
+  if not DS.chunk_paths(test_path):
+    raise FileNotFoundError(f"evaluate_on: test_path {test_path} holds no dataset chunks")
+  c = ml_collections.ConfigDict(json.loads((run / "config.json").read_text()))
+  studies = {name: n_tr for name, n_tr, _ in parse_studies(c.studies)}
+  if study not in studies:
+    raise ValueError(f"evaluate_on: study {study!r} is not one of {run}'s ({', '.join(studies)})")
+  from superedge_jax import classifier_study as CS
+  sd = run / "studies" / study
+  tr = _study_data(run, study, "train", studies[study])
+  return CS.evaluate_classifiers(classifier_config(c, tr, test_path, sd), sd, log=log, out=out)
+
+
 def reevaluate(run, log=print) -> dict:
   """Evaluates the trained classifiers of a finished run folder again with this version's
   evaluation (new groupings such as ``by_distance``, new figures) and rewrites its studies'

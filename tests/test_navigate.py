@@ -119,6 +119,14 @@ def test_navigation_results_resume_per_planner(tmp_path):
   assert (tmp_path / "b" / "naive.json").exists() and "taken from" in notes[0]
   resumable_results(["naive"], run, tmp_path / "c", {"envs": 8, "seed": 0}, [tmp_path], naive_only, notes.append)
   assert calls[-1] == "naive" and "another config; not taken" in notes[-1]
+  # a record whose other outputs are missing (complete false) runs again, a shared one too;
+  # one under another config still raises
+  n = len(calls)
+  resumable_results(["naive", "superedge"], run, tmp_path, cfg, complete=lambda name: name != "superedge")
+  resumable_results(["naive"], run, tmp_path / "d", cfg, [tmp_path], naive_only, notes.append, complete=lambda _: False)
+  assert calls[n:] == ["superedge", "naive"]
+  with pytest.raises(ValueError, match="another config"):
+    resumable_results(["naive"], run, tmp_path, {"envs": 8, "seed": 0}, complete=lambda _: False)
   (tmp_path / "naive.json").write_text("{not json")
   with pytest.raises(ValueError, match="naive.json"):
     resumable_results(["naive"], run, tmp_path, cfg)

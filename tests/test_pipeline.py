@@ -67,6 +67,17 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   assert "AUC by robot-to-edge distance" in (run / "report.md").read_text()
   with pytest.raises(FileNotFoundError, match="not a finished study run"):
     study.reevaluate(tmp_path / "cache")
+  # the run's classifiers scored on another dataset folder (here its own test set: the same
+  # scores), written elsewhere; the run's metrics stay
+  m4 = study.evaluate_on(run, run / "dataset" / "test", tmp_path / "on_test", log=lines.append)
+  assert m4["models"]["linear"]["auc"] == pytest.approx(m3["studies"]["all"]["models"]["linear"]["auc"])
+  assert (tmp_path / "on_test" / "metrics.json").exists() and (tmp_path / "on_test" / "figures" / "roc_pr.png").exists()
+  assert json.loads((run / "metrics.json").read_text())["studies"] == m3["studies"]
+  with pytest.raises(ValueError, match="study 'nope' is not one of"):
+    study.evaluate_on(run, run / "dataset" / "test", tmp_path / "x", study="nope")
+  (tmp_path / "empty").mkdir()
+  with pytest.raises(FileNotFoundError, match="empty holds no dataset chunks"):
+    study.evaluate_on(run, tmp_path / "empty", tmp_path / "x")
 
 
 @pytest.mark.parametrize("key, value, match", [

@@ -1,0 +1,55 @@
+"""experiments/navigate.py end to end under the tiny preset's collection settings (0.2 s replan
+periods): both planners' results, their resume records, and the labelled examples of the
+edges each planner's robots planned (``--examples_dir``)."""
+import json
+
+import numpy as np
+
+from superedge_jax import dataset as DS
+from superedge_jax import presets
+
+
+def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path, monkeypatch):
+  from experiments import navigate as NAVX
+  from experiments.configs.classifier import get_config
+  from superedge_jax.classifier_study import train_classifiers
+  monkeypatch.setenv("SUPEREDGE_JAX_CACHE", str(tmp_path / "cache"))  # the re-run's collectors: cache hits
+  run = tmp_path / "run"
+  run.mkdir()
+  (run / "config.json").write_text(json.dumps(presets.get_config("tiny").to_dict()))
+  cfg = get_config()  # a linear classifier of the run's 16 x 16 fields, on synthetic ones
+  cfg.models, cfg.data.n_train, cfg.data.n_test = "linear", 400, 100
+  cfg.train.epochs, cfg.train.batch_size = 1, 64
+  train_classifiers(cfg, tmp_path / "clf", log=lambda s: None)
+  ex = tmp_path / "examples"
+  args = [f"--classifier={tmp_path / 'clf' / 'checkpoints' / 'linear'}", "--envs=2", "--replans=3", "--policy=zero",
+          f"--config_from={run}", "--terrain=tiny_test", f"--out={tmp_path / 'nav.json'}",
+          f"--resume_dir={tmp_path / 'resume'}", f"--examples_dir={ex}"]
+  NAVX.main(args)
+  res = json.loads((tmp_path / "nav.json").read_text())["results"]
+  assert set(res) == {"naive", "superedge"} and res["naive"]["rollouts"] == res["superedge"]["rollouts"] == 2
+  assert res["superedge"]["evaluations_per_replan"] > 0 == res["naive"]["evaluations_per_replan"]
+  first = {}
+  for planner in ("naive", "superedge"):
+    f = ex / planner / "chunk_00000.npz"
+    with np.load(f) as z:
+      first[planner] = {k: z[k] for k in z.files}
+    b = DS.load_examples(ex / planner)
+    assert b.label.size > 0 and set(np.unique(b.label)) <= {0.0, 1.0} and b.heights.shape[1:] == (16, 16)
+    assert first[planner]["rollout_outcomes"].sum() >= 2  # every env's rollout ended (it has the whole chunk)
+    assert np.all(first[planner]["lookahead"] < 4)
+  # a re-run takes both records; one whose examples are missing runs again, to the same file
+  naive_mtime = (ex / "naive" / "chunk_00000.npz").stat().st_mtime_ns
+  (ex / "superedge" / "chunk_00000.npz").unlink()
+  NAVX.main(args)
+  assert (ex / "naive" / "chunk_00000.npz").stat().st_mtime_ns == naive_mtime
+  with np.load(ex / "superedge" / "chunk_00000.npz") as z:
+    assert z.files == list(first["superedge"])
+    for k in z.files:
+      np.testing.assert_array_equal(z[k], first["superedge"][k], err_msg=k)
+  again = json.loads((tmp_path / "nav.json").read_text())["results"]
+  untimed = lambda r: {k: v for k, v in r.items() if not k.startswith(("wall_s", "planning_s"))}
+  assert {p: untimed(r) for p, r in again.items()} == {p: untimed(r) for p, r in res.items()}
+  # the examples read like the collection's datasets (scored by study.evaluate_on: test_pipeline)
+  b = DS.load_labelled(ex / "superedge")
+  assert b.label.size == first["superedge"]["label"].size
