@@ -10,6 +10,10 @@
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
 # metrics.json, report.md, figures), nav_<variant>_<model>.json, nav_<variant>.log.
 # NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
+# EXAMPLES=1: the navigation also writes each planner's labelled edges ($root/$v/nav_examples_$m/<planner>,
+# then the naive planner runs again instead of being taken from another model's folder), and the
+# variant's classifiers are scored on each planner's own edges (eval_<planner>_<variant>_<model>.json):
+# does test AUC rank the models as navigation does, on the edges the planner leads over?
 # The next runs owed (issue 9; the best CPU-sized previews: pits_pitch20 with the voxel memory,
 # session 19, and the count channel on the paper's CNN, session 21; variants combine with '+'):
 #   VARIANTS=pits_pitch20+voxel MODELS=cnn NAV_ENVS=1024 NAV_VARIANT=pits_pitch20+voxel NAV_WEIGHTS=20 \
@@ -37,7 +41,18 @@ tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */metrics.json */rep
 v=${NAV_VARIANT:-fall_labels}
 m=${NAV_MODEL:-cnn}
 shared=$(for d in "$root/$v"/nav_sweep_*; do [ -d "$d" ] && [ "$d" != "$root/$v/nav_sweep_$m" ] && echo "--naive_from=$d"; done)
+exflag=""
+[ "${EXAMPLES:-0}" = 1 ] && exflag="--examples_dir=$root/$v/nav_examples_$m"
 timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/$m" \
   --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain=nav_test \
   --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_${v}_$m.json" \
-  --resume_dir="$root/$v/nav_sweep_$m" $shared 2>&1 | grep -v -i warning | tee -a "$out/nav_$v.log"
+  --resume_dir="$root/$v/nav_sweep_$m" $shared $exflag 2>&1 | grep -v -i warning | tee -a "$out/nav_$v.log"
+rc=$?
+[ $rc -eq 0 ] || exit $rc
+[ "${EXAMPLES:-0}" = 1 ] || exit 0
+ex="$root/$v/nav_examples_$m"
+for p in "$ex"/*/; do
+  p=$(basename "$p")
+  python -m experiments.evaluate --run="$root/$v" --test_path="$ex/$p" --out="$root/$v/eval_${p}_$m" 2>&1 | \
+    grep -v -i warn | tee -a "$out/nav_$v.log" && cp "$root/$v/eval_${p}_$m/metrics.json" "$out/eval_${p}_${v}_$m.json"
+done
