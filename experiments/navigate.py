@@ -165,11 +165,14 @@ def main(argv=None):
 
   collect_key = json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
 
+  def planner_of(name):  # "<planner>" or "<planner>.<env chunk>" (planner names may hold dots: superedge_b0.5)
+    return name if name in planners else name.rsplit(".", 1)[0]
+
   def same(name):  # what a planner's results depend on: the collection settings, not the folder they came from
     c = {k: v for k, v in vars(a).items() if k not in ("out", "resume_dir", "risk_weight", "block_threshold",
                                                         "config_from", "naive_from", "examples_dir")}
     c["collect"] = collect_key
-    planner = name if name in planners else name.rsplit(".", 1)[0]  # "<planner>.<env chunk>"
+    planner = planner_of(name)
     if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
       for k in SUPEREDGE_KEYS:
         c.pop(k, None)
@@ -179,7 +182,13 @@ def main(argv=None):
     return c
 
   def is_naive(name):  # "naive" or one of its env chunks "naive.<c>"
-    return name.split(".", 1)[0] == "naive"
+    return planner_of(name) == "naive"
+
+  def has_examples(name):  # a record is taken only with its examples, where they are asked for
+    if not a.examples_dir:
+      return True
+    chunks = range(a.env_chunks) if name in planners else [int(name.rsplit(".", 1)[1])]
+    return all((Path(a.examples_dir) / planner_of(name) / f"chunk_{i:05d}.npz").exists() for i in chunks)
 
   def run(name):
     kw = planners[name]
@@ -208,13 +217,6 @@ def main(argv=None):
     r["planning_envs"] = cfg.num_envs  # the envs of one chunk: the batch the planning time is for
     print(name, json.dumps(r), flush=True)
     return r
-
-  def has_examples(name):  # a record ("<planner>" or "<planner>.<env chunk>") is taken only with its examples
-    if not a.examples_dir:
-      return True
-    planner = name if name in planners else name.rsplit(".", 1)[0]  # names may hold dots: superedge_b0.5
-    chunks = range(a.env_chunks) if name in planners else [int(name.rsplit(".", 1)[1])]
-    return all((Path(a.examples_dir) / planner / f"chunk_{i:05d}.npz").exists() for i in chunks)
 
   rows = resumable_results(list(planners), run, a.resume_dir, same, a.naive_from, is_naive, complete=has_examples)
   n = rows["naive"]

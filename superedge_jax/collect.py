@@ -229,7 +229,7 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
   sys = scene.mjx_model
   sc = scene.cfg
   ctrl_dt = control_dt(sc)
-  chunk_s = cfg.replans_per_chunk * cfg.control_per_replan * ctrl_dt
+  chunk_s = cfg.replans_per_chunk * replan_period_s(cfg, sc)
   if cfg.rollout_timeout_s > chunk_s + 1e-6:
     # rollouts cut by the chunk's end are dropped, so one that may run longer than a chunk
     # could never be labelled: the timeout would never fire and long rollouts would be lost
@@ -352,7 +352,6 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
 
   def sample_periods(s):  # every env's sample periods of one lidar period
     return jax.vmap(lambda x: jax.lax.scan(sample_period, x, None, length=n_sample))(s)
-
 
   def end_record(s: EnvState, tables):
     # envs whose rollout ended: record its outcome (the next one starts at this replan)

@@ -247,6 +247,16 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
     return {"path": None, "note": f"skipped: {e}"}
 
 
+def _finished_run(run: Path, caller: str):
+  """(config as a ConfigDict, metrics) of a finished study run folder, or a FileNotFoundError
+  naming the missing file."""
+  for f in ("config.json", "metrics.json"):
+    if not (run / f).exists():
+      raise FileNotFoundError(f"{caller}: {run / f} is missing; {run} is not a finished study run")
+  return (ml_collections.ConfigDict(json.loads((run / "config.json").read_text())),
+          json.loads((run / "metrics.json").read_text()))
+
+
 def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
   """Scores the classifiers of study ``study`` of a finished run folder on another labelled
   dataset folder ``test_path`` (e.g. the edges a SuperEdge planner's own robots planned and
@@ -254,12 +264,9 @@ def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
   come from the study's training data. Writes ``metrics.json`` and figures to ``out``; the
   run is left as it is."""
   run, test_path = Path(run), Path(test_path)
-  for f in ("config.json", "metrics.json"):
-    if not (run / f).exists():
-      raise FileNotFoundError(f"evaluate_on: {run / f} is missing; {run} is not a finished study run")
+  c, _ = _finished_run(run, "evaluate_on")
   if not DS.chunk_paths(test_path):
     raise FileNotFoundError(f"evaluate_on: test_path {test_path} holds no dataset chunks")
-  c = ml_collections.ConfigDict(json.loads((run / "config.json").read_text()))
   studies = {name: n_tr for name, n_tr, _ in parse_studies(c.studies)}
   if study not in studies:
     raise ValueError(f"evaluate_on: study {study!r} is not one of {run}'s ({', '.join(studies)})")
@@ -275,11 +282,7 @@ def reevaluate(run, log=print) -> dict:
   ``metrics.json``, the run's ``metrics.json`` and ``report.md``; datasets, checkpoints,
   timings and training figures stay as they were."""
   run = Path(run)
-  for f in ("config.json", "metrics.json"):
-    if not (run / f).exists():
-      raise FileNotFoundError(f"reevaluate: {run / f} is missing; {run} is not a finished study run")
-  c = ml_collections.ConfigDict(json.loads((run / "config.json").read_text()))
-  metrics = json.loads((run / "metrics.json").read_text())
+  c, metrics = _finished_run(run, "reevaluate")
   from superedge_jax import classifier_study as CS
   for name, n_tr, n_te in parse_studies(c.studies):
     sd = run / "studies" / name
