@@ -8,7 +8,7 @@
 #    risk weight (NAV_WEIGHTS, default 20,100) and block threshold (NAV_THRESHOLDS, 0.5,0.1), every pair.
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
-# metrics.json, report.md, figures), nav_<variant>_<model>.json, nav_<variant>.log.
+# config.json, metrics.json, report.md, figures and checkpoints: enough to navigate elsewhere), nav_<variant>_<model>.json, nav_<variant>.log.
 # NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
 # EXAMPLES=1: the navigation also writes each planner's labelled edges ($root/$v/nav_examples_$m/<planner>,
 # then the naive planner runs again instead of being taken from another model's folder), and the
@@ -35,7 +35,7 @@ timeout "${ABL_LIMIT:-540}" python -m experiments.ablations --preset=gpu --root=
   --set test_chunks=1 --set models="${MODELS:-cnn,mlp,rescnn}" --set train.epochs=10 2>&1 | grep -v -i warn | tee -a "$out/abl.log"
 rc=$?
 cp "$root"/ablations.json "$root"/ablations.md "$out/" 2>/dev/null
-tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */metrics.json */report.md */dataset_summary.json */studies/all/figures 2>/dev/null)
+tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */config.json */metrics.json */report.md */dataset_summary.json */studies/all/figures */studies/all/checkpoints 2>/dev/null)
 [ $rc -eq 0 ] || { echo "ablations stopped (exit $rc); the same command resumes them from $root"; exit $rc; }
 [ "${NAV_ENVS:-0}" -gt 0 ] || exit 0
 v=${NAV_VARIANT:-fall_labels}
