@@ -128,7 +128,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
     tmp.replace(done)
     log(f"trained {name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
         f"val_loss={res.history[res.best_epoch]['val_loss']:.4f} throughput={res.examples_per_s:,.0f} ex/s")
-  (workdir / "train_metrics.json").write_text(json.dumps(out, indent=2))
+  D.write_json(workdir / "train_metrics.json", out)
   return out
 
 
@@ -163,7 +163,7 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]
-  (out / "metrics.json").write_text(json.dumps({"summary": summary, "details": results}, indent=2))
+  D.write_json(out / "metrics.json", {"summary": summary, "details": results})
   figs = out / "figures"
   figs.mkdir(parents=True, exist_ok=True)
   plots.roc_pr_figure(y, scores, figs / "roc_pr.png")

@@ -613,7 +613,7 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
           "families": list(col.dist.family_names), "outcomes": list(OUTCOMES),
           "config": dataclasses.asdict(col.cfg), "process": [pi, pc], "this_run": stats}
   name = "collect.json" if pi == 0 else f"collect.{pi}.json"
-  (out_dir / name).write_text(json.dumps(meta, indent=2, default=str))
+  DS.write_json(out_dir / name, meta, default=str)
   return meta
 
 
