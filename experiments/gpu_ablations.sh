@@ -9,7 +9,8 @@
 # Both steps resume from $ROOT, so the same command on the still-warm machine goes on where
 # the last call stopped. Writes abl.log, ablations.json/.md, variants.tar (each variant's
 # config.json, metrics.json, report.md, figures and checkpoints: enough to navigate elsewhere), nav_<variant>_<model>.json, nav_<variant>.log.
-# NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
+# PRESET (default gpu; tiny for a CPU smoke), ABL_ENVS, TRAIN_CHUNKS, TEST_CHUNKS, EPOCHS (default 2048, 3, 1, 10) size the collection and training
+# (a smaller one fits a single call); NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
 # EXAMPLES=1: the navigation also writes each planner's labelled edges ($root/$v/nav_examples_$m/<planner>,
 # then the naive planner runs again instead of being taken from another model's folder), and the
 # variant's classifiers are scored on each planner's own edges (eval_<planner>_<variant>_<model>.json):
@@ -30,9 +31,10 @@
 set -o pipefail
 out=$1
 root=${ROOT:-runs/abl}
-timeout "${ABL_LIMIT:-540}" python -m experiments.ablations --preset=gpu --root="$root" \
-  --variants="${VARIANTS:-base,fall_labels,no_counts,regression}" --set collect.num_envs=2048 --set train_chunks=3 \
-  --set test_chunks=1 --set models="${MODELS:-cnn,mlp,rescnn}" --set train.epochs=10 2>&1 | grep -v -i warn | tee -a "$out/abl.log"
+timeout "${ABL_LIMIT:-540}" python -m experiments.ablations --preset="${PRESET:-gpu}" --root="$root" \
+  --variants="${VARIANTS:-base,fall_labels,no_counts,regression}" --set collect.num_envs="${ABL_ENVS:-2048}" \
+  --set train_chunks="${TRAIN_CHUNKS:-3}" --set test_chunks="${TEST_CHUNKS:-1}" --set models="${MODELS:-cnn,mlp,rescnn}" \
+  --set train.epochs="${EPOCHS:-10}" 2>&1 | grep -v -i warn | tee -a "$out/abl.log"
 rc=$?
 cp "$root"/ablations.json "$root"/ablations.md "$out/" 2>/dev/null
 tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */config.json */metrics.json */report.md */dataset_summary.json */studies/all/figures */studies/all/checkpoints 2>/dev/null)
@@ -44,7 +46,7 @@ shared=$(for d in "$root/$v"/nav_sweep_*; do [ -d "$d" ] && [ "$d" != "$root/$v/
 exflag=""
 [ "${EXAMPLES:-0}" = 1 ] && exflag="--examples_dir=$root/$v/nav_examples_$m"
 timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/$m" \
-  --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain=nav_test \
+  --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain="${NAV_TERRAIN:-nav_test}" \
   --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_${v}_$m.json" \
   --resume_dir="$root/$v/nav_sweep_$m" $shared $exflag 2>&1 | grep -v -i warning | tee -a "$out/nav_$v.log"
 rc=$?
