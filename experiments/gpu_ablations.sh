@@ -12,7 +12,7 @@
 # PRESET (default gpu; tiny for a CPU smoke), ABL_ENVS, TRAIN_CHUNKS, TEST_CHUNKS, EPOCHS (default 2048, 3, 1, 10) size the collection and training
 # (a smaller one fits a single call); NAV_MODEL (default cnn) names the checkpoint the navigation reads (counts_cnn trains cnn_counts).
 # EXAMPLES=1: the navigation also writes each planner's labelled edges ($root/$v/nav_examples_$m/<planner>,
-# then the naive planner runs again instead of being taken from another model's folder), and the
+# the naive planner's taken with its record from another model's folder whose run wrote them), and the
 # variant's classifiers are scored on each planner's own edges (eval_<planner>_<variant>_<model>.json):
 # does test AUC rank the models as navigation does, on the edges the planner leads over?
 # The next runs owed (issue 9; the best CPU-sized previews: pits_pitch20 with the voxel memory,

@@ -16,6 +16,8 @@ count, and the planning time per replan of all envs (jitted, warm).
 import argparse
 import dataclasses
 import json
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -114,7 +116,8 @@ def parser() -> argparse.ArgumentParser:
                   help="write each planner's result (and each env chunk's) here as soon as it is done; a re-run skips those")
   ap.add_argument("--naive_from", action="append", default=[],
                   help="another --resume_dir (repeatable) whose naive results are taken where written under the same "
-                       "settings (the naive planner reads no classifier); one written under others is passed over")
+                       "settings (the naive planner reads no classifier); one written under others is passed over; with "
+                       "--examples_dir, only one whose run wrote examples too (they are copied into this one's)")
   ap.add_argument("--config_from", default=None,
                   help="a run folder's config.json (or the folder): take its collection sections (lidar, memory, "
                        "edges, graph, tracker, fall, periods), i.e. the settings its classifier was trained under")
@@ -184,11 +187,31 @@ def main(argv=None):
   def is_naive(name):  # "naive" or one of its env chunks "naive.<c>"
     return planner_of(name) == "naive"
 
+  def chunks_of(name):  # the env chunks a record covers: all of a planner's, or the one of "<planner>.<c>"
+    return range(a.env_chunks) if name in planners else [int(name.rsplit(".", 1)[1])]
+
   def has_examples(name):  # a record is taken only with its examples, where they are asked for
     if not a.examples_dir:
       return True
-    chunks = range(a.env_chunks) if name in planners else [int(name.rsplit(".", 1)[1])]
-    return all((Path(a.examples_dir) / planner_of(name) / f"chunk_{i:05d}.npz").exists() for i in chunks)
+    return all((Path(a.examples_dir) / planner_of(name) / f"chunk_{i:05d}.npz").exists() for i in chunks_of(name))
+
+  def adopt_examples(name, other):  # a record taken from resume folder ``other``: copy its examples
+    for i in chunks_of(name):         # from where its own run wrote them (named in its env chunk records)
+      dst = Path(a.examples_dir) / planner_of(name) / f"chunk_{i:05d}.npz"
+      part = other / f"{planner_of(name)}.{i}.json"
+      if dst.exists():
+        continue
+      if not part.exists():
+        return False
+      rec, saved = _saved_result(part, part.stem)
+      src = rec.get("examples")
+      if saved != same(part.stem) or not src or not Path(src).exists():
+        return False
+      dst.parent.mkdir(parents=True, exist_ok=True)
+      shutil.copyfile(src, f"{dst}.tmp")
+      os.replace(f"{dst}.tmp", dst)
+      print(f"{name}: examples of env chunk {i} copied from {src}", flush=True)
+    return True
 
   def run(name):
     kw = planners[name]
@@ -203,12 +226,13 @@ def main(argv=None):
       rec = chunk_record(edges, rolls, end_tiles(col.dist, ck, samples))
       if a.examples_dir:
         C.save_labelled(col, Path(a.examples_dir) / name, c, edges, samples, rolls)
+        rec["examples"] = str((Path(a.examples_dir) / name / f"chunk_{c:05d}.npz").resolve())
       rec["wall_s"] = time.perf_counter() - t0
       print(f"{name} env chunk {c + 1}/{a.env_chunks}: {rec['wall_s']:.1f} s", flush=True)
       return rec
 
     parts = resumable_results([f"{name}.{c}" for c in range(a.env_chunks)], run_part, a.resume_dir, same,
-                              a.naive_from, is_naive, complete=has_examples)
+                              a.naive_from, is_naive, complete=has_examples, adopt=adopt)
     r = summarize(list(parts.values()), col.graph.num_edges)
     r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
     if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
@@ -218,7 +242,9 @@ def main(argv=None):
     print(name, json.dumps(r), flush=True)
     return r
 
-  rows = resumable_results(list(planners), run, a.resume_dir, same, a.naive_from, is_naive, complete=has_examples)
+  adopt = adopt_examples if a.examples_dir else None
+  rows = resumable_results(list(planners), run, a.resume_dir, same, a.naive_from, is_naive, complete=has_examples,
+                           adopt=adopt)
   n = rows["naive"]
   for name in navs:
     s = rows[name]
@@ -302,14 +328,16 @@ def _saved_result(f, name):
 
 
 def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lambda name: True, log=print,
-                      complete=lambda name: True) -> dict:
+                      complete=lambda name: True, adopt=None) -> dict:
   """``{name: run(name)}``, each result written atomically to ``resume_dir/<name>.json`` with
   its config (``config``: a dict, or ``config(name) -> dict``) as soon as it exists; names
   already there (for the same config) are loaded, not re-run. A file that is unreadable or
   from another config raises, naming it. A name with ``shared(name)`` missing there is taken
   from the first folder of ``shared_from`` holding it under the same config (and copied into
   ``resume_dir``); one there under another config is passed over, with a note. A name with
-  ``complete(name)`` false (its other outputs are missing) is run again whatever is on disk."""
+  ``complete(name)`` false (its other outputs are missing) is run again whatever is on disk,
+  unless it is taken from a ``shared_from`` folder ``D`` and ``adopt(name, D)`` brings those
+  outputs over (true once they are complete)."""
   out = {}
   d = Path(resume_dir) if resume_dir else None
   if d is not None:
@@ -324,14 +352,17 @@ def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lam
       if complete(name):
         out[name] = result
         continue
-    for other in [Path(x) / f"{name}.json" for x in shared_from] if shared(name) and complete(name) else []:
+    for other in [Path(x) / f"{name}.json" for x in shared_from] if shared(name) else []:
       if other.exists():
         result, saved_cfg = _saved_result(other, name)
-        if saved_cfg == cfg:
+        if saved_cfg != cfg:
+          log(f"{name}: {other} was written with another config; not taken")
+        elif not (complete(name) or (adopt is not None and adopt(name, other.parent))):
+          log(f"{name}: {other} has no outputs to take along; not taken")
+        else:
           out[name] = result
           log(f"{name}: taken from {other} (written with the same config)")
           break
-        log(f"{name}: {other} was written with another config; not taken")
     if name not in out:
       out[name] = run(name)
     if f is not None:

@@ -124,7 +124,15 @@ def test_navigation_results_resume_per_planner(tmp_path):
   n = len(calls)
   resumable_results(["naive", "superedge"], run, tmp_path, cfg, complete=lambda name: name != "superedge")
   resumable_results(["naive"], run, tmp_path / "d", cfg, [tmp_path], naive_only, notes.append, complete=lambda _: False)
-  assert calls[n:] == ["superedge", "naive"]
+  assert calls[n:] == ["superedge", "naive"] and "no outputs to take along; not taken" in notes[-1]
+  # ... unless adopt brings them over from the folder it is taken from
+  seen = []
+  rows = resumable_results(["naive"], run, tmp_path / "e", cfg, [tmp_path], naive_only, notes.append,
+                           complete=lambda _: False, adopt=lambda name, d: seen.append((name, d)) or True)
+  assert calls[n:] == ["superedge", "naive"] and seen == [("naive", tmp_path)] and rows["naive"] == {"success_rate": 0.5}
+  resumable_results(["naive"], run, tmp_path / "f", cfg, [tmp_path], naive_only, notes.append,
+                    complete=lambda _: False, adopt=lambda name, d: False)
+  assert calls[-1] == "naive" and len(calls) == n + 3
   with pytest.raises(ValueError, match="another config"):
     resumable_results(["naive"], run, tmp_path, {"envs": 8, "seed": 0}, complete=lambda _: False)
   (tmp_path / "naive.json").write_text("{not json")

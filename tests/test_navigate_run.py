@@ -50,6 +50,21 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   again = json.loads((tmp_path / "nav.json").read_text())["results"]
   untimed = lambda r: {k: v for k, v in r.items() if not k.startswith(("wall_s", "planning_s"))}
   assert {p: untimed(r) for p, r in again.items()} == {p: untimed(r) for p, r in res.items()}
+  # another model's navigation takes the naive record from this resume folder (--naive_from)
+  # with its examples, copied from where this run wrote them; its own planner runs
+  ex2 = tmp_path / "examples2"
+  args2 = [x for x in args if not x.startswith(("--examples_dir", "--resume_dir", "--out"))] + [
+      f"--examples_dir={ex2}", f"--resume_dir={tmp_path / 'resume2'}", f"--naive_from={tmp_path / 'resume'}",
+      f"--out={tmp_path / 'nav2.json'}"]
+  NAVX.main(args2)
+  for planner in ("naive", "superedge"):
+    with np.load(ex2 / planner / "chunk_00000.npz") as z:
+      assert z.files == list(first[planner])
+      for k in z.files:
+        np.testing.assert_array_equal(z[k], first[planner][k], err_msg=f"{planner} {k}")
+  other = json.loads((tmp_path / "nav2.json").read_text())["results"]
+  assert other["naive"] == again["naive"]  # taken, timings and all
+  assert untimed(other["superedge"]) == untimed(res["superedge"])
   # the examples read like the collection's datasets (scored by study.evaluate_on: test_pipeline)
   b = DS.load_labelled(ex / "superedge")
   assert b.label.size == first["superedge"]["label"].size
