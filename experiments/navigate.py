@@ -26,6 +26,7 @@ import numpy as np
 
 from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
 from superedge_jax import collect as C
+from superedge_jax import dataset as DS
 from superedge_jax import navigate as NV
 from superedge_jax import terrain as T
 from superedge_jax import train as TRN
@@ -190,17 +191,20 @@ def main(argv=None):
   def chunks_of(name):  # the env chunks a record covers: all of a planner's, or the one of "<planner>.<c>"
     return range(a.env_chunks) if name in planners else [int(name.rsplit(".", 1)[1])]
 
+  def example_file(planner, i):  # env chunk i's examples of a planner (--examples_dir)
+    return DS.chunk_file(Path(a.examples_dir) / planner, i)
+
   def has_examples(name):  # a record is taken only with its examples, where they are asked for
     if not a.examples_dir:
       return True
-    return all((Path(a.examples_dir) / planner_of(name) / f"chunk_{i:05d}.npz").exists() for i in chunks_of(name))
+    return all(example_file(planner_of(name), i).exists() for i in chunks_of(name))
 
   def adopt_examples(name, other):  # a record taken from resume folder ``other``: copy its examples
     for i in chunks_of(name):         # from where its own run wrote them (named in its env chunk records)
-      dst = Path(a.examples_dir) / planner_of(name) / f"chunk_{i:05d}.npz"
-      part = other / f"{planner_of(name)}.{i}.json"
+      dst = example_file(planner_of(name), i)
       if dst.exists():
         continue
+      part = other / f"{planner_of(name)}.{i}.json"
       if not part.exists():
         return False
       rec, saved = _saved_result(part, part.stem)
@@ -226,7 +230,7 @@ def main(argv=None):
       rec = chunk_record(edges, rolls, end_tiles(col.dist, ck, samples))
       if a.examples_dir:
         C.save_labelled(col, Path(a.examples_dir) / name, c, edges, samples, rolls)
-        rec["examples"] = str((Path(a.examples_dir) / name / f"chunk_{c:05d}.npz").resolve())
+        rec["examples"] = str(example_file(name, c).resolve())
       rec["wall_s"] = time.perf_counter() - t0
       print(f"{name} env chunk {c + 1}/{a.env_chunks}: {rec['wall_s']:.1f} s", flush=True)
       return rec

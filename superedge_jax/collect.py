@@ -583,7 +583,7 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
     raise ValueError(f"collect process_index={pi} must be in [0, process_count={pc})")
   root = jax.random.key(int(seed))
   mine = [c for c in range(int(num_chunks)) if c % pc == pi]
-  todo = [c for c in mine if not (out_dir / f"chunk_{c:05d}.npz").exists()]
+  todo = [c for c in mine if not DS.chunk_file(out_dir, c).exists()]
   log(f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}")
   bar = None
   if progress:

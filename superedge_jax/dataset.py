@@ -39,10 +39,15 @@ def write_json(path, obj, default=None) -> None:
   os.replace(tmp, path)
 
 
+def chunk_file(folder, index: int) -> Path:
+  """The file of chunk ``index`` in dataset folder ``folder`` (as ``save_chunk`` writes it)."""
+  return Path(folder) / f"chunk_{int(index):05d}.npz"
+
+
 def save_chunk(folder, index: int, batch: EdgeBatch, **extra) -> Path:
   folder = Path(folder)
   folder.mkdir(parents=True, exist_ok=True)
-  final = folder / f"chunk_{index:05d}.npz"
+  final = chunk_file(folder, index)
   tmp = folder / f".chunk_{index:05d}.tmp.npz"
   arrays = {k: np.asarray(v) for k, v in batch._asdict().items()}
   arrays.update({k: np.asarray(v) for k, v in extra.items()})
