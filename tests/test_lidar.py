@@ -30,10 +30,14 @@ def caster(request):
 
 
 def _random_rays(rng, hf, n):
-  o = np.stack([rng.uniform(-3.6, 3.6, n), rng.uniform(-2.6, 2.6, n), rng.uniform(-0.2, 1.6, n)], -1)
+  """n rays, exactly (a fixed count, so a jitted caster compiles once for every field)."""
+  m = 2 * n
+  o = np.stack([rng.uniform(-3.6, 3.6, m), rng.uniform(-2.6, 2.6, m), rng.uniform(-0.2, 1.6, m)], -1)
   ground = np.asarray(jax.vmap(lambda x, y: T.height_at(hf, x, y))(o[:, 0], o[:, 1]))
   inside = (np.abs(o[:, 0]) <= CFG.size[0]) & (np.abs(o[:, 1]) <= CFG.size[1])
   o = o[~inside | (o[:, 2] > ground + 1e-3)]  # a lidar is never inside the ground
+  assert len(o) >= n, len(o)
+  o = o[:n]
   v = rng.normal(size=o.shape)
   v[:, 2] -= 0.7
   v /= np.linalg.norm(v, axis=1, keepdims=True)
@@ -51,7 +55,7 @@ def test_matches_mujoco_mj_ray(caster):
     m = S.build_scene(CFG, hf).mj_model
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    o, v = _random_rays(rng, hf, 4500)
+    o, v = _random_rays(rng, hf, 3600)
     t = np.asarray(caster(hf, o, v))
     ref = np.array([mujoco.mj_ray(m, d, o[i].astype(np.float64), v[i].astype(np.float64), gg, 1, -1, gid)
                     for i in range(len(o))])
@@ -187,9 +191,7 @@ def test_pooled_caster_reads_each_rays_own_field_in_small_batches():
   own field's traversal distance; scan_batch pooled equals vmapped per-env scans."""
   fields = [T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell), _terrain(3), _terrain(4)]
   rng = np.random.default_rng(8)
-  o, v = zip(*[_random_rays(rng, f, 600) for f in fields])
-  n = min(len(x) for x in o)
-  o, v = np.stack([x[:n] for x in o]), np.stack([x[:n] for x in v])
+  o, v = (np.stack(x) for x in zip(*[_random_rays(rng, f, 500) for f in fields]))
   ref = np.stack([np.asarray(L.cast_rays(f, oo, vv, 0.3, 8.0)) for f, oo, vv in zip(fields, o, v)])
   hfs = T.HeightField(jnp.stack([f.data for f in fields]), CFG.size, CFG.cell)
   for levels in (None, ((7, 3), (5, 9), (3, None))):
