@@ -2,14 +2,22 @@
 
   python experiments/bench_physics.py --envs 1,16 --steps 100
   python experiments/bench_physics.py --envs 1024,4096,8192 --steps 500 --out bench_physics.json
+  python experiments/bench_physics.py --envs 8192 --steps 500 --nan_calls 4 \
+      --variants "base;iterations=2,ls_iterations=2;solver=CG;body_collision=False"
 
 Each env has its own terrain (batched ``hfield_data``); the robots stand under PD at the
-standing targets. Reports env-steps/s (one env-step = one physics step of one env), the
-compile time and device memory, from warm calls only (the first call compiles).
+standing targets. Reports env-steps/s (one env-step = one physics step of one env), simulated seconds per
+second (env-steps/s x timestep: the like-for-like rate when variants change the timestep),
+the compile time and device memory, from warm calls only (the first call compiles).
+``--variants`` compares scene settings (``SceneConfig`` fields as ``key=value`` pairs joined
+by commas; ``base`` is the default scene) in one run; ``--nan_calls N`` chains N further
+calls from the timed state and counts the envs whose state is no longer finite after all
+of them (``steps * (N + 1)`` steps in all).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -35,34 +43,58 @@ def make_batch(scene, n_envs, seed=0):
   return hd, jax.device_put(d, jax.devices()[0])
 
 
-def bench(n_envs, steps, iterations):
-  scene = train_scene(iterations=iterations)
+def parse_variant(text: str) -> dict:
+  """``"iterations=2,solver=CG"`` -> SceneConfig overrides (``"base"``: none)."""
+  fields = {f.name: f.type for f in dataclasses.fields(S.SceneConfig)}
+  out = {}
+  for item in [] if text.strip() == "base" else text.split(","):
+    key, _, value = item.partition("=")
+    key = key.strip()
+    if key not in fields or not value:
+      raise SystemExit(f"--variants: {item!r} is not key=value with key one of {sorted(fields)}")
+    out[key] = {"True": True, "False": False}.get(value, value) if key in ("solver", "body_collision") \
+        else type(getattr(S.SceneConfig, key))(value)
+  return out
+
+
+def bench(n_envs, steps, overrides, nan_calls=0):
+  scene = train_scene(**overrides)
   hd, d = make_batch(scene, n_envs)
   step = jax.jit(S.batched_step(scene, steps))
   compile_s, best, out = timed(step, hd, d, repeats=3)
-  nan_envs = int(jnp.sum(~jnp.all(jnp.isfinite(out.qpos), axis=-1)))
+  for _ in range(nan_calls):
+    out = step(hd, out)
+  finite = jnp.all(jnp.isfinite(out.qpos), axis=-1) & jnp.all(jnp.isfinite(out.qvel), axis=-1)
+  nan_envs = int(jnp.sum(~finite))
   rate = n_envs * steps / best
-  return {"envs": n_envs, "steps_per_call": steps, "solver_iterations": iterations,
-          "compile_plus_first_call_s": compile_s, "warm_call_s": best, "env_steps_per_s": rate,
-          "nan_envs": nan_envs, "memory": device_memory_bytes()}
+  return {"envs": n_envs, "steps_per_call": steps, "variant": overrides,
+          "timestep": scene.cfg.timestep, "compile_plus_first_call_s": compile_s, "warm_call_s": best,
+          "env_steps_per_s": rate, "sim_s_per_s": rate * scene.cfg.timestep,
+          "steps_checked_for_nan": steps * (nan_calls + 1), "nan_envs": nan_envs,
+          "base_height_mean": float(jnp.mean(jnp.where(finite, out.qpos[:, 2], jnp.nan))),
+          "memory": device_memory_bytes()}
 
 
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("--envs", default="1,16")
   ap.add_argument("--steps", type=int, default=100)
-  ap.add_argument("--iterations", type=int, default=4)
+  ap.add_argument("--variants", default="base", help="scene settings to compare, ';'-separated")
+  ap.add_argument("--nan_calls", type=int, default=0, help="further calls before counting non-finite envs")
   ap.add_argument("--out", default=None)
   args = ap.parse_args(argv)
+  variants = [parse_variant(v) for v in args.variants.split(";")]
   info = print_device()
   rows = []
-  for n in [int(x) for x in args.envs.split(",")]:
-    r = bench(n, args.steps, args.iterations)
-    rows.append(r)
-    print(f"envs={n:6d}  env-steps/s={r['env_steps_per_s']:12.0f}  compile={r['compile_plus_first_call_s']:6.1f}s "
-          f"nan_envs={r['nan_envs']}  peak_mem={r['memory'].get('peak_bytes_in_use', 0) / 2**30:.2f} GiB",
-          flush=True)
-  save_results(args.out, info, rows)
+  for overrides in variants:
+    for n in [int(x) for x in args.envs.split(",")]:
+      r = bench(n, args.steps, overrides, args.nan_calls)
+      rows.append(r)
+      print(f"{str(overrides or 'base'):40s} envs={n:6d}  env-steps/s={r['env_steps_per_s']:12.0f}  "
+            f"sim-s/s={r['sim_s_per_s']:9.0f}  compile={r['compile_plus_first_call_s']:6.1f}s "
+            f"nan_envs={r['nan_envs']}/{r['steps_checked_for_nan']} steps  base_z={r['base_height_mean']:.3f}  "
+            f"peak_mem={r['memory'].get('peak_bytes_in_use', 0) / 2**30:.2f} GiB", flush=True)
+      save_results(args.out, info, rows)
 
 
 if __name__ == "__main__":

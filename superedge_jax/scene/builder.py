@@ -32,6 +32,7 @@ class SceneConfig:
   timestep: float = 0.004
   iterations: int = 4                        # 4, not 1: MJX with 1 iteration keeps oscillating
   ls_iterations: int = 4
+  solver: str = "Newton"                     # MuJoCo's constraint solver: "Newton" or "CG"
   impratio: float = 100.0
   body_collision: bool = True                # False: feet-only contacts (policy training)
 
@@ -44,6 +45,8 @@ class SceneConfig:
     for name in ("timestep", "base_depth"):
       if not getattr(self, name) > 0:
         raise ValueError(f"scene {name} must be > 0, got {getattr(self, name)}")
+    if self.solver not in ("Newton", "CG"):
+      raise ValueError(f"scene solver must be one of ['CG', 'Newton'], got {self.solver!r}")
     for name in ("iterations", "ls_iterations"):
       if int(getattr(self, name)) < 1:
         raise ValueError(f"scene {name} must be >= 1, got {getattr(self, name)}")
@@ -55,7 +58,7 @@ def scene_xml(cfg: SceneConfig) -> str:
   return f"""<mujoco model="anymal_c_terrain">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{cfg.timestep}" iterations="{cfg.iterations}" ls_iterations="{cfg.ls_iterations}"
-          solver="Newton" cone="pyramidal" impratio="{cfg.impratio}">
+          solver="{cfg.solver}" cone="pyramidal" impratio="{cfg.impratio}">
     <flag eulerdamp="disable"/>
   </option>
   <default>
