@@ -15,4 +15,4 @@ from superedge_jax.cli import main  # noqa: E402
 if __name__ == "__main__":
   if not any(a.startswith("--config=") or a == "--config" for a in sys.argv[1:]):
     sys.argv.insert(1, "--config=experiments/configs/pipeline.py:cpu_demo")
-  main(sys.argv)
+  sys.exit(main(sys.argv))

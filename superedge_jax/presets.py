@@ -11,6 +11,12 @@ from __future__ import annotations
 import ml_collections
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
+PRESET_HELP = {
+    "cpu_demo": "the whole study on a 2-core CPU: 16 envs, 2 train + 1 test chunks of 30 s (about 7 min)",
+    "tiny": "2 envs, seconds of simulated time: the test suite's end-to-end run",
+    "gpu": "4,096 envs, 12 train + 4 test chunks of 40 s, five classifiers: the full study on one GPU",
+    "paper": "the paper's sizes (796 train / 400 test examples drawn from the data), then all data",
+}
 
 
 def collect_sections():
