@@ -278,8 +278,9 @@ def cost_reading(checkpoint, loss: str, offset, scale):
     return 0.0, 0.0
   q = json.loads((Path(checkpoint) / TRN.CONFIG_FILE).read_text())["extra"].get("target_quantiles")
   if q is None and (offset is None or scale is None):
-    raise SystemExit(f"{checkpoint} holds no training-target quantiles (trained before session 18): "
-                     f"give --cost_offset and --cost_scale")
+    raise SystemExit(f"{checkpoint} holds no training-target quantiles (the "
+                     f"'target_quantiles' field of its config.json 'extra'): retrain it with "
+                     f"experiments.train_classifier, or give --cost_offset and --cost_scale")
   offset = q["q50"] if offset is None else offset
   scale = q["q90"] - q["q50"] if scale is None else scale
   if not scale > 0:

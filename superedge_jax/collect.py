@@ -75,7 +75,7 @@ class CollectConfig:
   # > 0: every replan, only the envs whose rollout ended draw their next terrain, start and
   # goal, in blocks of ceil(reset_fraction * num_envs) envs (a loop of as many blocks as
   # needed); 0: every env draws every replan and keeps the draw where its rollout ended.
-  # Same data either way; 0 stays the default until a GPU measurement shows the blocks pay
+  # Same data either way (tested); the blocks add compile time and paid nothing on CPU.
   reset_fraction: float = 0.0
   lidar: LI.LidarConfig = LI.LidarConfig(azimuth_steps=180, max_range=10.0)
   memory: ME.MemoryConfig = ME.MemoryConfig(capacity=16384)

@@ -116,7 +116,8 @@ def load_labelled(path, label: str = "failure", target: str = "cost") -> EdgeBat
   b = _batch(parts)
   need = {"outcome": "label='fall'"} if label == "fall" else {}
   if target != "cost":
-    need[target] = f"target={target!r} (datasets collected before session 18 lack it)"
+    need[target] = (f"target={target!r} (re-collect the dataset with experiments.collect, which "
+                    f"stores the energy and tracking fields)")
   for field, why in need.items():
     if not all(field in p for p in parts):
       raise ValueError(f"dataset {path} has chunks without the {field!r} field, needed for {why}")

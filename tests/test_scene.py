@@ -208,7 +208,7 @@ _TRAIN_S8 = {"name": "train_s8", "size": [10.0, 10.0], "cell": 0.1, "components"
 
 
 def test_deep_foot_contact_steps_finite_and_bounded():
-  dist = T.distribution_from_dict(_TRAIN_S8)  # the training distribution of session 8, where it was found
+  dist = T.distribution_from_dict(_TRAIN_S8)  # the training distribution on which that state was found
   # that rollout's terrain, by collect.first_terrain's key path (chunk key -> env 12 of 16)
   key = jax.random.split(jax.random.split(jax.random.fold_in(jax.random.key(0), 0), 16)[12], 4)[0]
   hf = T.sample_terrain(key, dist).heightfield

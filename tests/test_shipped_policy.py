@@ -1,4 +1,4 @@
-"""The locomotion policy shipped in the package (issue 3): it loads without the training
+"""The locomotion policy shipped in the package: it loads without the training
 code, walks on flat ground under a forward command and stands still under a zero command.
 MJX on CPU, one compiled rollout of 4 s shared by the tests."""
 import jax
