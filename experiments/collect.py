@@ -12,12 +12,12 @@ cluster itself, e.g. SLURM); each process runs its share of the chunks into the 
 """
 import json
 
-from absl import app, logging
+from absl import logging
 from ml_collections import config_flags
 
 import jax
 
-from experiments.common import enable_compile_cache, init_distributed, policy_from_flag, wait_for_all_processes
+from experiments.common import enable_compile_cache, init_distributed, policy_from_flag, run_app, wait_for_all_processes
 from superedge_jax import collect as C
 from superedge_jax import dataset as DS
 
@@ -42,4 +42,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-  app.run(main)
+  run_app(main)

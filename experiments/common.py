@@ -106,3 +106,16 @@ def wait_for_all_processes(name: str, timeout_s: float):
   processes may arrive hours apart, up to ``timeout_s``)."""
   from jax._src import distributed
   distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
+
+
+def run_app(main) -> None:
+  """``absl.app.run(main)`` for a script with absl flags, except that ``--help`` (or ``-h``)
+  prints the calling script's docstring and its flags and exits 0 (absl's own help exits 1)."""
+  import sys
+
+  from absl import app, flags
+  if any(a in ("-h", "--help", "--helpshort", "--helpfull") for a in sys.argv[1:]):
+    doc = sys.modules["__main__"].__doc__ or ""
+    print(doc.strip() + "\n\nflags:\n" + flags.FLAGS.main_module_help())
+    sys.exit(0)
+  app.run(main)

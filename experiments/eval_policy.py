@@ -8,6 +8,8 @@ import json
 
 from absl import app, flags, logging
 
+from experiments.common import run_app
+
 from superedge_jax import terrain as T
 from superedge_jax.locomotion import load_policy
 from superedge_jax.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
@@ -50,4 +52,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-  app.run(main)
+  run_app(main)

@@ -15,6 +15,8 @@ run as it is:
   python -m experiments.evaluate --run=runs/study --test_path=runs/nav_examples/superedge --out=runs/on_superedge
 """
 from absl import app, flags, logging
+
+from experiments.common import run_app
 from ml_collections import config_flags
 
 from superedge_jax.classifier_study import evaluate_classifiers
@@ -48,4 +50,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-  app.run(main)
+  run_app(main)

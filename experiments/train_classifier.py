@@ -3,7 +3,9 @@
   python -m experiments.train_classifier --config=experiments/configs/classifier.py \
       --config.train.epochs=5 --config.workdir=runs/clf
 """
-from absl import app, logging
+from absl import logging
+
+from experiments.common import run_app
 from ml_collections import config_flags
 
 from superedge_jax.classifier_study import train_classifiers
@@ -19,4 +21,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-  app.run(main)
+  run_app(main)

@@ -4,10 +4,10 @@
   python -m experiments.train_locomotion --config.num_timesteps=100000000  # continue longer
   python -m experiments.train_locomotion --config.time_budget_s=480       # stop cleanly, resume later
 """
-from absl import app, logging
+from absl import logging
 from ml_collections import config_flags
 
-from experiments.common import enable_compile_cache
+from experiments.common import enable_compile_cache, run_app
 from superedge_jax.locomotion.training import train_policy
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/locomotion.py", lock_config=True)
@@ -22,4 +22,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-  app.run(main)
+  run_app(main)

@@ -113,7 +113,8 @@ def main(argv=None) -> int:
   if "config" not in flags.FLAGS:
     config_flags.DEFINE_config_file("config", f"{presets.__file__}:cpu_demo",
                                     "pipeline preset file[:preset]", lock_config=True)
-  spec = next((a.split("=", 1)[1] for a in args if a.startswith("--config=")), f"{presets.__file__}:cpu_demo")
+  specs = [a.split("=", 1)[1] for a in args if a.startswith("--config=")]  # the last one counts, as for absl
+  spec = specs[-1] if specs else f"{presets.__file__}:cpu_demo"
   try:
     base = load_config(spec)
   except (OSError, ValueError, AttributeError, ImportError) as e:

@@ -18,7 +18,7 @@ Robot geoms collide with the terrain only (contype 1 / conaffinity 0 on the robo
 contype 0 / conaffinity 1 on the terrain), so there are no self-collision pairs.
 
 Training the locomotion policy uses ``body_collision=False`` (feet-only contacts, cheaper
-in MJX; BENCHMARKS.md has the rates): the fall rule ends an episode once a base or knee sphere comes within
+in MJX; docs/benchmarks.md has the rates): the fall rule ends an episode once a base or knee sphere comes within
 its 2 cm margin of the ground, i.e. before that sphere could touch it, so up to the
 termination the dynamics are the same as with body collision on.
 """

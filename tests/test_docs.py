@@ -1,0 +1,117 @@
+"""The documentation speaks of the software: no development-process words in the README,
+docs/, the package or the scripts; every command in the README's tables parses."""
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# words and phrases about how the work was organised, not about the software
+PROCESS_WORDS = [
+    r"\bsessions?\b", r"\blent\b", r"\bleases?\b", r"\bback-?offs?\b", r"\bowed\b",
+    r"\brefused (calls?|requests?|machines?)\b", r"\b(calls?|requests?) (were |was )?refused\b",
+    r"\bcall limits?\b", r"\b\d+-minute calls?\b", r"\bnext (gpu )?(round|session)\b",
+    r"\bissue #?\d+\b",
+]
+_PATTERN = re.compile("|".join(PROCESS_WORDS), re.IGNORECASE)
+
+
+def _documents():
+  files = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted((ROOT / "terrains").glob("*.md"))]
+  for folder, exts in (("superedge_jax", (".py",)), ("experiments", (".py", ".sh", ".md", ".ipynb"))):
+    files += [p for p in sorted((ROOT / folder).rglob("*")) if p.suffix in exts]
+  return files
+
+
+def process_word_hits(text: str):
+  """``[(line number, matched text)]`` of the process words in ``text``."""
+  return [(i, m.group(0)) for i, line in enumerate(text.splitlines(), 1) for m in _PATTERN.finditer(line)]
+
+
+def test_word_list_catches_process_words():
+  text = "one line\nmeasured in session 12 on the lent machine\ncalls were refused; the GPU run is owed"
+  hits = [w.lower() for _, w in process_word_hits(text)]
+  assert hits == ["session", "lent", "calls were refused", "owed"]
+  assert process_word_hits("the release of a voxel; slots are released; a silent talent") == []
+  assert process_word_hits("fixed in issue 9") == [(1, "issue 9")]
+
+
+def test_no_process_history_in_docs_package_or_scripts():
+  found = []
+  for path in _documents():
+    for line, word in process_word_hits(path.read_text(errors="replace")):
+      found.append(f"{path.relative_to(ROOT)}:{line}: {word!r}")
+  assert not found, "process words found:\n" + "\n".join(found)
+
+
+def readme_table_modules():
+  """The ``python -m experiments.X`` modules named in the README's tables (rows starting with
+  '|'), and whether the ``superedge`` command is named there too."""
+  rows = [line for line in (ROOT / "README.md").read_text().splitlines() if line.startswith("|")]
+  text = "\n".join(rows)
+  mods = set(re.findall(r"python -m (experiments\.\w+)", text))
+  # a row listing several benchmarks names the later ones by their script name alone
+  for row in rows:
+    if "python -m experiments.bench_" in row:
+      mods |= {f"experiments.{m}" for m in re.findall(r"`(bench_\w+)`", row)}
+  return sorted(mods)
+
+
+def test_every_readme_command_parses():
+  mods = readme_table_modules()
+  assert len(mods) >= 15 and "experiments.pipeline" in mods, mods
+  for m in mods:
+    assert (ROOT / (m.replace(".", "/") + ".py")).exists(), f"README names {m}, which does not exist"
+  env = dict(os.environ, JAX_PLATFORMS="cpu")
+  cmds = [[sys.executable, "-m", m, "--help"] for m in mods] + [[sys.executable, "-m", "superedge_jax.cli", "--help"]]
+  procs = [subprocess.Popen(c, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+           for c in cmds]
+  failed = []
+  for c, p in zip(cmds, procs):
+    out, _ = p.communicate(timeout=300)
+    if p.returncode != 0 or len(out.strip().splitlines()) < 3 or "Failed to import warp" in out:
+      failed.append(f"{' '.join(c[2:])}: exit {p.returncode}\n{out[-600:]}")
+  assert not failed, "\n\n".join(failed)
+
+
+def test_superedge_help_names_presets_keys_and_an_example():
+  from superedge_jax import cli, presets
+  text = cli.help_text()
+  for name in presets.PRESETS:
+    assert name in text
+  for key, _ in cli.MAIN_KEYS:
+    assert key in text
+  assert "example:" in text and "--config.collect.num_envs=" in text
+
+
+@pytest.mark.parametrize("arg, expected", [
+    ("--config.nonexistent=3", "unknown config key 'nonexistent': config has keys"),
+    ("--config.collect.foo=1", "unknown config key 'collect.foo': config.collect has keys"),
+    ("--config.collect.num_envs=abc", "config.collect.num_envs=abc"),
+    ("--config.collect.num_envs=-3", "collect.num_envs must be an integer >= 1, got -3"),
+    ("--config=experiments/configs/pipeline.py:nope", "unknown pipeline preset 'nope'"),
+])
+def test_bad_config_ends_in_one_line(arg, expected, capsys):
+  from superedge_jax import cli
+  argv = ["superedge", "--config=experiments/configs/pipeline.py:tiny", arg, "--config.run_dir=/nonexistent/x"]
+  old = os.getcwd()
+  os.chdir(ROOT)
+  saved = sys.argv
+  sys.argv = argv  # ml_collections' config flags read the overrides from sys.argv
+  try:
+    from absl import flags
+    for name in [n for n in list(flags.FLAGS) if n == "config" or n.startswith("config.")]:
+      delattr(flags.FLAGS, name)
+    rc = cli.main(argv)
+  finally:
+    sys.argv = saved
+    os.chdir(old)
+  err = capsys.readouterr().err
+  assert rc == 2
+  lines = err.strip().splitlines()
+  assert len(lines) == 1 and lines[0].startswith("superedge: error: ") and expected in lines[0], err
+  assert "Traceback" not in err
