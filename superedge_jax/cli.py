@@ -137,7 +137,10 @@ def main(argv=None) -> int:
   except ValueError as e:
     return _fail(str(e))
   enable_compile_cache(cfg.compile_cache)
-  study.run_study(cfg)
+  try:
+    study.run_study(cfg)
+  except study.StudyError as e:
+    return _fail(str(e))
   return 0
 
 

@@ -61,8 +61,15 @@ def roc_curve(labels, scores) -> Curve:
 
 
 def roc_auc(labels, scores) -> jax.Array:
-  c = roc_curve(labels, scores)
-  return jnp.sum(jnp.diff(c.x) * (c.y[1:] + c.y[:-1]) / 2)  # padding repeats the end point
+  """Trapezoidal area under the ROC curve, summed over the curve's valid steps only, on the
+  integer-valued (tp, fp) counts and normalised once at the end: the padded tail of the static
+  shape contributes exactly 0 (under ``jit`` the padded rates need not round identically)."""
+  tps, fps, _, m, _ = _counts(labels, scores)
+  tp = jnp.concatenate([jnp.zeros(1), tps])
+  fp = jnp.concatenate([jnp.zeros(1), fps])
+  step = jnp.where(m, fp[1:] - fp[:-1], 0.0)
+  area = jnp.sum(step * (tp[1:] + tp[:-1])) / 2
+  return area / (tps[-1] * fps[-1])
 
 
 def precision_recall_curve(labels, scores) -> Curve:

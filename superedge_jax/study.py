@@ -102,6 +102,11 @@ def config_changes(old, new, keys=None) -> list:
           if (keys is None or top(k) in keys) and a.get(k) != b.get(k)]
 
 
+class StudyError(ValueError):
+  """A condition of the run's data or folder that the user must change (the ``superedge``
+  command reports it in one line): a resume under other settings, a one-class dataset."""
+
+
 def check_resume(c, run: Path):
   """Raises when ``run`` holds dataset chunks collected under other settings (``DATA_KEYS`` of
   its ``config.json``) than ``c``'s, naming each changed key: resuming would mix two datasets."""
@@ -112,7 +117,7 @@ def check_resume(c, run: Path):
   changes = config_changes(json.loads(f.read_text()), c, DATA_KEYS)
   if changes:
     said = "; ".join(f"{k}: {o!r} there, {n!r} now" for k, o, n in changes)
-    raise ValueError(f"{run / 'dataset'} was collected under other settings ({said}); resuming would mix two "
+    raise StudyError(f"{run / 'dataset'} was collected under other settings ({said}); resuming would mix two "
                      f"datasets: use another run_dir, or delete that dataset")
 
 
@@ -180,7 +185,7 @@ def run_study(c, policy=None, log=print) -> dict:
   for s in ("train", "test"):
     lab = DS.load_examples(run / "dataset" / s).label
     if lab.size == 0 or lab.min() == lab.max():
-      raise RuntimeError(f"the {s} dataset in {run / 'dataset' / s} holds {lab.size} examples of a single class; "
+      raise StudyError(f"the {s} dataset in {run / 'dataset' / s} holds {lab.size} examples of a single class; "
                          f"collect more (config.{s}_chunks, config.collect.num_envs) or harder terrain")
 
   from superedge_jax import classifier_study as CS

@@ -87,3 +87,38 @@ def test_grouped_metrics_by_distance_match_sklearn_on_each_bin():
     EV.grouped_metrics(batch._replace(distance=np.where(np.arange(n) == 5, -0.5, dist)), s, 0.5)
   with pytest.raises(ValueError, match="distance_bins"):
     EV.grouped_metrics(batch, s, 0.5, distance_bins=(0.0, 2.0, 1.0))
+
+
+def _tied(seed, n, n_levels):
+  """Heavily tied scores: ``n_levels`` distinct values (the held-out AUC > 1 case is 2)."""
+  rng = np.random.default_rng(seed)
+  y = (rng.uniform(size=n) < 0.3).astype(np.float32)
+  s = np.clip(np.round((rng.normal(size=n) + 1.5 * y) * n_levels / 6) / n_levels, -3, 3)
+  return y, s.astype(np.float32)
+
+
+@pytest.mark.parametrize("seed,n,levels", [(0, 1000, 2), (1, 1000, 3), (2, 5000, 10), (3, 257, 1000)])
+def test_metrics_under_jit_and_evaluate_match_sklearn_with_ties(seed, n, levels):
+  import jax
+  y, s = _tied(seed, n, levels)
+  auc, ap = skm.roc_auc_score(y, s), skm.average_precision_score(y, s)
+  for name, got_auc, got_ap in (
+      ("eager", M.roc_auc(y, s), M.average_precision(y, s)),
+      ("jit", jax.jit(M.roc_auc)(y, s), jax.jit(M.average_precision)(y, s)),
+      ("evaluate", M.evaluate(y, s)["auc"], M.evaluate(y, s)["ap"])):
+    assert abs(float(got_auc) - auc) < 2e-6, (name, float(got_auc), auc)
+    assert abs(float(got_ap) - ap) < 2e-6, (name, float(got_ap), ap)
+    assert 0.0 <= float(got_auc) <= 1.0 and 0.0 <= float(got_ap) <= 1.0
+
+
+def test_perfect_two_level_scores_give_auc_one_under_jit():
+  # 48 positives at 0.75, 952 negatives at 0.25: scikit-learn gives 1.0; the padded steps of
+  # the static-shape curve once summed to 1.0000511 under jit
+  import jax
+  y = np.r_[np.ones(48), np.zeros(952)].astype(np.float32)
+  s = np.r_[np.full(48, 0.75), np.full(952, 0.25)].astype(np.float32)
+  assert skm.roc_auc_score(y, s) == 1.0
+  assert float(jax.jit(M.roc_auc)(y, s)) == pytest.approx(1.0, abs=1e-7)
+  assert M.evaluate(y, s)["auc"] == pytest.approx(1.0, abs=1e-7)
+  assert M.evaluate(y, s)["ap"] == pytest.approx(1.0, abs=1e-7)
+  assert M.evaluate(y, 1.0 - s)["auc"] == pytest.approx(0.0, abs=1e-7)
