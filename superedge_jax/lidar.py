@@ -33,11 +33,13 @@ BLOCK = 8  # cells per side of a block in the max-height map used to skip empty 
 
 
 class HitBounds(NamedTuple):
-  """Per-terrain data computed once and shared by all rays: the field's z extent and the
-  highest vertex of every ``BLOCK x BLOCK`` block of cells."""
+  """Per-terrain data computed once and shared by all rays: the field's z extent (padded by
+  1 mm, the box the traversal searches), the highest vertex of every ``BLOCK x BLOCK`` block
+  of cells, and the exact bottom of the side walls."""
   z_floor: jax.Array
   z_top: jax.Array
   block_max: jax.Array  # (ceil((nrow-1)/B), ceil((ncol-1)/B))
+  z_wall_bottom: jax.Array  # the side walls span [z_wall_bottom, border profile], as MuJoCo's
 
 
 def hit_bounds(hf: HeightField, floor: Optional[float] = None) -> HitBounds:
@@ -49,8 +51,9 @@ def hit_bounds(hf: HeightField, floor: Optional[float] = None) -> HitBounds:
   # block (i, j) covers cells [i*B, i*B + B - 1], i.e. vertices [i*B, i*B + B]
   pad = jnp.pad(hf.data, ((0, nbr * BLOCK + 1 - nrow), (0, nbc * BLOCK + 1 - ncol)), mode="edge")
   bm = jax.lax.reduce_window(pad, -jnp.inf, jax.lax.max, (BLOCK + 1, BLOCK + 1), (BLOCK, BLOCK), "VALID")
-  # pad the box so that a surface lying exactly on its top (flat ground) is not missed
-  return HitBounds(bottom - 1e-3, top + 1e-3, bm)
+  # pad the box so that a surface lying exactly on its top (flat ground) is not missed; the
+  # side walls still end at the exact floor (a ray 0.5 mm below it passes under them)
+  return HitBounds(bottom - 1e-3, top + 1e-3, bm, bottom)
 
 
 def _tri(o, v, a, b, c):
@@ -112,8 +115,17 @@ def _entry(hf: HeightField, bounds: HitBounds, origin, direction, min_range, max
   hx = data[r0, col_w] + (fr - r0) * (data[r0 + 1, col_w] - data[r0, col_w])
   hy = data[row_w, c0] + (fc - c0) * (data[row_w, c0 + 1] - data[row_w, c0])
   h_wall = jnp.where(on_x_wall, hx, hy)
-  wall_hit = (on_x_wall | on_y_wall) & (t_in >= 0) & (pe[2] <= h_wall) & (t_in <= t_out)
-  return o, v, t_in, t_start, t_end, wall_hit
+  wall_hit = ((on_x_wall | on_y_wall) & (t_in >= 0) & (pe[2] <= h_wall) & (pe[2] >= bounds.z_wall_bottom)
+              & (t_in <= t_out))
+  # The bottom face: a ray rising from below the floor meets it first where it lies inside the
+  # field's (x, y) extent (MuJoCo's height field is a closed solid).
+  zb = bounds.z_wall_bottom
+  t_b = (zb - o[2]) / jnp.where(v[2] > 1e-12, v[2], 1.0)
+  pb = o + t_b * v
+  bottom_hit = ((v[2] > 1e-12) & (o[2] < zb) & (jnp.abs(pb[0]) <= sx) & (jnp.abs(pb[1]) <= sy)
+                & ~wall_hit)
+  t_in = jnp.where(bottom_hit, t_b, t_in)
+  return o, v, t_in, t_start, t_end, wall_hit | bottom_hit
 
 
 def _cell_t(hf: HeightField, o, v, r, c, t_start):
@@ -381,7 +393,7 @@ def cast_rays_pooled(hfs: HeightField, origins, directions, min_range=0.0, max_r
 
   def view(e):
     return (HeightField(data=_EnvRows(data, e), size=hfs.size, cell=hfs.cell),
-            HitBounds(b.z_floor[e], b.z_top[e], _EnvRows(b.block_max, e)))
+            HitBounds(b.z_floor[e], b.z_top[e], _EnvRows(b.block_max, e), b.z_wall_bottom[e]))
 
   total = n_env * n
   levels = _check_levels(total, first_iters, 0, pooled_levels(total) if levels is None else levels)

@@ -232,3 +232,41 @@ def test_compact_caster_finishes_every_ray_in_small_batches():
     L.cast_rays_compact(rough, b, o, v, levels=((5, 4),))
   with pytest.raises(ValueError, match="caps must grow"):
     L.cast_rays_compact(rough, b, o, v, first_iters=8, levels=((5, 4), (2, None)))
+
+
+def _wall_rays():
+  """Rays that start just outside the field's side walls, 0.5 mm and 5 cm below and above
+  the walls' floor, and at the surface's height: along -x / +x / -y and slightly inclined."""
+  floor = CFG.z_min - CFG.base_depth
+  sx, sy = CFG.size
+  o, v = [], []
+  for dz in (-0.05, -5e-4, 5e-4, 0.05, 0.5 - floor, 1.0 - floor):
+    for y in (-1.5, 0.05, 1.2):
+      for dv in ((-1.0, 0.0, 0.0), (-1.0, 0.1, 0.02), (-1.0, -0.05, -0.02)):
+        o.append((sx + 0.1, y, floor + dz)); v.append(dv)
+        o.append((-sx - 0.1, y, floor + dz)); v.append((-dv[0], dv[1], dv[2]))
+      o.append((0.3 * y, sy + 0.1, floor + dz)); v.append((0.0, -1.0, 0.01))
+  v = np.asarray(v, np.float64)
+  return np.asarray(o, np.float32), (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
+
+
+@pytest.mark.parametrize("field", ["zero", "rough"])
+def test_rays_outside_the_side_walls_match_mj_ray(caster, field):
+  # e.g. a ray from (sx + 0.1, y, floor - 0.5 mm) along -x passes under the wall (mj_ray: miss)
+  hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell) if field == "zero" else _terrain(3)
+  m = S.build_scene(CFG, hf).mj_model
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)
+  o, v = _wall_rays()
+  t = np.asarray(caster(hf, o, v))
+  gg, gid = np.array([1, 0, 0, 0, 0, 0], np.uint8), np.zeros(1, np.int32)
+  ref = np.array([mujoco.mj_ray(m, d, o[i].astype(np.float64), v[i].astype(np.float64), gg, 1, -1, gid)
+                  for i in range(len(o))])
+  floor = CFG.z_min - CFG.base_depth
+  level_below = (o[:, 2] < floor) & (v[:, 2] <= 0)
+  assert np.all(ref[level_below] < 0)  # under the walls, level or sinking: MuJoCo's rays miss
+  assert np.any(ref[(o[:, 2] < floor - 0.01) & (v[:, 2] > 0)] > 0)  # some rise into the bottom face
+  assert np.sum(ref >= 0) >= len(o) // 3
+  np.testing.assert_array_equal(t >= 0, ref >= 0)
+  both = (t >= 0) & (ref >= 0)
+  assert np.abs(t[both] - ref[both]).max() < 1e-3
