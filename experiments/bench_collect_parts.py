@@ -3,7 +3,7 @@
   python -m experiments.bench_collect_parts --envs 8192
   python -m experiments.bench_collect_parts --envs 4 --repeats 1      # CPU smoke
 
-Each per-env stage of the loop (``Collector.parts``) is jitted on its own, vmapped over one
+Each step of the loop (the methods of ``Collector.env``, a ``rollout.RolloutEnv``) is jitted on its own, vmapped over one
 batch of env states (fresh rollouts, one scan in memory, one plan), timed warm and scaled
 to one replan period (``control_per_replan`` control steps): the terrain draw and reset of
 every env (``fresh``, as the loop does each replan), the scans of the period (lidar + memory
@@ -32,16 +32,16 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled")
   cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every,
                             lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method))
   col = C.make_collector(policy, cfg)
-  P = col.parts
+  env = col.env
   n_ctrl = cfg.control_per_replan
   n_sub = E.EnvConfig().n_substeps  # the collector's physics substeps per control step
   keys = jax.random.split(jax.random.key(0), n_envs)
-  fresh = jax.jit(jax.vmap(lambda k: P["fresh"](k, 0)[0]))
-  lidar = jax.jit(P["lidar_batch"])  # every env's scan: vmapped, or pooled (lidar.method)
-  plan = jax.jit(jax.vmap(lambda s: P["plan"](s)[0]))
+  fresh = jax.jit(jax.vmap(lambda k: env.reset(k, 0)[0]))
+  lidar = jax.jit(env.lidar_step)  # every env's scan: vmapped, or pooled (lidar.method)
+  plan = jax.jit(jax.vmap(lambda s: env.plan(s)[0]))
 
   def period(s):
-    return jax.lax.scan(lambda c, _: (P["control"](c), None), s, None, length=n_ctrl)[0]
+    return jax.lax.scan(lambda c, _: (env.control_step(c), None), s, None, length=n_ctrl)[0]
 
   control = jax.jit(jax.vmap(period))
   physics = jax.jit(S.batched_step(col.scene, n_sub * n_ctrl))

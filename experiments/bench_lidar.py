@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from experiments.bench_physics import make_batch, train_scene
 from experiments.common import device_memory_bytes, print_device, save_results, timed
-from superedge_jax import lidar as L
+from superedge_jax import lidar as LI
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
@@ -31,7 +31,7 @@ def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method=
   cfg = scene.cfg
   hd, d = make_batch(scene, n_envs)
   heights = hd.reshape((n_envs,) + scene.hfield_shape) * (cfg.z_max - cfg.z_min) + cfg.z_min
-  lcfg = L.LidarConfig(azimuth_steps=azimuths, max_range=max_range, method=method)
+  lcfg = LI.LidarConfig(azimuth_steps=azimuths, max_range=max_range, method=method)
   key = jax.random.key(0)
   pos = jnp.concatenate([jax.random.uniform(key, (n_envs, 2), minval=-3, maxval=3),
                          jnp.full((n_envs, 1), 0.6)], axis=1)
@@ -39,7 +39,7 @@ def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method=
 
   def scan_all(k, h, p, q):
     keys = jax.random.split(k, h.shape[0])
-    s = L.scan_batch(keys, T.HeightField(h, cfg.size, cfg.cell), p, q, lcfg, floor=cfg.z_min - cfg.base_depth,
+    s = LI.scan_batch(keys, T.HeightField(h, cfg.size, cfg.cell), p, q, lcfg, floor=cfg.z_min - cfg.base_depth,
                      skip_blocks=skip_blocks)  # every env's scan: vmapped, or pooled
     return s.valid.sum(), s.points
 

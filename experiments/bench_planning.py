@@ -16,14 +16,14 @@ import jax
 import jax.numpy as jnp
 
 from experiments.common import print_device, save_results, timed
-from superedge_jax import graph as G
-from superedge_jax import planner as P
+from superedge_jax import graph as GR
+from superedge_jax import planner as PL
 
 
 def bench(n_envs, n_nodes, half_extent=10.0, max_path_len=128, seed=0):
-  graph = G.build_graph(half_extent, G.GraphConfig(num_nodes=n_nodes, k=8))
+  graph = GR.build_graph(half_extent, GR.GraphConfig(num_nodes=n_nodes, k=8))
   k_goal, k_risk, k_mask, k_block = jax.random.split(jax.random.key(seed), 4)
-  goals = jax.vmap(lambda k: G.sample_goal(k, graph))(jax.random.split(k_goal, n_envs))
+  goals = jax.vmap(lambda k: GR.sample_goal(k, graph))(jax.random.split(k_goal, n_envs))
   starts = jnp.zeros(n_envs, jnp.int32)
   e = graph.num_edges
   risky = jax.random.uniform(k_mask, (n_envs, e)) < 0.3
@@ -31,9 +31,9 @@ def bench(n_envs, n_nodes, half_extent=10.0, max_path_len=128, seed=0):
   true = graph.edge_length[None] * mult
   true = jnp.where(jax.random.uniform(k_block, (n_envs, e)) < 0.05, jnp.inf, true)
 
-  naive = jax.jit(jax.vmap(lambda s, g: P.astar(graph, s, g, graph.edge_length, max_path_len=max_path_len)))
-  full = jax.jit(jax.vmap(lambda s, g, c: P.astar(graph, s, g, c, max_path_len=max_path_len)))
-  lazy = jax.jit(jax.vmap(lambda s, g, c: P.lazy_plan(graph, s, g, graph.edge_length, lambda ids, m: c[ids],
+  naive = jax.jit(jax.vmap(lambda s, g: PL.astar(graph, s, g, graph.edge_length, max_path_len=max_path_len)))
+  full = jax.jit(jax.vmap(lambda s, g, c: PL.astar(graph, s, g, c, max_path_len=max_path_len)))
+  lazy = jax.jit(jax.vmap(lambda s, g, c: PL.lazy_plan(graph, s, g, graph.edge_length, lambda ids, m: c[ids],
                                                       max_path_len=max_path_len)))
   c_naive, t_naive, p_naive = timed(naive, starts, goals)
   c_full, t_full, p_full = timed(full, starts, goals, true)

@@ -28,6 +28,7 @@ from experiments.common import enable_compile_cache, policy_from_flag, print_dev
 from superedge_jax import collect as C
 from superedge_jax import dataset as DS
 from superedge_jax import navigate as NV
+from superedge_jax import rollout as RO
 from superedge_jax import terrain as T
 from superedge_jax import train as TRN
 
@@ -219,7 +220,8 @@ def main(argv=None):
 
   def run(name):
     kw = planners[name]
-    col = C.make_collector(policy, cfg, **kw)
+    planner = NV.superedge_planner(kw["edge_model"], cfg.edges, kw["nav"]) if kw else RO.naive_planner
+    col = C.make_collector(policy, cfg, planner=planner)
     last = {}
 
     def run_part(part):  # env chunk c: its own keys (the same for both planners)
@@ -378,16 +380,12 @@ def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lam
 def _plan_time(col, state, kw):
   """Warm wall-clock of one replan of all envs (the naive A* or the lazy SuperEdge planner)."""
   from superedge_jax import graph as GR
-  from superedge_jax import planner as PL
-  g, e_cfg = col.graph, col.cfg.edges
+  g = col.graph
 
   def one(s):
     xy = s.data.qpos[:2]
-    start = GR.nearest_node(g, xy)
-    if "edge_model" in kw:
-      return NV.superedge_plan(g, s.memory.points, s.memory.valid, xy, s.data.qpos[2], start, s.goal,
-                               kw["edge_model"], e_cfg, kw["nav"], col.cfg.max_path_len).plan.cost
-    return PL.astar(g, start, s.goal, g.edge_length, max_path_len=col.cfg.max_path_len).cost
+    p, _ = col.env.planner(g, s.memory, xy, s.data.qpos[2], GR.nearest_node(g, xy), s.goal, col.cfg.max_path_len)
+    return p.cost
 
   f = jax.jit(jax.vmap(one))
   jax.block_until_ready(f(state))

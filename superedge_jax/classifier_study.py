@@ -13,12 +13,12 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from superedge_jax import dataset as D
+from superedge_jax import dataset as DS
 from superedge_jax import evaluation as EV
-from superedge_jax import models as M
+from superedge_jax import models as MD
 from superedge_jax import plots
 from superedge_jax import synthetic as SY
-from superedge_jax import train as TR
+from superedge_jax import train as TRN
 
 
 def models_of(config):
@@ -27,8 +27,8 @@ def models_of(config):
   if not names:
     raise ValueError("config.models is empty: name at least one model")
   for m in names:
-    if m not in M.MODELS:
-      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(M.MODELS)}")
+    if m not in MD.MODELS:
+      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(MD.MODELS)}")
   return names
 
 
@@ -51,14 +51,14 @@ def validate_config(config):
   return config
 
 
-def train_config(config, model: str) -> TR.TrainConfig:
+def train_config(config, model: str) -> TRN.TrainConfig:
   t = config.train
   pw = t.pos_weight
-  return TR.TrainConfig(model=model, loss=t.loss, pos_weight=pw, learning_rate=float(t.learning_rate),
+  return TRN.TrainConfig(model=model, loss=t.loss, pos_weight=pw, learning_rate=float(t.learning_rate),
                         weight_decay=float(t.weight_decay), batch_size=int(t.batch_size), epochs=int(t.epochs),
                         patience=int(t.patience), val_fraction=float(t.val_fraction), seed=int(t.seed),
                         devices=int(t.get("devices", 0)),
-                        spec=TR.InputSpec(**config.spec.to_dict())).validate()
+                        spec=TRN.InputSpec(**config.spec.to_dict())).validate()
 
 
 def load_data(config):
@@ -71,14 +71,14 @@ def load_data(config):
     k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
     return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
   label, target = label_of(config), target_of(config)
-  return D.load_labelled(d.train_path, label, target), D.load_labelled(d.test_path, label, target)
+  return DS.load_labelled(d.train_path, label, target), DS.load_labelled(d.test_path, label, target)
 
 
 def label_of(config) -> str:
   """``config.train.label`` (default "failure": fell or stuck, as collected; "fall": falls only)."""
   label = config.train.get("label", "failure")
-  if label not in D.LABELS:
-    raise ValueError(f"config.train.label must be one of {D.LABELS}, got {label!r}")
+  if label not in DS.LABELS:
+    raise ValueError(f"config.train.label must be one of {DS.LABELS}, got {label!r}")
   return label
 
 
@@ -86,8 +86,8 @@ def target_of(config) -> str:
   """``config.train.target``, what a regression (loss "mse") learns (default "cost": the
   failure cost as collected; "energy": J per metre of edge; "tracking": m/s)."""
   target = config.train.get("target", "cost")
-  if target not in D.TARGETS:
-    raise ValueError(f"config.train.target must be one of {D.TARGETS}, got {target!r}")
+  if target not in DS.TARGETS:
+    raise ValueError(f"config.train.target must be one of {DS.TARGETS}, got {target!r}")
   if target != "cost" and config.train.loss != "mse":
     raise ValueError(f"config.train.target={target!r} is a regression target: it needs config.train.loss='mse', "
                      f"got {config.train.loss!r}")
@@ -107,20 +107,20 @@ def train_classifiers(config, workdir, log=print) -> dict:
   for name in models_of(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
-    key = {"config": TR._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config)}
+    key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config)}
     if done.exists() and (workdir / "checkpoints" / name).exists():
       prev = json.loads(done.read_text())
       if json.loads(json.dumps(key, default=str)) == prev["key"]:
         out[name] = prev["result"]
         log(f"kept    {name:9s} (trained before on the same data and config: {done})")
         continue
-    res = TR.fit(cfg, train, log=None)
+    res = TRN.fit(cfg, train, log=None)
     extra = {"grid": grid}
     if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
       y = np.asarray(train.cost, np.float64)
       extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
                                                                for q in (10, 50, 90)})
-    TR.save_classifier(workdir / "checkpoints" / name, res.params, cfg, extra)
+    TRN.save_classifier(workdir / "checkpoints" / name, res.params, cfg, extra)
     out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
                  "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history}
     tmp = done.with_suffix(".tmp")
@@ -128,7 +128,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
     tmp.replace(done)
     log(f"trained {name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
         f"val_loss={res.history[res.best_epoch]['val_loss']:.4f} throughput={res.examples_per_s:,.0f} ex/s")
-  D.write_json(workdir / "train_metrics.json", out)
+  DS.write_json(workdir / "train_metrics.json", out)
   return out
 
 
@@ -143,7 +143,7 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   train, test = load_data(config)
   scores, results = {}, {}
   for name in models_of(config):
-    predict, cfg, _ = TR.load_classifier(workdir / "checkpoints" / name)
+    predict, cfg, _ = TRN.load_classifier(workdir / "checkpoints" / name)
     s = np.asarray(predict(jax.tree.map(np.asarray, test)))
     thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
     scores[name] = s
@@ -163,7 +163,7 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]
-  D.write_json(out / "metrics.json", {"summary": summary, "details": results})
+  DS.write_json(out / "metrics.json", {"summary": summary, "details": results})
   figs = out / "figures"
   figs.mkdir(parents=True, exist_ok=True)
   plots.roc_pr_figure(y, scores, figs / "roc_pr.png")

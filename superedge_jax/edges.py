@@ -33,6 +33,7 @@ FRAMES = ("world", "edge")
 
 @dataclasses.dataclass(frozen=True)
 class EdgeConfig:
+  """An edge's region (a square of half side R around its midpoint, binned G x G), corridor and failure costs."""
   half_side: float = 1.0        # R, m
   grid: int = 16                # G
   frame: str = "world"
@@ -78,6 +79,7 @@ def region_coords(points_xy, a, b, cfg: EdgeConfig):
 
 
 class EdgeField(NamedTuple):
+  """One edge's height field binned from the point memory, with points per cell."""
   heights: jax.Array  # (G, G) mean relative height per cell (row = region y, col = region x)
   counts: jax.Array   # (G, G) points per cell
   n_points: jax.Array  # () points in the region
@@ -106,6 +108,7 @@ def segment_distance(p, a, b):
 
 
 class EdgeCost(NamedTuple):
+  """One edge's traversal cost from its corridor's samples, and its label."""
   cost: jax.Array       # () mean sample cost in the corridor after the plan time
   n_samples: jax.Array  # () samples counted
   keep: jax.Array       # () bool: n_samples >= min_samples
@@ -127,6 +130,7 @@ def edge_traversal_cost(sample_xy, sample_cost, sample_time, sample_valid, a, b,
 
 
 class EdgeEffort(NamedTuple):
+  """One edge's mechanical energy per metre and mean speed-tracking error from its corridor's samples."""
   energy_per_m: jax.Array  # () the samples' energy in the corridor / the edge's length, J/m
   tracking: jax.Array      # () mean of the samples' speed-tracking errors in the corridor, m/s
 

@@ -6,7 +6,7 @@
 * ``tracking_error(data, command)``: the planar speed-tracking error |v_cmd - v_base| of the
   base's velocity in its own frame against the commanded (vx, vy), m/s.
 
-The collection integrates both over each sample period (``collect.Sample.energy`` J,
+The collection integrates both over each sample period (``rollout.Sample.energy`` J,
 ``Sample.tracking`` mean m/s) and the labelling turns them into each edge's energy per metre
 and mean tracking error in its corridor (:func:`superedge_jax.edges.edge_effort`).
 """

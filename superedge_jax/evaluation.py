@@ -8,8 +8,8 @@ from typing import Dict
 import jax.numpy as jnp
 import numpy as np
 
-from superedge_jax import metrics as ME
-from superedge_jax import models as M
+from superedge_jax import metrics as MT
+from superedge_jax import models as MD
 
 COMPLETENESS_BINS = (0.0, 0.25, 0.5, 0.75, 1.0001)
 DISTANCE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, np.inf)  # m, robot to edge at plan time
@@ -35,8 +35,8 @@ def fit_threshold(labels, scores) -> float:
 
 
 def variance_baseline(train_batch, test_batch) -> Dict:
-  tr = np.asarray(M.variance_score(train_batch.heights, train_batch.counts))
-  te = np.asarray(M.variance_score(test_batch.heights, test_batch.counts))
+  tr = np.asarray(MD.variance_score(train_batch.heights, train_batch.counts))
+  te = np.asarray(MD.variance_score(test_batch.heights, test_batch.counts))
   return {"scores": te, "threshold": fit_threshold(train_batch.label, tr), "train_scores": tr}
 
 
@@ -45,7 +45,7 @@ def _safe(labels, scores, threshold):
   if len(y) == 0 or y.min() == y.max():
     return {"n": int(len(y)), "positive_fraction": float(y.mean()) if len(y) else None,
             "note": "single class or empty: AUC/AP undefined"}
-  return ME.evaluate(y, scores, threshold)
+  return MT.evaluate(y, scores, threshold)
 
 
 def grouped_metrics(batch, scores, threshold, distance_bins=DISTANCE_BINS) -> Dict:
@@ -54,7 +54,7 @@ def grouped_metrics(batch, scores, threshold, distance_bins=DISTANCE_BINS) -> Di
   observed-fraction bin. Every example falls in one bin of each grouping, or it is an error."""
   y = np.asarray(batch.label)
   s = np.asarray(scores)
-  out = {"overall": ME.evaluate(y, s, threshold, what="test labels"), "by_lookahead": {}, "by_distance": {},
+  out = {"overall": MT.evaluate(y, s, threshold, what="test labels"), "by_lookahead": {}, "by_distance": {},
          "by_completeness": {}}
   look = np.asarray(batch.lookahead)
   for k in np.unique(look):

@@ -44,6 +44,7 @@ def halton(n: int, dims: int = 2, skip: int = 1, scramble_seed=None) -> np.ndarr
 
 @dataclasses.dataclass(frozen=True)
 class GraphConfig:
+  """A Halton planning graph's size, connectivity and start and goal areas."""
   num_nodes: int = 1000
   k: int = 8                 # neighbours per node (the union of both directions is kept)
   margin: float = 0.5        # nodes stay this far inside the terrain square, m
@@ -64,6 +65,7 @@ class GraphConfig:
 
 @struct.dataclass
 class Graph:
+  """A k-nearest-neighbour Halton graph over the terrain square, with padded adjacency tables."""
   nodes: jax.Array        # (N, 2) world xy
   edges: jax.Array        # (E, 2) int32 node pairs, i < j
   edge_length: jax.Array  # (E,) Euclidean lengths

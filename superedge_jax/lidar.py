@@ -561,6 +561,7 @@ def scan_directions(cfg: LidarConfig) -> np.ndarray:
 
 
 class Scan(NamedTuple):
+  """One lidar revolution: world-frame points, their validity and measured ranges."""
   points: jax.Array  # (N, 3) world-frame points (undefined where not valid)
   valid: jax.Array   # (N,) bool: a return within range, not dropped
   distance: jax.Array  # (N,) measured range (MISS where no return)

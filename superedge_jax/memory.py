@@ -27,6 +27,7 @@ _EMPTY = -1  # a Python constant: no device array (and no backend start) at impo
 
 @dataclasses.dataclass(frozen=True)
 class MemoryConfig:
+  """Point memory capacity and policy: ring (newest points) or voxel (one point per voxel)."""
   capacity: int = 20000
   policy: str = "ring"
   voxel_size: float = 0.1
@@ -46,6 +47,7 @@ class MemoryConfig:
 
 @struct.dataclass
 class PointMemory:
+  """A fixed-capacity point memory (a pytree): points, validity, write head and the voxel table."""
   points: jax.Array   # (C, 3) float32
   valid: jax.Array    # (C,) bool
   head: jax.Array     # () int32: next slot to write

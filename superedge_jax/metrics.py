@@ -17,6 +17,7 @@ import numpy as np
 
 
 class Curve(NamedTuple):
+  """A ROC or precision-recall curve padded to a static length, with the mask of its valid prefix."""
   x: jax.Array           # (n + 1,) fpr (ROC) or recall (PR)
   y: jax.Array           # (n + 1,) tpr (ROC) or precision (PR)
   thresholds: jax.Array  # (n + 1,)
@@ -95,6 +96,7 @@ def average_precision(labels, scores) -> jax.Array:
 
 
 class ThresholdMetrics(NamedTuple):
+  """Accuracy, precision, recall and F1 at one score threshold."""
   accuracy: jax.Array
   precision: jax.Array
   recall: jax.Array

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 
 
 class PaperCNN(nn.Module):
+  """The paper's CNN: two convolutions and two hidden dense layers over the edge height field."""
   conv_features: Sequence[int] = (16, 32)
   hidden: Sequence[int] = (128, 64)
   all_channels: bool = False  # the paper's: heights (channel 0) only
@@ -44,6 +45,7 @@ class PaperCNN(nn.Module):
 
 
 class MLP(nn.Module):
+  """A multilayer perceptron over the flattened edge height field (an ablation of the paper's CNN)."""
   hidden: Sequence[int] = (128, 64)
 
   @nn.compact
@@ -55,12 +57,14 @@ class MLP(nn.Module):
 
 
 class Linear(nn.Module):
+  """A logistic regression over the flattened edge height field (an ablation of the paper's CNN)."""
   @nn.compact
   def __call__(self, x, aux=None):
     return nn.Dense(1)(x[..., 0].reshape((x.shape[0], -1)))[:, 0]
 
 
 class ResBlock(nn.Module):
+  """Two 3 x 3 convolutions with a residual connection."""
   features: int
 
   @nn.compact
@@ -71,6 +75,7 @@ class ResBlock(nn.Module):
 
 
 class ResCNN(nn.Module):
+  """A residual CNN over heights and point counts that also reads the edge's distance."""
   features: int = 16
   blocks: int = 3
   hidden: int = 64

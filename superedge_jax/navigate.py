@@ -34,6 +34,7 @@ from superedge_jax.graph import Graph
 
 @dataclasses.dataclass(frozen=True)
 class NavConfig:
+  """How SuperEdge turns a classifier's output into edge costs, and LazySP's limits."""
   risk_weight: float = 4.0
   block_threshold: float = 0.5
   block_cost: float = 1000.0
@@ -100,3 +101,18 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
 
   return PL.lazy_plan(graph, start, goal, graph.edge_length, evaluate, max_path_len=max_path_len,
                       max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1))
+
+
+def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig = NavConfig()):
+  """A planner of the rollout env (``superedge_jax.rollout.Planner``): one SuperEdge replan
+  (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
+  number of edges it judged."""
+  cfg = cfg.validate()
+
+  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int):
+    res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, model, edge_cfg, cfg,
+                         max_path_len=max_path_len)
+    return res.plan, res.evaluations
+
+  return plan
+

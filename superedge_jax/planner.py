@@ -19,6 +19,7 @@ INF = jnp.inf
 
 
 class Plan(NamedTuple):
+  """A planned path: its nodes and edges (padded), cost, and search statistics."""
   nodes: jax.Array   # (L,) node path start..goal, -1 padded
   edges: jax.Array   # (L-1,) edge ids along the path, -1 padded
   cost: jax.Array    # () total cost (inf if not found)
@@ -94,6 +95,7 @@ def path_edges(graph: Graph, path) -> jax.Array:
 
 
 class LazyResult(NamedTuple):
+  """LazySP's plan with the edges it evaluated and the costs it knew at the end."""
   plan: Plan
   evaluations: jax.Array  # () int32 edges evaluated
   rounds: jax.Array       # () int32 plan/evaluate rounds

@@ -9,20 +9,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from superedge_jax import metrics as ME  # noqa: E402
+from superedge_jax import metrics as MT  # noqa: E402
 
 
 def roc_pr_figure(labels, scores: Dict[str, np.ndarray], path):
   fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.5))
   pos = float(np.mean(labels))
   for name, s in scores.items():
-    r = ME.roc_curve(labels, s)
+    r = MT.roc_curve(labels, s)
     v = np.asarray(r.valid)
-    auc = float(ME.roc_auc(labels, s))
+    auc = float(MT.roc_auc(labels, s))
     a.plot(np.asarray(r.x)[v], np.asarray(r.y)[v], label=f"{name} (AUC {auc:.3f})")
-    p = ME.precision_recall_curve(labels, s)
+    p = MT.precision_recall_curve(labels, s)
     v = np.asarray(p.valid)
-    ap = float(ME.average_precision(labels, s))
+    ap = float(MT.average_precision(labels, s))
     b.step(np.asarray(p.x)[v], np.asarray(p.y)[v], where="post", label=f"{name} (AP {ap:.3f})")
   a.plot([0, 1], [0, 1], "k--", lw=0.8, label="naive (AUC 0.5)")
   b.axhline(pos, color="k", ls="--", lw=0.8, label=f"naive (AP {pos:.3f})")

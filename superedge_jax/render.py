@@ -20,6 +20,7 @@ from superedge_jax import terrain as T
 
 
 class RenderUnavailable(RuntimeError):
+  """No offscreen OpenGL context could be made (the message says why)."""
   pass
 
 

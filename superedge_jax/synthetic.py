@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 
 class EdgeBatch(NamedTuple):
+  """A batch of edge examples: height fields, point counts, labels, costs, look-ahead and distance."""
   heights: jax.Array    # (N, G, G) float: cell mean height relative to the reference, m (empty cells: fill)
   counts: jax.Array     # (N, G, G) float: points per cell
   label: jax.Array      # (N,) float 0/1: 1 = untraversable

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
+  """Pure pursuit's look-ahead, speed and yaw-rate limits, and the goal tolerance."""
   lookahead: float = 0.8        # m
   max_speed: float = 1.0        # m/s, policy's forward command limit
   min_speed: float = 0.0
@@ -34,6 +35,7 @@ class TrackerConfig:
 
 
 class Command(NamedTuple):
+  """A velocity command for the policy, with the tracking error and the look-ahead point."""
   forward: jax.Array
   yaw_rate: jax.Array
   cross_track: jax.Array  # distance from the base to the path, m
@@ -100,6 +102,7 @@ def goal_reached(xy, goal_xy, tolerance) -> jax.Array:
 
 
 class StuckState(NamedTuple):
+  """Where and when the robot last made progress (for the stuck rule)."""
   anchor: jax.Array       # (2,) position when progress was last made
   anchor_time: jax.Array  # () time of that position, s
 

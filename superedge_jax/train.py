@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from superedge_jax import models as M
+from superedge_jax import models as MD
 from superedge_jax.synthetic import EdgeBatch
 
 LOSSES = ("bce", "mse")
@@ -48,6 +48,7 @@ def make_inputs(batch, spec: InputSpec):
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
+  """Classifier training: model, loss, class weighting, optimiser, epochs and early stopping."""
   model: str = "cnn"
   model_kwargs: tuple = ()
   loss: str = "bce"
@@ -63,8 +64,8 @@ class TrainConfig:
   spec: InputSpec = InputSpec()
 
   def validate(self):
-    if self.model not in M.MODELS:
-      raise ValueError(f"train.model: unknown model {self.model!r}; known: {sorted(M.MODELS)}")
+    if self.model not in MD.MODELS:
+      raise ValueError(f"train.model: unknown model {self.model!r}; known: {sorted(MD.MODELS)}")
     if self.loss not in LOSSES:
       raise ValueError(f"train.loss must be one of {LOSSES}, got {self.loss!r}")
     if not (self.pos_weight in ("none", "balanced") or (isinstance(self.pos_weight, (int, float)) and self.pos_weight > 0)):
@@ -82,12 +83,14 @@ class TrainConfig:
 
 
 class TrainState(NamedTuple):
+  """Parameters, optimiser state and step count during training."""
   params: Any
   opt_state: Any
   step: jax.Array
 
 
 class TrainResult(NamedTuple):
+  """A trained model's parameters, per-epoch history, best epoch and throughput."""
   params: Any
   history: list
   best_epoch: int
@@ -202,7 +205,7 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
   tr, va = split(k_split, n, cfg.val_fraction)
   if len(tr) < cfg.batch_size:
     raise ValueError(f"train.batch_size={cfg.batch_size} exceeds the {len(tr)} training examples")
-  model = M.make_model(cfg.model, **dict(cfg.model_kwargs))
+  model = MD.make_model(cfg.model, **dict(cfg.model_kwargs))
   x, aux = make_inputs(data, cfg.spec)
   y = _targets(data, cfg)
   ytr = np.asarray(data.label)[tr]
@@ -247,7 +250,7 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
       if bad >= cfg.patience:
         break
   rate = seen / t_train if t_train > 0 else float("nan")
-  return TrainResult(best_params, history, best_epoch, rate, t_train, M.param_count(best_params))
+  return TrainResult(best_params, history, best_epoch, rate, t_train, MD.param_count(best_params))
 
 
 # ---------------------------------------------------------------------------------------
@@ -295,7 +298,7 @@ def load_classifier(path):
     cfg = config_from_dict(meta["config"])
   except (json.JSONDecodeError, KeyError, TypeError) as e:
     raise ValueError(f"classifier config {meta_file} is corrupt: {e}") from e
-  model = M.make_model(cfg.model, **dict(cfg.model_kwargs))
+  model = MD.make_model(cfg.model, **dict(cfg.model_kwargs))
   g = int(meta.get("extra", {}).get("grid", 16))
   ch = 2 if cfg.spec.use_counts else 1
   target = model.init(jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, 1)))["params"]

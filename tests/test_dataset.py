@@ -2,37 +2,37 @@ import jax
 import numpy as np
 import pytest
 
-from superedge_jax import dataset as D
+from superedge_jax import dataset as DS
 from superedge_jax import synthetic as SY
 
 
 def test_chunks_round_trip_and_summary(tmp_path):
   a = SY.make_synthetic(jax.random.key(0), 50, grid=8)
   b = SY.make_synthetic(jax.random.key(1), 30, grid=8)
-  D.save_chunk(tmp_path, 0, a, family=np.array(["bumps"] * 25 + ["pits"] * 25))
-  D.save_chunk(tmp_path, 1, b, family=np.array(["pits"] * 30))
+  DS.save_chunk(tmp_path, 0, a, family=np.array(["bumps"] * 25 + ["pits"] * 25))
+  DS.save_chunk(tmp_path, 1, b, family=np.array(["pits"] * 30))
   assert not list(tmp_path.glob(".chunk_*"))  # no temporary files left behind
-  got = D.load_examples(tmp_path)
+  got = DS.load_examples(tmp_path)
   np.testing.assert_array_equal(got.heights, np.concatenate([a.heights, b.heights]))
   np.testing.assert_array_equal(got.label, np.concatenate([a.label, b.label]))
-  s = D.summarize(tmp_path)
+  s = DS.summarize(tmp_path)
   y = np.concatenate([a.label, b.label])
   assert s["examples"] == 80 and s["chunks"] == 2
   assert s["positive_fraction"] == pytest.approx(float(y.mean()))
   assert s["by_family"]["pits"]["count"] == 55
   assert s["by_family"]["bumps"]["positive_fraction"] == pytest.approx(float(np.asarray(a.label[:25]).mean()))
   assert "by_outcome" not in s  # these chunks carry no outcome field
-  D.save_chunk(tmp_path, 2, b, family=np.array(["pits"] * 30), outcome=np.array([2] * 10 + [3] * 20))
+  DS.save_chunk(tmp_path, 2, b, family=np.array(["pits"] * 30), outcome=np.array([2] * 10 + [3] * 20))
   names = ("running", "goal", "fell", "stuck")
-  s3 = D.summarize(tmp_path, names)
+  s3 = DS.summarize(tmp_path, names)
   assert "by_outcome" not in s3  # chunks 0 and 1 lack it
   for f in tmp_path.glob("chunk_0000[01].npz"):
     f.unlink()
-  s3 = D.summarize(tmp_path, names)
+  s3 = DS.summarize(tmp_path, names)
   assert s3["by_outcome"]["fell"] == {"count": 10, "positive_fraction": pytest.approx(float(b.label[:10].mean()))}
   assert s3["by_outcome"]["stuck"]["count"] == 20
   with pytest.raises(ValueError, match=r"outcome codes \[2, 3\] outside 0..1"):
-    D.summarize(tmp_path, names[:2])
+    DS.summarize(tmp_path, names[:2])
   look = np.concatenate([a.lookahead, b.lookahead])
   for k, v in s["by_lookahead"].items():
     assert v["count"] == int((look == int(k)).sum())
@@ -40,26 +40,26 @@ def test_chunks_round_trip_and_summary(tmp_path):
 
 def test_corrupt_or_missing_chunks_name_the_file(tmp_path):
   with pytest.raises(FileNotFoundError, match="does not exist"):
-    D.load_examples(tmp_path / "nope")
+    DS.load_examples(tmp_path / "nope")
   with pytest.raises(FileNotFoundError, match="no chunk_"):
-    D.load_examples(tmp_path)
+    DS.load_examples(tmp_path)
   (tmp_path / "chunk_00000.npz").write_bytes(b"not a zip")
   with pytest.raises(ValueError, match="chunk_00000.npz"):
-    D.load_examples(tmp_path)
+    DS.load_examples(tmp_path)
 
 
 def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
   a = SY.make_synthetic(jax.random.key(2), 40, grid=8)
-  out = np.array([D.FELL] * 15 + [D.STUCK] * 15 + [D.GOAL] * 10)
-  D.save_chunk(tmp_path / "d", 0, a, outcome=out)
+  out = np.array([DS.FELL] * 15 + [DS.STUCK] * 15 + [DS.GOAL] * 10)
+  DS.save_chunk(tmp_path / "d", 0, a, outcome=out)
   y = np.asarray(a.label)
   assert y[:30].sum() > 0 and y[15:30].sum() > 0  # both failures have positives to tell apart
-  fall = D.load_labelled(tmp_path / "d", "fall")
-  np.testing.assert_array_equal(fall.label, np.where(out == D.FELL, y, 0))
+  fall = DS.load_labelled(tmp_path / "d", "fall")
+  np.testing.assert_array_equal(fall.label, np.where(out == DS.FELL, y, 0))
   np.testing.assert_array_equal(fall.heights, a.heights)
-  np.testing.assert_array_equal(D.load_labelled(tmp_path / "d").label, y)  # "failure": as collected
+  np.testing.assert_array_equal(DS.load_labelled(tmp_path / "d").label, y)  # "failure": as collected
   with pytest.raises(ValueError, match="'crash' unknown"):
-    D.load_labelled(tmp_path / "d", "crash")
-  D.save_chunk(tmp_path / "e", 0, a)
+    DS.load_labelled(tmp_path / "d", "crash")
+  DS.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'outcome' field"):
-    D.load_labelled(tmp_path / "e", "fall")
+    DS.load_labelled(tmp_path / "e", "fall")

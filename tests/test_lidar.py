@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from superedge_jax import lidar as L
+from superedge_jax import lidar as LI
 from superedge_jax import scene as S
 from superedge_jax import terrain as T
 
@@ -23,10 +23,10 @@ def _terrain(seed):
   return T.HeightField(h, CFG.size, CFG.cell)
 
 
-@pytest.fixture(scope="module", params=L.METHODS)
+@pytest.fixture(scope="module", params=LI.METHODS)
 def caster(request):
   floor = CFG.z_min - CFG.base_depth
-  return jax.jit(lambda hf, o, v: L.cast_rays(hf, o, v, 0.0, 100.0, floor=floor, method=request.param))
+  return jax.jit(lambda hf, o, v: LI.cast_rays(hf, o, v, 0.0, 100.0, floor=floor, method=request.param))
 
 
 def _random_rays(rng, hf, n):
@@ -84,7 +84,7 @@ def test_thin_spike_is_hit_by_grazing_ray(caster):
   v = jnp.array([[0.0, -1.0, 0.0], [0.0, -1.0, 0.0]])
   t = np.asarray(caster(hf, o, v))
   assert t[0] > 0 and abs(t[0] - 2.5) < 0.02, t
-  assert t[1] == L.MISS  # 5 cm to the side passes the spike at that height
+  assert t[1] == LI.MISS  # 5 cm to the side passes the spike at that height
   m = S.build_scene(CFG, hf).mj_model
   d = mujoco.MjData(m)
   mujoco.mj_forward(m, d)
@@ -97,22 +97,22 @@ def test_range_limits_and_miss_sentinel():
   hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
   o = jnp.array([[0.0, 0.0, 1.0]] * 3)
   v = jnp.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
-  t = np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0))
-  assert t[0] == pytest.approx(1.0, abs=1e-6) and t[1] == L.MISS
-  assert float(L.cast_rays(hf, o[:1], v[:1], 0.0, 0.5)[0]) == L.MISS   # beyond max range
-  assert float(L.cast_rays(hf, o[:1], v[:1], 1.5, 5.0)[0]) == L.MISS   # nearer than min range
+  t = np.asarray(LI.cast_rays(hf, o, v, 0.0, 100.0))
+  assert t[0] == pytest.approx(1.0, abs=1e-6) and t[1] == LI.MISS
+  assert float(LI.cast_rays(hf, o[:1], v[:1], 0.0, 0.5)[0]) == LI.MISS   # beyond max range
+  assert float(LI.cast_rays(hf, o[:1], v[:1], 1.5, 5.0)[0]) == LI.MISS   # nearer than min range
 
 
 def test_scan_pattern_follows_base_pose_and_reports_valid_points():
-  cfg = L.LidarConfig(azimuth_steps=90, max_range=10.0)
+  cfg = LI.LidarConfig(azimuth_steps=90, max_range=10.0)
   hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
-  d = L.scan_directions(cfg)
+  d = LI.scan_directions(cfg)
   assert d.shape == (16 * 90, 3)
   el = np.rad2deg(np.arcsin(d[:, 2]))
   assert el.min() == pytest.approx(-15) and el.max() == pytest.approx(15)
   yaw = 0.7
   q = jnp.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
-  s = jax.jit(lambda k, p, q: L.scan(k, hf, p, q, cfg))(jax.random.key(0), jnp.array([0.5, 0.2, 0.5]), q)
+  s = jax.jit(lambda k, p, q: LI.scan(k, hf, p, q, cfg))(jax.random.key(0), jnp.array([0.5, 0.2, 0.5]), q)
   pts = np.asarray(s.points)[np.asarray(s.valid)]
   assert len(pts) > 0 and np.allclose(pts[:, 2], 0.0, atol=1e-4)  # flat ground
   # upward channels never hit flat ground
@@ -127,8 +127,8 @@ def test_scan_pattern_follows_base_pose_and_reports_valid_points():
 
 
 def test_pitched_lidar_looks_down_ahead_and_up_behind():
-  flat = L.scan_directions(L.LidarConfig(azimuth_steps=8))
-  d = L.scan_directions(L.LidarConfig(azimuth_steps=8, pitch_deg=20.0))
+  flat = LI.scan_directions(LI.LidarConfig(azimuth_steps=8))
+  d = LI.scan_directions(LI.LidarConfig(azimuth_steps=8, pitch_deg=20.0))
   np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-6)
   el = np.rad2deg(np.arcsin(np.clip(d[:, 2], -1, 1))).reshape(16, 8)  # azimuth 0 = ahead, 4 = behind
   np.testing.assert_allclose(el[:, 0], np.linspace(-35, -5, 16), atol=1e-4)
@@ -138,15 +138,15 @@ def test_pitched_lidar_looks_down_ahead_and_up_behind():
   np.testing.assert_allclose(side[:, 2], flat.reshape(16, 8, 3)[:, 2, 2] * np.cos(np.deg2rad(20.0)), atol=1e-6)
   np.testing.assert_allclose(side[:, 1], flat.reshape(16, 8, 3)[:, 2, 1], atol=1e-6)
   with pytest.raises(ValueError, match="pitch_deg.*95"):
-    L.LidarConfig(pitch_deg=95.0).validate()
+    LI.LidarConfig(pitch_deg=95.0).validate()
 
 
 def test_noise_and_dropout():
-  cfg = L.LidarConfig(azimuth_steps=180, range_noise=0.02, dropout=0.3)
+  cfg = LI.LidarConfig(azimuth_steps=180, range_noise=0.02, dropout=0.3)
   hf = T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
   q = jnp.array([1.0, 0, 0, 0])
-  clean = L.scan(jax.random.key(1), hf, jnp.array([0.0, 0.0, 0.5]), q, L.LidarConfig(azimuth_steps=180))
-  s = L.scan(jax.random.key(1), hf, jnp.array([0.0, 0.0, 0.5]), q, cfg)
+  clean = LI.scan(jax.random.key(1), hf, jnp.array([0.0, 0.0, 0.5]), q, LI.LidarConfig(azimuth_steps=180))
+  s = LI.scan(jax.random.key(1), hf, jnp.array([0.0, 0.0, 0.5]), q, cfg)
   frac = np.asarray(s.valid).sum() / np.asarray(clean.valid).sum()
   assert 0.6 < frac < 0.8
   both = np.asarray(s.valid & clean.valid)
@@ -162,27 +162,27 @@ def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
   el = np.deg2rad(rng.uniform(-15, -3, n))
   az = rng.uniform(0, 2 * np.pi, n)
   v = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], 1).astype(np.float32)
-  t = np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0))
+  t = np.asarray(LI.cast_rays(hf, o, v, 0.0, 100.0))
   expect = 0.7 / -v[:, 2]
   p = o + expect[:, None] * v
   on = (np.abs(p[:, 0]) < CFG.size[0]) & (np.abs(p[:, 1]) < CFG.size[1])
   np.testing.assert_allclose(t[on], expect[on], rtol=1e-5)
   rough = _terrain(7)
   o2, v2 = _random_rays(rng, rough, 2000)
-  a = np.asarray(L.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=True))
-  b = np.asarray(L.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=False))
+  a = np.asarray(LI.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=True))
+  b = np.asarray(LI.cast_rays(rough, o2, v2, 0.0, 100.0, skip_blocks=False))
   np.testing.assert_allclose(a, b, atol=1e-5)
   # the fixed-work column caster gives the same distances, also with range limits that cut
   # rays short (max_range 2 m bounds its column count) and on flat ground
   for lo, hi in [(0.0, 100.0), (0.3, 2.0)]:
-    ref = np.asarray(L.cast_rays(rough, o2, v2, lo, hi))
-    col = np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method="columns"))
+    ref = np.asarray(LI.cast_rays(rough, o2, v2, lo, hi))
+    col = np.asarray(LI.cast_rays(rough, o2, v2, lo, hi, method="columns"))
     np.testing.assert_allclose(col, ref, atol=1e-5)
     for m in ("compact", "tiered", "pooled"):
-      np.testing.assert_allclose(np.asarray(L.cast_rays(rough, o2, v2, lo, hi, method=m)), ref, atol=1e-5)
-  np.testing.assert_allclose(np.asarray(L.cast_rays(hf, o, v, 0.0, 100.0, method="columns")), t, atol=1e-5)
+      np.testing.assert_allclose(np.asarray(LI.cast_rays(rough, o2, v2, lo, hi, method=m)), ref, atol=1e-5)
+  np.testing.assert_allclose(np.asarray(LI.cast_rays(hf, o, v, 0.0, 100.0, method="columns")), t, atol=1e-5)
   with pytest.raises(ValueError, match="method"):
-    L.cast_rays(hf, o, v, method="march")
+    LI.cast_rays(hf, o, v, method="march")
 
 
 def test_pooled_caster_reads_each_rays_own_field_in_small_batches():
@@ -192,23 +192,23 @@ def test_pooled_caster_reads_each_rays_own_field_in_small_batches():
   fields = [T.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell), _terrain(3), _terrain(4)]
   rng = np.random.default_rng(8)
   o, v = (np.stack(x) for x in zip(*[_random_rays(rng, f, 500) for f in fields]))
-  ref = np.stack([np.asarray(L.cast_rays(f, oo, vv, 0.3, 8.0)) for f, oo, vv in zip(fields, o, v)])
+  ref = np.stack([np.asarray(LI.cast_rays(f, oo, vv, 0.3, 8.0)) for f, oo, vv in zip(fields, o, v)])
   hfs = T.HeightField(jnp.stack([f.data for f in fields]), CFG.size, CFG.cell)
   for levels in (None, ((7, 3), (5, 9), (3, None))):
-    got = np.asarray(jax.jit(lambda o, v: L.cast_rays_pooled(hfs, o, v, 0.3, 8.0, levels=levels))(o, v))
+    got = np.asarray(jax.jit(lambda o, v: LI.cast_rays_pooled(hfs, o, v, 0.3, 8.0, levels=levels))(o, v))
     np.testing.assert_allclose(got, ref, atol=1e-5)
   assert (ref[1:] >= 0).mean() > 0.3 and (ref < 0).mean() > 0.05
-  cfg = L.LidarConfig(azimuth_steps=24, max_range=5.0, range_noise=0.01, dropout=0.1)
+  cfg = LI.LidarConfig(azimuth_steps=24, max_range=5.0, range_noise=0.01, dropout=0.1)
   keys = jax.random.split(jax.random.key(1), 3)
   pos = jnp.array([[0.0, 0.0, 1.0], [1.0, -0.5, 1.4], [-1.5, 1.0, 1.2]])
   quat = jnp.tile(jnp.array([0.96, 0.0, 0.1, 0.26]), (3, 1))
   quat = quat / jnp.linalg.norm(quat, axis=1, keepdims=True)
-  per_env = L.scan_batch(keys, hfs, pos, quat, cfg)
-  pooled = L.scan_batch(keys, hfs, pos, quat, dataclasses.replace(cfg, method="pooled"))
+  per_env = LI.scan_batch(keys, hfs, pos, quat, cfg)
+  pooled = LI.scan_batch(keys, hfs, pos, quat, dataclasses.replace(cfg, method="pooled"))
   np.testing.assert_array_equal(np.asarray(pooled.valid), np.asarray(per_env.valid))
   np.testing.assert_allclose(np.asarray(pooled.distance), np.asarray(per_env.distance), atol=1e-5)
   with pytest.raises(ValueError, match=r"\(3, 41, 61\)"):
-    L.cast_rays_pooled(hfs, o[0], v[0])
+    LI.cast_rays_pooled(hfs, o[0], v[0])
 
 
 def test_compact_caster_finishes_every_ray_in_small_batches():
@@ -216,22 +216,22 @@ def test_compact_caster_finishes_every_ray_in_small_batches():
   gathered batches; every one must come back with the traversal's distance."""
   rough = _terrain(11)
   o, v = _random_rays(np.random.default_rng(5), rough, 2000)
-  b = L.hit_bounds(rough)
-  ref = np.asarray(L.cast_rays(rough, o, v, 0.3, 8.0))
-  got = np.asarray(jax.jit(lambda o, v: L.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, batch=7))(o, v))
+  b = LI.hit_bounds(rough)
+  ref = np.asarray(LI.cast_rays(rough, o, v, 0.3, 8.0))
+  got = np.asarray(jax.jit(lambda o, v: LI.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, batch=7))(o, v))
   assert (ref >= 0).mean() > 0.3 and (ref < 0).mean() > 0.05  # hits and misses both present
   np.testing.assert_allclose(got, ref, atol=1e-5)
   # three levels of tiny batches (5 rays to 4 iterations, 3 to 9, 2 to the end): every ray
   # passes through several levels and many batches of each
   tiers = ((5, 4), (3, 9), (2, None))
-  got = np.asarray(jax.jit(lambda o, v: L.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, levels=tiers))(o, v))
+  got = np.asarray(jax.jit(lambda o, v: LI.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, levels=tiers))(o, v))
   np.testing.assert_allclose(got, ref, atol=1e-5)
   with pytest.raises(ValueError, match="batch"):
-    L.cast_rays_compact(rough, b, o, v, batch=-1)
+    LI.cast_rays_compact(rough, b, o, v, batch=-1)
   with pytest.raises(ValueError, match="without a cap"):
-    L.cast_rays_compact(rough, b, o, v, levels=((5, 4),))
+    LI.cast_rays_compact(rough, b, o, v, levels=((5, 4),))
   with pytest.raises(ValueError, match="caps must grow"):
-    L.cast_rays_compact(rough, b, o, v, first_iters=8, levels=((5, 4), (2, None)))
+    LI.cast_rays_compact(rough, b, o, v, first_iters=8, levels=((5, 4), (2, None)))
 
 
 def _wall_rays():

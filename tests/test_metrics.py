@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from superedge_jax import metrics as M
+from superedge_jax import metrics as MT
 
 
 def _data(seed, n=200, ties=False):
@@ -17,20 +17,20 @@ def _data(seed, n=200, ties=False):
 @pytest.mark.parametrize("seed,ties", [(0, False), (1, True), (2, True), (3, False)])
 def test_auc_ap_match_sklearn(seed, ties):
   y, s = _data(seed, ties=ties)
-  assert abs(float(M.roc_auc(y, s)) - skm.roc_auc_score(y, s)) < 1e-6
-  assert abs(float(M.average_precision(y, s)) - skm.average_precision_score(y, s)) < 1e-6
+  assert abs(float(MT.roc_auc(y, s)) - skm.roc_auc_score(y, s)) < 1e-6
+  assert abs(float(MT.average_precision(y, s)) - skm.average_precision_score(y, s)) < 1e-6
 
 
 @pytest.mark.parametrize("seed,ties", [(4, False), (5, True)])
 def test_curves_match_sklearn(seed, ties):
   y, s = _data(seed, n=120, ties=ties)
-  c = M.roc_curve(y, s)
+  c = MT.roc_curve(y, s)
   v = np.asarray(c.valid)
   fpr, tpr, thr = skm.roc_curve(y, s, drop_intermediate=False)
   np.testing.assert_allclose(np.asarray(c.x)[v], fpr, atol=1e-6)
   np.testing.assert_allclose(np.asarray(c.y)[v], tpr, atol=1e-6)
   np.testing.assert_allclose(np.asarray(c.thresholds)[v][1:], thr[1:], atol=1e-6)
-  p = M.precision_recall_curve(y, s)
+  p = MT.precision_recall_curve(y, s)
   v = np.asarray(p.valid)
   prec, rec, thr = skm.precision_recall_curve(y, s)
   np.testing.assert_allclose(np.asarray(p.y)[v], prec, atol=1e-6)
@@ -41,7 +41,7 @@ def test_curves_match_sklearn(seed, ties):
 def test_threshold_metrics_match_sklearn():
   y, s = _data(6)
   prob = 1 / (1 + np.exp(-s))
-  t = M.threshold_metrics(y, prob, 0.5)
+  t = MT.threshold_metrics(y, prob, 0.5)
   pred = prob >= 0.5
   assert float(t.accuracy) == pytest.approx(skm.accuracy_score(y, pred), abs=1e-6)
   assert float(t.precision) == pytest.approx(skm.precision_score(y, pred), abs=1e-6)
@@ -51,15 +51,15 @@ def test_threshold_metrics_match_sklearn():
 
 def test_evaluate_references_and_single_class_error():
   y, s = _data(7)
-  r = M.evaluate(y, s)
+  r = MT.evaluate(y, s)
   assert r["naive_auc"] == 0.5 and r["naive_ap"] == pytest.approx(y.mean())
   assert r["auc"] > 0.7
   with pytest.raises(ValueError, match="single class"):
-    M.evaluate(np.zeros(10), np.arange(10.0))
+    MT.evaluate(np.zeros(10), np.arange(10.0))
   with pytest.raises(ValueError, match="empty"):
-    M.evaluate(np.zeros(0), np.zeros(0))
+    MT.evaluate(np.zeros(0), np.zeros(0))
   with pytest.raises(ValueError, match="non-finite"):
-    M.evaluate(y, np.where(np.arange(len(y)) == 3, np.nan, s))
+    MT.evaluate(y, np.where(np.arange(len(y)) == 3, np.nan, s))
 
 
 def test_grouped_metrics_by_distance_match_sklearn_on_each_bin():
@@ -103,9 +103,9 @@ def test_metrics_under_jit_and_evaluate_match_sklearn_with_ties(seed, n, levels)
   y, s = _tied(seed, n, levels)
   auc, ap = skm.roc_auc_score(y, s), skm.average_precision_score(y, s)
   for name, got_auc, got_ap in (
-      ("eager", M.roc_auc(y, s), M.average_precision(y, s)),
-      ("jit", jax.jit(M.roc_auc)(y, s), jax.jit(M.average_precision)(y, s)),
-      ("evaluate", M.evaluate(y, s)["auc"], M.evaluate(y, s)["ap"])):
+      ("eager", MT.roc_auc(y, s), MT.average_precision(y, s)),
+      ("jit", jax.jit(MT.roc_auc)(y, s), jax.jit(MT.average_precision)(y, s)),
+      ("evaluate", MT.evaluate(y, s)["auc"], MT.evaluate(y, s)["ap"])):
     assert abs(float(got_auc) - auc) < 2e-6, (name, float(got_auc), auc)
     assert abs(float(got_ap) - ap) < 2e-6, (name, float(got_ap), ap)
     assert 0.0 <= float(got_auc) <= 1.0 and 0.0 <= float(got_ap) <= 1.0
@@ -118,7 +118,7 @@ def test_perfect_two_level_scores_give_auc_one_under_jit():
   y = np.r_[np.ones(48), np.zeros(952)].astype(np.float32)
   s = np.r_[np.full(48, 0.75), np.full(952, 0.25)].astype(np.float32)
   assert skm.roc_auc_score(y, s) == 1.0
-  assert float(jax.jit(M.roc_auc)(y, s)) == pytest.approx(1.0, abs=1e-7)
-  assert M.evaluate(y, s)["auc"] == pytest.approx(1.0, abs=1e-7)
-  assert M.evaluate(y, s)["ap"] == pytest.approx(1.0, abs=1e-7)
-  assert M.evaluate(y, 1.0 - s)["auc"] == pytest.approx(0.0, abs=1e-7)
+  assert float(jax.jit(MT.roc_auc)(y, s)) == pytest.approx(1.0, abs=1e-7)
+  assert MT.evaluate(y, s)["auc"] == pytest.approx(1.0, abs=1e-7)
+  assert MT.evaluate(y, s)["ap"] == pytest.approx(1.0, abs=1e-7)
+  assert MT.evaluate(y, 1.0 - s)["auc"] == pytest.approx(0.0, abs=1e-7)

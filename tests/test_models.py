@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import metrics as ME
-from superedge_jax import models as M
+from superedge_jax import metrics as MT
+from superedge_jax import models as MD
 from superedge_jax import synthetic as SY
-from superedge_jax import train as TR
+from superedge_jax import train as TRN
 
 G = 16
 
@@ -22,8 +22,8 @@ def data():
 @pytest.fixture(scope="module")
 def trained_cnn(data):
   train, _ = data
-  cfg = TR.TrainConfig(model="cnn", epochs=9, learning_rate=2e-3, patience=9, seed=0)
-  return cfg, TR.fit(cfg, train)
+  cfg = TRN.TrainConfig(model="cnn", epochs=9, learning_rate=2e-3, patience=9, seed=0)
+  return cfg, TRN.fit(cfg, train)
 
 
 def _cnn_params(g):
@@ -40,14 +40,14 @@ def _cnn_params(g):
     ("rescnn", None),
 ])
 def test_output_shape_and_parameter_count(name, expected):
-  model = M.make_model(name)
+  model = MD.make_model(name)
   x = jnp.zeros((5, G, G, 2))
   aux = jnp.zeros((5, 1))
   params = model.init(jax.random.key(0), x, aux)["params"]
   out = model.apply({"params": params}, x, aux)
   assert out.shape == (5,)
   if expected is not None:
-    assert M.param_count(params) == expected
+    assert MD.param_count(params) == expected
   else:
     # residual CNN reads the count channel and the distance: changing them changes the output
     x2 = x.at[..., 1].set(1.0)
@@ -55,14 +55,14 @@ def test_output_shape_and_parameter_count(name, expected):
 
 
 def test_paper_models_ignore_count_channel():
-  model = M.make_model("cnn")
+  model = MD.make_model("cnn")
   x = jax.random.normal(jax.random.key(0), (3, G, G, 2))
   params = model.init(jax.random.key(1), x, jnp.zeros((3, 1)))["params"]
   a = model.apply({"params": params}, x, jnp.zeros((3, 1)))
   b = model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.ones((3, 1)))
   np.testing.assert_allclose(a, b)
   # cnn_counts reads the count channel (but not the distance)
-  model = M.make_model("cnn_counts")
+  model = MD.make_model("cnn_counts")
   params = model.init(jax.random.key(1), x, jnp.zeros((3, 1)))["params"]
   a = model.apply({"params": params}, x, jnp.zeros((3, 1)))
   assert not np.allclose(a, model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.zeros((3, 1))))
@@ -72,10 +72,10 @@ def test_paper_models_ignore_count_channel():
 def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  x, aux = TR.make_inputs(test, cfg.spec)
-  logits = TR.predict_outputs(M.make_model("cnn"), res.params, x, aux)
-  auc = ME.evaluate(test.label, logits)["auc"]
-  var_auc = ME.evaluate(test.label, M.variance_score(test.heights, test.counts))["auc"]
+  x, aux = TRN.make_inputs(test, cfg.spec)
+  logits = TRN.predict_outputs(MD.make_model("cnn"), res.params, x, aux)
+  auc = MT.evaluate(test.label, logits)["auc"]
+  var_auc = MT.evaluate(test.label, MD.variance_score(test.heights, test.counts))["auc"]
   assert auc >= 0.95, auc
   assert auc > var_auc + 0.05, (auc, var_auc)
   losses = [h["train_loss"] for h in res.history]
@@ -86,44 +86,44 @@ def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
 def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  path = TR.save_classifier(tmp_path / "clf", res.params, cfg, {"grid": G})
-  predict, cfg2, _ = TR.load_classifier(path)
+  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, {"grid": G})
+  predict, cfg2, _ = TRN.load_classifier(path)
   assert cfg2 == cfg
-  x, aux = TR.make_inputs(test, cfg.spec)
-  ref = jax.nn.sigmoid(TR.predict_outputs(M.make_model("cnn"), res.params, x, aux))
+  x, aux = TRN.make_inputs(test, cfg.spec)
+  ref = jax.nn.sigmoid(TRN.predict_outputs(MD.make_model("cnn"), res.params, x, aux))
   np.testing.assert_array_equal(np.asarray(predict(test)), np.asarray(ref))
 
 
 def test_corrupted_or_missing_checkpoint_names_the_file(tmp_path, trained_cnn):
   cfg, res = trained_cnn
   with pytest.raises(FileNotFoundError, match="classifier.json"):
-    TR.load_classifier(tmp_path / "nothing")
-  path = TR.save_classifier(tmp_path / "clf", res.params, cfg, {"grid": G})
+    TRN.load_classifier(tmp_path / "nothing")
+  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, {"grid": G})
   (path / "classifier.json").write_text("{not json")
   with pytest.raises(ValueError, match="classifier.json is corrupt"):
-    TR.load_classifier(path)
+    TRN.load_classifier(path)
 
 
 def test_deterministic_for_a_seed_and_regression_loss(data):
   train, _ = data
   small = jax.tree.map(lambda a: a[:600], train)
-  cfg = TR.TrainConfig(model="linear", epochs=3, batch_size=64, seed=3)
-  a, b = TR.fit(cfg, small), TR.fit(cfg, small)
+  cfg = TRN.TrainConfig(model="linear", epochs=3, batch_size=64, seed=3)
+  a, b = TRN.fit(cfg, small), TRN.fit(cfg, small)
   for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
     np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-  c = TR.fit(TR.TrainConfig(model="linear", epochs=3, batch_size=64, seed=4), small)
+  c = TRN.fit(TRN.TrainConfig(model="linear", epochs=3, batch_size=64, seed=4), small)
   assert not np.allclose(np.asarray(c.params["Dense_0"]["kernel"]), np.asarray(a.params["Dense_0"]["kernel"]))
-  reg = TR.fit(TR.TrainConfig(model="mlp", loss="mse", epochs=4, batch_size=64, pos_weight="none"), small)
+  reg = TRN.fit(TRN.TrainConfig(model="mlp", loss="mse", epochs=4, batch_size=64, pos_weight="none"), small)
   assert reg.history[-1]["train_loss"] < reg.history[0]["train_loss"]
 
 
 def test_bad_train_config_rejected():
   with pytest.raises(ValueError, match="unknown model 'vgg'"):
-    TR.TrainConfig(model="vgg").validate()
+    TRN.TrainConfig(model="vgg").validate()
   with pytest.raises(ValueError, match="loss"):
-    TR.TrainConfig(loss="hinge").validate()
+    TRN.TrainConfig(loss="hinge").validate()
   with pytest.raises(ValueError, match="val_fraction"):
-    TR.TrainConfig(val_fraction=1.5).validate()
+    TRN.TrainConfig(val_fraction=1.5).validate()
 
 
 def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
@@ -143,13 +143,13 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   assert set(details["mlp"]["by_lookahead"]) == {"0", "1", "2", "3", "4"}
   # a re-run on the same data and config keeps the trained models (an interrupted study resumes)
   logs, fits = [], []
-  real_fit = TR.fit
+  real_fit = TRN.fit
 
   def counting_fit(c, *a, **k):
     fits.append(c.model)
     return real_fit(c, *a, **k)
 
-  monkeypatch.setattr(TR, "fit", counting_fit)
+  monkeypatch.setattr(TRN, "fit", counting_fit)
   before = json.loads((tmp_path / "train_metrics.json").read_text())
   again = train_classifiers(cfg, tmp_path, log=logs.append)
   assert fits == [] and sum(m.startswith("kept") for m in logs) == 2
@@ -195,7 +195,7 @@ def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_pat
   reg = json.loads((tmp_path / "study" / "metrics.json").read_text())["details"]["mlp"]["regression"]
   assert reg["n"] == 300 and abs(reg["target_mean"] - float(e_te.mean())) < 1e-3 and reg["mae"] > 0
   ckpt = tmp_path / "study" / "checkpoints" / "mlp"
-  extra = json.loads((ckpt / TR.CONFIG_FILE).read_text())["extra"]
+  extra = json.loads((ckpt / TRN.CONFIG_FILE).read_text())["extra"]
   assert extra["target"] == "energy"
   np.testing.assert_allclose([extra["target_quantiles"][k] for k in ("q10", "q50", "q90")],
                              np.quantile(e_tr.astype(np.float64), [0.1, 0.5, 0.9]), rtol=1e-6)

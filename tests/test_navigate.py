@@ -12,6 +12,7 @@ from superedge_jax import edges as ED
 from superedge_jax import graph as GR
 from superedge_jax import navigate as NV
 from superedge_jax import planner as PL
+from superedge_jax import rollout as RO
 
 BOX = (-0.6, 0.6, -1.2, 1.2)  # x0, x1, y0, y1 of a 0.5 m tall block between start and goal
 CELL = 0.05
@@ -85,7 +86,8 @@ def test_unobserved_edges_keep_their_optimistic_cost():
 def test_lazy_evaluator_in_the_collection_loop():
   import test_collect as TC  # pytest puts tests/ on sys.path
   cfg = dataclasses.replace(TC.CFG, rollout_timeout_s=0.3)
-  col = C.make_collector(TC._stand, cfg, TC.DIST, edge_model=_tall_patch_model(), nav=NV.NavConfig(min_points=0))
+  col = C.make_collector(TC._stand, cfg, TC.DIST,
+                         planner=NV.superedge_planner(_tall_patch_model(), cfg.edges, NV.NavConfig(min_points=0)))
   edges, samples, rolls, _ = col.run_chunk(jax.random.key(2))
   ev = np.asarray(edges.evaluations)[..., 0]  # (envs, replans)
   valid = np.asarray(edges.valid)[..., 0]
@@ -346,7 +348,7 @@ def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
   xy[:, 3] = centres[pick]
   xy[:, 4:] = -centres[pick][:, None]  # rollout 1's samples are elsewhere: they must not count
   rid = np.broadcast_to(np.array([0, 0, 0, 0, 1, 1]), (n, 6))
-  samples = C.Sample(xy, np.zeros((n, 6)), np.zeros((n, 6)), rid, np.ones((n, 6), bool), np.zeros((n, 6, 0)),
+  samples = RO.Sample(xy, np.zeros((n, 6)), np.zeros((n, 6)), rid, np.ones((n, 6), bool), np.zeros((n, 6, 0)),
                      np.zeros((n, 6)), np.zeros((n, 6)))
   kinds = end_tiles(dist, key, samples)
   fields = jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data)(C.first_terrain_keys(key, n))

@@ -11,21 +11,21 @@ ROOT = Path(__file__).resolve().parent.parent
 
 SCRIPT = r"""
 import json, jax, numpy as np
-from superedge_jax import synthetic as SY, train as TR
+from superedge_jax import synthetic as SY, train as TRN
 assert len(jax.local_devices()) == 2, jax.local_devices()
 data = SY.make_synthetic(jax.random.key(0), 96, grid=8, max_lookahead=3)
 out = {}
 for d in (1, 2):
-  r = TR.fit(TR.TrainConfig(model="cnn", epochs=3, patience=3, batch_size=16, devices=d), data)
+  r = TRN.fit(TRN.TrainConfig(model="cnn", epochs=3, patience=3, batch_size=16, devices=d), data)
   out[d] = [np.asarray(x).ravel().tolist() for x in jax.tree.leaves(r.params)]
   out[f"loss{d}"] = [h["val_loss"] for h in r.history]
 diff = max(float(np.max(np.abs(np.array(a) - np.array(b)))) for a, b in zip(out[1], out[2]))
 try:
-  TR.fit(TR.TrainConfig(model="cnn", epochs=1, batch_size=15, devices=2), data)
+  TRN.fit(TRN.TrainConfig(model="cnn", epochs=1, batch_size=15, devices=2), data)
   err = ""
 except ValueError as e:
   err = str(e)
-(rows,) = TR.shard_rows(TR.batch_sharding(16, 2), jax.numpy.arange(77.0))  # odd: one padding row
+(rows,) = TRN.shard_rows(TRN.batch_sharding(16, 2), jax.numpy.arange(77.0))  # odd: one padding row
 held = sorted(sh.data.shape[0] for sh in rows.addressable_shards)
 pad_ok = bool(np.all(np.asarray(rows)[:77] == np.arange(77.0)))
 print(json.dumps({"diff": diff, "loss1": out["loss1"], "loss2": out["loss2"], "err": err, "held": held,
@@ -61,7 +61,7 @@ def test_distributed_config_is_checked_before_joining():
 def test_batch_sharding_checks_device_counts():
   import pytest
 
-  from superedge_jax import train as TR
-  assert TR.batch_sharding(16, 1) is None
+  from superedge_jax import train as TRN
+  assert TRN.batch_sharding(16, 1) is None
   with pytest.raises(ValueError, match="train.devices=99"):
-    TR.batch_sharding(16, 99)
+    TRN.batch_sharding(16, 99)

@@ -42,6 +42,7 @@ ACT_SIZE = 12
 
 @dataclasses.dataclass(frozen=True)
 class RewardScales:
+  """Weights of the joystick task's reward terms."""
   tracking_lin_vel: float = 1.5
   tracking_ang_vel: float = 0.8
   lin_vel_z: float = -2.0
@@ -57,6 +58,7 @@ class RewardScales:
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
+  """The locomotion env's control, observation noise, command ranges, randomisation and fall rule."""
   n_substeps: int = 5
   action_scale: float = 0.5
   obs_noise: float = 0.05
@@ -78,6 +80,7 @@ class EnvConfig:
 
 
 class AnymalJoystick(Env):
+  """Brax env: the ANYmal C tracking velocity commands on per-env terrains (PPO training and evaluation)."""
   def __init__(self, scene: S.Scene = None, cfg: EnvConfig = EnvConfig(), dist: TD.TerrainDistribution = None):
     self.scene = scene or S.build_scene()
     self.cfg = cfg

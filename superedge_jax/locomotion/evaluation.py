@@ -25,6 +25,7 @@ from superedge_jax.scene import anymal_c
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
+  """The locomotion policy evaluation's families, difficulties, episodes and commands."""
   families: Sequence[str] = ("flat", "fractal", "bumps", "stairs", "slopes", "periodic_bumps", "pits")
   difficulties: Sequence[float] = (0.1, 0.3, 0.6, 1.0)
   envs_per_cell: int = 128
@@ -143,6 +144,7 @@ def evaluate_policy(policy, cfg: EvalConfig = EvalConfig(), log=print):
 
 
 class CommandRollout(NamedTuple):
+  """One evaluation episode's fall, tracking errors, final position and forward progress."""
   fell: jax.Array       # () bool
   err: jax.Array        # (2,) mean |vx error|, |wz error| over the steps after the warm-up while upright
   has_steps: jax.Array  # () bool: any such step exists

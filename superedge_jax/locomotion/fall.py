@@ -22,6 +22,7 @@ from superedge_jax.terrain.heightfield import HeightField, grid_shape, height_at
 
 @dataclasses.dataclass(frozen=True)
 class FallConfig:
+  """The fall rule: base tilt limit and which bodies touching the ground count as a fall."""
   max_tilt_deg: float = 60.0
   contact_margin: float = 0.02
   knee_contact: bool = True

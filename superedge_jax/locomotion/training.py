@@ -124,13 +124,17 @@ def train_policy(config, workdir, log=print) -> dict:
   except _TimeBudget as stop:  # policy.npz and the checkpoint of that step exist already
     trained_to = int(stop.args[0])
     log(f"time budget {budget:.0f}s reached at step {trained_to}; resume with the same workdir")
-  wall = time.time() - t0
+  return _record_run(workdir, config, rows, time.time() - t0, trained_to, done_steps, restore, curve)
+
+
+def _record_run(workdir: Path, config, rows, wall, trained_to, done_steps, restore, curve) -> dict:
+  """Appends this run's summary to ``training.json`` (and ``training_last.json``), redraws
+  the learning curve; returns the summary."""
   done = max(trained_to - done_steps, 0)
-  rate = _rate(rows)
   summary = {"steps_this_run": done, "total_steps": trained_to, "target_steps": int(config.num_timesteps),
              "wall_s": wall, "steps_per_s_overall": done / wall if wall > 0 else None,
-             "steps_per_s_between_evals": rate, "first_eval_wall_s": rows[0]["wall_s"] if rows else None,
-             "body_collision": bool(config.get("body_collision", False)), "num_envs": int(p.num_envs),
+             "steps_per_s_between_evals": _rate(rows), "first_eval_wall_s": rows[0]["wall_s"] if rows else None,
+             "body_collision": bool(config.get("body_collision", False)), "num_envs": int(config.ppo.num_envs),
              "device": jax.devices()[0].device_kind, "resumed_from": str(restore) if restore else None}
   runs = json.loads((workdir / "training.json").read_text()) if (workdir / "training.json").exists() else []
   runs = runs if isinstance(runs, list) else [runs]

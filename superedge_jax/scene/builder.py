@@ -24,6 +24,7 @@ from superedge_jax.terrain.heightfield import HeightField, grid_shape
 
 @dataclasses.dataclass(frozen=True)
 class SceneConfig:
+  """The MuJoCo scene: terrain grid and height range, timestep, solver, collision set."""
   size: Tuple[float, float] = (10.0, 10.0)  # terrain half extents, m
   cell: float = 0.1                          # terrain grid spacing, m
   z_min: float = -1.0                        # lowest height the terrain may take, m
@@ -92,6 +93,7 @@ def scene_xml(cfg: SceneConfig) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
+  """A built scene: the C and MJX models of the ANYmal C on its height field, and ids of note."""
   cfg: SceneConfig
   mj_model: mujoco.MjModel
   mjx_model: mjx.Model

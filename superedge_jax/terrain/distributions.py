@@ -34,6 +34,7 @@ def terrains_dir() -> Path:
 
 @struct.dataclass
 class Component:
+  """One component of a terrain distribution: a family, its weight, difficulty range and parameters."""
   family: str
   weight: float
   difficulty: Tuple[float, float]
@@ -51,6 +52,7 @@ class Component:
 
 @struct.dataclass
 class TerrainDistribution:
+  """A weighted mixture of terrain families on one grid (``terrains/<name>.json``)."""
   name: str = struct.field(pytree_node=False)
   size: Tuple[float, float] = struct.field(pytree_node=False)
   cell: float = struct.field(pytree_node=False)
@@ -143,6 +145,7 @@ def load_distribution(name: str, directory: Optional[str] = None) -> TerrainDist
 
 @struct.dataclass
 class TerrainSample:
+  """A terrain drawn from a distribution, with its component index and difficulty."""
   heightfield: HeightField
   component: jax.Array  # index into dist.components
   difficulty: jax.Array

@@ -18,6 +18,7 @@ from flax import struct
 
 @struct.dataclass
 class HeightField:
+  """A terrain height field (a pytree): heights on a grid of half extents ``size`` and spacing ``cell``."""
   data: jax.Array  # (rows, cols) heights in metres (leading batch dims allowed)
   size: Tuple[float, float] = struct.field(pytree_node=False)  # half extents (x, y), m
   cell: float = struct.field(pytree_node=False)  # grid spacing, m
