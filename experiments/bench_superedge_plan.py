@@ -19,6 +19,7 @@ import jax.numpy as jnp
 from experiments.common import print_device, save_results, timed
 from superedge_jax import edges as ED
 from superedge_jax import graph as GR
+from superedge_jax import edge_model
 from superedge_jax import navigate as NV
 from superedge_jax import planner as PL
 from superedge_jax import terrain as T
@@ -46,7 +47,7 @@ def bench(n_envs, batches, predict, points=16384, max_path_len=64, seed=0):
   pts, ref_z, goals = jax.jit(lambda k: robots(k, n_envs, points, graph))(jax.random.key(seed))
   valid = jnp.ones(pts.shape[:2], bool)
   start = GR.nearest_node(graph, jnp.zeros(2))
-  model = NV.classifier_edge_model(predict)
+  model = edge_model.classifier_edge_model(predict)
   ecfg = ED.EdgeConfig()
   naive = jax.jit(jax.vmap(lambda g: PL.astar(graph, start, g, graph.edge_length, max_path_len=max_path_len)))
   c_n, t_n, p_n = timed(naive, goals)

@@ -24,6 +24,7 @@ from experiments.navigate import run_collect_config
 from superedge_jax import edges as ED
 from superedge_jax import graph as GR
 from superedge_jax import lidar as LI
+from superedge_jax import edge_model
 from superedge_jax import navigate as NV
 from superedge_jax import terrain as T
 from superedge_jax import train as TRN
@@ -145,7 +146,7 @@ def main(argv=None):
     raise SystemExit(f"--fields={a.fields} must be >= 1")
   names = list(p["families"])
   predict, _, _ = TRN.load_classifier(a.classifier)
-  model = NV.classifier_edge_model(predict)
+  model = edge_model.classifier_edge_model(predict)
   cfg = run_collect_config(a.config_from)
   if a.lidar_pitch_deg is not None:
     try:

@@ -27,6 +27,7 @@ import numpy as np
 from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
 from superedge_jax import collect as C
 from superedge_jax import dataset as DS
+from superedge_jax import edge_model
 from superedge_jax import navigate as NV
 from superedge_jax import rollout as RO
 from superedge_jax import terrain as T
@@ -165,7 +166,7 @@ def main(argv=None):
   cfg = collect_config(a)
   budget_s = cfg.rollout_timeout_s
   key = jax.random.key(a.seed)
-  model = NV.classifier_edge_model(predict)
+  model = edge_model.classifier_edge_model(predict)
   planners = {"naive": {}, **{n: {"edge_model": model, "nav": nav} for n, nav in navs.items()}}
 
   collect_key = json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
@@ -260,9 +261,9 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
-    from superedge_jax import plots
+    from superedge_jax import nav_figures
     fig = Path(a.out).with_suffix(".png")
-    plots.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {budget_s:g} s each")
+    nav_figures.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {budget_s:g} s each")
     print(f"navigation figure: {fig}")
 
 

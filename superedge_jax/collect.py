@@ -200,7 +200,7 @@ def save_labelled(col: Collector, out_dir, chunk: int, edges: RO.EdgeRecord, sam
   """Labels one chunk's edges and writes its kept examples (with the chunk's rollout outcome
   counts) atomically as ``out_dir/chunk_<chunk>.npz``; returns (its EdgeBatch, the counts)."""
   from superedge_jax import dataset as DS
-  from superedge_jax.synthetic import EdgeBatch
+  from superedge_jax.batch import EdgeBatch
   lab = col.label(edges, samples, rolls)
   ex = chunk_examples(col, edges, lab, rolls, chunk)
   counts = rollout_counts(rolls, edges)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from superedge_jax.synthetic import EdgeBatch
+from superedge_jax.batch import EdgeBatch
 
 FIELDS = EdgeBatch._fields
 

@@ -65,17 +65,6 @@ class EdgeModel(NamedTuple):
   predict: Callable
 
 
-def classifier_edge_model(predict_batch) -> EdgeModel:
-  """Wraps ``train.load_classifier``'s ``predict(EdgeBatch)`` (a probability model)."""
-  from superedge_jax.synthetic import EdgeBatch
-
-  def predict(h, c, d):
-    z = jnp.zeros(h.shape[0])
-    return predict_batch(EdgeBatch(h, c, z, z, z.astype(jnp.int32), d))
-
-  return EdgeModel(predict)
-
-
 def edge_costs(p, length, observed, cfg: NavConfig):
   if cfg.cost_scale > 0:  # a regression's cost -> its excess over the typical edge
     p = jnp.maximum(p - cfg.cost_offset, 0.0) / cfg.cost_scale

@@ -27,7 +27,7 @@ from superedge_jax import collect as C
 from superedge_jax import dataset as DS
 from superedge_jax import presets
 from superedge_jax import terrain as T
-from superedge_jax.synthetic import EdgeBatch
+from superedge_jax.batch import EdgeBatch
 
 
 def parse_studies(spec: str):

@@ -10,20 +10,10 @@ less. The arrays have the same layout as the collected dataset (see ``EdgeBatch`
 """
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
-
-class EdgeBatch(NamedTuple):
-  """A batch of edge examples: height fields, point counts, labels, costs, look-ahead and distance."""
-  heights: jax.Array    # (N, G, G) float: cell mean height relative to the reference, m (empty cells: fill)
-  counts: jax.Array     # (N, G, G) float: points per cell
-  label: jax.Array      # (N,) float 0/1: 1 = untraversable
-  cost: jax.Array       # (N,) float: raw traversal cost
-  lookahead: jax.Array  # (N,) int32: index of the edge in its plan (0 = current)
-  distance: jax.Array   # (N,) float: robot-to-edge distance at plan time, m
+from superedge_jax.batch import EdgeBatch
 
 
 def make_synthetic(key, n: int, grid: int = 16, half_side: float = 1.0, threshold: float = 0.15,

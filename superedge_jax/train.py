@@ -20,7 +20,7 @@ import numpy as np
 import optax
 
 from superedge_jax import models as MD
-from superedge_jax.synthetic import EdgeBatch
+from superedge_jax.batch import EdgeBatch
 
 LOSSES = ("bce", "mse")
 

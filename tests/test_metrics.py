@@ -64,7 +64,7 @@ def test_evaluate_references_and_single_class_error():
 
 def test_grouped_metrics_by_distance_match_sklearn_on_each_bin():
   from superedge_jax import evaluation as EV
-  from superedge_jax.synthetic import EdgeBatch
+  from superedge_jax.batch import EdgeBatch
   rng = np.random.default_rng(7)
   n = 400
   y, s = _data(8, n=n)

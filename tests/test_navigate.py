@@ -430,13 +430,13 @@ def test_corridor_and_ground_spread_against_numpy():
 
 
 def test_navigation_figure_draws_every_planner(tmp_path):
-  from superedge_jax import plots
+  from superedge_jax import nav_figures
   row = lambda s, f, t: {"rollouts": 64, "success_rate": s, "fall_rate": f, "stuck_rate": 1 - s - f - t,
                          "timeout_or_running_rate": t, "time_to_goal_s": 20.0 if s else None,
                          "path_length_m": 10.0 if s else None, "evaluations_per_replan": 120.0 * (s > 0.3),
                          "graph_edges": 1790}
   path = tmp_path / "nav.png"
-  plots.navigation_figure({"naive": row(0.3, 0.25, 0.0), "superedge": row(0.4, 0.1, 0.3),
+  nav_figures.navigation_figure({"naive": row(0.3, 0.25, 0.0), "superedge": row(0.4, 0.1, 0.3),
                            "none_arrived": row(0.0, 0.5, 0.0)}, path, title="test")
   import matplotlib.image as mpimg
   img = mpimg.imread(path)

@@ -1,0 +1,84 @@
+"""The package's layout follows the data flow: each stage imports only from itself and the
+stages before it, every stage says what comes in and what goes out, and no function in the
+package grows past 80 lines."""
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "superedge_jax"
+
+# the stages in the order data flows through them
+STAGES = ("sim", "perception", "planning", "data", "rollout", "classifier", "navigation", "pipeline")
+
+
+def stage_of(module: str):
+  """The stage of a dotted module name under superedge_jax (None for the package root)."""
+  parts = module.split(".")
+  if parts[0] != "superedge_jax" or len(parts) < 2:
+    return None
+  if parts[1] not in STAGES:
+    raise AssertionError(f"{module} lies in no stage package ({', '.join(STAGES)})")
+  return parts[1]
+
+
+def _modules():
+  for p in sorted(PKG.rglob("*.py")):
+    rel = p.relative_to(PKG.parent).with_suffix("")
+    name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+    yield p, name
+
+
+def imports_of(path: Path, module: str):
+  """Every superedge_jax module ``path`` imports, at any depth (function-level imports too)."""
+  tree = ast.parse(path.read_text())
+  pkg = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+  out = set()
+  for node in ast.walk(tree):
+    if isinstance(node, ast.Import):
+      out |= {a.name for a in node.names if a.name.startswith("superedge_jax")}
+    elif isinstance(node, ast.ImportFrom):
+      base = node.module or ""
+      if node.level:
+        base = ".".join(pkg.split(".")[: len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
+      if base.startswith("superedge_jax"):
+        out |= {f"{base}.{a.name}" for a in node.names} | {base}
+  return out
+
+
+def test_every_module_is_in_a_stage_and_imports_only_earlier_stages():
+  wrong = []
+  for path, module in _modules():
+    here = stage_of(module)
+    if here is None:
+      continue
+    for imp in imports_of(path, module):
+      there = stage_of(imp)
+      if there is not None and STAGES.index(there) > STAGES.index(here):
+        wrong.append(f"{module} ({here}) imports {imp} ({there})")
+  assert not wrong, "imports against the data flow:\n" + "\n".join(sorted(wrong))
+
+
+def test_every_stage_says_what_comes_in_and_goes_out():
+  for stage in STAGES:
+    init = PKG / stage / "__init__.py"
+    assert init.exists(), f"superedge_jax/{stage}/ has no __init__.py"
+    doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+    assert "In:" in doc and "Out:" in doc, f"superedge_jax/{stage}/__init__.py's docstring names no In: / Out:"
+
+
+def test_no_function_in_the_package_is_over_80_lines():
+  long = []
+  for path, module in _modules():
+    for node in ast.walk(ast.parse(path.read_text())):
+      if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        n = node.end_lineno - node.lineno + 1
+        if n > 80:
+          long.append(f"{module}.{node.name}: {n} lines")
+  assert not long, "\n".join(long)
+
+
+def test_the_layout_check_sees_a_backward_import(tmp_path):
+  f = tmp_path / "m.py"
+  f.write_text("def g():\n  from superedge_jax.classifier import models\n  import superedge_jax.sim.scene\n")
+  imps = imports_of(f, "superedge_jax.perception.m")
+  assert "superedge_jax.classifier.models" in imps and "superedge_jax.sim.scene" in imps
+  assert STAGES.index(stage_of("superedge_jax.classifier.models")) > STAGES.index("perception")
