@@ -76,7 +76,7 @@ TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "
 def variant_config(preset: str, name: str, root: Path, overrides=()):
   """The main job's config for one variant: the preset, then ``overrides`` (``key=value``
   strings for every variant), then the variant's own switches."""
-  from superedge_jax import presets
+  from superedge_jax.pipeline import presets
   own = switches(name)
   c = presets.get_config(preset)
   c.run_dir = str(root / name)
@@ -173,8 +173,8 @@ def to_run(name: str, c, run: Path):
   change is an error naming it."""
   if not (run / "metrics.json").exists():
     return c
-  from superedge_jax import study
-  from superedge_jax.classifier_study import models_of
+  from superedge_jax.pipeline import study
+  from superedge_jax.classifier.study import models_of
   import ml_collections
   old = json.loads((run / "config.json").read_text())
   changes = study.config_changes(old, c)
@@ -196,7 +196,7 @@ def to_run(name: str, c, run: Path):
 def nav_model(c) -> str:
   """The model a variant navigates with: its ``cnn``, or its first model when it trains no
   ``cnn`` (``counts_cnn`` trains ``cnn_counts`` only)."""
-  from superedge_jax.classifier_study import models_of
+  from superedge_jax.classifier.study import models_of
   models = models_of(c)
   return "cnn" if "cnn" in models else models[0]
 
@@ -218,8 +218,8 @@ def main(argv=None):
   root = Path(a.root)
   names = ordered([v.strip() for v in a.variants.split(",") if v.strip()])
   configs = {n: variant_config(a.preset, n, root, a.set) for n in names}  # every config checked before any run
-  from superedge_jax import study
-  from superedge_jax.cache import enable_compile_cache
+  from superedge_jax.pipeline import study
+  from superedge_jax.pipeline.cache import enable_compile_cache
   for c in configs.values():
     study.validate(c)
   enable_compile_cache(configs[names[0]].compile_cache)

@@ -7,9 +7,9 @@ import argparse
 import jax
 
 from experiments.common import print_device, save_results
-from superedge_jax import models as MD
-from superedge_jax import synthetic as SY
-from superedge_jax import train as TRN
+from superedge_jax.classifier import models as MD
+from superedge_jax.data import synthetic as SY
+from superedge_jax.classifier import train as TRN
 
 
 def main(argv=None):

@@ -18,9 +18,9 @@ import jax
 
 from experiments.bench_physics import make_batch
 from experiments.common import device_memory_bytes, save_results, start_policy_bench, timed
-from superedge_jax import collect as C
-from superedge_jax import scene as S
-from superedge_jax.locomotion import env as E
+from superedge_jax.rollout import collect as C
+from superedge_jax.sim import scene as S
+from superedge_jax.sim.locomotion import env as E
 
 
 def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_method="pooled", reset_fraction=None):

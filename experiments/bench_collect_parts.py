@@ -22,9 +22,9 @@ import dataclasses
 import jax
 
 from experiments.common import save_results, start_policy_bench, timed
-from superedge_jax import collect as C
-from superedge_jax import scene as S
-from superedge_jax.locomotion import env as E
+from superedge_jax.rollout import collect as C
+from superedge_jax.sim import scene as S
+from superedge_jax.sim.locomotion import env as E
 
 
 def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled"):

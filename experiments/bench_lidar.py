@@ -16,9 +16,9 @@ import jax.numpy as jnp
 
 from experiments.bench_physics import make_batch, train_scene
 from experiments.common import device_memory_bytes, print_device, save_results, timed
-from superedge_jax import lidar as LI
-from superedge_jax import scene as S
-from superedge_jax import terrain as T
+from superedge_jax.perception import lidar as LI
+from superedge_jax.sim import scene as S
+from superedge_jax.sim import terrain as T
 
 
 # --variants name -> (LidarConfig.method, skip_blocks)

@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 
 from experiments.common import device_memory_bytes, print_device, save_results, timed
-from superedge_jax import scene as S
-from superedge_jax import terrain as T
+from superedge_jax.sim import scene as S
+from superedge_jax.sim import terrain as T
 
 
 def train_scene(**kw):

@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 
 from experiments.common import print_device, save_results, timed
-from superedge_jax import graph as GR
-from superedge_jax import planner as PL
+from superedge_jax.planning import graph as GR
+from superedge_jax.planning import planner as PL
 
 
 def bench(n_envs, n_nodes, half_extent=10.0, max_path_len=128, seed=0):

@@ -17,13 +17,13 @@ import jax
 import jax.numpy as jnp
 
 from experiments.common import print_device, save_results, timed
-from superedge_jax import edges as ED
-from superedge_jax import graph as GR
-from superedge_jax import edge_model
-from superedge_jax import navigate as NV
-from superedge_jax import planner as PL
-from superedge_jax import terrain as T
-from superedge_jax import train as TRN
+from superedge_jax.perception import edges as ED
+from superedge_jax.planning import graph as GR
+from superedge_jax.navigation import edge_model
+from superedge_jax.planning import risk as NV
+from superedge_jax.planning import planner as PL
+from superedge_jax.sim import terrain as T
+from superedge_jax.classifier import train as TRN
 
 
 def robots(key, n, points, graph, size=(10.0, 10.0), cell=0.1):

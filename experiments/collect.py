@@ -18,8 +18,8 @@ from ml_collections import config_flags
 import jax
 
 from experiments.common import enable_compile_cache, init_distributed, policy_from_flag, run_app, wait_for_all_processes
-from superedge_jax import collect as C
-from superedge_jax import dataset as DS
+from superedge_jax.rollout import collect as C
+from superedge_jax.data import dataset as DS
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/collect.py", lock_config=True)
 

@@ -37,7 +37,7 @@ def timed(fn, *args, repeats=3):
   return compile_s, best, out
 
 
-from superedge_jax.dataset import write_json  # noqa: E402,F401  (re-exported for the scripts)
+from superedge_jax.data.dataset import write_json  # noqa: E402,F401  (re-exported for the scripts)
 
 
 def policy_from_flag(name: str):
@@ -45,7 +45,7 @@ def policy_from_flag(name: str):
   for tests and smoke runs (never a default), "" the shipped policy, else a policy file."""
   if name == "zero":
     return lambda obs: 0.0 * obs[:12]
-  from superedge_jax.locomotion import load_policy
+  from superedge_jax.sim.locomotion import load_policy
   return load_policy(name or None)[0]
 
 
@@ -63,7 +63,7 @@ def start_policy_bench(ap, argv):
   ap.add_argument("--out", default=None, help="JSON file for the rows")
   args = ap.parse_args(argv)
   info = print_device()
-  from superedge_jax.locomotion import load_policy
+  from superedge_jax.sim.locomotion import load_policy
   policy, _ = load_policy(args.policy)
   return args, info, policy
 
@@ -74,7 +74,7 @@ def save_results(path, info, rows) -> None:
     write_json(path, {"device": info, "results": rows})
 
 
-from superedge_jax.cache import enable_compile_cache  # noqa: E402,F401  (re-exported for the scripts)
+from superedge_jax.pipeline.cache import enable_compile_cache  # noqa: E402,F401  (re-exported for the scripts)
 
 
 def init_distributed(d) -> bool:

@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from superedge_jax.collect import OUTCOMES
-from superedge_jax.dataset import summarize
+from superedge_jax.rollout.collect import OUTCOMES
+from superedge_jax.data.dataset import summarize
 
 
 def main(argv=None):

@@ -10,9 +10,9 @@ from absl import app, flags, logging
 
 from experiments.common import run_app
 
-from superedge_jax import terrain as T
-from superedge_jax.locomotion import load_policy
-from superedge_jax.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
+from superedge_jax.sim import terrain as T
+from superedge_jax.sim.locomotion import load_policy
+from superedge_jax.sim.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
 
 flags.DEFINE_string("policy", None, "policy .npz (default: the shipped policy)")
 flags.DEFINE_string("out", None, "write the table as JSON here")

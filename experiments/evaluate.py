@@ -19,7 +19,7 @@ from absl import app, flags, logging
 from experiments.common import run_app
 from ml_collections import config_flags
 
-from superedge_jax.classifier_study import evaluate_classifiers
+from superedge_jax.classifier.study import evaluate_classifiers
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/classifier.py", lock_config=True)
 _RUN = flags.DEFINE_string("run", None, "a finished study run folder to evaluate again (the config is then unused)")
@@ -35,12 +35,12 @@ def main(argv):
     raise app.UsageError(f"--test_path ({_TEST.value!r}) and --out ({_OUT.value!r}) go together, with --run "
                          f"({_RUN.value!r})")
   if _TEST.value:
-    from superedge_jax.study import evaluate_on
+    from superedge_jax.pipeline.study import evaluate_on
     evaluate_on(_RUN.value, _TEST.value, _OUT.value, _STUDY.value)
     print(f"metrics and figures of {_RUN.value}'s classifiers on {_TEST.value} written under {_OUT.value}")
     return
   if _RUN.value:
-    from superedge_jax.study import reevaluate
+    from superedge_jax.pipeline.study import reevaluate
     reevaluate(_RUN.value)
     print(f"metrics.json and report.md of {_RUN.value} rewritten")
     return

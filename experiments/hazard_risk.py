@@ -21,14 +21,14 @@ import numpy as np
 
 from experiments.common import write_json
 from experiments.navigate import run_collect_config
-from superedge_jax import edges as ED
-from superedge_jax import graph as GR
-from superedge_jax import lidar as LI
-from superedge_jax import edge_model
-from superedge_jax import navigate as NV
-from superedge_jax import terrain as T
-from superedge_jax import train as TRN
-from superedge_jax.scene.anymal_c import STANDING_HEIGHT
+from superedge_jax.perception import edges as ED
+from superedge_jax.planning import graph as GR
+from superedge_jax.perception import lidar as LI
+from superedge_jax.navigation import edge_model
+from superedge_jax.planning import risk as NV
+from superedge_jax.sim import terrain as T
+from superedge_jax.classifier import train as TRN
+from superedge_jax.sim.scene.anymal_c import STANDING_HEIGHT
 
 THRESHOLDS = (0.05, 0.1, 0.2, 0.5)
 SPREAD = 0.15  # m: a rise or drop along an edge that counts as a hazard seen or there

@@ -24,8 +24,8 @@ import numpy as np
 
 from experiments.common import write_json
 from experiments.navigate import SUPEREDGE_KEYS, summarize
-from superedge_jax import collect as C
-from superedge_jax import nav_stats as NS
+from superedge_jax.rollout import collect as C
+from superedge_jax.navigation import stats as NS
 
 
 def load_records(run_dir, planner):

@@ -25,13 +25,13 @@ import jax
 import numpy as np
 
 from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
-from superedge_jax import collect as C
-from superedge_jax import dataset as DS
-from superedge_jax import edge_model
-from superedge_jax import navigate as NV
-from superedge_jax import rollout as RO
-from superedge_jax import terrain as T
-from superedge_jax import train as TRN
+from superedge_jax.rollout import collect as C
+from superedge_jax.data import dataset as DS
+from superedge_jax.navigation import edge_model
+from superedge_jax.planning import risk as NV
+from superedge_jax.rollout import env as RO
+from superedge_jax.sim import terrain as T
+from superedge_jax.classifier import train as TRN
 
 
 def chunk_record(edges, rolls, end_tile=None) -> dict:
@@ -261,7 +261,7 @@ def main(argv=None):
   if a.out:
     with open(a.out, "w") as f:
       json.dump({"device": info, "config": vars(a), "results": rows}, f, indent=2)
-    from superedge_jax import nav_figures
+    from superedge_jax.navigation import figures as nav_figures
     fig = Path(a.out).with_suffix(".png")
     nav_figures.navigation_figure(rows, fig, title=f"{a.terrain}: {a.envs} rollouts, {budget_s:g} s each")
     print(f"navigation figure: {fig}")
@@ -380,7 +380,7 @@ def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lam
 
 def _plan_time(col, state, kw):
   """Warm wall-clock of one replan of all envs (the naive A* or the lazy SuperEdge planner)."""
-  from superedge_jax import graph as GR
+  from superedge_jax.planning import graph as GR
   g = col.graph
 
   def one(s):

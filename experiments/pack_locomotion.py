@@ -8,7 +8,7 @@ import argparse
 import tarfile
 from pathlib import Path
 
-from superedge_jax.locomotion.training import latest_checkpoint
+from superedge_jax.sim.locomotion.training import latest_checkpoint
 
 
 def main():

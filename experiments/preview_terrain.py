@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from superedge_jax import terrain as T  # noqa: E402
+from superedge_jax.sim import terrain as T  # noqa: E402
 
 
 def main(argv=None):

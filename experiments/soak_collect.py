@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.common import enable_compile_cache, policy_from_flag, print_device, write_json
-from superedge_jax import collect as C
+from superedge_jax.rollout import collect as C
 
 
 def main():

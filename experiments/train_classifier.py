@@ -8,7 +8,7 @@ from absl import logging
 from experiments.common import run_app
 from ml_collections import config_flags
 
-from superedge_jax.classifier_study import train_classifiers
+from superedge_jax.classifier.study import train_classifiers
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/classifier.py", lock_config=True)
 

@@ -8,7 +8,7 @@ from absl import logging
 from ml_collections import config_flags
 
 from experiments.common import enable_compile_cache, run_app
-from superedge_jax.locomotion.training import train_policy
+from superedge_jax.sim.locomotion.training import train_policy
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/locomotion.py", lock_config=True)
 

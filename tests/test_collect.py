@@ -6,13 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import collect as C
-from superedge_jax import dataset as DS
-from superedge_jax import graph as GR
-from superedge_jax import lidar as LI
-from superedge_jax import memory as ME
-from superedge_jax import terrain as T
-from superedge_jax.edges import EdgeConfig
+from superedge_jax.rollout import collect as C
+from superedge_jax.data import dataset as DS
+from superedge_jax.planning import graph as GR
+from superedge_jax.perception import lidar as LI
+from superedge_jax.perception import memory as ME
+from superedge_jax.sim import terrain as T
+from superedge_jax.perception.edges import EdgeConfig
 
 DIST = T.distribution_from_dict({
     "name": "tiny", "size": [4.0, 4.0], "cell": 0.1,

@@ -2,8 +2,8 @@ import jax
 import numpy as np
 import pytest
 
-from superedge_jax import dataset as DS
-from superedge_jax import synthetic as SY
+from superedge_jax.data import dataset as DS
+from superedge_jax.data import synthetic as SY
 
 
 def test_chunks_round_trip_and_summary(tmp_path):

@@ -67,7 +67,7 @@ def test_every_readme_command_parses():
   for m in mods:
     assert (ROOT / (m.replace(".", "/") + ".py")).exists(), f"README names {m}, which does not exist"
   env = dict(os.environ, JAX_PLATFORMS="cpu")
-  cmds = [[sys.executable, "-m", m, "--help"] for m in mods] + [[sys.executable, "-m", "superedge_jax.cli", "--help"]]
+  cmds = [[sys.executable, "-m", m, "--help"] for m in mods] + [[sys.executable, "-m", "superedge_jax.pipeline.cli", "--help"]]
   procs = [subprocess.Popen(c, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
            for c in cmds]
   failed = []
@@ -79,7 +79,7 @@ def test_every_readme_command_parses():
 
 
 def test_superedge_help_names_presets_keys_and_an_example():
-  from superedge_jax import cli, presets
+  from superedge_jax.pipeline import cli, presets
   text = cli.help_text()
   for name in presets.PRESETS:
     assert name in text
@@ -96,7 +96,7 @@ def test_superedge_help_names_presets_keys_and_an_example():
     ("--config=experiments/configs/pipeline.py:nope", "unknown pipeline preset 'nope'"),
 ])
 def test_bad_config_ends_in_one_line(arg, expected, capsys):
-  from superedge_jax import cli
+  from superedge_jax.pipeline import cli
   argv = ["superedge", "--config=experiments/configs/pipeline.py:tiny", arg, "--config.run_dir=/nonexistent/x"]
   old = os.getcwd()
   os.chdir(ROOT)

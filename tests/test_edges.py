@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import edges as ED
+from superedge_jax.perception import edges as ED
 
 
 def _numpy_reference(points, valid, a, b, ref_z, cfg):

@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from superedge_jax import effort as EF
-from superedge_jax import scene as S
-from superedge_jax.edges import EdgeConfig, edge_effort, edge_traversal_cost
-from superedge_jax.scene import anymal_c
+from superedge_jax.sim import effort as EF
+from superedge_jax.sim import scene as S
+from superedge_jax.perception.edges import EdgeConfig, edge_effort, edge_traversal_cost
+from superedge_jax.sim.scene import anymal_c
 
 
 def test_power_and_tracking_error_match_the_c_engine():

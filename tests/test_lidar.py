@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from superedge_jax import lidar as LI
-from superedge_jax import scene as S
-from superedge_jax import terrain as T
+from superedge_jax.perception import lidar as LI
+from superedge_jax.sim import scene as S
+from superedge_jax.sim import terrain as T
 
 CFG = S.SceneConfig(size=(3.0, 2.0), cell=0.1, z_min=-1.0, z_max=1.6)
 SHAPE = T.grid_shape(CFG.size, CFG.cell)

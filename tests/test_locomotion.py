@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from superedge_jax import scene as S
-from superedge_jax import terrain as T
-from superedge_jax.locomotion import env as E
-from superedge_jax.locomotion import fall as F
-from superedge_jax.locomotion import policy_io
+from superedge_jax.sim import scene as S
+from superedge_jax.sim import terrain as T
+from superedge_jax.sim.locomotion import env as E
+from superedge_jax.sim.locomotion import fall as F
+from superedge_jax.sim.locomotion import policy_io
 
 CFG = S.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0)
 
@@ -131,7 +131,7 @@ def test_exported_policy_of_an_asymmetric_critic_matches_brax(tmp_path):
 
 
 def test_latest_checkpoint_adds_run_offsets(tmp_path):
-  from superedge_jax.locomotion.training import latest_checkpoint
+  from superedge_jax.sim.locomotion.training import latest_checkpoint
   assert latest_checkpoint(tmp_path / "none") == (None, 0)
   (tmp_path / "run_000000000000" / "000000002048").mkdir(parents=True)
   (tmp_path / "run_000000000000" / "000000001024").mkdir(parents=True)

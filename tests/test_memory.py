@@ -3,9 +3,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import lidar as LI
-from superedge_jax import memory as ME
-from superedge_jax import terrain as T
+from superedge_jax.perception import lidar as LI
+from superedge_jax.perception import memory as ME
+from superedge_jax.sim import terrain as T
 
 
 def _pts(vals):

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from superedge_jax import metrics as MT
+from superedge_jax.classifier import metrics as MT
 
 
 def _data(seed, n=200, ties=False):
@@ -63,8 +63,8 @@ def test_evaluate_references_and_single_class_error():
 
 
 def test_grouped_metrics_by_distance_match_sklearn_on_each_bin():
-  from superedge_jax import evaluation as EV
-  from superedge_jax.batch import EdgeBatch
+  from superedge_jax.classifier import evaluation as EV
+  from superedge_jax.data.batch import EdgeBatch
   rng = np.random.default_rng(7)
   n = 400
   y, s = _data(8, n=n)

@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import metrics as MT
-from superedge_jax import models as MD
-from superedge_jax import synthetic as SY
-from superedge_jax import train as TRN
+from superedge_jax.classifier import metrics as MT
+from superedge_jax.classifier import models as MD
+from superedge_jax.data import synthetic as SY
+from superedge_jax.classifier import train as TRN
 
 G = 16
 
@@ -128,7 +128,7 @@ def test_bad_train_config_rejected():
 
 def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   from experiments.configs.classifier import get_config
-  from superedge_jax.classifier_study import evaluate_classifiers, train_classifiers
+  from superedge_jax.classifier.study import evaluate_classifiers, train_classifiers
   cfg = get_config()
   cfg.models = "linear,mlp"
   cfg.data.n_train, cfg.data.n_test = 600, 300
@@ -175,8 +175,8 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
 def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_path):
   from experiments.configs.classifier import get_config
   from experiments.navigate import cost_reading
-  from superedge_jax import dataset as DS
-  from superedge_jax.classifier_study import evaluate_classifiers, train_classifiers
+  from superedge_jax.data import dataset as DS
+  from superedge_jax.classifier.study import evaluate_classifiers, train_classifiers
   train, test = (jax.tree.map(lambda a: np.asarray(a[:n]), b) for b, n in zip(data, (600, 300)))
   rng = np.random.default_rng(0)
   # an effort target that grows with the field's relief, so that it can be learnt
@@ -219,7 +219,7 @@ def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_pat
 def test_regression_metrics_match_sklearn_and_scipy():
   from scipy.stats import spearmanr
   from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
-  from superedge_jax.evaluation import regression_metrics
+  from superedge_jax.classifier.evaluation import regression_metrics
   rng = np.random.default_rng(2)
   y = np.round(rng.gamma(2.0, 100.0, 500), 0)  # ties in the target
   p = y + rng.normal(0, 40.0, 500)

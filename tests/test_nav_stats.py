@@ -6,8 +6,8 @@ import pytest
 from scipy import stats
 
 from experiments import nav_pool
-from superedge_jax import collect as C
-from superedge_jax import nav_stats as NS
+from superedge_jax.rollout import collect as C
+from superedge_jax.navigation import stats as NS
 
 
 @pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (10, 10), (17, 64), (41, 128)])

@@ -7,12 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import collect as C
-from superedge_jax import edges as ED
-from superedge_jax import graph as GR
-from superedge_jax import navigate as NV
-from superedge_jax import planner as PL
-from superedge_jax import rollout as RO
+from superedge_jax.rollout import collect as C
+from superedge_jax.perception import edges as ED
+from superedge_jax.planning import graph as GR
+from superedge_jax.planning import risk as NV
+from superedge_jax.planning import planner as PL
+from superedge_jax.rollout import env as RO
 
 BOX = (-0.6, 0.6, -1.2, 1.2)  # x0, x1, y0, y1 of a 0.5 m tall block between start and goal
 CELL = 0.05
@@ -191,7 +191,7 @@ def test_navigation_summary_of_env_chunks_equals_one_chunk():
 
 def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
   from experiments import ablations as AB
-  from superedge_jax import study
+  from superedge_jax.pipeline import study
   c = AB.variant_config("tiny", "voxel", tmp_path, ["collect.num_envs=4", "models=linear,mlp"])
   assert c.memory.policy == "voxel" and c.collect.num_envs == 4 and c.models == "linear,mlp"
   assert c.run_dir == str(tmp_path / "voxel") and not c.video.enabled
@@ -257,7 +257,7 @@ def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_t
   import json as _json
   from experiments import ablations as AB
   from experiments import navigate as NAVX
-  from superedge_jax import study
+  from superedge_jax.pipeline import study
   c = AB.variant_config("tiny", "voxel", tmp_path, ["models=linear"])
   run = tmp_path / "voxel"
   assert AB.to_run("voxel", c, run) is c  # nothing there yet
@@ -287,7 +287,7 @@ def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_t
 def test_navigation_takes_a_runs_collection_settings(tmp_path):
   import json as _json
   from experiments.navigate import run_collect_config
-  from superedge_jax import presets
+  from superedge_jax.pipeline import presets
   c = presets.get_config("tiny")
   c.memory.policy, c.graph.num_nodes = "voxel", 77
   (tmp_path / "config.json").write_text(_json.dumps(c.to_dict()))
@@ -336,7 +336,7 @@ def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
 
 def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
   from experiments.navigate import end_tiles, summarize
-  from superedge_jax import terrain as T
+  from superedge_jax.sim import terrain as T
   dist = T.distribution_from_dict({"name": "two_tiles", "size": [4.0, 4.0], "cell": 0.1, "components": [
       {"family": "mixture", "weight": 1.0, "difficulty": [1.0, 1.0],
        "params": {"families": ["flat", "stairs"], "tiles": 2}}]})
@@ -370,8 +370,8 @@ def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
 
 def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   from experiments.hazard_risk import approach_observation, main
-  from superedge_jax import lidar as LI
-  from superedge_jax.scene.anymal_c import STANDING_HEIGHT
+  from superedge_jax.perception import lidar as LI
+  from superedge_jax.sim.scene.anymal_c import STANDING_HEIGHT
   size, cell = (6.0, 6.0), 0.1
   heights = jnp.zeros((121, 121), jnp.float32)
   lid = LI.LidarConfig(azimuth_steps=90, max_range=8.0)
@@ -430,7 +430,7 @@ def test_corridor_and_ground_spread_against_numpy():
 
 
 def test_navigation_figure_draws_every_planner(tmp_path):
-  from superedge_jax import nav_figures
+  from superedge_jax.navigation import figures as nav_figures
   row = lambda s, f, t: {"rollouts": 64, "success_rate": s, "fall_rate": f, "stuck_rate": 1 - s - f - t,
                          "timeout_or_running_rate": t, "time_to_goal_s": 20.0 if s else None,
                          "path_length_m": 10.0 if s else None, "evaluations_per_replan": 120.0 * (s > 0.3),

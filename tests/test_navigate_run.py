@@ -5,14 +5,14 @@ import json
 
 import numpy as np
 
-from superedge_jax import dataset as DS
-from superedge_jax import presets
+from superedge_jax.data import dataset as DS
+from superedge_jax.pipeline import presets
 
 
 def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path, monkeypatch):
   from experiments import navigate as NAVX
   from experiments.configs.classifier import get_config
-  from superedge_jax.classifier_study import train_classifiers
+  from superedge_jax.classifier.study import train_classifiers
   monkeypatch.setenv("SUPEREDGE_JAX_CACHE", str(tmp_path / "cache"))  # the re-run's collectors: cache hits
   run = tmp_path / "run"
   run.mkdir()

@@ -7,7 +7,7 @@ import sys
 import jax.numpy as jnp
 import pytest
 
-from superedge_jax import presets, study
+from superedge_jax.pipeline import presets, study
 
 FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0
 

@@ -5,9 +5,9 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from superedge_jax import graph as GR
-from superedge_jax import planner as PL
-from superedge_jax import tracker as TRK
+from superedge_jax.planning import graph as GR
+from superedge_jax.planning import planner as PL
+from superedge_jax.planning import tracker as TRK
 
 N_NODES = 80
 

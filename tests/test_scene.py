@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from superedge_jax import scene as S
-from superedge_jax import terrain as T
-from superedge_jax.locomotion.env import EnvConfig
-from superedge_jax.scene import anymal_c
+from superedge_jax.sim import scene as S
+from superedge_jax.sim import terrain as T
+from superedge_jax.sim.locomotion.env import EnvConfig
+from superedge_jax.sim.scene import anymal_c
 
 CFG = S.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0)
 SUB = 25  # substeps per compiled call (0.1 s)

@@ -11,7 +11,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 SCRIPT = r"""
 import json, jax, numpy as np
-from superedge_jax import synthetic as SY, train as TRN
+from superedge_jax.data import synthetic as SY
+from superedge_jax.classifier import train as TRN
 assert len(jax.local_devices()) == 2, jax.local_devices()
 data = SY.make_synthetic(jax.random.key(0), 96, grid=8, max_lookahead=3)
 out = {}
@@ -61,7 +62,7 @@ def test_distributed_config_is_checked_before_joining():
 def test_batch_sharding_checks_device_counts():
   import pytest
 
-  from superedge_jax import train as TRN
+  from superedge_jax.classifier import train as TRN
   assert TRN.batch_sharding(16, 1) is None
   with pytest.raises(ValueError, match="train.devices=99"):
     TRN.batch_sharding(16, 99)

@@ -6,11 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import scene as S
-from superedge_jax.locomotion import env as E
-from superedge_jax.locomotion import load_policy
-from superedge_jax.locomotion.evaluation import command_rollout
-from superedge_jax.locomotion.policy_io import SHIPPED
+from superedge_jax.sim import scene as S
+from superedge_jax.sim.locomotion import env as E
+from superedge_jax.sim.locomotion import load_policy
+from superedge_jax.sim.locomotion.evaluation import command_rollout
+from superedge_jax.sim.locomotion.policy_io import SHIPPED
 
 SECONDS = 4.0
 
@@ -64,8 +64,8 @@ def test_evaluation_table_counts_a_robot_that_stands_still_as_stalled():
   forward progress, so every episode commanded forward is a stall and none is a fall. Evaluated
   as a distribution's components (flat, and shallow dents named apart), whose weighted row is
   the weight-averaged component rows."""
-  from superedge_jax import terrain as T
-  from superedge_jax.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
+  from superedge_jax.sim import terrain as T
+  from superedge_jax.sim.locomotion.evaluation import EvalConfig, distribution_components, evaluate_policy
   train = distribution_components(T.load_distribution("train"))
   assert [c[0] for c in train] == list(T.load_distribution("train").family_names)
   assert ("fractal_crest", "fractal", {"crest": 0.5, "start_blend": 1.5}, 0.5) in train

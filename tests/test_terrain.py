@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax import terrain as T
+from superedge_jax.sim import terrain as T
 
 SHAPE, SIZE, CELL = (81, 81), (4.0, 4.0), 0.1
 FAMS = [f for f in T.FAMILIES if f not in ("flat", "mixture")]
@@ -92,7 +92,7 @@ def test_distributions_load_and_sample_vmapped():
 def test_every_shipped_distribution_fits_the_scene_and_nav_test_leaves_flat_tiles():
   from pathlib import Path
 
-  from superedge_jax import scene as S
+  from superedge_jax.sim import scene as S
   names = sorted(p.stem for p in (Path(__file__).parents[1] / "terrains").glob("*.json"))
   assert {"train", "test", "nav_test"} <= set(names)
   for n in names:
@@ -171,7 +171,7 @@ def test_height_at_matches_vertices_and_triangles():
 def test_scattered_features_keep_their_density_on_a_larger_field():
   """Bumps and pits are densities: a field of 4x the area holds about 4x the bump volume
   and about 4x the pit area (counts would dilute them on the 50 m evaluation field)."""
-  from superedge_jax.terrain import families as FAM
+  from superedge_jax.sim.terrain import families as FAM
   cell = 0.1
   out = {}
   for half in (5.0, 10.0):
@@ -191,7 +191,7 @@ def test_windowed_bumps_equal_every_bump_on_the_whole_field(shape, size):
   """The generator evaluates each bump only near its centre (BUMP_CUTOFF largest radii);
   a plain NumPy sum over the whole field of every bump agrees within the cutoff's bound,
   also for bumps at the border and for a field smaller than one window."""
-  from superedge_jax.terrain import families as FAM
+  from superedge_jax.sim.terrain import families as FAM
   p = {**FAM.COMMON_DEFAULTS, **FAM.DEFAULTS["bumps"], "start_radius": 0.0, "density": 2.0}
   key = jax.random.key(7)
   got = np.asarray(T.generate("bumps", key, 1.0, shape, size, CELL, p), np.float64)

@@ -1,0 +1,176 @@
+"""Train every edge classifier and evaluate it on the held-out test set (library side of
+``experiments/train_classifier.py`` and ``experiments/evaluate.py``).
+
+``train_classifiers(config, workdir)`` writes ``checkpoints/<model>/`` and
+``train_metrics.json``; ``evaluate_classifiers(config, workdir)`` reloads the checkpoints
+and writes ``metrics.json`` and the figures. Notebooks call the same functions.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from superedge_jax.data import dataset as DS
+from superedge_jax.classifier import evaluation as EV
+from superedge_jax.classifier import models as MD
+from superedge_jax.classifier import figures as plots
+from superedge_jax.data import synthetic as SY
+from superedge_jax.classifier import train as TRN
+
+
+def models_of(config):
+  """The model names of ``config.models`` (comma-separated), each checked against ``models.MODELS``."""
+  names = [m.strip() for m in str(config.models).split(",") if m.strip()]
+  if not names:
+    raise ValueError("config.models is empty: name at least one model")
+  for m in names:
+    if m not in MD.MODELS:
+      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(MD.MODELS)}")
+  return names
+
+
+def validate_config(config):
+  d = config.data
+  if d.source not in ("synthetic", "dataset"):
+    raise ValueError(f"config.data.source must be 'synthetic' or 'dataset', got {d.source!r}")
+  if d.source == "synthetic":
+    for k in ("n_train", "n_test", "grid"):
+      if int(d[k]) < 1:
+        raise ValueError(f"config.data.{k} must be >= 1, got {d[k]}")
+    if int(d.grid) % 4:
+      raise ValueError(f"config.data.grid must be a multiple of 4 (two 2x2 poolings), got {d.grid}")
+  elif not d.train_path or not d.test_path:
+    raise ValueError("config.data.train_path and config.data.test_path are required for source='dataset'")
+  models_of(config)
+  train_config(config, "cnn")
+  label_of(config)
+  target_of(config)
+  return config
+
+
+def train_config(config, model: str) -> TRN.TrainConfig:
+  t = config.train
+  pw = t.pos_weight
+  return TRN.TrainConfig(model=model, loss=t.loss, pos_weight=pw, learning_rate=float(t.learning_rate),
+                        weight_decay=float(t.weight_decay), batch_size=int(t.batch_size), epochs=int(t.epochs),
+                        patience=int(t.patience), val_fraction=float(t.val_fraction), seed=int(t.seed),
+                        devices=int(t.get("devices", 0)),
+                        spec=TRN.InputSpec(**config.spec.to_dict())).validate()
+
+
+def load_data(config):
+  d = config.data
+  if d.source == "synthetic":
+    if label_of(config) != "failure" or target_of(config) != "cost":
+      raise ValueError(f"config.train.label={label_of(config)!r} / target={target_of(config)!r} need "
+                       f"data.source='dataset' (the synthetic set has no rollout outcomes or efforts)")
+    kw = dict(grid=int(d.grid), max_lookahead=int(d.max_lookahead))
+    k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
+    return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
+  label, target = label_of(config), target_of(config)
+  return DS.load_labelled(d.train_path, label, target), DS.load_labelled(d.test_path, label, target)
+
+
+def label_of(config) -> str:
+  """``config.train.label`` (default "failure": fell or stuck, as collected; "fall": falls only)."""
+  label = config.train.get("label", "failure")
+  if label not in DS.LABELS:
+    raise ValueError(f"config.train.label must be one of {DS.LABELS}, got {label!r}")
+  return label
+
+
+def target_of(config) -> str:
+  """``config.train.target``, what a regression (loss "mse") learns (default "cost": the
+  failure cost as collected; "energy": J per metre of edge; "tracking": m/s)."""
+  target = config.train.get("target", "cost")
+  if target not in DS.TARGETS:
+    raise ValueError(f"config.train.target must be one of {DS.TARGETS}, got {target!r}")
+  if target != "cost" and config.train.loss != "mse":
+    raise ValueError(f"config.train.target={target!r} is a regression target: it needs config.train.loss='mse', "
+                     f"got {config.train.loss!r}")
+  return target
+
+
+def train_classifiers(config, workdir, log=print) -> dict:
+  validate_config(config)
+  workdir = Path(workdir)
+  train, _ = load_data(config)
+  grid = int(train.heights.shape[-1])
+  out = {}
+  # the training data's fingerprint: a model trained on the same data with the same config is
+  # kept on a re-run (an interrupted study resumes with the next model)
+  data_key = {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
+              "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
+  for name in models_of(config):
+    cfg = train_config(config, name)
+    done = workdir / "checkpoints" / f"{name}.trained.json"
+    key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config)}
+    if done.exists() and (workdir / "checkpoints" / name).exists():
+      prev = json.loads(done.read_text())
+      if json.loads(json.dumps(key, default=str)) == prev["key"]:
+        out[name] = prev["result"]
+        log(f"kept    {name:9s} (trained before on the same data and config: {done})")
+        continue
+    res = TRN.fit(cfg, train, log=None)
+    extra = {"grid": grid}
+    if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
+      y = np.asarray(train.cost, np.float64)
+      extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
+                                                               for q in (10, 50, 90)})
+    TRN.save_classifier(workdir / "checkpoints" / name, res.params, cfg, extra)
+    out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
+                 "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history}
+    tmp = done.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"key": key, "result": out[name]}, default=str))
+    tmp.replace(done)
+    log(f"trained {name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
+        f"val_loss={res.history[res.best_epoch]['val_loss']:.4f} throughput={res.examples_per_s:,.0f} ex/s")
+  DS.write_json(workdir / "train_metrics.json", out)
+  return out
+
+
+def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
+  """Scores the models of ``config`` trained under ``workdir/checkpoints`` (and the height-
+  variance baseline) on its test data; writes ``metrics.json`` and figures to ``out``
+  (default: ``workdir``)."""
+  validate_config(config)
+  workdir = Path(workdir)
+  out = workdir if out is None else Path(out)
+  out.mkdir(parents=True, exist_ok=True)
+  train, test = load_data(config)
+  scores, results = {}, {}
+  for name in models_of(config):
+    predict, cfg, _ = TRN.load_classifier(workdir / "checkpoints" / name)
+    s = np.asarray(predict(jax.tree.map(np.asarray, test)))
+    thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
+    scores[name] = s
+    results[name] = EV.grouped_metrics(test, s, thr)
+    if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
+      results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
+  var = EV.variance_baseline(train, test)
+  scores["variance"] = var["scores"]
+  results["variance"] = EV.grouped_metrics(test, var["scores"], var["threshold"])
+  y = np.asarray(test.label)
+  summary = {"n_test": int(len(y)), "positive_fraction": float(y.mean()),
+             "naive_auc": 0.5, "naive_ap": float(y.mean()),
+             "models": {k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
+                        for k, v in results.items()}}
+  summary["by_distance"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_distance"].items()}
+                            for k, v in results.items()}
+  for k, v in results.items():
+    if "regression" in v:
+      summary["models"][k]["regression"] = v["regression"]
+  DS.write_json(out / "metrics.json", {"summary": summary, "details": results})
+  figs = out / "figures"
+  figs.mkdir(parents=True, exist_ok=True)
+  plots.roc_pr_figure(y, scores, figs / "roc_pr.png")
+  plots.variance_histogram(y, var["scores"], figs / "variance_hist.png")
+  plots.gallery(test, figs / "gallery.png")
+  plots.auc_vs_lookahead(results, figs / "auc_vs_lookahead.png")
+  plots.auc_vs_distance(results, figs / "auc_vs_distance.png")
+  for k, v in summary["models"].items():
+    log(f"{k:9s} AUC {v['auc']:.3f}  AP {v['ap']:.3f}  (naive AUC 0.500, AP {summary['naive_ap']:.3f})")
+  return summary

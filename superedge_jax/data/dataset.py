@@ -1,0 +1,161 @@
+"""Edge datasets on disk: chunks of ``EdgeBatch`` arrays as ``.npz`` files, written atomically.
+
+A dataset is a folder of ``chunk_00000.npz``, ``chunk_00001.npz``, ... (or a single
+``.npz``). Each chunk is written to a temporary name and renamed, so an interrupted writer
+leaves only complete chunks behind.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from superedge_jax.data.batch import EdgeBatch
+
+FIELDS = EdgeBatch._fields
+
+# the rollout outcome codes of the ``outcome`` field (how an example's rollout ended)
+RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE = 0, 1, 2, 3, 4, 5
+OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
+# what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
+# as collected); "fall" = it fell there (the paper's labels, from the ``outcome`` field)
+LABELS = ("failure", "fall")
+# what a regression model learns (the EdgeBatch's ``cost`` when loaded): "cost" = the failure
+# cost as collected (the mean sample cost in the edge's corridor); "energy" = the actuators'
+# mechanical energy spent in the corridor per metre of edge, J/m; "tracking" = the mean
+# speed-tracking error there, m/s (the dataset fields of those names)
+TARGETS = ("cost", "energy", "tracking")
+
+
+def write_json(path, obj, default=None) -> None:
+  """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
+  leaves the old file or the new one, never half of one. ``default`` as in ``json.dump``."""
+  import json
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  tmp = f"{path}.tmp"
+  with open(tmp, "w") as f:
+    json.dump(obj, f, indent=2, default=default)
+  os.replace(tmp, path)
+
+
+def chunk_file(folder, index: int) -> Path:
+  """The file of chunk ``index`` in dataset folder ``folder`` (as ``save_chunk`` writes it)."""
+  return Path(folder) / f"chunk_{int(index):05d}.npz"
+
+
+def save_chunk(folder, index: int, batch: EdgeBatch, **extra) -> Path:
+  folder = Path(folder)
+  folder.mkdir(parents=True, exist_ok=True)
+  final = chunk_file(folder, index)
+  tmp = folder / f".chunk_{index:05d}.tmp.npz"
+  arrays = {k: np.asarray(v) for k, v in batch._asdict().items()}
+  arrays.update({k: np.asarray(v) for k, v in extra.items()})
+  np.savez(tmp, **arrays)
+  os.replace(tmp, final)
+  return final
+
+
+def _load_one(path: Path) -> dict:
+  try:
+    with np.load(path, allow_pickle=False) as z:
+      d = {k: z[k] for k in z.files}
+  except Exception as e:
+    raise ValueError(f"dataset chunk {path} is unreadable or corrupt: {e}") from e
+  missing = [k for k in FIELDS if k not in d]
+  if missing:
+    raise ValueError(f"dataset chunk {path} lacks fields {missing}")
+  n = len(d["label"])
+  for k in FIELDS:
+    if len(d[k]) != n:
+      raise ValueError(f"dataset chunk {path}: field {k!r} has {len(d[k])} rows, label has {n}")
+  return d
+
+
+def chunk_paths(path):
+  path = Path(path)
+  if not path.exists():
+    raise FileNotFoundError(f"dataset {path} does not exist")
+  return [path] if path.is_file() else sorted(path.glob("chunk_*.npz"))
+
+
+def load_chunks(path):
+  """(files, per-chunk dicts of every array, extra fields included), each chunk validated."""
+  return _load_all(path)
+
+
+def _load_all(path):
+  files = chunk_paths(path)
+  if not files:
+    raise FileNotFoundError(f"dataset folder {path} holds no chunk_*.npz files")
+  return files, [_load_one(f) for f in files]
+
+
+def load_examples(path) -> EdgeBatch:
+  """All examples of a dataset folder (or one .npz) as one EdgeBatch of NumPy arrays."""
+  _, parts = _load_all(path)
+  return _batch(parts)
+
+
+def _batch(parts) -> EdgeBatch:
+  return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
+
+
+def load_labelled(path, label: str = "failure", target: str = "cost") -> EdgeBatch:
+  """``load_examples`` with the labels of ``label`` (see ``LABELS``) and the regression target
+  ``target`` in the ``cost`` field (see ``TARGETS``): "fall" keeps a positive only where its
+  rollout ended in a fall, the same labels a collection with ``edges.stuck_cost=0`` writes,
+  so one dataset serves both."""
+  if label not in LABELS:
+    raise ValueError(f"label {label!r} unknown; known: {LABELS}")
+  if target not in TARGETS:
+    raise ValueError(f"target {target!r} unknown; known: {TARGETS}")
+  if label == "failure" and target == "cost":
+    return load_examples(path)
+  _, parts = _load_all(path)
+  b = _batch(parts)
+  need = {"outcome": "label='fall'"} if label == "fall" else {}
+  if target != "cost":
+    need[target] = (f"target={target!r} (re-collect the dataset with experiments.collect, which "
+                    f"stores the energy and tracking fields)")
+  for field, why in need.items():
+    if not all(field in p for p in parts):
+      raise ValueError(f"dataset {path} has chunks without the {field!r} field, needed for {why}")
+  if label == "fall":
+    fell = np.concatenate([p["outcome"] for p in parts]) == FELL
+    b = b._replace(label=(b.label * fell).astype(b.label.dtype))
+  if target != "cost":
+    b = b._replace(cost=np.concatenate([p[target] for p in parts]).astype(b.cost.dtype))
+  return b
+
+
+def _fractions(labels, groups):
+  out = {}
+  for g in np.unique(groups):
+    m = groups == g
+    out[str(g.item() if hasattr(g, "item") else g)] = {"count": int(m.sum()), "positive_fraction": float(labels[m].mean())}
+  return out
+
+
+def summarize(path, outcome_names=None) -> dict:
+  """Counts and positive fractions overall, by look-ahead index and, where the chunks carry
+  them, by terrain family (``family``: name or index per example) and by how the example's
+  rollout ended (``outcome``: a code, shown as ``outcome_names[code]`` when given). With
+  fall-or-stuck labels, ``by_outcome`` tells which failure the positives come from."""
+  files, parts = _load_all(path)
+  label = np.concatenate([p["label"] for p in parts])
+  look = np.concatenate([p["lookahead"] for p in parts])
+  out = {"chunks": len(files), "examples": int(label.size),
+         "positive_fraction": float(label.mean()) if label.size else None,
+         "by_lookahead": _fractions(label, look) if label.size else {}}
+  if all("family" in p for p in parts) and label.size:
+    out["by_family"] = _fractions(label, np.concatenate([p["family"] for p in parts]))
+  if all("outcome" in p for p in parts) and label.size:
+    code = np.concatenate([p["outcome"] for p in parts])
+    if outcome_names is not None:
+      if code.min() < 0 or code.max() >= len(outcome_names):
+        raise ValueError(f"dataset {path}: outcome codes {sorted(set(code.tolist()))} outside "
+                         f"0..{len(outcome_names) - 1} of {tuple(outcome_names)}")
+      code = np.asarray(outcome_names)[code]
+    out["by_outcome"] = _fractions(label, code)
+  return out

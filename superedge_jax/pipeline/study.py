@@ -1,0 +1,304 @@
+"""The main job: collection with the locomotion policy, the datasets, the edge classifiers and
+their ablations trained and evaluated, a video and a report, in one run folder.
+
+``run_study(config)`` (config from :mod:`superedge_jax.pipeline.presets`) writes under
+``config.run_dir``::
+
+  config.json              the resolved config
+  dataset/train, test      chunked edge datasets (collection resumes from finished chunks)
+  dataset_summary.json     counts and positive fractions (overall, by family, by look-ahead)
+  studies/<name>/          per study: train/test subsets, classifier checkpoints, metrics.json, figures/
+  rollouts.gif             a few robots of a collection chunk (skipped with a note without OpenGL)
+  metrics.json             every study's AUC/AP table, timings, hardware
+  report.md                the report
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import ml_collections
+import numpy as np
+
+from superedge_jax.rollout.env import collect as C
+from superedge_jax.data import dataset as DS
+from superedge_jax.pipeline import presets
+from superedge_jax.sim import terrain as T
+from superedge_jax.data.batch import EdgeBatch
+
+
+def parse_studies(spec: str):
+  """``"796:400,all"`` -> [("796x400", 796, 400), ("all", None, None)]."""
+  out = []
+  for part in [p.strip() for p in str(spec).split(",") if p.strip()]:
+    if part == "all":
+      out.append(("all", None, None))
+      continue
+    try:
+      n_tr, n_te = (int(x) for x in part.split(":"))
+    except ValueError:
+      raise ValueError(f"config.studies: {part!r} is neither 'all' nor 'N_TRAIN:N_TEST'") from None
+    if n_tr < 1 or n_te < 1:
+      raise ValueError(f"config.studies: sizes must be >= 1, got {part!r}")
+    out.append((f"{n_tr}x{n_te}", n_tr, n_te))
+  if not out:
+    raise ValueError("config.studies is empty")
+  return out
+
+
+def classifier_config(c, train_path, test_path, workdir) -> ml_collections.ConfigDict:
+  cc = ml_collections.ConfigDict()
+  cc.workdir = str(workdir)
+  cc.data = ml_collections.ConfigDict({"source": "dataset", "train_path": str(train_path), "test_path": str(test_path),
+                                       "n_train": 1, "n_test": 1, "grid": int(c.edges.grid), "max_lookahead": 4,
+                                       "seed": int(c.seed)})
+  cc.models = c.models
+  cc.train = ml_collections.ConfigDict(c.train.to_dict())
+  cc.spec = ml_collections.ConfigDict(c.spec.to_dict())
+  return cc
+
+
+def validate(c):
+  """Checks every value at start; errors name the config key."""
+  if c.preset not in presets.PRESETS:
+    raise ValueError(f"config.preset: unknown preset {c.preset!r}; known: {presets.PRESETS}")
+  for name in ("train_chunks", "test_chunks"):
+    if int(c[name]) < 1:
+      raise ValueError(f"config.{name} must be >= 1, got {c[name]}")
+  dist = T.load_distribution(c.collect.terrain)
+  test_dist = T.load_distribution(c.test_terrain)
+  if tuple(test_dist.size) != tuple(dist.size) or test_dist.cell != dist.cell:
+    raise ValueError(f"config.test_terrain {c.test_terrain!r} has another size/cell than {c.collect.terrain!r}")
+  ccfg = C.config_from_dict(c).validate(dist.cell)
+  parse_studies(c.studies)
+  from superedge_jax.classifier import study as CS
+  CS.validate_config(classifier_config(c, "-", "-", "-"))  # models and training sections; no data paths yet
+  return ccfg
+
+
+# the config keys a run's dataset depends on: a run folder holding chunks resumes under the same
+DATA_KEYS = ("collect", "lidar", "memory", "edges", "graph", "tracker", "fall", "seed", "policy", "test_terrain")
+
+
+def config_changes(old, new, keys=None) -> list:
+  """``[(dotted key, old value, new value)]`` where two configs (dicts or ConfigDicts, compared
+  as JSON) differ, over the top-level ``keys`` (default: all); a key on one side only counts,
+  with ``None`` for the missing value."""
+  def flat(d, pre=""):
+    out = {}
+    for k, v in d.items():
+      if isinstance(v, dict):
+        out.update(flat(v, f"{pre}{k}."))
+      else:
+        out[f"{pre}{k}"] = v
+    return out
+
+  a, b = (flat(json.loads(json.dumps(x.to_dict() if hasattr(x, "to_dict") else x, default=str))) for x in (old, new))
+  top = lambda k: k.split(".", 1)[0]
+  return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
+          if (keys is None or top(k) in keys) and a.get(k) != b.get(k)]
+
+
+class StudyError(ValueError):
+  """A condition of the run's data or folder that the user must change (the ``superedge``
+  command reports it in one line): a resume under other settings, a one-class dataset."""
+
+
+def check_resume(c, run: Path):
+  """Raises when ``run`` holds dataset chunks collected under other settings (``DATA_KEYS`` of
+  its ``config.json``) than ``c``'s, naming each changed key: resuming would mix two datasets."""
+  f = run / "config.json"
+  splits = [run / "dataset" / s for s in ("train", "test")]
+  if not f.exists() or not any(d.exists() and DS.chunk_paths(d) for d in splits):
+    return
+  changes = config_changes(json.loads(f.read_text()), c, DATA_KEYS)
+  if changes:
+    said = "; ".join(f"{k}: {o!r} there, {n!r} now" for k, o, n in changes)
+    raise StudyError(f"{run / 'dataset'} was collected under other settings ({said}); resuming would mix two "
+                     f"datasets: use another run_dir, or delete that dataset")
+
+
+def _study_data(run: Path, name: str, split: str, n) -> Path:
+  """The data folder of split ``split`` of study ``name``: the run's dataset when the study
+  takes all of it (``n`` None), else the study's own one-chunk subset."""
+  return run / "dataset" / split if n is None else run / "studies" / name / split
+
+
+def _subset(run: Path, name: str, split: str, n, key) -> Path:
+  """Writes (for n not None) a random subset of n examples of the run's ``split`` dataset (all
+  when larger) as one chunk in the study's folder; returns the study's data folder."""
+  out = _study_data(run, name, split, n)
+  if n is None:
+    return out
+  _, parts = DS.load_chunks(run / "dataset" / split)
+  keys = [k for k in parts[0] if all(k in p and np.ndim(p[k]) >= 1 and len(p[k]) == len(p["label"]) for p in parts)]
+  data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+  total = len(data["label"])
+  idx = np.sort(np.asarray(jax.random.permutation(key, total))[: min(n, total)])
+  sub = {k: v[idx] for k, v in data.items()}
+  batch = EdgeBatch(*[sub.pop(k) for k in EdgeBatch._fields])
+  for old in out.glob("chunk_*.npz"):
+    old.unlink()
+  DS.save_chunk(out, 0, batch, **sub)
+  return out
+
+
+def _hardware():
+  dev = jax.devices()[0]
+  import os
+  import platform
+  return {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)), "devices": jax.device_count(),
+          "jax": jax.__version__, "cpu_count": os.cpu_count(), "host": platform.node()}
+
+
+def run_study(c, policy=None, log=print) -> dict:
+  """Runs the whole study for config ``c``; ``policy`` (a jittable ``obs -> action``)
+  defaults to the policy file ``c.policy`` or the shipped one."""
+  t_all = time.perf_counter()
+  ccfg = validate(c)
+  run = Path(c.run_dir)
+  check_resume(c, run)
+  run.mkdir(parents=True, exist_ok=True)
+  DS.write_json(run / "config.json", c.to_dict(), default=str)
+  timings = {}
+  if policy is None:
+    from superedge_jax.sim.locomotion import load_policy
+    policy, _ = load_policy(c.policy or None)
+
+  t0 = time.perf_counter()
+  col_train = C.make_collector(policy, ccfg)
+  C.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
+  col_test = (col_train if c.test_terrain == ccfg.terrain  # the same program: no second compile
+              else C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain)))
+  C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
+  timings["collection_s"] = time.perf_counter() - t0
+  # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
+  # what the whole collection cost (a chunk's run and labels; the first chunk of each run
+  # includes the compile)
+  timings["collection_chunks_s"] = sum(C.chunk_seconds(run / "dataset" / s) for s in ("train", "test"))
+  summary = {k: DS.summarize(run / "dataset" / k, C.OUTCOMES) for k in ("train", "test")}
+  summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
+  DS.write_json(run / "dataset_summary.json", summary)
+  for s in ("train", "test"):
+    lab = DS.load_examples(run / "dataset" / s).label
+    if lab.size == 0 or lab.min() == lab.max():
+      raise StudyError(f"the {s} dataset in {run / 'dataset' / s} holds {lab.size} examples of a single class; "
+                         f"collect more (config.{s}_chunks, config.collect.num_envs) or harder terrain")
+
+  from superedge_jax.classifier import study as CS
+  results = {}
+  for i, (name, n_tr, n_te) in enumerate(parse_studies(c.studies)):
+    t0 = time.perf_counter()
+    sd = run / "studies" / name
+    k_tr, k_te = jax.random.split(jax.random.key(int(c.seed) + 100 + i))
+    tr = _subset(run, name, "train", n_tr, k_tr)
+    te = _subset(run, name, "test", n_te, k_te)
+    cc = classifier_config(c, tr, te, sd)
+    train_out = CS.train_classifiers(cc, sd, log=log)
+    results[name] = CS.evaluate_classifiers(cc, sd, log=log)
+    results[name]["train"] = {k: {"examples_per_s": v["examples_per_s"], "train_time_s": v["train_time_s"],
+                                  "num_params": v["num_params"]} for k, v in train_out.items()}
+    timings[f"study_{name}_s"] = time.perf_counter() - t0
+
+  t0 = time.perf_counter()
+  video = _video(c, policy, ccfg, run, log)
+  timings["video_s"] = time.perf_counter() - t0
+  timings["total_s"] = time.perf_counter() - t_all
+  cc = classifier_config(c, "-", "-", "-")
+  metrics = {"preset": c.preset, "hardware": _hardware(), "timings": timings, "dataset": summary,
+             "label": CS.label_of(cc), "target": CS.target_of(cc) if c.train.loss == "mse" else None,
+             "studies": results, "video": video}
+  DS.write_json(run / "metrics.json", metrics, default=str)
+  from superedge_jax.pipeline import report
+  path = report.write_report(run, metrics)
+  best = max(((s, m, v["auc"]) for s, r in results.items() for m, v in r["models"].items()), key=lambda x: x[2])
+  log(f"superedge: report at {path} ({summary['train']['examples']} train / {summary['test']['examples']} test "
+      f"examples; best AUC {best[2]:.3f} by {best[1]} in study {best[0]}; {timings['total_s']:.0f} s)")
+  return metrics
+
+
+def _rollouts(folder: Path) -> dict:
+  tot = np.zeros(len(C.OUTCOMES), np.int64)
+  for f in DS.chunk_paths(folder):
+    with np.load(f) as z:
+      if "rollout_outcomes" in z.files:
+        tot += z["rollout_outcomes"]
+  return {n: int(v) for n, v in zip(C.OUTCOMES, tot)}
+
+
+def _video(c, policy, ccfg, run: Path, log) -> dict:
+  if not c.video.enabled:
+    return {"path": None, "note": "disabled (config.video.enabled=False)"}
+  from superedge_jax.pipeline import render
+  n = int(c.video.robots)
+  period = C.replan_period_s(ccfg)
+  steps = max(1, int(round(float(c.video.seconds) / period)))
+  vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True,  # a short chunk: the GIF's
+                             rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * period))
+  try:
+    render.check_available(int(c.video.width), int(c.video.height))  # before the trace chunk's compile
+    col = C.make_collector(policy, vcfg)
+    key = jax.random.key(int(c.seed) + 7)
+    edges, samples, rolls, _ = col.run_chunk(key)
+    lab = col.label(edges, samples, rolls)
+    path = render.render_rollouts(col, key, edges, samples, lab, run / "rollouts.gif", robots=n,
+                                  width=int(c.video.width), height=int(c.video.height), fps=int(c.video.fps))
+    return {"path": path.name, "note": f"MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL', '(unset)')}"}
+  except render.RenderUnavailable as e:
+    log(f"video skipped: {e}")
+    return {"path": None, "note": f"skipped: {e}"}
+
+
+def _finished_run(run: Path, caller: str):
+  """(config as a ConfigDict, metrics) of a finished study run folder, or a FileNotFoundError
+  naming the missing file."""
+  for f in ("config.json", "metrics.json"):
+    if not (run / f).exists():
+      raise FileNotFoundError(f"{caller}: {run / f} is missing; {run} is not a finished study run")
+  return (ml_collections.ConfigDict(json.loads((run / "config.json").read_text())),
+          json.loads((run / "metrics.json").read_text()))
+
+
+def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
+  """Scores the classifiers of study ``study`` of a finished run folder on another labelled
+  dataset folder ``test_path`` (e.g. the edges a SuperEdge planner's own robots planned and
+  walked: ``experiments/navigate.py --examples_dir``); thresholds and the variance baseline
+  come from the study's training data. Writes ``metrics.json`` and figures to ``out``; the
+  run is left as it is."""
+  run, test_path = Path(run), Path(test_path)
+  c, _ = _finished_run(run, "evaluate_on")
+  if not DS.chunk_paths(test_path):
+    raise FileNotFoundError(f"evaluate_on: test_path {test_path} holds no dataset chunks")
+  studies = {name: n_tr for name, n_tr, _ in parse_studies(c.studies)}
+  if study not in studies:
+    raise ValueError(f"evaluate_on: study {study!r} is not one of {run}'s ({', '.join(studies)})")
+  from superedge_jax.classifier import study as CS
+  sd = run / "studies" / study
+  tr = _study_data(run, study, "train", studies[study])
+  return CS.evaluate_classifiers(classifier_config(c, tr, test_path, sd), sd, log=log, out=out)
+
+
+def reevaluate(run, log=print) -> dict:
+  """Evaluates the trained classifiers of a finished run folder again with this version's
+  evaluation (new groupings such as ``by_distance``, new figures) and rewrites its studies'
+  ``metrics.json``, the run's ``metrics.json`` and ``report.md``; datasets, checkpoints,
+  timings and training figures stay as they were."""
+  run = Path(run)
+  c, metrics = _finished_run(run, "reevaluate")
+  from superedge_jax.classifier import study as CS
+  for name, n_tr, n_te in parse_studies(c.studies):
+    sd = run / "studies" / name
+    if name not in metrics["studies"]:
+      raise ValueError(f"reevaluate: study {name!r} of {run / 'config.json'} has no results in {run / 'metrics.json'}")
+    tr, te = _study_data(run, name, "train", n_tr), _study_data(run, name, "test", n_te)
+    new = CS.evaluate_classifiers(classifier_config(c, tr, te, sd), sd, log=log)
+    if "train" in metrics["studies"][name]:
+      new["train"] = metrics["studies"][name]["train"]
+    metrics["studies"][name] = new
+  DS.write_json(run / "metrics.json", metrics)
+  from superedge_jax.pipeline import report
+  report.write_report(run, metrics)
+  return metrics

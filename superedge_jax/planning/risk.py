@@ -1,0 +1,107 @@
+"""SuperEdge as a lazy edge evaluator inside the planner.
+
+At each replan the robot plans with LazySP (:func:`superedge_jax.planning.planner.lazy_plan`) on
+optimistic edge costs (the edge lengths); each round, the unevaluated edges of the current
+best path become edge height fields from the robot's current point memory and go through
+the trained classifier in one batch (at most ``eval_batch`` of them, in path order). An
+evaluated edge costs
+
+  length * (1 + risk_weight * p)       if p <= block_threshold,
+  length * (1 + risk_weight) + block_cost   otherwise (blocked, kept finite so that a goal
+                                              behind only risky edges is still reachable),
+
+with p the predicted fall probability. A regression model (``cost_scale`` > 0) predicts a
+cost c instead (a failure cost, the energy per metre or the speed-tracking error, see
+``dataset.TARGETS``); p is then its excess over the typical edge, p = max(c - cost_offset, 0)
+/ cost_scale, so that the same weights and block rule apply (the threshold may exceed 1).
+Unobserved edges (fewer than ``min_points`` points in
+their region) keep their optimistic cost: the robot does not avoid what it has not seen,
+and judges the edge again at the next replan once it has. Since every evaluated cost is at
+least the edge length, LazySP's result is the best path under these costs.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from superedge_jax.perception import edges as ED
+from superedge_jax.planning import planner as PL
+from superedge_jax.planning.graph import Graph
+
+
+@dataclasses.dataclass(frozen=True)
+class NavConfig:
+  """How SuperEdge turns a classifier's output into edge costs, and LazySP's limits."""
+  risk_weight: float = 4.0
+  block_threshold: float = 0.5
+  block_cost: float = 1000.0
+  min_points: int = 10
+  max_rounds: int = 32
+  eval_batch: int = 16          # edges judged per LazySP round (the path's first unevaluated ones)
+  cost_scale: float = 0.0       # 0: the model gives probabilities; > 0: a regression's cost, see above
+  cost_offset: float = 0.0
+
+  def validate(self):
+    top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
+    if self.risk_weight < 0 or not self.block_threshold > 0 or self.block_cost < 0 or (
+        self.cost_scale == 0 and self.block_threshold > 1):
+      raise ValueError(f"navigate: risk_weight >= 0, block_threshold > 0{top}, block_cost >= 0 required; got "
+                       f"{self.risk_weight}, {self.block_threshold}, {self.block_cost}")
+    if not self.cost_scale >= 0:
+      raise ValueError(f"navigate: cost_scale >= 0 required (0: probabilities), got {self.cost_scale}")
+    if int(self.eval_batch) < 1:
+      raise ValueError(f"navigate: eval_batch >= 1 required; got {self.eval_batch}")
+    if int(self.min_points) < 0 or int(self.max_rounds) < 1:
+      raise ValueError(f"navigate: min_points >= 0 and max_rounds >= 1 required; got {self.min_points}, "
+                       f"{self.max_rounds}")
+    return self
+
+
+class EdgeModel(NamedTuple):
+  """``predict(heights (N, G, G), counts (N, G, G), distance (N,)) -> p_fall (N,)``, jittable."""
+  predict: Callable
+
+
+def edge_costs(p, length, observed, cfg: NavConfig):
+  if cfg.cost_scale > 0:  # a regression's cost -> its excess over the typical edge
+    p = jnp.maximum(p - cfg.cost_offset, 0.0) / cfg.cost_scale
+  risky = length * (1.0 + cfg.risk_weight * p)
+  blocked = length * (1.0 + cfg.risk_weight) + cfg.block_cost
+  return jnp.where(observed, jnp.where(p > cfg.block_threshold, blocked, risky), length)
+
+
+def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, model: EdgeModel,
+                   edge_cfg: ED.EdgeConfig, cfg: NavConfig, max_path_len: int = 64) -> PL.LazyResult:
+  """One replan of one robot with the classifier as lazy edge evaluator (see module doc)."""
+
+  def evaluate(eids, mask):
+    a0 = graph.nodes[graph.edges[eids, 0]]
+    b0 = graph.nodes[graph.edges[eids, 1]]
+    # orient each edge away from the robot, as the collected (path-ordered) edges are
+    swap = (jnp.sum((b0 - robot_xy) ** 2, -1) < jnp.sum((a0 - robot_xy) ** 2, -1))[:, None]
+    a, b = jnp.where(swap, b0, a0), jnp.where(swap, a0, b0)
+    f = jax.vmap(lambda aa, bb: ED.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(a, b)
+    dist = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
+    p = model.predict(f.heights, f.counts, dist)
+    return edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
+
+  return PL.lazy_plan(graph, start, goal, graph.edge_length, evaluate, max_path_len=max_path_len,
+                      max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1))
+
+
+def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig = NavConfig()):
+  """A planner of the rollout env (``superedge_jax.rollout.env.env.Planner``): one SuperEdge replan
+  (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
+  number of edges it judged."""
+  cfg = cfg.validate()
+
+  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int):
+    res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, model, edge_cfg, cfg,
+                         max_path_len=max_path_len)
+    return res.plan, res.evaluations
+
+  return plan
+

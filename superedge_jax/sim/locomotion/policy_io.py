@@ -1,0 +1,108 @@
+"""Saving and loading the locomotion policy without the training code.
+
+A policy file is an ``.npz`` of the observation normaliser and policy network parameters
+(flattened state dicts) plus a JSON of the network factory's arguments. ``load_policy``
+rebuilds Brax's PPO inference function from them: ``policy(obs) -> action`` (deterministic),
+jittable and vmappable.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization
+
+SHIPPED = Path(__file__).resolve().parents[2] / "assets" / "anymal_policy.npz"  # superedge_jax/assets/
+
+
+def _flatten(d, prefix=""):
+  out = {}
+  for k, v in d.items():
+    key = f"{prefix}/{k}" if prefix else str(k)
+    if isinstance(v, dict):
+      out.update(_flatten(v, key))
+    else:
+      out[key] = np.asarray(v)
+  return out
+
+
+def _unflatten(flat):
+  root = {}
+  for key, v in flat.items():
+    parts = key.split("/")
+    node = root
+    for p in parts[:-1]:
+      node = node.setdefault(p, {})
+    node[parts[-1]] = v
+  return root
+
+
+def _networks(meta):
+  from brax.training.acme import running_statistics
+  from brax.training.agents.ppo import networks as ppo_networks
+  return ppo_networks.make_ppo_networks(
+      meta["observation_size"], meta["action_size"],
+      preprocess_observations_fn=running_statistics.normalize,
+      policy_hidden_layer_sizes=tuple(meta["policy_hidden_layer_sizes"]),
+      value_hidden_layer_sizes=tuple(meta["value_hidden_layer_sizes"]))
+
+
+def _templates(meta):
+  from brax.training import acme
+  from brax.training.acme import running_statistics
+  nets = _networks(meta)
+  norm = running_statistics.init_state(acme.specs.Array((meta["observation_size"],), jnp.dtype("float32")))
+  pol = nets.policy_network.init(jax.random.PRNGKey(0))
+  return nets, norm, pol
+
+
+def policy_normalizer(normalizer_params, obs_key: str = "state"):
+  """The policy's part of a (possibly dict-observation) normaliser: with an asymmetric
+  critic Brax normalises every observation key, and the exported policy needs only its own."""
+  if not isinstance(normalizer_params.mean, Mapping):
+    return normalizer_params
+  from brax.training.networks import normalizer_select
+  return normalizer_select(normalizer_params, obs_key)
+
+
+def save_policy(path, normalizer_params, policy_params, meta: dict) -> Path:
+  path = Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  flat = {}
+  flat.update(_flatten(serialization.to_state_dict(normalizer_params), "normalizer"))
+  flat.update(_flatten(serialization.to_state_dict(policy_params), "policy"))
+  flat["meta_json"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+  tmp = path.with_suffix(".tmp.npz")
+  np.savez_compressed(tmp, **flat)
+  tmp.replace(path)
+  return path
+
+
+def load_policy(path=None):
+  """(policy, meta): ``policy(obs (..., 45)) -> action (..., 12)`` from a policy file
+  (default: the policy shipped in the package)."""
+  from brax.training.agents.ppo import networks as ppo_networks
+  path = Path(path) if path is not None else SHIPPED
+  if not path.exists():
+    raise FileNotFoundError(f"locomotion policy file {path} does not exist")
+  try:
+    with np.load(path, allow_pickle=False) as z:
+      flat = {k: z[k] for k in z.files}
+    meta = json.loads(bytes(flat.pop("meta_json")).decode())
+  except Exception as e:
+    raise ValueError(f"locomotion policy file {path} is unreadable or corrupt: {e}") from e
+  tree = _unflatten(flat)
+  nets, norm_t, pol_t = _templates(meta)
+  norm = serialization.from_state_dict(norm_t, jax.tree.map(jnp.asarray, tree["normalizer"]))
+  pol = serialization.from_state_dict(pol_t, jax.tree.map(jnp.asarray, tree["policy"]))
+  infer = ppo_networks.make_inference_fn(nets)((norm, pol), deterministic=True)
+
+  def policy(obs):
+    act, _ = infer(obs, jax.random.PRNGKey(0))
+    return act
+
+  return policy, meta
