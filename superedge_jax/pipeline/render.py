@@ -62,7 +62,7 @@ def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=3
   """Renders rollout 0 of the first ``robots`` envs of a chunk run with ``col.cfg.trace``."""
   from PIL import Image
 
-  from superedge_jax.rollout.env import collect as C
+  from superedge_jax.rollout import collect as C
   if samples.qpos.shape[-1] == 0:
     raise ValueError("render_rollouts needs a chunk collected with CollectConfig(trace=True)")
   robots = min(int(robots), col.cfg.num_envs)

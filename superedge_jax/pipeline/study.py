@@ -23,7 +23,7 @@ import jax
 import ml_collections
 import numpy as np
 
-from superedge_jax.rollout.env import collect as C
+from superedge_jax.rollout import collect as C
 from superedge_jax.data import dataset as DS
 from superedge_jax.pipeline import presets
 from superedge_jax.sim import terrain as T

@@ -93,7 +93,7 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
 
 
 def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig = NavConfig()):
-  """A planner of the rollout env (``superedge_jax.rollout.env.env.Planner``): one SuperEdge replan
+  """A planner of the rollout env (``superedge_jax.rollout.env.Planner``): one SuperEdge replan
   (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
   number of edges it judged."""
   cfg = cfg.validate()

@@ -4,7 +4,7 @@ In: a locomotion policy, a :class:`CollectConfig` and a terrain distribution. Ou
 datasets of labelled edges (``chunk_NNNNN.npz``, see ``superedge_jax.data.dataset``).
 
 One *chunk* is one jitted call (:func:`make_collector`'s ``run_chunk``, the loop of
-``superedge_jax.rollout.env.loop`` over the steps of ``superedge_jax.rollout.env.env.RolloutEnv``): every
+``superedge_jax.rollout.loop`` over the steps of ``superedge_jax.rollout.env.RolloutEnv``): every
 env starts a fresh rollout, then runs rollouts back to back for ``replans_per_chunk`` replan
 periods; a rollout that ends mid-period keeps its env frozen until the next replan period,
 where the env resets. Labels come after the chunk (``label``): each recorded edge's
@@ -29,8 +29,8 @@ from superedge_jax.perception import edges as ED
 from superedge_jax.planning import graph as GR
 from superedge_jax.perception import lidar as LI
 from superedge_jax.perception import memory as ME
-from superedge_jax.rollout.env import env as RO
-from superedge_jax.rollout.env import loop as RL
+from superedge_jax.rollout import env as RO
+from superedge_jax.rollout import loop as RL
 from superedge_jax.sim import scene as S
 from superedge_jax.sim import terrain as T
 from superedge_jax.planning import tracker as TRK

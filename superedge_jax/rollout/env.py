@@ -4,7 +4,7 @@ paper's Algorithm 1 as pure methods.
 In: a locomotion policy ``obs (45,) -> action (12,)``, a planner (:data:`Planner`: the naive
 length-optimal one, :func:`naive_planner`, or SuperEdge's lazy one from
 ``superedge_jax.planning.risk.superedge_planner``), a terrain distribution and a
-:class:`superedge_jax.rollout.env.collect.CollectConfig`. Out, per env: :class:`EnvState` after each step,
+:class:`superedge_jax.rollout.collect.CollectConfig`. Out, per env: :class:`EnvState` after each step,
 and the records a chunk is labelled from: :class:`EdgeRecord` (one per replan and look-ahead
 edge), :class:`Sample` (one per sample period) and :class:`RolloutRecord` (one per rollout).
 
@@ -14,7 +14,7 @@ draws a fresh rollout, ``plan`` replans one env and turns the first K edges into
 height fields, ``control_step`` runs pursuit, policy, physics and the end rules for one
 env, ``sample`` records a sample period; ``lidar_step`` scans every env of a batch (the
 pooled caster casts all envs' rays together). The nested scans over these steps are in
-``superedge_jax.rollout.env.loop``.
+``superedge_jax.rollout.loop``.
 """
 from __future__ import annotations
 
@@ -127,7 +127,7 @@ def yaw_of(quat):
 @dataclasses.dataclass(frozen=True)
 class RolloutEnv:
   """Static data of the collection's rollouts; its methods are pure functions of the state."""
-  cfg: Any                        # superedge_jax.rollout.env.collect.CollectConfig (validated)
+  cfg: Any                        # superedge_jax.rollout.collect.CollectConfig (validated)
   scene: S.Scene
   graph: GR.Graph
   dist: T.TerrainDistribution

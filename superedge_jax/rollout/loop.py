@@ -1,4 +1,4 @@
-"""The collection loop over a :class:`superedge_jax.rollout.env.env.RolloutEnv`: nested scans of its
+"""The collection loop over a :class:`superedge_jax.rollout.env.RolloutEnv`: nested scans of its
 steps, the resets, the chunk's records, and the labels.
 
 In: a ``RolloutEnv`` and a chunk key. Out: :func:`run_chunk` gives, per env (leading axis),
@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from superedge_jax.perception import edges as ED
 from superedge_jax.data.dataset import NONFINITE, RUNNING
-from superedge_jax.rollout.env.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
+from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
 
 
 def sample_periods(env: RolloutEnv, s: EnvState):
