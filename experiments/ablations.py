@@ -24,6 +24,9 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
                                             through navigate's --cost_offset / --cost_scale defaults
   fall_labels                               trained and tested on fall-only labels (a stuck
                                             rollout's edges negative), from the same dataset
+  privileged                                the same models trained and tested on the terrain's own
+                                            heights over each edge (every cell known): the ceiling
+                                            that the observation sets, on the same edges and labels
   with_pits                                 collected on ``train_pits``: the training terrains plus
                                             trenches and pits of other sizes than the test sets'
   lidar_pitch20                             the lidar tilted forward by 20 deg (sees the ground from
@@ -31,7 +34,7 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   pits_pitch20                              both: collected on ``train_pits`` with the lidar tilted 20 deg
 Variants combine with ``+`` (``pits_pitch20+voxel+edge_frame``: every part's switches; two parts
 that set one key to different values are an error). Variants that change only training (no_counts,
-the regressions, fall_labels) reuse ``base``'s dataset (a symbolic link), and a combination reuses
+counts_cnn, the regressions, fall_labels, privileged) reuse ``base``'s dataset (a symbolic link), and a combination reuses
 the dataset of its other parts (``voxel+no_counts`` trains on ``voxel``'s), so that variant runs
 first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
@@ -66,11 +69,13 @@ VARIANTS = {
     "energy_regression": {"train.loss": "mse", "train.target": "energy", "spec.cost_scale": ENERGY_SCALE},
     "tracking_regression": {"train.loss": "mse", "train.target": "tracking", "spec.cost_scale": TRACKING_SCALE},
     "fall_labels": {"train.label": "fall"},
+    "privileged": {"train.heights": "true"},  # the same models on the terrain itself: the observation's ceiling
     "with_pits": {"collect.terrain": "train_pits"},
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
-TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels")
+TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels",
+                 "privileged")
 
 
 def variant_config(preset: str, name: str, root: Path, overrides=()):

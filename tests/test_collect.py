@@ -82,6 +82,12 @@ def test_records_are_self_consistent(standing, standing_data):
   assert np.all(np.asarray(state.memory.count) > 0)
   assert np.asarray(edges.n_points)[np.asarray(edges.valid)].max() > 0
   assert ex["rollout_outcomes"].sum() >= CFG.num_envs
+  # the terrain's own heights of every example (no empty cells), relative to the same reference:
+  # where the lidar saw a cell, the mean of its points lies on that surface
+  assert ex["heights_true"].shape == ex["heights"].shape and np.all(np.isfinite(ex["heights_true"]))
+  seen = np.asarray(edges.counts) > 0
+  gap = np.abs(np.asarray(edges.heights, np.float32) - np.asarray(edges.heights_true, np.float32))[seen]
+  assert seen.sum() > 50 and np.median(gap) < 0.02 and gap.max() < 0.15, (seen.sum(), np.median(gap), gap.max())
 
 
 def test_same_seed_same_dataset(standing, standing_data, tmp_path):

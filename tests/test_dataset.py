@@ -63,3 +63,19 @@ def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
   DS.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'outcome' field"):
     DS.load_labelled(tmp_path / "e", "fall")
+
+
+def test_true_heights_replace_the_observed_ones_with_every_cell_known(tmp_path):
+  a = SY.make_synthetic(jax.random.key(3), 20, grid=8)
+  true = np.asarray(jax.random.normal(jax.random.key(4), (20, 8, 8)), np.float16)
+  DS.save_chunk(tmp_path / "d", 0, a, heights_true=true, outcome=np.full(20, DS.FELL))
+  b = DS.load_labelled(tmp_path / "d", heights="true")
+  np.testing.assert_array_equal(b.heights, true.astype(np.asarray(a.heights).dtype))
+  np.testing.assert_array_equal(b.counts, 1.0)
+  np.testing.assert_array_equal(b.label, a.label)  # the same edges and labels
+  np.testing.assert_array_equal(DS.load_labelled(tmp_path / "d").heights, a.heights)  # "observed": as binned
+  with pytest.raises(ValueError, match="heights 'exact' unknown"):
+    DS.load_labelled(tmp_path / "d", heights="exact")
+  DS.save_chunk(tmp_path / "e", 0, a)
+  with pytest.raises(ValueError, match="without the 'heights_true' field"):
+    DS.load_labelled(tmp_path / "e", heights="true")

@@ -75,3 +75,58 @@ def test_bad_edge_config():
     ED.EdgeConfig(half_side=-1.0).validate()
   with pytest.raises(ValueError, match="grid=64"):
     ED.EdgeConfig(grid=64, half_side=1.0).validate(terrain_cell=0.2)
+
+
+def _field(data, size=(4.0, 4.0), cell=0.1):
+  from superedge_jax.sim import terrain as T
+  return T.HeightField(jnp.asarray(data, jnp.float32), size, cell)
+
+
+@pytest.mark.parametrize("frame", ["world", "edge"])
+def test_true_heights_of_a_flat_field_are_zero(frame):
+  cfg = ED.EdgeConfig(frame=frame)
+  hf = _field(np.zeros((81, 81)))
+  h = ED.true_heightfield(hf, jnp.array([0.3, -0.2]), jnp.array([1.4, 0.9]), 0.0, cfg)
+  assert h.shape == (cfg.grid, cfg.grid)
+  np.testing.assert_array_equal(np.asarray(h), 0.0)
+  # relative to the reference height, as the observed fields are
+  h = ED.true_heightfield(_field(np.full((81, 81), 0.25)), jnp.array([0.0, 0.0]), jnp.array([1.0, 0.0]), 0.55, cfg)
+  np.testing.assert_allclose(np.asarray(h), 0.25 - 0.55, atol=1e-6)
+
+
+def test_true_heights_of_a_step_are_the_step_on_the_cells_beyond_it():
+  # a 0.3 m step at x = 0.5 m (vertex columns from x >= 0.5 raised; MuJoCo's surface ramps over
+  # the one terrain cell 0.4 < x < 0.5); the edge region [-1, 1] x [-1, 1] in 16 cells of 0.125 m
+  x = -4.0 + 0.1 * np.arange(81)
+  data = np.where(x[None, :] >= 0.5 - 1e-6, 0.3, 0.0) * np.ones((81, 1))
+  cfg = ED.EdgeConfig(grid=16, half_side=1.0)
+  h = np.asarray(ED.true_heightfield(_field(data), jnp.array([-0.5, 0.0]), jnp.array([0.5, 0.0]), 0.0, cfg))
+  centres = -1.0 + 0.125 * (np.arange(16) + 0.5)
+  lo, hi = centres - 0.0625, centres + 0.0625  # each column's x extent
+  np.testing.assert_allclose(h[:, hi <= 0.4], 0.0, atol=1e-6)
+  np.testing.assert_allclose(h[:, lo >= 0.5], 0.3, atol=1e-6)
+  ramp = (hi > 0.4) & (lo < 0.5)
+  assert np.all((h[:, ramp] > 0.0) & (h[:, ramp] < 0.3))
+  # the same step seen by an edge heading -x in the edge frame: mirrored columns
+  he = np.asarray(ED.true_heightfield(_field(data), jnp.array([0.5, 0.0]), jnp.array([-0.5, 0.0]), 0.0,
+                                      ED.EdgeConfig(grid=16, half_side=1.0, frame="edge")))
+  np.testing.assert_allclose(he, h[::-1, ::-1], atol=1e-5)
+
+
+@pytest.mark.parametrize("frame", ["world", "edge"])
+def test_true_heights_match_a_dense_point_cloud_binned_like_the_observed_ones(frame):
+  # points sampled densely from the surface and binned by edge_heightfield approach the truth
+  from superedge_jax.sim import terrain as T
+  rng = np.random.default_rng(0)
+  xs, ys = np.meshgrid(np.linspace(-4, 4, 81), np.linspace(-4, 4, 81))
+  data = 0.2 * np.sin(1.3 * xs) * np.cos(0.9 * ys) + 0.05 * xs
+  hf = _field(data)
+  pts = rng.uniform(-2.5, 2.5, size=(200_000, 2)).astype(np.float32)
+  z = np.asarray(jax.vmap(lambda x, y: T.height_at(hf, x, y))(pts[:, 0], pts[:, 1]))
+  cloud = jnp.asarray(np.concatenate([pts, z[:, None]], 1))
+  cfg = ED.EdgeConfig(frame=frame, grid=8)
+  a, b = jnp.array([-0.4, 0.3]), jnp.array([0.7, 1.1])
+  obs = ED.edge_heightfield(cloud, jnp.ones(len(pts), bool), a, b, 0.5, cfg)
+  true = ED.true_heightfield(hf, a, b, 0.5, cfg, sub=8)
+  assert float(obs.counts.min()) > 100
+  np.testing.assert_allclose(np.asarray(obs.heights), np.asarray(true), atol=3e-3)

@@ -165,10 +165,10 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
     train_classifiers(cfg, tmp_path)
   cfg.models = "linear"
   cfg.train.label = "fall"                  # falls only: needs a collected dataset's outcomes
-  with pytest.raises(ValueError, match="train.label='fall' / target='cost' need data.source='dataset'"):
+  with pytest.raises(ValueError, match="train.label='fall' / target='cost' / heights='observed' need data.source='dataset'"):
     train_classifiers(cfg, tmp_path)
   cfg.train.label, cfg.train.loss, cfg.train.target = "failure", "mse", "energy"   # efforts: a dataset's too
-  with pytest.raises(ValueError, match="train.label='failure' / target='energy' need data.source='dataset'"):
+  with pytest.raises(ValueError, match="train.label='failure' / target='energy' / heights='observed' need data.source='dataset'"):
     train_classifiers(cfg, tmp_path)
 
 

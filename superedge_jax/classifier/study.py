@@ -48,6 +48,7 @@ def validate_config(config):
   train_config(config, "cnn")
   label_of(config)
   target_of(config)
+  heights_of(config)
   return config
 
 
@@ -64,14 +65,16 @@ def train_config(config, model: str) -> TRN.TrainConfig:
 def load_data(config):
   d = config.data
   if d.source == "synthetic":
-    if label_of(config) != "failure" or target_of(config) != "cost":
-      raise ValueError(f"config.train.label={label_of(config)!r} / target={target_of(config)!r} need "
-                       f"data.source='dataset' (the synthetic set has no rollout outcomes or efforts)")
+    if label_of(config) != "failure" or target_of(config) != "cost" or heights_of(config) != "observed":
+      raise ValueError(f"config.train.label={label_of(config)!r} / target={target_of(config)!r} / "
+                       f"heights={heights_of(config)!r} need data.source='dataset' (the synthetic set has no "
+                       f"rollout outcomes, efforts or true heights)")
     kw = dict(grid=int(d.grid), max_lookahead=int(d.max_lookahead))
     k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
     return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
-  label, target = label_of(config), target_of(config)
-  return DS.load_labelled(d.train_path, label, target), DS.load_labelled(d.test_path, label, target)
+  label, target, heights = label_of(config), target_of(config), heights_of(config)
+  return (DS.load_labelled(d.train_path, label, target, heights),
+          DS.load_labelled(d.test_path, label, target, heights))
 
 
 def label_of(config) -> str:
@@ -80,6 +83,15 @@ def label_of(config) -> str:
   if label not in DS.LABELS:
     raise ValueError(f"config.train.label must be one of {DS.LABELS}, got {label!r}")
   return label
+
+
+def heights_of(config) -> str:
+  """``config.train.heights`` (default "observed": binned from the robot's point memory;
+  "true": the terrain's own heights over the same cells, the privileged ceiling)."""
+  heights = config.train.get("heights", "observed")
+  if heights not in DS.HEIGHTS:
+    raise ValueError(f"config.train.heights must be one of {DS.HEIGHTS}, got {heights!r}")
+  return heights
 
 
 def target_of(config) -> str:

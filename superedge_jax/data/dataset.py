@@ -26,6 +26,10 @@ LABELS = ("failure", "fall")
 # mechanical energy spent in the corridor per metre of edge, J/m; "tracking" = the mean
 # speed-tracking error there, m/s (the dataset fields of those names)
 TARGETS = ("cost", "energy", "tracking")
+# which heights a classifier reads: "observed" = binned from the robot's point memory (the
+# ``heights`` and ``counts`` fields); "true" = the terrain itself over the same cells
+# (``heights_true``, privileged: every cell known, counts 1 everywhere)
+HEIGHTS = ("observed", "true")
 
 
 def write_json(path, obj, default=None) -> None:
@@ -101,20 +105,26 @@ def _batch(parts) -> EdgeBatch:
   return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
 
 
-def load_labelled(path, label: str = "failure", target: str = "cost") -> EdgeBatch:
-  """``load_examples`` with the labels of ``label`` (see ``LABELS``) and the regression target
-  ``target`` in the ``cost`` field (see ``TARGETS``): "fall" keeps a positive only where its
-  rollout ended in a fall, the same labels a collection with ``edges.stuck_cost=0`` writes,
-  so one dataset serves both."""
+def load_labelled(path, label: str = "failure", target: str = "cost", heights: str = "observed") -> EdgeBatch:
+  """``load_examples`` with the labels of ``label`` (see ``LABELS``), the regression target
+  ``target`` in the ``cost`` field (see ``TARGETS``) and the heights ``heights`` (see
+  ``HEIGHTS``): "fall" keeps a positive only where its rollout ended in a fall, the same
+  labels a collection with ``edges.stuck_cost=0`` writes, so one dataset serves both;
+  "true" puts the terrain's own heights in ``heights`` and 1 in every cell of ``counts``."""
   if label not in LABELS:
     raise ValueError(f"label {label!r} unknown; known: {LABELS}")
   if target not in TARGETS:
     raise ValueError(f"target {target!r} unknown; known: {TARGETS}")
-  if label == "failure" and target == "cost":
+  if heights not in HEIGHTS:
+    raise ValueError(f"heights {heights!r} unknown; known: {HEIGHTS}")
+  if label == "failure" and target == "cost" and heights == "observed":
     return load_examples(path)
   _, parts = _load_all(path)
   b = _batch(parts)
   need = {"outcome": "label='fall'"} if label == "fall" else {}
+  if heights == "true":
+    need["heights_true"] = ("heights='true' (re-collect the dataset with experiments.collect, which stores "
+                            "the terrain's own heights of every edge)")
   if target != "cost":
     need[target] = (f"target={target!r} (re-collect the dataset with experiments.collect, which "
                     f"stores the energy and tracking fields)")
@@ -126,6 +136,9 @@ def load_labelled(path, label: str = "failure", target: str = "cost") -> EdgeBat
     b = b._replace(label=(b.label * fell).astype(b.label.dtype))
   if target != "cost":
     b = b._replace(cost=np.concatenate([p[target] for p in parts]).astype(b.cost.dtype))
+  if heights == "true":
+    true = np.concatenate([p["heights_true"] for p in parts]).astype(b.heights.dtype)
+    b = b._replace(heights=true, counts=np.ones_like(b.counts))
   return b
 
 

@@ -28,6 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from superedge_jax.sim.terrain.heightfield import HeightField, height_at
+
 FRAMES = ("world", "edge")
 
 
@@ -98,6 +100,27 @@ def edge_heightfield(points, valid, a, b, ref_z, cfg: EdgeConfig) -> EdgeField:
   cnt = jax.ops.segment_sum(inside.astype(jnp.float32), seg, num_segments=g * g + 1)[:-1]
   mean = jnp.where(cnt > 0, sums / jnp.maximum(cnt, 1.0), cfg.fill)
   return EdgeField(mean.reshape(g, g), cnt.reshape(g, g), jnp.sum(inside).astype(jnp.int32))
+
+
+def true_heightfield(hf: HeightField, a, b, ref_z, cfg: EdgeConfig, sub: int = 4) -> jax.Array:
+  """The ground truth over one edge's region: the terrain's own surface (MuJoCo's triangulated
+  height field ``hf``), averaged over ``sub x sub`` points per cell, relative to ``ref_z``, on
+  the same G x G grid and in the same frame as :func:`edge_heightfield` (row = region y, col =
+  region x). Every cell is known: no fill, no counts."""
+  g, r = int(cfg.grid), cfg.half_side
+  step = 2 * r / g
+  # sub-sample offsets of the cells, in the region frame: centres of a sub x sub grid per cell
+  u = -r + step * (jnp.arange(g * sub, dtype=jnp.float32) + 0.5) / sub
+  ux, uy = jnp.meshgrid(u, u)  # (g*sub, g*sub): x along columns, y along rows
+  d = jnp.stack([ux.ravel(), uy.ravel()], axis=1)
+  if cfg.frame == "edge":  # the inverse of region_coords' rotation
+    e = b - a
+    th = jnp.arctan2(e[1], e[0])
+    c, s = jnp.cos(th), jnp.sin(th)
+    d = jnp.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], axis=1)
+  xy = 0.5 * (a + b) + d
+  z = jax.vmap(lambda x, y: height_at(hf, x, y))(xy[:, 0], xy[:, 1]) - ref_z
+  return z.reshape(g, sub, g, sub).mean(axis=(1, 3))
 
 
 def segment_distance(p, a, b):

@@ -182,6 +182,7 @@ def chunk_examples(col: Collector, edges: RO.EdgeRecord, lab: dict, rolls: RO.Ro
   comp = lab["component"][keep]
   out = {
       "heights": flat["heights"][keep].reshape(-1, g, g), "counts": flat["counts"][keep].reshape(-1, g, g),
+      "heights_true": flat["heights_true"][keep].reshape(-1, g, g),
       "label": lab["label"][keep].astype(np.float32), "cost": lab["cost"][keep].astype(np.float32),
       "energy": lab["energy"][keep].astype(np.float32), "tracking": lab["tracking"][keep].astype(np.float32),
       "lookahead": flat["lookahead"][keep].astype(np.int32), "distance": flat["distance"][keep].astype(np.float32),

@@ -78,6 +78,7 @@ class EdgeRecord(NamedTuple):
   lookahead: jax.Array
   valid: jax.Array
   evaluations: jax.Array  # edges the planner evaluated at this replan (0 for the naive planner)
+  heights_true: jax.Array  # (G, G) the terrain itself over the edge's region, same grid and reference
 
 
 class Sample(NamedTuple):
@@ -217,11 +218,13 @@ class RolloutEnv:
     ref_z = s.data.qpos[2]
     fields = jax.vmap(lambda aa, bb: ED.edge_heightfield(s.memory.points, s.memory.valid, aa, bb, ref_z, e_cfg))(a, b)
     dist_k = jax.vmap(lambda aa, bb: ED.segment_distance(xy[None], aa, bb)[0])(a, b)
+    hf = self.terrain_of(s)
+    true = jax.vmap(lambda aa, bb: ED.true_heightfield(hf, aa, bb, ref_z, e_cfg))(a, b)
     rec = EdgeRecord(
         heights=fields.heights.astype(jnp.float16), counts=fields.counts.astype(jnp.float16), a=a, b=b,
         edge_id=p.edges[:K], n_points=fields.n_points, distance=dist_k, t_plan=jnp.broadcast_to(s.time, (K,)),
         rid=jnp.broadcast_to(s.rid, (K,)), lookahead=jnp.arange(K, dtype=jnp.int32), valid=ok,
-        evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)))
+        evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)), heights_true=true.astype(jnp.float16))
     return s.replace(path_xy=path_xy, path_valid=valid & p.found), rec
 
   def control_step(self, s: EnvState) -> EnvState:
