@@ -8,6 +8,7 @@ from typing import Dict
 import jax.numpy as jnp
 import numpy as np
 
+from superedge_jax.classifier import calibration as CAL
 from superedge_jax.classifier import metrics as MT
 from superedge_jax.classifier import models as MD
 
@@ -104,3 +105,17 @@ def regression_metrics(target, pred) -> Dict:
           "r2": 1.0 - float(np.sum(err ** 2)) / sst if sst > 0 else None,
           "spearman": None if const else float(np.corrcoef(ry, rp)[0, 1]),
           "target_mean": float(y.mean())}
+
+
+def calibration_metrics(labels, probs, raw_probs=None, n_bins: int = CAL.N_BINS) -> Dict:
+  """Expected calibration error of ``probs`` (and of ``raw_probs``, before calibration) and
+  the reliability curve of ``probs`` (per bin: mean probability, share of positives, count)."""
+  y = np.asarray(labels, np.float32)
+  r = CAL.reliability(y, np.asarray(probs, np.float32), n_bins)
+  out = {"ece": float(CAL.expected_calibration_error(y, np.asarray(probs, np.float32), n_bins)),
+         "bins": n_bins, "confidence": np.asarray(r.confidence).tolist(),
+         "frequency": np.asarray(r.frequency).tolist(), "count": np.asarray(r.count).astype(int).tolist()}
+  if raw_probs is not None:
+    out["ece_raw"] = float(CAL.expected_calibration_error(y, np.asarray(raw_probs, np.float32), n_bins))
+  return out
+

@@ -85,3 +85,21 @@ def auc_vs_distance(results: Dict[str, Dict], path):
   ax.set_xlabel("robot-to-edge distance at plan time"); ax.set_ylabel("ROC AUC")
   ax.legend(fontsize=7); ax.grid(alpha=0.3)
   fig.tight_layout(); fig.savefig(path, dpi=120); plt.close(fig)
+
+
+def reliability_figure(labels, probs: Dict[str, np.ndarray], path, n_bins: int = 15):
+  """Reliability diagram: per equal-width probability bin, the share of positives against the
+  mean predicted probability (marker size: examples in the bin), with each model's ECE."""
+  from superedge_jax.classifier import calibration as CAL
+  fig, ax = plt.subplots(figsize=(5, 4.5))
+  for name, p in probs.items():
+    r = CAL.reliability(labels, p, n_bins)
+    cnt = np.asarray(r.count)
+    m = cnt > 0
+    ece = float(CAL.expected_calibration_error(labels, p, n_bins))
+    ax.plot(np.asarray(r.confidence)[m], np.asarray(r.frequency)[m], "-o", ms=3, label=f"{name} (ECE {ece:.3f})")
+  ax.plot([0, 1], [0, 1], "k--", lw=0.8, label="perfectly calibrated")
+  ax.set_xlabel("predicted probability"); ax.set_ylabel("share of failures")
+  ax.set_xlim(0, 1); ax.set_ylim(0, 1); ax.set_title("Reliability (test set)")
+  ax.legend(fontsize=7); ax.grid(alpha=0.3)
+  fig.tight_layout(); fig.savefig(path, dpi=120); plt.close(fig)

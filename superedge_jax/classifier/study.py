@@ -128,13 +128,16 @@ def train_classifiers(config, workdir, log=print) -> dict:
         continue
     res = TRN.fit(cfg, train, log=None)
     extra = {"grid": grid}
+    if res.calibration is not None:
+      extra["calibration"] = res.calibration
     if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
       y = np.asarray(train.cost, np.float64)
       extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
                                                                for q in (10, 50, 90)})
     TRN.save_classifier(workdir / "checkpoints" / name, res.params, cfg, extra)
     out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
-                 "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history}
+                 "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history,
+                 "calibration": res.calibration}
     tmp = done.with_suffix(".tmp")
     tmp.write_text(json.dumps({"key": key, "result": out[name]}, default=str))
     tmp.replace(done)
@@ -154,12 +157,17 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   out.mkdir(parents=True, exist_ok=True)
   train, test = load_data(config)
   scores, results = {}, {}
+  calibrated = {}
   for name in models_of(config):
     predict, cfg, _ = TRN.load_classifier(workdir / "checkpoints" / name)
     s = np.asarray(predict(jax.tree.map(np.asarray, test)))
     thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
     scores[name] = s
     results[name] = EV.grouped_metrics(test, s, thr)
+    if cfg.loss == "bce":  # the probabilities as the planner reads them, and before calibration
+      raw = np.asarray(TRN.load_classifier(workdir / "checkpoints" / name, calibrated=False)[0](test))
+      results[name]["calibration"] = EV.calibration_metrics(test.label, s, raw)
+      calibrated[name] = s
     if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
       results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
   var = EV.variance_baseline(train, test)
@@ -175,6 +183,8 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]
+    if "calibration" in v:
+      summary["models"][k].update(ece=v["calibration"]["ece"], ece_raw=v["calibration"]["ece_raw"])
   DS.write_json(out / "metrics.json", {"summary": summary, "details": results})
   figs = out / "figures"
   figs.mkdir(parents=True, exist_ok=True)
@@ -183,6 +193,8 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   plots.gallery(test, figs / "gallery.png")
   plots.auc_vs_lookahead(results, figs / "auc_vs_lookahead.png")
   plots.auc_vs_distance(results, figs / "auc_vs_distance.png")
+  if calibrated:
+    plots.reliability_figure(y, calibrated, figs / "reliability.png")
   for k, v in summary["models"].items():
     log(f"{k:9s} AUC {v['auc']:.3f}  AP {v['ap']:.3f}  (naive AUC 0.500, AP {summary['naive_ap']:.3f})")
   return summary

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from superedge_jax.classifier import calibration as CAL
 from superedge_jax.classifier import models as MD
 from superedge_jax.data.batch import EdgeBatch
 
@@ -90,13 +91,15 @@ class TrainState(NamedTuple):
 
 
 class TrainResult(NamedTuple):
-  """A trained model's parameters, per-epoch history, best epoch and throughput."""
+  """A trained model's parameters, per-epoch history, best epoch and throughput, and (for a
+  classifier) the calibration chosen on the validation split (``calibration.choose``)."""
   params: Any
   history: list
   best_epoch: int
   examples_per_s: float
   train_time_s: float
   num_params: int
+  calibration: Optional[dict] = None
 
 
 def split(key, n: int, val_fraction: float):
@@ -250,7 +253,11 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
       if bad >= cfg.patience:
         break
   rate = seen / t_train if t_train > 0 else float("nan")
-  return TrainResult(best_params, history, best_epoch, rate, t_train, MD.param_count(best_params))
+  calib = None
+  if cfg.loss == "bce":  # Platt scaling of the best model's logits, fitted on the validation split
+    val_logits = predict_outputs(model, best_params, x[va], aux[va])
+    calib = CAL.choose(val_logits, np.asarray(data.label)[va])
+  return TrainResult(best_params, history, best_epoch, rate, t_train, MD.param_count(best_params), calib)
 
 
 # ---------------------------------------------------------------------------------------
@@ -286,8 +293,11 @@ def config_from_dict(d: dict) -> TrainConfig:
   return TrainConfig(**d).validate()
 
 
-def load_classifier(path):
-  """(predict, cfg, params): ``predict(batch: EdgeBatch) -> probability`` (bce) or cost (mse)."""
+def load_classifier(path, calibrated: bool = True):
+  """(predict, cfg, params): ``predict(batch: EdgeBatch) -> probability`` (bce) or cost (mse).
+  A classifier's probability is calibrated with the Platt scaling its training chose
+  (``extra.calibration`` of its config; a checkpoint without one, or ``calibrated=False``,
+  gives the raw sigmoid of the logits)."""
   import orbax.checkpoint as ocp
   path = Path(path).absolute()
   meta_file = path / CONFIG_FILE
@@ -312,10 +322,13 @@ def load_classifier(path):
   except Exception as e:  # orbax raises several types for damaged files
     raise ValueError(f"classifier parameters {ckpt} could not be restored: {e}") from e
 
+  cal = meta.get("extra", {}).get("calibration") if calibrated else None
+  platt = CAL.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"])) if cal else CAL.IDENTITY
+
   @jax.jit
   def predict(batch):
     x, aux = make_inputs(batch, cfg.spec)
     out = model.apply({"params": params}, x, aux)
-    return jax.nn.sigmoid(out) if cfg.loss == "bce" else out * cfg.spec.cost_scale
+    return CAL.apply(out, platt) if cfg.loss == "bce" else out * cfg.spec.cost_scale
 
   return predict, cfg, params

@@ -25,12 +25,18 @@ def _dataset_section(name, s, rollouts):
 
 def _study_section(name, r):
   lines = [f"### Study `{name}`: {r['n_test']} test examples, positive fraction {_fmt(r['positive_fraction'])}", "",
-           "| model | AUC | AP | accuracy | precision | recall |", "| --- | ---: | ---: | ---: | ---: | ---: |",
-           f"| naive (constant) | 0.500 | {_fmt(r['naive_ap'])} | - | - | - |"]
+           "| model | AUC | AP | accuracy | precision | recall | ECE (before calibration) |",
+           "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+           f"| naive (constant) | 0.500 | {_fmt(r['naive_ap'])} | - | - | - | - |"]
   for m, v in r["models"].items():
+    ece = f"{_fmt(v['ece'])} ({_fmt(v['ece_raw'])})" if "ece" in v else "-"
     lines.append(f"| {m} | {_fmt(v['auc'])} | {_fmt(v['ap'])} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | "
-                 f"{_fmt(v['recall'])} |")
+                 f"{_fmt(v['recall'])} | {ece} |")
   fig = f"studies/{name}/figures"
+  if any("ece" in v for v in r["models"].values()):
+    lines += ["", "Calibration: expected calibration error over 15 equal-width bins of the probability the "
+              "planner reads (Platt scaling fitted on the validation split where it lowered the error there):",
+              "", f"![reliability]({fig}/reliability.png)"]
   lines += ["", f"![ROC and PR curves]({fig}/roc_pr.png)", "",
             "Look-ahead analysis (how well far, partly observed edges are judged):", "",
             f"![AUC against look-ahead index]({fig}/auc_vs_lookahead.png)", ""]
