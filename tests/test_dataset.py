@@ -79,3 +79,17 @@ def test_true_heights_replace_the_observed_ones_with_every_cell_known(tmp_path):
   DS.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'heights_true' field"):
     DS.load_labelled(tmp_path / "e", heights="true")
+
+
+def test_validation_split_by_rollout_keeps_every_rollout_on_one_side():
+  from superedge_jax.classifier import train as TRN
+  groups = np.repeat(np.arange(40), np.arange(1, 41))  # 40 rollouts of 1..40 edges
+  tr, va = TRN.split_groups(jax.random.key(0), groups, 0.2)
+  assert len(tr) + len(va) == len(groups) and not set(tr) & set(va)
+  assert not set(groups[tr]) & set(groups[va])  # no rollout on both sides
+  assert len(set(groups[va])) == 8  # a fifth of the rollouts
+  with pytest.raises(ValueError, match="at least 2 groups"):
+    TRN.split_groups(jax.random.key(0), np.zeros(10), 0.2)
+  a = SY.make_synthetic(jax.random.key(5), 300, grid=8)
+  res = TRN.fit(TRN.TrainConfig(model="linear", epochs=1, batch_size=32), a, groups=np.arange(300) // 10)
+  assert len(res.history) == 1

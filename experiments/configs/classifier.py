@@ -25,6 +25,7 @@ def get_config():
       "label": "failure",       # dataset source: "failure" (fell or stuck, as collected) or "fall" (falls only)
       "target": "cost",         # loss "mse" learns: "cost" (failure cost), "energy" (J/m) or "tracking" (m/s)
       "heights": "observed",    # dataset source: "observed" (the point memory) or "true" (the terrain itself)
+      "val_split": "rollout",   # validation split: "rollout" (each rollout's edges on one side) or "example"
   })
   c.spec = ml_collections.ConfigDict({
       "height_scale": 0.3, "use_counts": True, "count_scale": 8.0, "distance_scale": 5.0,

@@ -49,6 +49,7 @@ def validate_config(config):
   label_of(config)
   target_of(config)
   heights_of(config)
+  val_split_of(config)
   return config
 
 
@@ -94,6 +95,20 @@ def heights_of(config) -> str:
   return heights
 
 
+VAL_SPLITS = ("rollout", "example")
+
+
+def val_split_of(config) -> str:
+  """``config.train.val_split``: "rollout" (default: every edge of a rollout on one side of
+  the validation split, so early stopping never sees copies of a training failure) or
+  "example" (a random share of the examples). Synthetic data have no rollouts: they are
+  split by example either way."""
+  v = config.train.get("val_split", "rollout")
+  if v not in VAL_SPLITS:
+    raise ValueError(f"config.train.val_split must be one of {VAL_SPLITS}, got {v!r}")
+  return v
+
+
 def target_of(config) -> str:
   """``config.train.target``, what a regression (loss "mse") learns (default "cost": the
   failure cost as collected; "energy": J per metre of edge; "tracking": m/s)."""
@@ -119,14 +134,18 @@ def train_classifiers(config, workdir, log=print) -> dict:
   for name in models_of(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
-    key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config)}
+    key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config),
+           "heights": heights_of(config), "val_split": val_split_of(config)}
     if done.exists() and (workdir / "checkpoints" / name).exists():
       prev = json.loads(done.read_text())
       if json.loads(json.dumps(key, default=str)) == prev["key"]:
         out[name] = prev["result"]
         log(f"kept    {name:9s} (trained before on the same data and config: {done})")
         continue
-    res = TRN.fit(cfg, train, log=None)
+    groups = None
+    if config.data.source == "dataset" and val_split_of(config) == "rollout":
+      groups = DS.load_field(config.data.train_path, "rollout")
+    res = TRN.fit(cfg, train, log=None, groups=groups)
     extra = {"grid": grid}
     if res.calibration is not None:
       extra["calibration"] = res.calibration

@@ -103,9 +103,24 @@ class TrainResult(NamedTuple):
 
 
 def split(key, n: int, val_fraction: float):
+  """(train, validation) indices: a random ``val_fraction`` of the examples."""
   perm = np.asarray(jax.random.permutation(key, n))
   n_val = max(1, int(round(n * val_fraction)))
   return perm[n_val:], perm[:n_val]
+
+
+def split_groups(key, groups, val_fraction: float):
+  """(train, validation) indices with whole groups on one side (e.g. every edge of a rollout:
+  the copies of one failure that its replans label never straddle the split): a random
+  ``val_fraction`` of the groups goes to validation."""
+  groups = np.asarray(groups)
+  uniq = np.unique(groups)
+  if len(uniq) < 2:
+    raise ValueError(f"a validation split by group needs at least 2 groups, got {len(uniq)}")
+  perm = uniq[np.asarray(jax.random.permutation(key, len(uniq)))]
+  n_val = min(max(1, int(round(len(uniq) * val_fraction))), len(uniq) - 1)
+  val = np.isin(groups, perm[:n_val])
+  return np.nonzero(~val)[0], np.nonzero(val)[0]
 
 
 def take(batch: EdgeBatch, idx) -> EdgeBatch:
@@ -200,12 +215,13 @@ def predict_outputs(model, params, x, aux, batch_size: int = 4096):
   return out[:n]
 
 
-def fit(cfg: TrainConfig, data: EdgeBatch, log=None) -> TrainResult:
-  """Trains ``cfg.model`` on ``data`` with a validation split and early stopping."""
+def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None) -> TrainResult:
+  """Trains ``cfg.model`` on ``data`` with a validation split and early stopping; with
+  ``groups`` (one id per example, e.g. its rollout) the split keeps each group whole."""
   cfg.validate()
   n = int(data.label.shape[0])
   k_split, k_init, k_shuffle = jax.random.split(jax.random.key(cfg.seed), 3)
-  tr, va = split(k_split, n, cfg.val_fraction)
+  tr, va = split(k_split, n, cfg.val_fraction) if groups is None else split_groups(k_split, groups, cfg.val_fraction)
   if len(tr) < cfg.batch_size:
     raise ValueError(f"train.batch_size={cfg.batch_size} exceeds the {len(tr)} training examples")
   model = MD.make_model(cfg.model, **dict(cfg.model_kwargs))

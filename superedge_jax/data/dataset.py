@@ -142,6 +142,15 @@ def load_labelled(path, label: str = "failure", target: str = "cost", heights: s
   return b
 
 
+def load_field(path, name: str) -> np.ndarray:
+  """One per-example field of every chunk of a dataset (e.g. ``rollout``), in the order of
+  :func:`load_examples`; a chunk without it is an error naming the field."""
+  _, parts = _load_all(path)
+  if not all(name in p for p in parts):
+    raise ValueError(f"dataset {path} has chunks without the {name!r} field")
+  return np.concatenate([p[name] for p in parts])
+
+
 def _fractions(labels, groups):
   out = {}
   for g in np.unique(groups):

@@ -66,6 +66,7 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
       "label": "failure",       # positives: "failure" (fell or stuck, as collected) or "fall" (falls only)
       "target": "cost",         # loss "mse" learns: "cost" (failure cost), "energy" (J/m) or "tracking" (m/s)
       "heights": "observed",    # "observed" (the robot's point memory) or "true" (the terrain itself: the ceiling)
+      "val_split": "rollout",   # validation split: "rollout" (each rollout's edges on one side) or "example"
   })
   c.spec = ml_collections.ConfigDict({
       "height_scale": 0.3, "use_counts": True, "count_scale": 8.0, "distance_scale": 5.0, "cost_scale": 10000.0,
