@@ -24,6 +24,8 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
                                             through navigate's --cost_offset / --cost_scale defaults
   fall_labels                               trained and tested on fall-only labels (a stuck
                                             rollout's edges negative), from the same dataset
+  blame_labels                              trained and tested on blame labels (rollout.blame: each
+                                            failure once, on the edge of the plan that led there)
   privileged                                the same models trained and tested on the terrain's own
                                             heights over each edge (every cell known): the ceiling
                                             that the observation sets, on the same edges and labels
@@ -69,13 +71,14 @@ VARIANTS = {
     "energy_regression": {"train.loss": "mse", "train.target": "energy", "spec.cost_scale": ENERGY_SCALE},
     "tracking_regression": {"train.loss": "mse", "train.target": "tracking", "spec.cost_scale": TRACKING_SCALE},
     "fall_labels": {"train.label": "fall"},
-    "privileged": {"train.heights": "true"},  # the same models on the terrain itself: the observation's ceiling
+    "privileged": {"train.heights": "true"},
+    "blame_labels": {"train.label": "blame"},  # each failure once, on the edge of the plan that led there  # the same models on the terrain itself: the observation's ceiling
     "with_pits": {"collect.terrain": "train_pits"},
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
 TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels",
-                 "privileged")
+                 "privileged", "blame_labels")
 
 
 def variant_config(preset: str, name: str, root: Path, overrides=()):

@@ -65,6 +65,21 @@ def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
     DS.load_labelled(tmp_path / "e", "fall")
 
 
+def test_blame_labels_load_without_their_left_out_rows(tmp_path):
+  a = SY.make_synthetic(jax.random.key(6), 12, grid=8)
+  blame = np.array([1, 0, -1, 0, -1, 1, 0, 0, 0, 1, -1, 0], np.int8)
+  DS.save_chunk(tmp_path / "d", 0, a, blame=blame, rollout=np.arange(12) // 3)
+  b = DS.load_labelled(tmp_path / "d", "blame")
+  keep = blame >= 0
+  np.testing.assert_array_equal(b.label, (blame[keep] == 1).astype(np.float32))
+  np.testing.assert_array_equal(b.heights, np.asarray(a.heights)[keep])
+  np.testing.assert_array_equal(DS.label_rows(tmp_path / "d", "blame"), keep)
+  assert DS.label_rows(tmp_path / "d", "failure").all()
+  DS.save_chunk(tmp_path / "e", 0, a)
+  with pytest.raises(ValueError, match="without the 'blame' field"):
+    DS.load_labelled(tmp_path / "e", "blame")
+
+
 def test_true_heights_replace_the_observed_ones_with_every_cell_known(tmp_path):
   a = SY.make_synthetic(jax.random.key(3), 20, grid=8)
   true = np.asarray(jax.random.normal(jax.random.key(4), (20, 8, 8)), np.float16)

@@ -22,7 +22,7 @@ def get_config():
   c.train = ml_collections.ConfigDict({
       "epochs": 15, "batch_size": 128, "devices": 0, "learning_rate": 2e-3, "weight_decay": 1e-4,
       "loss": "bce", "pos_weight": "balanced", "patience": 5, "val_fraction": 0.2, "seed": 0,
-      "label": "failure",       # dataset source: "failure" (fell or stuck, as collected) or "fall" (falls only)
+      "label": "failure",       # dataset source: "failure" (fell or stuck, as collected), "fall" (falls only) or "blame"
       "target": "cost",         # loss "mse" learns: "cost" (failure cost), "energy" (J/m) or "tracking" (m/s)
       "heights": "observed",    # dataset source: "observed" (the point memory) or "true" (the terrain itself)
       "val_split": "rollout",   # validation split: "rollout" (each rollout's edges on one side) or "example"

@@ -79,7 +79,9 @@ def load_data(config):
 
 
 def label_of(config) -> str:
-  """``config.train.label`` (default "failure": fell or stuck, as collected; "fall": falls only)."""
+  """``config.train.label`` (default "failure": fell or stuck in the edge's corridor, as
+  collected; "fall": falls only; "blame": the failure blamed on one edge of the plan that led
+  there, ``rollout.blame``)."""
   label = config.train.get("label", "failure")
   if label not in DS.LABELS:
     raise ValueError(f"config.train.label must be one of {DS.LABELS}, got {label!r}")
@@ -144,7 +146,8 @@ def train_classifiers(config, workdir, log=print) -> dict:
         continue
     groups = None
     if config.data.source == "dataset" and val_split_of(config) == "rollout":
-      groups = DS.load_field(config.data.train_path, "rollout")
+      groups = DS.load_field(config.data.train_path, "rollout")[DS.label_rows(config.data.train_path,
+                                                                               label_of(config))]
     res = TRN.fit(cfg, train, log=None, groups=groups)
     extra = {"grid": grid}
     if res.calibration is not None:

@@ -19,8 +19,11 @@ FIELDS = EdgeBatch._fields
 RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE = 0, 1, 2, 3, 4, 5
 OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
 # what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
-# as collected); "fall" = it fell there (the paper's labels, from the ``outcome`` field)
-LABELS = ("failure", "fall")
+# as collected: a failure point in the edge's corridor after its plan); "fall" = it fell there
+# (the paper's labels, from the ``outcome`` field); "blame" = the failure of its rollout is
+# blamed on this edge of the plan that led there (``rollout.blame``; the ``blame`` field, whose
+# left-out rows, -1, are dropped)
+LABELS = ("failure", "fall", "blame")
 # what a regression model learns (the EdgeBatch's ``cost`` when loaded): "cost" = the failure
 # cost as collected (the mean sample cost in the edge's corridor); "energy" = the actuators'
 # mechanical energy spent in the corridor per metre of edge, J/m; "tracking" = the mean
@@ -122,6 +125,8 @@ def load_labelled(path, label: str = "failure", target: str = "cost", heights: s
   _, parts = _load_all(path)
   b = _batch(parts)
   need = {"outcome": "label='fall'"} if label == "fall" else {}
+  if label == "blame":
+    need["blame"] = "label='blame' (re-collect the dataset with experiments.collect, which stores it)"
   if heights == "true":
     need["heights_true"] = ("heights='true' (re-collect the dataset with experiments.collect, which stores "
                             "the terrain's own heights of every edge)")
@@ -139,7 +144,20 @@ def load_labelled(path, label: str = "failure", target: str = "cost", heights: s
   if heights == "true":
     true = np.concatenate([p["heights_true"] for p in parts]).astype(b.heights.dtype)
     b = b._replace(heights=true, counts=np.ones_like(b.counts))
+  if label == "blame":
+    blame = np.concatenate([p["blame"] for p in parts])
+    rows = blame >= 0
+    b = EdgeBatch(*[np.asarray(x)[rows] for x in b])
+    b = b._replace(label=(blame[rows] == 1).astype(b.label.dtype))
   return b
+
+
+def label_rows(path, label: str) -> np.ndarray:
+  """The rows of a dataset that ``load_labelled(path, label)`` keeps (every row but the
+  left-out ones of the blame label), to select other fields of the same examples."""
+  if label != "blame":
+    return np.ones(len(load_field(path, "label")), bool)
+  return load_field(path, "blame") >= 0
 
 
 def load_field(path, name: str) -> np.ndarray:

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 
 from superedge_jax.perception import edges as ED
 from superedge_jax.data.dataset import NONFINITE, RUNNING
+from superedge_jax.rollout import blame as BL
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
 
 
@@ -158,8 +159,9 @@ def run_chunk(env: RolloutEnv, key, block: int = 0, shard=None):
 
 def label_env(e_cfg: ED.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord) -> dict:
   """One env's edges labelled from its samples: the mean sample cost in each edge's corridor
-  after its plan time within its rollout, energy and tracking, and whether the edge is kept
-  (its rollout ended inside the chunk with a finite state, enough samples)."""
+  after its plan time within its rollout (the paper's label), the blame label
+  (``rollout.blame``), energy and tracking, and whether the edge is kept (its rollout ended
+  inside the chunk with a finite state, enough samples)."""
   flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), edges)
 
   def one(a, b, t_plan, rid):
@@ -170,7 +172,8 @@ def label_env(e_cfg: ED.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: R
   c, eff = jax.vmap(one)(flat.a, flat.b, flat.t_plan, flat.rid)
   out = rolls.outcome[flat.rid]
   keep = flat.valid & c.keep & (out != RUNNING) & (out != NONFINITE)
-  return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out,
+  blame = BL.blame_labels(edges, samples, rolls).reshape(-1)
+  return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out, "blame": blame,
           "energy": eff.energy_per_m, "tracking": eff.tracking,
           "component": rolls.component[flat.rid], "difficulty": rolls.difficulty[flat.rid]}
 
