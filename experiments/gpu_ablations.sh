@@ -16,6 +16,9 @@
 # variant's classifiers are scored on each planner's own edges (eval_<planner>_<variant>_<model>.json):
 # does test AUC rank the models as navigation does, on the edges the planner leads over?
 # The GPU-sized forms of the CPU studies in docs/results.md (variants combine with '+'):
+#   the classifier's ceiling: the same models on the observed and on the terrain's own heights, under
+#   the paper's corridor labels and the blame labels (all four on one dataset; no navigation):
+#   VARIANTS=base,privileged,blame_labels,privileged+blame_labels MODELS=cnn,cnn_counts bash experiments/gpu_ablations.sh "$OUT"
 #   the count channel on the paper's CNN, with the voxel memory and the tilted lidar on pits:
 #   VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+counts_cnn MODELS=cnn NAV_ENVS=1024 NAV_MODEL=cnn_counts \
 #     NAV_VARIANT=pits_pitch20+voxel+counts_cnn NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
