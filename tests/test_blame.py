@@ -1,5 +1,5 @@
-"""Blame labels on hand-built rollouts: a failure counts once, for the edge it happened on,
-of the plan that led there; the paper's corridor labels blame every edge near the point."""
+"""Blame labels on hand-built rollouts: a failure counts once, for the edge it happened on;
+the paper's corridor labels blame every edge near the failure point."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -49,8 +49,9 @@ def _walk_past_and_back(fall_x=1.8):
 def test_a_fall_on_an_edge_walked_past_and_returned_to_blames_only_that_edge():
   xy, t = _walk_past_and_back()
   edges, samples, rolls = _edges([0.0]), _samples(xy, t, 10000.0), _rolls(FELL)
-  blame = np.asarray(jax.jit(BL.blame_labels)(edges, samples, rolls))
-  np.testing.assert_array_equal(blame, [[1, 0, 0]])  # A only
+  blame, weight = jax.jit(BL.blame_labels)(edges, samples, rolls)
+  np.testing.assert_array_equal(np.asarray(blame), [[1, 0, 0]])  # A only
+  np.testing.assert_array_equal(np.asarray(weight), [[1.0, 1.0, 1.0]])
   # the paper's corridor labels: the fall point at x = 1.8 lies in A's and in B's corridors
   cfg = ED.EdgeConfig(min_samples=1)
   corridor = [float(ED.edge_traversal_cost(samples.xy, samples.cost, samples.time, samples.valid,
@@ -58,23 +59,29 @@ def test_a_fall_on_an_edge_walked_past_and_returned_to_blames_only_that_edge():
   assert corridor == [1.0, 1.0, 0.0]
 
 
-def test_the_plan_that_led_there_gets_the_positive_and_earlier_plans_of_that_edge_are_left_out():
+def test_every_plan_that_led_there_holds_the_positive_and_the_failure_counts_once():
   xy, t = _walk_past_and_back()
-  blame = np.asarray(BL.blame_labels(_edges([0.0, 10.0, 19.0]), _samples(xy, t, 10000.0), _rolls(FELL)))
-  # plan at 0 s: A left out (an earlier record of the blamed edge); plan at 10 s led to the fall
-  # at 18 s: A positive; the plan at 19 s comes after the failure: negatives
-  np.testing.assert_array_equal(blame, [[-1, 0, 0], [1, 0, 0], [0, 0, 0]])
+  blame, weight = BL.blame_labels(_edges([0.0, 10.0, 19.0]), _samples(xy, t, 10000.0), _rolls(FELL))
+  # the plans at 0 s and 10 s led to the fall at 18 s on A: A positive in both, half a failure
+  # each; the plan at 19 s comes after the failure: negatives
+  np.testing.assert_array_equal(np.asarray(blame), [[1, 0, 0], [1, 0, 0], [0, 0, 0]])
+  np.testing.assert_allclose(np.asarray(weight), [[0.5, 1, 1], [0.5, 1, 1], [1, 1, 1]])
+  # the last plan decides which edge: one that routes A's slot elsewhere blames its own edge there
+  e = _edges([0.0, 10.0])
+  e = e._replace(edge_id=np.array([[10, 11, 12], [20, 11, 12]], np.int32))
+  blame, _ = BL.blame_labels(e, _samples(xy, t, 10000.0), _rolls(FELL))
+  np.testing.assert_array_equal(np.asarray(blame), [[0, 0, 0], [1, 0, 0]])
 
 
 def test_a_stuck_robot_blames_the_edge_ahead_and_a_fall_there_the_edge_under_it():
   x = np.linspace(0.05, 1.9, 40)  # stops 0.1 m before A's end: the obstacle is on B
   xy, t = np.stack([x, np.zeros_like(x)], 1), np.arange(1, 41) * 0.1
-  stuck = np.asarray(BL.blame_labels(_edges([0.0]), _samples(xy, t, 10000.0), _rolls(STUCK)))
+  stuck = np.asarray(BL.blame_labels(_edges([0.0]), _samples(xy, t, 10000.0), _rolls(STUCK))[0])
   np.testing.assert_array_equal(stuck, [[0, 1, 0]])
-  fell = np.asarray(BL.blame_labels(_edges([0.0]), _samples(xy, t, 10000.0), _rolls(FELL)))
+  fell = np.asarray(BL.blame_labels(_edges([0.0]), _samples(xy, t, 10000.0), _rolls(FELL))[0])
   np.testing.assert_array_equal(fell, [[1, 0, 0]])
   # a rollout that reached its goal has no failure: all negatives
-  ok = np.asarray(BL.blame_labels(_edges([0.0]), _samples(xy, t, 0.0), _rolls(GOAL)))
+  ok = np.asarray(BL.blame_labels(_edges([0.0]), _samples(xy, t, 0.0), _rolls(GOAL))[0])
   np.testing.assert_array_equal(ok, [[0, 0, 0]])
 
 

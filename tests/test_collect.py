@@ -88,12 +88,15 @@ def test_records_are_self_consistent(standing, standing_data):
   seen = np.asarray(edges.counts) > 0
   gap = np.abs(np.asarray(edges.heights, np.float32) - np.asarray(edges.heights_true, np.float32))[seen]
   assert seen.sum() > 50 and np.median(gap) < 0.02 and gap.max() < 0.15, (seen.sum(), np.median(gap), gap.max())
-  # blame labels: at most one positive per failed rollout, none from a rollout that did not fail
-  assert set(np.unique(ex["blame"]).tolist()) <= {-1, 0, 1}
-  blamed = ex["rollout"][ex["blame"] == 1]
-  assert len(blamed) == len(set(blamed.tolist())) and np.all(ex["outcome"][ex["blame"] == 1] == C.STUCK)
-  b_blame = DS.load_labelled(standing_data, "blame")
-  assert b_blame.label.size == int((np.concatenate([z["blame"] for z in every]) >= 0).sum())
+  # blame labels: positives only from failed rollouts, one edge each, each failure weighing 1 in all
+  assert set(np.unique(ex["blame"]).tolist()) <= {0, 1}
+  pos = ex["blame"] == 1
+  assert np.all(ex["outcome"][pos] == C.STUCK)
+  for r in np.unique(ex["rollout"][pos]):
+    mine = pos & (ex["rollout"] == r)
+    assert len(np.unique(ex["edge_id"][mine])) == 1 and ex["blame_weight"][mine].sum() <= 1 + 1e-5
+  np.testing.assert_array_equal(ex["blame_weight"][~pos], 1.0)
+  assert DS.load_labelled(standing_data, "blame").label.size == b.label.size
 
 
 def test_same_seed_same_dataset(standing, standing_data, tmp_path):

@@ -65,16 +65,16 @@ def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
     DS.load_labelled(tmp_path / "e", "fall")
 
 
-def test_blame_labels_load_without_their_left_out_rows(tmp_path):
+def test_blame_labels_load_with_their_weights(tmp_path):
   a = SY.make_synthetic(jax.random.key(6), 12, grid=8)
-  blame = np.array([1, 0, -1, 0, -1, 1, 0, 0, 0, 1, -1, 0], np.int8)
-  DS.save_chunk(tmp_path / "d", 0, a, blame=blame, rollout=np.arange(12) // 3)
+  blame = np.array([1, 0, 1, 0, 0, 1, 0, 0, 0, 1, 1, 0], np.int8)
+  w = np.where(blame == 1, 0.5, 1.0).astype(np.float32)
+  DS.save_chunk(tmp_path / "d", 0, a, blame=blame, blame_weight=w, rollout=np.arange(12) // 3)
   b = DS.load_labelled(tmp_path / "d", "blame")
-  keep = blame >= 0
-  np.testing.assert_array_equal(b.label, (blame[keep] == 1).astype(np.float32))
-  np.testing.assert_array_equal(b.heights, np.asarray(a.heights)[keep])
-  np.testing.assert_array_equal(DS.label_rows(tmp_path / "d", "blame"), keep)
-  assert DS.label_rows(tmp_path / "d", "failure").all()
+  np.testing.assert_array_equal(b.label, blame.astype(np.float32))
+  np.testing.assert_array_equal(b.heights, a.heights)
+  np.testing.assert_array_equal(DS.example_weights(tmp_path / "d", "blame"), w)
+  np.testing.assert_array_equal(DS.example_weights(tmp_path / "d", "failure"), 1.0)
   DS.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'blame' field"):
     DS.load_labelled(tmp_path / "e", "blame")

@@ -146,9 +146,9 @@ def train_classifiers(config, workdir, log=print) -> dict:
         continue
     groups = None
     if config.data.source == "dataset" and val_split_of(config) == "rollout":
-      groups = DS.load_field(config.data.train_path, "rollout")[DS.label_rows(config.data.train_path,
-                                                                               label_of(config))]
-    res = TRN.fit(cfg, train, log=None, groups=groups)
+      groups = DS.load_field(config.data.train_path, "rollout")
+    weights = DS.example_weights(config.data.train_path, label_of(config)) if config.data.source == "dataset" else None
+    res = TRN.fit(cfg, train, log=None, groups=groups, weights=weights)
     extra = {"grid": grid}
     if res.calibration is not None:
       extra["calibration"] = res.calibration

@@ -215,9 +215,10 @@ def predict_outputs(model, params, x, aux, batch_size: int = 4096):
   return out[:n]
 
 
-def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None) -> TrainResult:
+def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) -> TrainResult:
   """Trains ``cfg.model`` on ``data`` with a validation split and early stopping; with
-  ``groups`` (one id per example, e.g. its rollout) the split keeps each group whole."""
+  ``groups`` (one id per example, e.g. its rollout) the split keeps each group whole;
+  ``weights`` (one per example) multiply the loss terms (after the class balancing)."""
   cfg.validate()
   n = int(data.label.shape[0])
   k_split, k_init, k_shuffle = jax.random.split(jax.random.key(cfg.seed), 3)
@@ -228,13 +229,16 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None) -> TrainResult
   x, aux = make_inputs(data, cfg.spec)
   y = _targets(data, cfg)
   ytr = np.asarray(data.label)[tr]
-  if cfg.pos_weight == "balanced":
-    pos_w = float((ytr < 0.5).sum()) / max(float((ytr > 0.5).sum()), 1.0)
+  wtr = np.ones(len(tr)) if weights is None else np.asarray(weights, np.float64)[tr]
+  if cfg.pos_weight == "balanced":  # the (weighted) negatives over the (weighted) positives
+    pos_w = float(wtr[ytr < 0.5].sum()) / max(float(wtr[ytr > 0.5].sum()), 1e-12)
   elif cfg.pos_weight == "none":
     pos_w = 1.0
   else:
     pos_w = float(cfg.pos_weight)
   w = _example_weights(y, cfg, pos_w)
+  if weights is not None:
+    w = w * jnp.asarray(weights, jnp.float32)
   tx = make_optimizer(cfg)
   params = model.init(k_init, x[:1], aux[:1])["params"]
   state = TrainState(params, tx.init(params), jnp.int32(0))

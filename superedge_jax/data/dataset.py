@@ -21,8 +21,8 @@ OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
 # what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
 # as collected: a failure point in the edge's corridor after its plan); "fall" = it fell there
 # (the paper's labels, from the ``outcome`` field); "blame" = the failure of its rollout is
-# blamed on this edge of the plan that led there (``rollout.blame``; the ``blame`` field, whose
-# left-out rows, -1, are dropped)
+# blamed on this edge (``rollout.blame``; the ``blame`` field, with ``blame_weight`` so that
+# each failure event counts once)
 LABELS = ("failure", "fall", "blame")
 # what a regression model learns (the EdgeBatch's ``cost`` when loaded): "cost" = the failure
 # cost as collected (the mean sample cost in the edge's corridor); "energy" = the actuators'
@@ -145,19 +145,16 @@ def load_labelled(path, label: str = "failure", target: str = "cost", heights: s
     true = np.concatenate([p["heights_true"] for p in parts]).astype(b.heights.dtype)
     b = b._replace(heights=true, counts=np.ones_like(b.counts))
   if label == "blame":
-    blame = np.concatenate([p["blame"] for p in parts])
-    rows = blame >= 0
-    b = EdgeBatch(*[np.asarray(x)[rows] for x in b])
-    b = b._replace(label=(blame[rows] == 1).astype(b.label.dtype))
+    b = b._replace(label=(np.concatenate([p["blame"] for p in parts]) == 1).astype(b.label.dtype))
   return b
 
 
-def label_rows(path, label: str) -> np.ndarray:
-  """The rows of a dataset that ``load_labelled(path, label)`` keeps (every row but the
-  left-out ones of the blame label), to select other fields of the same examples."""
+def example_weights(path, label: str) -> np.ndarray:
+  """Per-example training weights of a label definition: ``blame_weight`` for "blame" (each
+  failure event counts once), 1 for the others."""
   if label != "blame":
-    return np.ones(len(load_field(path, "label")), bool)
-  return load_field(path, "blame") >= 0
+    return np.ones(len(load_field(path, "label")), np.float32)
+  return load_field(path, "blame_weight").astype(np.float32)
 
 
 def load_field(path, name: str) -> np.ndarray:

@@ -1,20 +1,21 @@
 """Labels that blame the right edge: each failure counts once, for the edge it happened on.
 
 In: one env's chunk records (``EdgeRecord`` (replans, K), ``Sample`` (S,), ``RolloutRecord``).
-Out: per edge record, ``blame`` 1 (the failure of its rollout is blamed on it), 0 (not), or
--1 (left out: an earlier plan's record of the blamed edge).
+Out: per edge record, ``blame`` (1: the failure of its rollout is blamed on this edge, 0: not)
+and ``blame_weight`` (1 / the number of the rollout's records of the blamed edge for those,
+1 for the others), so that each failure event counts once in training.
 
 The paper's corridor labels (``edges.edge_traversal_cost``) call an edge failed when a
-failure sample lies in its corridor at any time after its plan: one failure makes a positive
-of every plan's record of every edge whose corridor holds that point (replans every second
-repeat the same edges, adjacent edges share their corridors' end caps), however long ago the
-plan was. Here a failed rollout's failure is blamed on one edge of the plan that led there
-(the rollout's last plan before the failure): the look-ahead edge the robot was on when it
-fell (the one nearest the failure point), or, for a robot that got stuck, the edge it was
-trying to enter (the one holding the point ``stuck_ahead`` metres further along that plan's
-path from the robot, since the stuck rule fires in front of the obstacle). That record is the
-one positive of the failure. The records of the same edge from earlier plans of the rollout
-are left out (-1: neither positive nor negative), so the failure counts once; every other
+failure sample lies in its corridor at any time after its plan: one failure makes positives
+of every edge whose corridor holds that point (adjacent edges share their corridors' end
+caps; an edge walked past long before and returned to counts as well), and of every plan's
+record of them (replans every second repeat the same edges). Here a failed rollout's failure
+is blamed on one edge: of the rollout's last plan before the failure, the look-ahead edge the
+robot was on when it fell (the one nearest the failure point), or, for a robot that got
+stuck, the edge it was trying to enter (the one holding the point ``stuck_ahead`` metres
+further along that plan's path, since the stuck rule fires in front of the obstacle). Every
+record of that edge from the rollout's plans before the failure is a positive (the plans that
+led the robot there, seen from near and far), each weighted 1 / their number; every other
 record is a negative.
 """
 from __future__ import annotations
@@ -53,9 +54,8 @@ def blamed_index(a, b, valid, p, ahead):
   return jnp.clip(jnp.sum(valid & (s0 <= target)) - 1, 0, jnp.maximum(n_valid - 1, 0))
 
 
-def blame_labels(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord,
-                 stuck_ahead: float = STUCK_AHEAD_M) -> jax.Array:
-  """(replans, K) int32: 1 blamed, 0 not, -1 left out (see the module doc)."""
+def blame_labels(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord, stuck_ahead: float = STUCK_AHEAD_M):
+  """``(blame, blame_weight)``, each (replans, K): see the module doc."""
   n_slots = rolls.outcome.shape[0]
   failed, t_fail, xy_fail = failure_events(samples, n_slots)
   rid = edges.rid[:, 0]
@@ -68,7 +68,8 @@ def blame_labels(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord,
   k_blame = jax.vmap(blamed_index)(edges.a, edges.b, edges.valid, xy_fail[rid], ahead)
   eid_blame = jnp.take_along_axis(edges.edge_id, k_blame[:, None], axis=1)[:, 0]
   rollout_eid = jax.ops.segment_max(jnp.where(is_last, eid_blame, -1), rid, num_segments=n_slots)
-  k = jnp.arange(edges.edge_id.shape[1])
-  positive = is_last[:, None] & (k[None, :] == k_blame[:, None])
-  same_edge = before[:, None] & (edges.edge_id == rollout_eid[rid][:, None]) & (rollout_eid[rid][:, None] >= 0)
-  return jnp.where(positive, 1, jnp.where(same_edge, -1, 0)).astype(jnp.int32)
+  blamed = (before[:, None] & edges.valid & (edges.edge_id == rollout_eid[rid][:, None])
+            & (rollout_eid[rid][:, None] >= 0))
+  per_rollout = jax.ops.segment_sum(jnp.sum(blamed, axis=1).astype(jnp.float32), rid, num_segments=n_slots)
+  weight = jnp.where(blamed, 1.0 / jnp.maximum(per_rollout[rid][:, None], 1.0), 1.0)
+  return blamed.astype(jnp.int32), weight

@@ -193,6 +193,7 @@ def chunk_examples(col: Collector, edges: RO.EdgeRecord, lab: dict, rolls: RO.Ro
       "edge_a": flat["a"][keep].astype(np.float32), "edge_b": flat["b"][keep].astype(np.float32),
       "edge_id": flat["edge_id"][keep].astype(np.int32), "t_plan": flat["t_plan"][keep].astype(np.float32),
       "outcome": lab["outcome"][keep].astype(np.int32), "blame": lab["blame"][keep].astype(np.int8),
+      "blame_weight": lab["blame_weight"][keep].astype(np.float32),
   }
   return out
 

@@ -172,8 +172,9 @@ def label_env(e_cfg: ED.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: R
   c, eff = jax.vmap(one)(flat.a, flat.b, flat.t_plan, flat.rid)
   out = rolls.outcome[flat.rid]
   keep = flat.valid & c.keep & (out != RUNNING) & (out != NONFINITE)
-  blame = BL.blame_labels(edges, samples, rolls).reshape(-1)
-  return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out, "blame": blame,
+  blame, blame_w = BL.blame_labels(edges, samples, rolls)
+  return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out,
+          "blame": blame.reshape(-1), "blame_weight": blame_w.reshape(-1),
           "energy": eff.energy_per_m, "tracking": eff.tracking,
           "component": rolls.component[flat.rid], "difficulty": rolls.difficulty[flat.rid]}
 
