@@ -190,6 +190,9 @@ def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_pat
   cfg.data.update(source="dataset", train_path=str(tmp_path / "train"), test_path=str(tmp_path / "test"))
   cfg.train.update(epochs=3, batch_size=64, loss="mse", target="energy", pos_weight="none")
   cfg.spec.cost_scale = 300.0
+  with pytest.raises(ValueError, match="val_split='rollout' needs the rollout of every example"):
+    train_classifiers(cfg, tmp_path / "study", log=lambda s: None)  # a hand-made dataset has no rollouts
+  cfg.train.val_split = "example"
   train_classifiers(cfg, tmp_path / "study", log=lambda s: None)
   evaluate_classifiers(cfg, tmp_path / "study", log=lambda s: None)
   reg = json.loads((tmp_path / "study" / "metrics.json").read_text())["details"]["mlp"]["regression"]

@@ -146,7 +146,11 @@ def train_classifiers(config, workdir, log=print) -> dict:
         continue
     groups = None
     if config.data.source == "dataset" and val_split_of(config) == "rollout":
-      groups = DS.load_field(config.data.train_path, "rollout")
+      try:
+        groups = DS.load_field(config.data.train_path, "rollout")
+      except ValueError as e:
+        raise ValueError(f"config.train.val_split='rollout' needs the rollout of every example ({e}); "
+                         f"use config.train.val_split='example'") from None
     weights = DS.example_weights(config.data.train_path, label_of(config)) if config.data.source == "dataset" else None
     res = TRN.fit(cfg, train, log=None, groups=groups, weights=weights)
     extra = {"grid": grid}
