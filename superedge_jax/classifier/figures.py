@@ -9,6 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from superedge_jax.classifier import calibration as CAL  # noqa: E402
 from superedge_jax.classifier import metrics as MT  # noqa: E402
 
 
@@ -90,7 +91,6 @@ def auc_vs_distance(results: Dict[str, Dict], path):
 def reliability_figure(labels, probs: Dict[str, np.ndarray], path, n_bins: int = 15):
   """Reliability diagram: per equal-width probability bin, the share of positives against the
   mean predicted probability (marker size: examples in the bin), with each model's ECE."""
-  from superedge_jax.classifier import calibration as CAL
   fig, ax = plt.subplots(figsize=(5, 4.5))
   for name, p in probs.items():
     r = CAL.reliability(labels, p, n_bins)

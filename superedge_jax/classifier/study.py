@@ -123,6 +123,21 @@ def target_of(config) -> str:
   return target
 
 
+def _split_groups_and_weights(config):
+  """The training examples' validation-split groups (their rollouts, for val_split 'rollout')
+  and loss weights (the label's, see ``dataset.example_weights``); None for synthetic data."""
+  if config.data.source != "dataset":
+    return None, None
+  groups = None
+  if val_split_of(config) == "rollout":
+    try:
+      groups = DS.load_field(config.data.train_path, "rollout")
+    except ValueError as e:
+      raise ValueError(f"config.train.val_split='rollout' needs the rollout of every example ({e}); "
+                       f"use config.train.val_split='example'") from None
+  return groups, DS.example_weights(config.data.train_path, label_of(config))
+
+
 def train_classifiers(config, workdir, log=print) -> dict:
   validate_config(config)
   workdir = Path(workdir)
@@ -133,6 +148,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
   # kept on a re-run (an interrupted study resumes with the next model)
   data_key = {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
               "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
+  groups, weights = _split_groups_and_weights(config)
   for name in models_of(config):
     cfg = train_config(config, name)
     done = workdir / "checkpoints" / f"{name}.trained.json"
@@ -144,14 +160,6 @@ def train_classifiers(config, workdir, log=print) -> dict:
         out[name] = prev["result"]
         log(f"kept    {name:9s} (trained before on the same data and config: {done})")
         continue
-    groups = None
-    if config.data.source == "dataset" and val_split_of(config) == "rollout":
-      try:
-        groups = DS.load_field(config.data.train_path, "rollout")
-      except ValueError as e:
-        raise ValueError(f"config.train.val_split='rollout' needs the rollout of every example ({e}); "
-                         f"use config.train.val_split='example'") from None
-    weights = DS.example_weights(config.data.train_path, label_of(config)) if config.data.source == "dataset" else None
     res = TRN.fit(cfg, train, log=None, groups=groups, weights=weights)
     extra = {"grid": grid}
     if res.calibration is not None:

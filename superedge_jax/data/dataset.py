@@ -159,11 +159,22 @@ def example_weights(path, label: str) -> np.ndarray:
 
 def load_field(path, name: str) -> np.ndarray:
   """One per-example field of every chunk of a dataset (e.g. ``rollout``), in the order of
-  :func:`load_examples`; a chunk without it is an error naming the field."""
-  _, parts = _load_all(path)
-  if not all(name in p for p in parts):
-    raise ValueError(f"dataset {path} has chunks without the {name!r} field")
-  return np.concatenate([p[name] for p in parts])
+  :func:`load_examples`, read alone from each chunk (not the height fields beside it); a chunk
+  without it is an error naming the field."""
+  files = chunk_paths(path)
+  if not files:
+    raise FileNotFoundError(f"dataset folder {path} holds no chunk_*.npz files")
+  out = []
+  for f in files:
+    try:
+      z = np.load(f, allow_pickle=False)
+    except Exception as e:
+      raise ValueError(f"dataset chunk {f} is unreadable or corrupt: {e}") from e
+    with z:
+      if name not in z.files:
+        raise ValueError(f"dataset {path} has chunks without the {name!r} field")
+      out.append(z[name])
+  return np.concatenate(out)
 
 
 def _fractions(labels, groups):
