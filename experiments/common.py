@@ -41,12 +41,9 @@ from superedge_jax.data.dataset import write_json  # noqa: E402,F401  (re-export
 
 
 def policy_from_flag(name: str):
-  """The locomotion policy a script's ``policy`` flag names: "zero" is a standing stand-in
-  for tests and smoke runs (never a default), "" the shipped policy, else a policy file."""
-  if name == "zero":
-    return lambda obs: 0.0 * obs[:12]
-  from superedge_jax.sim.locomotion import load_policy
-  return load_policy(name or None)[0]
+  """The locomotion policy a script's ``policy`` flag names (``sim.locomotion.policy_by_name``)."""
+  from superedge_jax.sim.locomotion import policy_by_name
+  return policy_by_name(name)
 
 
 def print_device() -> dict:

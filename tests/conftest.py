@@ -1,4 +1,15 @@
 import os
+import tempfile
 
 # headless offscreen rendering for the main job's video (mujoco reads this at import)
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# one persistent compile cache for the whole run (both xdist workers): the tests that build
+# the same collector program (the tiny preset's, under other tests' names) compile it once
+_RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID") or str(os.getpid())
+os.environ.setdefault("SUPEREDGE_JAX_CACHE", os.path.join(tempfile.gettempdir(), f"superedge_jax_tests_{_RUN}"))
+
+
+def pytest_configure(config):
+  from superedge_jax.pipeline.cache import enable_compile_cache
+  enable_compile_cache(os.environ["SUPEREDGE_JAX_CACHE"])

@@ -53,11 +53,11 @@ def readme_table_modules():
   '|'), and whether the ``superedge`` command is named there too."""
   rows = [line for line in (ROOT / "README.md").read_text().splitlines() if line.startswith("|")]
   text = "\n".join(rows)
-  mods = set(re.findall(r"python -m (experiments\.\w+)", text))
+  mods = set(re.findall(r"python -m ((?:experiments|benchmarks)\.\w+)", text))
   # a row listing several benchmarks names the later ones by their script name alone
   for row in rows:
-    if "python -m experiments.bench_" in row:
-      mods |= {f"experiments.{m}" for m in re.findall(r"`(bench_\w+)`", row)}
+    if "python -m benchmarks.bench_" in row:
+      mods |= {f"benchmarks.{m}" for m in re.findall(r"`(bench_\w+)`", row)}
   return sorted(mods)
 
 

@@ -174,7 +174,7 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
 
 def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_path):
   from experiments.configs.classifier import get_config
-  from experiments.navigate import cost_reading
+  from superedge_jax.navigation.study import cost_reading
   from superedge_jax.data import dataset as DS
   from superedge_jax.classifier.study import evaluate_classifiers, train_classifiers
   train, test = (jax.tree.map(lambda a: np.asarray(a[:n]), b) for b, n in zip(data, (600, 300)))
@@ -205,7 +205,7 @@ def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_pat
   off, scale = cost_reading(ckpt, "mse", None, None)
   assert off == extra["target_quantiles"]["q50"] and scale == extra["target_quantiles"]["q90"] - off
   assert cost_reading(ckpt, "mse", 10.0, 5.0) == (10.0, 5.0)
-  with pytest.raises(SystemExit, match="regression checkpoints"):
+  with pytest.raises(ValueError, match="regression checkpoints"):
     cost_reading(ckpt, "bce", 1.0, None)
   # a regression target needs the regression loss, and a dataset that holds it
   cfg.train.loss = "bce"

@@ -6,6 +6,8 @@ import pytest
 from scipy import stats
 
 from experiments import nav_pool
+from superedge_jax.navigation import records as REC
+from superedge_jax.navigation.pool import pool
 from superedge_jax.rollout import collect as C
 from superedge_jax.navigation import stats as NS
 
@@ -109,3 +111,45 @@ def test_pool_pairs_two_superedge_runs_across_folders(tmp_path):
     nav_pool.pool([b0], "superedge", baseline="superedge")
   with pytest.raises(ValueError, match="different settings"):  # seed 1 against seed 0: not paired
     nav_pool.pool([b0], "superedge", baseline="superedge", baseline_runs=[a1])
+
+
+def test_pool_matches_planner_names_exactly(tmp_path):
+  # superedge_w1.5 extends superedge_w1's name: its records must not be read as superedge_w1's
+  d = _run(tmp_path / "w", 0, [F, G, G], [G, G, F])
+  for f in list(d.glob("superedge.*.json")):
+    f.rename(d / f.name.replace("superedge", "superedge_w1"))
+  (d / "superedge_w1.5.0.json").write_text((d / "superedge_w1.0.json").read_text())
+  (d / "superedge_w1.5.1.json").write_text((d / "superedge_w1.0.json").read_text())
+  res = pool([d], "superedge_w1", n_boot=50)
+  assert res["summary"]["superedge_w1"]["rollouts"] == 3
+  with pytest.raises(ValueError, match="env chunks"):
+    pool([d], "superedge_w1.5")  # chunks 0 and 1 of a one-chunk run: refused, not pooled with superedge_w1's
+
+
+def test_paired_time_and_length_over_the_rollouts_both_finished():
+  rng = np.random.default_rng(5)
+  oa, ob = rng.choice([G, F, T], 40), rng.choice([G, F, S], 40)
+  ta, tb, wa, wb = (rng.uniform(5, 60, 40) for _ in range(4))
+  rec = lambda o, t, w, sl: {"outcome": o[sl].tolist(), "end_time": t[sl].tolist(), "walked": w[sl].tolist()}
+  res = REC.paired_goal_stats([rec(oa, ta, wa, slice(0, 15)), rec(oa, ta, wa, slice(15, 40))],
+                              [rec(ob, tb, wb, slice(0, 40))])
+  both = (oa == G) & (ob == G)
+  assert res["both_reached_goal"] == both.sum() > 0
+  assert res["time_to_goal_s"]["first"] == pytest.approx(ta[both].mean())
+  assert res["path_length_m"]["difference"] == pytest.approx((wb[both] - wa[both]).mean())
+  none = REC.paired_goal_stats([rec(np.full(3, F), ta, wa, slice(0, 3))], [rec(np.full(3, G), tb, wb, slice(0, 3))])
+  assert none == {"both_reached_goal": 0, "time_to_goal_s": None, "path_length_m": None}
+  with pytest.raises(ValueError, match="not paired"):
+    REC.paired_goal_stats([rec(oa, ta, wa, slice(0, 3))], [rec(ob, tb, wb, slice(0, 4))])
+
+
+def test_pool_across_classifiers_only_when_asked(tmp_path):
+  r0 = _run(tmp_path / "a", 0, [F, G], [G, G])
+  r1 = _run(tmp_path / "b", 1, [F, F], [G, F])
+  cfg = json.loads((r1 / "superedge.0.json").read_text())
+  cfg["config"]["classifier"] = "other_seed"
+  (r1 / "superedge.0.json").write_text(json.dumps(cfg))
+  with pytest.raises(ValueError, match="more than the seed and env count:"):
+    pool([r0, r1], "superedge")
+  res = pool([r0, r1], "superedge", vary=("classifier",), n_boot=50)
+  assert res["summary"]["superedge"]["fall_rate"] == pytest.approx(1 / 4)

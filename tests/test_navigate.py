@@ -96,7 +96,7 @@ def test_lazy_evaluator_in_the_collection_loop():
 
 
 def test_navigation_results_resume_per_planner(tmp_path):
-  from experiments.navigate import resumable_results
+  from superedge_jax.navigation.resume import resumable_results
   calls = []
 
   def run(name):
@@ -143,7 +143,8 @@ def test_navigation_results_resume_per_planner(tmp_path):
 
 
 def test_navigation_weight_sweep_resumes_each_planner_under_its_own_config(tmp_path):
-  from experiments.navigate import main, resumable_results
+  from experiments.navigate import main
+  from superedge_jax.navigation.resume import resumable_results
   calls = []
 
   def run(name):
@@ -160,16 +161,17 @@ def test_navigation_weight_sweep_resumes_each_planner_under_its_own_config(tmp_p
     resumable_results(["naive", "superedge_w4"], run, tmp_path, config(8.0))
   with pytest.raises(SystemExit, match="risk_weight"):
     main(["--classifier=unused", "--envs=4", "--risk_weight=4,x"])
-  with pytest.raises(ValueError, match="risk_weight"):
+  with pytest.raises(SystemExit, match="risk_weight"):
     main(["--classifier=unused", "--envs=4", "--risk_weight=-1"])
   with pytest.raises(SystemExit, match="block_threshold='0.5,y'"):
     main(["--classifier=unused", "--envs=4", "--block_threshold=0.5,y"])
-  with pytest.raises(ValueError, match="block_threshold"):
+  with pytest.raises(SystemExit, match="block_threshold"):
     main(["--classifier=unused", "--envs=4", "--risk_weight=4,20", "--block_threshold=0.5,0"])
 
 
 def test_navigation_summary_of_env_chunks_equals_one_chunk():
-  from experiments.navigate import main, summarize
+  from experiments.navigate import main
+  from superedge_jax.navigation.records import summarize
   rng = np.random.default_rng(0)
   out = rng.integers(0, len(C.OUTCOMES), 12)
   t, w = rng.uniform(1, 60, 12), rng.uniform(0, 12, 12)
@@ -238,6 +240,8 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
   with pytest.raises(SystemExit, match="one --block_threshold"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--block_threshold=0.5,0.1"])
+  with pytest.raises(SystemExit, match=r"--nav_args sets \['examples_dir'\]"):  # each variant's own: not dropped
+    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--examples_dir=ex --risk_weight=20"])
   with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
     AB.variant_config("tiny", "sparse", tmp_path)
   with pytest.raises(ValueError, match="collect.envs"):
@@ -286,7 +290,7 @@ def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_t
 
 def test_navigation_takes_a_runs_collection_settings(tmp_path):
   import json as _json
-  from experiments.navigate import run_collect_config
+  from superedge_jax.navigation.study import run_collect_config
   from superedge_jax.pipeline import presets
   c = presets.get_config("tiny")
   c.memory.policy, c.graph.num_nodes = "voxel", 77
@@ -298,16 +302,18 @@ def test_navigation_takes_a_runs_collection_settings(tmp_path):
     run_collect_config(tmp_path / "nothere.json")
   # each rollout gets the run's own --replans replan periods: 0.2 s each under the tiny preset's
   # 10 control steps (was --replans seconds, over the chunk, which make_collector refuses)
-  from experiments.navigate import collect_config, parser
-  nav = collect_config(parser().parse_args(["--classifier=x", "--envs=4", "--env_chunks=2", "--replans=3",
-                                            f"--config_from={tmp_path}", "--terrain=tiny_test"]))
+  from experiments.navigate import config_of, parser
+  from superedge_jax.navigation.study import collect_config
+  nav = collect_config(config_of(parser().parse_args(["--classifier=x", "--envs=4", "--env_chunks=2", "--replans=3",
+                                            f"--config_from={tmp_path}", "--terrain=tiny_test"])))
   assert (nav.num_envs, nav.replans_per_chunk, nav.terrain, nav.memory.policy) == (2, 3, "tiny_test", "voxel")
   assert nav.rollout_timeout_s == pytest.approx(3 * 10 * 0.02) == 3 * C.replan_period_s(cfg)
-  assert collect_config(parser().parse_args(["--classifier=x"])).rollout_timeout_s == pytest.approx(60.0)
+  assert collect_config(config_of(parser().parse_args(["--classifier=x"]))).rollout_timeout_s == pytest.approx(60.0)
 
 
 def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
-  from experiments.hazard_risk import edge_probabilities, edge_tiles, main
+  from experiments.hazard_risk import main
+  from superedge_jax.navigation.hazards import edge_probabilities, edge_tiles
   size, cell = (4.0, 4.0), 0.1
   g = GR.build_graph(size, GR.GraphConfig(num_nodes=80, k=6))
   x = -4.0 + np.arange(81) * cell
@@ -335,7 +341,7 @@ def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
 
 
 def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
-  from experiments.navigate import end_tiles, summarize
+  from superedge_jax.navigation.records import end_tiles, summarize
   from superedge_jax.sim import terrain as T
   dist = T.distribution_from_dict({"name": "two_tiles", "size": [4.0, 4.0], "cell": 0.1, "components": [
       {"family": "mixture", "weight": 1.0, "difficulty": [1.0, 1.0],
@@ -369,7 +375,8 @@ def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
 
 
 def test_approach_observation_sees_flat_ground_from_behind_the_edge():
-  from experiments.hazard_risk import approach_observation, main
+  from experiments.hazard_risk import main
+  from superedge_jax.navigation.hazards import approach_observation
   from superedge_jax.perception import lidar as LI
   from superedge_jax.sim.scene.anymal_c import STANDING_HEIGHT
   size, cell = (6.0, 6.0), 0.1
@@ -399,7 +406,7 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
 
 
 def test_corridor_and_ground_spread_against_numpy():
-  from experiments.hazard_risk import corridor_spread, ground_spread
+  from superedge_jax.navigation.hazards import corridor_spread, ground_spread
   rng = np.random.default_rng(0)
   h = rng.normal(size=(8, 8)).astype(np.float32)
   c = (rng.uniform(size=(8, 8)) < 0.6).astype(np.float32)
@@ -441,3 +448,72 @@ def test_navigation_figure_draws_every_planner(tmp_path):
   import matplotlib.image as mpimg
   img = mpimg.imread(path)
   assert img.shape[0] > 300 and img.shape[1] > 1000 and img[..., :3].std() > 0.05
+
+
+def _robots(n, points, graph, seed=0):
+  """Robots at the centre of their own fractal terrains with memories spread over 9 m (the
+  replan benchmark's scene), half of each memory masked out."""
+  from benchmarks.bench_superedge_plan import robots
+  pts, ref_z, goals = jax.jit(lambda k: robots(k, n, points, graph))(jax.random.key(seed))
+  valid = jax.random.uniform(jax.random.key(seed + 1), pts.shape[:2]) < 0.5
+  return pts, valid, ref_z, goals
+
+
+@pytest.mark.parametrize("frame", ["world", "edge"])
+def test_every_edges_field_in_one_pass_equals_each_edges_own_binning(frame):
+  from superedge_jax.planning import edge_bins as EB
+  g = GR.build_graph((10.0, 10.0), GR.GraphConfig(num_nodes=120))
+  cfg = ED.EdgeConfig(frame=frame)
+  pts, valid, ref_z, _ = _robots(2, 3000, g)
+  # points outside every region too: beyond the grid, on a region's border, exactly at a midpoint
+  mid = 0.5 * (g.nodes[g.edges[:, 0]] + g.nodes[g.edges[:, 1]])
+  extra = jnp.asarray([[30.0, 0.0, 1.0], [-12.0, -12.0, 0.0], [float(mid[0, 0]) + 1.0, float(mid[0, 1]), 0.3],
+                       [float(mid[3, 0]), float(mid[3, 1]), 0.7]], jnp.float32)
+  pts = pts.at[0, :4].set(extra)
+  valid = valid.at[0, :4].set(True)
+  bins = EB.build_edge_bins(g, cfg, cell=0.3)
+  xy = jnp.asarray([[0.3, -0.2], [-2.0, 1.5]], jnp.float32)
+  got = jax.jit(jax.vmap(lambda p, v, r, z: EB.all_edge_fields(bins, g, p, v, r, z, cfg)))(pts, valid, xy, ref_z)
+  a, b = jax.vmap(lambda r: EB.oriented_edges(g, r))(xy)
+  ref = jax.jit(jax.vmap(lambda p, v, aa, bb, z: jax.vmap(
+      lambda a1, b1: ED.edge_heightfield(p, v, a1, b1, z, cfg))(aa, bb)))(pts, valid, a, b, ref_z)
+  np.testing.assert_array_equal(got.counts, ref.counts)
+  np.testing.assert_array_equal(got.n_points, ref.n_points)
+  np.testing.assert_allclose(got.heights, ref.heights, atol=2e-6)
+  assert int(ref.n_points.min()) == 0 < int(ref.n_points.max())  # both empty and observed regions
+  with pytest.raises(ValueError, match="concrete graph"):
+    jax.jit(lambda nodes: EB.build_edge_bins(dataclasses.replace(g, nodes=nodes), cfg))(g.nodes)
+
+
+def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
+  from superedge_jax.planning import edge_bins as EB
+  g = GR.build_graph((10.0, 10.0), GR.GraphConfig(num_nodes=150))
+  ecfg = ED.EdgeConfig()
+  pts, valid, ref_z, goals = _robots(6, 4000, g, seed=2)
+  start = GR.nearest_node(g, jnp.zeros(2))
+
+  def rough(h, c, d):  # risk grows with the observed relief: a smooth stand-in for a classifier
+    top = jnp.max(jnp.where(c > 0, h, -1.0), axis=(1, 2))
+    low = jnp.min(jnp.where(c > 0, h, 1.0), axis=(1, 2))
+    return jax.nn.sigmoid(8.0 * (top - low) - 2.0)
+
+  model, bins = NV.EdgeModel(rough), EB.build_edge_bins(g, ecfg)
+
+  def plans(nav):
+    f = jax.vmap(lambda p, v, z, gl: NV.superedge_plan(g, p, v, jnp.zeros(2), z, start, gl, model, ecfg, nav,
+                                                        max_path_len=48, bins=bins))
+    return jax.jit(f)(pts, valid, ref_z, goals)
+
+  kw = {"risk_weight": 20.0, "max_rounds": 256}  # every replan runs until its path is fully judged
+  base = plans(NV.NavConfig(binning="per_edge", **kw))
+  assert int(base.rounds.max()) < 256 and bool(base.plan.found.all())
+  for nav in (NV.NavConfig(**kw), NV.NavConfig(prefetch=64, eval_batch=47, **kw)):
+    r = plans(nav)
+    np.testing.assert_array_equal(r.plan.nodes, base.plan.nodes)
+    np.testing.assert_allclose(r.plan.cost, base.plan.cost, rtol=1e-6)
+  assert int(r.rounds.max()) < int(base.rounds.max())
+  with pytest.raises(ValueError, match="binning must be one of"):
+    NV.NavConfig(binning="sometimes").validate()
+  with pytest.raises(ValueError, match="concrete graph"):  # the index is built from the graph given
+    jax.jit(lambda nodes: NV.superedge_plan(dataclasses.replace(g, nodes=nodes), pts[0], valid[0], jnp.zeros(2),
+                                            ref_z[0], start, goals[0], model, ecfg, NV.NavConfig()))(g.nodes)

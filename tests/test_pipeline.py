@@ -29,6 +29,7 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   # the test set on the training terrains (other keys): the study reuses the training
   # collector instead of compiling a second one
   c.test_terrain = c.collect.terrain
+  c.ceiling = True  # the same models on the terrain's own heights beside the observed ones
   lines = []
   m = study.run_study(c, policy=_half_falling, log=lines.append)
   run = tmp_path / "run"
@@ -45,6 +46,10 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   assert "AUC by robot-to-edge distance" in report
   assert lines[-1].startswith("superedge: report at ") and str(run / "report.md") in lines[-1]
   assert set(m["studies"]["all"]["models"]) == {"linear", "variance"}
+  priv = m["studies"]["all"]["privileged"]
+  assert set(priv["models"]) == {"linear", "variance"} and priv["n_test"] == m["studies"]["all"]["n_test"]
+  assert (run / "studies/all/privileged/checkpoints/linear").exists()
+  assert "The ceiling" in report and "| linear | " in report.split("The ceiling")[1]
   # a re-run resumes (every chunk and model is on disk) and still reports what the chunks cost
   first = m["timings"]["collection_chunks_s"]
   assert 0 < first <= m["timings"]["collection_s"]

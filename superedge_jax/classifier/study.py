@@ -214,6 +214,8 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
                         for k, v in results.items()}}
   summary["by_distance"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_distance"].items()}
                             for k, v in results.items()}
+  summary["by_lookahead"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_lookahead"].items()}
+                             for k, v in results.items()}
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]

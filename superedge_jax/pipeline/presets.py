@@ -60,6 +60,7 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.test_chunks = 1
   c.studies = "all"             # "796:400,all": train/test subsets drawn from the data, "all" = everything
   c.models = "cnn,one_conv,mlp,linear"
+  c.ceiling = False             # also train the models on the terrain's own heights (the privileged ceiling)
   c.train = ml_collections.ConfigDict({
       "epochs": 15, "batch_size": 128, "devices": 0, "learning_rate": 2e-3, "weight_decay": 1e-4,
       "loss": "bce", "pos_weight": "balanced", "patience": 5, "val_fraction": 0.2, "seed": 0,

@@ -49,12 +49,31 @@ def _study_section(name, r):
               "| test examples | " + " | ".join(str(first[b]["n"]) for b in bins) + " |"]
     lines += [f"| {m} | " + " | ".join(_fmt(v[b]["auc"]) for b in bins) + " |" for m, v in per.items()]
     lines += ["", f"![AUC against distance]({fig}/auc_vs_distance.png)", ""]
+  if "privileged" in r:
+    lines += _ceiling_section(r)
   if "train" in r:
     lines += ["| model | parameters | training examples/s | training time (s) |", "| --- | ---: | ---: | ---: |"]
     lines += [f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} |"
               for m, v in r["train"].items()]
   lines += ["", f"Examples: ![gallery]({fig}/gallery.png)", ""]
   return lines
+
+
+def _ceiling_section(r):
+  """Observed against privileged (the terrain's own heights) on the same test edges and labels."""
+  obs, priv = r, r["privileged"]
+  looks = sorted({b for v in obs.get("by_lookahead", {}).values() for b in v}, key=int)
+  lines = ["The ceiling: the same models, edges and labels with the terrain's own heights over each edge "
+           "(`ceiling=True`); observed / privileged AUC, overall and by look-ahead index:", "",
+           "| model | overall | " + " | ".join(f"look-ahead {b}" for b in looks) + " |",
+           "| --- | ---: |" + " ---: |" * len(looks)]
+  for m in obs["models"]:
+    if m not in priv["models"]:
+      continue
+    cells = [f"{_fmt(obs['by_lookahead'].get(m, {}).get(b, {}).get('auc'))} / "
+             f"{_fmt(priv['by_lookahead'].get(m, {}).get(b, {}).get('auc'))}" for b in looks]
+    lines.append(f"| {m} | {_fmt(obs['models'][m]['auc'])} / {_fmt(priv['models'][m]['auc'])} | " + " | ".join(cells) + " |")
+  return lines + [""]
 
 
 def write_report(run: Path, metrics: dict) -> Path:

@@ -74,6 +74,11 @@ def validate(c):
     raise ValueError(f"config.test_terrain {c.test_terrain!r} has another size/cell than {c.collect.terrain!r}")
   ccfg = C.config_from_dict(c).validate(dist.cell)
   parse_studies(c.studies)
+  if not isinstance(c.ceiling, bool):
+    raise ValueError(f"config.ceiling must be True or False, got {c.ceiling!r}")
+  if c.ceiling and c.train.heights != "observed":
+    raise ValueError(f"config.ceiling=True compares the observed heights with the terrain's own; it needs "
+                     f"train.heights='observed', got {c.train.heights!r}")
   from superedge_jax.classifier import study as CS
   CS.validate_config(classifier_config(c, "-", "-", "-"))  # models and training sections; no data paths yet
   return ccfg
@@ -201,6 +206,11 @@ def run_study(c, policy=None, log=print) -> dict:
     results[name] = CS.evaluate_classifiers(cc, sd, log=log)
     results[name]["train"] = {k: {"examples_per_s": v["examples_per_s"], "train_time_s": v["train_time_s"],
                                   "num_params": v["num_params"]} for k, v in train_out.items()}
+    if c.ceiling:  # the same models, edges and labels on the terrain's own heights
+      pc = classifier_config(c, tr, te, sd / "privileged")
+      pc.train.heights = "true"
+      CS.train_classifiers(pc, sd / "privileged", log=log)
+      results[name]["privileged"] = CS.evaluate_classifiers(pc, sd / "privileged", log=log)
     timings[f"study_{name}_s"] = time.perf_counter() - t0
 
   t0 = time.perf_counter()

@@ -17,7 +17,14 @@ cost c instead (a failure cost, the energy per metre or the speed-tracking error
 Unobserved edges (fewer than ``min_points`` points in
 their region) keep their optimistic cost: the robot does not avoid what it has not seen,
 and judges the edge again at the next replan once it has. Since every evaluated cost is at
-least the edge length, LazySP's result is the best path under these costs.
+least the edge length, LazySP's result is the best path under these costs, whichever edges
+it judged on the way (once it converges inside ``max_rounds``).
+
+Two settings change the work and not the result: ``binning="once"`` makes every edge's
+field in one pass over the memory per replan (:mod:`superedge_jax.planning.edge_bins`), so
+that a round only gathers its edges' fields and runs the classifier on them (``"per_edge"``
+bins the whole memory again for each judged edge); ``prefetch`` judges the edges nearest
+the robot in one batch before the first plan, so that fewer rounds remain.
 """
 from __future__ import annotations
 
@@ -28,8 +35,12 @@ import jax
 import jax.numpy as jnp
 
 from superedge_jax.perception import edges as ED
+from superedge_jax.planning import edge_bins as EB
 from superedge_jax.planning import planner as PL
 from superedge_jax.planning.graph import Graph
+
+
+BINNINGS = ("once", "per_edge")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +54,8 @@ class NavConfig:
   eval_batch: int = 16          # edges judged per LazySP round (the path's first unevaluated ones)
   cost_scale: float = 0.0       # 0: the model gives probabilities; > 0: a regression's cost, see above
   cost_offset: float = 0.0
+  binning: str = "once"         # "once": every edge's field in one pass per replan (edge_bins); "per_edge"
+  prefetch: int = 0             # > 0: the first round also judges this many edges nearest the robot
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
@@ -54,6 +67,10 @@ class NavConfig:
       raise ValueError(f"navigate: cost_scale >= 0 required (0: probabilities), got {self.cost_scale}")
     if int(self.eval_batch) < 1:
       raise ValueError(f"navigate: eval_batch >= 1 required; got {self.eval_batch}")
+    if self.binning not in BINNINGS:
+      raise ValueError(f"navigate: binning must be one of {BINNINGS}; got {self.binning!r}")
+    if int(self.prefetch) < 0:
+      raise ValueError(f"navigate: prefetch >= 0 required; got {self.prefetch}")
     if int(self.min_points) < 0 or int(self.max_rounds) < 1:
       raise ValueError(f"navigate: min_points >= 0 and max_rounds >= 1 required; got {self.min_points}, "
                        f"{self.max_rounds}")
@@ -74,22 +91,37 @@ def edge_costs(p, length, observed, cfg: NavConfig):
 
 
 def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, model: EdgeModel,
-                   edge_cfg: ED.EdgeConfig, cfg: NavConfig, max_path_len: int = 64) -> PL.LazyResult:
-  """One replan of one robot with the classifier as lazy edge evaluator (see module doc)."""
+                   edge_cfg: ED.EdgeConfig, cfg: NavConfig, max_path_len: int = 64, bins: EB.EdgeBins = None
+                   ) -> PL.LazyResult:
+  """One replan of one robot with the classifier as lazy edge evaluator (see module doc).
+  ``binning="once"`` reads ``bins`` (:func:`superedge_jax.planning.edge_bins.build_edge_bins`
+  of this graph and edge config), built here when not given (the graph must then be concrete)."""
+  if cfg.binning == "once":
+    bins = EB.build_edge_bins(graph, edge_cfg) if bins is None else bins  # a concrete graph's index
+    every = EB.all_edge_fields(bins, graph, points, valid, robot_xy, ref_z, edge_cfg)
+  a_all, b_all = EB.oriented_edges(graph, robot_xy)
 
   def evaluate(eids, mask):
-    a0 = graph.nodes[graph.edges[eids, 0]]
-    b0 = graph.nodes[graph.edges[eids, 1]]
-    # orient each edge away from the robot, as the collected (path-ordered) edges are
-    swap = (jnp.sum((b0 - robot_xy) ** 2, -1) < jnp.sum((a0 - robot_xy) ** 2, -1))[:, None]
-    a, b = jnp.where(swap, b0, a0), jnp.where(swap, a0, b0)
-    f = jax.vmap(lambda aa, bb: ED.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(a, b)
+    a, b = a_all[eids], b_all[eids]
+    if cfg.binning == "once":
+      f = ED.EdgeField(every.heights[eids], every.counts[eids], every.n_points[eids])
+    else:
+      f = jax.vmap(lambda aa, bb: ED.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(a, b)
     dist = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
     p = model.predict(f.heights, f.counts, dist)
     return edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
 
-  return PL.lazy_plan(graph, start, goal, graph.edge_length, evaluate, max_path_len=max_path_len,
-                      max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1))
+  est, ev = None, None
+  k = min(int(cfg.prefetch), graph.num_edges)
+  if k > 0:  # the edges nearest the robot, judged in one batch before the first plan
+    d = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
+    near = jax.lax.top_k(-d, k)[1]
+    est = graph.edge_length.astype(jnp.float32).at[near].set(evaluate(near, jnp.ones((k,), bool)))
+    ev = jnp.zeros((graph.num_edges,), bool).at[near].set(True)
+  res = PL.lazy_plan(graph, start, goal, graph.edge_length, evaluate, max_path_len=max_path_len,
+                     max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1),
+                     evaluated=ev, cost_estimate=est)
+  return res._replace(evaluations=res.evaluations + k)
 
 
 def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig = NavConfig()):
@@ -97,10 +129,16 @@ def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig 
   (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
   number of edges it judged."""
   cfg = cfg.validate()
+  cache = {}  # the edge index of each graph (a concrete one: the rollout env's)
 
   def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int):
+    bins = None
+    if cfg.binning == "once":
+      if id(graph) not in cache:
+        cache[id(graph)] = (graph, EB.build_edge_bins(graph, edge_cfg))
+      bins = cache[id(graph)][1]
     res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, model, edge_cfg, cfg,
-                         max_path_len=max_path_len)
+                         max_path_len=max_path_len, bins=bins)
     return res.plan, res.evaluations
 
   return plan

@@ -106,3 +106,11 @@ def load_policy(path=None):
     return act
 
   return policy, meta
+
+
+def policy_by_name(name: str = ""):
+  """The policy a config's ``policy`` value names: "" the shipped one, "zero" a standing
+  stand-in for tests and smoke runs (never a default), anything else a policy file."""
+  if name == "zero":
+    return lambda obs: 0.0 * obs[..., :12]
+  return load_policy(name or None)[0]

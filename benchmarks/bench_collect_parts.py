@@ -1,7 +1,7 @@
 """Where the collection loop's time goes: its stages timed one by one on the same envs.
 
-  python -m experiments.bench_collect_parts --envs 8192
-  python -m experiments.bench_collect_parts --envs 4 --repeats 1      # CPU smoke
+  python -m benchmarks.bench_collect_parts --envs 8192
+  python -m benchmarks.bench_collect_parts --envs 4 --repeats 1      # CPU smoke
 
 Each step of the loop (the methods of ``Collector.env``, a ``rollout.RolloutEnv``) is jitted on its own, vmapped over one
 batch of env states (fresh rollouts, one scan in memory, one plan), timed warm and scaled

@@ -1,8 +1,8 @@
 """Physics-only MJX stepping rate of ANYmal C on a rough 201 x 201 height field.
 
-  python experiments/bench_physics.py --envs 1,16 --steps 100
-  python experiments/bench_physics.py --envs 1024,4096,8192 --steps 500 --out bench_physics.json
-  python experiments/bench_physics.py --envs 8192 --steps 500 --nan_calls 4 \
+  python benchmarks/bench_physics.py --envs 1,16 --steps 100
+  python benchmarks/bench_physics.py --envs 1024,4096,8192 --steps 500 --out bench_physics.json
+  python benchmarks/bench_physics.py --envs 8192 --steps 500 --nan_calls 4 \
       --variants "base;iterations=2,ls_iterations=2;solver=CG;body_collision=False"
 
 Each env has its own terrain (batched ``hfield_data``); the robots stand under PD at the

@@ -1,7 +1,7 @@
 """Batched A* plans per second, and lazy (LazySP) versus full edge evaluation counts.
 
-  python experiments/bench_planning.py --envs 64 --nodes 500,1000
-  python experiments/bench_planning.py --envs 4096 --nodes 500,1000,2000 --out bench_planning.json
+  python benchmarks/bench_planning.py --envs 64 --nodes 500,1000
+  python benchmarks/bench_planning.py --envs 4096 --nodes 500,1000,2000 --out bench_planning.json
 
 Each env plans from the centre node to its own random border goal. Edge costs: length times
 a per-env risk multiplier (30% of edges cost 1 + Exp(2) times their length, 5% are blocked),

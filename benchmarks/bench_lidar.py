@@ -1,7 +1,7 @@
 """Lidar ray-casting rate, and the cost of one scan of all envs against one control step.
 
-  python experiments/bench_lidar.py --envs 4,16 --azimuths 360
-  python experiments/bench_lidar.py --envs 1024,4096 --azimuths 360,1800 --out bench_lidar.json
+  python benchmarks/bench_lidar.py --envs 4,16 --azimuths 360
+  python benchmarks/bench_lidar.py --envs 1024,4096 --azimuths 360,1800 --out bench_lidar.json
 
 Every env has its own rough terrain (train distribution) and its own base pose; one scan
 is one revolution of the 16-channel lidar. The physics control step (``--substeps`` MJX
@@ -14,7 +14,7 @@ import argparse
 import jax
 import jax.numpy as jnp
 
-from experiments.bench_physics import make_batch, train_scene
+from benchmarks.bench_physics import make_batch, train_scene
 from experiments.common import device_memory_bytes, print_device, save_results, timed
 from superedge_jax.perception import lidar as LI
 from superedge_jax.sim import scene as S

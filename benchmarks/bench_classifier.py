@@ -1,6 +1,6 @@
 """Classifier training throughput (examples/s, warm epochs) for every model on synthetic data.
 
-  python -m experiments.bench_classifier --n=20000 --epochs=3 --out=bench_classifier.json
+  python -m benchmarks.bench_classifier --n=20000 --epochs=3 --out=bench_classifier.json
 """
 import argparse
 

@@ -1,7 +1,7 @@
 """Rate of the full SuperEdge collection loop against physics-only stepping of the same envs.
 
-  python -m experiments.bench_collect --envs 512,2048,8192 --replans 10
-  python -m experiments.bench_collect --envs 2 --replans 2 --azimuths 36      # CPU smoke
+  python -m benchmarks.bench_collect --envs 512,2048,8192 --replans 10
+  python -m benchmarks.bench_collect --envs 2 --replans 2 --azimuths 36      # CPU smoke
 
 Per env count: one chunk to compile, then one warm chunk (another key) timed; in the same
 run, the same envs stepped physics-only (MJX substeps under PD, no policy, lidar, memory,
@@ -16,7 +16,7 @@ import time
 
 import jax
 
-from experiments.bench_physics import make_batch
+from benchmarks.bench_physics import make_batch
 from experiments.common import device_memory_bytes, save_results, start_policy_bench, timed
 from superedge_jax.rollout import collect as C
 from superedge_jax.sim import scene as S

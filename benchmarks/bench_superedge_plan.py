@@ -1,0 +1,117 @@
+"""One SuperEdge replan of many robots (LazySP with a trained classifier on edge height
+fields from each robot's point memory) under several planner settings, against the naive
+length-cost A* of the same robots in the same run.
+
+  python -m benchmarks.bench_superedge_plan --classifier=runs/cpu_demo/studies/all/checkpoints/cnn --envs 16
+  python -m benchmarks.bench_superedge_plan --classifier=runs/gpu/studies/all/checkpoints/cnn --envs 1024,4096
+
+``--variants``: ';'-separated NavConfig settings (``key=value`` joined by commas, e.g.
+``binning=per_edge,eval_batch=16``: the paper's per-edge binning; ``prefetch=128``: the 128
+edges nearest the robot judged before the first plan). Every variant's plans are checked
+against the first one's (same nodes where both converged) and the rounds it took.
+
+Each robot stands at the terrain centre (the main job's 400-node graph over the 20 m
+square) with its own fractal terrain (``--difficulty``, default 0.5) and a full memory of ``--points``
+points spread uniformly over a 10 m radius, planning to its own border goal.
+"""
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+
+from experiments.common import print_device, save_results, timed
+from superedge_jax.perception import edges as ED
+from superedge_jax.planning import edge_bins as EB
+from superedge_jax.planning import graph as GR
+from superedge_jax.navigation import edge_model
+from superedge_jax.planning import risk as NV
+from superedge_jax.planning import planner as PL
+from superedge_jax.sim import terrain as T
+from superedge_jax.classifier import train as TRN
+
+
+def robots(key, n, points, graph, size=(10.0, 10.0), cell=0.1, difficulty=0.5):
+  shape = T.grid_shape(size, cell)
+
+  def one(k):
+    k_t, k_r, k_a, k_g = jax.random.split(k, 4)
+    hf = T.make_heightfield(T.generate("fractal", k_t, difficulty, shape, size, cell), size, cell)
+    r = 10.0 * jnp.sqrt(jax.random.uniform(k_r, (points,)))
+    a = jax.random.uniform(k_a, (points,), minval=-jnp.pi, maxval=jnp.pi)
+    x = jnp.clip(r * jnp.cos(a), -size[0], size[0])
+    y = jnp.clip(r * jnp.sin(a), -size[1], size[1])
+    pts = jnp.stack([x, y, T.height_at(hf, x, y)], -1)
+    return pts, T.height_at(hf, 0.0, 0.0) + 0.55, GR.sample_goal(k_g, graph)
+
+  return jax.vmap(one)(jax.random.split(key, n))
+
+
+def parse_variant(text: str) -> dict:
+  import dataclasses
+  fields = {f.name: f for f in dataclasses.fields(NV.NavConfig)}
+  out = {}
+  for item in [i for i in text.split(",") if i.strip()]:
+    k, _, v = item.partition("=")
+    k = k.strip()
+    if k not in fields or not v:
+      raise SystemExit(f"--variants: {item!r} is not key=value with key one of {sorted(fields)}")
+    out[k] = v if k == "binning" else type(getattr(NV.NavConfig, k))(v)
+  return out
+
+
+def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, difficulty=0.5):
+  graph = GR.build_graph((10.0, 10.0), GR.GraphConfig(num_nodes=400))
+  pts, ref_z, goals = jax.jit(lambda k: robots(k, n_envs, points, graph, difficulty=difficulty))(jax.random.key(seed))
+  valid = jnp.ones(pts.shape[:2], bool)
+  start = GR.nearest_node(graph, jnp.zeros(2))
+  model = edge_model.classifier_edge_model(predict)
+  ecfg = ED.EdgeConfig()
+  naive = jax.jit(jax.vmap(lambda g: PL.astar(graph, start, g, graph.edge_length, max_path_len=max_path_len)))
+  c_n, t_n, p_n = timed(naive, goals)
+  row = {"envs": n_envs, "points": points, "edges": int(graph.num_edges), "naive_s": t_n, "variants": []}
+  bins = EB.build_edge_bins(graph, ecfg)
+  first = None
+  for text, kw in variants:
+    nav = NV.NavConfig(**kw).validate()
+    plan = jax.jit(jax.vmap(lambda p, v, z, g: NV.superedge_plan(graph, p, v, jnp.zeros(2), z, start, g, model, ecfg,
+                                                                  nav, max_path_len=max_path_len, bins=bins)))
+    c, t, r = timed(plan, pts, valid, ref_z, goals, repeats=2)
+    done = r.rounds < nav.max_rounds
+    if first is None:
+      first = (r, done)
+    both = done & first[1]
+    same = bool(jnp.all(jnp.where(both[:, None], r.plan.nodes == first[0].plan.nodes, True)))
+    v = {"variant": text, "settings": kw, "compile_s": c, "replan_s": t, "x_naive": t / t_n,
+         "evaluations_mean": float(jnp.mean(r.evaluations)), "rounds_mean": float(jnp.mean(r.rounds)),
+         "rounds_max": int(jnp.max(r.rounds)), "converged_fraction": float(jnp.mean(done)),
+         "same_plans_as_first_where_both_converged": same, "path_cost_mean": float(jnp.mean(r.plan.cost)),
+         "found_fraction": float(jnp.mean(r.plan.found))}
+    row["variants"].append(v)
+    print(f"envs={n_envs} {text:40s}: one replan of all envs {t * 1e3:9.1f} ms ({t / t_n:6.0f}x naive "
+          f"{t_n * 1e3:.2f} ms), evaluations {v['evaluations_mean']:.1f}, rounds mean {v['rounds_mean']:.1f} "
+          f"max {v['rounds_max']} (converged {v['converged_fraction']:.0%}), same plans {same}, "
+          f"path cost {v['path_cost_mean']:.3f}", flush=True)
+  return row
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("--classifier", required=True, help="classifier checkpoint folder (train.save_classifier)")
+  ap.add_argument("--envs", default="16")
+  ap.add_argument("--variants", default="binning=per_edge,eval_batch=16;eval_batch=16;eval_batch=63;prefetch=128,eval_batch=63",
+                  help="';'-separated NavConfig settings, the first the reference (eval_batch 63: every path edge of a 64-node path)")
+  ap.add_argument("--points", type=int, default=16384)
+  ap.add_argument("--difficulty", type=float, default=0.5, help="fractal terrain difficulty (1: the roughest)")
+  ap.add_argument("--out", default=None)
+  args = ap.parse_args(argv)
+  info = print_device()
+  predict, _, _ = TRN.load_classifier(args.classifier)
+  variants = [(v.strip(), parse_variant(v)) for v in args.variants.split(";")]
+  rows = [bench(int(n), variants, predict, args.points, difficulty=args.difficulty) for n in args.envs.split(",")]
+  save_results(args.out, info, rows)
+
+
+if __name__ == "__main__":
+  main()

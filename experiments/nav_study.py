@@ -1,0 +1,39 @@
+"""The navigation confirmation in stages that each fit a short run (train, navigate, pool;
+``superedge_jax.pipeline.nav_study``): naive against SuperEdge on nav_test, pooled over seeds.
+
+  python -m experiments.nav_study --config=experiments/configs/nav_study.py:gpu --config.out=$OUT \
+      --config.time_budget_s=540                                   # the first run
+  python -m experiments.nav_study --config=experiments/configs/nav_study.py:gpu --config.out=$OUT \
+      --config.resume_from=stage --config.time_budget_s=540        # every later run
+
+Each run writes into --config.out (state.tar, study.log, and once pooled, pooled.json and
+report.md) after every finished piece; copy that folder to where the next run can read it
+(here ``stage/``) and give it as --config.resume_from: the next run, on the same machine or a
+fresh one, unpacks it and goes on; one killed mid-piece loses only that piece. The run exits 0
+when every stage is done and 3 when its time budget stopped it (run it again to go on).
+"""
+import sys
+
+from absl import logging
+from ml_collections import config_flags
+
+from experiments.common import enable_compile_cache, print_device, run_app
+from superedge_jax.pipeline import nav_study
+
+_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/nav_study.py:cpu", lock_config=True)
+
+
+def main(argv):
+  del argv
+  logging.set_verbosity(logging.WARNING)
+  enable_compile_cache(_CONFIG.value.pipeline.compile_cache)
+  print_device()
+  try:
+    done = nav_study.StagedRun(_CONFIG.value, log=lambda s: print(s, flush=True)).run()
+  except ValueError as e:
+    sys.exit(f"nav_study: error: {e}")
+  sys.exit(0 if done else 3)
+
+
+if __name__ == "__main__":
+  run_app(main)

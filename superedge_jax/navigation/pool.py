@@ -1,0 +1,118 @@
+"""Navigation runs of several seeds pooled, and two planners compared on the paired rollouts.
+
+``run_dirs``: the resume folders of navigation runs (:mod:`superedge_jax.navigation.study`)
+that differ only in ``seed`` (and ``envs``, ``env_chunks``); each holds every planner's
+per-env records (``<planner>.<env chunk>.json``). The baseline's and the planner's rollout 0
+of one env share terrain, start and goal, so the two are compared as pairs: the pooled
+summary of each, Wilson 95% intervals of the success and fall rates, the planner-to-baseline
+ratio of both rates with a paired bootstrap 95% interval over envs, exact McNemar p-values of
+the fall and success pairs, and time to goal and walked length over the rollouts both
+finished. ``baseline_runs`` takes the baseline's records from other folders, one per run
+folder and in the same order (the same seeds and settings but SuperEdge's own knobs): it
+pairs, say, two classifiers' SuperEdge runs. Where the two planners have one name, the
+baseline's summary is keyed ``<name> (baseline)``.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from superedge_jax.navigation import records as REC
+from superedge_jax.navigation import stats as NS
+from superedge_jax.navigation.study import SUPEREDGE_KEYS
+from superedge_jax.rollout import collect as C
+
+
+def load_records(run_dir, planner):
+  """The env-chunk records of one planner in one run folder, in chunk order, and their config."""
+  d = Path(run_dir)
+  by_chunk = {}
+  for f in d.glob("*.json"):  # <planner>.<chunk>.json with this planner's exact name (not one that extends it)
+    name, _, chunk = f.name[:-len(".json")].rpartition(".")
+    if name == planner and chunk.isdigit():
+      by_chunk[int(chunk)] = f
+  if not by_chunk:
+    raise FileNotFoundError(f"no records of planner {planner!r} in {d} (expected {planner}.0.json)")
+  chunks = sorted(by_chunk)
+  files = [by_chunk[c] for c in chunks]
+  saved = [json.loads(f.read_text()) for f in files]
+  if chunks != list(range(len(files))):
+    raise ValueError(f"planner {planner!r} in {d} has env chunks {chunks}, not 0..{len(files) - 1}")
+  cfgs = [s["config"] for s in saved]
+  if any(c != cfgs[0] for c in cfgs):
+    raise ValueError(f"planner {planner!r} in {d}: its env chunks were written under different configs")
+  n_chunks = cfgs[0].get("env_chunks", 1)
+  if len(files) != n_chunks:
+    raise ValueError(f"planner {planner!r} in {d} has {len(files)} of its {n_chunks} env chunks: the run is unfinished")
+  return [s["result"] for s in saved], cfgs[0]
+
+
+# what may differ between pooled runs: which rollouts they sample, not how they run
+_SAMPLE_KEYS = ("seed", "envs", "env_chunks")
+
+
+def _setting(cfg):  # what must agree between a run's planners (everything but SuperEdge's own knobs)
+  return {k: v for k, v in cfg.items() if k not in SUPEREDGE_KEYS}
+
+
+def _graph_edges(run_dir, planner) -> int:
+  """The graph's edge count from a planner's summary in a run folder (0 when it has none)."""
+  f = Path(run_dir) / f"{planner}.json"
+  return int(json.loads(f.read_text())["result"]["graph_edges"]) if f.exists() else 0
+
+
+def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_runs=None, vary=()) -> dict:
+  """Pooled, paired comparison of ``planner`` against ``baseline`` over ``run_dirs`` (the
+  baseline's records from ``baseline_runs``, one folder per run folder, where given).
+  ``vary``: settings besides the seed and env count that may differ between the runs, e.g.
+  ``("classifier",)`` to pool runs of classifiers trained with several seeds."""
+  if not run_dirs:
+    raise ValueError("pool needs at least one run folder")
+  base_dirs = list(run_dirs) if baseline_runs is None else list(baseline_runs)
+  if len(base_dirs) != len(run_dirs):
+    raise ValueError(f"{len(base_dirs)} baseline run folders for {len(run_dirs)} run folders: give one per run, "
+                     f"in the same order")
+  if baseline == planner and all(Path(b).resolve() == Path(d).resolve() for b, d in zip(base_dirs, run_dirs)):
+    raise ValueError(f"baseline and planner are both {planner!r} in the same folders: give --baseline_runs")
+  bkey = baseline if baseline != planner else f"{baseline} (baseline)"
+  recs = {bkey: [], planner: []}
+  seen, ref = {}, None
+  for d, bd in zip(run_dirs, base_dirs):
+    base_rec, base_cfg = load_records(bd, baseline)
+    plan_rec, plan_cfg = load_records(d, planner)
+    where = str(d) if bd == d else f"{bd} and {d}"
+    if _setting(base_cfg) != _setting(plan_cfg):
+      raise ValueError(f"{where}: {baseline!r} and {planner!r} ran under different settings "
+                       f"({_setting(base_cfg)} against {_setting(plan_cfg)})")
+    s = base_cfg["seed"]
+    if s in seen:
+      raise ValueError(f"{d} and {seen[s]} are both seed {s}: their rollouts are the same ones, pooled twice")
+    seen[s] = d
+    other = {k: v for k, v in plan_cfg.items() if k not in _SAMPLE_KEYS + tuple(vary)}
+    if ref is None:
+      ref = (d, other)
+    elif other != ref[1]:
+      raise ValueError(f"{d} differs from {ref[0]} in more than the seed and env count"
+                       f"{' and ' + ', '.join(vary) if vary else ''}: {other} against {ref[1]}")
+    recs[bkey] += base_rec
+    recs[planner] += plan_rec
+  out = {k: np.concatenate([np.asarray(r["outcome"], np.int32) for r in v]) for k, v in recs.items()}
+  if out[bkey].size != out[planner].size:
+    raise ValueError(f"{baseline!r} has {out[bkey].size} rollouts and {planner!r} {out[planner].size}: not paired")
+  res = {"runs": [str(d) for d in run_dirs], "baseline_runs": [str(d) for d in base_dirs], "seeds": sorted(seen),
+         "baseline": bkey, "planner": planner, "setting": ref[1], "summary": {}}
+  edges = {bkey: _graph_edges(base_dirs[0], baseline), planner: _graph_edges(run_dirs[0], planner)}
+  for k, v in recs.items():
+    sm = REC.summarize(v, edges[k])
+    n = int(out[k].size)
+    sm["success_interval"] = NS.wilson_interval(int((out[k] == C.GOAL).sum()), n)
+    sm["fall_interval"] = NS.wilson_interval(int((out[k] == C.FELL).sum()), n)
+    res["summary"][k] = sm
+  for name, code in (("fall", C.FELL), ("success", C.GOAL)):
+    a, b = out[bkey] == code, out[planner] == code
+    res[f"{name}_ratio"] = NS.paired_bootstrap_ratio(a, b, seed=seed, n_boot=n_boot)
+    res[f"{name}_mcnemar"] = NS.mcnemar_exact(a, b)
+  res["paired_goal"] = REC.paired_goal_stats(recs[bkey], recs[planner])  # first: the baseline
+  return res

@@ -1,0 +1,261 @@
+"""Closed-loop navigation: the naive planner against SuperEdge planners (the trained
+classifier as lazy edge evaluator) on the same terrains, starts and goals.
+
+Every planner drives the same envs from the same keys; rollout 0 of every env is compared.
+The envs run in ``env_chunks`` jitted calls; each finished chunk, and each planner once all
+its chunks are, is written to ``resume_dir`` (see :mod:`superedge_jax.navigation.resume`),
+so that a killed run goes on inside a planner and loses at most its current chunk.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import jax
+
+from superedge_jax.classifier import train as TRN
+from superedge_jax.data import dataset as DS
+from superedge_jax.navigation import edge_model
+from superedge_jax.navigation import records as REC
+from superedge_jax.navigation.resume import resumable_results, saved_result
+from superedge_jax.planning import graph as GR
+from superedge_jax.planning import risk as NV
+from superedge_jax.rollout import collect as C
+from superedge_jax.rollout import env as RO
+
+# the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
+SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold")
+
+
+@dataclasses.dataclass(frozen=True)
+class NavigationConfig:
+  """One navigation study: which classifier, where, how many robots for how long."""
+  classifier: str                      # checkpoint folder: a fall classifier (bce) or a cost regression (mse)
+  policy: str = ""                     # locomotion policy .npz ("" = shipped; "zero": standing stand-in)
+  terrain: str = "test"
+  envs: int = 256
+  replans: int = 60                    # replan periods per rollout: the rollout budget
+  risk_weights: tuple = (4.0,)         # one SuperEdge planner per (weight, threshold) pair
+  block_thresholds: tuple = (0.5,)
+  cost_offset: float | None = None     # regression models only (default: from the training targets)
+  cost_scale: float | None = None
+  seed: int = 0
+  env_chunks: int = 1
+  resume_dir: str | None = None
+  naive_from: tuple = ()               # other resume folders to take the naive planner's results from
+  config_from: str | None = None       # a main-job run folder (or its config.json): its collection settings
+  examples_dir: str | None = None      # write each planner's labelled edges here, a dataset per planner
+
+  def validate(self) -> "NavigationConfig":
+    if self.env_chunks < 1 or self.envs % self.env_chunks:
+      raise ValueError(f"env_chunks={self.env_chunks} must be >= 1 and divide envs={self.envs}")
+    for w in self.risk_weights:  # checked before the checkpoint is read
+      for t in self.block_thresholds:
+        NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0).validate()
+    return self
+
+  def key(self) -> dict:
+    """The settings every planner's results depend on, as saved beside them (flag names)."""
+    c = {k: v for k, v in dataclasses.asdict(self).items()
+         if k not in ("resume_dir", "risk_weights", "block_thresholds", "config_from", "naive_from", "examples_dir")}
+    return c
+
+
+def planner_names(weights, thresholds) -> dict:
+  """{name: (weight, threshold)}: superedge[_w<weight>][_b<threshold>], the suffixes where swept."""
+  return {"superedge" + (f"_w{w:g}" if len(weights) > 1 else "") + (f"_b{t:g}" if len(thresholds) > 1 else ""):
+          (w, t) for w in weights for t in thresholds}
+
+
+def cost_reading(checkpoint, loss: str, offset, scale):
+  """(cost_offset, cost_scale) for NavConfig: (0, 0) for a classifier (whose values must then
+  be unset), else the given values or the defaults from the regression's training targets."""
+  if loss != "mse":
+    if offset is not None or scale is not None:
+      raise ValueError(f"cost_offset / cost_scale are for regression checkpoints; {checkpoint} is a {loss!r} "
+                       f"classifier")
+    return 0.0, 0.0
+  q = json.loads((Path(checkpoint) / TRN.CONFIG_FILE).read_text())["extra"].get("target_quantiles")
+  if q is None and (offset is None or scale is None):
+    raise ValueError(f"{checkpoint} holds no training-target quantiles (the 'target_quantiles' field of its "
+                     f"config.json 'extra'): retrain it with experiments.train_classifier, or give cost_offset "
+                     f"and cost_scale")
+  offset = q["q50"] if offset is None else offset
+  scale = q["q90"] - q["q50"] if scale is None else scale
+  if not scale > 0:
+    raise ValueError(f"cost_scale must be > 0, got {scale} (from {checkpoint}'s training targets: {q})")
+  return float(offset), float(scale)
+
+
+def run_collect_config(path) -> C.CollectConfig:
+  """The collection config of a main-job run (its ``config.json``, or the run folder), or the
+  defaults when ``path`` is None."""
+  if path is None:
+    return C.CollectConfig()
+  f = Path(path) / "config.json" if Path(path).is_dir() else Path(path)
+  if not f.exists():
+    raise FileNotFoundError(f"config_from: {f} does not exist")
+  try:
+    c = json.loads(f.read_text())
+  except json.JSONDecodeError as e:
+    raise ValueError(f"config_from: {f} is not JSON ({e})") from e
+  if "collect" not in c:
+    raise ValueError(f"config_from: {f} has no 'collect' section (not a main-job config.json)")
+  return C.config_from_dict(c)  # reads the collection sections only
+
+
+def collect_config(cfg: NavigationConfig) -> C.CollectConfig:
+  """The navigation's collection config: the ``config_from`` run's, one chunk of ``replans``
+  replan periods per env chunk, each rollout given the whole chunk (``replans`` times the
+  run's own replan period)."""
+  base = run_collect_config(cfg.config_from)
+  return dataclasses.replace(base, num_envs=cfg.envs // cfg.env_chunks, terrain=cfg.terrain,
+                             replans_per_chunk=cfg.replans, rollout_timeout_s=cfg.replans * C.replan_period_s(base))
+
+
+def plan_time(col, state) -> float:
+  """Warm wall-clock of one replan of all envs of a collector (its planner, jitted and vmapped)."""
+  g = col.graph
+
+  def one(s):
+    xy = s.data.qpos[:2]
+    p, _ = col.env.planner(g, s.memory, xy, s.data.qpos[2], GR.nearest_node(g, xy), s.goal, col.cfg.max_path_len)
+    return p.cost
+
+  f = jax.jit(jax.vmap(one))
+  jax.block_until_ready(f(state))
+  t0 = time.perf_counter()
+  jax.block_until_ready(f(state))
+  return time.perf_counter() - t0
+
+
+class NavigationRun:
+  """The planners of one study and how each piece of it is named, keyed and resumed."""
+
+  def __init__(self, cfg: NavigationConfig, policy, log=print, before_chunk=None, time_planner=True):
+    """``before_chunk(name)`` is called before each env chunk that is run (not resumed), and may
+    raise to stop the run there; ``time_planner`` false leaves the planning time out (else a
+    planner whose chunks were all resumed runs one more chunk to time it)."""
+    self.cfg, self.policy, self.log = cfg.validate(), policy, log
+    self.before_chunk, self.time_planner = before_chunk, time_planner
+    predict, tcfg, _ = TRN.load_classifier(cfg.classifier)
+    offset, scale = cost_reading(cfg.classifier, tcfg.loss, cfg.cost_offset, cfg.cost_scale)
+    self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
+    self.collect = collect_config(self.cfg)
+    model = edge_model.classifier_edge_model(predict)
+    self.planners = {"naive": {}}
+    for name, (w, t) in planner_names(cfg.risk_weights, cfg.block_thresholds).items():
+      nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset).validate()
+      self.planners[name] = {"edge_model": model, "nav": nav}
+    self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
+    self.key = jax.random.key(cfg.seed)
+
+  def planner_of(self, name):  # "<planner>" or "<planner>.<env chunk>" (names may hold dots: superedge_b0.5)
+    return name if name in self.planners else name.rsplit(".", 1)[0]
+
+  def same(self, name) -> dict:
+    """What a piece's results depend on: the collection settings, not the folder they came from."""
+    c = {**self.cfg.key(), "collect": self.collect_key}
+    planner = self.planner_of(name)
+    if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
+      for k in SUPEREDGE_KEYS:
+        c.pop(k, None)
+    else:
+      nav = self.planners[planner]["nav"]
+      c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
+    return c
+
+  def is_naive(self, name):
+    return self.planner_of(name) == "naive"
+
+  def chunks_of(self, name):  # the env chunks a record covers
+    return range(self.cfg.env_chunks) if name in self.planners else [int(name.rsplit(".", 1)[1])]
+
+  def example_file(self, planner, i):
+    return DS.chunk_file(Path(self.cfg.examples_dir) / planner, i)
+
+  def has_examples(self, name):  # a record is taken only with its examples, where they are asked for
+    return not self.cfg.examples_dir or all(self.example_file(self.planner_of(name), i).exists()
+                                            for i in self.chunks_of(name))
+
+  def adopt_examples(self, name, other) -> bool:
+    """A record taken from resume folder ``other``: copy its examples from where its own run
+    wrote them (named in its env chunk records)."""
+    for i in self.chunks_of(name):
+      dst = self.example_file(self.planner_of(name), i)
+      if dst.exists():
+        continue
+      part = other / f"{self.planner_of(name)}.{i}.json"
+      if not part.exists():
+        return False
+      rec, saved = saved_result(part, part.stem)
+      src = rec.get("examples")
+      if saved != self.same(part.stem) or not src or not Path(src).exists():
+        return False
+      dst.parent.mkdir(parents=True, exist_ok=True)
+      shutil.copyfile(src, f"{dst}.tmp")
+      os.replace(f"{dst}.tmp", dst)
+      self.log(f"{name}: examples of env chunk {i} copied from {src}")
+    return True
+
+  def resumed(self, names, run) -> dict:
+    return resumable_results(names, run, self.cfg.resume_dir, self.same, self.cfg.naive_from, self.is_naive,
+                             log=self.log, complete=self.has_examples,
+                             adopt=self.adopt_examples if self.cfg.examples_dir else None)
+
+  def run_chunk(self, col, name, c, last) -> dict:
+    """Env chunk ``c`` of planner ``name``: its own keys (the same for every planner)."""
+    if self.before_chunk is not None:
+      self.before_chunk(f"{name}.{c}")
+    t0 = time.perf_counter()
+    ck = self.key if self.cfg.env_chunks == 1 else jax.random.fold_in(self.key, c)
+    edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk(ck))
+    rec = REC.chunk_record(edges, rolls, REC.end_tiles(col.dist, ck, samples))
+    if self.cfg.examples_dir:
+      C.save_labelled(col, Path(self.cfg.examples_dir) / name, c, edges, samples, rolls)
+      rec["examples"] = str(self.example_file(name, c).resolve())
+    rec["wall_s"] = time.perf_counter() - t0
+    self.log(f"{name} env chunk {c + 1}/{self.cfg.env_chunks}: {rec['wall_s']:.1f} s")
+    return rec
+
+  def run_planner(self, name) -> dict:
+    kw = self.planners[name]
+    planner = NV.superedge_planner(kw["edge_model"], self.collect.edges, kw["nav"]) if kw else RO.naive_planner
+    col = C.make_collector(self.policy, self.collect, planner=planner)
+    last = {}
+    parts = self.resumed([f"{name}.{c}" for c in range(self.cfg.env_chunks)],
+                         lambda part: self.run_chunk(col, name, int(part.rsplit(".", 1)[1]), last))
+    r = REC.summarize(list(parts.values()), col.graph.num_edges)
+    r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
+    if self.time_planner:
+      if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
+        _, _, _, last["state"] = col.run_chunk(self.key)
+      r["planning_s_per_replan_all_envs"] = plan_time(col, last["state"])
+      r["planning_envs"] = self.collect.num_envs  # the envs of one chunk: the batch the planning time is for
+    self.log(f"{name} {json.dumps(r)}")
+    return r
+
+  def run(self) -> dict:
+    """{planner: summary}, naive first; every piece resumed where it was written."""
+    return self.resumed(list(self.planners), self.run_planner)
+
+
+def navigate(cfg: NavigationConfig, policy, log=print) -> dict:
+  """{planner: summary} of one navigation study (see the module doc)."""
+  return NavigationRun(cfg, policy, log).run()
+
+
+def fall_lines(rows) -> list:
+  """One line per SuperEdge planner: its fall and success rates against the naive planner's."""
+  n, lines = rows["naive"], []
+  for name, s in rows.items():
+    if name == "naive":
+      continue
+    ratio = f"x{s['fall_rate'] / n['fall_rate']:.2f}" if n["fall_rate"] > 0 else "(naive: no falls)"
+    lines.append(f"{name}: fall rate {n['fall_rate']:.3f} -> {s['fall_rate']:.3f} {ratio}, "
+                 f"success {n['success_rate']:.2f} -> {s['success_rate']:.2f}")
+  return lines
