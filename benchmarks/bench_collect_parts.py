@@ -37,7 +37,7 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled")
   n_sub = E.EnvConfig().n_substeps  # the collector's physics substeps per control step
   keys = jax.random.split(jax.random.key(0), n_envs)
   fresh = jax.jit(jax.vmap(lambda k: env.reset(k, 0)[0]))
-  lidar = jax.jit(env.lidar_step)  # every env's scan: vmapped, or pooled (lidar.method)
+  lidar = jax.jit(env.scan_step)  # every env's scan: vmapped, or pooled (lidar.method)
   plan = jax.jit(jax.vmap(lambda s: env.plan(s)[0]))
 
   def period(s):

@@ -77,7 +77,11 @@ def main(argv=None):
     own = {k for k in vars(given) if vars(given)[k] != vars(defaults)[k]} - set(NAV_FLAGS)
     if own:
       raise SystemExit(f"--nav_args sets {sorted(own)}: the ablations set those per variant; allowed: {NAV_FLAGS}")
-    nav = {k: v for k, v in dataclasses.asdict(navigate.config_of(given)).items()
+    try:
+      given_cfg = navigate.config_of(given)
+    except ValueError as e:
+      raise SystemExit(f"--nav_args: {e}") from None
+    nav = {k: v for k, v in dataclasses.asdict(given_cfg).items()
            if k in ("terrain", "risk_weights", "block_thresholds", "cost_offset", "cost_scale", "seed", "env_chunks")}
     nav.update(envs=a.nav_envs, replans=a.nav_replans)
   rows = AB.run_ablations(a.preset, a.root, [v.strip() for v in a.variants.split(",") if v.strip()], a.set, nav,

@@ -18,7 +18,6 @@ from experiments.common import enable_compile_cache, policy_from_flag, print_dev
 from superedge_jax.navigation import figures as nav_figures
 from superedge_jax.navigation import study as NAV
 
-SUPEREDGE_KEYS = NAV.SUPEREDGE_KEYS
 
 
 def parser() -> argparse.ArgumentParser:
@@ -71,19 +70,12 @@ def written_with(out, argv) -> bool:
              if k != "naive_from" and not (k in ("cost_offset", "cost_scale") and v is None))
 
 
-def _numbers(flag, text) -> tuple:
-  try:
-    return tuple(float(v) for v in str(text).split(","))
-  except ValueError:
-    raise SystemExit(f"{flag}={text!r} must be a number or a comma list of numbers") from None
-
-
 def config_of(a) -> NAV.NavigationConfig:
   """The study's config from parsed flags (``--out`` aside)."""
   flags = {k: v for k, v in vars(a).items() if k not in ("out", "risk_weight", "block_threshold", "naive_from")}
   return NAV.NavigationConfig(**flags, naive_from=tuple(a.naive_from),
-                              risk_weights=_numbers("--risk_weight", a.risk_weight),
-                              block_thresholds=_numbers("--block_threshold", a.block_threshold))
+                              risk_weights=NAV.parse_numbers("--risk_weight", a.risk_weight),
+                              block_thresholds=NAV.parse_numbers("--block_threshold", a.block_threshold))
 
 
 def main(argv=None):

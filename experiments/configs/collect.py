@@ -1,6 +1,6 @@
 """Config for experiments/collect.py (SuperEdge data collection).
 
-The sections (collect, lidar, memory, edges, graph, tracker, fall) are the main job's, from
+The sections (collect, lidar, cameras, memory, edges, graph, tracker, fall) are the main job's, from
 ``superedge_jax.pipeline.presets.collect_sections``; the defaults here are GPU-sized. CPU smoke:
 --config.collect.num_envs=2 --config.collect.replans_per_chunk=4 --config.collect.rollout_timeout_s=4 --config.num_chunks=1.
 """

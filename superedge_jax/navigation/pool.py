@@ -98,7 +98,7 @@ def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_run
                        f"{' and ' + ', '.join(vary) if vary else ''}: {other} against {ref[1]}")
     recs[bkey] += base_rec
     recs[planner] += plan_rec
-  out = {k: np.concatenate([np.asarray(r["outcome"], np.int32) for r in v]) for k, v in recs.items()}
+  out = {k: REC.column(v, "outcome", np.int32) for k, v in recs.items()}
   if out[bkey].size != out[planner].size:
     raise ValueError(f"{baseline!r} has {out[bkey].size} rollouts and {planner!r} {out[planner].size}: not paired")
   res = {"runs": [str(d) for d in run_dirs], "baseline_runs": [str(d) for d in base_dirs], "seeds": sorted(seen),

@@ -31,6 +31,14 @@ from superedge_jax.rollout import env as RO
 SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold")
 
 
+def parse_numbers(name: str, text) -> tuple:
+  """``"20,100"`` -> ``(20.0, 100.0)``; one ValueError naming ``name`` for anything else."""
+  try:
+    return tuple(float(v) for v in str(text).split(","))
+  except ValueError:
+    raise ValueError(f"{name}={text!r} must be a number or a comma list of numbers") from None
+
+
 @dataclasses.dataclass(frozen=True)
 class NavigationConfig:
   """One navigation study: which classifier, where, how many robots for how long."""

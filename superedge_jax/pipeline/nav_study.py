@@ -81,13 +81,6 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   return c
 
 
-def _numbers(key, text) -> tuple:
-  try:
-    return tuple(float(v) for v in str(text).split(","))
-  except ValueError:
-    raise ValueError(f"config.{key}={text!r} must be a number or a comma list of numbers") from None
-
-
 def validate(c) -> dict:
   """The parsed lists of a config, or one ValueError naming the key and the allowed values."""
   stages = [s for s in str(c.stages).split(",") if s]
@@ -106,8 +99,8 @@ def validate(c) -> dict:
     raise ValueError(f"config.models={c.models!r}: each must be one of config.pipeline.models={c.pipeline.models!r}")
   if not c.out:
     raise ValueError("config.out: a folder to write the run's state into is required")
-  weights, thresholds = _numbers("nav.risk_weight", c.nav.risk_weight), _numbers("nav.block_threshold",
-                                                                                 c.nav.block_threshold)
+  weights = NAV.parse_numbers("config.nav.risk_weight", c.nav.risk_weight)
+  thresholds = NAV.parse_numbers("config.nav.block_threshold", c.nav.block_threshold)
   for s in seeds:
     _nav_config(c, "unused", s, "unused", weights, thresholds).validate()
   return {"stages": stages, "seeds": seeds, "models": models, "weights": weights, "thresholds": thresholds}
@@ -166,14 +159,19 @@ class StagedRun:
 
   def piece(self, kind, name):
     """Called before each piece: the last one is closed, the state so far written, the budget checked."""
-    if self.open is not None:
-      self.finished()
-    self.pack()
+    self.close()
     budget, spent = float(self.c.time_budget_s), time.perf_counter() - self.t0
     if budget > 0 and kind in self.last and spent + self.last[kind] > budget:
       raise OutOfTime(f"stopped before {name}: {spent:.0f} s spent, the last such piece took "
                       f"{self.last[kind]:.0f} s, budget {budget:.0f} s")
     self.open = (kind, time.perf_counter())
+
+  def close(self):
+    """The open piece (if any) finished; the state written once either way."""
+    if self.open is not None:
+      self.finished()
+    else:
+      self.pack()
 
   def finished(self):
     """The open piece is done: its duration kept for the budget, the state written."""
@@ -227,7 +225,6 @@ class StagedRun:
     (self.work / "report.md").write_text(report(pooled, self.work))
     for f in ("pooled.json", "report.md"):
       shutil.copyfile(self.work / f, self.out / f)
-    self.pack()
 
   def run(self, policy=None) -> bool:
     """Does what is left; True once every asked stage is done, False when the budget stopped it."""
@@ -247,11 +244,10 @@ class StagedRun:
               self.navigate(m, s)
         else:
           self.pool()
-    except OutOfTime as e:
-      self.pack()
+    except OutOfTime as e:  # the state was written before the piece that did not fit
       self.log(f"{e}; a run with config.resume_from={self.out} goes on from there")
       return False
-    self.pack()
+    self.close()
     self.log(f"nav_study: every stage done ({time.perf_counter() - self.t0:.0f} s this run)")
     return True
 

@@ -26,11 +26,16 @@ def collect_sections():
       "num_envs": 16, "terrain": "train", "replans_per_chunk": 30, "control_per_replan": 50,
       "lidar_every": 25, "sample_every": 5, "lookahead_edges": 4, "rollout_timeout_s": 30.0,
       "stuck_window_s": 6.0, "stuck_progress": 0.3, "max_path_len": 64, "reset_fraction": 0.0,
+      "sensors": "lidar",
   })
   c.lidar = ml_collections.ConfigDict({
       "channels": 16, "min_elevation_deg": -15.0, "max_elevation_deg": 15.0, "azimuth_steps": 180,
       "rate_hz": 10.0, "min_range": 0.3, "max_range": 10.0, "range_noise": 0.0, "dropout": 0.0,
       "method": "pooled", "pitch_deg": 0.0,
+  })
+  c.cameras = ml_collections.ConfigDict({
+      "mounts": "anymal_c", "hfov_deg": 87.0, "vfov_deg": 58.0, "width": 32, "height": 18, "min_depth": 0.3,
+      "max_depth": 3.0, "every": 1, "depth_noise": 0.0, "dropout": 0.0, "method": "pooled",
   })
   c.memory = ml_collections.ConfigDict({"capacity": 16384, "policy": "ring", "voxel_size": 0.1, "table_factor": 4})
   c.edges = ml_collections.ConfigDict({

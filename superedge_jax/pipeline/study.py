@@ -85,7 +85,7 @@ def validate(c):
 
 
 # the config keys a run's dataset depends on: a run folder holding chunks resumes under the same
-DATA_KEYS = ("collect", "lidar", "memory", "edges", "graph", "tracker", "fall", "seed", "policy", "test_terrain")
+DATA_KEYS = ("collect", "lidar", "cameras", "memory", "edges", "graph", "tracker", "fall", "seed", "policy", "test_terrain")
 
 
 def config_changes(old, new, keys=None) -> list:

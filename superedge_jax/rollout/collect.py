@@ -27,6 +27,7 @@ import numpy as np
 
 from superedge_jax.perception import edges as ED
 from superedge_jax.planning import graph as GR
+from superedge_jax.perception import cameras as CAM
 from superedge_jax.perception import lidar as LI
 from superedge_jax.perception import memory as ME
 from superedge_jax.rollout import env as RO
@@ -38,6 +39,9 @@ from superedge_jax.sim.locomotion import fall as F
 
 # rollout outcomes (the codes of the dataset's ``outcome`` field)
 from superedge_jax.data.dataset import FELL, GOAL, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
+
+
+SENSORS = ("lidar", "cameras", "both")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +63,9 @@ class CollectConfig:
   # needed); 0: every env draws every replan and keeps the draw where its rollout ended.
   # Same data either way (tested); the blocks add compile time and paid nothing on CPU.
   reset_fraction: float = 0.0
+  sensors: str = "lidar"            # what scans into the point memory: "lidar", "cameras" or "both"
   lidar: LI.LidarConfig = LI.LidarConfig(azimuth_steps=180, max_range=10.0)
+  cameras: CAM.CameraConfig = CAM.CameraConfig()
   memory: ME.MemoryConfig = ME.MemoryConfig(capacity=16384)
   edges: ED.EdgeConfig = ED.EdgeConfig()
   graph: GR.GraphConfig = GR.GraphConfig(num_nodes=400)
@@ -86,7 +92,14 @@ class CollectConfig:
     for name in ("rollout_timeout_s", "stuck_window_s", "stuck_progress"):
       if not getattr(self, name) > 0:
         raise ValueError(f"collect.{name} must be > 0, got {getattr(self, name)}")
+    if self.sensors not in SENSORS:
+      raise ValueError(f"collect.sensors must be one of {SENSORS}, got {self.sensors!r}")
     self.lidar.validate()
+    self.cameras.validate()
+    if (self.control_per_replan // self.lidar_every) % self.cameras.every:
+      raise ValueError(f"cameras.every={self.cameras.every} must divide the scans per replan "
+                       f"(collect.control_per_replan / collect.lidar_every = "
+                       f"{self.control_per_replan // self.lidar_every})")
     self.memory.validate()
     self.edges.validate(terrain_cell)
     self.graph.validate()
@@ -307,9 +320,9 @@ def chunk_seconds(out_dir) -> float:
 
 def config_from_dict(c) -> CollectConfig:
   """A :class:`CollectConfig` from a nested dict / ConfigDict with sections ``collect``,
-  ``lidar``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
+  ``lidar``, ``cameras``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
   ``experiments/configs/collect.py``); unknown keys raise, naming the key."""
-  sections = {"lidar": LI.LidarConfig, "memory": ME.MemoryConfig, "edges": ED.EdgeConfig,
+  sections = {"lidar": LI.LidarConfig, "cameras": CAM.CameraConfig, "memory": ME.MemoryConfig, "edges": ED.EdgeConfig,
               "graph": GR.GraphConfig, "tracker": TRK.TrackerConfig, "fall": F.FallConfig}
 
   def build(cls, d, where):

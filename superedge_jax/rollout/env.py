@@ -12,8 +12,8 @@ edge), :class:`Sample` (one per sample period) and :class:`RolloutRecord` (one p
 policy, planner), in the style of MuJoCo Playground's locomotion envs: ``reset(key, rid)``
 draws a fresh rollout, ``plan`` replans one env and turns the first K edges into edge
 height fields, ``control_step`` runs pursuit, policy, physics and the end rules for one
-env, ``sample`` records a sample period; ``lidar_step`` scans every env of a batch (the
-pooled caster casts all envs' rays together). The nested scans over these steps are in
+env, ``sample`` records a sample period; ``scan_step`` scans every env of a batch with its
+lidar and / or depth cameras (the pooled caster casts all envs' rays together). The nested scans over these steps are in
 ``superedge_jax.rollout.loop``.
 """
 from __future__ import annotations
@@ -29,6 +29,7 @@ from mujoco import mjx
 from superedge_jax.perception import edges as ED
 from superedge_jax.sim import effort as EF
 from superedge_jax.planning import graph as GR
+from superedge_jax.perception import cameras as CAM
 from superedge_jax.perception import lidar as LI
 from superedge_jax.perception import memory as ME
 from superedge_jax.planning import planner as PL
@@ -155,7 +156,7 @@ class RolloutEnv:
     return control_dt(self.scene.cfg)
 
   @property
-  def n_lidar(self) -> int:  # lidar periods per replan period
+  def n_lidar(self) -> int:  # scan periods per replan period
     return self.cfg.control_per_replan // self.cfg.lidar_every
 
   @property
@@ -196,13 +197,26 @@ class RolloutEnv:
     return st, RolloutRecord(jnp.int32(RUNNING), t.component, t.difficulty, self.graph.nodes[goal],
                              jnp.float32(0), jnp.float32(0))
 
-  def lidar_step(self, s: EnvState) -> EnvState:
-    """Every env's lidar scan into its point memory (``s`` batched over envs)."""
+  def scan_step(self, s: EnvState, j=0) -> EnvState:
+    """Every env's scan into its point memory (``s`` batched over envs) at scan period ``j`` of
+    the replan period: the lidar's, the depth cameras' (on the periods ``cfg.cameras.every``
+    divides: a batch-level cond) or both, as ``cfg.sensors`` says."""
+    cfg = self.cfg
     ks = jax.vmap(jax.random.split)(s.key)
     hfs = jax.vmap(self.terrain_of)(s)
-    scan = LI.scan_batch(ks[:, 1], hfs, s.data.qpos[:, :3], s.data.qpos[:, 3:7], self.cfg.lidar, self.floor)
-    mem = jax.vmap(lambda m, p, v, a: ME.insert(m, p, v & a, self.cfg.memory))(
-        s.memory, scan.points, scan.valid, s.alive)
+    pos, quat = s.data.qpos[:, :3], s.data.qpos[:, 3:7]
+
+    def insert(mem, scan):
+      return jax.vmap(lambda m, p, v, a: ME.insert(m, p, v & a, cfg.memory))(mem, scan.points, scan.valid, s.alive)
+
+    mem = s.memory
+    if cfg.sensors in ("lidar", "both"):
+      mem = insert(mem, LI.scan_batch(ks[:, 1], hfs, pos, quat, cfg.lidar, self.floor))
+    if cfg.sensors in ("cameras", "both"):
+      k_cam = jax.vmap(lambda k: jax.random.fold_in(k, 1))(ks[:, 1])
+      frame = lambda m: insert(m, CAM.frame_batch(k_cam, hfs, pos, quat, cfg.cameras, self.floor))
+      mem = frame(mem) if cfg.cameras.every == 1 else jax.lax.cond(j % cfg.cameras.every == 0, frame,
+                                                                    lambda m: m, mem)
     return s.replace(memory=mem, key=ks[:, 0])
 
   def plan(self, s: EnvState) -> Tuple[EnvState, EdgeRecord]:

@@ -10,9 +10,9 @@ static-shaped (no ``lax.cond`` under ``vmap``)::
   replan period (scan, replans_per_chunk times):
     reset the envs whose rollout ended (every env draws and keeps the draw where its rollout
       ended, or, with reset_fraction > 0, only those envs draw, in blocks)
-    lidar period (scan, control_per_replan / lidar_every times):
-      lidar step of every env (batch level) -> point memory
-      first lidar period only (a batch-level ``lax.cond``): plan every env
+    scan period (scan, control_per_replan / lidar_every times):
+      lidar and / or depth-camera step of every env (batch level) -> point memory
+      first scan period only (a batch-level ``lax.cond``): plan every env
       sample period (scan per env, lidar_every / sample_every times):
         control steps (scan, sample_every times), then one sample
 """
@@ -51,7 +51,7 @@ def replan_period(env: RolloutEnv, s: EnvState):
 
   def lidar_period(c, j):
     s, edges = c
-    s = env.lidar_step(s)
+    s = env.scan_step(s, j)
     s, edges = jax.lax.cond(j == 0, plan_all, lambda x: (x, edges), s)
     s, samples = sample_periods(env, s)
     return (s, edges), samples
