@@ -2,6 +2,7 @@
 
   python -m benchmarks.bench_collect_parts --envs 8192
   python -m benchmarks.bench_collect_parts --envs 4 --repeats 1      # CPU smoke
+  python -m benchmarks.bench_collect_parts --envs 8192 --sensors lidar,cameras,both
 
 Each step of the loop (the methods of ``Collector.env``, a ``rollout.RolloutEnv``) is jitted on its own, vmapped over one
 batch of env states (fresh rollouts, one scan in memory, one plan), timed warm and scaled
@@ -13,6 +14,9 @@ masks), and physics alone (the same substeps under PD, from the standing robots 
 ``bench_collect``'s physics-only rows, and from the walking robots at the period's end).
 Control minus physics is the control step's own overhead. What the stages leave out (scan
 carries, sampling, bookkeeping) is the full loop's period (``bench_collect``) minus their sum.
+``--sensors`` (comma list of lidar, cameras, both) times each sensor setting's scan
+(``scan_step``: the lidar, the four depth cameras, or both, into the point memory); ``scan_over_control_step``
+is one scan's time over one control step's.
 """
 from __future__ import annotations
 
@@ -22,14 +26,15 @@ import dataclasses
 import jax
 
 from experiments.common import save_results, start_policy_bench, timed
+from superedge_jax.perception import cameras as CAM
 from superedge_jax.rollout import collect as C
 from superedge_jax.sim import scene as S
 from superedge_jax.sim.locomotion import env as E
 
 
-def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled"):
+def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled", sensors="lidar"):
   base = C.CollectConfig()
-  cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every,
+  cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every, sensors=sensors,
                             lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method))
   col = C.make_collector(policy, cfg)
   env = col.env
@@ -49,7 +54,8 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled")
   c, t, s = timed(fresh, keys, repeats=repeats)
   rows["fresh"] = (c, t)
   c, t, s = timed(lidar, s, repeats=repeats)
-  rows["lidar"] = (c, t * (n_ctrl // lidar_every))
+  one_scan = t
+  rows["scan"] = (c, t * (n_ctrl // lidar_every))
   c, t, s = timed(plan, s, repeats=repeats)
   rows["plan"] = (c, t)
   c, t, s_walk = timed(control, s, repeats=repeats)
@@ -60,15 +66,18 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled")
   # MJX's solver stops early once converged, so standing robots may step faster than walking ones
   c, t, _ = timed(physics, s_walk.hdata, s_walk.data, repeats=repeats)
   rows["physics_walking"] = (c, t)   # same shapes: its first call reuses the compiled physics
-  stages = rows["fresh"][1] + rows["lidar"][1] + rows["plan"][1] + rows["control"][1]
+  stages = rows["fresh"][1] + rows["scan"][1] + rows["plan"][1] + rows["control"][1]
   per_replan = {k: v[1] for k, v in rows.items()}
   per_replan["control_minus_physics"] = rows["control"][1] - rows["physics"][1]
   per_replan["control_minus_physics_walking"] = rows["control"][1] - rows["physics_walking"][1]
   per_replan["stages_sum"] = stages
-  return {"envs": n_envs, "lidar_every": lidar_every, "lidar_method": lidar_method, "rays_per_scan": cfg.lidar.rays_per_scan,
-          "control_steps_per_replan": n_ctrl, "seconds_per_replan": per_replan,
+  rays = {"lidar": cfg.lidar.rays_per_scan, "cameras": cfg.cameras.rays_per_frame}
+  rays["both"] = rays["lidar"] + rays["cameras"]
+  return {"envs": n_envs, "lidar_every": lidar_every, "lidar_method": lidar_method, "sensors": sensors,
+          "rays_per_scan": rays[sensors], "control_steps_per_replan": n_ctrl, "seconds_per_replan": per_replan,
+          "scan_over_control_step": one_scan / (rows["control"][1] / n_ctrl),
           "compile_s": {k: v[0] for k, v in rows.items()},
-          "share_of_stages": {k: per_replan[k] / stages for k in ("fresh", "lidar", "plan", "control")},
+          "share_of_stages": {k: per_replan[k] / stages for k in ("fresh", "scan", "plan", "control")},
           "stages_over_physics": stages / rows["physics"][1]}
 
 
@@ -79,14 +88,21 @@ def main(argv=None):
   ap.add_argument("--azimuths", type=int, default=180)
   ap.add_argument("--repeats", type=int, default=3)
   ap.add_argument("--lidar_method", default="pooled", help="the lidar caster (pooled, tiered, compact, ...)")
+  ap.add_argument("--sensors", default="lidar", help="comma list of the scan's sensors: lidar, cameras, both")
   args, info, policy = start_policy_bench(ap, argv)
   rows = []
+  sensors = args.sensors.split(",")
+  bad = [x for x in sensors if x not in C.SENSORS]
+  if bad:
+    raise SystemExit(f"--sensors: {bad} not among {C.SENSORS}")
   for n in [int(x) for x in args.envs.split(",")]:
-    r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats, args.lidar_method)
-    rows.append(r)
-    sec = r["seconds_per_replan"]
-    print(f"envs={n:5d} per replan period (s): " + "  ".join(f"{k} {v:.4f}" for k, v in sec.items())
-          + f"  stages/physics {r['stages_over_physics']:.2f}", flush=True)
+    for sensor in sensors:
+      r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats, args.lidar_method, sensor)
+      rows.append(r)
+      sec = r["seconds_per_replan"]
+      print(f"envs={n:5d} sensors={sensor:7s} per replan period (s): " + "  ".join(f"{k} {v:.4f}" for k, v in sec.items())
+            + f"  stages/physics {r['stages_over_physics']:.2f}  scan/control step {r['scan_over_control_step']:.2f}",
+            flush=True)
     save_results(args.out, info, rows)
 
 

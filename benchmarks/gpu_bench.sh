@@ -6,14 +6,21 @@
 # 2. lidar8192.json/.log: one scan of 8192 envs (16 x 180 rays, 10 m, as the collection) with
 #    each caster in LIDAR_VARIANTS;
 # 3. collect8192.json/.log: the full loop against physics-only at 8192 envs for each
-#    caster:reset_fraction in COLLECT_VARIANTS.
-# A step cut off by its limit (PHYSICS_LIMIT, LIDAR_LIMIT, COLLECT_LIMIT seconds) leaves the rows it finished.
+#    caster:reset_fraction in COLLECT_VARIANTS;
+# 4. parts8192.json/.log: the loop's stages at 8192 envs for each scan setting in SENSORS
+#    (lidar, the four depth cameras, both): the scan's cost against a control step.
+# STEPS (default physics,lidar,collect,parts) picks the steps. A step cut off by its limit
+# (PHYSICS_LIMIT, LIDAR_LIMIT, COLLECT_LIMIT, PARTS_LIMIT seconds) leaves the rows it finished.
 out=$1
+steps=",${STEPS:-physics,lidar,collect,parts},"
 run() { local limit=$1 name=$2; shift 2
+  case "$steps" in *",${name%8192},"*) ;; *) return 0;; esac
   timeout "$limit" python -m "$@" --out "$out/$name.json" 2>&1 | grep -v -i warn | tee "$out/$name.log"; }
-run "${PHYSICS_LIMIT:-260}" physics8192 benchmarks.bench_physics --envs 8192 --steps 500 --nan_calls 3 \
+run "${PHYSICS_LIMIT:-220}" physics8192 benchmarks.bench_physics --envs 8192 --steps 500 --nan_calls 3 \
   --variants "${PHYSICS_VARIANTS:-base;iterations=2,ls_iterations=2;body_collision=False;iterations=2,ls_iterations=2,body_collision=False;solver=CG}"
-run "${LIDAR_LIMIT:-100}" lidar8192 benchmarks.bench_lidar --envs 8192 --azimuths 180 --max_range 10 \
+run "${LIDAR_LIMIT:-80}" lidar8192 benchmarks.bench_lidar --envs 8192 --azimuths 180 --max_range 10 \
   --variants "${LIDAR_VARIANTS:-compact,tiered,pooled,columns}"
-run "${COLLECT_LIMIT:-200}" collect8192 benchmarks.bench_collect --envs 8192 --replans 10 --azimuths 180 \
+run "${COLLECT_LIMIT:-170}" collect8192 benchmarks.bench_collect --envs 8192 --replans 10 --azimuths 180 \
   --variants "${COLLECT_VARIANTS:-pooled:0.0625,pooled:0}"
+run "${PARTS_LIMIT:-110}" parts8192 benchmarks.bench_collect_parts --envs 8192 --repeats 2 \
+  --sensors "${SENSORS:-lidar,cameras,both}"

@@ -36,6 +36,24 @@ def test_chunks_round_trip_and_summary(tmp_path):
   look = np.concatenate([a.lookahead, b.lookahead])
   for k, v in s["by_lookahead"].items():
     assert v["count"] == int((look == int(k)).sum())
+  # observed share: per example, the fraction of cells with a point, then averaged (plain loops)
+  cnt = np.concatenate([a.counts, b.counts])
+  per = [sum(1 for c in row.ravel() if c > 0) / row.size for row in cnt]
+  assert s["observed_share"]["overall"] == pytest.approx(sum(per) / len(per))
+  for k, v in s["observed_share"]["by_lookahead"].items():
+    sel = [p for p, l in zip(per, look) if l == int(k)]
+    assert v == pytest.approx(sum(sel) / len(sel))
+
+
+def test_observed_share_edge_cases():
+  c = np.zeros((3, 2, 2), np.float32)
+  c[0, 0, 0] = 2.0  # one of four cells seen
+  c[2] = 1.0        # all seen
+  got = DS.observed_share(c, np.array([1, 1, 0]))
+  assert got == {"overall": pytest.approx(1.25 / 3), "by_lookahead": {"0": 1.0, "1": 0.125}}
+  assert DS.observed_share(np.zeros((0, 2, 2)), np.zeros(0, np.int32)) == {"overall": None, "by_lookahead": {}}
+  with pytest.raises(ValueError, match="counts has"):
+    DS.observed_share(c, np.array([0, 1]))
 
 
 def test_corrupt_or_missing_chunks_name_the_file(tmp_path):

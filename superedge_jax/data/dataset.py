@@ -185,17 +185,31 @@ def _fractions(labels, groups):
   return out
 
 
+def observed_share(counts, lookahead) -> dict:
+  """The share of edge cells holding at least one point (``counts`` > 0), over all examples
+  (``overall``) and by look-ahead index (``by_lookahead``): how much of each edge the sensors
+  saw. Each example weighs the same; empty inputs give None."""
+  counts, look = np.asarray(counts), np.asarray(lookahead)
+  if counts.shape[:1] != look.shape:
+    raise ValueError(f"counts has {counts.shape[:1]} examples, lookahead {look.shape}")
+  per = (counts.reshape(len(counts), -1) > 0).mean(axis=1) if counts.size else np.zeros(0)
+  return {"overall": float(per.mean()) if per.size else None,
+          "by_lookahead": {str(int(k)): float(per[look == k].mean()) for k in np.unique(look)}}
+
+
 def summarize(path, outcome_names=None) -> dict:
   """Counts and positive fractions overall, by look-ahead index and, where the chunks carry
   them, by terrain family (``family``: name or index per example) and by how the example's
   rollout ended (``outcome``: a code, shown as ``outcome_names[code]`` when given). With
-  fall-or-stuck labels, ``by_outcome`` tells which failure the positives come from."""
+  fall-or-stuck labels, ``by_outcome`` tells which failure the positives come from.
+  ``observed_share``: the share of edge cells the sensors saw (:func:`observed_share`)."""
   files, parts = _load_all(path)
   label = np.concatenate([p["label"] for p in parts])
   look = np.concatenate([p["lookahead"] for p in parts])
   out = {"chunks": len(files), "examples": int(label.size),
          "positive_fraction": float(label.mean()) if label.size else None,
-         "by_lookahead": _fractions(label, look) if label.size else {}}
+         "by_lookahead": _fractions(label, look) if label.size else {},
+         "observed_share": observed_share(np.concatenate([p["counts"] for p in parts]), look)}
   if all("family" in p for p in parts) and label.size:
     out["by_family"] = _fractions(label, np.concatenate([p["family"] for p in parts]))
   if all("outcome" in p for p in parts) and label.size:

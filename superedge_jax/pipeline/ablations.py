@@ -29,8 +29,12 @@ VARIANTS = {
     "energy_regression": {"train.loss": "mse", "train.target": "energy", "spec.cost_scale": ENERGY_SCALE},
     "tracking_regression": {"train.loss": "mse", "train.target": "tracking", "spec.cost_scale": TRACKING_SCALE},
     "fall_labels": {"train.label": "fall"},
-    "privileged": {"train.heights": "true"},
-    "blame_labels": {"train.label": "blame"},  # each failure once, on the edge of the plan that led there  # the same models on the terrain itself: the observation's ceiling
+    "privileged": {"train.heights": "true"},  # the same models on the terrain itself: the observation's ceiling
+    "blame_labels": {"train.label": "blame"},  # each failure once, on the edge of the plan that led there
+    # the sensors (perception.cameras): the four depth cameras alone, or with the lidar, into one
+    # memory; the naive planner walks the same rollouts whatever the sensors see
+    "cameras": {"collect.sensors": "cameras"},
+    "lidar_cameras": {"collect.sensors": "both"},
     "with_pits": {"collect.terrain": "train_pits"},
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
