@@ -241,16 +241,18 @@ class RolloutEnv:
         evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)), heights_true=true.astype(jnp.float16))
     return s.replace(path_xy=path_xy, path_valid=valid & p.found), rec
 
-  def control_step(self, s: EnvState) -> EnvState:
+  def control_step(self, s: EnvState, model: mjx.Model = None) -> EnvState:
     """One control step of one env: pure pursuit, policy, MJX substeps, the end rules. An
-    ended rollout stays frozen (its final pose and outcome) until the next replan."""
+    ended rollout stays frozen (its final pose and outcome) until the next replan. ``model``:
+    the MJX model to step (default the scene's; ``rollout.replay`` passes one with this
+    replay's friction and mass)."""
     cfg, d, loco = self.cfg, s.data, self.loco
     pose = jnp.stack([d.qpos[0], d.qpos[1], yaw_of(d.qpos[3:7])])
     cmd = TRK.pure_pursuit(pose, s.path_xy, s.path_valid, cfg.tracker)
     command = jnp.array([cmd.forward, 0.0, cmd.yaw_rate]) * jnp.any(s.path_valid)
     k, k_obs = jax.random.split(s.key)
     act = self.policy(E.observation(d, s.last_act, command, self.default_joints, k_obs, loco.cfg.obs_noise))
-    m = self.scene.mjx_model.replace(hfield_data=s.hdata)
+    m = (self.scene.mjx_model if model is None else model).replace(hfield_data=s.hdata)
     d2 = S.step_n(m, d.replace(ctrl=self.default_joints + loco.cfg.action_scale * act), loco.cfg.n_substeps)
     t2 = s.time + self.ctrl_dt
     finite = jnp.all(jnp.isfinite(d2.qpos)) & jnp.all(jnp.isfinite(d2.qvel))

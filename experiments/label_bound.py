@@ -1,0 +1,34 @@
+"""The label-noise bound (``superedge_jax.pipeline.label_bound``): plans on the test terrain
+replayed several times each; the Bayes bound of any classifier's AUC beside the run's
+observed and privileged classifiers on the same edges.
+
+  python -m experiments.label_bound --config=experiments/configs/label_bound.py:cpu \
+      --config.run=runs/abl/base --config.privileged_run=runs/abl/privileged --config.out=runs/bound
+
+Rounds already in --config.out are not run again (the same command resumes).
+"""
+import json
+import sys
+
+from absl import logging
+from ml_collections import config_flags
+
+from experiments.common import print_device, run_app
+from superedge_jax.pipeline import label_bound
+
+_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/label_bound.py:cpu", lock_config=True)
+
+
+def main(argv):
+  del argv
+  logging.set_verbosity(logging.WARNING)
+  print_device()
+  try:
+    res = label_bound.run(_CONFIG.value, log=lambda s: print(s, flush=True))
+  except ValueError as e:
+    sys.exit(f"label_bound: error: {e}")
+  print(json.dumps({k: v for k, v in res.items() if k != "config"}, indent=1))
+
+
+if __name__ == "__main__":
+  run_app(main)

@@ -1,0 +1,173 @@
+"""The label-noise bound of the edge classifier, measured by replaying plans.
+
+In: a config (:func:`get_config`; ``experiments/label_bound.py`` is its entry point): the
+collection settings (a main-job run folder's, or a preset's) and the terrain to sample on
+(the run's test terrain), the replay settings, and optionally the run's classifiers and
+those of a privileged run (trained on the terrain's own heights). Out, in ``config.out``:
+``round_<i>.npz`` per round (resumable: a round on disk is not run again) and
+``bound.json``: the Bayes bound (plug-in and leave-one-out, ``classifier.bound``) overall and
+by look-ahead, and each classifier's AUC against the same replayed labels on the same edges.
+
+A round draws ``envs`` fresh rollouts on the terrain, walks them ``warmup`` replan periods
+with the collection's loop (naive planner, sensors into memory), scans and plans once more,
+and replays each env's plan ``replay.replays`` times (``rollout.replay``): each valid
+look-ahead edge of that plan is one example with its observed and true height fields and
+its failure frequency over the replays.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from superedge_jax.classifier import bound as BD
+from superedge_jax.classifier.train import load_classifier
+from superedge_jax.data.batch import EdgeBatch
+from superedge_jax.data.dataset import write_json
+from superedge_jax.navigation.study import run_collect_config
+from superedge_jax.pipeline import presets
+from superedge_jax.rollout import collect as C
+from superedge_jax.rollout import loop as LP
+from superedge_jax.rollout import replay as RP
+from superedge_jax.sim.locomotion import load_policy
+
+PRESETS = ("tiny", "cpu", "gpu")
+SECTIONS = ("collect", "lidar", "cameras", "memory", "edges", "graph", "tracker", "fall")
+FIELDS = ("heights", "counts", "heights_true", "lookahead", "distance", "fails")
+
+
+def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
+  """``tiny`` (the test suite), ``cpu`` (a 2-core measurement) or ``gpu`` (one GPU)."""
+  if preset not in PRESETS:
+    raise ValueError(f"config.preset: unknown label_bound preset {preset!r}; known: {PRESETS}")
+  c = ml_collections.ConfigDict()
+  c.preset = preset
+  c.run = ""                # a main-job run folder: its collection settings, test terrain, classifiers
+  c.privileged_run = ""     # a run trained on the terrain's own heights (train.heights='true'), or ""
+  c.models = "cnn"          # checkpoints <run>/studies/all/checkpoints/<model>
+  c.out = f"runs/label_bound_{preset}"
+  c.seed = 0
+  c.policy = ""
+  c.envs = {"tiny": 2, "cpu": 32, "gpu": 4096}[preset]
+  c.warmups = {"tiny": "1", "cpu": "2,5,8", "gpu": "1,3,6,10"}[preset]  # one round per entry
+  c.replay = ml_collections.ConfigDict(dataclasses.asdict(RP.ReplayConfig()))
+  p = presets.get_config({"tiny": "tiny", "cpu": "cpu_demo", "gpu": "gpu"}[preset])
+  c.collection = ml_collections.ConfigDict({k: p[k] for k in SECTIONS})
+  c.test_terrain = p.test_terrain
+  if preset == "tiny":
+    c.replay.update({"replays": 2, "steps": 20})
+  return c
+
+
+def validate(c):
+  """``(collect config on the test terrain, warmups, replay config)`` or one ValueError naming the key."""
+  if c.run:
+    ccfg = run_collect_config(c.run)
+    terrain = json.loads((Path(c.run) / "config.json").read_text()).get("test_terrain", ccfg.terrain)
+  else:
+    ccfg = C.config_from_dict(c.collection)
+    terrain = c.test_terrain
+  try:
+    warmups = [int(w) for w in str(c.warmups).split(",")]
+  except ValueError:
+    raise ValueError(f"config.warmups={c.warmups!r} must be a comma list of integers >= 0") from None
+  if not warmups or min(warmups) < 0:
+    raise ValueError(f"config.warmups={c.warmups!r} must be a comma list of integers >= 0")
+  if int(c.envs) < 1:
+    raise ValueError(f"config.envs must be >= 1, got {c.envs}")
+  if c.privileged_run and not c.run:
+    raise ValueError("config.privileged_run needs config.run (the observed classifiers to compare with)")
+  ccfg = dataclasses.replace(ccfg, terrain=terrain, num_envs=int(c.envs))
+  try:
+    rcfg = RP.ReplayConfig(**c.replay.to_dict())
+  except TypeError as e:
+    raise ValueError(f"config.replay: {e}; keys: {[f.name for f in dataclasses.fields(RP.ReplayConfig)]}") from None
+  return ccfg, warmups, rcfg
+
+
+def make_round(env, rcfg: RP.ReplayConfig, warmup: int):
+  """A jitted ``key -> (EdgeRecord (envs, K), fails (envs, K, M))`` for one warm-up length."""
+
+  @jax.jit
+  def one_round(key):
+    k_reset, k_rep = jax.random.split(key)
+    s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(k_reset, env.cfg.num_envs), 0)
+    s = jax.lax.scan(lambda x, _: (LP.replan_period(env, x)[0], None), s, None, length=warmup)[0]
+    s, rec = jax.vmap(env.plan)(env.scan_step(s, 0))
+    fails, _ = jax.vmap(lambda x, r, k: RP.replay_plan(env, x, r, k, rcfg))(
+        s, rec, jax.random.split(k_rep, env.cfg.num_envs))
+    return rec, fails
+
+  return one_round
+
+
+def round_arrays(rec, fails) -> dict:
+  """The valid look-ahead edges of one round, flattened."""
+  ok = np.asarray(rec.valid).reshape(-1)
+  flat = lambda x: np.asarray(x).reshape((-1,) + np.asarray(x).shape[2:])[ok]
+  return {"heights": flat(rec.heights), "counts": flat(rec.counts), "heights_true": flat(rec.heights_true),
+          "lookahead": flat(rec.lookahead), "distance": flat(rec.distance), "fails": flat(fails).astype(np.uint8)}
+
+
+def _scores(path, d, heights):
+  predict, _, _ = load_classifier(path)
+  h = d["heights_true"] if heights == "true" else d["heights"]
+  c = np.ones_like(d["counts"]) if heights == "true" else d["counts"]
+  n = h.shape[0]
+  b = EdgeBatch(jnp.asarray(h, jnp.float32), jnp.asarray(c, jnp.float32), jnp.zeros(n), jnp.zeros(n),
+                jnp.asarray(d["lookahead"], jnp.int32), jnp.asarray(d["distance"], jnp.float32))
+  return np.asarray(predict(b))
+
+
+def classifier_figures(c, d) -> dict:
+  """Each classifier's AUC against the replayed labels (mean over replays), overall and by look-ahead."""
+  runs = {"observed": c.run, "privileged": c.privileged_run}
+  out = {}
+  for kind, run in runs.items():
+    if not run:
+      continue
+    for m in [x for x in str(c.models).split(",") if x]:
+      s = _scores(Path(run) / "studies" / "all" / "checkpoints" / m, d, "true" if kind == "privileged" else "observed")
+      row = {}
+      for name, sel in [("all", np.ones(len(s), bool))] + [(int(k), d["lookahead"] == k) for k in np.unique(d["lookahead"])]:
+        try:
+          row[name] = BD.sampled_auc(d["fails"][sel], s[sel])
+        except ValueError:
+          row[name] = None
+      out[f"{kind}/{m}"] = row
+  return out
+
+
+def run(c, policy=None, log=print) -> dict:
+  """Every round not yet on disk, then ``bound.json``; returns its contents."""
+  ccfg, warmups, rcfg = validate(c)
+  out = Path(c.out)
+  out.mkdir(parents=True, exist_ok=True)
+  col = None
+  for i, w in enumerate(warmups):
+    f = out / f"round_{i:03d}.npz"
+    if f.exists():
+      continue
+    if col is None:
+      if policy is None:
+        policy, _ = load_policy(c.policy or None)
+      col = C.make_collector(policy, ccfg)
+      rcfg.validate(col.env.ctrl_dt, ccfg.rollout_timeout_s)
+    t0 = time.perf_counter()
+    arrs = round_arrays(*make_round(col.env, rcfg, w)(jax.random.fold_in(jax.random.key(int(c.seed)), i)))
+    np.savez(out / f"round_{i:03d}.tmp.npz", **arrs)
+    (out / f"round_{i:03d}.tmp.npz").replace(f)
+    log(f"round {i} (warm-up {w} replans): {len(arrs['fails'])} edges, failure rate "
+        f"{arrs['fails'].mean():.3f}, {time.perf_counter() - t0:.1f} s")
+  parts = [dict(np.load(out / f"round_{i:03d}.npz")) for i in range(len(warmups))]
+  d = {k: np.concatenate([p[k] for p in parts]) for k in FIELDS}
+  res = {"config": c.to_dict(), **BD.bound_summary(d["fails"], d["lookahead"]),
+         "classifiers": classifier_figures(c, d)}
+  write_json(out / "bound.json", res)
+  return res
