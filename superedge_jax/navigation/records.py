@@ -13,8 +13,39 @@ from superedge_jax.rollout import collect as C
 from superedge_jax.sim import terrain as T
 
 
-def chunk_record(edges, rolls, end_tile=None) -> dict:
-  """One env chunk's run as JSON-able lists (``end_tile``: see :func:`end_tiles`)."""
+def route_stats(edges, samples, rolls, window_s: float = 20.0) -> dict:
+  """Per env, of rollout 0: how its route changed and how it progressed, the measures of
+  over-caution. ``route_changes``: replans whose first edge is neither the last plan's first
+  nor its second (not progress along the route); ``turn_backs``: replans whose first edge points
+  against the last plan's (cosine below -0.5); ``goal_distance``: base-to-goal distance at the
+  rollout's last sample; ``progress_last``: how much nearer the goal it came over its last
+  ``window_s`` seconds (negative: farther)."""
+  eid, a, b = np.asarray(edges.edge_id)[..., 0], np.asarray(edges.a)[..., 0, :], np.asarray(edges.b)[..., 0, :]
+  ok = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
+  second = np.asarray(edges.edge_id)[..., 1] if np.asarray(edges.edge_id).shape[-1] > 1 else eid
+  d = b - a
+  d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
+  both = ok[:, 1:] & ok[:, :-1]
+  changed = both & (eid[:, 1:] != eid[:, :-1]) & (eid[:, 1:] != second[:, :-1])
+  back = both & (np.sum(d[:, 1:] * d[:, :-1], -1) < -0.5)
+  mask = np.asarray(samples.valid) & (np.asarray(samples.rid) == 0)
+  t, xy = np.asarray(samples.time), np.asarray(samples.xy)
+  goal = np.asarray(rolls.goal_xy)[:, 0]
+  dist = np.linalg.norm(xy - goal[:, None], axis=-1)
+  rows = np.arange(mask.shape[0])
+  last = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
+  first = np.argmax(mask & (t >= t[rows, last][:, None] - window_s), axis=1)
+  has = mask.any(1)
+  gd = np.where(has, dist[rows, last], np.nan)
+  prog = np.where(has, dist[rows, first] - dist[rows, last], np.nan)
+  as_list = lambda v: [None if not np.isfinite(x) else float(x) for x in v]
+  return {"route_changes": changed.sum(1).tolist(), "turn_backs": back.sum(1).tolist(),
+          "goal_distance": as_list(gd), "progress_last": as_list(prog)}
+
+
+def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
+  """One env chunk's run as JSON-able lists (``end_tile``: see :func:`end_tiles`; with
+  ``samples``, the :func:`route_stats` too)."""
   valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
   ev = np.asarray(edges.evaluations)[..., 0]
   rec = {"outcome": np.asarray(rolls.outcome)[:, 0].tolist(), "end_time": np.asarray(rolls.end_time)[:, 0].tolist(),
@@ -22,6 +53,8 @@ def chunk_record(edges, rolls, end_tile=None) -> dict:
          "evaluations_count": int(valid.sum())}
   if end_tile is not None:
     rec["end_tile"] = list(end_tile)
+  if samples is not None:
+    rec.update(route_stats(edges, samples, rolls))
   return rec
 
 
@@ -59,6 +92,22 @@ def column(records, key, dtype=np.float64) -> np.ndarray:
   return np.concatenate([np.asarray(r[key], dtype) for r in records])
 
 
+def caution_summary(records, out) -> dict:
+  """The :func:`route_stats` means over the rollouts that reached the goal and over those
+  still walking at the end (running or timed out); {} for records without them."""
+  if not all("route_changes" in r for r in records):
+    return {}
+  groups = {"reached": out == C.GOAL, "still_walking": (out == C.RUNNING) | (out == C.TIMEOUT)}
+  res = {}
+  for g, sel in groups.items():
+    row = {"rollouts": int(sel.sum())}
+    for key in ("route_changes", "turn_backs", "goal_distance", "progress_last"):
+      v = np.array([np.nan if x is None else x for x in np.concatenate([r[key] for r in records])], np.float64)[sel]
+      row[key] = float(np.nanmean(v)) if np.isfinite(v).any() else None
+    res[g] = row
+  return {"route": res}
+
+
 def summarize(records, graph_edges: int) -> dict:
   """Rates over all rollouts; time to goal and walked length over each planner's successes."""
   out, t, w = column(records, "outcome", np.int32), column(records, "end_time"), column(records, "walked")
@@ -71,6 +120,7 @@ def summarize(records, graph_edges: int) -> dict:
           "path_length_m": float(w[goal].mean()) if goal.any() else None,
           "evaluations_per_replan": sum(r["evaluations_sum"] for r in records) / n_ev if n_ev else 0.0,
           "graph_edges": int(graph_edges),
+          **caution_summary(records, out),
           **({"outcomes_by_end_tile": outcomes_by_tile(out, np.concatenate([r["end_tile"] for r in records]))}
              if all("end_tile" in r for r in records) else {})}
 

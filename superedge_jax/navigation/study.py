@@ -222,7 +222,7 @@ class NavigationRun:
     t0 = time.perf_counter()
     ck = self.key if self.cfg.env_chunks == 1 else jax.random.fold_in(self.key, c)
     edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk(ck))
-    rec = REC.chunk_record(edges, rolls, REC.end_tiles(col.dist, ck, samples))
+    rec = REC.chunk_record(edges, rolls, REC.end_tiles(col.dist, ck, samples), samples)
     if self.cfg.examples_dir:
       C.save_labelled(col, Path(self.cfg.examples_dir) / name, c, edges, samples, rolls)
       rec["examples"] = str(self.example_file(name, c).resolve())
