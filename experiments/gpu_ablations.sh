@@ -15,10 +15,13 @@
 # the naive planner's taken with its record from another model's folder whose run wrote them), and the
 # variant's classifiers are scored on each planner's own edges (eval_<planner>_<variant>_<model>.json):
 # does test AUC rank the models as navigation does, on the edges the planner leads over?
+# BOUND_ENVS > 0: the label-noise bound (experiments.label_bound) on the test terrain with that many
+# envs per round (BOUND_WARMUPS, default 1,3,6,10, one round each), beside the classifiers of the
+# variants BOUND_RUN (default base) and BOUND_PRIVILEGED (default privileged); writes bound.json.
 # The GPU-sized forms of the CPU studies in docs/results.md (variants combine with '+'):
 #   the classifier's ceiling: the same models on the observed and on the terrain's own heights, under
 #   the paper's corridor labels and the blame labels (all four on one dataset; no navigation):
-#   VARIANTS=base,privileged,blame_labels,privileged+blame_labels MODELS=cnn,cnn_counts bash experiments/gpu_ablations.sh "$OUT"
+#   VARIANTS=base,privileged,blame_labels,privileged+blame_labels MODELS=cnn BOUND_ENVS=2048 bash experiments/gpu_ablations.sh "$OUT"
 #   the count channel on the paper's CNN, with the voxel memory and the tilted lidar on pits:
 #   VARIANTS=pits_pitch20+voxel,pits_pitch20+voxel+counts_cnn MODELS=cnn NAV_ENVS=1024 NAV_MODEL=cnn_counts \
 #     NAV_VARIANT=pits_pitch20+voxel+counts_cnn NAV_WEIGHTS=20 NAV_THRESHOLDS=0.5 bash experiments/gpu_ablations.sh "$OUT"
@@ -37,6 +40,13 @@ rc=$?
 cp "$root"/ablations.json "$root"/ablations.md "$out/" 2>/dev/null
 tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */config.json */metrics.json */report.md */dataset_summary.json */studies/all/figures */studies/all/checkpoints 2>/dev/null)
 [ $rc -eq 0 ] || { echo "ablations stopped (exit $rc); the same command resumes them from $root"; exit $rc; }
+if [ "${BOUND_ENVS:-0}" -gt 0 ]; then  # the label-noise bound beside the observed and privileged models
+  timeout "${BOUND_LIMIT:-240}" python -m experiments.label_bound --config=experiments/configs/label_bound.py:gpu \
+    --config.run="$root/${BOUND_RUN:-base}" --config.privileged_run="$root/${BOUND_PRIVILEGED:-privileged}" \
+    --config.models="${MODELS:-cnn}" --config.envs="$BOUND_ENVS" --config.warmups="${BOUND_WARMUPS:-1,3,6,10}" \
+    --config.out="$root/bound" 2>&1 | grep -v -i warn | tee -a "$out/bound.log"
+  cp "$root/bound/bound.json" "$out/" 2>/dev/null
+fi
 [ "${NAV_ENVS:-0}" -gt 0 ] || exit 0
 v=${NAV_VARIANT:-fall_labels}
 m=${NAV_MODEL:-cnn}
