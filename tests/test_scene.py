@@ -71,7 +71,7 @@ def test_stands_on_flat_and_mild_terrain(step, scene):
   d, traj = _run(step, scene, [flat, mild], 2.0)
   assert np.all(np.isfinite(traj))
   settled_c = _c_settled_height()
-  assert abs(settled_c - anymal_c.SETTLED_BASE_HEIGHT) < 0.01
+  assert abs(settled_c - anymal_c.SETTLED_BASE_HEIGHT) < anymal_c.SETTLED_TOLERANCE, settled_c
   for i, h in enumerate([flat, mild]):
     hf = T.HeightField(h, CFG.size, CFG.cell)
     feet = np.asarray(d.geom_xpos[i])[list(scene.foot_geoms)]

@@ -94,10 +94,13 @@ STANDING_JOINTS = (0.0, 0.5235987755982988, -0.7853981,   # LF
                    0.0, -0.5235987755982988, 0.7853981,   # LH
                    0.0, -0.5235987755982988, 0.7853981)   # RH
 STANDING_HEIGHT = 0.56  # base height of the keyframe over flat ground: feet just touching
-# Base height over flat ground once settled under the PD actuators at the standing targets
-# (the kp=100 position servos sag ~4 cm under the robot's weight); tests re-measure it with
-# MuJoCo's C engine.
-SETTLED_BASE_HEIGHT = 0.517
+# Base height over flat ground 3 s after the standing keyframe under the PD actuators at the
+# standing targets (the kp=100 position servos sag ~4 cm under the robot's weight); tests
+# re-measure it with MuJoCo's C engine: 0.514 m with mujoco 4.1.0, 0.500 m with 4.2.0 (whose
+# height-field collision keeps 4 contacts where 4.1.0 kept 8). Without a policy the stance
+# keeps widening slowly (about 0.45 m after 12 s with either version): the policy holds it.
+SETTLED_BASE_HEIGHT = 0.507
+SETTLED_TOLERANCE = 0.012  # m: covers the MuJoCo versions above
 
 ACTUATOR = {"kp": 100.0, "ctrlrange": (-6.28, 6.28), "forcerange": (-80.0, 80.0)}
 JOINT_DAMPING = 1.0
