@@ -91,14 +91,15 @@ def validate(c):
   return ccfg, warmups, rcfg
 
 
-def make_round(env, rcfg: RP.ReplayConfig, warmup: int):
-  """A jitted ``key -> (EdgeRecord (envs, K), fails (envs, K, M))`` for one warm-up length."""
+def make_round(env, rcfg: RP.ReplayConfig):
+  """A jitted ``(key, warmup) -> (EdgeRecord (envs, K), fails (envs, K, M))``; ``warmup``
+  (replan periods before the plan) is traced, so every round shares one program."""
 
   @jax.jit
-  def one_round(key):
+  def one_round(key, warmup):
     k_reset, k_rep = jax.random.split(key)
     s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(k_reset, env.cfg.num_envs), 0)
-    s = jax.lax.scan(lambda x, _: (LP.replan_period(env, x)[0], None), s, None, length=warmup)[0]
+    s = jax.lax.fori_loop(0, warmup, lambda _, x: LP.replan_period(env, x)[0], s)
     s, rec = jax.vmap(env.plan)(env.scan_step(s, 0))
     fails, _ = jax.vmap(lambda x, r, k: RP.replay_plan(env, x, r, k, rcfg))(
         s, rec, jax.random.split(k_rep, env.cfg.num_envs))
@@ -149,7 +150,7 @@ def run(c, policy=None, log=print) -> dict:
   ccfg, warmups, rcfg = validate(c)
   out = Path(c.out)
   out.mkdir(parents=True, exist_ok=True)
-  col = None
+  col = one_round = None
   for i, w in enumerate(warmups):
     f = out / f"round_{i:03d}.npz"
     if f.exists():
@@ -159,8 +160,9 @@ def run(c, policy=None, log=print) -> dict:
         policy, _ = load_policy(c.policy or None)
       col = C.make_collector(policy, ccfg)
       rcfg.validate(col.env.ctrl_dt, ccfg.rollout_timeout_s)
+      one_round = make_round(col.env, rcfg)
     t0 = time.perf_counter()
-    arrs = round_arrays(*make_round(col.env, rcfg, w)(jax.random.fold_in(jax.random.key(int(c.seed)), i)))
+    arrs = round_arrays(*one_round(jax.random.fold_in(jax.random.key(int(c.seed)), i), jnp.int32(w)))
     np.savez(out / f"round_{i:03d}.tmp.npz", **arrs)
     (out / f"round_{i:03d}.tmp.npz").replace(f)
     log(f"round {i} (warm-up {w} replans): {len(arrs['fails'])} edges, failure rate "
