@@ -3,9 +3,11 @@ replayed several times each; the Bayes bound of any classifier's AUC beside the 
 observed and privileged classifiers on the same edges.
 
   python -m experiments.label_bound --config=experiments/configs/label_bound.py:cpu \
-      --config.run=runs/abl/base --config.privileged_run=runs/abl/privileged --config.out=runs/bound
+      --config.run=runs/abl/base --config.privileged_run=runs/abl/privileged
 
-Rounds already in --config.out are not run again (the same command resumes).
+writes into <run>/bound (or --config.out) and adds the bound's table to the run's report.md;
+a main job run with --config.ceiling=True needs no privileged_run (its own ceiling models are
+scored). Rounds already on disk are not run again (the same command resumes).
 """
 import json
 import sys

@@ -1,5 +1,7 @@
 """The label-noise bound: the Bayes-bound AUC against a plain NumPy reference, leave-one-out
 against scikit-learn, failure blame of a replay, and the replay study end to end (tiny)."""
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -114,3 +116,29 @@ def test_replay_study_of_collapsing_robots_resumes(tmp_path):
   before = (tmp_path / "round_000.npz").stat().st_mtime_ns
   again = LB.run(c, policy=lambda obs: jnp.nan * obs[0], log=lambda s: None)  # would differ if it ran
   assert (tmp_path / "round_000.npz").stat().st_mtime_ns == before and again["edges"] == res["edges"]
+
+
+def test_the_report_table_and_the_checkpoints_it_scores(tmp_path):
+  from superedge_jax.pipeline import report
+  res = BD.bound_summary(np.array([[1, 1], [0, 0], [1, 0], [0, 0]]), np.array([0, 0, 1, 1]))
+  res["classifiers"] = {"observed/cnn": {"all": 0.61, "0": 0.5, "1": None}}
+  text = "\n".join(report._bound_section(json.loads(json.dumps(res))))
+  assert "| Bayes bound, leave-one-out |" in text and "| observed/cnn | 0.610 | 0.500 | - |" in text
+  c = LB.get_config("tiny")
+  run = tmp_path / "run"
+  (run / "studies" / "all" / "privileged" / "checkpoints").mkdir(parents=True)
+  c.run = str(run)
+  got = LB.checkpoint_folders(c)
+  assert got["privileged"] == run / "studies" / "all" / "privileged" / "checkpoints"  # the run's own ceiling models
+  assert LB.out_dir(c) == run / "bound"
+  c.privileged_run = str(tmp_path / "other")
+  assert LB.checkpoint_folders(c)["privileged"] == tmp_path / "other" / "studies" / "all" / "checkpoints"
+
+
+def test_rounds_are_not_mixed_across_settings(tmp_path):
+  c = LB.get_config("tiny")
+  ccfg, warmups, rcfg = LB.validate(c)
+  LB.check_settings(tmp_path, ccfg, warmups, rcfg, c)
+  LB.check_settings(tmp_path, ccfg, [5], rcfg, c)  # more rounds, same settings
+  with pytest.raises(ValueError, match="replay"):
+    LB.check_settings(tmp_path, ccfg, warmups, RP.ReplayConfig(replays=4), c)

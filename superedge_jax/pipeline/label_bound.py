@@ -7,6 +7,8 @@ those of a privileged run (trained on the terrain's own heights). Out, in ``conf
 ``round_<i>.npz`` per round (resumable: a round on disk is not run again) and
 ``bound.json``: the Bayes bound (plug-in and leave-one-out, ``classifier.bound``) overall and
 by look-ahead, and each classifier's AUC against the same replayed labels on the same edges.
+With ``config.out`` the run's own ``bound`` folder, the run's ``report.md`` is rewritten with
+the bound's table beside its ceiling table.
 
 A round draws ``envs`` fresh rollouts on the terrain, walks them ``warmup`` replan periods
 with the collection's loop (naive planner, sensors into memory), scans and plans once more,
@@ -31,7 +33,7 @@ from superedge_jax.classifier.train import load_classifier
 from superedge_jax.data.batch import EdgeBatch
 from superedge_jax.data.dataset import write_json
 from superedge_jax.navigation.study import run_collect_config
-from superedge_jax.pipeline import presets
+from superedge_jax.pipeline import presets, report
 from superedge_jax.rollout import collect as C
 from superedge_jax.rollout import loop as LP
 from superedge_jax.rollout import replay as RP
@@ -51,7 +53,7 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.run = ""                # a main-job run folder: its collection settings, test terrain, classifiers
   c.privileged_run = ""     # a run trained on the terrain's own heights (train.heights='true'), or ""
   c.models = "cnn"          # checkpoints <run>/studies/all/checkpoints/<model>
-  c.out = f"runs/label_bound_{preset}"
+  c.out = ""                # "" = <run>/bound (the run's report then shows the bound), or runs/label_bound_<preset>
   c.seed = 0
   c.policy = ""
   c.envs = {"tiny": 2, "cpu": 32, "gpu": 4096}[preset]
@@ -126,15 +128,27 @@ def _scores(path, d, heights):
   return np.asarray(predict(b))
 
 
+def checkpoint_folders(c) -> dict:
+  """``{"observed": folder, "privileged": folder}`` of the checkpoints to score: ``config.run``'s
+  ``studies/all/checkpoints``, and ``config.privileged_run``'s, or, without one, the run's own
+  ceiling models (``studies/all/privileged/checkpoints``, a main job with ``ceiling=True``)."""
+  out = {}
+  if c.run:
+    out["observed"] = Path(c.run) / "studies" / "all" / "checkpoints"
+    own = Path(c.run) / "studies" / "all" / "privileged" / "checkpoints"
+    if c.privileged_run:
+      out["privileged"] = Path(c.privileged_run) / "studies" / "all" / "checkpoints"
+    elif own.exists():
+      out["privileged"] = own
+  return out
+
+
 def classifier_figures(c, d) -> dict:
   """Each classifier's AUC against the replayed labels (mean over replays), overall and by look-ahead."""
-  runs = {"observed": c.run, "privileged": c.privileged_run}
   out = {}
-  for kind, run in runs.items():
-    if not run:
-      continue
+  for kind, folder in checkpoint_folders(c).items():
     for m in [x for x in str(c.models).split(",") if x]:
-      s = _scores(Path(run) / "studies" / "all" / "checkpoints" / m, d, "true" if kind == "privileged" else "observed")
+      s = _scores(folder / m, d, "true" if kind == "privileged" else "observed")
       row = {}
       for name, sel in [("all", np.ones(len(s), bool))] + [(int(k), d["lookahead"] == k) for k in np.unique(d["lookahead"])]:
         try:
@@ -145,11 +159,35 @@ def classifier_figures(c, d) -> dict:
   return out
 
 
+def check_settings(out: Path, ccfg, warmups, rcfg, c) -> None:
+  """Writes the settings the rounds depend on (``settings.json``), or, where rounds were
+  written before, refuses to add rounds under other settings (one ValueError naming the keys)."""
+  now = json.loads(json.dumps({"collect": dataclasses.asdict(ccfg), "replay": dataclasses.asdict(rcfg),
+                               "seed": int(c.seed), "policy": c.policy}, default=str))
+  f = out / "settings.json"
+  if f.exists():
+    old = json.loads(f.read_text())
+    bad = sorted(k for k in set(old) | set(now) if old.get(k) != now.get(k))
+    if bad:
+      raise ValueError(f"{out} holds rounds of other settings ({', '.join(bad)} differ); "
+                       f"give another config.out or the same settings")
+    return
+  write_json(f, now)
+
+
+def out_dir(c) -> Path:
+  """``config.out``, or by default the run's ``bound`` folder (``runs/label_bound_<preset>`` without a run)."""
+  if c.out:
+    return Path(c.out)
+  return Path(c.run) / "bound" if c.run else Path(f"runs/label_bound_{c.preset}")
+
+
 def run(c, policy=None, log=print) -> dict:
   """Every round not yet on disk, then ``bound.json``; returns its contents."""
   ccfg, warmups, rcfg = validate(c)
-  out = Path(c.out)
+  out = out_dir(c)
   out.mkdir(parents=True, exist_ok=True)
+  check_settings(out, ccfg, warmups, rcfg, c)
   col = one_round = None
   for i, w in enumerate(warmups):
     f = out / f"round_{i:03d}.npz"
@@ -172,4 +210,8 @@ def run(c, policy=None, log=print) -> dict:
   res = {"config": c.to_dict(), **BD.bound_summary(d["fails"], d["lookahead"]),
          "classifiers": classifier_figures(c, d)}
   write_json(out / "bound.json", res)
+  run_dir = Path(c.run) if c.run else None
+  if run_dir is not None and out.resolve() == (run_dir / "bound").resolve() and (run_dir / "metrics.json").exists():
+    report.write_report(run_dir, json.loads((run_dir / "metrics.json").read_text()))  # gains the bound's table
+    log(f"label_bound: {run_dir / 'report.md'} rewritten with the bound")
   return res

@@ -1,6 +1,7 @@
 """``report.md`` of a study run folder, from its ``metrics.json`` content."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 
@@ -76,6 +77,24 @@ def _ceiling_section(r):
   return lines + [""]
 
 
+def _bound_section(b: dict):
+  """The label-noise bound (``pipeline.label_bound``) beside the classifiers on the same replayed edges."""
+  looks = sorted(b.get("by_lookahead", {}), key=int)
+  head = ["| | all | " + " | ".join(f"look-ahead {k}" for k in looks) + " |", "| --- | ---: |" + " ---: |" * len(looks)]
+  row = lambda name, key: (f"| {name} | {_fmt(b.get(key))} | "
+                           + " | ".join(_fmt(b["by_lookahead"][k].get(key)) for k in looks) + " |")
+  lines = ["## The label-noise bound", "",
+           f"{b['edges']} test-terrain edges, each plan replayed {b['replays']} times from its plan-time state "
+           "(`experiments.label_bound`): the best AUC any classifier can reach against one sampled label "
+           "(leave-one-out; plug-in with the replay frequency as the truth), and the classifiers' AUC against "
+           "the same replayed labels:", ""] + head
+  lines += [row("Bayes bound, leave-one-out", "loo_auc"), row("Bayes bound, plug-in", "bayes_auc"),
+            row("replay failure rate", "failure_rate")]
+  for name, v in b.get("classifiers", {}).items():
+    lines.append(f"| {name} | {_fmt(v.get('all'))} | " + " | ".join(_fmt(v.get(k)) for k in looks) + " |")
+  return lines + [""]
+
+
 def write_report(run: Path, metrics: dict) -> Path:
   run = Path(run)
   hw = metrics["hardware"]
@@ -93,6 +112,9 @@ def write_report(run: Path, metrics: dict) -> Path:
             "(AUC 0.5, AP = positive fraction). `variance` is the height-variance baseline.", ""]
   for name, r in metrics["studies"].items():
     lines += _study_section(name, r)
+  bound = run / "bound" / "bound.json"
+  if bound.exists():
+    lines += _bound_section(json.loads(bound.read_text()))
   v = metrics["video"]
   lines += ["## Video", "", f"![robots of a collection chunk]({v['path']})" if v["path"] else "no video", "",
             f"({v['note']})", "", "## Timings", "",
