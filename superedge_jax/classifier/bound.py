@@ -60,21 +60,28 @@ def bayes_auc(p) -> float:
   return float(_bayes_auc(jnp.asarray(p, jnp.float32)))
 
 
-def loo_auc(fails) -> float:
-  """Mean over replays ``m`` of the AUC of replay ``m``'s labels ``fails[:, m]`` against the
-  failure frequency of the other replays; replays whose labels hold one class only are left
-  out. ``fails`` (n, M) 0/1 with M >= 2."""
+def _two_class_replays(fails):
+  """``fails`` (n, M) as float32 and the replays whose labels hold both classes (ValueError
+  on a bad shape or values, or where no replay does)."""
   f = np.asarray(fails)
   if f.ndim != 2 or f.shape[1] < 2 or f.shape[0] < 2:
     raise ValueError(f"fails must be (edges >= 2, replays >= 2), got shape {f.shape}")
   if not np.all(np.isin(f, [0, 1])):
     raise ValueError("fails must be 0/1")
   f = f.astype(np.float32)
-  m = f.shape[1]
-  rest = (f.sum(1, keepdims=True) - f) / (m - 1)
-  ok = [j for j in range(m) if 0 < f[:, j].sum() < f.shape[0]]
-  if not ok:
+  n_pos = f.sum(0)
+  ok = np.flatnonzero((n_pos > 0) & (n_pos < f.shape[0]))
+  if ok.size == 0:
     raise ValueError("fails: every replay holds one class only; no AUC is defined")
+  return f, ok
+
+
+def loo_auc(fails) -> float:
+  """Mean over replays ``m`` of the AUC of replay ``m``'s labels ``fails[:, m]`` against the
+  failure frequency of the other replays; replays whose labels hold one class only are left
+  out. ``fails`` (n, M) 0/1 with M >= 2."""
+  f, ok = _two_class_replays(fails)
+  rest = (f.sum(1, keepdims=True) - f) / (f.shape[1] - 1)
   aucs = jax.vmap(MET.roc_auc, in_axes=(1, 1))(jnp.asarray(f[:, ok]), jnp.asarray(rest[:, ok]))
   return float(jnp.mean(aucs))
 
@@ -82,13 +89,10 @@ def loo_auc(fails) -> float:
 def sampled_auc(fails, scores) -> float:
   """Mean over replays of the AUC of ``scores`` (n,) against each replay's labels: a
   classifier's figure on the same footing as :func:`loo_auc`."""
-  f = np.asarray(fails, np.float32)
+  f, ok = _two_class_replays(fails)
   s = np.asarray(scores, np.float32)
-  if f.ndim != 2 or s.shape != (f.shape[0],):
-    raise ValueError(f"fails (n, M) and scores (n,) needed, got {f.shape} and {s.shape}")
-  ok = [j for j in range(f.shape[1]) if 0 < f[:, j].sum() < f.shape[0]]
-  if not ok:
-    raise ValueError("fails: every replay holds one class only; no AUC is defined")
+  if s.shape != (f.shape[0],):
+    raise ValueError(f"scores must be ({f.shape[0]},), one per edge of fails, got {s.shape}")
   aucs = jax.vmap(MET.roc_auc, in_axes=(1, None))(jnp.asarray(f[:, ok]), jnp.asarray(s))
   return float(jnp.mean(aucs))
 

@@ -13,6 +13,13 @@ from superedge_jax.rollout import collect as C
 from superedge_jax.sim import terrain as T
 
 
+def _last_sample(samples):
+  """``(mask, last)``: which samples (envs, S) belong to rollout 0, and per env the index of
+  its last one (meaningless for an env without any: check ``mask.any(1)``)."""
+  mask = np.asarray(samples.valid) & (np.asarray(samples.rid) == 0)
+  return mask, mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
+
+
 def route_stats(edges, samples, rolls, window_s: float = 20.0) -> dict:
   """Per env, of rollout 0: how its route changed and how it progressed, the measures of
   over-caution. ``route_changes``: replans whose first edge is neither the last plan's first
@@ -28,12 +35,11 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0) -> dict:
   both = ok[:, 1:] & ok[:, :-1]
   changed = both & (eid[:, 1:] != eid[:, :-1]) & (eid[:, 1:] != second[:, :-1])
   back = both & (np.sum(d[:, 1:] * d[:, :-1], -1) < -0.5)
-  mask = np.asarray(samples.valid) & (np.asarray(samples.rid) == 0)
+  mask, last = _last_sample(samples)
   t, xy = np.asarray(samples.time), np.asarray(samples.xy)
   goal = np.asarray(rolls.goal_xy)[:, 0]
   dist = np.linalg.norm(xy - goal[:, None], axis=-1)
   rows = np.arange(mask.shape[0])
-  last = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
   first = np.argmax(mask & (t >= t[rows, last][:, None] - window_s), axis=1)
   has = mask.any(1)
   gd = np.where(has, dist[rows, last], np.nan)
@@ -61,10 +67,9 @@ def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
 def end_xy(samples) -> np.ndarray:
   """(envs, 2) base (x, y) at the last sample of every env's rollout 0 (where it fell, got
   stuck or reached its goal; where it is for a rollout still running)."""
-  mask = np.asarray(samples.valid) & (np.asarray(samples.rid) == 0)
+  mask, last = _last_sample(samples)
   if not mask.any(1).all():
     raise ValueError(f"rollout 0 has no sample in envs {np.flatnonzero(~mask.any(1)).tolist()}")
-  last = mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
   return np.asarray(samples.xy)[np.arange(mask.shape[0]), last]
 
 

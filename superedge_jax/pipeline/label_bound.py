@@ -34,13 +34,13 @@ from superedge_jax.data.batch import EdgeBatch
 from superedge_jax.data.dataset import write_json
 from superedge_jax.navigation.study import run_collect_config
 from superedge_jax.pipeline import presets, report
+from superedge_jax.pipeline.study import config_changes
 from superedge_jax.rollout import collect as C
 from superedge_jax.rollout import loop as LP
 from superedge_jax.rollout import replay as RP
 from superedge_jax.sim.locomotion import load_policy
 
 PRESETS = ("tiny", "cpu", "gpu")
-SECTIONS = ("collect", "lidar", "cameras", "memory", "edges", "graph", "tracker", "fall")
 FIELDS = ("heights", "counts", "heights_true", "lookahead", "distance", "fails")
 
 
@@ -60,7 +60,7 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.warmups = {"tiny": "1", "cpu": "2,5,8", "gpu": "1,3,6,10"}[preset]  # one round per entry
   c.replay = ml_collections.ConfigDict(dataclasses.asdict(RP.ReplayConfig()))
   p = presets.get_config({"tiny": "tiny", "cpu": "cpu_demo", "gpu": "gpu"}[preset])
-  c.collection = ml_collections.ConfigDict({k: p[k] for k in SECTIONS})
+  c.collection = ml_collections.ConfigDict({k: p[k] for k in presets.collect_sections()})
   c.test_terrain = p.test_terrain
   if preset == "tiny":
     c.replay.update({"replays": 2, "steps": 20})
@@ -166,10 +166,9 @@ def check_settings(out: Path, ccfg, warmups, rcfg, c) -> None:
                                "seed": int(c.seed), "policy": c.policy}, default=str))
   f = out / "settings.json"
   if f.exists():
-    old = json.loads(f.read_text())
-    bad = sorted(k for k in set(old) | set(now) if old.get(k) != now.get(k))
+    bad = config_changes(json.loads(f.read_text()), now)
     if bad:
-      raise ValueError(f"{out} holds rounds of other settings ({', '.join(bad)} differ); "
+      raise ValueError(f"{out} holds rounds of other settings ({', '.join(k for k, _, _ in bad)} differ); "
                        f"give another config.out or the same settings")
     return
   write_json(f, now)

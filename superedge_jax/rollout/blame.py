@@ -40,14 +40,20 @@ def failure_events(samples: Sample, n_slots: int):
   return cnt > 0, t, xy / jnp.maximum(cnt, 1.0)[:, None]
 
 
+def path_projection(a, b, valid, p):
+  """``(u, dist)`` per segment ``a[k] -> b[k]`` of one plan's path: the fraction along it of
+  the point nearest ``p``, and that point's distance from ``p`` (inf for invalid segments)."""
+  ab = b - a
+  u = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+  return u, jnp.where(valid, jnp.linalg.norm(a + u[:, None] * ab - p, axis=-1), jnp.inf)
+
+
 def blamed_index(a, b, valid, p, ahead):
   """The look-ahead index of one plan's path (segments ``a[k] -> b[k]``, ``valid[k]``) that
   holds the point ``ahead`` metres along the path past the projection of ``p`` on it."""
-  ab = b - a
-  lens = jnp.where(valid, jnp.linalg.norm(ab, axis=-1), 0.0)
+  lens = jnp.where(valid, jnp.linalg.norm(b - a, axis=-1), 0.0)
   s0 = jnp.cumsum(lens) - lens
-  u = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
-  dist = jnp.where(valid, jnp.linalg.norm(a + u[:, None] * ab - p, axis=-1), jnp.inf)
+  u, dist = path_projection(a, b, valid, p)
   k = jnp.argmin(dist)
   target = s0[k] + u[k] * lens[k] + ahead
   n_valid = jnp.sum(valid)

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from superedge_jax.data.dataset import FELL, STUCK
-from superedge_jax.rollout.blame import STUCK_AHEAD_M, blamed_index
+from superedge_jax.rollout.blame import STUCK_AHEAD_M, blamed_index, path_projection
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv
 
 FRICTION_RANGE = (0.6, 1.25)  # sim.locomotion.env.randomize
@@ -94,10 +94,7 @@ def failed_edges(rec: EdgeRecord, outcome, xy, corridor_width: float, stuck_ahea
   failed = (outcome == FELL) | (outcome == STUCK)
   ahead = jnp.where(outcome == STUCK, stuck_ahead, 0.0)
   k = blamed_index(rec.a, rec.b, rec.valid, xy, ahead)
-  ab = rec.b - rec.a
-  u = jnp.clip(jnp.sum((xy - rec.a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
-  dist = jnp.where(rec.valid, jnp.linalg.norm(rec.a + u[:, None] * ab - xy, axis=-1), jnp.inf)
-  near = jnp.min(dist) <= corridor_width
+  near = jnp.min(path_projection(rec.a, rec.b, rec.valid, xy)[1]) <= corridor_width
   return failed & near & rec.valid & (jnp.arange(rec.a.shape[0]) == k)
 
 
