@@ -7,7 +7,9 @@ length-cost A* of the same robots in the same run.
 
 ``--variants``: ';'-separated NavConfig settings (``key=value`` joined by commas, e.g.
 ``binning=per_edge,eval_batch=16``: the paper's per-edge binning; ``prefetch=128``: the 128
-edges nearest the robot judged before the first plan). Every variant's plans are checked
+edges nearest the robot judged before the first plan; ``prefetch=100000``: every edge judged
+once in one batch, then one A*; ``settle_unobserved=true``: edges under ``min_points`` points
+not judged). Every variant's plans are checked
 against the first one's (same nodes where both converged) and the rounds it took.
 
 Each robot stands at the terrain centre (the main job's 400-node graph over the 20 m
@@ -57,7 +59,10 @@ def parse_variant(text: str) -> dict:
     k = k.strip()
     if k not in fields or not v:
       raise SystemExit(f"--variants: {item!r} is not key=value with key one of {sorted(fields)}")
-    out[k] = v if k == "binning" else type(getattr(NV.NavConfig, k))(v)
+    kind = type(getattr(NV.NavConfig, k))
+    if kind is bool and v not in ("true", "false"):
+      raise SystemExit(f"--variants: {item!r}: {k} is true or false")
+    out[k] = v if k == "binning" else (v == "true") if kind is bool else kind(v)
   return out
 
 

@@ -34,6 +34,9 @@ def parser() -> argparse.ArgumentParser:
   ap.add_argument("--block_threshold", default="0.5",
                   help="p above which an edge is blocked; a comma list sweeps it too (with --risk_weight: every pair, "
                        "named superedge[_w<weight>][_b<threshold>])")
+  ap.add_argument("--hysteresis", default="0",
+                  help="in [0, 1): the last plan's edges ahead cost (1 - h) times theirs, so that another route "
+                       "is taken only where clearly cheaper; a comma list sweeps it too (suffix _h<h> where not 0)")
   ap.add_argument("--cost_offset", type=float, default=None,
                   help="regression models: the cost of a typical edge (default: the median of its training targets)")
   ap.add_argument("--cost_scale", type=float, default=None,
@@ -67,15 +70,17 @@ def written_with(out, argv) -> bool:
     return False
   saved, asked = json.loads(Path(out).read_text())["config"], vars(parser().parse_args(argv))
   return all(saved.get(k) == v for k, v in asked.items()
-             if k != "naive_from" and not (k in ("cost_offset", "cost_scale") and v is None))
+             if k != "naive_from" and not (k in ("cost_offset", "cost_scale") and v is None)
+             and not (k == "hysteresis" and k not in saved and float(v) == 0))
 
 
 def config_of(a) -> NAV.NavigationConfig:
   """The study's config from parsed flags (``--out`` aside)."""
-  flags = {k: v for k, v in vars(a).items() if k not in ("out", "risk_weight", "block_threshold", "naive_from")}
+  flags = {k: v for k, v in vars(a).items() if k not in ("out", "risk_weight", "block_threshold", "hysteresis", "naive_from")}
   return NAV.NavigationConfig(**flags, naive_from=tuple(a.naive_from),
                               risk_weights=NAV.parse_numbers("--risk_weight", a.risk_weight),
-                              block_thresholds=NAV.parse_numbers("--block_threshold", a.block_threshold))
+                              block_thresholds=NAV.parse_numbers("--block_threshold", a.block_threshold),
+                              hystereses=NAV.parse_numbers("--hysteresis", a.hysteresis))
 
 
 def main(argv=None):

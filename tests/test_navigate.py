@@ -507,13 +507,90 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
   kw = {"risk_weight": 20.0, "max_rounds": 256}  # every replan runs until its path is fully judged
   base = plans(NV.NavConfig(binning="per_edge", **kw))
   assert int(base.rounds.max()) < 256 and bool(base.plan.found.all())
-  for nav in (NV.NavConfig(**kw), NV.NavConfig(prefetch=64, eval_batch=47, **kw)):
+  for nav in (NV.NavConfig(**kw), NV.NavConfig(prefetch=64, eval_batch=47, **kw),
+              NV.NavConfig(settle_unobserved=True, **kw), NV.NavConfig(settle_unobserved=True, prefetch=32, **kw),
+              NV.NavConfig(prefetch=10_000, **kw)):
     r = plans(nav)
     np.testing.assert_array_equal(r.plan.nodes, base.plan.nodes)
     np.testing.assert_allclose(r.plan.cost, base.plan.cost, rtol=1e-6)
-  assert int(r.rounds.max()) < int(base.rounds.max())
+    if nav.prefetch == 64:
+      assert int(r.rounds.max()) < int(base.rounds.max())
+    if nav.settle_unobserved and not nav.prefetch:  # fewer judged: the unobserved ones are settled
+      assert int(r.evaluations.sum()) < int(base.evaluations.sum())
+  assert int(r.rounds.max()) == 0 and int(r.evaluations.min()) == g.num_edges  # every edge once, one A*
+  with pytest.raises(ValueError, match="settle_unobserved needs binning='once'"):
+    NV.NavConfig(settle_unobserved=True, binning="per_edge").validate()
   with pytest.raises(ValueError, match="binning must be one of"):
     NV.NavConfig(binning="sometimes").validate()
   with pytest.raises(ValueError, match="concrete graph"):  # the index is built from the graph given
     jax.jit(lambda nodes: NV.superedge_plan(dataclasses.replace(g, nodes=nodes), pts[0], valid[0], jnp.zeros(2),
                                             ref_z[0], start, goals[0], model, ecfg, NV.NavConfig()))(g.nodes)
+
+
+def _scipy_cost(graph, cost, start, goal):
+  from scipy.sparse import csr_matrix
+  from scipy.sparse.csgraph import dijkstra
+  e, n = np.asarray(graph.edges), graph.num_nodes
+  m = csr_matrix((np.asarray(cost, np.float64), (e[:, 0], e[:, 1])), shape=(n, n))
+  return dijkstra(m, directed=False, indices=start)[goal]
+
+
+def test_route_scale_favours_the_last_plan_ahead_of_the_robot_only(graph):
+  nodes = np.asarray(graph.nodes)
+  start = int(np.argmin(np.linalg.norm(nodes - [-3.0, 0.0], axis=1)))
+  goal = int(np.argmin(np.linalg.norm(nodes - [3.0, 0.0], axis=1)))
+  prev = PL.astar(graph, start, goal, graph.edge_length, max_path_len=64)
+  path = [int(i) for i in np.asarray(prev.nodes) if i >= 0]
+  eids = np.asarray(prev.edges)[:len(path) - 1]
+  mid = path[3]
+  s = np.asarray(NV.route_scale(graph, prev.nodes, mid, 0.25))
+  np.testing.assert_array_equal(np.flatnonzero(s != 1.0), np.sort(eids[3:]))  # behind the robot: not favoured
+  np.testing.assert_allclose(s[eids[3:]], 0.75)
+  off = int(np.setdiff1d(np.arange(graph.num_nodes), path)[0])  # the robot is off the last route: all of it
+  np.testing.assert_array_equal(np.flatnonzero(np.asarray(NV.route_scale(graph, prev.nodes, off, 0.25)) != 1),
+                                np.sort(eids))
+  none = jnp.full_like(prev.nodes, -1)  # before the first plan
+  assert np.all(np.asarray(NV.route_scale(graph, none, start, 0.25)) == 1.0)
+  with pytest.raises(ValueError, match="hysteresis must be in"):
+    NV.NavConfig(hysteresis=1.0).validate()
+
+
+@pytest.mark.parametrize("h", [0.0, 0.15, 0.4])
+def test_hysteresis_plan_is_the_best_path_under_the_scaled_costs(graph, h):
+  """LazySP with the scaled costs and heuristic weight 1 - h returns scipy's shortest path cost
+  of the fully evaluated, scaled costs; a last route cheaper than (1 - h)^-1 times the best is
+  kept, one dearer is left."""
+  pts = _world_points()
+  valid = jnp.ones(pts.shape[0], bool)
+  nodes = np.asarray(graph.nodes)
+  ecfg = ED.EdgeConfig(half_side=0.5, grid=16)
+  nav = NV.NavConfig(risk_weight=4.0, min_points=0, hysteresis=h)
+  model = _tall_patch_model()
+  from superedge_jax.planning import edge_bins as EB
+  rng = np.random.default_rng(0)
+  branches = []
+  for trial in range(3):
+    start = int(np.argmin(np.linalg.norm(nodes - [-3.0, rng.uniform(-2, 2)], axis=1)))
+    goal = int(np.argmin(np.linalg.norm(nodes - [3.0, rng.uniform(-2, 2)], axis=1)))
+    robot = jnp.asarray(nodes[start])
+    # the last plan: a shortest path on randomly perturbed lengths (another route)
+    prev = PL.astar(graph, start, goal, graph.edge_length * jnp.asarray(rng.uniform(1, 3, graph.num_edges)),
+                    max_path_len=64)
+    res = jax.jit(lambda p: NV.superedge_plan(graph, pts, valid, robot, 0.0, start, goal, model, ecfg, nav,
+                                              previous=p))(prev.nodes)
+    f = EB.all_edge_fields(EB.build_edge_bins(graph, ecfg), graph, pts, valid, robot, 0.0, ecfg)
+    true = NV.edge_costs(model.predict(f.heights, f.counts, None), graph.edge_length, f.n_points >= 0, nav)
+    scaled = np.asarray(true) * np.asarray(NV.route_scale(graph, prev.nodes, start, h))
+    assert bool(res.plan.found)
+    np.testing.assert_allclose(float(res.plan.cost), _scipy_cost(graph, scaled, start, goal), rtol=1e-5)
+    best = _scipy_cost(graph, np.asarray(true), start, goal)
+    prev_true = float(np.asarray(true)[np.asarray(prev.edges)[np.asarray(prev.edges) >= 0]].sum())
+    kept = np.array_equal(np.asarray(res.plan.nodes), np.asarray(prev.nodes))
+    shared = np.intersect1d(np.asarray(res.plan.edges), np.asarray(prev.edges)[np.asarray(prev.edges) >= 0])
+    if (1 - h) * prev_true < best - 1e-4:  # the last route (or a route along part of it) beats the best one
+      assert float(res.plan.cost) <= (1 - h) * prev_true + 1e-4 and shared.size > 0, (trial, h, prev_true, best)
+      branches.append("kept")
+    elif prev_true > best + 1e-4 and h == 0:
+      assert not kept
+      branches.append("left")
+  assert (branches == ["left"] * 3) if h == 0 else ("kept" in branches), branches  # both cases are met

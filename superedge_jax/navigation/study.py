@@ -28,7 +28,7 @@ from superedge_jax.rollout import collect as C
 from superedge_jax.rollout import env as RO
 
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
-SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold")
+SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold", "hysteresis")
 
 
 def parse_numbers(name: str, text) -> tuple:
@@ -49,6 +49,7 @@ class NavigationConfig:
   replans: int = 60                    # replan periods per rollout: the rollout budget
   risk_weights: tuple = (4.0,)         # one SuperEdge planner per (weight, threshold) pair
   block_thresholds: tuple = (0.5,)
+  hystereses: tuple = (0.0,)           # and per hysteresis (planning.risk.NavConfig.hysteresis)
   cost_offset: float | None = None     # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0
@@ -63,20 +64,22 @@ class NavigationConfig:
       raise ValueError(f"env_chunks={self.env_chunks} must be >= 1 and divide envs={self.envs}")
     for w in self.risk_weights:  # checked before the checkpoint is read
       for t in self.block_thresholds:
-        NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0).validate()
+        for h in self.hystereses:
+          NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0, hysteresis=h).validate()
     return self
 
   def key(self) -> dict:
     """The settings every planner's results depend on, as saved beside them (flag names)."""
     c = {k: v for k, v in dataclasses.asdict(self).items()
-         if k not in ("resume_dir", "risk_weights", "block_thresholds", "config_from", "naive_from", "examples_dir")}
+         if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "config_from", "naive_from", "examples_dir")}
     return c
 
 
-def planner_names(weights, thresholds) -> dict:
-  """{name: (weight, threshold)}: superedge[_w<weight>][_b<threshold>], the suffixes where swept."""
-  return {"superedge" + (f"_w{w:g}" if len(weights) > 1 else "") + (f"_b{t:g}" if len(thresholds) > 1 else ""):
-          (w, t) for w in weights for t in thresholds}
+def planner_names(weights, thresholds, hystereses=(0.0,)) -> dict:
+  """{name: (weight, threshold, hysteresis)}: superedge[_w<weight>][_b<threshold>][_h<hysteresis>],
+  the weight and threshold suffixes where swept, the hysteresis one where it is not 0."""
+  return {"superedge" + (f"_w{w:g}" if len(weights) > 1 else "") + (f"_b{t:g}" if len(thresholds) > 1 else "")
+          + (f"_h{h:g}" if h else ""): (w, t, h) for w in weights for t in thresholds for h in hystereses}
 
 
 def cost_reading(checkpoint, loss: str, offset, scale):
@@ -156,8 +159,9 @@ class NavigationRun:
     self.collect = collect_config(self.cfg)
     model = edge_model.classifier_edge_model(predict)
     self.planners = {"naive": {}}
-    for name, (w, t) in planner_names(cfg.risk_weights, cfg.block_thresholds).items():
-      nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset).validate()
+    for name, (w, t, h) in planner_names(cfg.risk_weights, cfg.block_thresholds, cfg.hystereses).items():
+      nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset,
+                         hysteresis=h).validate()
       self.planners[name] = {"edge_model": model, "nav": nav}
     self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
     self.key = jax.random.key(cfg.seed)
@@ -175,6 +179,8 @@ class NavigationRun:
     else:
       nav = self.planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
+      if nav.hysteresis:  # (results written before the setting existed are those of 0)
+        c.update(hysteresis=nav.hysteresis)
     return c
 
   def is_naive(self, name):

@@ -64,7 +64,8 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   p.models = c.models
   p.studies = "all"
   c.nav = ml_collections.ConfigDict({"terrain": "nav_test", "envs": 1024, "env_chunks": 4, "replans": 60,
-                                     "risk_weight": "20", "block_threshold": "0.5", "policy": ""})
+                                     "risk_weight": "20", "block_threshold": "0.5", "hysteresis": "0",
+                                     "policy": ""})
   if preset == "tiny":
     p.models = c.models = "linear"
     p.test_terrain = p.collect.terrain  # one collector program for both sets
@@ -101,17 +102,20 @@ def validate(c) -> dict:
     raise ValueError("config.out: a folder to write the run's state into is required")
   weights = NAV.parse_numbers("config.nav.risk_weight", c.nav.risk_weight)
   thresholds = NAV.parse_numbers("config.nav.block_threshold", c.nav.block_threshold)
+  hystereses = NAV.parse_numbers("config.nav.hysteresis", c.nav.hysteresis)
   for s in seeds:
-    _nav_config(c, "unused", s, "unused", weights, thresholds).validate()
-  return {"stages": stages, "seeds": seeds, "models": models, "weights": weights, "thresholds": thresholds}
+    _nav_config(c, "unused", s, "unused", weights, thresholds, hystereses).validate()
+  return {"stages": stages, "seeds": seeds, "models": models, "weights": weights, "thresholds": thresholds,
+          "hystereses": hystereses}
 
 
-def _nav_config(c, model, seed, work, weights, thresholds) -> NAV.NavigationConfig:
+def _nav_config(c, model, seed, work, weights, thresholds, hystereses=(0.0,)) -> NAV.NavigationConfig:
   w = Path(work)
   return NAV.NavigationConfig(
       classifier=str(w / "classifiers" / f"seed{seed}" / model), policy=str(c.nav.policy), terrain=str(c.nav.terrain),
       envs=int(c.nav.envs), replans=int(c.nav.replans), risk_weights=weights, block_thresholds=thresholds,
-      seed=seed, env_chunks=int(c.nav.env_chunks), resume_dir=str(w / "nav" / model / f"seed{seed}"),
+      hystereses=hystereses, seed=seed, env_chunks=int(c.nav.env_chunks),
+      resume_dir=str(w / "nav" / model / f"seed{seed}"),
       config_from=str(w / "classifiers" / "config.json"))
 
 
@@ -202,8 +206,8 @@ class StagedRun:
     self.log(f"training seed {seed}: done ({self.last['train']:.0f} s)")
 
   def navigate(self, model, seed):
-    cfg = _nav_config(self.c, model, seed, self.work, self.p["weights"], self.p["thresholds"])
-    names = ["naive", *NAV.planner_names(self.p["weights"], self.p["thresholds"])]
+    cfg = _nav_config(self.c, model, seed, self.work, self.p["weights"], self.p["thresholds"], self.p["hystereses"])
+    names = ["naive", *NAV.planner_names(self.p["weights"], self.p["thresholds"], self.p["hystereses"])]
     if all((Path(cfg.resume_dir) / f"{n}.json").exists() for n in names):
       return
     run = NAV.NavigationRun(cfg, policy_by_name(cfg.policy), log=self.log, time_planner=False,
@@ -217,7 +221,7 @@ class StagedRun:
     for m in self.p["models"]:
       dirs = [self.work / "nav" / m / f"seed{s}" for s in self.p["seeds"]]
       pooled[m] = {}
-      for n in NAV.planner_names(self.p["weights"], self.p["thresholds"]):
+      for n in NAV.planner_names(self.p["weights"], self.p["thresholds"], self.p["hystereses"]):
         res = POOL.pool(dirs, n, vary=("classifier",))  # one classifier per training seed
         res["runs"] = res["baseline_runs"] = [str(d.relative_to(self.work)) for d in dirs]  # the same on any machine
         pooled[m][n] = res

@@ -24,7 +24,18 @@ Two settings change the work and not the result: ``binning="once"`` makes every 
 field in one pass over the memory per replan (:mod:`superedge_jax.planning.edge_bins`), so
 that a round only gathers its edges' fields and runs the classifier on them (``"per_edge"``
 bins the whole memory again for each judged edge); ``prefetch`` judges the edges nearest
-the robot in one batch before the first plan, so that fewer rounds remain.
+the robot in one batch before the first plan, so that fewer rounds remain (a ``prefetch`` of
+at least the graph's edge count judges every edge once, in one batch, and leaves one A*);
+``settle_unobserved`` (with ``binning="once"``, which counts every edge's points before the
+first plan) takes the unobserved edges as judged at their length, which they are, so that no
+round spends its batch on them.
+
+``hysteresis`` h > 0 keeps the route: every edge of the last plan costs (1 - h) times its
+cost above, so that another route is taken only where it is cheaper by more than a fraction h
+of the part of the last plan it leaves. (With the risk cost alone, routes whose costs cross
+as the memory fills make the robot turn back and forth.) A* then runs with the heuristic
+weight 1 - h, which keeps it admissible, and the optimistic costs are scaled alike, so that
+LazySP's result stays the best path under the scaled costs.
 """
 from __future__ import annotations
 
@@ -56,6 +67,8 @@ class NavConfig:
   cost_offset: float = 0.0
   binning: str = "once"         # "once": every edge's field in one pass per replan (edge_bins); "per_edge"
   prefetch: int = 0             # > 0: the first round also judges this many edges nearest the robot
+  hysteresis: float = 0.0       # in [0, 1): the last plan's edges cost (1 - hysteresis) times theirs
+  settle_unobserved: bool = False  # binning "once": edges under min_points count as judged (at their length)
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
@@ -71,6 +84,11 @@ class NavConfig:
       raise ValueError(f"navigate: binning must be one of {BINNINGS}; got {self.binning!r}")
     if int(self.prefetch) < 0:
       raise ValueError(f"navigate: prefetch >= 0 required; got {self.prefetch}")
+    if not 0.0 <= self.hysteresis < 1.0:
+      raise ValueError(f"navigate: hysteresis must be in [0, 1); got {self.hysteresis}")
+    if self.settle_unobserved and self.binning != "once":
+      raise ValueError(f"navigate: settle_unobserved needs binning='once' (the edges' point counts before the "
+                       f"first plan); got binning={self.binning!r}")
     if int(self.min_points) < 0 or int(self.max_rounds) < 1:
       raise ValueError(f"navigate: min_points >= 0 and max_rounds >= 1 required; got {self.min_points}, "
                        f"{self.max_rounds}")
@@ -90,16 +108,33 @@ def edge_costs(p, length, observed, cfg: NavConfig):
   return jnp.where(observed, jnp.where(p > cfg.block_threshold, blocked, risky), length)
 
 
+def route_scale(graph: Graph, previous, start, hysteresis: float) -> jax.Array:
+  """(E,) cost factors: 1 - ``hysteresis`` on the edges of the last plan ``previous`` (its
+  nodes, -1 padded) from node ``start`` on (all of them where it does not pass ``start``), so
+  that the edges behind the robot are not favoured; 1 elsewhere."""
+  eids = PL.path_edges(graph, previous)
+  at = previous[:-1] == start
+  ahead = jnp.where(jnp.any(at), jnp.arange(eids.shape[0]) >= jnp.argmax(at), True)
+  on = jnp.zeros((graph.num_edges,), bool).at[jnp.where((eids >= 0) & ahead, eids, graph.num_edges)].set(
+      True, mode="drop")
+  return jnp.where(on, 1.0 - hysteresis, 1.0).astype(jnp.float32)
+
+
 def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, model: EdgeModel,
-                   edge_cfg: ED.EdgeConfig, cfg: NavConfig, max_path_len: int = 64, bins: EB.EdgeBins = None
-                   ) -> PL.LazyResult:
+                   edge_cfg: ED.EdgeConfig, cfg: NavConfig, max_path_len: int = 64, bins: EB.EdgeBins = None,
+                   previous=None) -> PL.LazyResult:
   """One replan of one robot with the classifier as lazy edge evaluator (see module doc).
   ``binning="once"`` reads ``bins`` (:func:`superedge_jax.planning.edge_bins.build_edge_bins`
-  of this graph and edge config), built here when not given (the graph must then be concrete)."""
+  of this graph and edge config), built here when not given (the graph must then be concrete).
+  ``previous``: the last plan's nodes (-1 padded), whose route ahead ``cfg.hysteresis`` favours (None:
+  no last plan). The plan's cost is under the scaled costs."""
   if cfg.binning == "once":
     bins = EB.build_edge_bins(graph, edge_cfg) if bins is None else bins  # a concrete graph's index
     every = EB.all_edge_fields(bins, graph, points, valid, robot_xy, ref_z, edge_cfg)
   a_all, b_all = EB.oriented_edges(graph, robot_xy)
+  keep = cfg.hysteresis > 0 and previous is not None
+  scale = route_scale(graph, previous, start, cfg.hysteresis) if keep else None
+  optimistic = graph.edge_length * scale if keep else graph.edge_length
 
   def evaluate(eids, mask):
     a, b = a_all[eids], b_all[eids]
@@ -109,16 +144,20 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
       f = jax.vmap(lambda aa, bb: ED.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(a, b)
     dist = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
     p = model.predict(f.heights, f.counts, dist)
-    return edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
+    c = edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
+    return c * scale[eids] if keep else c
 
   est, ev = None, None
+  if cfg.settle_unobserved:  # their cost is their (scaled) length: nothing to judge
+    ev = every.n_points < cfg.min_points
   k = min(int(cfg.prefetch), graph.num_edges)
-  if k > 0:  # the edges nearest the robot, judged in one batch before the first plan
+  if k > 0:  # the edges nearest the robot (observed ones first where settled), judged in one batch
     d = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
-    near = jax.lax.top_k(-d, k)[1]
-    est = graph.edge_length.astype(jnp.float32).at[near].set(evaluate(near, jnp.ones((k,), bool)))
-    ev = jnp.zeros((graph.num_edges,), bool).at[near].set(True)
-  res = PL.lazy_plan(graph, start, goal, graph.edge_length, evaluate, max_path_len=max_path_len,
+    near = jax.lax.top_k(-d if ev is None else -jnp.where(ev, d + 1e6, d), k)[1]
+    est = optimistic.astype(jnp.float32).at[near].set(evaluate(near, jnp.ones((k,), bool)))
+    ev = (jnp.zeros((graph.num_edges,), bool) if ev is None else ev).at[near].set(True)
+  res = PL.lazy_plan(graph, start, goal, optimistic, evaluate, max_path_len=max_path_len,
+                     heuristic_weight=1.0 - cfg.hysteresis if keep else 1.0,
                      max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1),
                      evaluated=ev, cost_estimate=est)
   return res._replace(evaluations=res.evaluations + k)
@@ -131,14 +170,14 @@ def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig 
   cfg = cfg.validate()
   cache = {}  # the edge index of each graph (a concrete one: the rollout env's)
 
-  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int):
+  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int, previous=None):
     bins = None
     if cfg.binning == "once":
       if id(graph) not in cache:
         cache[id(graph)] = (graph, EB.build_edge_bins(graph, edge_cfg))
       bins = cache[id(graph)][1]
     res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, model, edge_cfg, cfg,
-                         max_path_len=max_path_len, bins=bins)
+                         max_path_len=max_path_len, bins=bins, previous=previous)
     return res.plan, res.evaluations
 
   return plan

@@ -52,6 +52,7 @@ class EnvState:
   memory: ME.PointMemory
   path_xy: jax.Array      # (L, 2)
   path_valid: jax.Array   # (L,)
+  path_nodes: jax.Array   # (L,) int32 the current plan's nodes, -1 padded (the planner's ``previous``)
   goal: jax.Array         # () goal node
   time: jax.Array         # () rollout time, s
   alive: jax.Array        # () bool: the rollout is running
@@ -104,14 +105,17 @@ class RolloutRecord(NamedTuple):
   walked: jax.Array    # distance walked, m
 
 
-# A planner: (graph, memory, robot xy, reference height, start node, goal node, max_path_len)
-# -> (PL.Plan, evaluations); evaluations is the number of edges it judged (0 for the naive one).
+# A planner: (graph, memory, robot xy, reference height, start node, goal node, max_path_len,
+# previous) -> (PL.Plan, evaluations); previous is the last plan's nodes (-1 padded; all -1
+# before the first plan, None outside a rollout), evaluations the number of edges it judged
+# (0 for the naive one).
 Planner = Callable[..., Tuple[PL.Plan, jax.Array]]
 
 
-def naive_planner(graph: GR.Graph, memory: ME.PointMemory, xy, ref_z, start, goal, max_path_len: int):
+def naive_planner(graph: GR.Graph, memory: ME.PointMemory, xy, ref_z, start, goal, max_path_len: int,
+                  previous=None):
   """A* on the edge lengths: the planner of data collection."""
-  del memory, xy, ref_z
+  del memory, xy, ref_z, previous
   return PL.astar(graph, start, goal, graph.edge_length, max_path_len=max_path_len), jnp.int32(0)
 
 
@@ -190,7 +194,8 @@ class RolloutEnv:
     L = self.cfg.max_path_len
     st = EnvState(
         data=d, hdata=hd, last_act=jnp.zeros(12), command=jnp.zeros(3), memory=ME.init_memory(self.cfg.memory),
-        path_xy=jnp.zeros((L, 2)), path_valid=jnp.zeros((L,), bool), goal=goal, time=jnp.float32(0),
+        path_xy=jnp.zeros((L, 2)), path_valid=jnp.zeros((L,), bool),
+        path_nodes=jnp.full((L,), -1, jnp.int32), goal=goal, time=jnp.float32(0),
         alive=jnp.bool_(True), fell_now=jnp.bool_(False), outcome=jnp.int32(RUNNING),
         rid=jnp.asarray(rid, jnp.int32), stuck=TRK.init_stuck(jnp.zeros(2)), walked=jnp.float32(0),
         energy=jnp.float32(0), track=jnp.float32(0), key=k_next)
@@ -224,7 +229,8 @@ class RolloutEnv:
     K, e_cfg = self.cfg.lookahead_edges, self.cfg.edges
     xy = s.data.qpos[:2]
     start = GR.nearest_node(self.graph, xy)
-    p, n_eval = self.planner(self.graph, s.memory, xy, s.data.qpos[2], start, s.goal, self.cfg.max_path_len)
+    p, n_eval = self.planner(self.graph, s.memory, xy, s.data.qpos[2], start, s.goal, self.cfg.max_path_len,
+                            s.path_nodes)
     valid = p.nodes >= 0
     path_xy = self.graph.nodes[jnp.maximum(p.nodes, 0)]
     a, b = path_xy[:K], path_xy[1:K + 1]
@@ -239,7 +245,7 @@ class RolloutEnv:
         edge_id=p.edges[:K], n_points=fields.n_points, distance=dist_k, t_plan=jnp.broadcast_to(s.time, (K,)),
         rid=jnp.broadcast_to(s.rid, (K,)), lookahead=jnp.arange(K, dtype=jnp.int32), valid=ok,
         evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)), heights_true=true.astype(jnp.float16))
-    return s.replace(path_xy=path_xy, path_valid=valid & p.found), rec
+    return s.replace(path_xy=path_xy, path_valid=valid & p.found, path_nodes=p.nodes), rec
 
   def control_step(self, s: EnvState, model: mjx.Model = None) -> EnvState:
     """One control step of one env: pure pursuit, policy, MJX substeps, the end rules. An
