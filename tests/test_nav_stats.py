@@ -162,13 +162,16 @@ def test_route_stats_count_route_changes_turn_backs_and_progress():
   a = np.array([[[0, 0], [1, 0]], [[1, 0], [2, 0]], [[1, 0], [1, 1]], [[1, 1], [1, 0]], [[0, 0], [0, 0]]], float)[None]
   b = np.array([[[1, 0], [2, 0]], [[2, 0], [3, 0]], [[1, 1], [1, 2]], [[1, 0], [0, 0]], [[0, 0], [0, 0]]], float)[None]
   valid = np.array([[[True, True]] * 4 + [[False, False]]])
-  edges = NS_(edge_id=eid, a=a, b=b, valid=valid, rid=np.zeros((1, 5, 2), int))
+  n_points = np.array([[[50, 50], [50, 50], [50, 50], [3, 50], [0, 0]]])  # the turn back onto an unobserved edge
+  edges = NS_(edge_id=eid, a=a, b=b, valid=valid, rid=np.zeros((1, 5, 2), int), n_points=n_points)
   t = np.arange(1, 41, dtype=float)  # one sample a second; the robot walks from x = 10 to 0, the goal at x = -5
   xy = np.stack([np.linspace(10, 0, 40), np.zeros(40)], 1)[None]
   samples = NS_(valid=np.ones((1, 40), bool), rid=np.zeros((1, 40), int), time=t[None], xy=xy)
   rolls = NS_(goal_xy=np.array([[[-5.0, 0.0], [0.0, 0.0]]]))
   r = REC.route_stats(edges, samples, rolls, window_s=20.0)
   assert r["route_changes"] == [2] and r["turn_backs"] == [1]
+  assert r["turn_backs_unobserved"] == [1] and r["first_unobserved"] == [1]
+  assert REC.route_stats(edges, samples, rolls, min_points=3)["turn_backs_unobserved"] == [0]
   assert r["goal_distance"][0] == pytest.approx(5.0)
   step = 10 / 39
   assert r["progress_last"][0] == pytest.approx(20 * step)  # samples at t = 20 .. 40
@@ -176,4 +179,4 @@ def test_route_stats_count_route_changes_turn_backs_and_progress():
   s = REC.caution_summary([r], out)["route"]
   assert s["reached"]["rollouts"] == 1 and s["reached"]["route_changes"] == 2.0
   assert s["still_walking"] == {"rollouts": 0, "route_changes": None, "turn_backs": None, "goal_distance": None,
-                                "progress_last": None}
+                                "progress_last": None, "turn_backs_unobserved": None, "first_unobserved": None}

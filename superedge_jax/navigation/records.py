@@ -20,13 +20,15 @@ def _last_sample(samples):
   return mask, mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
 
 
-def route_stats(edges, samples, rolls, window_s: float = 20.0) -> dict:
+def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int = 10) -> dict:
   """Per env, of rollout 0: how its route changed and how it progressed, the measures of
   over-caution. ``route_changes``: replans whose first edge is neither the last plan's first
   nor its second (not progress along the route); ``turn_backs``: replans whose first edge points
-  against the last plan's (cosine below -0.5); ``goal_distance``: base-to-goal distance at the
-  rollout's last sample; ``progress_last``: how much nearer the goal it came over its last
-  ``window_s`` seconds (negative: farther)."""
+  against the last plan's (cosine below -0.5); ``turn_backs_unobserved``: those whose new first
+  edge holds fewer than ``min_points`` points (SuperEdge's default, below which an edge keeps its
+  optimistic cost); ``first_unobserved``: the replans whose first edge does;
+  ``goal_distance``: base-to-goal distance at the rollout's last sample; ``progress_last``:
+  how much nearer the goal it came over its last ``window_s`` seconds (negative: farther)."""
   eid, a, b = np.asarray(edges.edge_id)[..., 0], np.asarray(edges.a)[..., 0, :], np.asarray(edges.b)[..., 0, :]
   ok = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
   second = np.asarray(edges.edge_id)[..., 1] if np.asarray(edges.edge_id).shape[-1] > 1 else eid
@@ -35,6 +37,7 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0) -> dict:
   both = ok[:, 1:] & ok[:, :-1]
   changed = both & (eid[:, 1:] != eid[:, :-1]) & (eid[:, 1:] != second[:, :-1])
   back = both & (np.sum(d[:, 1:] * d[:, :-1], -1) < -0.5)
+  blind = np.asarray(edges.n_points)[..., 0] < min_points
   mask, last = _last_sample(samples)
   t, xy = np.asarray(samples.time), np.asarray(samples.xy)
   goal = np.asarray(rolls.goal_xy)[:, 0]
@@ -46,6 +49,7 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0) -> dict:
   prog = np.where(has, dist[rows, first] - dist[rows, last], np.nan)
   as_list = lambda v: [None if not np.isfinite(x) else float(x) for x in v]
   return {"route_changes": changed.sum(1).tolist(), "turn_backs": back.sum(1).tolist(),
+          "turn_backs_unobserved": (back & blind[:, 1:]).sum(1).tolist(), "first_unobserved": (ok & blind).sum(1).tolist(),
           "goal_distance": as_list(gd), "progress_last": as_list(prog)}
 
 
@@ -106,7 +110,10 @@ def caution_summary(records, out) -> dict:
   res = {}
   for g, sel in groups.items():
     row = {"rollouts": int(sel.sum())}
-    for key in ("route_changes", "turn_backs", "goal_distance", "progress_last"):
+    for key in ("route_changes", "turn_backs", "turn_backs_unobserved", "first_unobserved", "goal_distance",
+                "progress_last"):
+      if not all(key in r for r in records):  # records written before the key existed
+        continue
       v = np.array([np.nan if x is None else x for x in np.concatenate([r[key] for r in records])], np.float64)[sel]
       row[key] = float(np.nanmean(v)) if np.isfinite(v).any() else None
     res[g] = row

@@ -58,6 +58,7 @@ class NavigationConfig:
   naive_from: tuple = ()               # other resume folders to take the naive planner's results from
   config_from: str | None = None       # a main-job run folder (or its config.json): its collection settings
   examples_dir: str | None = None      # write each planner's labelled edges here, a dataset per planner
+  naive: bool = True                   # also run the naive planner (the baseline; not needed to collect)
 
   def validate(self) -> "NavigationConfig":
     if self.env_chunks < 1 or self.envs % self.env_chunks:
@@ -71,7 +72,8 @@ class NavigationConfig:
   def key(self) -> dict:
     """The settings every planner's results depend on, as saved beside them (flag names)."""
     c = {k: v for k, v in dataclasses.asdict(self).items()
-         if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "config_from", "naive_from", "examples_dir")}
+         if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "naive", "config_from",
+                      "naive_from", "examples_dir")}
     return c
 
 
@@ -158,7 +160,7 @@ class NavigationRun:
     self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
     self.collect = collect_config(self.cfg)
     model = edge_model.classifier_edge_model(predict)
-    self.planners = {"naive": {}}
+    self.planners = {"naive": {}} if cfg.naive else {}
     for name, (w, t, h) in planner_names(cfg.risk_weights, cfg.block_thresholds, cfg.hystereses).items():
       nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset,
                          hysteresis=h).validate()

@@ -1,0 +1,33 @@
+"""On-policy data rounds (``superedge_jax.pipeline.on_policy``): the SuperEdge planner walks
+the training terrain with the current classifier, which is trained again on the union of the
+run's data and the planner's own labelled edges, then navigates against the naive planner.
+
+  python -m experiments.on_policy --config=experiments/configs/on_policy.py:cpu --config.run=runs/cpu_demo
+
+writes <run>/on_policy (or --config.out): round_<r>/ and rounds.json / rounds.md. Steps on
+disk are not run again (the same command resumes).
+"""
+import sys
+
+from absl import logging
+from ml_collections import config_flags
+
+from experiments.common import print_device, run_app
+from superedge_jax.pipeline import on_policy
+
+_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/on_policy.py:cpu", lock_config=True)
+
+
+def main(argv):
+  del argv
+  logging.set_verbosity(logging.WARNING)
+  print_device()
+  try:
+    rows = on_policy.run(_CONFIG.value, log=lambda s: print(s, flush=True))
+  except ValueError as e:
+    sys.exit(f"on_policy: error: {e}")
+  print(on_policy.table(rows))
+
+
+if __name__ == "__main__":
+  run_app(main)
