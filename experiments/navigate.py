@@ -37,6 +37,9 @@ def parser() -> argparse.ArgumentParser:
   ap.add_argument("--hysteresis", default="0",
                   help="in [0, 1): the last plan's edges ahead cost (1 - h) times theirs, so that another route "
                        "is taken only where clearly cheaper; a comma list sweeps it too (suffix _h<h> where not 0)")
+  ap.add_argument("--unobserved_p", type=float, default=0.0,
+                  help="the fall probability an edge without enough points is costed at (0: its length, the "
+                       "optimistic cost; e.g. the training data's failure rate)")
   ap.add_argument("--cost_offset", type=float, default=None,
                   help="regression models: the cost of a typical edge (default: the median of its training targets)")
   ap.add_argument("--cost_scale", type=float, default=None,
@@ -71,7 +74,7 @@ def written_with(out, argv) -> bool:
   saved, asked = json.loads(Path(out).read_text())["config"], vars(parser().parse_args(argv))
   return all(saved.get(k) == v for k, v in asked.items()
              if k != "naive_from" and not (k in ("cost_offset", "cost_scale") and v is None)
-             and not (k == "hysteresis" and k not in saved and float(v) == 0))
+             and not (k in ("hysteresis", "unobserved_p") and k not in saved and float(v) == 0))
 
 
 def config_of(a) -> NAV.NavigationConfig:

@@ -72,6 +72,12 @@ def test_unobserved_edges_keep_their_optimistic_cost():
   np.testing.assert_allclose(np.asarray(c), [105.0, 1.0, 1.4], rtol=1e-6)
   with pytest.raises(ValueError, match="block_threshold"):
     NV.NavConfig(block_threshold=0.0).validate()
+  # an unobserved edge costed at a prior p instead of its length
+  prior = NV.NavConfig(risk_weight=4.0, block_cost=100.0, unobserved_p=0.25).validate()
+  c = NV.edge_costs(p, length, jnp.array([True, False, True]), prior)
+  np.testing.assert_allclose(np.asarray(c), [105.0, 2.0, 1.4], rtol=1e-6)
+  with pytest.raises(ValueError, match=r"unobserved_p must be in \[0, block_threshold"):
+    NV.NavConfig(unobserved_p=0.6).validate()
   # a regression's cost: its excess over cost_offset in units of cost_scale takes p's place
   reg = NV.NavConfig(risk_weight=4.0, block_cost=100.0, cost_offset=50.0, cost_scale=100.0, block_threshold=2.0)
   c = NV.edge_costs(jnp.array([20.0, 150.0, 400.0, 400.0]), jnp.array([2.0, 1.0, 1.0, 1.0]),
@@ -518,6 +524,13 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
     if nav.settle_unobserved and not nav.prefetch:  # fewer judged: the unobserved ones are settled
       assert int(r.evaluations.sum()) < int(base.evaluations.sum())
   assert int(r.rounds.max()) == 0 and int(r.evaluations.min()) == g.num_edges  # every edge once, one A*
+  prior = {**kw, "unobserved_p": 0.2}  # unobserved edges at a prior: settled at that cost, the same plans
+  base = plans(NV.NavConfig(binning="per_edge", **prior))
+  for nav in (NV.NavConfig(settle_unobserved=True, **prior), NV.NavConfig(settle_unobserved=True, prefetch=32,
+                                                                          hysteresis=0.0, **prior)):
+    r = plans(nav)
+    np.testing.assert_array_equal(r.plan.nodes, base.plan.nodes)
+    np.testing.assert_allclose(r.plan.cost, base.plan.cost, rtol=1e-6)
   with pytest.raises(ValueError, match="settle_unobserved needs binning='once'"):
     NV.NavConfig(settle_unobserved=True, binning="per_edge").validate()
   with pytest.raises(ValueError, match="binning must be one of"):

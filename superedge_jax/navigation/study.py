@@ -28,7 +28,8 @@ from superedge_jax.rollout import collect as C
 from superedge_jax.rollout import env as RO
 
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
-SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold", "hysteresis")
+SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold", "hysteresis",
+                  "unobserved_p")
 
 
 def parse_numbers(name: str, text) -> tuple:
@@ -50,6 +51,7 @@ class NavigationConfig:
   risk_weights: tuple = (4.0,)         # one SuperEdge planner per (weight, threshold) pair
   block_thresholds: tuple = (0.5,)
   hystereses: tuple = (0.0,)           # and per hysteresis (planning.risk.NavConfig.hysteresis)
+  unobserved_p: float = 0.0            # every SuperEdge planner's NavConfig.unobserved_p
   cost_offset: float | None = None     # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0
@@ -66,14 +68,15 @@ class NavigationConfig:
     for w in self.risk_weights:  # checked before the checkpoint is read
       for t in self.block_thresholds:
         for h in self.hystereses:
-          NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0, hysteresis=h).validate()
+          NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0, hysteresis=h,
+                       unobserved_p=self.unobserved_p).validate()
     return self
 
   def key(self) -> dict:
     """The settings every planner's results depend on, as saved beside them (flag names)."""
     c = {k: v for k, v in dataclasses.asdict(self).items()
-         if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "naive", "config_from",
-                      "naive_from", "examples_dir")}
+         if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "unobserved_p", "naive",
+                      "config_from", "naive_from", "examples_dir")}
     return c
 
 
@@ -163,7 +166,7 @@ class NavigationRun:
     self.planners = {"naive": {}} if cfg.naive else {}
     for name, (w, t, h) in planner_names(cfg.risk_weights, cfg.block_thresholds, cfg.hystereses).items():
       nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset,
-                         hysteresis=h).validate()
+                         hysteresis=h, unobserved_p=cfg.unobserved_p).validate()
       self.planners[name] = {"edge_model": model, "nav": nav}
     self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
     self.key = jax.random.key(cfg.seed)
@@ -181,8 +184,9 @@ class NavigationRun:
     else:
       nav = self.planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
-      if nav.hysteresis:  # (results written before the setting existed are those of 0)
-        c.update(hysteresis=nav.hysteresis)
+      for k in ("hysteresis", "unobserved_p"):  # (results written before these existed are those of 0)
+        if getattr(nav, k):
+          c[k] = getattr(nav, k)
     return c
 
   def is_naive(self, name):

@@ -65,7 +65,7 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   p.studies = "all"
   c.nav = ml_collections.ConfigDict({"terrain": "nav_test", "envs": 1024, "env_chunks": 4, "replans": 60,
                                      "risk_weight": "20", "block_threshold": "0.5", "hysteresis": "0",
-                                     "policy": ""})
+                                     "unobserved_p": 0.0, "policy": ""})
   if preset == "tiny":
     p.models = c.models = "linear"
     p.test_terrain = p.collect.terrain  # one collector program for both sets
@@ -114,7 +114,8 @@ def _nav_config(c, model, seed, work, weights, thresholds, hystereses=(0.0,)) ->
   return NAV.NavigationConfig(
       classifier=str(w / "classifiers" / f"seed{seed}" / model), policy=str(c.nav.policy), terrain=str(c.nav.terrain),
       envs=int(c.nav.envs), replans=int(c.nav.replans), risk_weights=weights, block_thresholds=thresholds,
-      hystereses=hystereses, seed=seed, env_chunks=int(c.nav.env_chunks),
+      hystereses=hystereses, unobserved_p=float(c.nav.unobserved_p), seed=seed,
+      env_chunks=int(c.nav.env_chunks),
       resume_dir=str(w / "nav" / model / f"seed{seed}"),
       config_from=str(w / "classifiers" / "config.json"))
 

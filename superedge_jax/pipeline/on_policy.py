@@ -52,7 +52,8 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.collect = ml_collections.ConfigDict({"terrain": "train", "envs": envs, "env_chunks": chunks,
                                          "replans": replans, "seed": 100})
   c.nav = ml_collections.ConfigDict({"terrain": "nav_test", "envs": envs, "env_chunks": chunks, "replans": replans,
-                                     "risk_weight": 20.0, "block_threshold": 0.5, "hysteresis": 0.0, "seed": 0})
+                                     "risk_weight": 20.0, "block_threshold": 0.5, "hysteresis": 0.0,
+                                     "unobserved_p": 0.0, "seed": 0})
   if preset == "tiny":
     c.collect.terrain, c.nav.terrain = "tiny_train", "tiny_test"
   return c
@@ -81,7 +82,8 @@ def _nav_config(c, sec, classifier, resume_dir, **kw) -> NAV.NavigationConfig:
   return NAV.NavigationConfig(
       classifier=str(classifier), policy=str(c.policy), terrain=str(s.terrain), envs=int(s.envs),
       env_chunks=int(s.env_chunks), replans=int(s.replans), seed=int(s.seed), risk_weights=(float(n.risk_weight),),
-      block_thresholds=(float(n.block_threshold),), hystereses=(float(n.hysteresis),), resume_dir=str(resume_dir),
+      block_thresholds=(float(n.block_threshold),), hystereses=(float(n.hysteresis),),
+      unobserved_p=float(n.unobserved_p), resume_dir=str(resume_dir),
       config_from=str(c.run), **kw)
 
 

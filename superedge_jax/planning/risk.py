@@ -15,8 +15,12 @@ cost c instead (a failure cost, the energy per metre or the speed-tracking error
 ``dataset.TARGETS``); p is then its excess over the typical edge, p = max(c - cost_offset, 0)
 / cost_scale, so that the same weights and block rule apply (the threshold may exceed 1).
 Unobserved edges (fewer than ``min_points`` points in
-their region) keep their optimistic cost: the robot does not avoid what it has not seen,
-and judges the edge again at the next replan once it has. Since every evaluated cost is at
+their region) cost as if their p were ``unobserved_p`` (default 0: their optimistic cost, the
+length): the robot does not avoid what it has not seen, and judges the edge again at the next
+replan once it has. With a large risk weight, p = 0 makes every unseen edge far cheaper than
+any seen one, so that the planner keeps choosing routes over ground it has not seen yet and
+turns away from each once it is seen; a prior such as the training data's failure rate puts
+unseen and seen edges on one scale. Since every evaluated cost is at
 least the edge length, LazySP's result is the best path under these costs, whichever edges
 it judged on the way (once it converges inside ``max_rounds``).
 
@@ -27,8 +31,8 @@ bins the whole memory again for each judged edge); ``prefetch`` judges the edges
 the robot in one batch before the first plan, so that fewer rounds remain (a ``prefetch`` of
 at least the graph's edge count judges every edge once, in one batch, and leaves one A*);
 ``settle_unobserved`` (with ``binning="once"``, which counts every edge's points before the
-first plan) takes the unobserved edges as judged at their length, which they are, so that no
-round spends its batch on them.
+first plan) takes the unobserved edges as judged at their known cost, so that no round spends
+its batch on them.
 
 ``hysteresis`` h > 0 keeps the route: every edge of the last plan costs (1 - h) times its
 cost above, so that another route is taken only where it is cheaper by more than a fraction h
@@ -68,7 +72,8 @@ class NavConfig:
   binning: str = "once"         # "once": every edge's field in one pass per replan (edge_bins); "per_edge"
   prefetch: int = 0             # > 0: the first round also judges this many edges nearest the robot
   hysteresis: float = 0.0       # in [0, 1): the last plan's edges cost (1 - hysteresis) times theirs
-  settle_unobserved: bool = False  # binning "once": edges under min_points count as judged (at their length)
+  unobserved_p: float = 0.0     # the p an unobserved edge is costed at (0: its length)
+  settle_unobserved: bool = False  # binning "once": edges under min_points count as judged (known cost)
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
@@ -84,6 +89,9 @@ class NavConfig:
       raise ValueError(f"navigate: binning must be one of {BINNINGS}; got {self.binning!r}")
     if int(self.prefetch) < 0:
       raise ValueError(f"navigate: prefetch >= 0 required; got {self.prefetch}")
+    if not 0.0 <= self.unobserved_p <= self.block_threshold:
+      raise ValueError(f"navigate: unobserved_p must be in [0, block_threshold = {self.block_threshold}]; got "
+                       f"{self.unobserved_p}")
     if not 0.0 <= self.hysteresis < 1.0:
       raise ValueError(f"navigate: hysteresis must be in [0, 1); got {self.hysteresis}")
     if self.settle_unobserved and self.binning != "once":
@@ -105,7 +113,8 @@ def edge_costs(p, length, observed, cfg: NavConfig):
     p = jnp.maximum(p - cfg.cost_offset, 0.0) / cfg.cost_scale
   risky = length * (1.0 + cfg.risk_weight * p)
   blocked = length * (1.0 + cfg.risk_weight) + cfg.block_cost
-  return jnp.where(observed, jnp.where(p > cfg.block_threshold, blocked, risky), length)
+  unseen = length * (1.0 + cfg.risk_weight * cfg.unobserved_p) if cfg.unobserved_p else length
+  return jnp.where(observed, jnp.where(p > cfg.block_threshold, blocked, risky), unseen)
 
 
 def route_scale(graph: Graph, previous, start, hysteresis: float) -> jax.Array:
@@ -148,13 +157,16 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
     return c * scale[eids] if keep else c
 
   est, ev = None, None
-  if cfg.settle_unobserved:  # their cost is their (scaled) length: nothing to judge
+  if cfg.settle_unobserved:  # their cost is known without the classifier: nothing to judge
     ev = every.n_points < cfg.min_points
+    unseen = edge_costs(jnp.zeros_like(graph.edge_length), graph.edge_length, jnp.zeros_like(ev), cfg)
+    est = jnp.where(ev, unseen * scale if keep else unseen, optimistic).astype(jnp.float32)
   k = min(int(cfg.prefetch), graph.num_edges)
   if k > 0:  # the edges nearest the robot (observed ones first where settled), judged in one batch
     d = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
     near = jax.lax.top_k(-d if ev is None else -jnp.where(ev, d + 1e6, d), k)[1]
-    est = optimistic.astype(jnp.float32).at[near].set(evaluate(near, jnp.ones((k,), bool)))
+    est = optimistic.astype(jnp.float32) if est is None else est
+    est = est.at[near].set(evaluate(near, jnp.ones((k,), bool)))
     ev = (jnp.zeros((graph.num_edges,), bool) if ev is None else ev).at[near].set(True)
   res = PL.lazy_plan(graph, start, goal, optimistic, evaluate, max_path_len=max_path_len,
                      heuristic_weight=1.0 - cfg.hysteresis if keep else 1.0,
