@@ -116,3 +116,23 @@ def run_app(main) -> None:
     print(doc.strip() + "\n\nflags:\n" + flags.FLAGS.main_module_help())
     sys.exit(0)
   app.run(main)
+
+
+def config_main(config, name: str, run, show):
+  """The ``main(argv)`` of a config script: ``run(config.value, log=print)``, its result printed
+  with ``show``; a bad config value or a missing path ends the script in one line naming ``name``."""
+  import sys
+
+  from absl import logging
+
+  def main(argv):
+    del argv
+    logging.set_verbosity(logging.WARNING)  # orbax logs every checkpoint step at INFO
+    print_device()
+    try:
+      res = run(config.value, log=lambda s: print(s, flush=True))
+    except (ValueError, FileNotFoundError) as e:  # a bad value, or a path that is not there
+      sys.exit(f"{name}: error: {e}")
+    print(show(res))
+
+  return main

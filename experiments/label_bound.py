@@ -10,27 +10,15 @@ a main job run with --config.ceiling=True needs no privileged_run (its own ceili
 scored). Rounds already on disk are not run again (the same command resumes).
 """
 import json
-import sys
 
-from absl import logging
 from ml_collections import config_flags
 
-from experiments.common import print_device, run_app
+from experiments.common import config_main, run_app
 from superedge_jax.pipeline import label_bound
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/label_bound.py:cpu", lock_config=True)
-
-
-def main(argv):
-  del argv
-  logging.set_verbosity(logging.WARNING)
-  print_device()
-  try:
-    res = label_bound.run(_CONFIG.value, log=lambda s: print(s, flush=True))
-  except ValueError as e:
-    sys.exit(f"label_bound: error: {e}")
-  print(json.dumps({k: v for k, v in res.items() if k != "config"}, indent=1))
-
+main = config_main(_CONFIG, "label_bound", label_bound.run,
+                   lambda res: json.dumps({k: v for k, v in res.items() if k != "config"}, indent=1))
 
 if __name__ == "__main__":
   run_app(main)

@@ -7,27 +7,13 @@ run's data and the planner's own labelled edges, then navigates against the naiv
 writes <run>/on_policy (or --config.out): round_<r>/ and rounds.json / rounds.md. Steps on
 disk are not run again (the same command resumes).
 """
-import sys
-
-from absl import logging
 from ml_collections import config_flags
 
-from experiments.common import print_device, run_app
+from experiments.common import config_main, run_app
 from superedge_jax.pipeline import on_policy
 
 _CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/on_policy.py:cpu", lock_config=True)
-
-
-def main(argv):
-  del argv
-  logging.set_verbosity(logging.WARNING)
-  print_device()
-  try:
-    rows = on_policy.run(_CONFIG.value, log=lambda s: print(s, flush=True))
-  except ValueError as e:
-    sys.exit(f"on_policy: error: {e}")
-  print(on_policy.table(rows))
-
+main = config_main(_CONFIG, "on_policy", on_policy.run, on_policy.table)
 
 if __name__ == "__main__":
   run_app(main)

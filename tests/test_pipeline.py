@@ -19,19 +19,26 @@ def _half_falling(obs):
   return jnp.where(obs[-1] > 0.1, FOLD, 0.0)
 
 
-def test_tiny_pipeline_writes_every_artifact(tmp_path):
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+  """One finished tiny main-job run (the test set on the training terrains, other keys: the
+  study reuses the training collector instead of compiling a second one)."""
+  tmp_path = tmp_path_factory.mktemp("tiny")
   c = presets.get_config("tiny")
   c.run_dir = str(tmp_path / "run")
   c.compile_cache = str(tmp_path / "cache")
   c.collect.rollout_timeout_s = 0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
   c.train_chunks, c.test_chunks = 2, 2
   c.collect.num_envs = 8
-  # the test set on the training terrains (other keys): the study reuses the training
-  # collector instead of compiling a second one
   c.test_terrain = c.collect.terrain
   c.ceiling = True  # the same models on the terrain's own heights beside the observed ones
   lines = []
   m = study.run_study(c, policy=_half_falling, log=lines.append)
+  return tmp_path, c, m, lines
+
+
+def test_tiny_pipeline_writes_every_artifact(tiny):
+  tmp_path, c, m, lines = tiny
   run = tmp_path / "run"
   for rel in ("config.json", "dataset_summary.json", "metrics.json", "report.md", "dataset/train/chunk_00000.npz",
               "dataset/test/chunk_00001.npz", "studies/all/metrics.json", "studies/all/figures/roc_pr.png",
@@ -83,6 +90,36 @@ def test_tiny_pipeline_writes_every_artifact(tmp_path):
   (tmp_path / "empty").mkdir()
   with pytest.raises(FileNotFoundError, match="empty holds no dataset chunks"):
     study.evaluate_on(run, tmp_path / "empty", tmp_path / "x")
+
+
+def test_on_policy_rounds_train_on_the_planners_own_edges_and_resume(tiny):
+  from superedge_jax.data import dataset as DS
+  from superedge_jax.pipeline import on_policy as OP
+  tmp_path, c, _, _ = tiny
+  oc = OP.get_config("tiny")
+  oc.run, oc.model, oc.rounds, oc.epochs, oc.out = str(tmp_path / "run"), "linear", 1, 1, str(tmp_path / "op")
+  oc.nav.terrain = oc.collect.terrain = c.collect.terrain  # one SuperEdge program for collecting and navigating
+  lines = []
+  rows = OP.run(oc, log=lines.append, policy=_half_falling)
+  out = tmp_path / "op"
+  assert [r["round"] for r in rows] == [0, 1]
+  own = DS.chunk_paths(out / "round_1" / "examples" / "superedge")
+  union = DS.chunk_paths(out / "round_1" / "union")
+  assert own and len(union) == len(DS.chunk_paths(tmp_path / "run" / "dataset" / "train")) + len(own)
+  n_own = len(DS.load_field(out / "round_1" / "examples" / "superedge", "label"))
+  assert rows[1]["train_examples"] == rows[0]["train_examples"] + n_own > rows[0]["train_examples"]
+  assert (out / "round_1" / "studies" / "all" / "checkpoints" / "linear").exists()
+  for r in rows:  # the planner's own edges on the navigation terrain, scored where they hold both classes
+    assert r["own_edges"]["n"] > 0 and (r["own_edges"]["auc"] is None) == (r["own_edges"]["positives"] in (0, 1))
+    assert 0 <= r["falls"] <= 1 and r["naive_falls"] == rows[0]["naive_falls"]  # one naive run for every round
+  saved = json.loads((out / "rounds.json").read_text())
+  assert saved["rounds"] == json.loads(json.dumps(rows)) and (out / "rounds.md").read_text().count("\n| ") == 3
+  again = []  # everything is on disk: nothing runs again
+  assert OP.run(oc, log=again.append, policy=_half_falling) == rows
+  assert not any("env chunk" in s or s.startswith("trained") for s in again), again
+  oc.model = "cnn"
+  with pytest.raises(ValueError, match="config.model='cnn' must be one of the run's models"):
+    OP.run(oc)
 
 
 @pytest.mark.parametrize("key, value, match", [
