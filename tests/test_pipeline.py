@@ -122,6 +122,21 @@ def test_on_policy_rounds_train_on_the_planners_own_edges_and_resume(tiny):
     OP.run(oc)
 
 
+def test_the_collection_sections_are_the_dataclass_defaults():
+  """One source of the collection defaults: every config section holds every field of its
+  dataclass at its default (the main job's chunk size aside), and converts back to it."""
+  import dataclasses
+  from superedge_jax.rollout import collect as C
+  c, d = presets.collect_sections(), C.CollectConfig()
+  assert set(c) == {"collect", *C.SECTIONS}
+  for name, cls in C.SECTIONS.items():
+    assert dict(c[name]) == dataclasses.asdict(getattr(d, name)), name
+  assert set(c.collect) == {f.name for f in dataclasses.fields(d)} - set(C.SECTIONS)
+  assert C.config_from_dict(c) == dataclasses.replace(d, num_envs=16, replans_per_chunk=30)
+  saved = json.loads(json.dumps(c.to_dict()))  # as a run's config.json holds them (tuples as lists)
+  assert C.config_from_dict(saved) == C.config_from_dict(c)
+
+
 @pytest.mark.parametrize("key, value, match", [
     ("edges.half_side", -1.0, "half_side"),
     ("collect.num_envs", 0, "num_envs"),

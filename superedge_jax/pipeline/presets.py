@@ -8,7 +8,11 @@
 """
 from __future__ import annotations
 
+import dataclasses
+
 import ml_collections
+
+from superedge_jax.rollout import collect as C
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
 PRESET_HELP = {
@@ -20,33 +24,17 @@ PRESET_HELP = {
 
 
 def collect_sections():
-  """The collection config sections (same keys as ``experiments/configs/collect.py``)."""
+  """The collection config sections (same keys as ``experiments/configs/collect.py``): every
+  field of :class:`superedge_jax.rollout.collect.CollectConfig` and of its stage configs at
+  its default, the one source of these defaults, except the main job's chunk (16 envs, 30
+  replans)."""
+  d = C.CollectConfig()
   c = ml_collections.ConfigDict()
-  c.collect = ml_collections.ConfigDict({
-      "num_envs": 16, "terrain": "train", "replans_per_chunk": 30, "control_per_replan": 50,
-      "lidar_every": 25, "sample_every": 5, "lookahead_edges": 4, "rollout_timeout_s": 30.0,
-      "stuck_window_s": 6.0, "stuck_progress": 0.3, "max_path_len": 64, "reset_fraction": 0.0,
-      "sensors": "lidar",
-  })
-  c.lidar = ml_collections.ConfigDict({
-      "channels": 16, "min_elevation_deg": -15.0, "max_elevation_deg": 15.0, "azimuth_steps": 180,
-      "rate_hz": 10.0, "min_range": 0.3, "max_range": 10.0, "range_noise": 0.0, "dropout": 0.0,
-      "method": "pooled", "pitch_deg": 0.0,
-  })
-  c.cameras = ml_collections.ConfigDict({
-      "mounts": "anymal_c", "hfov_deg": 87.0, "vfov_deg": 58.0, "width": 32, "height": 18, "min_depth": 0.3,
-      "max_depth": 3.0, "every": 1, "depth_noise": 0.0, "dropout": 0.0, "method": "pooled",
-  })
-  c.memory = ml_collections.ConfigDict({"capacity": 16384, "policy": "ring", "voxel_size": 0.1, "table_factor": 4})
-  c.edges = ml_collections.ConfigDict({
-      "half_side": 1.0, "grid": 16, "frame": "world", "fill": 0.0, "corridor_width": 0.4,
-      "min_samples": 3, "fall_cost": 10000.0, "stuck_cost": 10000.0,
-  })
-  c.graph = ml_collections.ConfigDict({"num_nodes": 400, "k": 8, "margin": 0.5, "goal_band": 1.5,
-                                       "start_radius": 1.0, "scramble_seed": -1})
-  c.tracker = ml_collections.ConfigDict({"lookahead": 0.8, "max_speed": 0.8, "max_yaw_rate": 1.0,
-                                         "goal_tolerance": 0.5})
-  c.fall = ml_collections.ConfigDict({"max_tilt_deg": 60.0, "contact_margin": 0.02, "knee_contact": True})
+  c.collect = ml_collections.ConfigDict({f.name: getattr(d, f.name) for f in dataclasses.fields(d)
+                                         if f.name not in C.SECTIONS})
+  c.collect.update({"num_envs": 16, "replans_per_chunk": 30})
+  for name in C.SECTIONS:
+    c[name] = ml_collections.ConfigDict(dataclasses.asdict(getattr(d, name)))
   return c
 
 

@@ -318,12 +318,16 @@ def chunk_seconds(out_dir) -> float:
   return float(sum(v for k, v in times.items() if k in present))
 
 
+# the stage configs a CollectConfig holds, by section name (the config files' sections)
+SECTIONS = {"lidar": LI.LidarConfig, "cameras": CAM.CameraConfig, "memory": ME.MemoryConfig, "edges": ED.EdgeConfig,
+            "graph": GR.GraphConfig, "tracker": TRK.TrackerConfig, "fall": F.FallConfig}
+
+
 def config_from_dict(c) -> CollectConfig:
   """A :class:`CollectConfig` from a nested dict / ConfigDict with sections ``collect``,
   ``lidar``, ``cameras``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
   ``experiments/configs/collect.py``); unknown keys raise, naming the key."""
-  sections = {"lidar": LI.LidarConfig, "cameras": CAM.CameraConfig, "memory": ME.MemoryConfig, "edges": ED.EdgeConfig,
-              "graph": GR.GraphConfig, "tracker": TRK.TrackerConfig, "fall": F.FallConfig}
+  sections = SECTIONS
 
   def build(cls, d, where):
     d = dict(d)
