@@ -49,15 +49,9 @@ to a finished variant's settings is an error naming it. Navigation writes
 shared between a variant's models. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
 """
 import argparse
-import dataclasses
 
-from experiments import navigate
 from superedge_jax.pipeline import ablations as AB
 from superedge_jax.pipeline.ablations import *  # noqa: F401,F403  (the variants and helpers, for notebooks)
-
-
-# the navigate flags --nav_args may hold (the rest are each variant's own)
-NAV_FLAGS = ("terrain", "risk_weight", "block_threshold", "cost_offset", "cost_scale", "seed", "env_chunks")
 
 
 def main(argv=None):
@@ -68,25 +62,13 @@ def main(argv=None):
   ap.add_argument("--set", action="append", default=[], help="key=value for every variant, e.g. collect.num_envs=2048")
   ap.add_argument("--nav_envs", type=int, default=0, help="navigation envs per variant (0: no navigation)")
   ap.add_argument("--nav_replans", type=int, default=60)
-  ap.add_argument("--nav_args", default="", help="more navigate flags for every variant, space-separated, e.g. "
+  ap.add_argument("--nav_args", default="", help="navigate config keys for every variant, space-separated, e.g. "
                                                  "'--terrain=nav_test --risk_weight=20' (one weight, one threshold)")
   a = ap.parse_args(argv)
-  nav_args = a.nav_args.split()
-  if any(x.startswith(("--risk_weight=", "--block_threshold=")) and "," in x for x in nav_args):
-    raise SystemExit(f"--nav_args takes one --risk_weight and one --block_threshold per run, got {a.nav_args!r}")
-  nav = None
-  if a.nav_envs > 0:  # navigate's flags as NavigationConfig settings (the classifier is each variant's)
-    given, defaults = (navigate.parser().parse_args(["--classifier=-", *x]) for x in (nav_args, []))
-    own = {k for k in vars(given) if vars(given)[k] != vars(defaults)[k]} - set(NAV_FLAGS)
-    if own:
-      raise SystemExit(f"--nav_args sets {sorted(own)}: the ablations set those per variant; allowed: {NAV_FLAGS}")
-    try:
-      given_cfg = navigate.config_of(given)
-    except ValueError as e:
-      raise SystemExit(f"--nav_args: {e}") from None
-    nav = {k: v for k, v in dataclasses.asdict(given_cfg).items()
-           if k in ("terrain", "risk_weights", "block_thresholds", "cost_offset", "cost_scale", "seed", "env_chunks")}
-    nav.update(envs=a.nav_envs, replans=a.nav_replans)
+  try:
+    nav = AB.nav_settings(a.nav_args.split(), a.nav_envs, a.nav_replans) if a.nav_envs > 0 else None
+  except ValueError as e:
+    raise SystemExit(str(e)) from None
   rows = AB.run_ablations(a.preset, a.root, [v.strip() for v in a.variants.split(",") if v.strip()], a.set, nav,
                           log=lambda s: print(s, flush=True))
   print(AB.table(rows))

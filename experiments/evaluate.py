@@ -9,7 +9,7 @@ figures), rewriting its metrics.json files and report.md:
   python -m experiments.evaluate --run=runs/study
 
 or score a finished run's classifiers on another labelled dataset, e.g. the edges a SuperEdge
-planner's own robots planned and walked (``experiments.navigate --examples_dir``), leaving the
+planner's own robots planned and walked (``experiments.navigate --config.examples_dir``), leaving the
 run as it is:
 
   python -m experiments.evaluate --run=runs/study --test_path=runs/nav_examples/superedge --out=runs/on_superedge

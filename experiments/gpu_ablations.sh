@@ -50,13 +50,15 @@ fi
 [ "${NAV_ENVS:-0}" -gt 0 ] || exit 0
 v=${NAV_VARIANT:-fall_labels}
 m=${NAV_MODEL:-cnn}
-shared=$(for d in "$root/$v"/nav_sweep_*; do [ -d "$d" ] && [ "$d" != "$root/$v/nav_sweep_$m" ] && echo "--naive_from=$d"; done)
+shared=$(for d in "$root/$v"/nav_sweep_*; do [ -d "$d" ] && [ "$d" != "$root/$v/nav_sweep_$m" ] && echo "$d"; done | paste -sd,)
 exflag=""
-[ "${EXAMPLES:-0}" = 1 ] && exflag="--examples_dir=$root/$v/nav_examples_$m"
-timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --classifier="$root/$v/studies/all/checkpoints/$m" \
-  --config_from="$root/$v" --envs="$NAV_ENVS" --replans="${NAV_REPLANS:-60}" --terrain="${NAV_TERRAIN:-nav_test}" \
-  --risk_weight="${NAV_WEIGHTS:-20,100}" --block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --out="$out/nav_${v}_$m.json" \
-  --resume_dir="$root/$v/nav_sweep_$m" $shared $exflag 2>&1 | grep -v -i warning | tee -a "$out/nav_$v.log"
+[ "${EXAMPLES:-0}" = 1 ] && exflag="--config.examples_dir=$root/$v/nav_examples_$m"
+timeout "${NAV_LIMIT:-540}" python -m experiments.navigate --config.classifier="$root/$v/studies/all/checkpoints/$m" \
+  --config.config_from="$root/$v" --config.envs="$NAV_ENVS" --config.replans="${NAV_REPLANS:-60}" \
+  --config.terrain="${NAV_TERRAIN:-nav_test}" --config.risk_weight="${NAV_WEIGHTS:-20,100}" \
+  --config.block_threshold="${NAV_THRESHOLDS:-0.5,0.1}" --config.out="$out/nav_${v}_$m.json" \
+  --config.resume_dir="$root/$v/nav_sweep_$m" --config.naive_from="$shared" $exflag 2>&1 | grep -v -i warning | \
+  tee -a "$out/nav_$v.log"
 rc=$?
 [ $rc -eq 0 ] || exit $rc
 [ "${EXAMPLES:-0}" = 1 ] || exit 0

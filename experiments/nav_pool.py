@@ -6,7 +6,7 @@
   python -m experiments.nav_pool --runs runs/counts/nav_s0,runs/counts/nav_s1 --planner superedge \
     --baseline superedge --baseline_runs runs/base/nav_s0,runs/base/nav_s1   # two classifiers
 
-``--runs``: the ``--resume_dir`` folders of ``experiments.navigate`` runs that differ only in
+``--runs``: the ``--config.resume_dir`` folders of ``experiments.navigate`` runs that differ only in
 ``--seed`` (and ``--envs``, ``--env_chunks``).
 """
 import argparse
@@ -40,7 +40,7 @@ def report(res) -> list:
 
 def main(argv=None):
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--runs", required=True, help="comma-separated navigate --resume_dir folders, one per seed")
+  ap.add_argument("--runs", required=True, help="comma-separated navigate --config.resume_dir folders, one per seed")
   ap.add_argument("--planner", default="superedge", help="the planner's name in those folders (e.g. superedge_w20)")
   ap.add_argument("--baseline", default="naive")
   ap.add_argument("--baseline_runs", default=None,

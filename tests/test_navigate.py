@@ -149,7 +149,6 @@ def test_navigation_results_resume_per_planner(tmp_path):
 
 
 def test_navigation_weight_sweep_resumes_each_planner_under_its_own_config(tmp_path):
-  from experiments.navigate import main
   from superedge_jax.navigation.resume import resumable_results
   calls = []
 
@@ -165,18 +164,19 @@ def test_navigation_weight_sweep_resumes_each_planner_under_its_own_config(tmp_p
   assert calls == ["naive", "superedge_w4", "superedge_w20"] and rows["superedge_w20"] == {"n": 3}
   with pytest.raises(ValueError, match="superedge_w4.json"):
     resumable_results(["naive", "superedge_w4"], run, tmp_path, config(8.0))
-  with pytest.raises(SystemExit, match="risk_weight"):
-    main(["--classifier=unused", "--envs=4", "--risk_weight=4,x"])
-  with pytest.raises(SystemExit, match="risk_weight"):
-    main(["--classifier=unused", "--envs=4", "--risk_weight=-1"])
-  with pytest.raises(SystemExit, match="block_threshold='0.5,y'"):
-    main(["--classifier=unused", "--envs=4", "--block_threshold=0.5,y"])
-  with pytest.raises(SystemExit, match="block_threshold"):
-    main(["--classifier=unused", "--envs=4", "--risk_weight=4,20", "--block_threshold=0.5,0"])
+  with pytest.raises(ValueError, match="risk_weight"):
+    _nav(risk_weight="4,x")
+  with pytest.raises(ValueError, match="risk_weight"):
+    _nav(risk_weight="-1")
+  with pytest.raises(ValueError, match="block_threshold='0.5,y'"):
+    _nav(block_threshold="0.5,y")
+  with pytest.raises(ValueError, match="block_threshold"):
+    _nav(risk_weight="4,20", block_threshold="0.5,0")
+  with pytest.raises(ValueError, match="hysteresis"):
+    _nav(hysteresis="0,1")
 
 
 def test_navigation_summary_of_env_chunks_equals_one_chunk():
-  from experiments.navigate import main
   from superedge_jax.navigation.records import summarize
   rng = np.random.default_rng(0)
   out = rng.integers(0, len(C.OUTCOMES), 12)
@@ -193,8 +193,8 @@ def test_navigation_summary_of_env_chunks_equals_one_chunk():
   assert whole["success_rate"] == pytest.approx(goal.mean()) and whole["evaluations_per_replan"] == 10.0
   if goal.any():
     assert whole["time_to_goal_s"] == pytest.approx(t[goal].mean())
-  with pytest.raises(SystemExit, match="env_chunks=3"):
-    main(["--classifier=unused", "--envs=4", "--env_chunks=3"])
+  with pytest.raises(ValueError, match="env_chunks=3"):
+    _nav(env_chunks=3)
 
 
 def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
@@ -242,12 +242,17 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
     AB.variant_config("tiny", "nodes_200+nodes_800", tmp_path)
   with pytest.raises(ValueError, match=r"unknown ablation variant 'sparse' in 'voxel\+sparse'"):
     AB.variant_config("tiny", "voxel+sparse", tmp_path)
-  with pytest.raises(SystemExit, match="one --risk_weight"):
+  with pytest.raises(SystemExit, match="one risk_weight, block_threshold and hysteresis"):
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
-  with pytest.raises(SystemExit, match="one --block_threshold"):
-    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--block_threshold=0.5,0.1"])
-  with pytest.raises(SystemExit, match=r"--nav_args sets \['examples_dir'\]"):  # each variant's own: not dropped
+  with pytest.raises(SystemExit, match="one risk_weight, block_threshold and hysteresis"):
+    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--config.block_threshold=0.5,0.1"])
+  with pytest.raises(SystemExit, match=r"'--examples_dir=ex' is not key=value with key one of"):  # each variant's own
     AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--examples_dir=ex --risk_weight=20"])
+  with pytest.raises(SystemExit, match="seed must be a int"):
+    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--seed=x"])
+  nav = AB.nav_settings(["--terrain=nav_test", "--config.risk_weight=20", "--hysteresis=0.2"], 8, 30)
+  assert (nav["terrain"], nav["risk_weights"], nav["hystereses"], nav["envs"], nav["replans"]) == (
+      "nav_test", (20.0,), (0.2,), 8, 30)
   with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
     AB.variant_config("tiny", "sparse", tmp_path)
   with pytest.raises(ValueError, match="collect.envs"):
@@ -266,7 +271,6 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
 def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_their_settings(tmp_path):
   import json as _json
   from experiments import ablations as AB
-  from experiments import navigate as NAVX
   from superedge_jax.pipeline import study
   c = AB.variant_config("tiny", "voxel", tmp_path, ["models=linear"])
   run = tmp_path / "voxel"
@@ -285,13 +289,6 @@ def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_t
   study.check_resume(AB.variant_config("tiny", "voxel", tmp_path, ["models=mlp", "train.epochs=9"]), run)
   with pytest.raises(ValueError, match=r"memory.policy: 'voxel' there, 'ring' now.*mix two datasets"):
     study.check_resume(AB.variant_config("tiny", "base", tmp_path), run)
-  args = ["--classifier=ck/cnn", "--envs=4", f"--out={tmp_path / 'nav.json'}"]
-  assert not NAVX.written_with(tmp_path / "nav.json", args)
-  saved = {**vars(NAVX.parser().parse_args(args + ["--naive_from=x"])), "cost_offset": 0.0, "cost_scale": 0.0}
-  (tmp_path / "nav.json").write_text(_json.dumps({"config": saved, "results": {}}))
-  assert NAVX.written_with(tmp_path / "nav.json", args)  # the cost reading came from the checkpoint
-  assert not NAVX.written_with(tmp_path / "nav.json", args[:1] + ["--envs=8"] + args[2:])
-  assert not NAVX.written_with(tmp_path / "nav.json", ["--classifier=ck/rescnn"] + args[1:])
 
 
 def test_navigation_takes_a_runs_collection_settings(tmp_path):
@@ -308,13 +305,36 @@ def test_navigation_takes_a_runs_collection_settings(tmp_path):
     run_collect_config(tmp_path / "nothere.json")
   # each rollout gets the run's own --replans replan periods: 0.2 s each under the tiny preset's
   # 10 control steps (was --replans seconds, over the chunk, which make_collector refuses)
-  from experiments.navigate import config_of, parser
   from superedge_jax.navigation.study import collect_config
-  nav = collect_config(config_of(parser().parse_args(["--classifier=x", "--envs=4", "--env_chunks=2", "--replans=3",
-                                            f"--config_from={tmp_path}", "--terrain=tiny_test"])))
+  nav = collect_config(_nav(envs=4, env_chunks=2, replans=3, config_from=str(tmp_path), terrain="tiny_test"))
   assert (nav.num_envs, nav.replans_per_chunk, nav.terrain, nav.memory.policy) == (2, 3, "tiny_test", "voxel")
   assert nav.rollout_timeout_s == pytest.approx(3 * 10 * 0.02) == 3 * C.replan_period_s(cfg)
-  assert collect_config(config_of(parser().parse_args(["--classifier=x"]))).rollout_timeout_s == pytest.approx(60.0)
+  assert collect_config(_nav()).rollout_timeout_s == pytest.approx(60.0)
+
+
+def _nav(**kw):
+  """The NavigationConfig of experiments/configs/navigate.py with ``kw`` set (as --config.k=v)."""
+  from superedge_jax.navigation import study as NAV
+  c = NAV.get_config()
+  c.classifier = "x"
+  c.update(kw)
+  return NAV.config_from_dict(c)
+
+
+def test_the_navigate_config_is_navigation_configs_defaults():
+  """One source of the navigation defaults: the config file converts to NavigationConfig's own."""
+  from experiments.configs.navigate import get_config
+  from superedge_jax.navigation import study as NAV
+  c = get_config()
+  with pytest.raises(ValueError, match="config.classifier"):
+    NAV.config_from_dict(c)
+  c.classifier = "ck/cnn"
+  assert NAV.config_from_dict(c) == NAV.NavigationConfig(classifier="ck/cnn")
+  c.naive_from, c.resume_dir, c.risk_weight = "a,b", "r", "4,20"
+  got = NAV.config_from_dict(c)
+  assert got.naive_from == ("a", "b") and got.resume_dir == "r" and got.risk_weights == (4.0, 20.0)
+  with pytest.raises(ValueError, match="unknown config key config.bogus"):
+    NAV.config_from_dict({**c.to_dict(), "bogus": 1})
 
 
 def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():

@@ -1,4 +1,4 @@
-"""experiments/navigate.py end to end under the tiny preset's collection settings (0.2 s replan
+"""The navigation study of experiments/navigate.py (``navigation.study.run_and_write`` of its config) end to end under the tiny preset's collection settings (0.2 s replan
 periods): both planners' results, their resume records, and the labelled examples of the
 edges each planner's robots planned (``--examples_dir``)."""
 import json
@@ -10,8 +10,10 @@ from superedge_jax.pipeline import presets
 
 
 def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path, monkeypatch):
-  from experiments import navigate as NAVX
   from experiments.configs.classifier import get_config
+  from experiments.configs.navigate import get_config as nav_config
+  from superedge_jax.navigation import study as NAV
+  from superedge_jax.sim.locomotion import policy_by_name
   from superedge_jax.classifier.study import train_classifiers
   monkeypatch.setenv("SUPEREDGE_JAX_CACHE", str(tmp_path / "cache"))  # the re-run's collectors: cache hits
   run = tmp_path / "run"
@@ -22,11 +24,17 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   cfg.train.epochs, cfg.train.batch_size = 1, 64
   train_classifiers(cfg, tmp_path / "clf", log=lambda s: None)
   ex = tmp_path / "examples"
-  args = [f"--classifier={tmp_path / 'clf' / 'checkpoints' / 'linear'}", "--envs=2", "--replans=3", "--policy=zero",
-          f"--config_from={run}", "--terrain=tiny_test", f"--out={tmp_path / 'nav.json'}",
-          f"--resume_dir={tmp_path / 'resume'}", f"--examples_dir={ex}"]
-  NAVX.main(args)
-  res = json.loads((tmp_path / "nav.json").read_text())["results"]
+  args = nav_config()
+  args.update(classifier=str(tmp_path / "clf" / "checkpoints" / "linear"), envs=2, replans=3, policy="zero",
+              config_from=str(run), terrain="tiny_test", out=str(tmp_path / "nav.json"),
+              resume_dir=str(tmp_path / "resume"), examples_dir=str(ex))
+  device = {"platform": "cpu"}
+  nav = lambda c: NAV.run_and_write(c, policy_by_name(c.policy), device, log=lambda s: None)
+  nav(args)
+  saved = json.loads((tmp_path / "nav.json").read_text())
+  res = saved["results"]
+  assert saved["device"] == device and saved["config"]["envs"] == 2 and saved["config"]["cost_scale"] == 0.0
+  assert (tmp_path / "nav.png").exists()
   assert set(res) == {"naive", "superedge"} and res["naive"]["rollouts"] == res["superedge"]["rollouts"] == 2
   assert res["superedge"]["evaluations_per_replan"] > 0 == res["naive"]["evaluations_per_replan"]
   first = {}
@@ -41,7 +49,7 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   # a re-run takes both records; one whose examples are missing runs again, to the same file
   naive_mtime = (ex / "naive" / "chunk_00000.npz").stat().st_mtime_ns
   (ex / "superedge" / "chunk_00000.npz").unlink()
-  NAVX.main(args)
+  nav(args)
   assert (ex / "naive" / "chunk_00000.npz").stat().st_mtime_ns == naive_mtime
   with np.load(ex / "superedge" / "chunk_00000.npz") as z:
     assert z.files == list(first["superedge"])
@@ -53,10 +61,10 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   # another model's navigation takes the naive record from this resume folder (--naive_from)
   # with its examples, copied from where this run wrote them; its own planner runs
   ex2 = tmp_path / "examples2"
-  args2 = [x for x in args if not x.startswith(("--examples_dir", "--resume_dir", "--out"))] + [
-      f"--examples_dir={ex2}", f"--resume_dir={tmp_path / 'resume2'}", f"--naive_from={tmp_path / 'resume'}",
-      f"--out={tmp_path / 'nav2.json'}"]
-  NAVX.main(args2)
+  args2 = nav_config()
+  args2.update({**args.to_dict(), "examples_dir": str(ex2), "resume_dir": str(tmp_path / "resume2"),
+                "naive_from": str(tmp_path / "resume"), "out": str(tmp_path / "nav2.json")})
+  nav(args2)
   for planner in ("naive", "superedge"):
     with np.load(ex2 / planner / "chunk_00000.npz") as z:
       assert z.files == list(first[planner])

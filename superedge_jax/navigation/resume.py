@@ -59,7 +59,7 @@ def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lam
     if f is not None and f.exists():
       result, saved_cfg = saved_result(f, name)
       if saved_cfg != cfg:
-        raise ValueError(f"navigation result {f} was written with another config; use another --resume_dir")
+        raise ValueError(f"navigation result {f} was written with another config; use another resume_dir")
       if complete(name):
         out[name] = result
         continue

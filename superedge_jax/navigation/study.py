@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 
 import jax
+import ml_collections
+from ml_collections import config_dict
 
 from superedge_jax.classifier import train as TRN
 from superedge_jax.data import dataset as DS
@@ -78,6 +80,55 @@ class NavigationConfig:
          if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "unobserved_p", "naive",
                       "config_from", "naive_from", "examples_dir")}
     return c
+
+
+# the swept NavigationConfig fields and their config keys (comma lists in the config)
+SWEEPS = {"risk_weight": "risk_weights", "block_threshold": "block_thresholds", "hysteresis": "hystereses"}
+PATHS = ("resume_dir", "config_from", "examples_dir")  # "" in the config: None
+
+
+def get_config() -> ml_collections.ConfigDict:
+  """The config of ``experiments/navigate.py`` (``experiments/configs/navigate.py``), made from
+  :class:`NavigationConfig`'s defaults, the one source: its fields, the swept ones under their
+  single names as comma lists (``risk_weight="4,20"``), ``naive_from`` a comma list, the
+  optional paths "" for none, the cost reading unset, and ``out``: a results JSON ("" none)."""
+  d = NavigationConfig(classifier="")
+  c = ml_collections.ConfigDict()
+  for f in dataclasses.fields(d):
+    v = getattr(d, f.name)
+    if f.name in SWEEPS.values():
+      c[next(k for k, x in SWEEPS.items() if x == f.name)] = ",".join(f"{x:g}" for x in v)
+    elif f.name == "naive_from":
+      c[f.name] = ",".join(v)
+    elif f.name in ("cost_offset", "cost_scale"):
+      c[f.name] = config_dict.placeholder(float)
+    else:
+      c[f.name] = "" if f.name in PATHS else v
+  c.out = ""
+  return c
+
+
+def config_from_dict(c) -> "NavigationConfig":
+  """The :class:`NavigationConfig` of a :func:`get_config`-shaped config (``out`` aside), checked;
+  one ValueError naming the key for an unknown key or a bad value."""
+  c = dict(c)
+  c.pop("out", None)
+  known = {f.name for f in dataclasses.fields(NavigationConfig)} - set(SWEEPS.values()) | set(SWEEPS)
+  bad = sorted(set(c) - known)
+  if bad:
+    raise ValueError(f"unknown config key config.{bad[0]}; known: {sorted(known)}")
+  kw = {k: v for k, v in c.items() if k not in SWEEPS}
+  for k, field in SWEEPS.items():
+    if k in c:
+      kw[field] = parse_numbers(f"config.{k}", c[k])
+  if "naive_from" in c:
+    kw["naive_from"] = tuple(x for x in str(c["naive_from"]).split(",") if x)
+  for k in PATHS:
+    if k in kw and not kw[k]:
+      kw[k] = None
+  if not kw.get("classifier"):
+    raise ValueError("config.classifier: a classifier checkpoint folder is required")
+  return NavigationConfig(**kw).validate()
 
 
 def planner_names(weights, thresholds, hystereses=(0.0,)) -> dict:
@@ -267,6 +318,26 @@ class NavigationRun:
 def navigate(cfg: NavigationConfig, policy, log=print) -> dict:
   """{planner: summary} of one navigation study (see the module doc)."""
   return NavigationRun(cfg, policy, log).run()
+
+
+def run_and_write(c, policy, device: dict, log=print) -> dict:
+  """The study of a :func:`get_config` config: {planner: summary}, and where ``c.out`` is set,
+  the results JSON there (``device``, the config with the cost reading used, the results)
+  with the navigation figure beside it (``.png``)."""
+  run = NavigationRun(config_from_dict(c), policy, log=log)
+  rows = run.run()
+  for line in fall_lines(rows):
+    log(line)
+  if c.out:
+    from superedge_jax.data.dataset import write_json
+    from superedge_jax.navigation import figures
+    saved = {**c.to_dict(), "cost_offset": run.cfg.cost_offset, "cost_scale": run.cfg.cost_scale}
+    write_json(c.out, {"device": device, "config": saved, "results": rows})
+    fig = Path(c.out).with_suffix(".png")
+    figures.navigation_figure(rows, fig,
+                              title=f"{c.terrain}: {c.envs} rollouts, {run.collect.rollout_timeout_s:g} s each")
+    log(f"navigation figure: {fig}")
+  return rows
 
 
 def fall_lines(rows) -> list:

@@ -189,7 +189,38 @@ def _navigate(n, c, run: Path, study_name: str, nav: dict, log) -> dict:
     rows = NAV.navigate(cfg, policy_by_name(cfg.policy), log=log)
     write_json(out, {"config": key, "results": rows})
   res = json.loads(out.read_text())["results"]
-  return {"nav_model": model, "navigation": res["superedge"], "navigation_naive": res["naive"]}
+  superedge = next(k for k in res if k != "naive")  # the one SuperEdge planner (its name tells its hysteresis)
+  return {"nav_model": model, "navigation": res[superedge], "navigation_naive": res["naive"]}
+
+
+# the navigation settings every variant shares (``--nav_args``; the rest are each variant's own),
+# with the type of their config value
+NAV_KEYS = {"terrain": str, "risk_weight": str, "block_threshold": str, "hysteresis": str, "unobserved_p": float,
+            "cost_offset": float, "cost_scale": float, "seed": int, "env_chunks": int}
+
+
+def nav_settings(items, envs: int, replans: int) -> dict:
+  """The NavigationConfig settings of every variant's navigation from ``key=value`` items of
+  ``experiments/configs/navigate.py`` (written ``--key=value`` or ``--config.key=value`` alike;
+  one risk weight, threshold and hysteresis); one ValueError naming what is not allowed."""
+  from superedge_jax.navigation import study as NAV
+  c = NAV.get_config()
+  c.classifier, c.envs, c.replans = "each variant's", int(envs), int(replans)
+  for item in items:
+    k, sep, v = item.lstrip("-").removeprefix("config.").partition("=")
+    if not sep or k not in NAV_KEYS:
+      raise ValueError(f"--nav_args: {item!r} is not key=value with key one of {sorted(NAV_KEYS)} (the ablations "
+                       f"set the others per variant)")
+    try:
+      c[k] = NAV_KEYS[k](v)
+    except ValueError:
+      raise ValueError(f"--nav_args: {item!r}: {k} must be a {NAV_KEYS[k].__name__}") from None
+  cfg = NAV.config_from_dict(c)
+  if max(len(cfg.risk_weights), len(cfg.block_thresholds), len(cfg.hystereses)) > 1:
+    raise ValueError(f"--nav_args takes one risk_weight, block_threshold and hysteresis per run, got {list(items)}")
+  keep = ("terrain", "risk_weights", "block_thresholds", "hystereses", "unobserved_p", "cost_offset", "cost_scale",
+          "seed", "env_chunks", "envs", "replans")
+  return {k: v for k, v in dataclasses.asdict(cfg).items() if k in keep}
 
 
 def run_ablations(preset: str, root, variants, sets=(), nav: dict | None = None, log=print) -> dict:

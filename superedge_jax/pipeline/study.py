@@ -275,7 +275,7 @@ def _finished_run(run: Path, caller: str):
 def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
   """Scores the classifiers of study ``study`` of a finished run folder on another labelled
   dataset folder ``test_path`` (e.g. the edges a SuperEdge planner's own robots planned and
-  walked: ``experiments/navigate.py --examples_dir``); thresholds and the variance baseline
+  walked: ``experiments/navigate.py --config.examples_dir``); thresholds and the variance baseline
   come from the study's training data. Writes ``metrics.json`` and figures to ``out``; the
   run is left as it is."""
   run, test_path = Path(run), Path(test_path)
