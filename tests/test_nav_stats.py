@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from experiments import nav_pool
+from superedge_jax.navigation import pool as nav_pool
 from superedge_jax.navigation import records as REC
 from superedge_jax.navigation.pool import pool
 from superedge_jax.rollout import collect as C
@@ -77,6 +77,16 @@ def test_pool_counts_and_pairs_over_seeds(tmp_path):
   assert (res["fall_mcnemar"]["only_first"], res["fall_mcnemar"]["only_second"]) == (4, 0)
   assert (res["success_mcnemar"]["only_first"], res["success_mcnemar"]["only_second"]) == (0, 2)
   assert nv["fall_interval"] == NS.wilson_interval(5, 10)
+  # as experiments/nav_pool.py runs it: its config, the report lines, the JSON
+  c = nav_pool.get_config()
+  c.runs, c.boot, c.out = f"{r0},{r1}", 200, str(tmp_path / "pooled.json")
+  lines = []
+  assert nav_pool.pool_config(c, log=lines.append) == res
+  assert lines[0] == "2 runs (seeds [0, 1]), 10 paired rollouts" and "fall ratio superedge/naive 0.20" in lines[3]
+  assert json.loads((tmp_path / "pooled.json").read_text())["fall_ratio"]["ratio"] == pytest.approx(0.2)
+  c.runs = ""
+  with pytest.raises(ValueError, match="config.runs"):
+    nav_pool.pool_config(c)
 
 
 def test_pool_refuses_runs_that_are_not_independent_seeds_of_one_setting(tmp_path):

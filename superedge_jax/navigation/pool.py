@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import ml_collections
 import numpy as np
 
 from superedge_jax.navigation import records as REC
@@ -115,4 +116,58 @@ def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_run
     res[f"{name}_ratio"] = NS.paired_bootstrap_ratio(a, b, seed=seed, n_boot=n_boot)
     res[f"{name}_mcnemar"] = NS.mcnemar_exact(a, b)
   res["paired_goal"] = REC.paired_goal_stats(recs[bkey], recs[planner])  # first: the baseline
+  return res
+
+
+def report(res) -> list:
+  """The pooled comparison as printed lines."""
+  bkey, planner = res["baseline"], res["planner"]
+  lines = [f"{len(res['runs'])} runs (seeds {res['seeds']}), {res['summary'][bkey]['rollouts']} paired rollouts"]
+  for k in (bkey, planner):
+    s = res["summary"][k]
+    (lo, hi), (flo, fhi) = s["success_interval"], s["fall_interval"]
+    lines.append(f"{k:>16s}: success {s['success_rate']:.3f} [{lo:.3f}, {hi:.3f}]  falls {s['fall_rate']:.3f} "
+                 f"[{flo:.3f}, {fhi:.3f}]  stuck {s['stuck_rate']:.3f}  timeout {s['timeout_or_running_rate']:.3f}")
+  for name in ("fall", "success"):
+    r, m = res[f"{name}_ratio"], res[f"{name}_mcnemar"]
+    iv = f"[{r['low']:.2f}, {r['high']:.2f}]" if r["low"] is not None else "[undefined]"
+    ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "undefined"
+    lines.append(f"{name} ratio {planner}/{bkey} {ratio} {iv}; McNemar: {m['only_first']} only {bkey}, "
+                 f"{m['only_second']} only {planner}, p = {m['p_value']:.2g}")
+  g = res["paired_goal"]
+  for key, unit in (("time_to_goal_s", "s"), ("path_length_m", "m")):
+    if g[key] is not None:
+      lines.append(f"{key} over the {g['both_reached_goal']} rollouts both finished: {g[key]['first']:.2f} {unit} "
+                   f"-> {g[key]['second']:.2f} {unit} (mean difference {g[key]['difference']:+.2f})")
+  return lines
+
+
+def get_config() -> ml_collections.ConfigDict:
+  """The config of ``experiments/nav_pool.py`` (``experiments/configs/nav_pool.py``): the
+  arguments of :func:`pool`, the folder lists comma-separated."""
+  return ml_collections.ConfigDict({
+      "runs": "",            # navigate resume_dir folders, one per seed
+      "planner": "superedge",  # the planner's name in those folders (e.g. superedge_w20)
+      "baseline": "naive",
+      "baseline_runs": "",   # folders to read the baseline from, one per runs folder ("": those)
+      "vary": "",            # settings that may differ between the runs besides seed and envs, e.g. classifier
+      "boot": 10000,         # bootstrap resamples
+      "seed": 0,             # bootstrap seed
+      "out": "",             # "" = print only
+  })
+
+
+def pool_config(c, log=print) -> dict:
+  """:func:`pool` of a :func:`get_config` config, its :func:`report` logged, written to ``c.out``
+  where set."""
+  split = lambda v: [x for x in str(v).split(",") if x]
+  if not split(c.runs):
+    raise ValueError("config.runs: comma-separated navigation resume folders, one per seed, are required")
+  res = pool(split(c.runs), c.planner, c.baseline, seed=int(c.seed), n_boot=int(c.boot),
+             baseline_runs=split(c.baseline_runs) or None, vary=tuple(split(c.vary)))
+  for line in report(res):
+    log(line)
+  if c.out:
+    from superedge_jax.data.dataset import write_json
+    write_json(c.out, res)
   return res
