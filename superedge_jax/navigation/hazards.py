@@ -15,7 +15,9 @@ import json
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
+from ml_collections import config_dict
 
 from superedge_jax.classifier import train as TRN
 from superedge_jax.navigation import edge_model
@@ -125,11 +127,44 @@ class HazardConfig:
 
   def validate(self):
     if any(not d >= 0 for d in self.observe_from) or self.scans < 1 or self.edges_per_kind < 1:
-      raise ValueError(f"observe_from distances must be >= 0, scans and edges_per_kind >= 1; got "
+      raise ValueError(f"config.observe_from distances must be >= 0, scans and edges_per_kind >= 1; got "
                        f"{self.observe_from}, {self.scans}, {self.edges_per_kind}")
     if self.fields < 1:
       raise ValueError(f"fields={self.fields} must be >= 1")
     return self
+
+
+def get_config() -> ml_collections.ConfigDict:
+  """The config of ``experiments/hazard_risk.py`` (``experiments/configs/hazard_risk.py``):
+  :class:`HazardConfig`'s fields at their defaults (the one source), ``observe_from`` a comma
+  list of distances, the optional ones unset, and ``out``: a results JSON ("" none)."""
+  d = HazardConfig(classifier="")
+  c = {f.name: getattr(d, f.name) for f in dataclasses.fields(d)}
+  c.update(observe_from="", config_from="", out="", lidar_pitch_deg=config_dict.placeholder(float))
+  return ml_collections.ConfigDict(c)
+
+
+def config_from_dict(c) -> HazardConfig:
+  """The :class:`HazardConfig` of a :func:`get_config`-shaped config (``out`` aside), checked;
+  one ValueError naming the key."""
+  kw = {k: v for k, v in dict(c).items() if k != "out"}
+  if not kw.get("classifier"):
+    raise ValueError("config.classifier: a classifier checkpoint folder (bce) is required")
+  try:
+    kw["observe_from"] = tuple(float(x) for x in str(kw.get("observe_from", "")).split(",") if x.strip())
+  except ValueError:
+    raise ValueError(f"config.observe_from={c['observe_from']!r} must be comma-separated distances in metres") from None
+  kw["config_from"] = kw.get("config_from") or None
+  return HazardConfig(**kw).validate()
+
+
+def run_and_write(c, log=print) -> dict:
+  """The hazard table of a :func:`get_config` config, written to ``c.out`` where set."""
+  res = hazard_table(config_from_dict(c), log=log)
+  if c.out:
+    from superedge_jax.data.dataset import write_json
+    write_json(c.out, {"config": c.to_dict(), **res})
+  return res
 
 
 def hazard_table(a: HazardConfig, log=print) -> dict:
