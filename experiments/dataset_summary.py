@@ -1,29 +1,26 @@
 """Print (and save as summary.json beside it) a dataset's counts and positive fractions.
 
-  python -m experiments.dataset_summary runs/collect/dataset
+  python -m experiments.dataset_summary --config.path=runs/collect/dataset
 """
-import argparse
-import json
-from pathlib import Path
+import ml_collections
+from ml_collections import config_flags
 
+from experiments.common import run_app
+from superedge_jax.data.dataset import write_summary
 from superedge_jax.rollout.collect import OUTCOMES
-from superedge_jax.data.dataset import summarize
+
+_CONFIG = config_flags.DEFINE_config_dict("config", ml_collections.ConfigDict({"path": ""}), lock_config=True)
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("path")
-  args = ap.parse_args(argv)
-  s = summarize(args.path, OUTCOMES)
-  print(f"{s['examples']} examples in {s['chunks']} chunks, positive fraction {s['positive_fraction']}")
-  for name in ("by_lookahead", "by_family", "by_outcome"):
-    for k, v in s.get(name, {}).items():
-      print(f"  {name[3:]:9s} {k:>16s}: {v['count']:8d} examples, {v['positive_fraction']:.3f} positive")
-  p = Path(args.path)
-  out = (p if p.is_dir() else p.parent) / "summary.json"
-  out.write_text(json.dumps(s, indent=2))
-  print(f"summary written to {out}")
+def main(argv):
+  del argv
+  if not _CONFIG.value.path:
+    raise SystemExit("dataset_summary: error: config.path: a dataset folder or chunk is required")
+  try:
+    write_summary(_CONFIG.value.path, OUTCOMES)
+  except (ValueError, FileNotFoundError) as e:
+    raise SystemExit(f"dataset_summary: error: {e}") from None
 
 
 if __name__ == "__main__":
-  main()
+  run_app(main)

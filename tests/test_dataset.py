@@ -31,6 +31,11 @@ def test_chunks_round_trip_and_summary(tmp_path):
   s3 = DS.summarize(tmp_path, names)
   assert s3["by_outcome"]["fell"] == {"count": 10, "positive_fraction": pytest.approx(float(b.label[:10].mean()))}
   assert s3["by_outcome"]["stuck"]["count"] == 20
+  lines = []  # as experiments/dataset_summary.py prints and saves it
+  assert DS.write_summary(tmp_path, names, log=lines.append) == s3
+  assert lines[0].startswith("30 examples in 1 chunks") and any("fell" in x and "10 examples" in x for x in lines)
+  import json
+  assert json.loads((tmp_path / "summary.json").read_text())["by_outcome"]["stuck"]["count"] == 20
   with pytest.raises(ValueError, match=r"outcome codes \[2, 3\] outside 0..1"):
     DS.summarize(tmp_path, names[:2])
   look = np.concatenate([a.lookahead, b.lookahead])

@@ -221,3 +221,25 @@ def summarize(path, outcome_names=None) -> dict:
       code = np.asarray(outcome_names)[code]
     out["by_outcome"] = _fractions(label, code)
   return out
+
+
+def summary_lines(s: dict) -> list:
+  """A :func:`summarize` result as printed lines."""
+  lines = [f"{s['examples']} examples in {s['chunks']} chunks, positive fraction {s['positive_fraction']}"]
+  for name in ("by_lookahead", "by_family", "by_outcome"):
+    for k, v in s.get(name, {}).items():
+      lines.append(f"  {name[3:]:9s} {k:>16s}: {v['count']:8d} examples, {v['positive_fraction']:.3f} positive")
+  return lines
+
+
+def write_summary(path, outcome_names=None, log=print) -> dict:
+  """:func:`summarize` of a dataset folder (or chunk), logged and written as ``summary.json``
+  beside it."""
+  s = summarize(path, outcome_names)
+  for line in summary_lines(s):
+    log(line)
+  p = Path(path)
+  out = (p if p.is_dir() else p.parent) / "summary.json"
+  write_json(out, s)
+  log(f"summary written to {out}")
+  return s
