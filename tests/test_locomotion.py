@@ -138,3 +138,22 @@ def test_latest_checkpoint_adds_run_offsets(tmp_path):
   (tmp_path / "run_000000002048" / "000000003000").mkdir(parents=True)
   path, steps = latest_checkpoint(tmp_path)
   assert steps == 5048 and path == tmp_path / "run_000000002048" / "000000003000"
+
+
+def test_pack_keeps_the_newest_checkpoint_and_the_logs(tmp_path, monkeypatch):
+  import tarfile
+  from superedge_jax.sim.locomotion.training import pack
+  monkeypatch.chdir(tmp_path)  # the tar holds paths relative to the working directory
+  w = tmp_path / "loc"
+  for d in ("checkpoints/run_000000000000/000000001024", "checkpoints/run_000000001024/000000002000"):
+    (w / d).mkdir(parents=True)
+    (w / d / "state").write_text("x")
+  (w / "learning_curve.csv").write_text("step,reward\n")
+  msg = pack("loc", "loc.tar")
+  assert "3024 steps" in msg
+  with tarfile.open("loc.tar") as t:
+    names = set(t.getnames())
+  assert "loc/learning_curve.csv" in names and "loc/checkpoints/run_000000001024/000000002000/state" in names
+  assert not any("000000001024/state" in n and "run_000000000000" in n for n in names)
+  with pytest.raises(FileNotFoundError, match="config.workdir"):
+    pack("nothere", "x.tar")

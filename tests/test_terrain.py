@@ -209,3 +209,11 @@ def test_windowed_bumps_equal_every_bump_on_the_whole_field(shape, size):
   bound = p["max_height"] * np.exp(-0.5 * FAM.BUMP_CUTOFF**2) + 1e-6
   assert want.max() > 0.1
   np.testing.assert_allclose(got, want, atol=bound, rtol=0)
+
+
+def test_preview_draws_every_family_but_flat(tmp_path):
+  from superedge_jax.sim.terrain.preview import preview
+  import matplotlib.image as mpimg
+  out = preview(str(tmp_path / "p" / "preview.png"), difficulties=(0.5,), distribution="tiny_train")
+  img = mpimg.imread(out)
+  assert img.shape[0] > 100 and img.shape[1] > 2 * img.shape[0]  # one row of the families side by side

@@ -166,3 +166,23 @@ def _plot_curve(csv_path: Path, png_path: Path):
   ax.plot([int(r["step"]) for r in rows], [float(r["eval_reward"]) for r in rows], marker="o")
   ax.set_xlabel("environment steps"); ax.set_ylabel("eval episode reward"); ax.grid(alpha=0.3)
   fig.tight_layout(); fig.savefig(png_path, dpi=110); plt.close(fig)
+
+
+def pack(workdir, tar, cache=None) -> str:
+  """One tar of a locomotion workdir to move a training between machines: the newest
+  checkpoint only (enough to resume), the learning curve, the run log and the policy (and
+  the compilation-cache folder ``cache``); unpack it from the same working directory."""
+  import tarfile
+  w = Path(workdir)
+  if not w.is_dir():
+    raise FileNotFoundError(f"config.workdir: {w} is not a locomotion workdir")
+  ckpt, steps = latest_checkpoint(w / "checkpoints")
+  with tarfile.open(tar, "w") as t:
+    for name in ("learning_curve.csv", "training.json", "policy.npz"):
+      if (w / name).exists():
+        t.add(w / name)
+    if ckpt is not None:
+      t.add(ckpt)
+    if cache and Path(cache).exists():
+      t.add(cache)
+  return f"packed {w} (checkpoint at {steps} steps: {ckpt}) into {tar}"
