@@ -12,6 +12,7 @@ from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
 from mujoco import mjx
 
@@ -189,3 +190,52 @@ def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, ste
   (d, _, fell, prog, _), (err, ok) = jax.lax.scan(step, init, jnp.arange(steps))
   cnt = jnp.maximum(jnp.sum(ok), 1)
   return CommandRollout(fell, jnp.sum(err, 0) / cnt, jnp.sum(ok) > 0, d.qpos[:2], prog)
+
+
+def get_config() -> ml_collections.ConfigDict:
+  """The config of ``experiments/eval_policy.py``: :class:`EvalConfig`'s defaults (the one
+  source) with the families and difficulties as comma lists, ``params`` a JSON object
+  ``{family: {param: value}}`` over the family defaults, ``distribution`` ("" none: evaluate
+  that terrain distribution's components, with their params, instead of ``families``),
+  ``policy`` ("" the shipped one) and ``out`` ("" print only)."""
+  d = EvalConfig()
+  c = {f.name: getattr(d, f.name) for f in dataclasses.fields(d) if f.name not in ("family_params", "components")}
+  c.update(families=",".join(d.families), difficulties=",".join(f"{x:g}" for x in d.difficulties), params="{}",
+           distribution="", policy="", out="")
+  return ml_collections.ConfigDict(c)
+
+
+def config_from_dict(c) -> EvalConfig:
+  """The :class:`EvalConfig` of a :func:`get_config` config; one ValueError naming the key."""
+  import json
+  kw = {k: v for k, v in dict(c).items() if k not in ("params", "distribution", "policy", "out")}
+  try:
+    params = json.loads(c["params"])
+  except json.JSONDecodeError as e:
+    raise ValueError(f"config.params is not JSON ({e}): {c['params']!r}") from None
+  try:
+    kw["difficulties"] = tuple(float(x) for x in str(c["difficulties"]).split(","))
+  except ValueError:
+    raise ValueError(f"config.difficulties={c['difficulties']!r}: comma-separated numbers") from None
+  kw["families"] = tuple(x for x in str(c["families"]).split(",") if x)
+  comps = None
+  if c["distribution"]:
+    if params or kw["families"] != EvalConfig().families:
+      raise ValueError("config.distribution takes its components' families and params; leave config.families "
+                       "and config.params at their defaults")
+    comps = distribution_components(T.load_distribution(c["distribution"]))
+  return EvalConfig(**kw, family_params=params, components=comps)
+
+
+def evaluate_and_write(c) -> list:
+  """The evaluation table of a :func:`get_config` config, written to ``c.out`` where set."""
+  from superedge_jax.sim.locomotion import load_policy
+  cfg = config_from_dict(c)
+  policy, meta = load_policy(c.policy or None)
+  rows = evaluate_policy(policy, cfg)
+  if c.out:
+    import json
+    with open(c.out, "w") as f:
+      json.dump({"policy": meta, "params": cfg.family_params, "distribution": c.distribution or None,
+                 "rows": rows}, f, indent=2)
+  return rows
