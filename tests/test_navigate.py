@@ -195,6 +195,9 @@ def test_navigation_summary_of_env_chunks_equals_one_chunk():
     assert whole["time_to_goal_s"] == pytest.approx(t[goal].mean())
   with pytest.raises(ValueError, match="env_chunks=3"):
     _nav(env_chunks=3)
+  from superedge_jax.navigation.study import fall_lines
+  assert fall_lines({"superedge": whole}) == []  # a run without the naive planner (naive=False)
+  assert fall_lines({"naive": whole, "superedge": whole})[0].startswith("superedge: fall rate")
 
 
 def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
@@ -337,8 +340,26 @@ def test_the_navigate_config_is_navigation_configs_defaults():
     NAV.config_from_dict({**c.to_dict(), "bogus": 1})
 
 
-def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
+def test_the_hazard_risk_config_is_hazard_configs_defaults_and_names_bad_keys():
   from superedge_jax.navigation import hazards as HZ
+  c = HZ.get_config()
+  c.classifier = "ck"
+  assert HZ.config_from_dict(c) == HZ.HazardConfig(classifier="ck")  # the config file is HazardConfig's defaults
+  c.classifier, c.terrain = "unused", "test"
+  with pytest.raises(ValueError, match="'test'.*mixture"):
+    HZ.run_and_write(c)
+  c.classifier = ""
+  with pytest.raises(ValueError, match="config.classifier"):
+    HZ.config_from_dict(c)
+  c.classifier, c.terrain, c.observe_from = "unused", "nav_test", "-1"
+  with pytest.raises(ValueError, match="config.observe_from"):
+    HZ.config_from_dict(c)
+  c.observe_from = "1,x"
+  with pytest.raises(ValueError, match="config.observe_from='1,x'"):
+    HZ.config_from_dict(c)
+
+
+def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
   from superedge_jax.navigation.hazards import edge_probabilities, edge_tiles
   size, cell = (4.0, 4.0), 0.1
   g = GR.build_graph(size, GR.GraphConfig(num_nodes=80, k=6))
@@ -362,16 +383,6 @@ def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
   assert np.all(p[on] == 0.0)  # on top of the block, its region is level with the robot: not risky
   climb = ~((tr[0] == 1) & (tc[0] == 1)) & (tr[-1] == 1) & (tc[-1] == 1)  # from off the block onto it
   assert climb.sum() > 3 and np.all(p[climb] == 1.0)  # an edge that climbs onto it sees it rise
-  c = HZ.get_config()
-  c.classifier, c.terrain = "unused", "test"
-  with pytest.raises(ValueError, match="'test'.*mixture"):
-    HZ.run_and_write(c)
-  c.classifier = ""
-  with pytest.raises(ValueError, match="config.classifier"):
-    HZ.config_from_dict(c)
-  c = HZ.get_config()
-  c.classifier = "ck"
-  assert HZ.config_from_dict(c) == HZ.HazardConfig(classifier="ck")  # the config file is HazardConfig's defaults
 
 
 def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
@@ -409,7 +420,6 @@ def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
 
 
 def test_approach_observation_sees_flat_ground_from_behind_the_edge():
-  from superedge_jax.navigation import hazards as HZ
   from superedge_jax.navigation.hazards import approach_observation
   from superedge_jax.perception import lidar as LI
   from superedge_jax.sim.scene.anymal_c import STANDING_HEIGHT
@@ -433,13 +443,6 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   seen1 = np.asarray(one.counts) > 0
   assert not seen1[rows_y < reach - 0.15].any() and seen1[rows_y > reach + 0.15].any()  # (ring by ring)
   assert seen[rows_y < reach - 0.15].any()  # ... which the scans from 2.5 and 3 m do see
-  c = HZ.get_config()
-  c.classifier, c.observe_from = "unused", "-1"
-  with pytest.raises(ValueError, match="config.observe_from"):
-    HZ.config_from_dict(c)
-  c.observe_from = "1,x"
-  with pytest.raises(ValueError, match="config.observe_from='1,x'"):
-    HZ.config_from_dict(c)
   pitched = approach_observation(heights, size, cell, a, b, 2.0, dataclasses.replace(lid, pitch_deg=10.0), ecfg, scans=1)
   assert np.asarray(pitched.counts)[rows_y < reach - 0.15].any()  # tilted down, the lidar sees nearer ground
 

@@ -49,7 +49,8 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int =
   prog = np.where(has, dist[rows, first] - dist[rows, last], np.nan)
   as_list = lambda v: [None if not np.isfinite(x) else float(x) for x in v]
   return {"route_changes": changed.sum(1).tolist(), "turn_backs": back.sum(1).tolist(),
-          "turn_backs_unobserved": (back & blind[:, 1:]).sum(1).tolist(), "first_unobserved": (ok & blind).sum(1).tolist(),
+          "turn_backs_unobserved": (back & blind[:, 1:]).sum(1).tolist(),
+          "first_unobserved": (ok & blind).sum(1).tolist(),
           "goal_distance": as_list(gd), "progress_last": as_list(prog)}
 
 

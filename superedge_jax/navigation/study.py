@@ -341,7 +341,10 @@ def run_and_write(c, policy, device: dict, log=print) -> dict:
 
 
 def fall_lines(rows) -> list:
-  """One line per SuperEdge planner: its fall and success rates against the naive planner's."""
+  """One line per SuperEdge planner: its fall and success rates against the naive planner's
+  (none where the naive planner was not run: ``naive=False``)."""
+  if "naive" not in rows:
+    return []
   n, lines = rows["naive"], []
   for name, s in rows.items():
     if name == "naive":
