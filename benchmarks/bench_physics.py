@@ -5,7 +5,8 @@
   python benchmarks/bench_physics.py --envs 8192 --steps 500 --nan_calls 4 \
       --variants "base;iterations=2,ls_iterations=2;solver=CG;body_collision=False"
 
-Each env has its own terrain (batched ``hfield_data``); the robots stand under PD at the
+Each env has its own terrain (batched ``hfield_data``, so ``backend=warp`` is refused: MJX's
+Warp implementation reads one height field for every env, see ``SceneConfig.backend``); the robots stand under PD at the
 standing targets. Reports env-steps/s (one env-step = one physics step of one env), simulated seconds per
 second (env-steps/s x timestep: the like-for-like rate when variants change the timestep),
 the compile time and device memory, from warm calls only (the first call compiles).

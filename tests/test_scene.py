@@ -1,10 +1,12 @@
 import dataclasses
+import types
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from superedge_jax.sim import scene as S
 from superedge_jax.sim import terrain as T
@@ -117,6 +119,28 @@ def test_mjx_matches_mujoco_c_open_loop(step, scene):
   assert max(errs) < 0.005, errs
   joint_err = np.abs(np.asarray(d.qpos[0, 7:]) - dc.qpos[7:]).max()
   assert joint_err < 0.02, joint_err
+
+
+def test_backend_is_a_config_value_and_the_jax_path_keeps_its_results(step, scene):
+  """``SceneConfig.backend='jax'`` named explicitly steps bit for bit as the default scene;
+  an unknown backend, a backend that cannot be loaded and per-env terrain under Warp (which
+  MJX would silently replace by env 0's) each raise one ValueError naming the key."""
+  flat, mild = _terrains()
+  named = S.build_scene(dataclasses.replace(CFG, backend="jax"))
+  assert named.mjx_model.impl == scene.mjx_model.impl == mjx.Impl.JAX
+  _, ref = _run(step, scene, [flat, mild], 0.2)
+  _, got = _run(jax.jit(S.batched_step(named, SUB)), named, [flat, mild], 0.2)
+  np.testing.assert_array_equal(got, ref)
+  with pytest.raises(ValueError, match=r"scene backend must be one of \['jax', 'warp'\], got 'cuda'"):
+    S.build_scene(dataclasses.replace(CFG, backend="cuda"))
+  try:
+    import warp  # noqa: F401
+  except ImportError:  # this machine: the Warp backend needs warp-lang, and says so
+    with pytest.raises(ValueError, match="scene backend='warp' cannot be used here"):
+      S.build_scene(dataclasses.replace(CFG, backend="warp"))
+  fake_warp = types.SimpleNamespace(impl=mjx.Impl.WARP)  # what with_terrain reads of a Warp model
+  with pytest.raises(ValueError, match="backend='warp' does not take per-env terrain"):
+    S.with_terrain(fake_warp, S.hfield_data(flat, CFG))
 
 
 def test_heights_outside_scene_range_rejected():

@@ -188,7 +188,7 @@ class RolloutEnv:
     # the body and geom poses only: the first control step's mjx.step runs the whole forward
     # pass (contacts, constraints, solver) from qpos, qvel and ctrl alone, so a full
     # mjx.forward here changed no result and put a second forward pass in the program
-    d = mjx.kinematics(self.scene.mjx_model.replace(hfield_data=hd),
+    d = mjx.kinematics(S.with_terrain(self.scene.mjx_model, hd),
                        self.template.replace(qpos=q, ctrl=self.default_joints))
     goal = GR.sample_goal(k_goal, self.graph)
     L = self.cfg.max_path_len
@@ -258,7 +258,7 @@ class RolloutEnv:
     command = jnp.array([cmd.forward, 0.0, cmd.yaw_rate]) * jnp.any(s.path_valid)
     k, k_obs = jax.random.split(s.key)
     act = self.policy(E.observation(d, s.last_act, command, self.default_joints, k_obs, loco.cfg.obs_noise))
-    m = (self.scene.mjx_model if model is None else model).replace(hfield_data=s.hdata)
+    m = S.with_terrain(self.scene.mjx_model if model is None else model, s.hdata)
     d2 = S.step_n(m, d.replace(ctrl=self.default_joints + loco.cfg.action_scale * act), loco.cfg.n_substeps)
     t2 = s.time + self.ctrl_dt
     finite = jnp.all(jnp.isfinite(d2.qpos)) & jnp.all(jnp.isfinite(d2.qvel))

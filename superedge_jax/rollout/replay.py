@@ -28,6 +28,7 @@ from mujoco import mjx
 from superedge_jax.data.dataset import FELL, STUCK
 from superedge_jax.rollout.blame import STUCK_AHEAD_M, blamed_index, path_projection
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv
+from superedge_jax.sim import scene as S
 
 FRICTION_RANGE = (0.6, 1.25)  # sim.locomotion.env.randomize
 MASS_RANGE = (-2.0, 5.0)      # kg added to the base
@@ -78,7 +79,7 @@ def perturbed(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig):
     dm = jax.random.uniform(k_m, minval=MASS_RANGE[0], maxval=MASS_RANGE[1])
     model = model.replace(geom_friction=model.geom_friction.at[:, 0].multiply(f),
                           body_mass=model.body_mass.at[env.scene.base_body].add(dm))
-  d = mjx.kinematics(model.replace(hfield_data=s.hdata), d.replace(qpos=q, qvel=v))
+  d = mjx.kinematics(S.with_terrain(model, s.hdata), d.replace(qpos=q, qvel=v))
   stuck = s.stuck._replace(anchor=q[0:2], anchor_time=jnp.float32(0))
   return s.replace(data=d, time=jnp.float32(0), stuck=stuck, key=k_run), model
 

@@ -142,7 +142,7 @@ class AnymalJoystick(Env):
   def reset(self, rng) -> State:
     k_spawn, k_cmd, k_next, k_terrain = jax.random.split(rng, 4)
     hdata = self.sample_hdata(k_terrain)
-    sys = self.sys.replace(hfield_data=hdata)
+    sys = S.with_terrain(self.sys, hdata)
     hf = self.terrain(hdata)
     xy, yaw, ground = self.spawn(k_spawn, hf)
     qpos = jnp.asarray(self.scene.qpos_standing, jnp.float32)
@@ -164,7 +164,7 @@ class AnymalJoystick(Env):
     target = self._default + c.action_scale * action
     data = state.pipeline_state.replace(ctrl=target)
     hdata = state.info["hdata"]
-    data = S.step_n(self.sys.replace(hfield_data=hdata), data, c.n_substeps)
+    data = S.step_n(S.with_terrain(self.sys, hdata), data, c.n_substeps)
     hf = self.terrain(hdata)
     info = dict(state.info)
     feet = data.geom_xpos[self._feet]

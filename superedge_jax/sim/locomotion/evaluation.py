@@ -161,7 +161,7 @@ def command_rollout(env: E.AnymalJoystick, policy, hdata, command, yaw, key, ste
   scene = env.scene
   sc = scene.cfg
   default = jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32)
-  m = env.sys.replace(hfield_data=hdata)
+  m = S.with_terrain(env.sys, hdata)
   hf = F.heightfield_from_hdata(hdata, sc)
   q = jnp.asarray(scene.qpos_standing, jnp.float32).at[2].add(0.02)
   q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))

@@ -22,6 +22,9 @@ from superedge_jax.sim.scene import anymal_c
 from superedge_jax.sim.terrain.heightfield import HeightField, grid_shape
 
 
+BACKENDS = ("jax", "warp")  # mjx.put_model's impl
+
+
 @dataclasses.dataclass(frozen=True)
 class SceneConfig:
   """The MuJoCo scene: terrain grid and height range, timestep, solver, collision set."""
@@ -36,6 +39,7 @@ class SceneConfig:
   solver: str = "Newton"                     # MuJoCo's constraint solver: "Newton" or "CG"
   impratio: float = 100.0
   body_collision: bool = True                # False: feet-only contacts (policy training)
+  backend: str = "jax"                       # MJX implementation: "jax" (every env its own terrain) or "warp"
 
   def validate(self):
     grid_shape(self.size, self.cell)
@@ -51,6 +55,8 @@ class SceneConfig:
     for name in ("iterations", "ls_iterations"):
       if int(getattr(self, name)) < 1:
         raise ValueError(f"scene {name} must be >= 1, got {getattr(self, name)}")
+    if self.backend not in BACKENDS:
+      raise ValueError(f"scene backend must be one of {list(BACKENDS)}, got {self.backend!r}")
     return self
 
 
@@ -122,13 +128,22 @@ def build_scene(cfg: Optional[SceneConfig] = None, heightfield: Optional[HeightF
   G = mujoco.mjtObj.mjOBJ_GEOM
   key = mj_model.key("standing")
   return Scene(
-      cfg=cfg, mj_model=mj_model, mjx_model=mjx.put_model(mj_model, device=jax.local_devices()[0], impl="jax"),
+      cfg=cfg, mj_model=mj_model, mjx_model=put_model(mj_model, cfg.backend),
       terrain_geom=name(G, "terrain"), base_body=name(mujoco.mjtObj.mjOBJ_BODY, "base"),
       lidar_site=name(mujoco.mjtObj.mjOBJ_SITE, "lidar"),
       foot_geoms=tuple(name(G, f"{l}_FOOT") for l in anymal_c.LEGS),
       base_geoms=tuple(name(G, f"base_col{i}") for i in range(len(anymal_c.BASE_SPHERES))),
       knee_geoms=tuple(name(G, f"{l}_KNEE") for l in anymal_c.LEGS),
       qpos_standing=np.array(key.qpos), ctrl_standing=np.array(key.ctrl))
+
+
+def put_model(mj_model: mujoco.MjModel, backend: str) -> mjx.Model:
+  """The MJX model under ``backend`` (``SceneConfig.backend``) on the first local device."""
+  try:
+    return mjx.put_model(mj_model, device=jax.local_devices()[0], impl=backend)
+  except RuntimeError as e:  # MJX raises RuntimeError when warp-lang is missing
+    raise ValueError(f"scene backend={backend!r} cannot be used here ({e}); allowed: {list(BACKENDS)}, "
+                     f"'jax' needs nothing beyond mujoco-mjx") from e
 
 
 def check_heights(heights, cfg: SceneConfig, what: str = "terrain") -> None:
@@ -179,7 +194,13 @@ def set_terrain(mj_model: mujoco.MjModel, hf: HeightField, cfg: SceneConfig) -> 
 
 
 def with_terrain(model: mjx.Model, hdata: jax.Array) -> mjx.Model:
-  """The MJX model with one env's terrain (flat normalised data from :func:`hfield_data`)."""
+  """The MJX model with one env's terrain (flat normalised data from :func:`hfield_data`).
+
+  Only the JAX backend: MJX's Warp implementation does not batch ``hfield_data``, so under
+  ``vmap`` every env would silently step on env 0's terrain; this refuses instead."""
+  if getattr(model, "impl", mjx.Impl.JAX) != mjx.Impl.JAX:
+    raise ValueError(f"scene backend={model.impl.name.lower()!r} does not take per-env terrain "
+                     "(MJX's Warp implementation reads one hfield_data for every env); use backend='jax'")
   return model.replace(hfield_data=hdata)
 
 
