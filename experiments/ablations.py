@@ -1,13 +1,20 @@
 """The paper's proposed studies as config switches of the main job: one run folder per variant,
-then a table of test AUC / AP per model (and, with ``--nav_envs``, the navigation comparison
-with each variant's CNN (``nav_model``) under that variant's own collection settings).
+then a table of test AUC / AP per model (and, with ``--config.nav.envs`` > 0, the navigation
+comparison with each variant's CNN (``nav_model``) under that variant's own collection settings).
 
-  python -m experiments.ablations --preset=gpu --root=runs/ablations --nav_envs=1024
-  python -m experiments.ablations --preset=tiny --variants=base,no_counts --root=/tmp/abl   # CPU smoke
-  python -m experiments.ablations --preset=gpu --variants=base,fall_labels --nav_envs=1024 \
-    --nav_args="--terrain=nav_test --risk_weight=20"
+  python -m experiments.ablations --config=experiments/configs/ablations.py:gpu --config.root=runs/ablations \
+    --config.nav.envs=1024
+  python -m experiments.ablations --config=experiments/configs/ablations.py:tiny --config.variants=base,no_counts \
+    --config.root=/tmp/abl                                                           # CPU smoke
+  python -m experiments.ablations --config=experiments/configs/ablations.py:gpu --config.variants=base,fall_labels \
+    --config.pipeline.collect.num_envs=2048 --config.nav.envs=1024 --config.nav.terrain=nav_test \
+    --config.nav.risk_weight=20
 
-Variants (``--variants``, comma-separated; ``base`` is the preset itself):
+``--config.pipeline.<key>`` sets a main-job key for every variant; ``--config.nav.<key>`` a
+navigate key (one risk weight, threshold and hysteresis; the classifier, collection settings
+and resume folders are each variant's own).
+
+Variants (``--config.variants``, comma-separated; ``base`` is the preset itself):
   voxel, small_memory, voxel_small_memory   point memory: voxel pruning / a quarter of the capacity
   large_memory                              four times the capacity (65,536 points)
   edge_frame                                edge-aligned patches instead of world-aligned
@@ -21,7 +28,7 @@ Variants (``--variants``, comma-separated; ``base`` is the preset itself):
   energy_regression, tracking_regression    regression of the energy per metre of edge / the mean
                                             speed-tracking error on it (both with the failure's cost
                                             left out); navigation reads a regression's predicted cost
-                                            through navigate's --cost_offset / --cost_scale defaults
+                                            through config.nav.cost_offset / cost_scale (unset: the checkpoint's)
   fall_labels                               trained and tested on fall-only labels (a stuck
                                             rollout's edges negative), from the same dataset
   blame_labels                              trained and tested on blame labels (rollout.blame: each
@@ -43,36 +50,16 @@ counts_cnn, the regressions, fall_labels, privileged) reuse ``base``'s dataset (
 the dataset of its other parts (``voxel+no_counts`` trains on ``voxel``'s), so that variant runs
 first whenever one of them is asked for. Every variant's
 folder resumes like the main job (finished chunks are kept), and a finished variant is not
-re-run; asked for more models (``--set models=...``) it trains only the new ones; any other change
+re-run; asked for more models (``--config.pipeline.models=...``) it trains only the new ones; any other change
 to a finished variant's settings is an error naming it. Navigation writes
 ``<variant>/nav_<model>.json`` (resume folder ``nav_<model>/``); the naive planner's results are
 shared between a variant's models. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
 """
-import argparse
-
+from experiments.common import config_main, define_config, run_app
 from superedge_jax.pipeline import ablations as AB
-from superedge_jax.pipeline.ablations import *  # noqa: F401,F403  (the variants and helpers, for notebooks)
 
-
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--preset", default="cpu_demo")
-  ap.add_argument("--variants", default=",".join(AB.VARIANTS))
-  ap.add_argument("--root", default="runs/ablations")
-  ap.add_argument("--set", action="append", default=[], help="key=value for every variant, e.g. collect.num_envs=2048")
-  ap.add_argument("--nav_envs", type=int, default=0, help="navigation envs per variant (0: no navigation)")
-  ap.add_argument("--nav_replans", type=int, default=60)
-  ap.add_argument("--nav_args", default="", help="navigate config keys for every variant, space-separated, e.g. "
-                                                 "'--terrain=nav_test --risk_weight=20' (one weight, one threshold)")
-  a = ap.parse_args(argv)
-  try:
-    nav = AB.nav_settings(a.nav_args.split(), a.nav_envs, a.nav_replans) if a.nav_envs > 0 else None
-  except ValueError as e:
-    raise SystemExit(str(e)) from None
-  rows = AB.run_ablations(a.preset, a.root, [v.strip() for v in a.variants.split(",") if v.strip()], a.set, nav,
-                          log=lambda s: print(s, flush=True))
-  print(AB.table(rows))
-
+_CONFIG = define_config("experiments/configs/ablations.py")
+main = config_main(_CONFIG, "ablations", AB.run_ablations, AB.table)
 
 if __name__ == "__main__":
-  main()
+  run_app(main)

@@ -13,15 +13,14 @@ cluster itself, e.g. SLURM); each process runs its share of the chunks into the 
 import json
 
 from absl import logging
-from ml_collections import config_flags
-
 import jax
 
-from experiments.common import enable_compile_cache, init_distributed, policy_from_flag, run_app, wait_for_all_processes
+from experiments.common import (define_config, enable_compile_cache, init_distributed, policy_from_flag, run_app,
+                                wait_for_all_processes)
 from superedge_jax.rollout import collect as C
 from superedge_jax.data import dataset as DS
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/collect.py", lock_config=True)
+_CONFIG = define_config("experiments/configs/collect.py")
 
 
 def main(argv):

@@ -136,3 +136,34 @@ def config_main(config, name: str, run, show):
     print(show(res))
 
   return main
+
+
+def define_config(default):
+  """The script's ``--config`` flag, locked: ``default`` a ``FILE[:PRESET]`` (a config file,
+  ``--config=`` picks another) or a ConfigDict (the script's own keys). A ``--config.<key>``
+  override of a key the config does not have, or a config file that does not load, ends the
+  script in one line naming it (config_flags would raise a chain of tracebacks while the
+  script is imported)."""
+  import sys
+  from pathlib import Path
+
+  from ml_collections import config_flags
+
+  from superedge_jax.pipeline.cli import load_config, unknown_key
+  name = Path(sys.argv[0]).stem
+  base = default
+  if isinstance(default, str):
+    specs = [a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--config=")]  # the last one counts
+    spec = specs[-1] if specs else default
+    try:
+      base = load_config(spec)
+    except (OSError, ValueError, AttributeError, ImportError) as e:
+      sys.exit(f"{name}: error: --config={spec}: {e}")
+  for a in sys.argv[1:]:
+    if a.startswith("--config."):
+      msg = unknown_key(base, a[len("--config."):].split("=", 1)[0])
+      if msg:
+        sys.exit(f"{name}: error: {msg}")
+  if isinstance(default, str):
+    return config_flags.DEFINE_config_file("config", default, lock_config=True)
+  return config_flags.DEFINE_config_dict("config", default, lock_config=True)

@@ -3,13 +3,12 @@
   python -m experiments.dataset_summary --config.path=runs/collect/dataset
 """
 import ml_collections
-from ml_collections import config_flags
 
-from experiments.common import run_app
+from experiments.common import define_config, run_app
 from superedge_jax.data.dataset import write_summary
 from superedge_jax.rollout.collect import OUTCOMES
 
-_CONFIG = config_flags.DEFINE_config_dict("config", ml_collections.ConfigDict({"path": ""}), lock_config=True)
+_CONFIG = define_config(ml_collections.ConfigDict({"path": ""}))
 
 
 def main(argv):

@@ -7,12 +7,11 @@
 Every key: ``superedge_jax.sim.locomotion.evaluation.get_config`` (``EvalConfig``'s defaults).
 """
 from absl import logging
-from ml_collections import config_flags
 
-from experiments.common import run_app
+from experiments.common import define_config, run_app
 from superedge_jax.sim.locomotion import evaluation as EV
 
-_CONFIG = config_flags.DEFINE_config_dict("config", EV.get_config(), lock_config=True)
+_CONFIG = define_config(EV.get_config())
 
 
 def main(argv):

@@ -32,10 +32,11 @@
 set -o pipefail
 out=$1
 root=${ROOT:-runs/abl}
-timeout "${ABL_LIMIT:-540}" python -m experiments.ablations --preset="${PRESET:-gpu}" --root="$root" \
-  --variants="${VARIANTS:-base,fall_labels,no_counts,regression}" --set collect.num_envs="${ABL_ENVS:-2048}" \
-  --set train_chunks="${TRAIN_CHUNKS:-3}" --set test_chunks="${TEST_CHUNKS:-1}" --set models="${MODELS:-cnn,mlp,rescnn}" \
-  --set train.epochs="${EPOCHS:-10}" 2>&1 | grep -v -i warn | tee -a "$out/abl.log"
+timeout "${ABL_LIMIT:-540}" python -m experiments.ablations --config=experiments/configs/ablations.py:"${PRESET:-gpu}" \
+  --config.root="$root" --config.variants="${VARIANTS:-base,fall_labels,no_counts,regression}" \
+  --config.pipeline.collect.num_envs="${ABL_ENVS:-2048}" --config.pipeline.train_chunks="${TRAIN_CHUNKS:-3}" \
+  --config.pipeline.test_chunks="${TEST_CHUNKS:-1}" --config.pipeline.models="${MODELS:-cnn,mlp,rescnn}" \
+  --config.pipeline.train.epochs="${EPOCHS:-10}" 2>&1 | grep -v -i warn | tee -a "$out/abl.log"
 rc=$?
 cp "$root"/ablations.json "$root"/ablations.md "$out/" 2>/dev/null
 tar cf "$out/variants.tar" -C "$root" $(cd "$root" && ls -d */config.json */metrics.json */report.md */dataset_summary.json */studies/all/figures */studies/all/checkpoints 2>/dev/null)
@@ -65,6 +66,6 @@ rc=$?
 ex="$root/$v/nav_examples_$m"
 for p in "$ex"/*/; do
   p=$(basename "$p")
-  python -m experiments.evaluate --run="$root/$v" --test_path="$ex/$p" --out="$root/$v/eval_${p}_$m" 2>&1 | \
+  python -m experiments.evaluate --config.run="$root/$v" --config.on="$ex/$p" --config.out="$root/$v/eval_${p}_$m" 2>&1 | \
     grep -v -i warn | tee -a "$out/nav_$v.log" && cp "$root/$v/eval_${p}_$m/metrics.json" "$out/eval_${p}_${v}_$m.json"
 done

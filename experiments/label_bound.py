@@ -11,12 +11,10 @@ scored). Rounds already on disk are not run again (the same command resumes).
 """
 import json
 
-from ml_collections import config_flags
-
-from experiments.common import config_main, run_app
+from experiments.common import config_main, define_config, run_app
 from superedge_jax.pipeline import label_bound
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/label_bound.py:cpu", lock_config=True)
+_CONFIG = define_config("experiments/configs/label_bound.py:cpu")
 main = config_main(_CONFIG, "label_bound", label_bound.run,
                    lambda res: json.dumps({k: v for k, v in res.items() if k != "config"}, indent=1))
 

@@ -9,12 +9,10 @@
 ``runs``: the ``resume_dir`` folders of ``experiments.navigate`` runs that differ only in
 ``seed`` (and ``envs``, ``env_chunks``); every key: ``experiments/configs/nav_pool.py``.
 """
-from ml_collections import config_flags
-
-from experiments.common import run_app
+from experiments.common import define_config, run_app
 from superedge_jax.navigation import pool as POOL
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/nav_pool.py", lock_config=True)
+_CONFIG = define_config("experiments/configs/nav_pool.py")
 
 
 def main(argv):

@@ -15,12 +15,10 @@ when every stage is done and 3 when its time budget stopped it (run it again to 
 import sys
 
 from absl import logging
-from ml_collections import config_flags
-
-from experiments.common import enable_compile_cache, print_device, run_app
+from experiments.common import define_config, enable_compile_cache, print_device, run_app
 from superedge_jax.pipeline import nav_study
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/nav_study.py:cpu", lock_config=True)
+_CONFIG = define_config("experiments/configs/nav_study.py:cpu")
 
 
 def main(argv):

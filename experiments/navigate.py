@@ -15,13 +15,11 @@ walked length, route statistics, edges judged per replan.
 """
 import sys
 
-from ml_collections import config_flags
-
-from experiments.common import enable_compile_cache, print_device, run_app
+from experiments.common import define_config, enable_compile_cache, print_device, run_app
 from superedge_jax.navigation import study as NAV
 from superedge_jax.sim.locomotion import policy_by_name
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/navigate.py", lock_config=True)
+_CONFIG = define_config("experiments/configs/navigate.py")
 
 
 def main(argv):

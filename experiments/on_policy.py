@@ -7,12 +7,10 @@ run's data and the planner's own labelled edges, then navigates against the naiv
 writes <run>/on_policy (or --config.out): round_<r>/ and rounds.json / rounds.md. Steps on
 disk are not run again (the same command resumes).
 """
-from ml_collections import config_flags
-
-from experiments.common import config_main, run_app
+from experiments.common import config_main, define_config, run_app
 from superedge_jax.pipeline import on_policy
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/on_policy.py:cpu", lock_config=True)
+_CONFIG = define_config("experiments/configs/on_policy.py:cpu")
 main = config_main(_CONFIG, "on_policy", on_policy.run, on_policy.table)
 
 if __name__ == "__main__":

@@ -5,13 +5,12 @@ checkpoint only (enough to resume), the learning curve, the run log and the poli
   tar xf /path/to/loc.tar          # on the other machine, from the same working directory
 """
 import ml_collections
-from ml_collections import config_flags
 
-from experiments.common import run_app
+from experiments.common import define_config, run_app
 from superedge_jax.sim.locomotion.training import pack
 
-_CONFIG = config_flags.DEFINE_config_dict("config", ml_collections.ConfigDict(
-    {"workdir": "runs/locomotion", "tar": "", "cache": ""}), lock_config=True)
+_CONFIG = define_config(ml_collections.ConfigDict(
+    {"workdir": "runs/locomotion", "tar": "", "cache": ""}))
 
 
 def main(argv):

@@ -3,14 +3,12 @@
   python -m experiments.preview_terrain --config.out=runs/terrain_preview.png --config.difficulties=0.25,0.5,1.0
 """
 import ml_collections
-from ml_collections import config_flags
 
-from experiments.common import run_app
+from experiments.common import define_config, run_app
 from superedge_jax.sim.terrain.preview import preview
 
-_CONFIG = config_flags.DEFINE_config_dict("config", ml_collections.ConfigDict(
-    {"out": "runs/terrain_preview.png", "difficulties": "0.25,0.5,1.0", "seed": 0, "distribution": "train"}),
-    lock_config=True)
+_CONFIG = define_config(ml_collections.ConfigDict(
+    {"out": "runs/terrain_preview.png", "difficulties": "0.25,0.5,1.0", "seed": 0, "distribution": "train"}))
 
 
 def main(argv):

@@ -8,12 +8,11 @@ fitted over the second half of the run (after compilation and the allocator's wa
 """
 import json
 
-from ml_collections import config_flags
 
-from experiments.common import enable_compile_cache, policy_from_flag, print_device, run_app
+from experiments.common import define_config, enable_compile_cache, policy_from_flag, print_device, run_app
 from superedge_jax.pipeline import soak
 
-_CONFIG = config_flags.DEFINE_config_dict("config", soak.get_config(), lock_config=True)
+_CONFIG = define_config(soak.get_config())
 
 
 def main(argv):

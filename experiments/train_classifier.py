@@ -5,12 +5,10 @@
 """
 from absl import logging
 
-from experiments.common import run_app
-from ml_collections import config_flags
-
+from experiments.common import define_config, run_app
 from superedge_jax.classifier.study import train_classifiers
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/classifier.py", lock_config=True)
+_CONFIG = define_config("experiments/configs/classifier.py")
 
 
 def main(argv):

@@ -5,12 +5,10 @@
   python -m experiments.train_locomotion --config.time_budget_s=480       # stop cleanly, resume later
 """
 from absl import logging
-from ml_collections import config_flags
-
-from experiments.common import enable_compile_cache, run_app
+from experiments.common import define_config, enable_compile_cache, run_app
 from superedge_jax.sim.locomotion.training import train_policy
 
-_CONFIG = config_flags.DEFINE_config_file("config", "experiments/configs/locomotion.py", lock_config=True)
+_CONFIG = define_config("experiments/configs/locomotion.py")
 
 
 def main(argv):

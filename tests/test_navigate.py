@@ -200,68 +200,86 @@ def test_navigation_summary_of_env_chunks_equals_one_chunk():
   assert fall_lines({"naive": whole, "superedge": whole})[0].startswith("superedge: fall rate")
 
 
+def _variant(preset, name, root, keys=None):
+  """Variant ``name`` of the ablations' ``preset`` with main-job ``keys`` set for every variant
+  (``--config.pipeline.<key>=<value>``)."""
+  from superedge_jax.pipeline import ablations as AB
+  c = AB.get_config(preset)
+  for k, v in (keys or {}).items():
+    *path, leaf = k.split(".")
+    node = c.pipeline
+    for p in path:
+      node = node[p]
+    node[leaf] = v
+  return AB.variant_config(c.pipeline, name, root)
+
+
 def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
-  from experiments import ablations as AB
+  from superedge_jax.pipeline import ablations as AB
   from superedge_jax.pipeline import study
-  c = AB.variant_config("tiny", "voxel", tmp_path, ["collect.num_envs=4", "models=linear,mlp"])
+  c = _variant("tiny", "voxel", tmp_path, {"collect.num_envs": 4, "models": "linear,mlp"})
   assert c.memory.policy == "voxel" and c.collect.num_envs == 4 and c.models == "linear,mlp"
   assert c.run_dir == str(tmp_path / "voxel") and not c.video.enabled
   study.validate(c)
-  assert AB.variant_config("tiny", "no_counts", tmp_path).spec.use_counts is False
-  counts = AB.variant_config("tiny", "counts_cnn", tmp_path, ["models=cnn"])  # the variant's own models win
+  assert _variant("tiny", "no_counts", tmp_path).spec.use_counts is False
+  counts = _variant("tiny", "counts_cnn", tmp_path, {"models": "cnn"})  # the variant's own models win
   assert counts.models == "cnn_counts" and counts.spec.use_counts and AB.nav_model(counts) == "cnn_counts"
-  assert AB.ordered(["counts_cnn"]) == ["base", "counts_cnn"] and AB.nav_model(AB.variant_config("tiny", "base", tmp_path,
-                                                                                              ["models=mlp,cnn"])) == "cnn"
+  assert AB.ordered(["counts_cnn"]) == ["base", "counts_cnn"] and AB.nav_model(_variant("tiny", "base", tmp_path,
+                                                                                     {"models": "mlp,cnn"})) == "cnn"
   study.validate(counts)
   assert AB.ordered(["no_counts", "voxel"]) == ["base", "no_counts", "voxel"]  # its data come from base
-  assert AB.variant_config("tiny", "fall_labels", tmp_path).train.label == "fall"
+  assert _variant("tiny", "fall_labels", tmp_path).train.label == "fall"
   assert AB.ordered(["fall_labels"]) == ["base", "fall_labels"]
-  energy = AB.variant_config("tiny", "energy_regression", tmp_path)
+  energy = _variant("tiny", "energy_regression", tmp_path)
   assert (energy.train.loss, energy.train.target, energy.spec.cost_scale) == ("mse", "energy", AB.ENERGY_SCALE)
   study.validate(energy)
   assert AB.ordered(["tracking_regression"]) == ["base", "tracking_regression"]
-  pits = AB.variant_config("gpu", "with_pits", tmp_path)  # its own data, from the terrains with pits
+  pits = _variant("gpu", "with_pits", tmp_path)  # its own data, from the terrains with pits
   assert pits.collect.terrain == "train_pits" and AB.ordered(["with_pits"]) == ["with_pits"]
   study.validate(pits)
-  tilt = AB.variant_config("tiny", "lidar_pitch20", tmp_path)
+  tilt = _variant("tiny", "lidar_pitch20", tmp_path)
   assert tilt.lidar.pitch_deg == 20.0 and C.config_from_dict(tilt).lidar.pitch_deg == 20.0
-  both = AB.variant_config("tiny", "pits_pitch20", tmp_path)
+  both = _variant("tiny", "pits_pitch20", tmp_path)
   assert both.collect.terrain == "train_pits" and both.lidar.pitch_deg == 20.0
-  combo = AB.variant_config("gpu", "pits_pitch20+voxel+edge_frame", tmp_path)  # every part's switches
+  combo = _variant("gpu", "pits_pitch20+voxel+edge_frame", tmp_path)  # every part's switches
   assert (combo.collect.terrain, combo.lidar.pitch_deg, combo.memory.policy, combo.edges.frame) == (
       "train_pits", 20.0, "voxel", "edge")
   assert combo.run_dir == str(tmp_path / "pits_pitch20+voxel+edge_frame")
   study.validate(combo)
-  assert AB.variant_config("tiny", "pits_pitch20+lidar_pitch20", tmp_path).lidar.pitch_deg == 20.0  # agree
-  big = AB.variant_config("gpu", "voxel+large_memory", tmp_path)
+  assert _variant("tiny", "pits_pitch20+lidar_pitch20", tmp_path).lidar.pitch_deg == 20.0  # agree
+  big = _variant("gpu", "voxel+large_memory", tmp_path)
   assert (big.memory.policy, big.memory.capacity) == ("voxel", 65536) and C.config_from_dict(big).memory.capacity == 65536
   with pytest.raises(ValueError, match="'small_memory' sets memory.capacity=4096 but 'large_memory'"):
-    AB.variant_config("tiny", "small_memory+large_memory", tmp_path)
+    _variant("tiny", "small_memory+large_memory", tmp_path)
   # a training-only part trains on the dataset of the other parts, which runs first
   assert AB.ordered(["voxel+no_counts", "no_counts"]) == ["base", "voxel", "voxel+no_counts", "no_counts"]
   assert AB.data_source("regression+fall_labels") == "base" and AB.data_source("voxel+edge_frame") == "voxel+edge_frame"
-  assert AB.variant_config("tiny", "voxel+no_counts", tmp_path).spec.use_counts is False
+  assert _variant("tiny", "voxel+no_counts", tmp_path).spec.use_counts is False
   with pytest.raises(ValueError, match=r"'nodes_200' sets graph.num_nodes=200 but 'nodes_800' sets graph.num_nodes=800"):
-    AB.variant_config("tiny", "nodes_200+nodes_800", tmp_path)
+    _variant("tiny", "nodes_200+nodes_800", tmp_path)
   with pytest.raises(ValueError, match=r"unknown ablation variant 'sparse' in 'voxel\+sparse'"):
-    AB.variant_config("tiny", "voxel+sparse", tmp_path)
-  with pytest.raises(SystemExit, match="one risk_weight, block_threshold and hysteresis"):
-    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--risk_weight=4,20"])
-  with pytest.raises(SystemExit, match="one risk_weight, block_threshold and hysteresis"):
-    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--config.block_threshold=0.5,0.1"])
-  with pytest.raises(SystemExit, match=r"'--examples_dir=ex' is not key=value with key one of"):  # each variant's own
-    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--examples_dir=ex --risk_weight=20"])
-  with pytest.raises(SystemExit, match="seed must be a int"):
-    AB.main(["--preset=tiny", f"--root={tmp_path}", "--nav_envs=2", "--nav_args=--seed=x"])
-  nav = AB.nav_settings(["--terrain=nav_test", "--config.risk_weight=20", "--hysteresis=0.2"], 8, 30)
-  assert (nav["terrain"], nav["risk_weights"], nav["hystereses"], nav["envs"], nav["replans"]) == (
-      "nav_test", (20.0,), (0.2,), 8, 30)
+    _variant("tiny", "voxel+sparse", tmp_path)
+  nav = AB.get_config("tiny").nav
+  assert AB.nav_settings(nav) is None  # nav.envs 0: no navigation
+  nav.envs, nav.replans, nav.terrain, nav.risk_weight, nav.hysteresis = 8, 30, "nav_test", "20", "0.2"
+  got = AB.nav_settings(nav)
+  assert (got["terrain"], got["risk_weights"], got["hystereses"], got["envs"], got["replans"]) == (
+      "nav_test", (20.0,), (0.2,), 8, 30) and not set(got) & set(AB.OWN_NAV_KEYS)
+  for key, value in (("risk_weight", "4,20"), ("block_threshold", "0.5,0.1")):
+    bad = AB.get_config("tiny").nav
+    bad.envs, bad[key] = 2, value
+    with pytest.raises(ValueError, match="one risk_weight, block_threshold and hysteresis"):
+      AB.nav_settings(bad)
+  bad = AB.get_config("tiny").nav
+  bad.envs, bad.examples_dir = 2, "ex"
+  with pytest.raises(ValueError, match=r"config.nav.examples_dir is each variant's own"):
+    AB.nav_settings(bad)
   with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
-    AB.variant_config("tiny", "sparse", tmp_path)
-  with pytest.raises(ValueError, match="collect.envs"):
-    AB.variant_config("tiny", "base", tmp_path, ["collect.envs=4"])
-  with pytest.raises(ValueError, match=r"video.enabled='False': the config holds bool"):
-    AB.variant_config("tiny", "base", tmp_path, ["video.enabled=False"])  # JSON's false is meant
+    _variant("tiny", "sparse", tmp_path)
+  empty = AB.get_config("tiny")
+  empty.variants = " , "
+  with pytest.raises(ValueError, match="config.variants names no variant; known: base, blame_labels"):
+    AB.run_ablations(empty)
   md = AB.table({"base": {"models": {"cnn": {"auc": 0.7, "ap": 0.4}}, "navigation": {"success_rate": 0.5,
                                                                                         "fall_rate": 0.25}},
                  "no_counts": {"models": {"cnn": {"auc": 0.65, "ap": 0.35}}},
@@ -273,25 +291,25 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
 
 def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_their_settings(tmp_path):
   import json as _json
-  from experiments import ablations as AB
+  from superedge_jax.pipeline import ablations as AB
   from superedge_jax.pipeline import study
-  c = AB.variant_config("tiny", "voxel", tmp_path, ["models=linear"])
+  c = _variant("tiny", "voxel", tmp_path, {"models": "linear"})
   run = tmp_path / "voxel"
   assert AB.to_run("voxel", c, run) is c  # nothing there yet
   run.mkdir()
   (run / "config.json").write_text(_json.dumps(c.to_dict()))
   (run / "metrics.json").write_text("{}")
   assert AB.to_run("voxel", c, run) is None  # finished under the same settings
-  assert AB.to_run("voxel", AB.variant_config("tiny", "voxel", tmp_path, ["models=mlp,linear"]), run).models == "linear,mlp"
+  assert AB.to_run("voxel", _variant("tiny", "voxel", tmp_path, {"models": "mlp,linear"}), run).models == "linear,mlp"
   with pytest.raises(ValueError, match=r"memory.capacity: 1024 there, 2048 now.*another --root"):
-    AB.to_run("voxel", AB.variant_config("tiny", "voxel", tmp_path, ["memory.capacity=2048"]), run)
+    AB.to_run("voxel", _variant("tiny", "voxel", tmp_path, {"memory.capacity": 2048}), run)
   assert study.config_changes({"a": {"b": 1}, "c": 2}, {"a": {"b": 1, "d": 3}, "c": 2}) == [("a.d", None, 3)]
-  study.check_resume(AB.variant_config("tiny", "base", tmp_path), run)  # no chunks yet: anything goes
+  study.check_resume(_variant("tiny", "base", tmp_path), run)  # no chunks yet: anything goes
   (run / "dataset" / "train").mkdir(parents=True)
   (run / "dataset" / "train" / "chunk_00000.npz").write_bytes(b"")
-  study.check_resume(AB.variant_config("tiny", "voxel", tmp_path, ["models=mlp", "train.epochs=9"]), run)
+  study.check_resume(_variant("tiny", "voxel", tmp_path, {"models": "mlp", "train.epochs": 9}), run)
   with pytest.raises(ValueError, match=r"memory.policy: 'voxel' there, 'ring' now.*mix two datasets"):
-    study.check_resume(AB.variant_config("tiny", "base", tmp_path), run)
+    study.check_resume(_variant("tiny", "base", tmp_path), run)
 
 
 def test_navigation_takes_a_runs_collection_settings(tmp_path):

@@ -157,6 +157,24 @@ def test_bad_values_fail_at_start(key, value, match):
     study.validate(c)
 
 
+@pytest.mark.parametrize("argv, expected", [
+    (["experiments.ablations", "--config=experiments/configs/ablations.py:tiny", "--config.pipeline.collect.envs=3"],
+     "ablations: error: unknown config key 'pipeline.collect.envs': config.pipeline.collect has keys "
+     "control_per_replan, lidar_every"),
+    (["experiments.dataset_summary", "--config.pth=x"], "dataset_summary: error: unknown config key 'pth': config "
+                                                         "has keys path"),
+    # a known key parses, and the script runs to its own check of the value
+    (["experiments.dataset_summary", "--config.path=/nonexistent"], "dataset_summary: error: dataset /nonexistent "
+                                                                     "does not exist"),
+])
+def test_a_scripts_unknown_config_key_ends_it_in_one_line(argv, expected):
+  env = dict(os.environ, JAX_PLATFORMS="cpu")
+  r = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, env=env,
+                     cwd=os.path.dirname(os.path.dirname(__file__)))
+  assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+  assert r.stderr.strip().splitlines()[-1].startswith(expected), r.stderr
+
+
 def test_unknown_override_names_the_key(tmp_path):
   env = dict(os.environ, JAX_PLATFORMS="cpu")
   r = subprocess.run([sys.executable, "-m", "experiments.pipeline", "--config=experiments/configs/pipeline.py:tiny",

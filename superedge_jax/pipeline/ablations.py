@@ -2,6 +2,12 @@
 lists the variants): one run folder per variant, a table of test AUC / AP per model, and with
 navigation settings the naive planner against SuperEdge with each variant's CNN under that
 variant's own collection settings.
+
+In: a config (:func:`get_config`; ``experiments/configs/ablations.py:<preset>``): the
+variants, the root folder, ``pipeline`` (the main job's config of the preset, which every
+variant starts from) and ``nav`` (``experiments/configs/navigate.py``'s keys; ``nav.envs`` 0:
+no navigation). Out, in ``root``: one main-job run folder per variant, ``ablations.json`` and
+``ablations.md``.
 """
 from __future__ import annotations
 
@@ -9,7 +15,14 @@ import dataclasses
 import json
 from pathlib import Path
 
+import ml_collections
+
+from superedge_jax.classifier.study import models_of
 from superedge_jax.data.dataset import write_json
+from superedge_jax.navigation import study as NAV
+from superedge_jax.pipeline import presets, study
+from superedge_jax.pipeline.cache import enable_compile_cache
+from superedge_jax.sim.locomotion import policy_by_name
 
 # the regressions' target scales (train.py learns target / spec.cost_scale): about a typical
 # edge's value, so that the normalised targets are of order 1
@@ -43,23 +56,34 @@ TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "
                  "privileged", "blame_labels")
 
 
-def variant_config(preset: str, name: str, root: Path, overrides=()):
-  """The main job's config for one variant: the preset, then ``overrides`` (``key=value``
-  strings for every variant), then the variant's own switches."""
-  from superedge_jax.pipeline import presets
+def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
+  """The ablations' config on the main job's ``preset`` (``presets.PRESETS``): every variant
+  (``variants``, a comma list; combine parts with '+'), ``root``, ``pipeline`` (the preset's
+  main-job config, video off: keys set here hold for every variant, e.g.
+  ``--config.pipeline.collect.num_envs=2048``) and ``nav`` (navigation of each variant with its
+  CNN: navigate's keys, ``nav.envs`` 0 for none; the variant's classifier, collection settings
+  and resume folders are its own)."""
+  c = ml_collections.ConfigDict()
+  c.preset = preset or "cpu_demo"
+  c.variants = ",".join(VARIANTS)
+  c.root = "runs/ablations"
+  c.pipeline = presets.get_config(c.preset)
+  c.pipeline.video.enabled = False
+  c.nav = NAV.get_config()
+  c.nav.envs, c.nav.replans = 0, 60
+  return c
+
+
+def variant_config(base, name: str, root: Path):
+  """The main job's config for one variant: ``base`` (a main-job config, or a preset's name),
+  then the variant's own switches, in ``<root>/<name>``."""
   own = switches(name)
-  c = presets.get_config(preset)
-  c.run_dir = str(root / name)
-  c.video.enabled = False
-  for item in overrides:
-    key, sep, value = item.partition("=")
-    if not sep:
-      raise ValueError(f"--set entries are key=value, got {item!r}")
-    try:
-      value = json.loads(value)  # numbers, true/false, lists; anything else stays a string
-    except json.JSONDecodeError:
-      pass
-    _set(c, key, value)
+  if isinstance(base, str):
+    c = presets.get_config(base)
+    c.video.enabled = False
+  else:
+    c = ml_collections.ConfigDict(base.to_dict())
+  c.run_dir = str(Path(root) / name)
   for key, value in own.items():
     _set(c, key, value)
   return c
@@ -93,16 +117,8 @@ def _set(c, dotted: str, value):
   *path, leaf = dotted.split(".")
   node = c
   for p in path:
-    if p not in node:
-      raise ValueError(f"unknown config key {dotted!r}")
     node = node[p]
-  if leaf not in node:
-    raise ValueError(f"unknown config key {dotted!r}")
-  try:
-    node[leaf] = value
-  except TypeError as e:  # ml_collections keeps a field's type: --set video.enabled=False is a string
-    raise ValueError(f"--set {dotted}={value!r}: the config holds {type(node[leaf]).__name__} "
-                     f"{node[leaf]!r} there (values are JSON: true / false, numbers, quoted strings)") from e
+  node[leaf] = value
 
 
 def ordered(names):
@@ -143,9 +159,6 @@ def to_run(name: str, c, run: Path):
   change is an error naming it."""
   if not (run / "metrics.json").exists():
     return c
-  from superedge_jax.pipeline import study
-  from superedge_jax.classifier.study import models_of
-  import ml_collections
   old = json.loads((run / "config.json").read_text())
   changes = study.config_changes(old, c)
   if not changes:
@@ -166,7 +179,6 @@ def to_run(name: str, c, run: Path):
 def nav_model(c) -> str:
   """The model a variant navigates with: its ``cnn``, or its first model when it trains no
   ``cnn`` (``counts_cnn`` trains ``cnn_counts`` only)."""
-  from superedge_jax.classifier.study import models_of
   models = models_of(c)
   return "cnn" if "cnn" in models else models[0]
 
@@ -176,8 +188,6 @@ def _navigate(n, c, run: Path, study_name: str, nav: dict, log) -> dict:
   risk weight and one threshold), written to ``<run>/nav_<model>.json`` and reused from there
   when written under the same settings; the naive planner's results are shared between a
   variant's models. A regression's cost is read through the checkpoint's target quantiles."""
-  from superedge_jax.navigation import study as NAV
-  from superedge_jax.sim.locomotion import policy_by_name
   model = nav_model(c)
   out, resume = run / f"nav_{model}.json", run / f"nav_{model}"
   others = tuple(str(d) for d in sorted(run.glob("nav_*")) if d.is_dir() and d != resume)
@@ -193,58 +203,51 @@ def _navigate(n, c, run: Path, study_name: str, nav: dict, log) -> dict:
   return {"nav_model": model, "navigation": res[superedge], "navigation_naive": res["naive"]}
 
 
-# the navigation settings every variant shares (``--nav_args``; the rest are each variant's own),
-# with the type of their config value
-NAV_KEYS = {"terrain": str, "risk_weight": str, "block_threshold": str, "hysteresis": str, "unobserved_p": float,
-            "cost_offset": float, "cost_scale": float, "seed": int, "env_chunks": int}
+# the keys of ``config.nav`` that are each variant's own (set here, never by the user)
+OWN_NAV_KEYS = ("classifier", "config_from", "resume_dir", "naive_from", "examples_dir", "out", "policy")
 
 
-def nav_settings(items, envs: int, replans: int) -> dict:
-  """The NavigationConfig settings of every variant's navigation from ``key=value`` items of
-  ``experiments/configs/navigate.py`` (written ``--key=value`` or ``--config.key=value`` alike;
-  one risk weight, threshold and hysteresis); one ValueError naming what is not allowed."""
-  from superedge_jax.navigation import study as NAV
-  c = NAV.get_config()
-  c.classifier, c.envs, c.replans = "each variant's", int(envs), int(replans)
-  for item in items:
-    k, sep, v = item.lstrip("-").removeprefix("config.").partition("=")
-    if not sep or k not in NAV_KEYS:
-      raise ValueError(f"--nav_args: {item!r} is not key=value with key one of {sorted(NAV_KEYS)} (the ablations "
-                       f"set the others per variant)")
-    try:
-      c[k] = NAV_KEYS[k](v)
-    except ValueError:
-      raise ValueError(f"--nav_args: {item!r}: {k} must be a {NAV_KEYS[k].__name__}") from None
+def nav_settings(nav) -> dict | None:
+  """The NavigationConfig settings of every variant's navigation from ``config.nav`` (None for
+  ``nav.envs`` 0); one ValueError naming a key that is each variant's own, or a sweep (one risk
+  weight, threshold and hysteresis per run)."""
+  if int(nav.envs) == 0:
+    return None
+  default = NAV.get_config()
+  for k in OWN_NAV_KEYS:
+    if k in nav and nav[k] != default[k]:
+      raise ValueError(f"config.nav.{k} is each variant's own (set by the ablations); leave it unset")
+  c = ml_collections.ConfigDict(nav.to_dict())
+  c.classifier = "each variant's"
   cfg = NAV.config_from_dict(c)
   if max(len(cfg.risk_weights), len(cfg.block_thresholds), len(cfg.hystereses)) > 1:
-    raise ValueError(f"--nav_args takes one risk_weight, block_threshold and hysteresis per run, got {list(items)}")
-  keep = ("terrain", "risk_weights", "block_thresholds", "hystereses", "unobserved_p", "cost_offset", "cost_scale",
-          "seed", "env_chunks", "envs", "replans")
-  return {k: v for k, v in dataclasses.asdict(cfg).items() if k in keep}
+    raise ValueError(f"config.nav takes one risk_weight, block_threshold and hysteresis per run, got "
+                     f"{nav.risk_weight!r}, {nav.block_threshold!r}, {nav.hysteresis!r}")
+  return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in OWN_NAV_KEYS}
 
 
-def run_ablations(preset: str, root, variants, sets=(), nav: dict | None = None, log=print) -> dict:
-  """Every asked variant (and the ones whose datasets they train on) run, resumed or reused;
-  ``<root>/ablations.json`` and ``ablations.md`` written after each. ``nav``: navigation
-  settings (NavigationConfig fields; None: no navigation)."""
-  from superedge_jax.pipeline import study
-  from superedge_jax.pipeline.cache import enable_compile_cache
-  if nav is not None and (len(nav.get("risk_weights", (0,))) != 1 or len(nav.get("block_thresholds", (0,))) != 1):
-    raise ValueError(f"navigation takes one risk weight and one block threshold per variant, got {nav}")
-  root = Path(root)
-  names = ordered(variants)
-  configs = {n: variant_config(preset, n, root, sets) for n in names}  # every config checked before any run
-  for c in configs.values():
-    study.validate(c)
+def run_ablations(c, log=print) -> dict:
+  """Every variant of config ``c`` (:func:`get_config`; and the ones whose datasets they train
+  on) run, resumed or reused; ``<root>/ablations.json`` and ``ablations.md`` written after each."""
+  nav = nav_settings(c.nav)
+  root = Path(c.root)
+  names = ordered([v.strip() for v in str(c.variants).split(",") if v.strip()])
+  if not names:
+    raise ValueError("config.variants names no variant; known: " + ", ".join(sorted(VARIANTS)))
+  configs = {n: variant_config(c.pipeline, n, root) for n in names}  # every config checked before any run
+  for vc in configs.values():
+    study.validate(vc)
+  changed = {k: v for k, _, v in study.config_changes(variant_config(c.preset, "base", root),
+                                                       variant_config(c.pipeline, "base", root))}
   enable_compile_cache(configs[names[0]].compile_cache)
   rows = {}
   for n in names:
-    c = configs[n]
-    run, src, own = Path(c.run_dir), data_source(n), switches(n)
+    vc = configs[n]
+    run, src, own = Path(vc.run_dir), data_source(n), switches(n)
     if src != n and not (run / "dataset").exists():
       run.mkdir(parents=True, exist_ok=True)
       (run / "dataset").symlink_to((root / src / "dataset").resolve(), target_is_directory=True)
-    todo = to_run(n, c, run)
+    todo = to_run(n, vc, run)
     if todo is not None:
       log(f"== ablation {n}: {own or 'the preset'} (models {todo.models})")
       study.run_study(todo)
@@ -254,7 +257,7 @@ def run_ablations(preset: str, root, variants, sets=(), nav: dict | None = None,
     rows[n] = {"switches": own, "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
                                            for m, v in st["models"].items()}}
     if nav is not None:
-      rows[n].update(_navigate(n, c, run, study_name, nav, log))
-    write_json(root / "ablations.json", {"preset": preset, "set": list(sets), "variants": rows})
+      rows[n].update(_navigate(n, vc, run, study_name, nav, log))
+    write_json(root / "ablations.json", {"preset": c.preset, "set": changed, "variants": rows})
     (root / "ablations.md").write_text(table(rows))
   return rows
