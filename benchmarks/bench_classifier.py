@@ -1,25 +1,29 @@
 """Classifier training throughput (examples/s, warm epochs) for every model on synthetic data.
 
-  python -m benchmarks.bench_classifier --n=20000 --epochs=3 --out=bench_classifier.json
+  python -m benchmarks.bench_classifier --config.n=20000 --config.epochs=3 --config.out=bench_classifier.json
 """
-import argparse
 
 import jax
+import ml_collections
 
-from experiments.common import print_device, save_results
+from experiments.common import print_device, run_config_app, save_results
 from superedge_jax.classifier import models as MD
 from superedge_jax.data import synthetic as SY
 from superedge_jax.classifier import train as TRN
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--n", type=int, default=20000)
-  ap.add_argument("--epochs", type=int, default=3)
-  ap.add_argument("--batch_size", type=int, default=256)
-  ap.add_argument("--models", default=",".join(MD.MODELS))
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "n": 20000,
+      "epochs": 3,
+      "batch_size": 256,
+      "models": ",".join(MD.MODELS),
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(args):
   info = print_device()
   data = SY.make_synthetic(jax.random.key(0), args.n)
   rows = []
@@ -32,4 +36,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

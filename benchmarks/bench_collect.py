@@ -1,7 +1,7 @@
 """Rate of the full SuperEdge collection loop against physics-only stepping of the same envs.
 
-  python -m benchmarks.bench_collect --envs 512,2048,8192 --replans 10
-  python -m benchmarks.bench_collect --envs 2 --replans 2 --azimuths 36      # CPU smoke
+  python -m benchmarks.bench_collect --config.envs=512,2048,8192 --config.replans=10
+  python -m benchmarks.bench_collect --config.envs=2 --config.replans=2 --config.azimuths=36      # CPU smoke
 
 Per env count: one chunk to compile, then one warm chunk (another key) timed; in the same
 run, the same envs stepped physics-only (MJX substeps under PD, no policy, lidar, memory,
@@ -10,14 +10,14 @@ their ratio, labelled edges per minute and their positive fraction, device memor
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
 
 import jax
+import ml_collections
 
 from benchmarks.bench_physics import make_batch
-from experiments.common import device_memory_bytes, save_results, start_policy_bench, timed
+from experiments.common import device_memory_bytes, run_config_app, save_results, start_policy_bench, timed
 from superedge_jax.rollout import collect as C
 from superedge_jax.sim import scene as S
 from superedge_jax.sim.locomotion import env as E
@@ -61,18 +61,25 @@ def bench(policy, n_envs, replans, azimuths, lidar_every, memory_policy, lidar_m
           "peak_bytes_per_env": mem.get("peak_bytes_in_use", 0) / n_envs}
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--envs", default="2")
-  ap.add_argument("--replans", type=int, default=10)
-  ap.add_argument("--azimuths", default="180")
-  ap.add_argument("--lidar_every", default="25", help="comma-separated control steps between scans")
-  ap.add_argument("--memory", default="ring")
-  ap.add_argument("--lidar_method", default="pooled", help="comma-separated lidar casters (pooled, tiered, compact, traverse, columns)")
-  ap.add_argument("--variants", default=None,
-                  help="comma-separated caster:reset_fraction pairs run instead of --lidar_method (e.g. "
-                       "compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)")
-  args, info, policy = start_policy_bench(ap, argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "envs": "2",
+      "replans": 10,
+      "azimuths": "180",
+      "lidar_every": "25",  # comma-separated control steps between scans
+      "memory": "ring",
+      "lidar_method": "pooled",  # comma-separated lidar casters (pooled, tiered, compact, traverse, columns)
+      # comma-separated caster:reset_fraction pairs run instead of lidar_method (e.g.
+      # compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)
+      "variants": "",
+      "policy": "",  # locomotion policy .npz ("": the shipped one)
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(config):
+  args, info, policy = start_policy_bench(config)
   variants = (_variants(args.variants) if args.variants else [(m, None) for m in args.lidar_method.split(",")])
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:
@@ -98,9 +105,9 @@ def _variants(spec: str):
         raise ValueError
       out.append((meth, float(rf)))
     except ValueError:
-      raise SystemExit(f"--variants entry {v!r} is not caster:reset_fraction (e.g. tiered:0.0625)") from None
+      raise SystemExit(f"config.variants entry {v!r} is not caster:reset_fraction (e.g. tiered:0.0625)") from None
   return out
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

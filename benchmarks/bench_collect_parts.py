@@ -1,8 +1,8 @@
 """Where the collection loop's time goes: its stages timed one by one on the same envs.
 
-  python -m benchmarks.bench_collect_parts --envs 8192
-  python -m benchmarks.bench_collect_parts --envs 4 --repeats 1      # CPU smoke
-  python -m benchmarks.bench_collect_parts --envs 8192 --sensors lidar,cameras,both
+  python -m benchmarks.bench_collect_parts --config.envs=8192
+  python -m benchmarks.bench_collect_parts --config.envs=4 --config.repeats=1      # CPU smoke
+  python -m benchmarks.bench_collect_parts --config.envs=8192 --config.sensors=lidar,cameras,both
 
 Each step of the loop (the methods of ``Collector.env``, a ``rollout.RolloutEnv``) is jitted on its own, vmapped over one
 batch of env states (fresh rollouts, one scan in memory, one plan), timed warm and scaled
@@ -14,18 +14,18 @@ masks), and physics alone (the same substeps under PD, from the standing robots 
 ``bench_collect``'s physics-only rows, and from the walking robots at the period's end).
 Control minus physics is the control step's own overhead. What the stages leave out (scan
 carries, sampling, bookkeeping) is the full loop's period (``bench_collect``) minus their sum.
-``--sensors`` (comma list of lidar, cameras, both) times each sensor setting's scan
+``config.sensors`` (comma list of lidar, cameras, both) times each sensor setting's scan
 (``scan_step``: the lidar, the four depth cameras, or both, into the point memory); ``scan_over_control_step``
 is one scan's time over one control step's.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 
 import jax
+import ml_collections
 
-from experiments.common import save_results, start_policy_bench, timed
+from experiments.common import run_config_app, save_results, start_policy_bench, timed
 from superedge_jax.perception import cameras as CAM
 from superedge_jax.rollout import collect as C
 from superedge_jax.sim import scene as S
@@ -81,20 +81,27 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled",
           "stages_over_physics": stages / rows["physics"][1]}
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--envs", default="4")
-  ap.add_argument("--lidar_every", type=int, default=25)
-  ap.add_argument("--azimuths", type=int, default=180)
-  ap.add_argument("--repeats", type=int, default=3)
-  ap.add_argument("--lidar_method", default="pooled", help="the lidar caster (pooled, tiered, compact, ...)")
-  ap.add_argument("--sensors", default="lidar", help="comma list of the scan's sensors: lidar, cameras, both")
-  args, info, policy = start_policy_bench(ap, argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "envs": "4",
+      "lidar_every": 25,
+      "azimuths": 180,
+      "repeats": 3,
+      "lidar_method": "pooled",  # the lidar caster (pooled, tiered, compact, ...)
+      "sensors": "lidar",  # comma list of the scan's sensors: lidar, cameras, both
+      "policy": "",  # locomotion policy .npz ("": the shipped one)
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(config):
+  args, info, policy = start_policy_bench(config)
   rows = []
   sensors = args.sensors.split(",")
   bad = [x for x in sensors if x not in C.SENSORS]
   if bad:
-    raise SystemExit(f"--sensors: {bad} not among {C.SENSORS}")
+    raise SystemExit(f"config.sensors: {bad} not among {C.SENSORS}")
   for n in [int(x) for x in args.envs.split(",")]:
     for sensor in sensors:
       r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats, args.lidar_method, sensor)
@@ -107,4 +114,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

@@ -1,27 +1,26 @@
 """Lidar ray-casting rate, and the cost of one scan of all envs against one control step.
 
-  python benchmarks/bench_lidar.py --envs 4,16 --azimuths 360
-  python benchmarks/bench_lidar.py --envs 1024,4096 --azimuths 360,1800 --out bench_lidar.json
+  python -m benchmarks.bench_lidar --config.envs=4,16 --config.azimuths=360
+  python -m benchmarks.bench_lidar --config.envs=1024,4096 --config.azimuths=360,1800 --config.out=bench_lidar.json
 
 Every env has its own rough terrain (train distribution) and its own base pose; one scan
-is one revolution of the 16-channel lidar. The physics control step (``--substeps`` MJX
+is one revolution of the 16-channel lidar. The physics control step (``config.substeps`` MJX
 steps) is timed in the same run on the same envs, so the ratio is like for like.
 """
 from __future__ import annotations
 
-import argparse
-
 import jax
 import jax.numpy as jnp
+import ml_collections
 
 from benchmarks.bench_physics import make_batch, train_scene
-from experiments.common import device_memory_bytes, print_device, save_results, timed
+from experiments.common import device_memory_bytes, print_device, run_config_app, save_results, timed
 from superedge_jax.perception import lidar as LI
 from superedge_jax.sim import scene as S
 from superedge_jax.sim import terrain as T
 
 
-# --variants name -> (LidarConfig.method, skip_blocks)
+# config.variants name -> (LidarConfig.method, skip_blocks)
 VARIANTS = {"skip": ("traverse", True), "plain": ("traverse", False), "columns": ("columns", True),
             "compact": ("compact", True), "tiered": ("tiered", True), "pooled": ("pooled", True)}
 
@@ -55,25 +54,29 @@ def bench(n_envs, azimuths, substeps, do_physics=True, skip_blocks=True, method=
   return row
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--envs", default="4,16")
-  ap.add_argument("--azimuths", default="360")
-  ap.add_argument("--substeps", type=int, default=5)
-  ap.add_argument("--variants", default=",".join(VARIANTS),
-                  help="skip: block-skipping traversal; plain: cell by cell; columns: fixed work per ray; "
-                       "compact: block-skipping traversal, slow rays gathered; tiered: the same, gathered "
-                       "in shrinking batches; pooled: as tiered, the slow rays of all envs gathered together")
-  ap.add_argument("--max_range", type=float, default=15.0, help="lidar max range, m (the collection uses 10)")
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "envs": "4,16",
+      "azimuths": "360",
+      "substeps": 5,
+      # skip: block-skipping traversal; plain: cell by cell; columns: fixed work per ray; compact:
+      # block-skipping traversal, slow rays gathered; tiered: the same, gathered in shrinking
+      # batches; pooled: as tiered, the slow rays of all envs gathered together
+      "variants": ",".join(VARIANTS),
+      "max_range": 15.0,  # lidar max range, m (the collection uses 10)
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(args):
   info = print_device()
   rows = []
   for n in [int(x) for x in args.envs.split(",")]:
     for az in [int(x) for x in args.azimuths.split(",")]:
      for var in args.variants.split(","):
       if var not in VARIANTS:
-        raise SystemExit(f"unknown --variants entry {var!r} ({', '.join(VARIANTS)})")
+        raise SystemExit(f"unknown config.variants entry {var!r} ({', '.join(VARIANTS)})")
       method, skip_blocks = VARIANTS[var]
       r = bench(n, az, args.substeps, skip_blocks=skip_blocks, max_range=args.max_range, method=method)
       rows.append(r)
@@ -84,4 +87,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

@@ -1,29 +1,29 @@
 """Physics-only MJX stepping rate of ANYmal C on a rough 201 x 201 height field.
 
-  python benchmarks/bench_physics.py --envs 1,16 --steps 100
-  python benchmarks/bench_physics.py --envs 1024,4096,8192 --steps 500 --out bench_physics.json
-  python benchmarks/bench_physics.py --envs 8192 --steps 500 --nan_calls 4 \
-      --variants "base;iterations=2,ls_iterations=2;solver=CG;body_collision=False"
+  python -m benchmarks.bench_physics --config.envs=1,16 --config.steps=100
+  python -m benchmarks.bench_physics --config.envs=1024,4096,8192 --config.steps=500 --config.out=bench_physics.json
+  python -m benchmarks.bench_physics --config.envs=8192 --config.steps=500 --config.nan_calls=4 \
+      --config.variants="base;iterations=2,ls_iterations=2;solver=CG;body_collision=False"
 
 Each env has its own terrain (batched ``hfield_data``, so ``backend=warp`` is refused: MJX's
 Warp implementation reads one height field for every env, see ``SceneConfig.backend``); the robots stand under PD at the
 standing targets. Reports env-steps/s (one env-step = one physics step of one env), simulated seconds per
 second (env-steps/s x timestep: the like-for-like rate when variants change the timestep),
 the compile time and device memory, from warm calls only (the first call compiles).
-``--variants`` compares scene settings (``SceneConfig`` fields as ``key=value`` pairs joined
-by commas; ``base`` is the default scene) in one run; ``--nan_calls N`` chains N further
+``config.variants`` compares scene settings (``SceneConfig`` fields as ``key=value`` pairs joined
+by commas; ``base`` is the default scene) in one run; ``config.nan_calls`` chains N further
 calls from the timed state and counts the envs whose state is no longer finite after all
 of them (``steps * (N + 1)`` steps in all).
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 
-from experiments.common import device_memory_bytes, print_device, save_results, timed
+from experiments.common import device_memory_bytes, print_device, run_config_app, save_results, timed
 from superedge_jax.sim import scene as S
 from superedge_jax.sim import terrain as T
 
@@ -52,7 +52,7 @@ def parse_variant(text: str) -> dict:
     key, _, value = item.partition("=")
     key = key.strip()
     if key not in fields or not value:
-      raise SystemExit(f"--variants: {item!r} is not key=value with key one of {sorted(fields)}")
+      raise SystemExit(f"config.variants: {item!r} is not key=value with key one of {sorted(fields)}")
     out[key] = {"True": True, "False": False}.get(value, value) if key in ("solver", "body_collision") \
         else type(getattr(S.SceneConfig, key))(value)
   return out
@@ -76,14 +76,18 @@ def bench(n_envs, steps, overrides, nan_calls=0):
           "memory": device_memory_bytes()}
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--envs", default="1,16")
-  ap.add_argument("--steps", type=int, default=100)
-  ap.add_argument("--variants", default="base", help="scene settings to compare, ';'-separated")
-  ap.add_argument("--nan_calls", type=int, default=0, help="further calls before counting non-finite envs")
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "envs": "1,16",
+      "steps": 100,
+      "variants": "base",  # scene settings to compare, ';'-separated
+      "nan_calls": 0,  # further calls before counting non-finite envs
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(args):
   variants = [parse_variant(v) for v in args.variants.split(";")]
   info = print_device()
   rows = []
@@ -99,4 +103,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

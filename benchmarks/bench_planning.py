@@ -1,7 +1,7 @@
 """Batched A* plans per second, and lazy (LazySP) versus full edge evaluation counts.
 
-  python benchmarks/bench_planning.py --envs 64 --nodes 500,1000
-  python benchmarks/bench_planning.py --envs 4096 --nodes 500,1000,2000 --out bench_planning.json
+  python -m benchmarks.bench_planning --config.envs=64 --config.nodes=500,1000
+  python -m benchmarks.bench_planning --config.envs=4096 --config.nodes=500,1000,2000 --config.out=bench_planning.json
 
 Each env plans from the centre node to its own random border goal. Edge costs: length times
 a per-env risk multiplier (30% of edges cost 1 + Exp(2) times their length, 5% are blocked),
@@ -10,12 +10,12 @@ evaluates only the edges the current best path uses until that path is fully eva
 """
 from __future__ import annotations
 
-import argparse
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 
-from experiments.common import print_device, save_results, timed
+from experiments.common import print_device, run_config_app, save_results, timed
 from superedge_jax.planning import graph as GR
 from superedge_jax.planning import planner as PL
 
@@ -50,12 +50,16 @@ def bench(n_envs, n_nodes, half_extent=10.0, max_path_len=128, seed=0):
           "mean_expanded_naive": float(jnp.mean(p_naive.expanded))}
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--envs", type=int, default=64)
-  ap.add_argument("--nodes", default="500,1000")
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "envs": 64,
+      "nodes": "500,1000",
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(args):
   info = print_device()
   rows = []
   for n in [int(x) for x in args.nodes.split(",")]:
@@ -69,4 +73,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

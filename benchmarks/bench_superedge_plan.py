@@ -2,10 +2,10 @@
 fields from each robot's point memory) under several planner settings, against the naive
 length-cost A* of the same robots in the same run.
 
-  python -m benchmarks.bench_superedge_plan --classifier=runs/cpu_demo/studies/all/checkpoints/cnn --envs 16
-  python -m benchmarks.bench_superedge_plan --classifier=runs/gpu/studies/all/checkpoints/cnn --envs 1024,4096
+  python -m benchmarks.bench_superedge_plan --config.classifier=runs/cpu_demo/studies/all/checkpoints/cnn --config.envs=16
+  python -m benchmarks.bench_superedge_plan --config.classifier=runs/gpu/studies/all/checkpoints/cnn --config.envs=1024,4096
 
-``--variants``: ';'-separated NavConfig settings (``key=value`` joined by commas, e.g.
+``config.variants``: ';'-separated NavConfig settings (``key=value`` joined by commas, e.g.
 ``binning=per_edge,eval_batch=16``: the paper's per-edge binning; ``prefetch=128``: the 128
 edges nearest the robot judged before the first plan; ``prefetch=100000``: every edge judged
 once in one batch, then one A*; ``settle_unobserved=true``: edges under ``min_points`` points
@@ -13,17 +13,19 @@ not judged). Every variant's plans are checked
 against the first one's (same nodes where both converged) and the rounds it took.
 
 Each robot stands at the terrain centre (the main job's 400-node graph over the 20 m
-square) with its own fractal terrain (``--difficulty``, default 0.5) and a full memory of ``--points``
+square) with its own fractal terrain (``config.difficulty``, default 0.5) and a full memory of ``config.points``
 points spread uniformly over a 10 m radius, planning to its own border goal.
 """
 from __future__ import annotations
 
-import argparse
+import sys
+
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 
-from experiments.common import print_device, save_results, timed
+from experiments.common import print_device, run_config_app, save_results, timed
 from superedge_jax.perception import edges as ED
 from superedge_jax.planning import edge_bins as EB
 from superedge_jax.planning import graph as GR
@@ -58,10 +60,10 @@ def parse_variant(text: str) -> dict:
     k, _, v = item.partition("=")
     k = k.strip()
     if k not in fields or not v:
-      raise SystemExit(f"--variants: {item!r} is not key=value with key one of {sorted(fields)}")
+      raise SystemExit(f"config.variants: {item!r} is not key=value with key one of {sorted(fields)}")
     kind = type(getattr(NV.NavConfig, k))
     if kind is bool and v not in ("true", "false"):
-      raise SystemExit(f"--variants: {item!r}: {k} is true or false")
+      raise SystemExit(f"config.variants: {item!r}: {k} is true or false")
     out[k] = v if k == "binning" else (v == "true") if kind is bool else kind(v)
   return out
 
@@ -101,16 +103,23 @@ def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, diff
   return row
 
 
-def main(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  ap.add_argument("--classifier", required=True, help="classifier checkpoint folder (train.save_classifier)")
-  ap.add_argument("--envs", default="16")
-  ap.add_argument("--variants", default="binning=per_edge,eval_batch=16;eval_batch=16;eval_batch=63;prefetch=128,eval_batch=63",
-                  help="';'-separated NavConfig settings, the first the reference (eval_batch 63: every path edge of a 64-node path)")
-  ap.add_argument("--points", type=int, default=16384)
-  ap.add_argument("--difficulty", type=float, default=0.5, help="fractal terrain difficulty (1: the roughest)")
-  ap.add_argument("--out", default=None)
-  args = ap.parse_args(argv)
+def get_config() -> ml_collections.ConfigDict:
+  """The benchmark's settings: ``--config.<key>=<value>``."""
+  return ml_collections.ConfigDict({
+      "classifier": "",  # classifier checkpoint folder (train.save_classifier)
+      "envs": "16",
+      # ';'-separated NavConfig settings, the first the reference (eval_batch 63: every path edge
+      # of a 64-node path)
+      "variants": "binning=per_edge,eval_batch=16;eval_batch=16;eval_batch=63;prefetch=128,eval_batch=63",
+      "points": 16384,
+      "difficulty": 0.5,  # fractal terrain difficulty (1: the roughest)
+      "out": "",  # JSON file for the rows
+  })
+
+
+def main(args):
+  if not args.classifier:
+    sys.exit("bench_superedge_plan: error: config.classifier (a classifier checkpoint folder) is required")
   info = print_device()
   predict, _, _ = TRN.load_classifier(args.classifier)
   variants = [(v.strip(), parse_variant(v)) for v in args.variants.split(";")]
@@ -119,4 +128,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  main()
+  run_config_app(get_config(), main)

@@ -15,12 +15,13 @@ out=$1
 steps=",${STEPS:-physics,lidar,collect,parts},"
 run() { local limit=$1 name=$2; shift 2
   case "$steps" in *",${name%8192},"*) ;; *) return 0;; esac
-  timeout "$limit" python -m "$@" --out "$out/$name.json" 2>&1 | grep -v -i warn | tee "$out/$name.log"; }
-run "${PHYSICS_LIMIT:-220}" physics8192 benchmarks.bench_physics --envs 8192 --steps 500 --nan_calls 3 \
-  --variants "${PHYSICS_VARIANTS:-base;iterations=2,ls_iterations=2;body_collision=False;iterations=2,ls_iterations=2,body_collision=False;solver=CG}"
-run "${LIDAR_LIMIT:-80}" lidar8192 benchmarks.bench_lidar --envs 8192 --azimuths 180 --max_range 10 \
-  --variants "${LIDAR_VARIANTS:-compact,tiered,pooled,columns}"
-run "${COLLECT_LIMIT:-170}" collect8192 benchmarks.bench_collect --envs 8192 --replans 10 --azimuths 180 \
-  --variants "${COLLECT_VARIANTS:-pooled:0.0625,pooled:0}"
-run "${PARTS_LIMIT:-110}" parts8192 benchmarks.bench_collect_parts --envs 8192 --repeats 2 \
-  --sensors "${SENSORS:-lidar,cameras,both}"
+  timeout "$limit" python -m "$@" --config.out="$out/$name.json" 2>&1 | grep -v -i warn | tee "$out/$name.log"; }
+run "${PHYSICS_LIMIT:-220}" physics8192 benchmarks.bench_physics --config.envs=8192 --config.steps=500 \
+  --config.nan_calls=3 \
+  --config.variants="${PHYSICS_VARIANTS:-base;iterations=2,ls_iterations=2;body_collision=False;iterations=2,ls_iterations=2,body_collision=False;solver=CG}"
+run "${LIDAR_LIMIT:-80}" lidar8192 benchmarks.bench_lidar --config.envs=8192 --config.azimuths=180 \
+  --config.max_range=10 --config.variants="${LIDAR_VARIANTS:-compact,tiered,pooled,columns}"
+run "${COLLECT_LIMIT:-170}" collect8192 benchmarks.bench_collect --config.envs=8192 --config.replans=10 \
+  --config.azimuths=180 --config.variants="${COLLECT_VARIANTS:-pooled:0.0625,pooled:0}"
+run "${PARTS_LIMIT:-110}" parts8192 benchmarks.bench_collect_parts --config.envs=8192 --config.repeats=2 \
+  --config.sensors="${SENSORS:-lidar,cameras,both}"

@@ -53,16 +53,13 @@ def print_device() -> dict:
   return info
 
 
-def start_policy_bench(ap, argv):
-  """Adds ``--policy`` and ``--out`` to a benchmark's parser, parses ``argv``, prints the
-  device and loads the policy: ``(args, device info, policy)``."""
-  ap.add_argument("--policy", default=None, help="locomotion policy .npz (default: the shipped one)")
-  ap.add_argument("--out", default=None, help="JSON file for the rows")
-  args = ap.parse_args(argv)
+def start_policy_bench(config):
+  """Prints the device and loads the locomotion policy of a benchmark's ``config.policy``
+  ("" = the shipped one): ``(config, device info, policy)``."""
   info = print_device()
   from superedge_jax.sim.locomotion import load_policy
-  policy, _ = load_policy(args.policy)
-  return args, info, policy
+  policy, _ = load_policy(config.policy or None)
+  return config, info, policy
 
 
 def save_results(path, info, rows) -> None:
@@ -167,3 +164,18 @@ def define_config(default):
   if isinstance(default, str):
     return config_flags.DEFINE_config_file("config", default, lock_config=True)
   return config_flags.DEFINE_config_dict("config", default, lock_config=True)
+
+
+def run_config_app(default, main) -> None:
+  """Defines ``--config`` from ``default`` (:func:`define_config`) and runs ``main(config)``
+  under absl: the form of a script whose module is also imported (the benchmarks), since a
+  flag defined at import would clash with another module's ``--config``."""
+  from absl import logging
+  flag = define_config(default)
+
+  def run(argv):
+    del argv
+    logging.set_verbosity(logging.WARNING)
+    main(flag.value)
+
+  run_app(run)

@@ -82,3 +82,33 @@ def test_the_layout_check_sees_a_backward_import(tmp_path):
   imps = imports_of(f, "superedge_jax.perception.m")
   assert "superedge_jax.classifier.models" in imps and "superedge_jax.sim.scene" in imps
   assert STAGES.index(stage_of("superedge_jax.classifier.models")) > STAGES.index("perception")
+
+
+def _scripts():
+  root = PKG.parent
+  return [p for d in ("experiments", "benchmarks") for p in sorted((root / d).glob("*.py"))
+          if p.name not in ("__init__.py", "common.py")]
+
+
+def test_every_script_takes_one_config_and_is_thin():
+  """Every script reads one ``--config`` (``experiments.common.define_config`` or
+  ``run_config_app``; the main job: its CLI's), defines no flag of its own, and the experiment scripts are entry points
+  of about 30 lines of code (docstring aside) that call the library."""
+  bad = []
+  for p in _scripts():
+    tree = ast.parse(p.read_text())
+    names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | {
+        n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names} | {
+        n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    if "argparse" in imported or any(x.startswith("DEFINE") for x in names) or "config_flags" in imported:
+      bad.append(f"{p.name}: flags of its own (argparse, absl DEFINE_*, config_flags)")
+    if not {"define_config", "run_config_app"} & names and "superedge_jax.pipeline.cli" not in imported:
+      bad.append(f"{p.name}: no --config (experiments.common.define_config / run_config_app)")
+    if p.parent.name == "experiments":
+      first = tree.body[0]
+      skip = first.end_lineno if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) else 0
+      code = [l for l in p.read_text().splitlines()[skip:] if l.strip()]
+      if len(code) > 32:
+        bad.append(f"{p.name}: {len(code)} lines of code")
+  assert not bad, "\n".join(bad)
