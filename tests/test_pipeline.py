@@ -182,3 +182,25 @@ def test_unknown_override_names_the_key(tmp_path):
                      capture_output=True, text=True, env=env, cwd=os.path.dirname(os.path.dirname(__file__)))
   assert r.returncode != 0
   assert "bogus_key" in r.stderr
+
+
+def test_presets_are_cpu_demo_and_the_keys_they_change_and_training_has_one_source():
+  """Every preset is cpu_demo's config with the keys PRESET_CHANGES names changed, nothing else;
+  the train and spec sections are the classifier study's (TrainConfig's and InputSpec's
+  defaults but the study's shorter run), in the main job's and the classifier script's configs."""
+  import dataclasses
+
+  from superedge_jax.classifier import study as CS
+  from superedge_jax.classifier import train as TRN
+  from superedge_jax.pipeline.cli import load_config
+  base = presets.get_config("cpu_demo")
+  for name in presets.PRESETS:
+    got = {k for k, _, _ in study.config_changes(base, presets.get_config(name))}
+    assert got == set(presets.PRESET_CHANGES[name]) | ({"preset", "run_dir"} if name != "cpu_demo" else set()), name
+  clf = load_config("experiments/configs/classifier.py")
+  for c in (base, clf):
+    assert c.train.to_dict() == CS.training_sections().train.to_dict() and c.spec.to_dict() == dataclasses.asdict(
+        TRN.InputSpec())
+  made = CS.train_config(base, "cnn")
+  assert dataclasses.replace(made, **{k: getattr(TRN.TrainConfig(), k) for k in CS.STUDY_TRAINING}) == TRN.TrainConfig()
+  assert (made.epochs, made.learning_rate) == (CS.STUDY_TRAINING["epochs"], CS.STUDY_TRAINING["learning_rate"])

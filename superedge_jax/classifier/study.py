@@ -7,10 +7,12 @@ and writes ``metrics.json`` and the figures. Notebooks call the same functions.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import jax
+import ml_collections
 import numpy as np
 
 from superedge_jax.data import dataset as DS
@@ -53,6 +55,26 @@ def validate_config(config):
   return config
 
 
+# the study's training, where it differs from TrainConfig's defaults (a shorter, faster run)
+STUDY_TRAINING = {"epochs": 15, "learning_rate": 2e-3}
+# the dataset keys of config.train and their defaults (label_of, target_of, heights_of, val_split_of)
+DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_split": "rollout"}
+
+
+def training_sections() -> ml_collections.ConfigDict:
+  """The ``train`` and ``spec`` config sections of the classifier study (the main job's and
+  ``experiments/configs/classifier.py``'s, one source): :class:`TrainConfig`'s and
+  :class:`InputSpec`'s fields at their defaults but :data:`STUDY_TRAINING`, and the dataset
+  keys :data:`DATA_KEYS`."""
+  d = TRN.TrainConfig()
+  keep = ("epochs", "batch_size", "devices", "learning_rate", "weight_decay", "loss", "pos_weight", "patience",
+          "val_fraction", "seed")
+  c = ml_collections.ConfigDict()
+  c.train = ml_collections.ConfigDict({**{k: getattr(d, k) for k in keep}, **STUDY_TRAINING, **DATA_KEYS})
+  c.spec = ml_collections.ConfigDict(dataclasses.asdict(d.spec))
+  return c
+
+
 def train_config(config, model: str) -> TRN.TrainConfig:
   t = config.train
   pw = t.pos_weight
@@ -82,7 +104,7 @@ def label_of(config) -> str:
   """``config.train.label`` (default "failure": fell or stuck in the edge's corridor, as
   collected; "fall": falls only; "blame": the failure blamed on one edge of the plan that led
   there, ``rollout.blame``)."""
-  label = config.train.get("label", "failure")
+  label = config.train.get("label", DATA_KEYS["label"])
   if label not in DS.LABELS:
     raise ValueError(f"config.train.label must be one of {DS.LABELS}, got {label!r}")
   return label
@@ -91,7 +113,7 @@ def label_of(config) -> str:
 def heights_of(config) -> str:
   """``config.train.heights`` (default "observed": binned from the robot's point memory;
   "true": the terrain's own heights over the same cells, the privileged ceiling)."""
-  heights = config.train.get("heights", "observed")
+  heights = config.train.get("heights", DATA_KEYS["heights"])
   if heights not in DS.HEIGHTS:
     raise ValueError(f"config.train.heights must be one of {DS.HEIGHTS}, got {heights!r}")
   return heights
@@ -105,7 +127,7 @@ def val_split_of(config) -> str:
   the validation split, so early stopping never sees copies of a training failure) or
   "example" (a random share of the examples). Synthetic data have no rollouts: they are
   split by example either way."""
-  v = config.train.get("val_split", "rollout")
+  v = config.train.get("val_split", DATA_KEYS["val_split"])
   if v not in VAL_SPLITS:
     raise ValueError(f"config.train.val_split must be one of {VAL_SPLITS}, got {v!r}")
   return v
@@ -114,7 +136,7 @@ def val_split_of(config) -> str:
 def target_of(config) -> str:
   """``config.train.target``, what a regression (loss "mse") learns (default "cost": the
   failure cost as collected; "energy": J per metre of edge; "tracking": m/s)."""
-  target = config.train.get("target", "cost")
+  target = config.train.get("target", DATA_KEYS["target"])
   if target not in DS.TARGETS:
     raise ValueError(f"config.train.target must be one of {DS.TARGETS}, got {target!r}")
   if target != "cost" and config.train.loss != "mse":

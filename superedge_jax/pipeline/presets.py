@@ -12,6 +12,7 @@ import dataclasses
 
 import ml_collections
 
+from superedge_jax.classifier.study import training_sections
 from superedge_jax.rollout import collect as C
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
@@ -39,6 +40,8 @@ def collect_sections():
 
 
 def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
+  """The main job's config: ``cpu_demo``'s keys, then the keys ``preset`` changes
+  (:data:`PRESET_CHANGES`)."""
   preset = preset or "cpu_demo"
   if preset not in PRESETS:
     raise ValueError(f"unknown pipeline preset {preset!r}; known: {PRESETS}")
@@ -54,43 +57,35 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.studies = "all"             # "796:400,all": train/test subsets drawn from the data, "all" = everything
   c.models = "cnn,one_conv,mlp,linear"
   c.ceiling = False             # also train the models on the terrain's own heights (the privileged ceiling)
-  c.train = ml_collections.ConfigDict({
-      "epochs": 15, "batch_size": 128, "devices": 0, "learning_rate": 2e-3, "weight_decay": 1e-4,
-      "loss": "bce", "pos_weight": "balanced", "patience": 5, "val_fraction": 0.2, "seed": 0,
-      "label": "failure",       # positives: "failure" (fell or stuck, as collected), "fall" (falls only) or "blame"
-      "target": "cost",         # loss "mse" learns: "cost" (failure cost), "energy" (J/m) or "tracking" (m/s)
-      "heights": "observed",    # "observed" (the robot's point memory) or "true" (the terrain itself: the ceiling)
-      "val_split": "rollout",   # validation split: "rollout" (each rollout's edges on one side) or "example"
-  })
-  c.spec = ml_collections.ConfigDict({
-      "height_scale": 0.3, "use_counts": True, "count_scale": 8.0, "distance_scale": 5.0, "cost_scale": 10000.0,
-  })
+  c.update(training_sections())     # train and spec: the classifier study's, one source
   c.video = ml_collections.ConfigDict({"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240,
                                        "fps": 10})
-  if preset == "tiny":
-    c.collect.terrain, c.test_terrain = "tiny_train", "tiny_test"
-    c.collect.update({"num_envs": 2, "replans_per_chunk": 3, "control_per_replan": 10, "lidar_every": 5,
-                      "sample_every": 5, "rollout_timeout_s": 0.6, "max_path_len": 24})
-    c.lidar.azimuth_steps = 24
-    c.lidar.max_range = 5.0
-    c.memory.capacity = 1024
-    c.graph.num_nodes = 60
-    c.graph.goal_band = 1.0
-    c.edges.min_samples = 2
-    c.train_chunks, c.test_chunks = 1, 1
-    c.models = "linear"
-    c.train.update({"epochs": 2, "batch_size": 8})
-    c.video.update({"robots": 1, "seconds": 0.4, "width": 64, "height": 48})
-  elif preset == "gpu":
-    c.collect.num_envs = 4096
-    c.collect.replans_per_chunk = 40
-    c.train_chunks, c.test_chunks = 12, 4
-    c.models = "cnn,one_conv,mlp,linear,rescnn"
-    c.train.update({"epochs": 30, "batch_size": 1024})
-  elif preset == "paper":
-    c.collect.num_envs = 1024
-    c.train_chunks, c.test_chunks = 4, 2
-    c.studies = "796:400,all"
-    c.models = "cnn,one_conv,mlp,linear,rescnn"
-    c.train.update({"epochs": 30, "batch_size": 128})
+  for key, value in PRESET_CHANGES[preset].items():
+    node, *path = c, *key.split(".")
+    for part in path[:-1]:
+      node = node[part]
+    node[path[-1]] = value
   return c
+
+
+# each preset as the keys it changes from cpu_demo (dotted, as --config.<key> overrides them)
+PRESET_CHANGES = {
+    "cpu_demo": {},
+    "tiny": {
+        "collect.terrain": "tiny_train", "test_terrain": "tiny_test", "collect.num_envs": 2,
+        "collect.replans_per_chunk": 3, "collect.control_per_replan": 10, "collect.lidar_every": 5,
+        "collect.rollout_timeout_s": 0.6, "collect.max_path_len": 24,
+        "lidar.azimuth_steps": 24, "lidar.max_range": 5.0, "memory.capacity": 1024, "graph.num_nodes": 60,
+        "graph.goal_band": 1.0, "edges.min_samples": 2, "train_chunks": 1, "models": "linear",
+        "train.epochs": 2, "train.batch_size": 8, "video.robots": 1, "video.seconds": 0.4, "video.width": 64,
+        "video.height": 48,
+    },
+    "gpu": {
+        "collect.num_envs": 4096, "collect.replans_per_chunk": 40, "train_chunks": 12, "test_chunks": 4,
+        "models": "cnn,one_conv,mlp,linear,rescnn", "train.epochs": 30, "train.batch_size": 1024,
+    },
+    "paper": {
+        "collect.num_envs": 1024, "train_chunks": 4, "test_chunks": 2, "studies": "796:400,all",
+        "models": "cnn,one_conv,mlp,linear,rescnn", "train.epochs": 30,
+    },
+}
