@@ -9,19 +9,19 @@ Every key: ``superedge_jax.sim.locomotion.evaluation.get_config`` (``EvalConfig`
 from absl import logging
 
 from experiments.common import define_config, run_app
-from superedge_jax.sim.locomotion import evaluation as EV
+from superedge_jax.sim.locomotion import evaluation as PE
 
-_CONFIG = define_config(EV.get_config())
+_CONFIG = define_config(PE.get_config())
 
 
 def main(argv):
   del argv
   logging.set_verbosity(logging.WARNING)
   try:
-    EV.config_from_dict(_CONFIG.value)  # every value checked before anything is compiled
+    PE.config_from_dict(_CONFIG.value)  # every value checked before anything is compiled
   except ValueError as e:
     raise SystemExit(f"eval_policy: error: {e}") from None
-  EV.evaluate_and_write(_CONFIG.value)
+  PE.evaluate_and_write(_CONFIG.value)
 
 
 if __name__ == "__main__":

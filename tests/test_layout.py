@@ -112,3 +112,19 @@ def test_every_script_takes_one_config_and_is_thin():
       if len(code) > 32:
         bad.append(f"{p.name}: {len(code)} lines of code")
   assert not bad, "\n".join(bad)
+
+
+def test_each_module_alias_means_one_module_everywhere():
+  """``import x as A`` / ``from p import x as A``: one alias, one module, across the package,
+  the scripts and the tests."""
+  root = PKG.parent
+  seen = {}
+  for p in [*PKG.rglob("*.py"), *_scripts(), *sorted((root / "tests").glob("*.py"))]:
+    for node in ast.walk(ast.parse(p.read_text())):
+      if isinstance(node, (ast.Import, ast.ImportFrom)):
+        for a in node.names:
+          if a.asname and a.asname != a.name:
+            full = f"{node.module}.{a.name}" if isinstance(node, ast.ImportFrom) else a.name
+            seen.setdefault(a.asname, {}).setdefault(full, p.name)
+  clash = {k: v for k, v in seen.items() if len(v) > 1}
+  assert not clash, clash

@@ -160,17 +160,17 @@ def test_pack_keeps_the_newest_checkpoint_and_the_logs(tmp_path, monkeypatch):
 
 
 def test_the_eval_policy_config_is_eval_configs_defaults():
-  from superedge_jax.sim.locomotion import evaluation as EV
-  c = EV.get_config()
-  assert EV.config_from_dict(c) == EV.EvalConfig(family_params={})
+  from superedge_jax.sim.locomotion import evaluation as PE
+  c = PE.get_config()
+  assert PE.config_from_dict(c) == PE.EvalConfig(family_params={})
   c.difficulties, c.params = "0.5,1", '{"bumps": {"max_height": 0.7}}'
-  got = EV.config_from_dict(c)
+  got = PE.config_from_dict(c)
   assert got.difficulties == (0.5, 1.0) and got.family_params == {"bumps": {"max_height": 0.7}}
   c.distribution = "train"  # a distribution's components bring their own params
   with pytest.raises(ValueError, match="config.distribution takes its components"):
-    EV.config_from_dict(c)
+    PE.config_from_dict(c)
   c.params = "{"
   with pytest.raises(ValueError, match="config.params is not JSON"):
-    EV.config_from_dict(c)
+    PE.config_from_dict(c)
   c.params = "{}"
-  assert len(EV.config_from_dict(c).components) == len(EV.T.load_distribution("train").components)
+  assert len(PE.config_from_dict(c).components) == len(PE.T.load_distribution("train").components)

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from superedge_jax.navigation import study as NAV
-from superedge_jax.pipeline import nav_study as NS
+from superedge_jax.pipeline import nav_study as STG
 
 REPO = Path(__file__).resolve().parents[1]
 class Killed(Exception):
@@ -23,7 +23,7 @@ class Killed(Exception):
 
 
 def _config(tmp, work, out, **kw):
-  c = NS.get_config("tiny")
+  c = STG.get_config("tiny")
   c.work_dir, c.out = str(tmp / work), str(tmp / out)
   c.pipeline.compile_cache = str(tmp / "cache")
   c.pipeline.collect.rollout_timeout_s = 0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
@@ -35,7 +35,7 @@ def _config(tmp, work, out, **kw):
 
 
 def _members(out):
-  with tarfile.open(Path(out) / NS.STATE) as t:
+  with tarfile.open(Path(out) / STG.STATE) as t:
     return {m.name for m in t.getmembers() if m.isfile()}
 
 
@@ -62,9 +62,9 @@ def _trained(tmp, work, seeds=(0, 1)):
   for seed in seeds:
     shutil.copytree(tmp / "clf" / "checkpoints" / "linear", state / "classifiers" / f"seed{seed}" / "linear")
     write_json(state / "classifiers" / f"seed{seed}" / "metrics.json", {"linear": {"auc": 0.6, "ap": 0.5}})
-  (state / "classifiers" / "config.json").write_text(json.dumps(NS.get_config("tiny").pipeline.to_dict()))
+  (state / "classifiers" / "config.json").write_text(json.dumps(STG.get_config("tiny").pipeline.to_dict()))
   (tmp / work).mkdir()
-  with tarfile.open(tmp / work / NS.STATE, "w") as t:
+  with tarfile.open(tmp / work / STG.STATE, "w") as t:
     t.add(state / "classifiers", arcname="classifiers")
   return tmp / work
 
@@ -76,7 +76,7 @@ def whole(tmp_path_factory):
   tmp = tmp_path_factory.mktemp("nav_study")
   enable_compile_cache(str(tmp / "cache"))
   _trained(tmp, "out_b1")
-  assert NS.StagedRun(_config(tmp, "a", "out_a", resume_from=str(tmp / "out_b1"))).run()
+  assert STG.StagedRun(_config(tmp, "a", "out_a", resume_from=str(tmp / "out_b1"))).run()
   return tmp
 
 
@@ -100,7 +100,7 @@ def test_separate_processes_resuming_from_each_others_output_give_the_uninterrup
   assert "resumed from" in r.stdout and "env chunk 1/2" not in r.stdout.split("naive env chunk 2/2")[0]
   pooled_b = json.loads((tmp / "out_b3" / "pooled.json").read_text())
   assert pooled_b == pooled_a
-  log = (tmp / "out_b3" / NS.LOG).read_text()
+  log = (tmp / "out_b3" / STG.LOG).read_text()
   assert log.index("resumed from") < log.index("stopped before") < log.rindex("every stage done")
 
 
@@ -118,11 +118,11 @@ def test_a_run_killed_inside_an_env_chunk_loses_that_chunk_only(whole, monkeypat
 
   monkeypatch.setattr(NAV.NavigationRun, "run_chunk", killed_in_third)
   with pytest.raises(Killed):
-    NS.StagedRun(_config(tmp, "c1", "out_c1", resume_from=str(tmp / "out_b1"))).run()
+    STG.StagedRun(_config(tmp, "c1", "out_c1", resume_from=str(tmp / "out_b1"))).run()
   nav = {m for m in _members(tmp / "out_c1") if m.startswith("nav/")}
   assert nav == {"nav/linear/seed0/naive.0.json", "nav/linear/seed0/naive.1.json", "nav/linear/seed0/naive.json"}
   calls.clear()
-  assert NS.StagedRun(_config(tmp, "c2", "out_c2", resume_from=str(tmp / "out_c1"))).run()
+  assert STG.StagedRun(_config(tmp, "c2", "out_c2", resume_from=str(tmp / "out_c1"))).run()
   # the lost chunk, the rest of seed 0, then seed 1
   assert calls == ["superedge.0", "superedge.1", "naive.0", "naive.1", "superedge.0", "superedge.1"]
   assert json.loads((tmp / "out_c2" / "pooled.json").read_text()) == \
@@ -145,14 +145,14 @@ def test_the_training_stage_keeps_each_seeds_checkpoints_and_stops_before_one_th
 
   monkeypatch.setattr(study, "run_study", stand_in)
   c = _config(tmp_path, "w", "o", stages="train", seeds="3,4,5", time_budget_s=0.3)
-  assert not NS.StagedRun(c).run(policy=lambda obs: obs)  # 0.2 s a seed: the second one would not fit
+  assert not STG.StagedRun(c).run(policy=lambda obs: obs)  # 0.2 s a seed: the second one would not fit
   assert [s[1] for s in seen] == [3]
   assert _members(tmp_path / "o") == {"classifiers/config.json", "classifiers/seed3/metrics.json",
                                       "classifiers/seed3/linear/seed.txt"}
   c.time_budget_s, c.work_dir = 0.0, str(tmp_path / "w2")  # a fresh folder, from the first run's output
   c.resume_from = str(tmp_path / "o")
   c.out = str(tmp_path / "o2")
-  assert NS.StagedRun(c).run(policy=lambda obs: obs)
+  assert STG.StagedRun(c).run(policy=lambda obs: obs)
   assert [s[1] for s in seen] == [3, 4, 5] and all(s[2] == "linear" for s in seen)  # seed 3 kept, not re-run
   w2 = tmp_path / "w2" / "classifiers"
   assert (w2 / "seed5" / "linear" / "seed.txt").read_text() == "5"
@@ -170,6 +170,6 @@ def test_bad_values_name_the_key(tmp_path, key, value, match):
   c = _config(tmp_path, "w", "o")
   c[key] = value
   with pytest.raises(ValueError, match=match):
-    NS.StagedRun(c)
+    STG.StagedRun(c)
   with pytest.raises(ValueError, match="config.nav.risk_weight='x'"):
-    NS.validate(_config(tmp_path, "w", "o", nav={**_config(tmp_path, "w", "o").nav.to_dict(), "risk_weight": "x"}))
+    STG.validate(_config(tmp_path, "w", "o", nav={**_config(tmp_path, "w", "o").nav.to_dict(), "risk_weight": "x"}))
