@@ -2,6 +2,9 @@
 stages before it, every stage says what comes in and what goes out, and no function in the
 package grows past 80 lines."""
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "superedge_jax"
@@ -128,3 +131,16 @@ def test_each_module_alias_means_one_module_everywhere():
             seen.setdefault(a.asname, {}).setdefault(full, p.name)
   clash = {k: v for k, v in seen.items() if len(v) > 1}
   assert not clash, clash
+
+
+def test_importing_the_package_starts_no_jax_backend():
+  """No module computes with JAX at import (a module-level ``jnp`` value starts the backend),
+  so that a script can still call ``jax.distributed.initialize`` after its imports and its
+  config file (``experiments/configs/collect.py`` imports the presets)."""
+  mods = [m for _, m in _modules() if not m.endswith("__main__")]
+  code = ("import importlib, sys\nfrom jax._src import xla_bridge as xb\n"
+          f"for m in {mods!r}:\n  importlib.import_module(m)\n  assert not xb._backends, m\n"
+          "import experiments.common\nassert not xb._backends")
+  r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PKG.parent,
+                     env=dict(os.environ, JAX_PLATFORMS="cpu"))
+  assert r.returncode == 0, r.stderr[-800:]

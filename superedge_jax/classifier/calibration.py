@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 N_BINS = 15
 
@@ -49,7 +50,7 @@ class Platt(NamedTuple):
   bias: jax.Array
 
 
-IDENTITY = Platt(jnp.float32(1.0), jnp.float32(0.0))
+IDENTITY = Platt(np.float32(1.0), np.float32(0.0))  # NumPy: importing initialises no JAX backend
 
 
 def apply(logits, c: Platt) -> jax.Array:
