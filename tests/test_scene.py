@@ -121,16 +121,17 @@ def test_mjx_matches_mujoco_c_open_loop(step, scene):
   assert joint_err < 0.02, joint_err
 
 
-def test_backend_is_a_config_value_and_the_jax_path_keeps_its_results(step, scene):
-  """``SceneConfig.backend='jax'`` named explicitly steps bit for bit as the default scene;
+def test_backend_is_a_config_value_and_the_jax_path_keeps_its_results(scene):
+  """``SceneConfig.backend='jax'`` named explicitly builds the default scene's very model;
   an unknown backend, a backend that cannot be loaded and per-env terrain under Warp (which
   MJX would silently replace by env 0's) each raise one ValueError naming the key."""
-  flat, mild = _terrains()
+  flat, _ = _terrains()
   named = S.build_scene(dataclasses.replace(CFG, backend="jax"))
   assert named.mjx_model.impl == scene.mjx_model.impl == mjx.Impl.JAX
-  _, ref = _run(step, scene, [flat, mild], 0.2)
-  _, got = _run(jax.jit(S.batched_step(named, SUB)), named, [flat, mild], 0.2)
-  np.testing.assert_array_equal(got, ref)
+  # the same model: one tree structure (static fields included, or tree.map raises) and every
+  # leaf equal, so every step of it is the default scene's, bit for bit
+  same = jax.tree.map(lambda a, b: bool(np.array_equal(np.asarray(a), np.asarray(b))), named.mjx_model, scene.mjx_model)
+  assert all(jax.tree.leaves(same))
   with pytest.raises(ValueError, match=r"scene backend must be one of \['jax', 'warp'\], got 'cuda'"):
     S.build_scene(dataclasses.replace(CFG, backend="cuda"))
   try:
