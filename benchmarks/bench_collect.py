@@ -78,8 +78,8 @@ def get_config() -> ml_collections.ConfigDict:
   })
 
 
-def main(config):
-  args, info, policy = start_policy_bench(config)
+def main(args):
+  info, policy = start_policy_bench(args)
   variants = (_variants(args.variants) if args.variants else [(m, None) for m in args.lidar_method.split(",")])
   rows = []
   for az in [int(x) for x in args.azimuths.split(",")]:

@@ -95,8 +95,8 @@ def get_config() -> ml_collections.ConfigDict:
   })
 
 
-def main(config):
-  args, info, policy = start_policy_bench(config)
+def main(args):
+  info, policy = start_policy_bench(args)
   rows = []
   sensors = args.sensors.split(",")
   bad = [x for x in sensors if x not in C.SENSORS]

@@ -55,11 +55,11 @@ def print_device() -> dict:
 
 def start_policy_bench(config):
   """Prints the device and loads the locomotion policy of a benchmark's ``config.policy``
-  ("" = the shipped one): ``(config, device info, policy)``."""
+  ("" = the shipped one): ``(device info, policy)``."""
   info = print_device()
   from superedge_jax.sim.locomotion import load_policy
   policy, _ = load_policy(config.policy or None)
-  return config, info, policy
+  return info, policy
 
 
 def save_results(path, info, rows) -> None:
@@ -146,21 +146,10 @@ def define_config(default):
 
   from ml_collections import config_flags
 
-  from superedge_jax.pipeline.cli import load_config, unknown_key
-  name = Path(sys.argv[0]).stem
-  base = default
-  if isinstance(default, str):
-    specs = [a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith("--config=")]  # the last one counts
-    spec = specs[-1] if specs else default
-    try:
-      base = load_config(spec)
-    except (OSError, ValueError, AttributeError, ImportError) as e:
-      sys.exit(f"{name}: error: --config={spec}: {e}")
-  for a in sys.argv[1:]:
-    if a.startswith("--config."):
-      msg = unknown_key(base, a[len("--config."):].split("=", 1)[0])
-      if msg:
-        sys.exit(f"{name}: error: {msg}")
+  from superedge_jax.pipeline.cli import override_error
+  msg = override_error(sys.argv[1:], default)
+  if msg:
+    sys.exit(f"{Path(sys.argv[0]).stem}: error: {msg}")
   if isinstance(default, str):
     return config_flags.DEFINE_config_file("config", default, lock_config=True)
   return config_flags.DEFINE_config_dict("config", default, lock_config=True)

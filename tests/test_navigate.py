@@ -204,13 +204,10 @@ def _variant(preset, name, root, keys=None):
   """Variant ``name`` of the ablations' ``preset`` with main-job ``keys`` set for every variant
   (``--config.pipeline.<key>=<value>``)."""
   from superedge_jax.pipeline import ablations as AB
+  from superedge_jax.pipeline.presets import set_key
   c = AB.get_config(preset)
   for k, v in (keys or {}).items():
-    *path, leaf = k.split(".")
-    node = c.pipeline
-    for p in path:
-      node = node[p]
-    node[leaf] = v
+    set_key(c.pipeline, k, v)
   return AB.variant_config(c.pipeline, name, root)
 
 

@@ -85,7 +85,7 @@ def variant_config(base, name: str, root: Path):
     c = ml_collections.ConfigDict(base.to_dict())
   c.run_dir = str(Path(root) / name)
   for key, value in own.items():
-    _set(c, key, value)
+    presets.set_key(c, key, value)
   return c
 
 
@@ -111,14 +111,6 @@ def data_source(name: str) -> str:
   if not any(p in TRAINING_ONLY for p in parts):
     return name
   return "+".join(p for p in parts if p not in TRAINING_ONLY and p != "base") or "base"
-
-
-def _set(c, dotted: str, value):
-  *path, leaf = dotted.split(".")
-  node = c
-  for p in path:
-    node = node[p]
-  node[leaf] = value
 
 
 def ordered(names):

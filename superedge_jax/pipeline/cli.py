@@ -94,6 +94,27 @@ def load_config(spec: str):
   return mod.get_config(preset) if preset else mod.get_config()
 
 
+def override_error(args, default):
+  """The one-line error of a command line's ``--config`` flags, or None: ``default`` is the
+  flag's ``FILE[:PRESET]`` (``--config=`` picks another; the last one counts, as for absl) or
+  a ConfigDict; a config file that does not load, or a ``--config.<key>`` override of a key
+  the config does not have, is named."""
+  base = default
+  if isinstance(default, str):
+    specs = [a.split("=", 1)[1] for a in args if a.startswith("--config=")]
+    spec = specs[-1] if specs else default
+    try:
+      base = load_config(spec)
+    except (OSError, ValueError, AttributeError, ImportError) as e:
+      return f"--config={spec}: {e}"
+  for a in args:
+    if a.startswith("--config."):
+      msg = unknown_key(base, a[len("--config."):].split("=", 1)[0])
+      if msg:
+        return msg
+  return None
+
+
 def _fail(message: str) -> int:
   print(f"{PROG}: error: {message}", file=sys.stderr)
   return 2
@@ -110,20 +131,12 @@ def main(argv=None) -> int:
   from ml_collections import config_flags
 
   from superedge_jax.pipeline import presets
+  msg = override_error(args, f"{presets.__file__}:cpu_demo")  # before the flag: defining it parses argv
+  if msg:
+    return _fail(msg)
   if "config" not in flags.FLAGS:
     config_flags.DEFINE_config_file("config", f"{presets.__file__}:cpu_demo",
                                     "pipeline preset file[:preset]", lock_config=True)
-  specs = [a.split("=", 1)[1] for a in args if a.startswith("--config=")]  # the last one counts, as for absl
-  spec = specs[-1] if specs else f"{presets.__file__}:cpu_demo"
-  try:
-    base = load_config(spec)
-  except (OSError, ValueError, AttributeError, ImportError) as e:
-    return _fail(f"--config={spec}: {e}")
-  for a in args:
-    if a.startswith("--config."):
-      msg = unknown_key(base, a[len("--config."):].split("=", 1)[0])
-      if msg:
-        return _fail(msg)
   try:
     flags.FLAGS(argv)
   except flags.Error as e:

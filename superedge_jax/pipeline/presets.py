@@ -61,11 +61,16 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.video = ml_collections.ConfigDict({"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240,
                                        "fps": 10})
   for key, value in PRESET_CHANGES[preset].items():
-    node, *path = c, *key.split(".")
-    for part in path[:-1]:
-      node = node[part]
-    node[path[-1]] = value
+    set_key(c, key, value)
   return c
+
+
+def set_key(c, dotted: str, value) -> None:
+  """Sets config ``c``'s key ``dotted`` (``"collect.num_envs"``) to ``value``."""
+  *path, leaf = dotted.split(".")
+  for part in path:
+    c = c[part]
+  c[leaf] = value
 
 
 # each preset as the keys it changes from cpu_demo (dotted, as --config.<key> overrides them)
