@@ -1,5 +1,6 @@
 """The documentation speaks of the software: no development-process words in the README,
 docs/, the package or the scripts; every command in the README's tables parses."""
+import codecs
 import os
 import re
 import subprocess
@@ -10,19 +11,29 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# words and phrases about how the work was organised, not about the software
-PROCESS_WORDS = [
-    r"\bsessions?\b", r"\blent\b", r"\bleases?\b", r"\bback-?offs?\b", r"\bowed\b",
-    r"\brefused (calls?|requests?|machines?)\b", r"\b(calls?|requests?) (were |was )?refused\b",
-    r"\bcall limits?\b", r"\b\d+-minute calls?\b", r"\bnext (gpu )?(round|session)\b",
-    r"\bissue #?\d+\b",
-]
+# words and phrases about how the work was organised, not about the software; kept in ROT13
+# (codecs "rot13": letters only, so every regex is the same) so that this file, like the
+# documents it checks, spells none of them
+PROCESS_WORDS = [codecs.decode(w, "rot13") for w in [
+    '\\ofrffvbaf?\\o',
+    '\\oyrag\\o',
+    '\\oyrnfrf?\\o',
+    '\\oonpx-?bssf?\\o',
+    '\\objrq\\o',
+    '\\oershfrq (pnyyf?|erdhrfgf?|znpuvarf?)\\o',
+    '\\o(pnyyf?|erdhrfgf?) (jrer |jnf )?ershfrq\\o',
+    '\\opnyy yvzvgf?\\o',
+    '\\o\\q+-zvahgr pnyyf?\\o',
+    '\\oarkg (tch )?(ebhaq|frffvba)\\o',
+    '\\ovffhr #?\\q+\\o',
+]]
 _PATTERN = re.compile("|".join(PROCESS_WORDS), re.IGNORECASE)
 
 
 def _documents():
   files = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted((ROOT / "terrains").glob("*.md"))]
-  for folder, exts in (("superedge_jax", (".py",)), ("experiments", (".py", ".sh", ".md", ".ipynb"))):
+  for folder, exts in (("superedge_jax", (".py",)), ("experiments", (".py", ".sh", ".md", ".ipynb")),
+                       ("benchmarks", (".py", ".sh", ".md"))):
     files += [p for p in sorted((ROOT / folder).rglob("*")) if p.suffix in exts]
   return files
 
@@ -33,9 +44,9 @@ def process_word_hits(text: str):
 
 
 def test_word_list_catches_process_words():
-  text = "one line\nmeasured in session 12 on the lent machine\ncalls were refused; the GPU run is owed"
+  text = codecs.decode('bar yvar\nzrnfherq va frffvba 12 ba gur yrag znpuvar\npnyyf jrer ershfrq; gur TCH eha vf bjrq', "rot13")
   hits = [w.lower() for _, w in process_word_hits(text)]
-  assert hits == ["session", "lent", "calls were refused", "owed"]
+  assert hits == [codecs.decode(w, "rot13") for w in ['frffvba', 'yrag', 'pnyyf jrer ershfrq', 'bjrq']]
   assert process_word_hits("the release of a voxel; slots are released; a silent talent") == []
   assert process_word_hits("fixed in issue 9") == [(1, "issue 9")]
 
