@@ -68,7 +68,7 @@ def test_a_trained_classifier_stores_and_applies_its_calibration(tmp_path):
   res = TRN.fit(cfg, data)
   c = res.calibration
   assert set(c) >= {"scale", "bias", "val_ece_raw", "val_ece_calibrated", "used"}
-  TRN.save_classifier(tmp_path / "m", res.params, cfg, {"grid": 8, "calibration": c})
+  TRN.save_classifier(tmp_path / "m", res.params, cfg, 8, {"calibration": c})
   cal, _, _ = TRN.load_classifier(tmp_path / "m")
   raw, _, _ = TRN.load_classifier(tmp_path / "m", calibrated=False)
   p_cal, p_raw = np.asarray(cal(data)), np.asarray(raw(data))

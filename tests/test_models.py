@@ -73,7 +73,7 @@ def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
   x, aux = TRN.make_inputs(test, cfg.spec)
-  logits = TRN.predict_outputs(MD.make_model("cnn"), res.params, x, aux)
+  logits = TRN.predict_outputs(TRN.build_model(cfg), res.params, x, aux)
   auc = MT.evaluate(test.label, logits)["auc"]
   var_auc = MT.evaluate(test.label, MD.variance_score(test.heights, test.counts))["auc"]
   assert auc >= 0.95, auc
@@ -86,19 +86,20 @@ def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
 def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, {"grid": G})
+  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, G)
   predict, cfg2, _ = TRN.load_classifier(path)
   assert cfg2 == cfg
   x, aux = TRN.make_inputs(test, cfg.spec)
-  ref = jax.nn.sigmoid(TRN.predict_outputs(MD.make_model("cnn"), res.params, x, aux))
-  np.testing.assert_array_equal(np.asarray(predict(test)), np.asarray(ref))
+  ref = jax.nn.sigmoid(TRN.predict_outputs(TRN.build_model(cfg), res.params, x, aux))
+  # the same function (inputs encoded inside the jitted predict: equal up to float rounding)
+  np.testing.assert_allclose(np.asarray(predict(test)), np.asarray(ref), rtol=1e-5, atol=1e-6)
 
 
 def test_corrupted_or_missing_checkpoint_names_the_file(tmp_path, trained_cnn):
   cfg, res = trained_cnn
   with pytest.raises(FileNotFoundError, match="classifier.json"):
     TRN.load_classifier(tmp_path / "nothing")
-  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, {"grid": G})
+  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, G)
   (path / "classifier.json").write_text("{not json")
   with pytest.raises(ValueError, match="classifier.json is corrupt"):
     TRN.load_classifier(path)
@@ -132,10 +133,17 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   cfg = get_config()
   cfg.models = "linear,mlp"
   cfg.data.n_train, cfg.data.n_test = 600, 300
-  cfg.train.epochs, cfg.train.batch_size = 2, 64
+  cfg.train.epochs, cfg.train.batch_size, cfg.train.seeds = 2, 64, 2
   train_classifiers(cfg, tmp_path, log=lambda s: None)
   summary = evaluate_classifiers(cfg, tmp_path, log=lambda s: None)
-  assert set(summary["models"]) == {"linear", "mlp", "variance"}
+  assert set(summary["models"]) == {"linear", "mlp", "variance", "lookahead", "tree"}
+  assert summary["learned"] == ["linear", "mlp"] and summary["test_rollouts"] == 300  # synthetic: one per edge
+  for name, m in summary["models"].items():  # every score with its interval, learned and trees over 2 seeds
+    assert m["auc_ci"][0] <= m["auc"] <= m["auc_ci"][1] and m["ap_ci"][0] <= m["ap"] <= m["ap_ci"][1], name
+    assert m["auc_seeds"]["seeds"] == (1 if name in ("variance", "lookahead") else 2), name
+  assert (tmp_path / "checkpoints" / "mlp").is_dir() and (tmp_path / "checkpoints" / "mlp_seed1").is_dir()
+  first = TRN.load_classifier(tmp_path / "checkpoints" / "mlp")[1]
+  assert (first.seed, TRN.load_classifier(tmp_path / "checkpoints" / "mlp_seed1")[1].seed) == (0, 1)
   for f in ("metrics.json", "train_metrics.json", "figures/roc_pr.png", "figures/variance_hist.png",
             "figures/gallery.png", "figures/auc_vs_lookahead.png", "figures/auc_vs_distance.png"):
     assert (tmp_path / f).exists(), f
@@ -152,14 +160,14 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   monkeypatch.setattr(TRN, "fit", counting_fit)
   before = json.loads((tmp_path / "train_metrics.json").read_text())
   again = train_classifiers(cfg, tmp_path, log=logs.append)
-  assert fits == [] and sum(m.startswith("kept") for m in logs) == 2
+  assert fits == [] and sum(m.startswith("kept") for m in logs) == 4
   assert again == before
   cfg.train.epochs = 3                      # another config: trained again
   train_classifiers(cfg, tmp_path, log=logs.append)
-  assert fits == ["linear", "mlp"]
+  assert fits == ["linear"] * 2 + ["mlp"] * 2
   cfg.data.n_train = 500                    # other data, same config: trained again
   train_classifiers(cfg, tmp_path, log=logs.append)
-  assert fits == ["linear", "mlp"] * 2
+  assert fits == (["linear"] * 2 + ["mlp"] * 2) * 2
   cfg.models = "linear,vgg"
   with pytest.raises(ValueError, match="config.models: unknown model 'vgg'"):
     train_classifiers(cfg, tmp_path)

@@ -119,3 +119,12 @@ def calibration_metrics(labels, probs, raw_probs=None, n_bins: int = CAL.N_BINS)
     out["ece_raw"] = float(CAL.expected_calibration_error(y, np.asarray(raw_probs, np.float32), n_bins))
   return out
 
+
+
+def overall_auc_ap(labels, scores) -> Dict:
+  """{"auc", "ap"} of ``scores`` (None for both where the labels hold one class)."""
+  y = np.asarray(labels)
+  if len(y) == 0 or y.min() == y.max():
+    return {"auc": None, "ap": None}
+  m = MT.evaluate(y, scores)
+  return {"auc": m["auc"], "ap": m["ap"]}

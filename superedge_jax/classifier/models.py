@@ -13,8 +13,11 @@ Registry ``MODELS``: the paper's CNN and its three ablations, and one stronger m
 - ``rescnn`` (beyond the paper): a small residual CNN over the height and point-count
   channels, with the look-ahead distance fed to its head.
 
-All map ``(x (N, G, G, C), aux (N, A)) -> logits (N,)``; the paper's models read channel 0
-only and ignore ``aux``; ``cnn_counts`` ignores ``aux`` too. The variance baseline is not trained: its score is the variance
+All map ``(x (N, G, G, C), aux (N, A), train) -> logits (N,)`` (``train``: dropout on).
+Under the paper's input encoding (``paper_input=True``, ``InputSpec.encoding="paper"``) the
+paper's models read channel 0 only and ignore ``aux`` (``cnn_counts`` reads every channel);
+under the masked encoding every model reads every channel (heights, the observed-cell mask,
+counts) and the scalar inputs. The variance baseline is not trained: its score is the variance
 of the observed cells' heights (``variance_score``), thresholded for hard decisions.
 """
 from __future__ import annotations
@@ -26,41 +29,61 @@ import jax
 import jax.numpy as jnp
 
 
+def _dropout(h, rate: float, train: bool):
+  return nn.Dropout(rate, deterministic=not train)(h) if rate > 0 else h
+
+
+def _head(h, aux, hidden, paper_input: bool, dropout: float, train: bool):
+  """The dense layers: ``hidden`` ReLU layers (each followed by dropout) and one logit; the
+  scalar inputs ``aux`` join the flattened features unless ``paper_input``."""
+  if aux is not None and not paper_input:
+    h = jnp.concatenate([h, aux], axis=-1)
+  for w in hidden:
+    h = _dropout(nn.relu(nn.Dense(w)(h)), dropout, train)
+  return nn.Dense(1)(h)[:, 0]
+
+
 class PaperCNN(nn.Module):
-  """The paper's CNN: two convolutions and two hidden dense layers over the edge height field."""
+  """The paper's CNN: two convolutions and two hidden dense layers over the edge height field.
+  ``paper_input``: the paper's input, the height channel alone (all channels with
+  ``all_channels``) and no scalar inputs; otherwise every channel and the scalars."""
   conv_features: Sequence[int] = (16, 32)
   hidden: Sequence[int] = (128, 64)
-  all_channels: bool = False  # the paper's: heights (channel 0) only
+  all_channels: bool = False
+  paper_input: bool = True
+  dropout: float = 0.0
 
   @nn.compact
-  def __call__(self, x, aux=None):
-    h = x if self.all_channels else x[..., :1]
+  def __call__(self, x, aux=None, train: bool = False):
+    h = x if (self.all_channels or not self.paper_input) else x[..., :1]
     for f in self.conv_features:
       h = nn.relu(nn.Conv(f, (3, 3), padding="SAME")(h))
       h = nn.max_pool(h, (2, 2), strides=(2, 2))
     h = h.reshape((h.shape[0], -1))
-    for w in self.hidden:
-      h = nn.relu(nn.Dense(w)(h))
-    return nn.Dense(1)(h)[:, 0]
+    return _head(h, aux, self.hidden, self.paper_input, self.dropout, train)
 
 
 class MLP(nn.Module):
   """A multilayer perceptron over the flattened edge height field (an ablation of the paper's CNN)."""
   hidden: Sequence[int] = (128, 64)
+  paper_input: bool = True
+  dropout: float = 0.0
 
   @nn.compact
-  def __call__(self, x, aux=None):
-    h = x[..., 0].reshape((x.shape[0], -1))
-    for w in self.hidden:
-      h = nn.relu(nn.Dense(w)(h))
-    return nn.Dense(1)(h)[:, 0]
+  def __call__(self, x, aux=None, train: bool = False):
+    h = (x[..., 0] if self.paper_input else x).reshape((x.shape[0], -1))
+    return _head(h, aux, self.hidden, self.paper_input, self.dropout, train)
 
 
 class Linear(nn.Module):
   """A logistic regression over the flattened edge height field (an ablation of the paper's CNN)."""
+  paper_input: bool = True
+  dropout: float = 0.0  # no hidden layer: unused
+
   @nn.compact
-  def __call__(self, x, aux=None):
-    return nn.Dense(1)(x[..., 0].reshape((x.shape[0], -1)))[:, 0]
+  def __call__(self, x, aux=None, train: bool = False):
+    h = (x[..., 0] if self.paper_input else x).reshape((x.shape[0], -1))
+    return _head(h, aux, (), self.paper_input, 0.0, train)
 
 
 class ResBlock(nn.Module):
@@ -75,23 +98,23 @@ class ResBlock(nn.Module):
 
 
 class ResCNN(nn.Module):
-  """A residual CNN over heights and point counts that also reads the edge's distance."""
+  """A residual CNN over every input channel that also reads the scalar inputs (both
+  encodings: it is not one of the paper's models)."""
   features: int = 16
   blocks: int = 3
   hidden: int = 64
+  paper_input: bool = True  # unused: it always reads every channel and the scalars
+  dropout: float = 0.0
 
   @nn.compact
-  def __call__(self, x, aux=None):
+  def __call__(self, x, aux=None, train: bool = False):
     h = nn.relu(nn.Conv(self.features, (3, 3), padding="SAME")(x))
     for i in range(self.blocks):
       h = ResBlock(self.features)(h)
       if i < self.blocks - 1:
         h = nn.max_pool(h, (2, 2), strides=(2, 2))
     h = jnp.concatenate([jnp.mean(h, axis=(1, 2)), jnp.max(h, axis=(1, 2))], axis=-1)
-    if aux is not None:
-      h = jnp.concatenate([h, aux], axis=-1)
-    h = nn.relu(nn.Dense(self.hidden)(h))
-    return nn.Dense(1)(h)[:, 0]
+    return _head(h, aux, (self.hidden,), False, self.dropout, train)
 
 
 MODELS = {

@@ -16,7 +16,9 @@ import ml_collections
 import numpy as np
 
 from superedge_jax.data import dataset as DS
+from superedge_jax.classifier import baselines as BL
 from superedge_jax.classifier import evaluation as EV
+from superedge_jax.classifier import intervals as IV
 from superedge_jax.classifier import models as MD
 from superedge_jax.classifier import figures as plots
 from superedge_jax.data import synthetic as SY
@@ -48,6 +50,8 @@ def validate_config(config):
     raise ValueError("config.data.train_path and config.data.test_path are required for source='dataset'")
   models_of(config)
   train_config(config, "cnn")
+  seeds_of(config)
+  baselines_of(config)
   label_of(config)
   target_of(config)
   heights_of(config)
@@ -55,34 +59,69 @@ def validate_config(config):
   return config
 
 
-# the study's training, where it differs from TrainConfig's defaults (a shorter, faster run)
-STUDY_TRAINING = {"epochs": 15, "learning_rate": 2e-3}
+# the study's training, where it differs from TrainConfig's defaults
+STUDY_TRAINING = {"epochs": 30, "learning_rate": 2e-3, "patience": 8}
 # the dataset keys of config.train and their defaults (label_of, target_of, heights_of, val_split_of)
 DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_split": "rollout"}
+# the study's own keys of config.train: training seeds (seed, seed + 1, ...: every model and
+# tree trained once per seed), the baselines scored beside the models, the bootstrap draws
+STUDY_KEYS = {"seeds": 3, "baselines": "variance,lookahead,tree", "bootstrap": 1000}
+# TrainConfig's fields that config.train holds (the model and its kwargs are per model, spec a section)
+TRAIN_FIELDS = tuple(f.name for f in dataclasses.fields(TRN.TrainConfig) if f.name not in ("model", "model_kwargs",
+                                                                                          "spec"))
 
 
 def training_sections() -> ml_collections.ConfigDict:
   """The ``train`` and ``spec`` config sections of the classifier study (the main job's and
   ``experiments/configs/classifier.py``'s, one source): :class:`TrainConfig`'s and
-  :class:`InputSpec`'s fields at their defaults but :data:`STUDY_TRAINING`, and the dataset
-  keys :data:`DATA_KEYS`."""
+  :class:`InputSpec`'s fields at their defaults but :data:`STUDY_TRAINING`, the dataset keys
+  :data:`DATA_KEYS` and the study's :data:`STUDY_KEYS`."""
   d = TRN.TrainConfig()
-  keep = ("epochs", "batch_size", "devices", "learning_rate", "weight_decay", "loss", "pos_weight", "patience",
-          "val_fraction", "seed")
   c = ml_collections.ConfigDict()
-  c.train = ml_collections.ConfigDict({**{k: getattr(d, k) for k in keep}, **STUDY_TRAINING, **DATA_KEYS})
+  c.train = ml_collections.ConfigDict({**{k: getattr(d, k) for k in TRAIN_FIELDS}, **STUDY_TRAINING, **DATA_KEYS,
+                                       **STUDY_KEYS})
   c.spec = ml_collections.ConfigDict(dataclasses.asdict(d.spec))
   return c
 
 
-def train_config(config, model: str) -> TRN.TrainConfig:
-  t = config.train
-  pw = t.pos_weight
-  return TRN.TrainConfig(model=model, loss=t.loss, pos_weight=pw, learning_rate=float(t.learning_rate),
-                        weight_decay=float(t.weight_decay), batch_size=int(t.batch_size), epochs=int(t.epochs),
-                        patience=int(t.patience), val_fraction=float(t.val_fraction), seed=int(t.seed),
-                        devices=int(t.get("devices", 0)),
-                        spec=TRN.InputSpec(**config.spec.to_dict())).validate()
+def train_config(config, model: str, seed_index: int = 0) -> TRN.TrainConfig:
+  """The TrainConfig of ``model`` from ``config.train`` / ``config.spec`` (every field read
+  from its section by name, the section's value cast to the field's default's type), at the
+  ``seed_index``-th training seed."""
+  d = TRN.TrainConfig()
+  kw = {}
+  for k in TRAIN_FIELDS:
+    v = config.train.get(k, getattr(d, k))
+    default = getattr(d, k)
+    kw[k] = v if isinstance(default, str) or k == "pos_weight" else type(default)(v)
+  kw["seed"] = kw["seed"] + int(seed_index)
+  try:
+    spec = TRN.InputSpec(**config.spec.to_dict())
+  except TypeError as e:
+    raise ValueError(f"config.spec: {e}; keys: {[f.name for f in dataclasses.fields(TRN.InputSpec)]}") from None
+  return TRN.TrainConfig(model=model, spec=spec, **kw).validate()
+
+
+def seeds_of(config) -> int:
+  n = int(config.train.get("seeds", STUDY_KEYS["seeds"]))
+  if n < 1:
+    raise ValueError(f"config.train.seeds must be >= 1 (training seeds per model), got {n}")
+  return n
+
+
+def baselines_of(config) -> list:
+  """The baselines of ``config.train.baselines`` (comma-separated, see ``baselines.BASELINES``)."""
+  names = [b.strip() for b in str(config.train.get("baselines", STUDY_KEYS["baselines"])).split(",") if b.strip()]
+  for b in names:
+    if b not in BL.BASELINES:
+      raise ValueError(f"config.train.baselines: unknown baseline {b!r}; known: {BL.BASELINES}")
+  return names
+
+
+def checkpoint_dir(workdir, model: str, seed_index: int = 0) -> Path:
+  """``checkpoints/<model>`` for the first training seed (the one a planner loads), and
+  ``checkpoints/<model>_seed<k>`` for the k-th after it."""
+  return Path(workdir) / "checkpoints" / (model if seed_index == 0 else f"{model}_seed{seed_index}")
 
 
 def load_data(config):
@@ -160,80 +199,149 @@ def _split_groups_and_weights(config):
   return groups, DS.example_weights(config.data.train_path, label_of(config))
 
 
+def _data_key(train) -> dict:
+  """The training data's fingerprint: a model trained on the same data with the same config is
+  kept on a re-run (an interrupted study resumes with the next model)."""
+  return {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
+          "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
+
+
 def train_classifiers(config, workdir, log=print) -> dict:
+  """Trains every model of ``config.models`` at each of ``config.train.seeds`` seeds into
+  :func:`checkpoint_dir`; writes ``train_metrics.json`` (per model: the first seed's record,
+  with ``seeds`` holding every seed's)."""
   validate_config(config)
   workdir = Path(workdir)
   train, _ = load_data(config)
   grid = int(train.heights.shape[-1])
   out = {}
-  # the training data's fingerprint: a model trained on the same data with the same config is
-  # kept on a re-run (an interrupted study resumes with the next model)
-  data_key = {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
-              "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
+  data_key = _data_key(train)
   groups, weights = _split_groups_and_weights(config)
   for name in models_of(config):
-    cfg = train_config(config, name)
-    done = workdir / "checkpoints" / f"{name}.trained.json"
-    key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config), "target": target_of(config),
-           "heights": heights_of(config), "val_split": val_split_of(config)}
-    if done.exists() and (workdir / "checkpoints" / name).exists():
-      prev = json.loads(done.read_text())
-      if json.loads(json.dumps(key, default=str)) == prev["key"]:
-        out[name] = prev["result"]
-        log(f"kept    {name:9s} (trained before on the same data and config: {done})")
-        continue
-    res = TRN.fit(cfg, train, log=None, groups=groups, weights=weights)
-    extra = {"grid": grid}
-    if res.calibration is not None:
-      extra["calibration"] = res.calibration
-    if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
-      y = np.asarray(train.cost, np.float64)
-      extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
-                                                               for q in (10, 50, 90)})
-    TRN.save_classifier(workdir / "checkpoints" / name, res.params, cfg, extra)
-    out[name] = {"best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
-                 "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history,
-                 "calibration": res.calibration}
-    tmp = done.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"key": key, "result": out[name]}, default=str))
-    tmp.replace(done)
-    log(f"trained {name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
-        f"val_loss={res.history[res.best_epoch]['val_loss']:.4f} throughput={res.examples_per_s:,.0f} ex/s")
+    records = []
+    for k in range(seeds_of(config)):
+      cfg = train_config(config, name, k)
+      ckpt = checkpoint_dir(workdir, name, k)
+      done = ckpt.parent / f"{ckpt.name}.trained.json"
+      key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config),
+             "target": target_of(config), "heights": heights_of(config), "val_split": val_split_of(config)}
+      if done.exists() and ckpt.exists():
+        prev = json.loads(done.read_text())
+        if json.loads(json.dumps(key, default=str)) == prev["key"]:
+          records.append(prev["result"])
+          log(f"kept    {ckpt.name:9s} (trained before on the same data and config: {done})")
+          continue
+      res = TRN.fit(cfg, train, log=None, groups=groups, weights=weights)
+      extra = {}
+      if res.calibration is not None:
+        extra["calibration"] = res.calibration
+      if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
+        y = np.asarray(train.cost, np.float64)
+        extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
+                                                                 for q in (10, 50, 90)})
+      TRN.save_classifier(ckpt, res.params, cfg, grid, extra)
+      rec = {"seed": cfg.seed, "best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
+             "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history,
+             "calibration": res.calibration, "val_auc": res.val_auc}
+      records.append(rec)
+      tmp = done.with_suffix(".tmp")
+      tmp.write_text(json.dumps({"key": key, "result": rec}, default=str))
+      tmp.replace(done)
+      val = f" val_auc={res.val_auc:.3f}" if res.val_auc is not None else ""
+      log(f"trained {ckpt.name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
+          f"val_loss={res.history[res.best_epoch]['val_loss']:.4f}{val} throughput={res.examples_per_s:,.0f} ex/s")
+    out[name] = {**records[0], "seeds": records,
+                 "val_auc_seeds": IV.seed_summary([r.get("val_auc") for r in records])}
   DS.write_json(workdir / "train_metrics.json", out)
   return out
 
 
+def _test_groups(config, n: int) -> np.ndarray:
+  """The test edges' bootstrap groups: their rollouts (a dataset), else each edge its own."""
+  if config.data.source == "dataset":
+    try:
+      return DS.load_field(config.data.test_path, "rollout")
+    except ValueError:
+      pass
+  return np.arange(n)
+
+
+def _score_models(config, workdir, train, test, groups) -> tuple:
+  """(scores, results) of every trained model: the first seed's scores and grouped metrics,
+  with the bootstrap interval and the spread over seeds."""
+  scores, results = {}, {}
+  n_boot = int(config.train.get("bootstrap", STUDY_KEYS["bootstrap"]))
+  for name in models_of(config):
+    per_seed = []
+    for k in range(seeds_of(config)):
+      predict, cfg, params = TRN.load_classifier(checkpoint_dir(workdir, name, k))
+      s = np.asarray(predict(jax.tree.map(np.asarray, test)))
+      if k == 0:
+        thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
+        scores[name] = s
+        results[name] = EV.grouped_metrics(test, s, thr)
+        if cfg.loss == "bce":  # the probabilities as the planner reads them, and before calibration
+          raw = np.asarray(jax.nn.sigmoid(jax.jit(TRN.classifier_outputs, static_argnums=0)(cfg, params, test)))
+          results[name]["calibration"] = EV.calibration_metrics(test.label, s, raw)
+        if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
+          results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
+      per_seed.append(EV.overall_auc_ap(test.label, s))
+    results[name]["intervals"] = IV.grouped_bootstrap(test.label, scores[name], groups, n_boot)
+    results[name]["seeds"] = {m: IV.seed_summary([p[m] for p in per_seed]) for m in ("auc", "ap")}
+  return scores, results
+
+
+def _score_baselines(config, train, test, groups) -> tuple:
+  """(scores, results) of every baseline of ``config.train.baselines``; the trees at every
+  training seed."""
+  scores, results = {}, {}
+  n_boot = int(config.train.get("bootstrap", STUDY_KEYS["bootstrap"]))
+  weights = _split_groups_and_weights(config)[1]
+  for name in baselines_of(config):
+    seeds = range(seeds_of(config)) if name.startswith("tree") else range(1)
+    base = int(config.train.seed)
+    per_seed = [BL.baseline_scores(name, train, test, seed=base + k, weights=weights) for k in seeds]
+    s = per_seed[0]
+    if name == "variance":
+      thr = EV.variance_baseline(train, test)["threshold"]
+    elif name == "lookahead":
+      thr = EV.fit_threshold(train.label, BL.lookahead_prior(train.lookahead, train.label, train.lookahead))
+    else:
+      thr = 0.5  # class-balanced trees: 0.5 is the balanced decision
+    scores[name] = s
+    results[name] = EV.grouped_metrics(test, s, thr)
+    results[name]["intervals"] = IV.grouped_bootstrap(test.label, s, groups, n_boot)
+    results[name]["seeds"] = {m: IV.seed_summary([EV.overall_auc_ap(test.label, p)[m] for p in per_seed])
+                              for m in ("auc", "ap")}
+  return scores, results
+
+
 def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
-  """Scores the models of ``config`` trained under ``workdir/checkpoints`` (and the height-
-  variance baseline) on its test data; writes ``metrics.json`` and figures to ``out``
-  (default: ``workdir``)."""
+  """Scores the models of ``config`` trained under ``workdir/checkpoints`` and the baselines
+  of ``config.train.baselines`` on its test data, each with its 95% bootstrap interval by test
+  rollout and its mean and spread over the training seeds; writes ``metrics.json`` and
+  figures to ``out`` (default: ``workdir``)."""
   validate_config(config)
   workdir = Path(workdir)
   out = workdir if out is None else Path(out)
   out.mkdir(parents=True, exist_ok=True)
   train, test = load_data(config)
-  scores, results = {}, {}
-  calibrated = {}
-  for name in models_of(config):
-    predict, cfg, _ = TRN.load_classifier(workdir / "checkpoints" / name)
-    s = np.asarray(predict(jax.tree.map(np.asarray, test)))
-    thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
-    scores[name] = s
-    results[name] = EV.grouped_metrics(test, s, thr)
-    if cfg.loss == "bce":  # the probabilities as the planner reads them, and before calibration
-      raw = np.asarray(TRN.load_classifier(workdir / "checkpoints" / name, calibrated=False)[0](test))
-      results[name]["calibration"] = EV.calibration_metrics(test.label, s, raw)
-      calibrated[name] = s
-    if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
-      results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
-  var = EV.variance_baseline(train, test)
-  scores["variance"] = var["scores"]
-  results["variance"] = EV.grouped_metrics(test, var["scores"], var["threshold"])
+  groups = _test_groups(config, len(test.label))
+  scores, results = _score_models(config, workdir, train, test, groups)
+  calibrated = {k: scores[k] for k, v in results.items() if "calibration" in v}
+  b_scores, b_results = _score_baselines(config, train, test, groups)
+  scores.update(b_scores)
+  results.update(b_results)
   y = np.asarray(test.label)
-  summary = {"n_test": int(len(y)), "positive_fraction": float(y.mean()),
-             "naive_auc": 0.5, "naive_ap": float(y.mean()),
+  summary = {"n_test": int(len(y)), "positive_fraction": float(y.mean()), "test_rollouts": int(len(np.unique(groups))),
+             "naive_auc": 0.5, "naive_ap": float(y.mean()), "seeds": seeds_of(config),
+             "learned": models_of(config), "baselines": baselines_of(config),
              "models": {k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
                         for k, v in results.items()}}
+  for k, v in results.items():
+    iv = v["intervals"]
+    summary["models"][k].update(auc_ci=iv["auc_ci"], ap_ci=iv["ap_ci"], auc_seeds=v["seeds"]["auc"],
+                                ap_seeds=v["seeds"]["ap"])
   summary["by_distance"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_distance"].items()}
                             for k, v in results.items()}
   summary["by_lookahead"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_lookahead"].items()}
@@ -244,15 +352,27 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
     if "calibration" in v:
       summary["models"][k].update(ece=v["calibration"]["ece"], ece_raw=v["calibration"]["ece_raw"])
   DS.write_json(out / "metrics.json", {"summary": summary, "details": results})
-  figs = out / "figures"
+  _figures(out / "figures", test, y, scores, results, calibrated)
+  for k, v in summary["models"].items():
+    lo, hi = v["auc_ci"]
+    sd = v["auc_seeds"]
+    spread = f", {sd['mean']:.3f} +- {sd['std']:.3f} over {sd['seeds']} seeds" if sd["seeds"] > 1 else ""
+    log(f"{k:14s} AUC {v['auc']:.3f} [{_f(lo)}, {_f(hi)}]{spread}  AP {v['ap']:.3f}  "
+        f"(naive AUC 0.500, AP {summary['naive_ap']:.3f})")
+  return summary
+
+
+def _f(x):
+  return "-" if x is None else f"{x:.3f}"
+
+
+def _figures(figs, test, y, scores, results, calibrated):
   figs.mkdir(parents=True, exist_ok=True)
   plots.roc_pr_figure(y, scores, figs / "roc_pr.png")
-  plots.variance_histogram(y, var["scores"], figs / "variance_hist.png")
+  if "variance" in scores:
+    plots.variance_histogram(y, scores["variance"], figs / "variance_hist.png")
   plots.gallery(test, figs / "gallery.png")
   plots.auc_vs_lookahead(results, figs / "auc_vs_lookahead.png")
   plots.auc_vs_distance(results, figs / "auc_vs_distance.png")
   if calibrated:
     plots.reliability_figure(y, calibrated, figs / "reliability.png")
-  for k, v in summary["models"].items():
-    log(f"{k:9s} AUC {v['auc']:.3f}  AP {v['ap']:.3f}  (naive AUC 0.500, AP {summary['naive_ap']:.3f})")
-  return summary

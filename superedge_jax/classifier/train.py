@@ -18,44 +18,117 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from flax.training import train_state
 
 from superedge_jax.classifier import calibration as CAL
+from superedge_jax.classifier import metrics as MT
 from superedge_jax.classifier import models as MD
 from superedge_jax.data.batch import EdgeBatch
 
 LOSSES = ("bce", "mse")
+# "masked": heights relative to the observed cells' median (a ground reference of the patch),
+# unseen cells at that median (0), an observed-cell mask channel, and scalar inputs (distance,
+# observed share, the median's height relative to the base); "paper": the paper's input,
+# heights relative to the robot's base with unseen cells at the dataset's fill value and no
+# mask (unseen cells look like ground at the base's height)
+ENCODINGS = ("masked", "paper")
+# "mirror": a random half of every minibatch mirrored across the edge axis (the region's
+# rows; the symmetry of edge-aligned patches, ``edges.frame='edge'``); "dihedral": one of the
+# square's 8 symmetries each (for world-aligned patches, whose heading the input lacks)
+AUGMENTS = ("none", "mirror", "dihedral")
+SCHEDULES = ("constant", "cosine")
 
 
 @dataclasses.dataclass(frozen=True)
 class InputSpec:
   """How an EdgeBatch becomes network input; saved with the checkpoint (same at test time)."""
+  encoding: str = "masked"
   height_scale: float = 0.3     # heights are divided by this (m)
-  use_counts: bool = True       # second channel: log(1 + count) / log(1 + count_scale)
+  use_counts: bool = True       # one more channel: log(1 + count) / log(1 + count_scale)
   count_scale: float = 8.0
   distance_scale: float = 5.0   # aux input: distance / distance_scale
   cost_scale: float = 10000.0   # regression targets: cost / cost_scale
 
+  def validate(self):
+    if self.encoding not in ENCODINGS:
+      raise ValueError(f"spec.encoding must be one of {ENCODINGS}, got {self.encoding!r}")
+    for name in ("height_scale", "count_scale", "distance_scale", "cost_scale"):
+      if not float(getattr(self, name)) > 0:
+        raise ValueError(f"spec.{name} must be > 0, got {getattr(self, name)!r}")
+    return self
+
+
+def input_dims(spec: InputSpec):
+  """(channels, scalar inputs) of :func:`make_inputs` under ``spec``."""
+  if spec.encoding == "paper":
+    return 1 + int(spec.use_counts), 1
+  return 2 + int(spec.use_counts), 3
+
+
+def masked_reference(heights, counts):
+  """(N,) the median of each example's observed cells (``counts`` > 0) and (N,) their share
+  of the cells; 0 and 0 where none is observed."""
+  h = jnp.asarray(heights, jnp.float32)
+  seen = jnp.asarray(counts) > 0
+  flat = lambda a: a.reshape(a.shape[:-2] + (-1,))  # noqa: E731
+  med = jnp.nanmedian(jnp.where(flat(seen), flat(h), jnp.nan), axis=-1)
+  share = jnp.mean(flat(seen), axis=-1, dtype=jnp.float32)
+  return jnp.where(share > 0, med, 0.0), share
+
 
 def make_inputs(batch, spec: InputSpec):
+  """(x (N, G, G, C), aux (N, A)) of an EdgeBatch under ``spec.encoding`` (see ENCODINGS):
+  "masked" gives channels (heights - median) / height_scale with unseen cells 0, the
+  observed mask, [log-counts] and scalars (distance, observed share, median / height_scale);
+  "paper" gives heights / height_scale, [log-counts] and the distance."""
   # jnp, not NumPy: a dataset loaded from disk holds NumPy (and float16) arrays, which the
   # jitted training steps could not index with traced batch indices
-  x = jnp.asarray(batch.heights, jnp.float32)[..., None] / spec.height_scale
-  if spec.use_counts:
-    c = jnp.log1p(jnp.asarray(batch.counts, jnp.float32)) / jnp.log1p(spec.count_scale)
-    x = jnp.concatenate([x, c[..., None]], axis=-1)
-  aux = (jnp.asarray(batch.distance, jnp.float32) / spec.distance_scale)[:, None]
-  return x.astype(jnp.float32), aux.astype(jnp.float32)
+  h = jnp.asarray(batch.heights, jnp.float32)
+  c = jnp.asarray(batch.counts, jnp.float32)
+  d = jnp.asarray(batch.distance, jnp.float32) / spec.distance_scale
+  logc = [jnp.log1p(c) / jnp.log1p(spec.count_scale)] if spec.use_counts else []
+  if spec.encoding == "paper":
+    x = jnp.stack([h / spec.height_scale] + logc, axis=-1)
+    return x, d[:, None]
+  seen = c > 0
+  ref, share = masked_reference(h, c)
+  rel = jnp.where(seen, h - ref[:, None, None], 0.0) / spec.height_scale
+  x = jnp.stack([rel, seen.astype(jnp.float32)] + logc, axis=-1)
+  return x, jnp.stack([d, share, ref / spec.height_scale], axis=-1)
+
+
+def mirror(x):
+  """Mirrors network inputs (N, G, G, C) across the edge axis: the region's rows (y -> -y)."""
+  return x[:, ::-1]
+
+
+def augment_inputs(key, x, kind: str):
+  """A random symmetry of each example (see AUGMENTS); "none" returns ``x``."""
+  if kind == "none":
+    return x
+  n = x.shape[0]
+  if kind == "mirror":
+    flip = jax.random.bernoulli(key, 0.5, (n,))
+    return jnp.where(flip[:, None, None, None], mirror(x), x)
+  variants = jnp.stack([jnp.rot90(v, k, axes=(1, 2)) for v in (x, mirror(x)) for k in range(4)])
+  pick = jax.random.randint(key, (n,), 0, 8)
+  return variants[pick, jnp.arange(n)]
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-  """Classifier training: model, loss, class weighting, optimiser, epochs and early stopping."""
+  """Classifier training: model, loss, class weighting, optimiser, schedule, regularisation,
+  augmentation, epochs and early stopping."""
   model: str = "cnn"
   model_kwargs: tuple = ()
   loss: str = "bce"
   pos_weight: Any = "balanced"  # "none", "balanced" or a float
   learning_rate: float = 1e-3
   weight_decay: float = 1e-4
+  schedule: str = "cosine"      # learning rate: constant, or cosine decay over the epochs
+  dropout: float = 0.0          # after each hidden dense layer
+  label_smoothing: float = 0.0  # bce targets y (1 - s) + s / 2
+  augment: str = "none"         # see AUGMENTS
   batch_size: int = 128
   epochs: int = 30
   patience: int = 5
@@ -71,7 +144,7 @@ class TrainConfig:
       raise ValueError(f"train.loss must be one of {LOSSES}, got {self.loss!r}")
     if not (self.pos_weight in ("none", "balanced") or (isinstance(self.pos_weight, (int, float)) and self.pos_weight > 0)):
       raise ValueError(f"train.pos_weight must be 'none', 'balanced' or > 0, got {self.pos_weight!r}")
-    for name in ("batch_size", "epochs"):
+    for name in ("batch_size", "epochs", "patience"):
       if int(getattr(self, name)) < 1:
         raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
     if not 0 < self.val_fraction < 1:
@@ -80,14 +153,20 @@ class TrainConfig:
       raise ValueError(f"train.learning_rate must be > 0, got {self.learning_rate}")
     if int(self.devices) < 0:
       raise ValueError(f"train.devices must be >= 0 (0: all local devices), got {self.devices}")
+    for name, allowed in (("schedule", SCHEDULES), ("augment", AUGMENTS)):
+      if getattr(self, name) not in allowed:
+        raise ValueError(f"train.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+    if not (0 <= self.dropout < 1 and 0 <= self.label_smoothing < 1):
+      raise ValueError(f"train.dropout and train.label_smoothing must be in [0, 1), got {self.dropout}, "
+                       f"{self.label_smoothing}")
+    self.spec.validate()
     return self
 
 
-class TrainState(NamedTuple):
-  """Parameters, optimiser state and step count during training."""
-  params: Any
-  opt_state: Any
-  step: jax.Array
+def build_model(cfg: TrainConfig):
+  """The Flax module of ``cfg``: its model, kwargs, dropout and input encoding."""
+  return MD.make_model(cfg.model, paper_input=cfg.spec.encoding == "paper", dropout=float(cfg.dropout),
+                       **dict(cfg.model_kwargs))
 
 
 class TrainResult(NamedTuple):
@@ -100,6 +179,7 @@ class TrainResult(NamedTuple):
   train_time_s: float
   num_params: int
   calibration: Optional[dict] = None
+  val_auc: Optional[float] = None  # the best epoch's ROC AUC on the validation split (bce, both classes there)
 
 
 def split(key, n: int, val_fraction: float):
@@ -132,23 +212,41 @@ def _targets(batch, cfg: TrainConfig):
   return jnp.asarray(y, jnp.float32)
 
 
-def _example_weights(y, cfg: TrainConfig, pos_w: float):
-  if cfg.loss != "bce":
-    return jnp.ones_like(y)
-  return jnp.where(y > 0.5, pos_w, 1.0)
+def class_weight(labels, weights, pos_weight) -> float:
+  """The positives' loss weight: for "balanced" the (weighted) negatives over the (weighted)
+  positives, 1 for "none", else the number given."""
+  y, w = np.asarray(labels), np.asarray(weights, np.float64)
+  if pos_weight == "balanced":
+    return float(w[y < 0.5].sum()) / max(float(w[y > 0.5].sum()), 1e-12)
+  return 1.0 if pos_weight == "none" else float(pos_weight)
 
 
-def loss_value(model, params, x, aux, y, w, loss: str):
-  out = model.apply({"params": params}, x, aux)
+def example_weights(y, cfg: TrainConfig, pos_w: float, weights=None):
+  """Per-example loss weights: the class weight on positives (bce), times ``weights``."""
+  w = jnp.where(y > 0.5, pos_w, 1.0) if cfg.loss == "bce" else jnp.ones_like(y)
+  return w if weights is None else w * jnp.asarray(weights, jnp.float32)
+
+
+def loss_value(apply_fn, params, x, aux, y, w, loss: str, smoothing: float = 0.0, rng=None):
+  """The weighted mean loss of a model's ``apply``; with ``rng`` the model runs in training
+  mode (dropout on)."""
+  if rng is None:
+    out = apply_fn({"params": params}, x, aux)
+  else:
+    out = apply_fn({"params": params}, x, aux, train=True, rngs={"dropout": rng})
   if loss == "bce":
-    per = optax.sigmoid_binary_cross_entropy(out, y)
+    per = optax.sigmoid_binary_cross_entropy(out, y * (1.0 - smoothing) + 0.5 * smoothing)
   else:
     per = (out - y) ** 2
   return jnp.sum(per * w) / jnp.maximum(jnp.sum(w), 1e-12)
 
 
-def make_optimizer(cfg: TrainConfig):
-  return optax.adamw(cfg.learning_rate, weight_decay=cfg.weight_decay)
+def make_optimizer(cfg: TrainConfig, steps_per_epoch: int = 1):
+  """AdamW at ``cfg.learning_rate``, constant or decayed along a cosine over every step."""
+  lr = cfg.learning_rate
+  if cfg.schedule == "cosine":
+    lr = optax.cosine_decay_schedule(cfg.learning_rate, max(1, int(cfg.epochs) * int(steps_per_epoch)))
+  return optax.adamw(lr, weight_decay=cfg.weight_decay)
 
 
 def batch_sharding(batch_size: int, devices: int = 0):
@@ -184,19 +282,32 @@ def shard_rows(shard, *arrays):
   return tuple(out)
 
 
-def train_epoch(model, tx, loss: str, batch_size: int, state: TrainState, x, aux, y, w, perm, shard=None):
+class Arrays(NamedTuple):
+  """Network inputs, targets and loss weights of a set of examples."""
+  x: jax.Array
+  aux: jax.Array
+  y: jax.Array
+  w: jax.Array
+
+
+def train_epoch(state: train_state.TrainState, data: Arrays, perm, key, cfg: TrainConfig, shard=None):
   """One pass over the (permuted) data as a ``lax.scan`` of jitted steps; drops the remainder.
-  ``shard``: a :func:`batch_sharding` to split each minibatch over devices."""
-  nb = perm.shape[0] // batch_size
-  idx = perm[: nb * batch_size].reshape(nb, batch_size)
+  ``key``: the epoch's augmentation and dropout randomness; ``shard``: a :func:`batch_sharding`
+  to split each minibatch over devices."""
+  bs = int(cfg.batch_size)
+  nb = perm.shape[0] // bs
+  idx = perm[: nb * bs].reshape(nb, bs)
 
   def step(st, ib):
-    xb, ab, yb, wb = x[ib], aux[ib], y[ib], w[ib]
+    b = Arrays(*(a[ib] for a in data))
     if shard is not None:
-      xb, ab, yb, wb = (jax.lax.with_sharding_constraint(a, shard) for a in (xb, ab, yb, wb))
-    l, g = jax.value_and_grad(loss_value, argnums=1)(model, st.params, xb, ab, yb, wb, loss)
-    upd, opt = tx.update(g, st.opt_state, st.params)
-    return TrainState(optax.apply_updates(st.params, upd), opt, st.step + 1), l
+      b = Arrays(*(jax.lax.with_sharding_constraint(a, shard) for a in b))
+    k_aug, k_drop = jax.random.split(jax.random.fold_in(key, st.step))
+    xb = augment_inputs(k_aug, b.x, cfg.augment)
+    rng = k_drop if cfg.dropout > 0 else None
+    l, g = jax.value_and_grad(loss_value, argnums=1)(st.apply_fn, st.params, xb, b.aux, b.y, b.w, cfg.loss,
+                                                     cfg.label_smoothing, rng)
+    return st.apply_gradients(grads=g), l
 
   state, losses = jax.lax.scan(step, state, idx)
   return state, jnp.mean(losses)
@@ -215,54 +326,42 @@ def predict_outputs(model, params, x, aux, batch_size: int = 4096):
   return out[:n]
 
 
-def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) -> TrainResult:
-  """Trains ``cfg.model`` on ``data`` with a validation split and early stopping; with
-  ``groups`` (one id per example, e.g. its rollout) the split keeps each group whole;
-  ``weights`` (one per example) multiply the loss terms (after the class balancing)."""
-  cfg.validate()
-  n = int(data.label.shape[0])
-  k_split, k_init, k_shuffle = jax.random.split(jax.random.key(cfg.seed), 3)
-  tr, va = split(k_split, n, cfg.val_fraction) if groups is None else split_groups(k_split, groups, cfg.val_fraction)
-  if len(tr) < cfg.batch_size:
-    raise ValueError(f"train.batch_size={cfg.batch_size} exceeds the {len(tr)} training examples")
-  model = MD.make_model(cfg.model, **dict(cfg.model_kwargs))
-  x, aux = make_inputs(data, cfg.spec)
-  y = _targets(data, cfg)
-  ytr = np.asarray(data.label)[tr]
-  wtr = np.ones(len(tr)) if weights is None else np.asarray(weights, np.float64)[tr]
-  if cfg.pos_weight == "balanced":  # the (weighted) negatives over the (weighted) positives
-    pos_w = float(wtr[ytr < 0.5].sum()) / max(float(wtr[ytr > 0.5].sum()), 1e-12)
-  elif cfg.pos_weight == "none":
-    pos_w = 1.0
-  else:
-    pos_w = float(cfg.pos_weight)
-  w = _example_weights(y, cfg, pos_w)
-  if weights is not None:
-    w = w * jnp.asarray(weights, jnp.float32)
-  tx = make_optimizer(cfg)
-  params = model.init(k_init, x[:1], aux[:1])["params"]
-  state = TrainState(params, tx.init(params), jnp.int32(0))
-  shard = batch_sharding(cfg.batch_size, cfg.devices)
-  # the data are arguments (not constants baked into the executables); on N devices the
-  # training rows are split over them (the validation rows stay whole on one device)
-  train_arrays = shard_rows(shard, x[tr], aux[tr], y[tr], w[tr])
-  val_arrays = (x[va], aux[va], y[va], w[va])
-  epoch_jit = jax.jit(lambda st, p, d: train_epoch(model, tx, cfg.loss, cfg.batch_size, st, *d, p, shard))
-  val_jit = jax.jit(lambda p, d: loss_value(model, p, *d, cfg.loss))
-  epoch_fn = lambda st, p: epoch_jit(st, p, train_arrays)  # noqa: E731
-  val_fn = lambda p: val_jit(p, val_arrays)  # noqa: E731
-  best, best_params, best_epoch, bad, history = np.inf, params, 0, 0, []
+def create_state(cfg: TrainConfig, model, x, aux, key, steps_per_epoch: int) -> train_state.TrainState:
+  """Flax's TrainState of ``model``, initialised from ``key`` on one example."""
+  params = model.init(key, x[:1], aux[:1])["params"]
+  return train_state.TrainState.create(apply_fn=model.apply, params=params,
+                                       tx=make_optimizer(cfg, steps_per_epoch))
+
+
+class Trained(NamedTuple):
+  """What :func:`train_loop` found: the best parameters, the history and the timing."""
+  params: Any
+  history: list
+  best_epoch: int
+  examples_per_s: float
+  train_time_s: float
+
+
+def train_loop(cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=None, log=None) -> Trained:
+  """Epochs until ``cfg.epochs`` or ``cfg.patience`` epochs without a lower validation loss;
+  keeps the parameters of the best one."""
+  n = int(train.y.shape[0])
+  train = Arrays(*shard_rows(shard, *train))
+  # the data are arguments (not constants baked into the executables)
+  epoch_fn = jax.jit(lambda st, p, k, d: train_epoch(st, d, p, k, cfg, shard))
+  val_fn = jax.jit(lambda p, d: loss_value(state.apply_fn, p, *d, cfg.loss))
+  k_shuffle, k_epoch = jax.random.split(key)
+  best, best_params, best_epoch, bad, history = np.inf, state.params, 0, 0, []
   t_train, seen = 0.0, 0
   for epoch in range(cfg.epochs):
-    perm = jax.random.permutation(jax.random.fold_in(k_shuffle, epoch), len(tr))
+    perm = jax.random.permutation(jax.random.fold_in(k_shuffle, epoch), n)
     t0 = time.perf_counter()
-    state, tl = epoch_fn(state, perm)
+    state, tl = epoch_fn(state, perm, jax.random.fold_in(k_epoch, epoch), train)
     tl = float(tl)
-    dt = time.perf_counter() - t0
     if epoch > 0:  # epoch 0 includes compilation
-      t_train += dt
-      seen += (len(tr) // cfg.batch_size) * cfg.batch_size
-    vl = float(val_fn(state.params))
+      t_train += time.perf_counter() - t0
+      seen += (n // cfg.batch_size) * cfg.batch_size
+    vl = float(val_fn(state.params, val))
     history.append({"epoch": epoch, "train_loss": tl, "val_loss": vl})
     if log:
       log(f"[{cfg.model}] epoch {epoch:3d} train {tl:.4f} val {vl:.4f}")
@@ -273,11 +372,38 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) 
       if bad >= cfg.patience:
         break
   rate = seen / t_train if t_train > 0 else float("nan")
-  calib = None
+  return Trained(best_params, history, best_epoch, rate, t_train)
+
+
+def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) -> TrainResult:
+  """Trains ``cfg.model`` on ``data`` with a validation split and early stopping; with
+  ``groups`` (one id per example, e.g. its rollout) the split keeps each group whole;
+  ``weights`` (one per example) multiply the loss terms (after the class balancing). A
+  classifier's calibration is fitted on the validation split (``calibration.choose``)."""
+  cfg.validate()
+  n = int(data.label.shape[0])
+  k_split, k_init, k_train = jax.random.split(jax.random.key(cfg.seed), 3)
+  tr, va = split(k_split, n, cfg.val_fraction) if groups is None else split_groups(k_split, groups, cfg.val_fraction)
+  if len(tr) < cfg.batch_size:
+    raise ValueError(f"train.batch_size={cfg.batch_size} exceeds the {len(tr)} training examples")
+  model = build_model(cfg)
+  x, aux = make_inputs(data, cfg.spec)
+  y = _targets(data, cfg)
+  wtr = np.ones(len(tr)) if weights is None else np.asarray(weights, np.float64)[tr]
+  w = example_weights(y, cfg, class_weight(np.asarray(data.label)[tr], wtr, cfg.pos_weight), weights)
+  state = create_state(cfg, model, x, aux, k_init, len(tr) // cfg.batch_size)
+  shard = batch_sharding(cfg.batch_size, cfg.devices)
+  # on N devices the training rows are split over them (the validation rows stay whole on one)
+  val = Arrays(x[va], aux[va], y[va], w[va])
+  res = train_loop(cfg, state, Arrays(x[tr], aux[tr], y[tr], w[tr]), val, k_train, shard, log)
+  calib, val_auc = None, None
   if cfg.loss == "bce":  # Platt scaling of the best model's logits, fitted on the validation split
-    val_logits = predict_outputs(model, best_params, x[va], aux[va])
-    calib = CAL.choose(val_logits, np.asarray(data.label)[va])
-  return TrainResult(best_params, history, best_epoch, rate, t_train, MD.param_count(best_params), calib)
+    logits, yva = predict_outputs(model, res.params, val.x, val.aux), np.asarray(data.label)[va]
+    calib = CAL.choose(logits, yva)
+    if 0 < yva.sum() < len(yva):
+      val_auc = float(MT.roc_auc(yva, logits))
+  return TrainResult(res.params, res.history, res.best_epoch, res.examples_per_s, res.train_time_s,
+                     MD.param_count(res.params), calib, val_auc)
 
 
 # ---------------------------------------------------------------------------------------
@@ -292,25 +418,54 @@ def _config_dict(cfg: TrainConfig) -> dict:
   return d
 
 
-def save_classifier(path, params, cfg: TrainConfig, extra: Optional[Dict] = None) -> Path:
+def save_classifier(path, params, cfg: TrainConfig, grid: int, extra: Optional[Dict] = None) -> Path:
+  """Writes ``params`` (orbax) and ``classifier.json``: the config, with the input the
+  parameters were trained on (``config.input``: grid, channels, scalar inputs, encoding), and
+  ``extra`` (e.g. the calibration)."""
   import orbax.checkpoint as ocp
   path = Path(path).absolute()
   path.mkdir(parents=True, exist_ok=True)
   ckpt = path / "params"
   with ocp.StandardCheckpointer() as c:
     c.save(ckpt, params, force=True)
-  meta = {"config": _config_dict(cfg), "extra": extra or {}}
+  ch, na = input_dims(cfg.spec)
+  conf = {**_config_dict(cfg), "input": {"grid": int(grid), "channels": ch, "aux": na, "encoding": cfg.spec.encoding}}
+  meta = {"config": conf, "extra": extra or {}}
   tmp = path / (CONFIG_FILE + ".tmp")
   tmp.write_text(json.dumps(meta, indent=2))
   tmp.replace(path / CONFIG_FILE)
   return path
 
 
+INPUT_KEYS = ("grid", "channels", "aux", "encoding")
+
+
 def config_from_dict(d: dict) -> TrainConfig:
   d = dict(d)
+  d.pop("input", None)
   d["spec"] = InputSpec(**d["spec"])
   d["model_kwargs"] = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in d["model_kwargs"].items()))
   return TrainConfig(**d).validate()
+
+
+def _checkpoint_input(meta: dict, meta_file) -> dict:
+  """The ``config.input`` of a checkpoint's config; one without it (or without one of its
+  keys, or with an encoding its spec does not match) is refused by name."""
+  inp = meta.get("config", {}).get("input")
+  missing = [k for k in INPUT_KEYS if not isinstance(inp, dict) or k not in inp]
+  if missing or "encoding" not in meta["config"].get("spec", {}):
+    raise ValueError(f"classifier config {meta_file} lacks config.input {missing or ''} / config.spec.encoding: "
+                     f"it was saved without the input it was trained on; train it again")
+  if inp["encoding"] != meta["config"]["spec"]["encoding"]:
+    raise ValueError(f"classifier config {meta_file}: config.input.encoding {inp['encoding']!r} differs from "
+                     f"config.spec.encoding {meta['config']['spec']['encoding']!r}")
+  return inp
+
+
+def classifier_outputs(cfg: TrainConfig, params, batch):
+  """The raw outputs (logits, or scaled costs) of a trained model on an EdgeBatch (jittable)."""
+  x, aux = make_inputs(batch, cfg.spec)
+  return build_model(cfg).apply({"params": params}, x, aux)
 
 
 def load_classifier(path, calibrated: bool = True):
@@ -325,13 +480,15 @@ def load_classifier(path, calibrated: bool = True):
     raise FileNotFoundError(f"classifier config {meta_file} is missing (is {path} a classifier checkpoint?)")
   try:
     meta = json.loads(meta_file.read_text())
+    inp = _checkpoint_input(meta, meta_file)
     cfg = config_from_dict(meta["config"])
-  except (json.JSONDecodeError, KeyError, TypeError) as e:
+  except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as e:
     raise ValueError(f"classifier config {meta_file} is corrupt: {e}") from e
-  model = MD.make_model(cfg.model, **dict(cfg.model_kwargs))
-  g = int(meta.get("extra", {}).get("grid", 16))
-  ch = 2 if cfg.spec.use_counts else 1
-  target = model.init(jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, 1)))["params"]
+  g, ch, na = int(inp["grid"]), int(inp["channels"]), int(inp["aux"])
+  if (ch, na) != input_dims(cfg.spec):
+    raise ValueError(f"classifier config {meta_file}: config.input has {ch} channels / {na} scalars, its spec "
+                     f"gives {input_dims(cfg.spec)}")
+  target = build_model(cfg).init(jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, na)))["params"]
   target = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
   ckpt = path / "params"
   if not ckpt.exists():
@@ -347,8 +504,7 @@ def load_classifier(path, calibrated: bool = True):
 
   @jax.jit
   def predict(batch):
-    x, aux = make_inputs(batch, cfg.spec)
-    out = model.apply({"params": params}, x, aux)
+    out = classifier_outputs(cfg, params, batch)
     return CAL.apply(out, platt) if cfg.loss == "bce" else out * cfg.spec.cost_scale
 
   return predict, cfg, params

@@ -243,3 +243,71 @@ def write_summary(path, outcome_names=None, log=print) -> dict:
   write_json(out, s)
   log(f"summary written to {out}")
   return s
+
+
+def _compact(name: str, a: np.ndarray) -> np.ndarray:
+  """A field in its smallest lossless-enough dtype for transport: float32 height fields as
+  float16 (1 mm at 1 m), integer counts in the narrowest unsigned type that holds their
+  maximum exactly; every other field unchanged."""
+  if name in ("heights", "heights_true") and a.dtype == np.float32:
+    return a.astype(np.float16)
+  if name == "counts":
+    if a.size and (np.any(a < 0) or np.any(a != np.round(a))):
+      raise ValueError("export: counts must be non-negative whole numbers")
+    top = float(a.max()) if a.size else 0.0
+    return a.astype(np.uint8 if top < 2**8 else np.uint16 if top < 2**16 else np.uint32)
+  return a
+
+
+def export_compact(src, dst, max_mb: float, files: int = 1) -> dict:
+  """Copies whole rollouts of dataset ``src`` (chunk by chunk, in order) into at most
+  ``files`` compressed chunks of at most ``max_mb`` MB each under ``dst`` (heights as float16,
+  counts as the narrowest exact integer type, see :func:`_compact`), e.g. to carry a
+  GPU-collected dataset off a machine whose file transfers are limited. Every field of the
+  source chunks is kept; ``rollout_outcomes`` (a per-chunk field) is dropped. Returns the
+  examples and rollouts copied and those left out, so the cut is stated, never silent."""
+  files_in, parts = _load_all(src)
+  if int(files) < 1 or not float(max_mb) > 0:
+    raise ValueError(f"export: files must be >= 1 and max_mb > 0, got {files}, {max_mb}")
+  if any("rollout" not in p for p in parts):
+    raise ValueError(f"export: dataset {src} has chunks without the 'rollout' field (whole rollouts are copied)")
+  n = len(parts[0]["label"])
+  keys = [k for k, v in parts[0].items() if np.ndim(v) >= 1 and len(v) == n and k != "rollout_outcomes"]
+  data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
+  total = len(data["label"])
+  per = sum(_compact(k, v[:1]).nbytes for k, v in data.items())  # bytes per example before compression
+  dst = Path(dst)
+  dst.mkdir(parents=True, exist_ok=True)
+  _, first = np.unique(data["rollout"], return_index=True)
+  order = data["rollout"][np.sort(first)]  # rollouts in the order they appear
+  start, copied, written = 0, 0, []
+  for i in range(int(files)):
+    if start >= len(order):
+      break
+    # grow the file a block of rollouts at a time, while its compressed size stays under the limit
+    lo, hi = start, len(order)
+    while lo < hi:  # the most rollouts from ``start`` whose raw size fits 3x the limit, then shrink
+      mid = (lo + hi + 1) // 2
+      if np.isin(data["rollout"], order[start:mid]).sum() * per <= 3 * max_mb * 1e6:
+        lo = mid
+      else:
+        hi = mid - 1
+    end = max(lo, start + 1)
+    while True:
+      m = np.isin(data["rollout"], order[start:end])
+      path = chunk_file(dst, i)
+      tmp = dst / f".chunk_{i:05d}.tmp.npz"
+      np.savez_compressed(tmp, **{k: _compact(k, v[m]) for k, v in data.items()})
+      if tmp.stat().st_size <= max_mb * 1e6 or end == start + 1:
+        break
+      end = start + max(1, int((end - start) * 0.9 * max_mb * 1e6 / tmp.stat().st_size))
+    if tmp.stat().st_size > max_mb * 1e6:
+      tmp.unlink()
+      raise ValueError(f"export: one rollout of {src} is over {max_mb} MB compressed")
+    os.replace(tmp, path)
+    copied += int(m.sum())
+    written.append(str(path))
+    start = end
+  rollouts = min(start, len(order))
+  return {"source_chunks": len(files_in), "examples": copied, "examples_left_out": total - copied,
+          "rollouts": rollouts, "rollouts_left_out": len(order) - rollouts, "files": written}

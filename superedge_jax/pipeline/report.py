@@ -24,15 +24,33 @@ def _dataset_section(name, s, rollouts):
   return lines + [""]
 
 
+def _ci(v, key):
+  ci = v.get(f"{key}_ci")
+  return f" [{_fmt(ci[0])}, {_fmt(ci[1])}]" if ci and ci[0] is not None else ""
+
+
+def _seeds(v, key):
+  sd = v.get(f"{key}_seeds")
+  if not sd or sd["seeds"] < 2:
+    return "one seed"
+  return f"{sd['mean']:.3f} +- {sd['std']:.3f} ({sd['seeds']})"
+
+
 def _study_section(name, r):
   lines = [f"### Study `{name}`: {r['n_test']} test examples, positive fraction {_fmt(r['positive_fraction'])}", "",
-           "| model | AUC | AP | accuracy | precision | recall | ECE (before calibration) |",
-           "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
-           f"| naive (constant) | 0.500 | {_fmt(r['naive_ap'])} | - | - | - | - |"]
+           f"AUC and AP of the first training seed with 95% bootstrap intervals over the "
+           f"{r.get('test_rollouts', '?')} test rollouts (whole rollouts resampled); mean +- standard deviation "
+           f"over the training seeds (their number in brackets). Baselines: "
+           f"{', '.join(r.get('baselines', ['variance']))} (see `classifier.baselines`).", "",
+           "| model | AUC [95% CI] | AUC over seeds | AP [95% CI] | AP over seeds | accuracy | precision | recall "
+           "| ECE (before calibration) |",
+           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+           f"| naive (constant) | 0.500 | - | {_fmt(r['naive_ap'])} | - | - | - | - | - |"]
   for m, v in r["models"].items():
     ece = f"{_fmt(v['ece'])} ({_fmt(v['ece_raw'])})" if "ece" in v else "-"
-    lines.append(f"| {m} | {_fmt(v['auc'])} | {_fmt(v['ap'])} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | "
-                 f"{_fmt(v['recall'])} | {ece} |")
+    kind = "" if m in r.get("learned", r["models"]) else " (baseline)"
+    lines.append(f"| {m}{kind} | {_fmt(v['auc'])}{_ci(v, 'auc')} | {_seeds(v, 'auc')} | {_fmt(v['ap'])}{_ci(v, 'ap')} "
+                 f"| {_seeds(v, 'ap')} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | {_fmt(v['recall'])} | {ece} |")
   fig = f"studies/{name}/figures"
   if any("ece" in v for v in r["models"].values()):
     lines += ["", "Calibration: expected calibration error over 15 equal-width bins of the probability the "

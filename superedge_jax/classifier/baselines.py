@@ -1,0 +1,121 @@
+"""Strong baselines beside the learned models, on the same test edges: the height variance,
+a look-ahead prior, and gradient-boosted trees on mask-aware patch statistics.
+
+- ``variance``: the variance of the observed cells' heights (``models.variance_score``);
+- ``lookahead``: the training failure rate of the edge's look-ahead index (the overall rate
+  for an index the training set lacks): what the plan position alone says;
+- ``tree``: scikit-learn's ``HistGradientBoostingClassifier`` on :func:`patch_features` of the
+  observed cells (statistics over the cells holding points only, unseen cells never read as
+  heights) and the robot-to-edge distance: the inputs a planner has for every edge, as the
+  learned models;
+- ``tree_lookahead``: the same trees with the look-ahead index added (the planner judges
+  edges off any one plan, so no learned model reads it; shown as what it adds).
+
+Everything here is NumPy / scikit-learn: the baselines are scored offline, never inside a
+compiled rollout.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+BASELINES = ("variance", "lookahead", "tree", "tree_lookahead")
+FEATURES = ("observed_share", "log_points", "variance", "range", "max_step", "strip_variance", "strip_range",
+            "strip_max_step", "max_above_median", "max_below_median", "median", "front_share", "distance")
+TREE_SETTINGS = {"max_iter": 300, "learning_rate": 0.05, "max_leaf_nodes": 31, "l2_regularization": 1.0,
+                 "early_stopping": True, "validation_fraction": 0.15, "n_iter_no_change": 30}
+
+
+def _masked_stats(h, m):
+  """(variance, range, median, max above median, max below median) of each example's cells
+  where ``m``; 0 where fewer than 2 cells are observed."""
+  n = m.sum(axis=1)
+  cnt = np.maximum(n, 1)
+  mean = np.where(m, h, 0.0).sum(axis=1) / cnt
+  var = np.where(m, (h - mean[:, None]) ** 2, 0.0).sum(axis=1) / cnt
+  hi = np.where(m, h, -np.inf).max(axis=1)
+  lo = np.where(m, h, np.inf).min(axis=1)
+  with warnings.catch_warnings():  # a patch without observed cells: NaN, replaced below
+    warnings.simplefilter("ignore", RuntimeWarning)
+    med = np.nanmedian(np.where(m, h, np.nan), axis=1)
+  ok = n >= 2
+  z = lambda a: np.where(ok, a, 0.0)  # noqa: E731
+  return z(var), z(hi - lo), np.where(n >= 1, med, 0.0), z(hi - med), z(med - lo)
+
+
+def _max_step(h, m):
+  """(N,) the largest height difference between 4-neighbour cells that are both observed."""
+  steps = []
+  for axis in (1, 2):
+    a = np.take(h, range(h.shape[axis] - 1), axis=axis)
+    b = np.take(h, range(1, h.shape[axis]), axis=axis)
+    both = np.take(m, range(h.shape[axis] - 1), axis=axis) & np.take(m, range(1, h.shape[axis]), axis=axis)
+    steps.append(np.where(both, np.abs(a - b), 0.0).reshape(len(h), -1).max(axis=1, initial=0.0))
+  return np.maximum(*steps)
+
+
+def patch_features(heights, counts, distance) -> np.ndarray:
+  """(N, len(FEATURES)) statistics of each edge patch's observed cells (``counts`` > 0): their
+  share and the log point count; height variance, range and largest neighbour step, over the
+  whole patch and over its central strip (the middle half of the rows: the edge axis of an
+  edge-aligned patch); the highest and lowest cell against the median and the median itself
+  (relative to the base); the share of the patch's front half (x > 0) observed; the distance."""
+  h = np.asarray(heights, np.float64)
+  m = np.asarray(counts) > 0
+  n, g = h.shape[0], h.shape[-1]
+  if h.shape != m.shape or h.ndim != 3 or np.shape(distance) != (n,):
+    raise ValueError(f"patch_features: heights {h.shape}, counts {m.shape} and distance {np.shape(distance)} "
+                     f"must be (N, G, G), (N, G, G) and (N,)")
+  flat_h, flat_m = h.reshape(n, -1), m.reshape(n, -1)
+  var, rng, med, above, below = _masked_stats(flat_h, flat_m)
+  lo, hi = g // 4, g - g // 4
+  s_var, s_rng, _, _, _ = _masked_stats(h[:, lo:hi].reshape(n, -1), m[:, lo:hi].reshape(n, -1))
+  pts = np.log1p(np.asarray(counts, np.float64).reshape(n, -1).sum(axis=1))
+  cols = [flat_m.mean(axis=1), pts, var, rng, _max_step(h, m), s_var, s_rng, _max_step(h[:, lo:hi], m[:, lo:hi]),
+          above, below, med, m[:, :, g // 2:].reshape(n, -1).mean(axis=1), np.asarray(distance, np.float64)]
+  return np.stack(cols, axis=1)
+
+
+def lookahead_prior(train_lookahead, train_labels, test_lookahead) -> np.ndarray:
+  """Each test edge's score: the training failure rate at its look-ahead index (the overall
+  training rate where the training set has no edge at that index)."""
+  tl, y = np.asarray(train_lookahead), np.asarray(train_labels, np.float64)
+  if len(tl) == 0:
+    raise ValueError("lookahead_prior: the training set is empty")
+  rates = {int(k): float(y[tl == k].mean()) for k in np.unique(tl)}
+  overall = float(y.mean())
+  return np.array([rates.get(int(k), overall) for k in np.asarray(test_lookahead)], np.float64)
+
+
+def tree_scores(train, test, seed: int = 0, lookahead: bool = False, weights=None) -> np.ndarray:
+  """Gradient-boosted trees (:data:`TREE_SETTINGS`, scikit-learn's early stopping on its own
+  held-out share of the training edges) on :func:`patch_features` (and the look-ahead index
+  with ``lookahead``), trained on ``train`` and scoring ``test`` (EdgeBatches); the class
+  balance is the learned models' ("balanced")."""
+  from sklearn.ensemble import HistGradientBoostingClassifier
+
+  def feats(b):
+    f = patch_features(b.heights, b.counts, b.distance)
+    return np.concatenate([f, np.asarray(b.lookahead, np.float64)[:, None]], axis=1) if lookahead else f
+
+  y = np.asarray(train.label) > 0.5
+  if y.all() or not y.any():
+    raise ValueError("tree baseline: the training labels hold a single class")
+  w = np.ones(len(y)) if weights is None else np.asarray(weights, np.float64)
+  w = np.where(y, w * w[~y].sum() / max(w[y].sum(), 1e-12), w)
+  clf = HistGradientBoostingClassifier(random_state=int(seed), **TREE_SETTINGS)
+  clf.fit(feats(train), y, sample_weight=w)
+  return clf.predict_proba(feats(test))[:, 1]
+
+
+def baseline_scores(name: str, train, test, seed: int = 0, weights=None) -> np.ndarray:
+  """Test scores of baseline ``name`` (see :data:`BASELINES`), fitted on ``train``."""
+  from superedge_jax.classifier import models as MD
+  if name == "variance":
+    return np.asarray(MD.variance_score(test.heights, test.counts))
+  if name == "lookahead":
+    return lookahead_prior(train.lookahead, train.label, test.lookahead)
+  if name in ("tree", "tree_lookahead"):
+    return tree_scores(train, test, seed, lookahead=name == "tree_lookahead", weights=weights)
+  raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")

@@ -1,0 +1,131 @@
+"""The strong baselines and the rollout-bootstrap intervals, against plain loops and scikit-learn."""
+import numpy as np
+import pytest
+
+from superedge_jax.classifier import baselines as BL
+from superedge_jax.classifier import intervals as IV
+from superedge_jax.data.batch import EdgeBatch
+
+
+def _loop_features(h, c, d):
+  """patch_features of one patch, written cell by cell."""
+  g = h.shape[0]
+  seen = [(i, j) for i in range(g) for j in range(g) if c[i, j] > 0]
+
+  def stats(cells):
+    v = np.array([h[i, j] for i, j in cells])
+    if len(v) < 2:
+      return 0.0, 0.0, (float(v[0]) if len(v) else 0.0)
+    return float(v.var()), float(v.max() - v.min()), float(np.median(v))
+
+  def step(rows):
+    best = 0.0
+    for i in rows:
+      for j in range(g):
+        for di, dj in ((1, 0), (0, 1)):
+          k, m = i + di, j + dj
+          if k in rows and m < g and c[i, j] > 0 and c[k, m] > 0:
+            best = max(best, abs(h[i, j] - h[k, m]))
+    return best
+
+  var, rng, med = stats(seen)
+  lo, hi = g // 4, g - g // 4
+  strip = [(i, j) for i, j in seen if lo <= i < hi]
+  s_var, s_rng, _ = stats(strip)
+  vals = np.array([h[i, j] for i, j in seen])
+  above = float(vals.max() - med) if len(seen) >= 2 else 0.0
+  below = float(med - vals.min()) if len(seen) >= 2 else 0.0
+  front = sum(1 for i, j in seen if j >= g // 2) / (g * g / 2)
+  return [len(seen) / g ** 2, np.log1p(c.sum()), var, rng, step(range(g)), s_var, s_rng, step(range(lo, hi)),
+          above, below, med, front, d]
+
+
+def test_patch_features_match_a_cell_by_cell_loop():
+  rng = np.random.default_rng(0)
+  n, g = 12, 8
+  h = rng.normal(-0.5, 0.1, (n, g, g))
+  c = rng.integers(0, 3, (n, g, g)) * (rng.random((n, g, g)) < 0.6)
+  c[0] = 0            # nothing seen
+  c[1] = 0
+  c[1, 3, 3] = 2      # one cell seen
+  h[2] = -0.5         # flat: ties everywhere
+  d = rng.uniform(0, 5, n)
+  f = BL.patch_features(np.where(c > 0, h, 0.0), c, d)
+  assert f.shape == (n, len(BL.FEATURES))
+  for k in range(n):
+    np.testing.assert_allclose(f[k], _loop_features(np.where(c[k] > 0, h[k], 0.0), c[k], d[k]), atol=1e-12)
+  with pytest.raises(ValueError, match="patch_features"):
+    BL.patch_features(h, c[:, :4], d)
+
+
+def test_lookahead_prior_is_the_training_rate_per_index():
+  look = np.array([0, 0, 0, 1, 1, 2])
+  y = np.array([1, 0, 0, 1, 1, 0])
+  s = BL.lookahead_prior(look, y, np.array([0, 1, 2, 5]))
+  np.testing.assert_allclose(s, [1 / 3, 1.0, 0.0, 0.5])  # index 5 unseen in training: the overall rate
+  with pytest.raises(ValueError, match="empty"):
+    BL.lookahead_prior(np.zeros(0), np.zeros(0), look)
+
+
+def test_tree_baseline_finds_a_step_the_variance_misses():
+  rng = np.random.default_rng(1)
+  n, g = 3000, 8
+
+  def make(n):
+    h = rng.normal(-0.5, 0.01, (n, g, g)) + rng.uniform(-0.1, 0.1, (n, 1, 1)) * np.arange(g)[None, None, :]
+    y = rng.random(n) < 0.3
+    col = rng.integers(1, g - 1, n)
+    for i in np.nonzero(y)[0]:  # a 0.12 m step across the patch where the label is 1
+      h[i, :, col[i]:] += 0.12
+    c = np.ones((n, g, g))
+    return EdgeBatch(h.astype(np.float32), c.astype(np.float32), y.astype(np.float32), np.zeros(n),
+                     np.zeros(n, np.int32), rng.uniform(0, 4, n).astype(np.float32))
+
+  tr, te = make(n), make(800)
+  from sklearn.metrics import roc_auc_score
+  tree = roc_auc_score(te.label, BL.baseline_scores("tree", tr, te))
+  var = roc_auc_score(te.label, BL.baseline_scores("variance", tr, te))
+  assert tree > 0.95 and tree > var + 0.1, (tree, var)
+  with pytest.raises(ValueError, match="unknown baseline 'knn'"):
+    BL.baseline_scores("knn", tr, te)
+
+
+def test_weighted_auc_ap_match_sklearn_with_ties_and_weights():
+  from sklearn.metrics import average_precision_score, roc_auc_score
+  rng = np.random.default_rng(2)
+  y = (rng.random(400) < 0.25).astype(float)
+  s = np.round(rng.normal(y, 1.0), 1)  # many ties
+  w = rng.integers(0, 4, (6, 400)).astype(float)
+  auc, ap = IV.weighted_auc_ap(y, s, w)
+  for i in range(6):
+    np.testing.assert_allclose(auc[i], roc_auc_score(y, s, sample_weight=w[i]), rtol=1e-12)
+    np.testing.assert_allclose(ap[i], average_precision_score(y, s, sample_weight=w[i]), rtol=1e-12)
+  one_class = np.where(y > 0, 1.0, 0.0)[None]  # a draw of positives only
+  assert np.isnan(IV.weighted_auc_ap(y, s, one_class)[0][0])
+
+
+def test_grouped_bootstrap_resamples_whole_groups():
+  rng = np.random.default_rng(3)
+  y = (rng.random(600) < 0.3).astype(float)
+  s = rng.normal(y, 1.0)
+  g = np.arange(600) // 20
+  r = IV.grouped_bootstrap(y, s, g, n_boot=400, seed=0)
+  from sklearn.metrics import roc_auc_score
+  assert r["auc"] == pytest.approx(roc_auc_score(y, s)) and r["groups"] == 30
+  assert r["auc_ci"][0] < r["auc"] < r["auc_ci"][1]
+  # copies of the same edges in one group carry no new information: intervals by group are
+  # wider than by edge when each group holds 20 copies of one edge
+  yc, sc = np.repeat(y[:30], 20), np.repeat(s[:30], 20)
+  by_group = IV.grouped_bootstrap(yc, sc, np.arange(600) // 20, n_boot=400)
+  by_edge = IV.grouped_bootstrap(yc, sc, np.arange(600), n_boot=400)
+  width = lambda q: q["auc_ci"][1] - q["auc_ci"][0]  # noqa: E731
+  assert width(by_group) > 2.5 * width(by_edge)
+  assert IV.grouped_bootstrap(y, s, g, n_boot=50, seed=4) == IV.grouped_bootstrap(y, s, g, n_boot=50, seed=4)
+  with pytest.raises(ValueError, match="must be equal"):
+    IV.grouped_bootstrap(y, s[:10], g)
+
+
+def test_seed_summary():
+  s = IV.seed_summary([0.7, 0.8, 0.9])
+  assert (s["mean"], s["std"], s["seeds"]) == pytest.approx((0.8, 0.1, 3)) and s["values"] == [0.7, 0.8, 0.9]
+  assert IV.seed_summary([0.7])["std"] == 0.0 and IV.seed_summary([None])["mean"] is None
