@@ -1,4 +1,6 @@
 """The strong baselines and the rollout-bootstrap intervals, against plain loops and scikit-learn."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -129,3 +131,64 @@ def test_seed_summary():
   s = IV.seed_summary([0.7, 0.8, 0.9])
   assert (s["mean"], s["std"], s["seeds"]) == pytest.approx((0.8, 0.1, 3)) and s["values"] == [0.7, 0.8, 0.9]
   assert IV.seed_summary([0.7])["std"] == 0.0 and IV.seed_summary([None])["mean"] is None
+
+
+def test_variant_selection_and_learning_curve_resume(tmp_path):
+  from experiments.configs.selection import get_config
+  from superedge_jax.classifier import selection as SEL
+  c = get_config()
+  c.models = "linear"
+  c.data.n_train, c.data.n_test = 400, 200
+  c.train.update(epochs=2, batch_size=32, seeds=2)
+  variants = SEL.parse_variants("base;paper:spec.encoding=paper;aug:train.augment=mirror,train.dropout=0.1")
+  assert variants == {"base": {}, "paper": {"spec.encoding": "paper"},
+                      "aug": {"train.augment": "mirror", "train.dropout": "0.1"}}
+  res = SEL.compare_variants(c, variants, tmp_path / "sel.json", log=lambda s: None)
+  assert len(res["rows"]) == 6 and res["best"] in variants
+  assert {r["variant"] for r in res["rows"] if r["changes"].get("train.dropout") == "0.1"} == {"aug"}
+  assert all(0 <= r["val_auc"] <= 1 for r in res["rows"])
+  again = SEL.compare_variants(c, variants, tmp_path / "sel.json", log=lambda s: (_ for _ in ()).throw(AssertionError))
+  assert again["rows"] == res["rows"]  # nothing trained again
+  for bad, msg in (("x:train.nope=1", "unknown"), ("x:data.seed=1", "must be train"), ("x:train.seeds", "key=value")):
+    with pytest.raises(ValueError, match=msg):
+      SEL.compare_variants(c, SEL.parse_variants(bad), tmp_path / "bad.json")
+  curve = SEL.learning_curve(c, [100, 300], tmp_path / "curve.json", heights=("observed",), log=lambda s: None)
+  assert len(curve["rows"]) == 2 * 2 * 2  # sizes x seeds x (model, tree)
+  assert {r["edges"] for r in curve["rows"]} == {100, 300} and set(curve["trends"]) == {"observed/linear",
+                                                                                        "observed/tree"}
+  t = SEL.fit_trend([1000, 10000, 100000], [0.7, 0.75, 0.8])
+  assert t["per_decade"] == pytest.approx(0.05) and t["predict"]["1000000"] == pytest.approx(0.85)
+
+
+def test_subsample_rollouts_takes_whole_groups():
+  from superedge_jax.classifier.selection import subsample_rollouts
+  g = np.repeat(np.arange(50), np.arange(1, 51))
+  idx = subsample_rollouts(g, 300, seed=1)
+  assert len(idx) >= 300 and len(idx) - 300 < 50  # at most one group past the size
+  for k in np.unique(g[idx]):  # every drawn group whole
+    assert (g[idx] == k).sum() == (g == k).sum()
+  assert len(subsample_rollouts(g, 10 ** 6, seed=1)) == len(g)
+
+
+def test_export_compact_copies_whole_rollouts_under_the_limit(tmp_path):
+  import jax
+  from superedge_jax.data import dataset as DS
+  from superedge_jax.data import synthetic as SY
+  b = jax.tree.map(np.asarray, SY.make_synthetic(jax.random.key(0), 2000))
+  for i in range(2):
+    part = jax.tree.map(lambda a: a[i * 1000:(i + 1) * 1000], b)
+    DS.save_chunk(tmp_path / "src", i, part, rollout=np.arange(1000) // 7 + 1000 * i, heights_true=part.heights,
+                  rollout_outcomes=np.arange(6))
+  r = DS.export_compact(tmp_path / "src", tmp_path / "dst", 0.3, 2)
+  assert 0 < r["examples"] < 2000 and r["examples"] + r["examples_left_out"] == 2000
+  assert all(Path(f).stat().st_size <= 0.3e6 for f in r["files"])
+  src, dst = DS.load_examples(tmp_path / "src"), DS.load_examples(tmp_path / "dst")
+  n = r["examples"]
+  assert dst.heights.dtype == np.float16 and dst.counts.dtype == np.uint8
+  np.testing.assert_allclose(dst.heights.astype(np.float32), src.heights[:n], atol=1e-3)
+  np.testing.assert_array_equal(dst.counts, src.counts[:n])
+  np.testing.assert_array_equal(dst.label, src.label[:n])
+  roll = DS.load_field(tmp_path / "dst", "rollout")
+  assert np.isin(DS.load_field(tmp_path / "src", "rollout")[:n], roll).all() and roll.max() < roll[0] + n
+  with pytest.raises(ValueError, match="files must be"):
+    DS.export_compact(tmp_path / "src", tmp_path / "x", 0.3, 0)

@@ -79,6 +79,10 @@ def validate(c):
   if c.ceiling and c.train.heights != "observed":
     raise ValueError(f"config.ceiling=True compares the observed heights with the terrain's own; it needs "
                      f"train.heights='observed', got {c.train.heights!r}")
+  if c.train.augment == "mirror" and c.edges.frame != "edge":
+    raise ValueError(f"config.train.augment='mirror' mirrors each patch across the edge axis, a symmetry of "
+                     f"edge-aligned patches only: it needs config.edges.frame='edge', got {c.edges.frame!r} (for "
+                     f"world-aligned patches use train.augment='dihedral' or 'none')")
   from superedge_jax.classifier import study as CS
   CS.validate_config(classifier_config(c, "-", "-", "-"))  # models and training sections; no data paths yet
   return ccfg
