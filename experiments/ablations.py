@@ -17,7 +17,9 @@ and resume folders are each variant's own).
 Variants (``--config.variants``, comma-separated; ``base`` is the preset itself):
   voxel, small_memory, voxel_small_memory   point memory: voxel pruning / a quarter of the capacity
   large_memory                              four times the capacity (65,536 points)
-  edge_frame                                edge-aligned patches instead of world-aligned
+  edge_frame                                edge-aligned patches (the default: as base)
+  world_frame                               the paper's world-aligned patches (dihedral augmentation)
+  paper_input                               the paper's input encoding (no mask, unseen at the base's height)
   no_counts                                 without the point-count channel (changes the models that
                                             read it, rescnn; the paper's models read heights only)
   counts_cnn                                the paper's CNN over heights and the point-count channel

@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from superedge_jax.classifier import baselines as BL
-from superedge_jax.classifier import intervals as IV
+from superedge_jax.classifier import baselines
+from superedge_jax.classifier import intervals
 from superedge_jax.data.batch import EdgeBatch
 
 
@@ -52,21 +52,21 @@ def test_patch_features_match_a_cell_by_cell_loop():
   c[1, 3, 3] = 2      # one cell seen
   h[2] = -0.5         # flat: ties everywhere
   d = rng.uniform(0, 5, n)
-  f = BL.patch_features(np.where(c > 0, h, 0.0), c, d)
-  assert f.shape == (n, len(BL.FEATURES))
+  f = baselines.patch_features(np.where(c > 0, h, 0.0), c, d)
+  assert f.shape == (n, len(baselines.FEATURES))
   for k in range(n):
     np.testing.assert_allclose(f[k], _loop_features(np.where(c[k] > 0, h[k], 0.0), c[k], d[k]), atol=1e-12)
   with pytest.raises(ValueError, match="patch_features"):
-    BL.patch_features(h, c[:, :4], d)
+    baselines.patch_features(h, c[:, :4], d)
 
 
 def test_lookahead_prior_is_the_training_rate_per_index():
   look = np.array([0, 0, 0, 1, 1, 2])
   y = np.array([1, 0, 0, 1, 1, 0])
-  s = BL.lookahead_prior(look, y, np.array([0, 1, 2, 5]))
+  s = baselines.lookahead_prior(look, y, np.array([0, 1, 2, 5]))
   np.testing.assert_allclose(s, [1 / 3, 1.0, 0.0, 0.5])  # index 5 unseen in training: the overall rate
   with pytest.raises(ValueError, match="empty"):
-    BL.lookahead_prior(np.zeros(0), np.zeros(0), look)
+    baselines.lookahead_prior(np.zeros(0), np.zeros(0), look)
 
 
 def test_tree_baseline_finds_a_step_the_variance_misses():
@@ -85,11 +85,11 @@ def test_tree_baseline_finds_a_step_the_variance_misses():
 
   tr, te = make(n), make(800)
   from sklearn.metrics import roc_auc_score
-  tree = roc_auc_score(te.label, BL.baseline_scores("tree", tr, te))
-  var = roc_auc_score(te.label, BL.baseline_scores("variance", tr, te))
+  tree = roc_auc_score(te.label, baselines.baseline_scores("tree", tr, te))
+  var = roc_auc_score(te.label, baselines.baseline_scores("variance", tr, te))
   assert tree > 0.95 and tree > var + 0.1, (tree, var)
   with pytest.raises(ValueError, match="unknown baseline 'knn'"):
-    BL.baseline_scores("knn", tr, te)
+    baselines.baseline_scores("knn", tr, te)
 
 
 def test_weighted_auc_ap_match_sklearn_with_ties_and_weights():
@@ -98,12 +98,12 @@ def test_weighted_auc_ap_match_sklearn_with_ties_and_weights():
   y = (rng.random(400) < 0.25).astype(float)
   s = np.round(rng.normal(y, 1.0), 1)  # many ties
   w = rng.integers(0, 4, (6, 400)).astype(float)
-  auc, ap = IV.weighted_auc_ap(y, s, w)
+  auc, ap = intervals.weighted_auc_ap(y, s, w)
   for i in range(6):
     np.testing.assert_allclose(auc[i], roc_auc_score(y, s, sample_weight=w[i]), rtol=1e-12)
     np.testing.assert_allclose(ap[i], average_precision_score(y, s, sample_weight=w[i]), rtol=1e-12)
   one_class = np.where(y > 0, 1.0, 0.0)[None]  # a draw of positives only
-  assert np.isnan(IV.weighted_auc_ap(y, s, one_class)[0][0])
+  assert np.isnan(intervals.weighted_auc_ap(y, s, one_class)[0][0])
 
 
 def test_grouped_bootstrap_resamples_whole_groups():
@@ -111,26 +111,26 @@ def test_grouped_bootstrap_resamples_whole_groups():
   y = (rng.random(600) < 0.3).astype(float)
   s = rng.normal(y, 1.0)
   g = np.arange(600) // 20
-  r = IV.grouped_bootstrap(y, s, g, n_boot=400, seed=0)
+  r = intervals.grouped_bootstrap(y, s, g, n_boot=400, seed=0)
   from sklearn.metrics import roc_auc_score
   assert r["auc"] == pytest.approx(roc_auc_score(y, s)) and r["groups"] == 30
   assert r["auc_ci"][0] < r["auc"] < r["auc_ci"][1]
   # copies of the same edges in one group carry no new information: intervals by group are
   # wider than by edge when each group holds 20 copies of one edge
   yc, sc = np.repeat(y[:30], 20), np.repeat(s[:30], 20)
-  by_group = IV.grouped_bootstrap(yc, sc, np.arange(600) // 20, n_boot=400)
-  by_edge = IV.grouped_bootstrap(yc, sc, np.arange(600), n_boot=400)
+  by_group = intervals.grouped_bootstrap(yc, sc, np.arange(600) // 20, n_boot=400)
+  by_edge = intervals.grouped_bootstrap(yc, sc, np.arange(600), n_boot=400)
   width = lambda q: q["auc_ci"][1] - q["auc_ci"][0]  # noqa: E731
   assert width(by_group) > 2.5 * width(by_edge)
-  assert IV.grouped_bootstrap(y, s, g, n_boot=50, seed=4) == IV.grouped_bootstrap(y, s, g, n_boot=50, seed=4)
+  assert intervals.grouped_bootstrap(y, s, g, n_boot=50, seed=4) == intervals.grouped_bootstrap(y, s, g, n_boot=50, seed=4)
   with pytest.raises(ValueError, match="must be equal"):
-    IV.grouped_bootstrap(y, s[:10], g)
+    intervals.grouped_bootstrap(y, s[:10], g)
 
 
 def test_seed_summary():
-  s = IV.seed_summary([0.7, 0.8, 0.9])
+  s = intervals.seed_summary([0.7, 0.8, 0.9])
   assert (s["mean"], s["std"], s["seeds"]) == pytest.approx((0.8, 0.1, 3)) and s["values"] == [0.7, 0.8, 0.9]
-  assert IV.seed_summary([0.7])["std"] == 0.0 and IV.seed_summary([None])["mean"] is None
+  assert intervals.seed_summary([0.7])["std"] == 0.0 and intervals.seed_summary([None])["mean"] is None
 
 
 def test_variant_selection_and_learning_curve_resume(tmp_path):

@@ -52,9 +52,10 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   assert "AUC" in report and "linear" in report and "look-ahead" in report.lower()
   assert "AUC by robot-to-edge distance" in report
   assert lines[-1].startswith("superedge: report at ") and str(run / "report.md") in lines[-1]
-  assert set(m["studies"]["all"]["models"]) == {"linear", "variance"}
+  assert set(m["studies"]["all"]["models"]) == {"linear", "variance", "lookahead", "tree"}
+  assert "AUC [95% CI]" in report and "tree (baseline)" in report
   priv = m["studies"]["all"]["privileged"]
-  assert set(priv["models"]) == {"linear", "variance"} and priv["n_test"] == m["studies"]["all"]["n_test"]
+  assert set(priv["models"]) == {"linear", "variance", "lookahead", "tree"} and priv["n_test"] == m["studies"]["all"]["n_test"]
   assert (run / "studies/all/privileged/checkpoints/linear").exists()
   assert "The ceiling" in report and "| linear | " in report.split("The ceiling")[1]
   # a re-run resumes (every chunk and model is on disk) and still reports what the chunks cost

@@ -23,8 +23,9 @@ import numpy as np
 BASELINES = ("variance", "lookahead", "tree", "tree_lookahead")
 FEATURES = ("observed_share", "log_points", "variance", "range", "max_step", "strip_variance", "strip_range",
             "strip_max_step", "max_above_median", "max_below_median", "median", "front_share", "distance")
+# scikit-learn's early stopping ("auto": on from 10,000 training edges, on its own held-out share)
 TREE_SETTINGS = {"max_iter": 300, "learning_rate": 0.05, "max_leaf_nodes": 31, "l2_regularization": 1.0,
-                 "early_stopping": True, "validation_fraction": 0.15, "n_iter_no_change": 30}
+                 "early_stopping": "auto", "validation_fraction": 0.15, "n_iter_no_change": 30}
 
 
 def _masked_stats(h, m):
@@ -89,8 +90,7 @@ def lookahead_prior(train_lookahead, train_labels, test_lookahead) -> np.ndarray
 
 
 def tree_scores(train, test, seed: int = 0, lookahead: bool = False, weights=None) -> np.ndarray:
-  """Gradient-boosted trees (:data:`TREE_SETTINGS`, scikit-learn's early stopping on its own
-  held-out share of the training edges) on :func:`patch_features` (and the look-ahead index
+  """Gradient-boosted trees (:data:`TREE_SETTINGS`) on :func:`patch_features` (and the look-ahead index
   with ``lookahead``), trained on ``train`` and scoring ``test`` (EdgeBatches); the class
   balance is the learned models' ("balanced")."""
   from sklearn.ensemble import HistGradientBoostingClassifier

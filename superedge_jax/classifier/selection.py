@@ -17,8 +17,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from superedge_jax.classifier import baselines as BL
-from superedge_jax.classifier import intervals as IV
+from superedge_jax.classifier import baselines
+from superedge_jax.classifier import intervals
 from superedge_jax.classifier import metrics as MT
 from superedge_jax.classifier import study as CS
 from superedge_jax.classifier import train as TRN
@@ -50,7 +50,6 @@ def parse_variants(text: str) -> dict:
 
 def _apply(config, changes: dict):
   """A copy of ``config`` with ``changes`` (dotted keys, values cast to the key's type)."""
-  from superedge_jax.pipeline.presets import set_key
   c = config.copy_and_resolve_references()
   for k, v in changes.items():
     *path, leaf = k.split(".")
@@ -68,7 +67,7 @@ def _apply(config, changes: dict):
       val = type(old)(float(v)) if isinstance(old, int) and float(v).is_integer() else float(v)
     else:
       val = v
-    set_key(c, k, val)
+    sec[leaf] = val
   return c
 
 
@@ -107,7 +106,7 @@ def compare_variants(config, variants: dict, out, log=print) -> dict:
                    "val_loss": res.history[res.best_epoch]["val_loss"], "train_time_s": res.train_time_s})
       log(f"{name:24s} seed {k}: val AUC {res.val_auc:.3f} (best epoch {res.best_epoch} of {len(res.history)})")
       _save(out, rows, {"examples": int(len(train.label))})
-  summary = {v: IV.seed_summary([r["val_auc"] for r in rows if r["variant"] == v]) for v in variants}
+  summary = {v: intervals.seed_summary([r["val_auc"] for r in rows if r["variant"] == v]) for v in variants}
   best = max(summary, key=lambda v: summary[v]["mean"] if summary[v]["mean"] is not None else -1)
   result = {"examples": int(len(train.label)), "rows": rows, "summary": summary, "best": best}
   DS.write_json(out, result)
@@ -158,7 +157,7 @@ def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) 
           if (hsrc, m, int(size), k) in done:
             continue
           if m == "tree":
-            s = BL.tree_scores(sub, test, seed=k, weights=weights[idx])
+            s = baselines.tree_scores(sub, test, seed=k, weights=weights[idx])
           else:
             cfg = CS.train_config(c, m, k)
             res = TRN.fit(cfg, sub, groups=groups[idx], weights=weights[idx])

@@ -16,9 +16,9 @@ import ml_collections
 import numpy as np
 
 from superedge_jax.data import dataset as DS
-from superedge_jax.classifier import baselines as BL
+from superedge_jax.classifier import baselines
 from superedge_jax.classifier import evaluation as EV
-from superedge_jax.classifier import intervals as IV
+from superedge_jax.classifier import intervals
 from superedge_jax.classifier import models as MD
 from superedge_jax.classifier import figures as plots
 from superedge_jax.data import synthetic as SY
@@ -113,8 +113,8 @@ def baselines_of(config) -> list:
   """The baselines of ``config.train.baselines`` (comma-separated, see ``baselines.BASELINES``)."""
   names = [b.strip() for b in str(config.train.get("baselines", STUDY_KEYS["baselines"])).split(",") if b.strip()]
   for b in names:
-    if b not in BL.BASELINES:
-      raise ValueError(f"config.train.baselines: unknown baseline {b!r}; known: {BL.BASELINES}")
+    if b not in baselines.BASELINES:
+      raise ValueError(f"config.train.baselines: unknown baseline {b!r}; known: {baselines.BASELINES}")
   return names
 
 
@@ -251,7 +251,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
       log(f"trained {ckpt.name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
           f"val_loss={res.history[res.best_epoch]['val_loss']:.4f}{val} throughput={res.examples_per_s:,.0f} ex/s")
     out[name] = {**records[0], "seeds": records,
-                 "val_auc_seeds": IV.seed_summary([r.get("val_auc") for r in records])}
+                 "val_auc_seeds": intervals.seed_summary([r.get("val_auc") for r in records])}
   DS.write_json(workdir / "train_metrics.json", out)
   return out
 
@@ -286,8 +286,8 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
         if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
           results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
       per_seed.append(EV.overall_auc_ap(test.label, s))
-    results[name]["intervals"] = IV.grouped_bootstrap(test.label, scores[name], groups, n_boot)
-    results[name]["seeds"] = {m: IV.seed_summary([p[m] for p in per_seed]) for m in ("auc", "ap")}
+    results[name]["intervals"] = intervals.grouped_bootstrap(test.label, scores[name], groups, n_boot)
+    results[name]["seeds"] = {m: intervals.seed_summary([p[m] for p in per_seed]) for m in ("auc", "ap")}
   return scores, results
 
 
@@ -300,18 +300,18 @@ def _score_baselines(config, train, test, groups) -> tuple:
   for name in baselines_of(config):
     seeds = range(seeds_of(config)) if name.startswith("tree") else range(1)
     base = int(config.train.seed)
-    per_seed = [BL.baseline_scores(name, train, test, seed=base + k, weights=weights) for k in seeds]
+    per_seed = [baselines.baseline_scores(name, train, test, seed=base + k, weights=weights) for k in seeds]
     s = per_seed[0]
     if name == "variance":
       thr = EV.variance_baseline(train, test)["threshold"]
     elif name == "lookahead":
-      thr = EV.fit_threshold(train.label, BL.lookahead_prior(train.lookahead, train.label, train.lookahead))
+      thr = EV.fit_threshold(train.label, baselines.lookahead_prior(train.lookahead, train.label, train.lookahead))
     else:
       thr = 0.5  # class-balanced trees: 0.5 is the balanced decision
     scores[name] = s
     results[name] = EV.grouped_metrics(test, s, thr)
-    results[name]["intervals"] = IV.grouped_bootstrap(test.label, s, groups, n_boot)
-    results[name]["seeds"] = {m: IV.seed_summary([EV.overall_auc_ap(test.label, p)[m] for p in per_seed])
+    results[name]["intervals"] = intervals.grouped_bootstrap(test.label, s, groups, n_boot)
+    results[name]["seeds"] = {m: intervals.seed_summary([EV.overall_auc_ap(test.label, p)[m] for p in per_seed])
                               for m in ("auc", "ap")}
   return scores, results
 

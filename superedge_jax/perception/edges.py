@@ -2,8 +2,9 @@
 
 Edge region: the points whose (x, y) lie within max-norm distance ``R`` of the edge midpoint
 (a square of side 2R; the paper calls it "L1" but describes this square frame), either
-world-aligned as in the paper (``frame="world"``) or rotated so that its x axis runs along
-the edge (``frame="edge"``). The region is binned into ``G x G`` cells; each cell holds the
+rotated so that its x axis runs along the edge (``frame="edge"``, the default: the direction
+of travel is always +x, and mirroring the rows is the robot's left-right symmetry) or
+world-aligned as in the paper (``frame="world"``). The region is binned into ``G x G`` cells; each cell holds the
 mean height of its points relative to ``ref_z`` (the robot's base height at plan time),
 empty cells hold ``fill``, and a second array holds the point count per cell.
 
@@ -38,7 +39,7 @@ class EdgeConfig:
   """An edge's region (a square of half side R around its midpoint, binned G x G), corridor and failure costs."""
   half_side: float = 1.0        # R, m
   grid: int = 16                # G
-  frame: str = "world"
+  frame: str = "edge"           # edge-aligned patches (x along the edge); "world": the paper's
   fill: float = 0.0             # value of empty cells (after subtracting ref_z)
   corridor_width: float = 0.4   # m, for traversal costs
   min_samples: int = 3

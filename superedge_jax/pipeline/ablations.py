@@ -33,7 +33,11 @@ VARIANTS = {
     "small_memory": {"memory.capacity": 4096},
     "voxel_small_memory": {"memory.policy": "voxel", "memory.capacity": 4096},
     "large_memory": {"memory.capacity": 65536},
-    "edge_frame": {"edges.frame": "edge"},
+    "edge_frame": {"edges.frame": "edge"},  # the default: as base
+    # the paper's world-aligned patches, augmented with the square's symmetries (their heading is not an input)
+    "world_frame": {"edges.frame": "world", "train.augment": "dihedral"},
+    # the paper's input: heights against the base, unseen cells at the base's height, no mask, no augmentation
+    "paper_input": {"spec.encoding": "paper", "train.augment": "none", "train.dropout": 0.0},
     "no_counts": {"spec.use_counts": False},
     "counts_cnn": {"models": "cnn_counts"},
     "nodes_200": {"graph.num_nodes": 200},
@@ -52,7 +56,7 @@ VARIANTS = {
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
-TRAINING_ONLY = ("no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels",
+TRAINING_ONLY = ("paper_input", "no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels",
                  "privileged", "blame_labels")
 
 

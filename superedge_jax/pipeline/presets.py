@@ -82,7 +82,7 @@ PRESET_CHANGES = {
         "collect.rollout_timeout_s": 0.6, "collect.max_path_len": 24,
         "lidar.azimuth_steps": 24, "lidar.max_range": 5.0, "memory.capacity": 1024, "graph.num_nodes": 60,
         "graph.goal_band": 1.0, "edges.min_samples": 2, "train_chunks": 1, "models": "linear",
-        "train.epochs": 2, "train.batch_size": 8, "video.robots": 1, "video.seconds": 0.4, "video.width": 64,
+        "train.epochs": 2, "train.batch_size": 8, "train.seeds": 1, "train.bootstrap": 200, "video.robots": 1, "video.seconds": 0.4, "video.width": 64,
         "video.height": 48,
     },
     "gpu": {
