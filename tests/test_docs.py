@@ -102,13 +102,26 @@ def test_superedge_help_names_presets_keys_and_an_example():
 @pytest.mark.parametrize("arg, expected", [
     ("--config.nonexistent=3", "unknown config key 'nonexistent': config has keys"),
     ("--config.collect.foo=1", "unknown config key 'collect.foo': config.collect has keys"),
-    ("--config.collect.num_envs=abc", "config.collect.num_envs=abc"),
+    ("--config.collect.num_envs=abc", "config.collect.num_envs takes an integer, got 'abc'"),
+    ("--config.video.enabled=maybe", "config.video.enabled takes true or false, got 'maybe'"),
     ("--config.collect.num_envs=-3", "collect.num_envs must be an integer >= 1, got -3"),
     ("--config=experiments/configs/pipeline.py:nope", "unknown pipeline preset 'nope'"),
 ])
 def test_bad_config_ends_in_one_line(arg, expected, capsys):
+  _one_line_error(["superedge", "--config=experiments/configs/pipeline.py:tiny", arg, "--config.run_dir=/nonexistent/x"],
+                  expected, capsys)
+
+
+def test_run_dir_that_is_a_file_and_either_flag_order(tmp_path, capsys):
+  f = tmp_path / "afile"
+  f.write_text("")
+  # the override before --config=FILE:PRESET is read as typed, and the file named in one line
+  _one_line_error(["superedge", f"--config.run_dir={f}", "--config=experiments/configs/pipeline.py:tiny"],
+                  f"config.run_dir '{f}' is a file: name a folder", capsys)
+
+
+def _one_line_error(argv, expected, capsys):
   from superedge_jax.pipeline import cli
-  argv = ["superedge", "--config=experiments/configs/pipeline.py:tiny", arg, "--config.run_dir=/nonexistent/x"]
   old = os.getcwd()
   os.chdir(ROOT)
   saved = sys.argv

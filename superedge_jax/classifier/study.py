@@ -60,7 +60,7 @@ def validate_config(config):
 
 
 # the study's training, where it differs from TrainConfig's defaults
-STUDY_TRAINING = {"epochs": 30, "learning_rate": 2e-3, "patience": 8}
+STUDY_TRAINING = {"epochs": 30, "learning_rate": 2e-3, "patience": 8, "augment": "mirror"}
 # the dataset keys of config.train and their defaults (label_of, target_of, heights_of, val_split_of)
 DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_split": "rollout"}
 # the study's own keys of config.train: training seeds (seed, seed + 1, ...: every model and

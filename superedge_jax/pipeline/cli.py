@@ -26,9 +26,11 @@ MAIN_KEYS = (
     ("collect.replans_per_chunk", "replan periods (1 s each) per collection chunk"),
     ("lidar.pitch_deg", "lidar spin axis tilted forward by this many degrees"),
     ("memory.policy", "point memory: ring (newest points) or voxel (one point per voxel)"),
-    ("edges.frame", "edge height-field frame: world or edge (turned to the edge's heading)"),
+    ("edges.frame", "edge height-field frame: edge (turned to the edge's heading) or world (the paper's)"),
     ("graph.num_nodes", "nodes of the Halton planning graph"),
-    ("train.epochs", "classifier training epochs (early stopping on validation AUC)"),
+    ("train.epochs", "classifier training epochs (early stopping on the validation loss)"),
+    ("train.seeds", "training seeds per classifier (mean and spread reported)"),
+    ("spec.encoding", "classifier input: masked (observed-cell mask, unseen at the median) or paper"),
     ("train.label", "positives: failure (fell or stuck) or fall (falls only)"),
     ("video.enabled", "render the rollout GIF (MuJoCo offscreen, needs EGL or OSMesa)"),
 )
@@ -109,10 +111,39 @@ def override_error(args, default):
       return f"--config={spec}: {e}"
   for a in args:
     if a.startswith("--config."):
-      msg = unknown_key(base, a[len("--config."):].split("=", 1)[0])
+      key, eq, value = a[len("--config."):].partition("=")
+      msg = unknown_key(base, key) or (bad_value(base, key, value) if eq else None)
       if msg:
         return msg
   return None
+
+
+def bad_value(cfg, dotted: str, value: str):
+  """``None`` if ``value`` reads as the type of key ``dotted``'s value, else a one-line error
+  naming the key, what it takes and what was given."""
+  old = _lookup(cfg, dotted)
+  kinds = ((bool, "true or false", lambda v: v.lower() in ("true", "false", "1", "0")),
+           (int, "an integer", lambda v: v.lstrip("+-").isdigit()),
+           (float, "a number", lambda v: _is_float(v)))
+  for kind, what, ok in kinds:
+    if type(old) is kind:
+      return None if ok(value) else f"config.{dotted} takes {what}, got {value!r}"
+  return None
+
+
+def _is_float(v: str) -> bool:
+  try:
+    float(v)
+    return True
+  except ValueError:
+    return False
+
+
+def config_first(args):
+  """``args`` with every ``--config=FILE[:PRESET]`` moved before the ``--config.<key>``
+  overrides, so that either order works as a user types them."""
+  first = [a for a in args if a.startswith("--config=")]
+  return first + [a for a in args if not a.startswith("--config=")]
 
 
 def _fail(message: str) -> int:
@@ -134,6 +165,8 @@ def main(argv=None) -> int:
   msg = override_error(args, f"{presets.__file__}:cpu_demo")  # before the flag: defining it parses argv
   if msg:
     return _fail(msg)
+  argv = argv[:1] + config_first(args)
+  sys.argv = argv  # defining the flag reads sys.argv, where --config=FILE must come first
   if "config" not in flags.FLAGS:
     config_flags.DEFINE_config_file("config", f"{presets.__file__}:cpu_demo",
                                     "pipeline preset file[:preset]", lock_config=True)

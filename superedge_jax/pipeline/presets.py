@@ -17,10 +17,10 @@ from superedge_jax.rollout import collect as C
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
 PRESET_HELP = {
-    "cpu_demo": "the whole study on a 2-core CPU: 16 envs, 2 train + 1 test chunks of 30 s (about 7 min)",
+    "cpu_demo": "the whole study on a 2-core CPU: 16 envs, 2 train + 1 test chunks of 30 s, 3 models x 3 seeds (about 12 min)",
     "tiny": "2 envs, seconds of simulated time: the test suite's end-to-end run",
     "gpu": "4,096 envs, 12 train + 4 test chunks of 40 s, five classifiers: the full study on one GPU",
-    "paper": "the paper's sizes (796 train / 400 test examples drawn from the data), then all data",
+    "paper": "the paper's sizes (796 train / 400 test examples drawn from the data), patches and input, then all data",
 }
 
 
@@ -55,7 +55,7 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.train_chunks = 2
   c.test_chunks = 1
   c.studies = "all"             # "796:400,all": train/test subsets drawn from the data, "all" = everything
-  c.models = "cnn,one_conv,mlp,linear"
+  c.models = "cnn,mlp,rescnn"
   c.ceiling = False             # also train the models on the terrain's own heights (the privileged ceiling)
   c.update(training_sections())     # train and spec: the classifier study's, one source
   c.video = ml_collections.ConfigDict({"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240,
@@ -82,15 +82,17 @@ PRESET_CHANGES = {
         "collect.rollout_timeout_s": 0.6, "collect.max_path_len": 24,
         "lidar.azimuth_steps": 24, "lidar.max_range": 5.0, "memory.capacity": 1024, "graph.num_nodes": 60,
         "graph.goal_band": 1.0, "edges.min_samples": 2, "train_chunks": 1, "models": "linear",
-        "train.epochs": 2, "train.batch_size": 8, "train.seeds": 1, "train.bootstrap": 200, "video.robots": 1, "video.seconds": 0.4, "video.width": 64,
+        "train.epochs": 2, "train.batch_size": 8, "train.seeds": 1, "train.bootstrap": 200, "video.robots": 1,
+        "video.seconds": 0.4, "video.width": 64,
         "video.height": 48,
     },
     "gpu": {
         "collect.num_envs": 4096, "collect.replans_per_chunk": 40, "train_chunks": 12, "test_chunks": 4,
         "models": "cnn,one_conv,mlp,linear,rescnn", "train.epochs": 30, "train.batch_size": 1024,
     },
-    "paper": {
+    "paper": {  # the paper's patches and input too: world-aligned, heights against the base, no mask
         "collect.num_envs": 1024, "train_chunks": 4, "test_chunks": 2, "studies": "796:400,all",
-        "models": "cnn,one_conv,mlp,linear,rescnn", "train.epochs": 30,
+        "models": "cnn,one_conv,mlp,linear", "train.epochs": 30, "edges.frame": "world", "spec.encoding": "paper",
+        "train.augment": "none",
     },
 }

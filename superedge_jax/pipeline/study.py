@@ -65,6 +65,8 @@ def validate(c):
   """Checks every value at start; errors name the config key."""
   if c.preset not in presets.PRESETS:
     raise ValueError(f"config.preset: unknown preset {c.preset!r}; known: {presets.PRESETS}")
+  if Path(c.run_dir).exists() and not Path(c.run_dir).is_dir():
+    raise ValueError(f"config.run_dir {c.run_dir!r} is a file: name a folder (new, or a run to resume)")
   for name in ("train_chunks", "test_chunks"):
     if int(c[name]) < 1:
       raise ValueError(f"config.{name} must be >= 1, got {c[name]}")
