@@ -22,7 +22,10 @@ def data():
 @pytest.fixture(scope="module")
 def trained_cnn(data):
   train, _ = data
-  cfg = TRN.TrainConfig(model="cnn", epochs=9, learning_rate=2e-3, patience=9, seed=0)
+  # the paper's input (the synthetic rule is in the heights alone; the masked input's extra
+  # channels learn it more slowly: 0.90 against 0.975 test AUC after these 9 epochs)
+  cfg = TRN.TrainConfig(model="cnn", epochs=9, learning_rate=2e-3, patience=9, seed=0, schedule="constant",
+                        spec=TRN.InputSpec(encoding="paper"))
   return cfg, TRN.fit(cfg, train)
 
 
@@ -196,7 +199,8 @@ def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_pat
   cfg = get_config()
   cfg.models = "mlp"
   cfg.data.update(source="dataset", train_path=str(tmp_path / "train"), test_path=str(tmp_path / "test"))
-  cfg.train.update(epochs=3, batch_size=64, loss="mse", target="energy", pos_weight="none")
+  cfg.train.update(epochs=3, batch_size=64, loss="mse", target="energy", pos_weight="none", seeds=1,
+                   baselines="variance")
   cfg.spec.cost_scale = 300.0
   with pytest.raises(ValueError, match="val_split='rollout' needs the rollout of every example"):
     train_classifiers(cfg, tmp_path / "study", log=lambda s: None)  # a hand-made dataset has no rollouts

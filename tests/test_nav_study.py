@@ -56,7 +56,7 @@ def _trained(tmp, work, seeds=(0, 1)):
   from superedge_jax.data.dataset import write_json
   cfg = get_config()
   cfg.models, cfg.data.n_train, cfg.data.n_test = "linear", 400, 100
-  cfg.train.epochs, cfg.train.batch_size = 1, 64
+  cfg.train.epochs, cfg.train.batch_size, cfg.train.seeds = 1, 64, 1
   train_classifiers(cfg, tmp / "clf", log=lambda s: None)
   state = tmp / "state"
   for seed in seeds:

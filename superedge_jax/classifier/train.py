@@ -290,27 +290,32 @@ class Arrays(NamedTuple):
   w: jax.Array
 
 
-def train_epoch(state: train_state.TrainState, data: Arrays, perm, key, cfg: TrainConfig, shard=None):
-  """One pass over the (permuted) data as a ``lax.scan`` of jitted steps; drops the remainder.
-  ``key``: the epoch's augmentation and dropout randomness; ``shard``: a :func:`batch_sharding`
-  to split each minibatch over devices."""
-  bs = int(cfg.batch_size)
+def train_step(state: train_state.TrainState, data: Arrays, idx, key, cfg: TrainConfig, shard=None):
+  """One optimiser step on the minibatch ``data[idx]`` (augmented, with dropout, from ``key``
+  folded with the step count); ``shard``: a :func:`batch_sharding` to split it over devices."""
+  b = Arrays(*(a[idx] for a in data))
+  if shard is not None:
+    b = Arrays(*(jax.lax.with_sharding_constraint(a, shard) for a in b))
+  k_aug, k_drop = jax.random.split(jax.random.fold_in(key, state.step))
+  xb = augment_inputs(k_aug, b.x, cfg.augment)
+  rng = k_drop if cfg.dropout > 0 else None
+  l, g = jax.value_and_grad(loss_value, argnums=1)(state.apply_fn, state.params, xb, b.aux, b.y, b.w, cfg.loss,
+                                                   cfg.label_smoothing, rng)
+  return state.apply_gradients(grads=g), l
+
+
+def train_epoch(step_fn, state, data: Arrays, perm, key, batch_size: int):
+  """One pass over the (permuted) data, one jitted ``step_fn`` call per minibatch (as the Flax
+  examples loop; on XLA's CPU backend a ``lax.scan`` of the same steps ran about 14x slower);
+  drops the remainder. Returns the state and the epoch's mean loss."""
+  bs = int(batch_size)
+  perm = np.asarray(perm)
   nb = perm.shape[0] // bs
-  idx = perm[: nb * bs].reshape(nb, bs)
-
-  def step(st, ib):
-    b = Arrays(*(a[ib] for a in data))
-    if shard is not None:
-      b = Arrays(*(jax.lax.with_sharding_constraint(a, shard) for a in b))
-    k_aug, k_drop = jax.random.split(jax.random.fold_in(key, st.step))
-    xb = augment_inputs(k_aug, b.x, cfg.augment)
-    rng = k_drop if cfg.dropout > 0 else None
-    l, g = jax.value_and_grad(loss_value, argnums=1)(st.apply_fn, st.params, xb, b.aux, b.y, b.w, cfg.loss,
-                                                     cfg.label_smoothing, rng)
-    return st.apply_gradients(grads=g), l
-
-  state, losses = jax.lax.scan(step, state, idx)
-  return state, jnp.mean(losses)
+  losses = []
+  for i in range(nb):
+    state, loss = step_fn(state, data, perm[i * bs:(i + 1) * bs], key)
+    losses.append(loss)
+  return state, jnp.mean(jnp.stack(losses))
 
 
 def predict_outputs(model, params, x, aux, batch_size: int = 4096):
@@ -348,7 +353,7 @@ def train_loop(cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=N
   n = int(train.y.shape[0])
   train = Arrays(*shard_rows(shard, *train))
   # the data are arguments (not constants baked into the executables)
-  epoch_fn = jax.jit(lambda st, p, k, d: train_epoch(st, d, p, k, cfg, shard))
+  step_fn = jax.jit(lambda st, d, i, k: train_step(st, d, i, k, cfg, shard))
   val_fn = jax.jit(lambda p, d: loss_value(state.apply_fn, p, *d, cfg.loss))
   k_shuffle, k_epoch = jax.random.split(key)
   best, best_params, best_epoch, bad, history = np.inf, state.params, 0, 0, []
@@ -356,7 +361,7 @@ def train_loop(cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=N
   for epoch in range(cfg.epochs):
     perm = jax.random.permutation(jax.random.fold_in(k_shuffle, epoch), n)
     t0 = time.perf_counter()
-    state, tl = epoch_fn(state, perm, jax.random.fold_in(k_epoch, epoch), train)
+    state, tl = train_epoch(step_fn, state, train, perm, jax.random.fold_in(k_epoch, epoch), cfg.batch_size)
     tl = float(tl)
     if epoch > 0:  # epoch 0 includes compilation
       t_train += time.perf_counter() - t0
