@@ -45,9 +45,10 @@ def help_text() -> str:
       "",
       "Runs the SuperEdge study end to end into one run folder: batched MJX rollouts of the",
       "ANYmal C with the shipped locomotion policy collect labelled edge height fields (train",
-      "and held-out test terrains), trains the edge classifiers and the variance baseline,",
-      "evaluates them (AUC/AP overall, by look-ahead and by distance), renders a rollout GIF",
-      "and writes report.md. A re-run with the same run_dir resumes from the finished chunks.",
+      "and held-out test terrains), trains the edge classifiers at several seeds beside strong",
+      "baselines (height variance, look-ahead prior, gradient-boosted trees), evaluates them",
+      "(AUC/AP with 95% intervals by test rollout, by look-ahead and by distance), renders a",
+      "rollout GIF and writes report.md. A re-run with the same run_dir resumes.",
       "",
       "presets (--config=experiments/configs/pipeline.py:PRESET; default cpu_demo):",
   ]
