@@ -441,7 +441,7 @@ def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   size, cell = (6.0, 6.0), 0.1
   heights = jnp.zeros((121, 121), jnp.float32)
   lid = LI.LidarConfig(azimuth_steps=90, max_range=8.0)
-  ecfg = ED.EdgeConfig(half_side=1.0, grid=8)
+  ecfg = ED.EdgeConfig(half_side=1.0, grid=8, frame="world")  # rows along world y
   a, b = jnp.array([0.5, -1.0]), jnp.array([0.5, 0.0])  # heading +y
   f = approach_observation(heights, size, cell, a, b, 2.0, lid, ecfg, scans=3)
   seen = np.asarray(f.counts) > 0

@@ -88,11 +88,11 @@ PRESET_CHANGES = {
     },
     "gpu": {
         "collect.num_envs": 4096, "collect.replans_per_chunk": 40, "train_chunks": 12, "test_chunks": 4,
-        "models": "cnn,one_conv,mlp,linear,rescnn", "train.epochs": 30, "train.batch_size": 1024,
+        "models": "cnn,one_conv,mlp,linear,rescnn", "train.batch_size": 1024,
     },
     "paper": {  # the paper's patches and input too: world-aligned, heights against the base, no mask
         "collect.num_envs": 1024, "train_chunks": 4, "test_chunks": 2, "studies": "796:400,all",
-        "models": "cnn,one_conv,mlp,linear", "train.epochs": 30, "edges.frame": "world", "spec.encoding": "paper",
+        "models": "cnn,one_conv,mlp,linear", "edges.frame": "world", "spec.encoding": "paper",
         "train.augment": "none",
     },
 }
