@@ -17,7 +17,7 @@ from superedge_jax.rollout import collect as C
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
 PRESET_HELP = {
-    "cpu_demo": "the whole study on a 2-core CPU: 16 envs, 2 train + 1 test chunks of 30 s, 3 models x 3 seeds (about 12 min)",
+    "cpu_demo": "the whole study on a 2-core CPU: 16 envs, 2 train + 1 test chunks of 30 s, 3 models x 3 seeds",
     "tiny": "2 envs, seconds of simulated time: the test suite's end-to-end run",
     "gpu": "4,096 envs, 12 train + 4 test chunks of 40 s, five classifiers: the full study on one GPU",
     "paper": "the paper's sizes (796 train / 400 test examples drawn from the data), patches and input, then all data",
