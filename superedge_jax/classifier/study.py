@@ -266,6 +266,14 @@ def _test_groups(config, n: int) -> np.ndarray:
   return np.arange(n)
 
 
+def _spread(labels, per_seed, groups, n_boot: int) -> dict:
+  """The first seed's scores' bootstrap interval by ``groups`` and the AUC / AP over every
+  seed's scores (``per_seed``, first seed first)."""
+  aucs_aps = [EV.overall_auc_ap(labels, p) for p in per_seed]
+  return {"intervals": intervals.grouped_bootstrap(labels, per_seed[0], groups, n_boot),
+          "seeds": {m: intervals.seed_summary([a[m] for a in aucs_aps]) for m in ("auc", "ap")}}
+
+
 def _score_models(config, workdir, train, test, groups) -> tuple:
   """(scores, results) of every trained model: the first seed's scores and grouped metrics,
   with the bootstrap interval and the spread over seeds."""
@@ -285,9 +293,8 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
           results[name]["calibration"] = EV.calibration_metrics(test.label, s, raw)
         if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
           results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
-      per_seed.append(EV.overall_auc_ap(test.label, s))
-    results[name]["intervals"] = intervals.grouped_bootstrap(test.label, scores[name], groups, n_boot)
-    results[name]["seeds"] = {m: intervals.seed_summary([p[m] for p in per_seed]) for m in ("auc", "ap")}
+      per_seed.append(s)
+    results[name].update(_spread(test.label, per_seed, groups, n_boot))
   return scores, results
 
 
@@ -310,9 +317,7 @@ def _score_baselines(config, train, test, groups) -> tuple:
       thr = 0.5  # class-balanced trees: 0.5 is the balanced decision
     scores[name] = s
     results[name] = EV.grouped_metrics(test, s, thr)
-    results[name]["intervals"] = intervals.grouped_bootstrap(test.label, s, groups, n_boot)
-    results[name]["seeds"] = {m: intervals.seed_summary([EV.overall_auc_ap(test.label, p)[m] for p in per_seed])
-                              for m in ("auc", "ap")}
+    results[name].update(_spread(test.label, per_seed, groups, n_boot))
   return scores, results
 
 
