@@ -3,13 +3,17 @@
 # its chunks resumed on the same machine, exported to OUT once), the validation-split
 # comparison of VARIANTS over the seeds (select_gpu.json) and the learning curve's large end
 # (curve_gpu.json), each resuming from the JSON rows in STATE (a folder holding the last run's
-# OUT files). On a GPU machine after `. experiments/gpu_setup.sh`:
+# OUT files; its train/ and test/ exports, when there, stand in for a new collection). On a
+# GPU machine after `. experiments/gpu_setup.sh`:
 #   STATE=.gpu_state bash experiments/gpu_classifier.sh "$OUT"
 out=$1
 state=${STATE:-}
 work=${WORK:-/tmp/gpu_dataset}
 log="$out/gpu_classifier.log"
-if [ ! -f "$work/exported" ]; then
+if [ -n "$state" ] && [ -f "$state/train/chunk_00000.npz" ] && [ ! -f "$work/exported" ]; then
+  mkdir -p "$work" && cp -r "$state/train" "$state/test" "$work/" && touch "$work/exported"
+  echo "dataset from $state (a previous run's export)" | tee -a "$log"
+elif [ ! -f "$work/exported" ]; then
   WORK="$work" bash experiments/gpu_dataset.sh "$out" && touch "$work/exported"
 else
   echo "dataset in $work (exported before)" | tee -a "$log"
