@@ -1,5 +1,6 @@
 """The label-noise bound: the Bayes-bound AUC against a plain NumPy reference, leave-one-out
-against scikit-learn, failure blame of a replay, and the replay study end to end (tiny)."""
+(with unlabelled entries) against scikit-learn, replay 0 against the collection's own chunk,
+and the replay study end to end (tiny)."""
 import json
 
 import jax
@@ -9,10 +10,9 @@ import pytest
 from sklearn.metrics import roc_auc_score
 
 from superedge_jax.classifier import bound as BD
-from superedge_jax.data.dataset import FELL, GOAL, STUCK
 from superedge_jax.pipeline import label_bound as LB
 from superedge_jax.rollout import replay as RP
-from superedge_jax.rollout.env import EdgeRecord
+from tests.test_collect import standing  # noqa: F401 (the fixture)
 
 FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0  # belly-flop
 
@@ -67,37 +67,83 @@ def test_leave_one_out_and_sampled_auc_equal_scikit_learn_per_replay():
   assert BD.bound_summary(np.zeros((3, 4)))["bayes_auc"] is None
 
 
-def _record():
-  path = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [6.0, 0.0]], np.float32)
-  z = np.zeros(3, np.float32)
-  return EdgeRecord(heights=np.zeros((3, 2, 2)), counts=np.zeros((3, 2, 2)), a=path[:3], b=path[1:], edge_id=np.arange(3),
-                    n_points=z, distance=z, t_plan=z, rid=z, lookahead=np.arange(3), valid=np.array([True, True, True]),
-                    evaluations=z, heights_true=np.zeros((3, 2, 2)))
+def test_unlabelled_entries_are_left_out_of_every_figure():
+  rng = np.random.default_rng(2)
+  p = rng.uniform(size=120)
+  fails = (rng.uniform(size=(120, 5)) < p[:, None]).astype(np.uint8)
+  kept = rng.uniform(size=(120, 5)) < 0.8
+  la = rng.integers(0, 3, 120)
+  s = rng.normal(size=120)
+  loo, samp, prior = [], [], []
+  for m in range(5):
+    others = [j for j in range(5) if j != m]
+    cnt = kept[:, others].sum(1)
+    rest = (fails[:, others] * kept[:, others]).sum(1) / np.maximum(cnt, 1)
+    sel = kept[:, m] & (cnt > 0)
+    loo.append(roc_auc_score(fails[sel, m], rest[sel]))
+    samp.append(roc_auc_score(fails[kept[:, m], m], s[kept[:, m]]))
+    rate = {k: (fails[la == k][:, others] * kept[la == k][:, others]).sum() / kept[la == k][:, others].sum()
+            for k in range(3)}
+    prior.append(roc_auc_score(fails[kept[:, m], m], [rate[k] for k in la[kept[:, m]]]))
+  assert BD.loo_auc(fails, kept) == pytest.approx(np.mean(loo), abs=1e-9)
+  assert BD.sampled_auc(fails, s, kept) == pytest.approx(np.mean(samp), abs=1e-9)
+  assert BD.lookahead_auc(fails, la, kept) == pytest.approx(np.mean(prior), abs=1e-9)
+  freq = BD.frequencies(fails, kept)
+  np.testing.assert_allclose(freq[kept.any(1)], [fails[i, kept[i]].mean() for i in np.flatnonzero(kept.any(1))])
+  assert BD.bound_summary(fails, la, kept)["bayes_auc"] == pytest.approx(BD.bayes_auc(freq[np.isfinite(freq)]))
+  with pytest.raises(ValueError, match="kept must have the shape"):
+    BD.loo_auc(fails, kept[:, :3])
 
 
-def test_a_replay_failure_is_blamed_on_one_edge():
-  rec = _record()
-  blame = lambda o, xy: np.asarray(RP.failed_edges(rec, jnp.int32(o), jnp.array(xy), 0.4)).tolist()
-  assert blame(FELL, [1.8, 0.1]) == [True, False, False]   # fell on the first edge
-  assert blame(STUCK, [1.8, 0.1]) == [False, True, False]  # stuck in front of the second
-  assert blame(FELL, [1.8, 1.0]) == [False, False, False]  # off every corridor
-  assert blame(GOAL, [1.8, 0.0]) == [False, False, False]
-  assert blame(FELL, [7.0, 0.0]) == [False, False, False]  # past the look-ahead
-  rec = rec._replace(valid=np.array([True, False, False]))
-  assert blame(STUCK, [1.8, 0.0]) == [True, False, False]  # the last valid edge
+def test_agreement_with_the_dataset_replay():
+  y = np.array([[1, 1, 0], [1, 0, 1], [0, 0, 0], [0, 1, 0]])
+  kept = np.array([[1, 1, 1], [1, 1, 1], [1, 1, 0], [0, 1, 1]], bool)
+  ag = LB.agreement(y, kept)
+  # replay 1 against 0: edges 0-2 kept by both, same on 0 and 2; replay 2: edges 0, 1, same on 1
+  assert ag["same"] == pytest.approx((2 / 3 + 1 / 2) / 2)
+  assert ag["positive"] == pytest.approx((1 / 2 + 1 / 2) / 2) and ag["negative"] == pytest.approx((1 + 0) / 2)
+  assert ag["kept_same"] == pytest.approx((3 / 4 + 2 / 4) / 2) and ag["dataset_positives"] == 2
+
+
+def test_replay_zero_is_the_collections_own_run(standing):  # noqa: F811
+  env = standing.env
+  key = jax.random.key(5)
+  s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(key, env.cfg.num_envs), 0)
+  periods = RP.periods_to_timeout(env, 0)
+  assert periods == 2 and RP.periods_to_timeout(env, 1) == 1  # 0.2 s periods, a 0.4 s timeout
+  rec, lab = jax.jit(lambda x, k: RP.replay_round(env, x, k, RP.ReplayConfig(replays=3), periods))(s, jax.random.key(1))
+  edges, samples, rolls, _ = standing.run_chunk(key)  # the collector's own programs
+  ref = standing.label(edges, samples, rolls)
+  k = rec.valid.shape[1]
+  np.testing.assert_array_equal(np.asarray(rec.a), np.asarray(edges.a[:, 0]))
+  np.testing.assert_array_equal(np.asarray(rec.heights), np.asarray(edges.heights[:, 0]))
+  for ours, theirs in (("corridor", "label"), ("blame", "blame"), ("kept", "keep"), ("n_samples", "n_samples")):
+    got = np.asarray(lab[ours])
+    assert got.shape == rec.valid.shape + (3,)
+    np.testing.assert_array_equal(got[..., 0], np.asarray(ref[theirs][:, :k]).astype(got.dtype), err_msg=ours)
+    # a standing robot ignores its observation noise: every replay is the same run
+    np.testing.assert_array_equal(got[..., 1], got[..., 0], err_msg=ours)
+  assert np.asarray(lab["kept"]).any() and np.asarray(lab["corridor"])[np.asarray(lab["kept"])].any()
+  keys = RP.replay_keys(s, jax.random.key(1), 3)
+  assert jnp.all(jax.random.key_data(keys[0]) == jax.random.key_data(s.key))
+  assert not jnp.array_equal(jax.random.key_data(keys[1]), jax.random.key_data(keys[2]))
 
 
 def test_replay_config_errors_name_the_key():
   with pytest.raises(ValueError, match="replay.replays"):
     RP.ReplayConfig(replays=1).validate()
-  with pytest.raises(ValueError, match="rollout_timeout_s"):
-    RP.ReplayConfig(steps=100).validate(0.02, 1.0)
+  with pytest.raises(ValueError, match="replay.periods"):
+    RP.ReplayConfig(periods=-1).validate()
   c = LB.get_config("tiny")
   c.warmups = "1,x"
   with pytest.raises(ValueError, match="config.warmups"):
     LB.validate(c)
   with pytest.raises(ValueError, match="config.preset"):
     LB.get_config("huge")
+  c = LB.get_config("tiny")
+  c.replay.replays = 1
+  with pytest.raises(ValueError, match="replay.replays"):
+    LB.validate(c)
 
 
 def test_replay_study_of_collapsing_robots_resumes(tmp_path):
@@ -106,13 +152,16 @@ def test_replay_study_of_collapsing_robots_resumes(tmp_path):
   c.warmups = "0"
   res = LB.run(c, policy=lambda obs: FOLD + 0 * obs[0], log=lambda s: None)
   d = np.load(tmp_path / "round_000.npz")
-  fails = d["fails"]
-  assert fails.shape[1] == 2 and fails.shape[0] == res["edges"] > 0
-  assert d["heights"].shape == d["heights_true"].shape == (fails.shape[0], 16, 16)
-  # every robot collapses where it stands: every replay fails, on the first edge of its plan
+  kept, corridor, blame = d["kept"], d["corridor"], d["blame"]
+  assert kept.shape == corridor.shape == blame.shape and kept.shape[1] == 2
+  assert d["heights"].shape == d["heights_true"].shape == (kept.shape[0], 16, 16)
+  # every robot collapses where it stands, on the first edge of its plan: that edge is kept and
+  # failed in every replay, by both labels; the blame label names no other edge
   first = d["lookahead"] == 0
-  assert np.all(fails[first] == 1) and np.all(fails[~first] == 0)
-  assert res["failure_rate"] == pytest.approx(fails.mean())
+  assert first.any() and np.all(kept[first]) and np.all(corridor[first] == 1) and np.all(blame[first] == 1)
+  assert np.all(blame[~first] == 0)
+  assert res["edges"] == int((kept.sum(1) >= 2).sum()) and res["edges_planned"] == len(kept)
+  assert res["labels"]["blame"]["agreement"]["same"] == pytest.approx(1.0)
   before = (tmp_path / "round_000.npz").stat().st_mtime_ns
   again = LB.run(c, policy=lambda obs: jnp.nan * obs[0], log=lambda s: None)  # would differ if it ran
   assert (tmp_path / "round_000.npz").stat().st_mtime_ns == before and again["edges"] == res["edges"]
@@ -120,10 +169,14 @@ def test_replay_study_of_collapsing_robots_resumes(tmp_path):
 
 def test_the_report_table_and_the_checkpoints_it_scores(tmp_path):
   from superedge_jax.pipeline import report
-  res = BD.bound_summary(np.array([[1, 1], [0, 0], [1, 0], [0, 0]]), np.array([0, 0, 1, 1]))
-  res["classifiers"] = {"observed/cnn": {"all": 0.61, "0": 0.5, "1": None}}
+  one = BD.bound_summary(np.array([[1, 1], [0, 0], [1, 0], [0, 0]]), np.array([0, 0, 1, 1]))
+  one["classifiers"] = {"observed/cnn": {"all": 0.61, "0": 0.5, "1": None}}
+  one["lookahead_prior"] = {"all": 0.55, "0": None, "1": None}
+  one["agreement"] = LB.agreement(np.array([[1, 1], [0, 0], [1, 0], [0, 0]]), np.ones((4, 2), bool))
+  res = {"edges": 4, "edges_planned": 5, "replays": 2, "labels": {"corridor": one}}
   text = "\n".join(report._bound_section(json.loads(json.dumps(res))))
   assert "| Bayes bound, leave-one-out |" in text and "| observed/cnn | 0.610 | 0.500 | - |" in text
+  assert "| look-ahead prior | 0.550 | - | - |" in text and "Label `corridor`: a replay repeats" in text
   c = LB.get_config("tiny")
   run = tmp_path / "run"
   (run / "studies" / "all" / "privileged" / "checkpoints").mkdir(parents=True)
@@ -141,4 +194,4 @@ def test_rounds_are_not_mixed_across_settings(tmp_path):
   LB.check_settings(tmp_path, ccfg, warmups, rcfg, c)
   LB.check_settings(tmp_path, ccfg, [5], rcfg, c)  # more rounds, same settings
   with pytest.raises(ValueError, match="replay"):
-    LB.check_settings(tmp_path, ccfg, warmups, RP.ReplayConfig(replays=4), c)
+    LB.check_settings(tmp_path, ccfg, warmups, RP.ReplayConfig(replays=5), c)

@@ -11,10 +11,14 @@ With ``config.out`` the run's own ``bound`` folder, the run's ``report.md`` is r
 the bound's table beside its ceiling table.
 
 A round draws ``envs`` fresh rollouts on the terrain, walks them ``warmup`` replan periods
-with the collection's loop (naive planner, sensors into memory), scans and plans once more,
-and replays each env's plan ``replay.replays`` times (``rollout.replay``): each valid
-look-ahead edge of that plan is one example with its observed and true height fields and
-its failure frequency over the replays.
+with the collection's loop (naive planner, sensors into memory), then plans once more and
+replays each env's plan ``replay.replays`` times on the dataset's own terms
+(``rollout.replay``: the rest of the rollout under the collection's loop, timeout and stuck
+rule, no physics randomisation in either, each replay labelled by the collection's labeller).
+Replay 0 is the collection's own run from that state, so its labels are the dataset's; the
+agreement of the other replays with it says how often a dataset label would come out the same.
+An edge counts where at least two replays keep it (the dataset's filter); the bound, the
+look-ahead prior and the classifiers are scored per label (corridor, blame) on those edges.
 """
 from __future__ import annotations
 
@@ -41,7 +45,8 @@ from superedge_jax.rollout import replay as RP
 from superedge_jax.sim.locomotion import load_policy
 
 PRESETS = ("tiny", "cpu", "gpu")
-FIELDS = ("heights", "counts", "heights_true", "lookahead", "distance", "fails")
+FIELDS = ("heights", "counts", "heights_true", "lookahead", "distance", "corridor", "blame", "kept", "n_samples")
+LABELS = ("corridor", "blame")  # the replayed labels; the dataset's train.label "failure" is "corridor"
 
 
 def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
@@ -56,14 +61,13 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.out = ""                # "" = <run>/bound (the run's report then shows the bound), or runs/label_bound_<preset>
   c.seed = 0
   c.policy = ""
-  c.envs = {"tiny": 2, "cpu": 32, "gpu": 4096}[preset]
+  c.envs = {"tiny": 2, "cpu": 16, "gpu": 2048}[preset]
   c.warmups = {"tiny": "1", "cpu": "2,5,8", "gpu": "1,3,6,10"}[preset]  # one round per entry
   c.replay = ml_collections.ConfigDict(dataclasses.asdict(RP.ReplayConfig()))
   p = presets.get_config({"tiny": "tiny", "cpu": "cpu_demo", "gpu": "gpu"}[preset])
   c.collection = ml_collections.ConfigDict({k: p[k] for k in presets.collect_sections()})
   c.test_terrain = p.test_terrain
-  if preset == "tiny":
-    c.replay.update({"replays": 2, "steps": 20})
+  c.replay.replays = {"tiny": 2, "cpu": 4, "gpu": 8}[preset]
   return c
 
 
@@ -87,14 +91,14 @@ def validate(c):
     raise ValueError("config.privileged_run needs config.run (the observed classifiers to compare with)")
   ccfg = dataclasses.replace(ccfg, terrain=terrain, num_envs=int(c.envs))
   try:
-    rcfg = RP.ReplayConfig(**c.replay.to_dict())
+    rcfg = RP.ReplayConfig(**c.replay.to_dict()).validate()
   except TypeError as e:
     raise ValueError(f"config.replay: {e}; keys: {[f.name for f in dataclasses.fields(RP.ReplayConfig)]}") from None
   return ccfg, warmups, rcfg
 
 
-def make_round(env, rcfg: RP.ReplayConfig):
-  """A jitted ``(key, warmup) -> (EdgeRecord (envs, K), fails (envs, K, M))``; ``warmup``
+def make_round(env, rcfg: RP.ReplayConfig, periods: int):
+  """A jitted ``(key, warmup) -> (EdgeRecord (envs, K), labels (envs, K, M))``; ``warmup``
   (replan periods before the plan) is traced, so every round shares one program."""
 
   @jax.jit
@@ -102,20 +106,36 @@ def make_round(env, rcfg: RP.ReplayConfig):
     k_reset, k_rep = jax.random.split(key)
     s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(k_reset, env.cfg.num_envs), 0)
     s = jax.lax.fori_loop(0, warmup, lambda _, x: LP.replan_period(env, x)[0], s)
-    s, rec = jax.vmap(env.plan)(env.scan_step(s, 0))
-    fails, _ = jax.vmap(lambda x, r, k: RP.replay_plan(env, x, r, k, rcfg))(
-        s, rec, jax.random.split(k_rep, env.cfg.num_envs))
-    return rec, fails
+    return RP.replay_round(env, s, k_rep, rcfg, periods)
 
   return one_round
 
 
-def round_arrays(rec, fails) -> dict:
-  """The valid look-ahead edges of one round, flattened."""
+def round_arrays(rec, labels) -> dict:
+  """The valid look-ahead edges of one round, flattened: their height fields and, per replay,
+  their labels."""
   ok = np.asarray(rec.valid).reshape(-1)
   flat = lambda x: np.asarray(x).reshape((-1,) + np.asarray(x).shape[2:])[ok]
   return {"heights": flat(rec.heights), "counts": flat(rec.counts), "heights_true": flat(rec.heights_true),
-          "lookahead": flat(rec.lookahead), "distance": flat(rec.distance), "fails": flat(fails).astype(np.uint8)}
+          "lookahead": flat(rec.lookahead), "distance": flat(rec.distance),
+          **{k: flat(v) for k, v in labels.items()}}
+
+
+def agreement(labels, kept) -> dict:
+  """How the other replays' labels agree with replay 0's (the dataset's), on the edges both
+  keep: ``same`` (share of equal labels), ``positive`` (a dataset positive is positive again)
+  and ``negative``, each the mean over replays 1..M-1; ``kept_same``: the share of edges both
+  keep or both drop."""
+  y, k = np.asarray(labels, bool), np.asarray(kept, bool)
+  rows = []
+  for m in range(1, y.shape[1]):
+    both = k[:, 0] & k[:, m]
+    same = (y[:, 0] == y[:, m]) & both
+    rows.append([same.sum() / max(both.sum(), 1), (same & y[:, 0]).sum() / max((both & y[:, 0]).sum(), 1),
+                 (same & ~y[:, 0]).sum() / max((both & ~y[:, 0]).sum(), 1), np.mean(k[:, 0] == k[:, m])])
+  r = np.mean(rows, axis=0) if rows else [None] * 4
+  return {"same": float(r[0]), "positive": float(r[1]), "negative": float(r[2]), "kept_same": float(r[3]),
+          "dataset_positives": int(np.sum(y[:, 0] & k[:, 0]))}
 
 
 def _scores(path, d, heights):
@@ -143,20 +163,37 @@ def checkpoint_folders(c) -> dict:
   return out
 
 
-def classifier_figures(c, d) -> dict:
-  """Each classifier's AUC against the replayed labels (mean over replays), overall and by look-ahead."""
+def _by_lookahead(d, fn) -> dict:
+  """``fn(selection)`` over all edges and per look-ahead index; None where undefined."""
+  out = {}
+  for name, sel in [("all", np.ones(len(d["lookahead"]), bool))] + [(int(k), d["lookahead"] == k)
+                                                                   for k in np.unique(d["lookahead"])]:
+    try:
+      out[name] = fn(sel)
+    except ValueError:
+      out[name] = None
+  return out
+
+
+def classifier_figures(c, d, label: str) -> dict:
+  """Each classifier's AUC against the replayed ``label`` (mean over replays, on the edges each
+  keeps), overall and by look-ahead."""
   out = {}
   for kind, folder in checkpoint_folders(c).items():
     for m in [x for x in str(c.models).split(",") if x]:
       s = _scores(folder / m, d, "true" if kind == "privileged" else "observed")
-      row = {}
-      for name, sel in [("all", np.ones(len(s), bool))] + [(int(k), d["lookahead"] == k) for k in np.unique(d["lookahead"])]:
-        try:
-          row[name] = BD.sampled_auc(d["fails"][sel], s[sel])
-        except ValueError:
-          row[name] = None
-      out[f"{kind}/{m}"] = row
+      out[f"{kind}/{m}"] = _by_lookahead(d, lambda sel: BD.sampled_auc(d[label][sel], s[sel], d["kept"][sel]))
   return out
+
+
+def label_figures(c, d, label: str) -> dict:
+  """The bound of one replayed label, the look-ahead prior and the classifiers beside it."""
+  res = BD.bound_summary(d[label], d["lookahead"], d["kept"])
+  res["lookahead_prior"] = _by_lookahead(d, lambda sel: BD.lookahead_auc(d[label][sel], d["lookahead"][sel],
+                                                                          d["kept"][sel]))
+  res["agreement"] = agreement(d[label], d["kept"])
+  res["classifiers"] = classifier_figures(c, d, label)
+  return res
 
 
 def check_settings(out: Path, ccfg, warmups, rcfg, c) -> None:
@@ -196,18 +233,22 @@ def run(c, policy=None, log=print) -> dict:
       if policy is None:
         policy, _ = load_policy(c.policy or None)
       col = C.make_collector(policy, ccfg)
-      rcfg.validate(col.env.ctrl_dt, ccfg.rollout_timeout_s)
-      one_round = make_round(col.env, rcfg)
+      periods = int(rcfg.periods) or RP.periods_to_timeout(col.env, min(warmups))
+      one_round = make_round(col.env, rcfg, periods)
     t0 = time.perf_counter()
     arrs = round_arrays(*one_round(jax.random.fold_in(jax.random.key(int(c.seed)), i), jnp.int32(w)))
     np.savez(out / f"round_{i:03d}.tmp.npz", **arrs)
     (out / f"round_{i:03d}.tmp.npz").replace(f)
-    log(f"round {i} (warm-up {w} replans): {len(arrs['fails'])} edges, failure rate "
-        f"{arrs['fails'].mean():.3f}, {time.perf_counter() - t0:.1f} s")
+    log(f"round {i} (warm-up {w} replans): {len(arrs['lookahead'])} edges, dataset failure rate "
+        f"{arrs['corridor'][:, 0][arrs['kept'][:, 0]].mean() if arrs['kept'][:, 0].any() else float('nan'):.3f}, "
+        f"{time.perf_counter() - t0:.1f} s")
   parts = [dict(np.load(out / f"round_{i:03d}.npz")) for i in range(len(warmups))]
   d = {k: np.concatenate([p[k] for p in parts]) for k in FIELDS}
-  res = {"config": c.to_dict(), **BD.bound_summary(d["fails"], d["lookahead"]),
-         "classifiers": classifier_figures(c, d)}
+  planned = len(d["lookahead"])
+  two = d["kept"].sum(1) >= 2
+  d = {k: v[two] for k, v in d.items()}
+  res = {"config": c.to_dict(), "edges_planned": planned, "edges": int(two.sum()), "replays": int(rcfg.replays),
+         "labels": {lab: label_figures(c, d, lab) for lab in LABELS}}
   write_json(out / "bound.json", res)
   run_dir = Path(c.run) if c.run else None
   if run_dir is not None and out.resolve() == (run_dir / "bound").resolve() and (run_dir / "metrics.json").exists():

@@ -96,21 +96,29 @@ def _ceiling_section(r):
 
 
 def _bound_section(b: dict):
-  """The label-noise bound (``pipeline.label_bound``) beside the classifiers on the same replayed edges."""
-  looks = sorted(b.get("by_lookahead", {}), key=int)
-  head = ["| | all | " + " | ".join(f"look-ahead {k}" for k in looks) + " |", "| --- | ---: |" + " ---: |" * len(looks)]
-  row = lambda name, key: (f"| {name} | {_fmt(b.get(key))} | "
-                           + " | ".join(_fmt(b["by_lookahead"][k].get(key)) for k in looks) + " |")
+  """The label-noise bound (``pipeline.label_bound``) beside the look-ahead prior and the
+  classifiers on the same replayed edges, per label."""
   lines = ["## The label-noise bound", "",
-           f"{b['edges']} test-terrain edges, each plan replayed {b['replays']} times from its plan-time state "
-           "(`experiments.label_bound`): the best AUC any classifier can reach against one sampled label "
-           "(leave-one-out; plug-in with the replay frequency as the truth), and the classifiers' AUC against "
-           "the same replayed labels:", ""] + head
-  lines += [row("Bayes bound, leave-one-out", "loo_auc"), row("Bayes bound, plug-in", "bayes_auc"),
-            row("replay failure rate", "failure_rate")]
-  for name, v in b.get("classifiers", {}).items():
-    lines.append(f"| {name} | {_fmt(v.get('all'))} | " + " | ".join(_fmt(v.get(k)) for k in looks) + " |")
-  return lines + [""]
+           f"{b['edges']} test-terrain edges (of {b['edges_planned']} planned; kept by at least two replays), each "
+           f"plan replayed {b['replays']} times from its plan-time state through the rest of its rollout "
+           "under the collection's loop and labelled by its rules (`experiments.label_bound`; replay 0 is "
+           "the dataset's own run). The bound is the best AUC any classifier can reach against one "
+           "sampled label (leave-one-out; plug-in with the replay frequency as the truth); the look-ahead "
+           "prior and the classifiers are scored against the same replayed labels.", ""]
+  for label, r in b["labels"].items():
+    looks = sorted(r.get("by_lookahead", {}), key=int)
+    head = ["| | all | " + " | ".join(f"look-ahead {k}" for k in looks) + " |",
+            "| --- | ---: |" + " ---: |" * len(looks)]
+    row = lambda name, key: (f"| {name} | {_fmt(r.get(key))} | "
+                             + " | ".join(_fmt(r["by_lookahead"][k].get(key)) for k in looks) + " |")
+    fig = lambda name, v: f"| {name} | {_fmt(v.get('all'))} | " + " | ".join(_fmt(v.get(k)) for k in looks) + " |"
+    ag = r["agreement"]
+    lines += [f"Label `{label}`: a replay repeats the dataset's label on {_fmt(ag['same'])} of the edges both "
+              f"keep ({_fmt(ag['positive'])} of its positives, {_fmt(ag['negative'])} of its negatives).", ""]
+    lines += head + [row("Bayes bound, leave-one-out", "loo_auc"), row("Bayes bound, plug-in", "bayes_auc"),
+                     fig("look-ahead prior", r["lookahead_prior"]), row("replay failure rate", "failure_rate")]
+    lines += [fig(name, v) for name, v in r.get("classifiers", {}).items()] + [""]
+  return lines
 
 
 def write_report(run: Path, metrics: dict) -> Path:

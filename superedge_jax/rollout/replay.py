@@ -1,21 +1,21 @@
-"""Replays of a plan: how often the robot fails on each look-ahead edge from one plan-time state.
+"""Replays of a plan on the dataset's own terms: from one plan-time state, the rest of the
+rollout run several times as the collection runs it, each labelled by the dataset's rules.
 
-In: a :class:`superedge_jax.rollout.env.RolloutEnv`, one env's state right after a plan
-(``EnvState`` with its path) and that plan's :class:`EdgeRecord`, a key and a
-:class:`ReplayConfig`. Out: ``fails`` (K, M) bool, replay ``m`` failed on look-ahead edge ``k``.
+In: a :class:`superedge_jax.rollout.env.RolloutEnv`, its envs' states (batched) at the start
+of a replan period, a key and a :class:`ReplayConfig`. Out (:func:`replay_round`): the plan's
+:class:`EdgeRecord` (envs, K) and, per look-ahead edge and replay, its labels (envs, K, M).
 
-Each replay walks the same planned path with the physics and policy of the collection and
-none of its planning: no replanning, no memory, no sensors. It keeps the plan-time base and
-joint state, the terrain and the path, and draws the randomness a real run has: the policy's
-observation noise (from the replay's own key), friction and base mass from the locomotion
-policy's training ranges (``sim.locomotion.env.randomize``: friction x0.6 to x1.25, base mass
--2 to +5 kg) and a small start perturbation (base position, heading and velocity). A replay
-runs ``steps`` control steps, its clock restarted at 0 so that the rollout timeout never cuts
-it. A failure (fall or stuck) is blamed as ``rollout.blame`` blames a rollout's: on the edge
-the robot was on when it fell, or, stuck, the edge ``STUCK_AHEAD_M`` ahead along the path;
-a failure farther than the corridor width from every look-ahead edge counts for none.
-The per-edge failure frequency ``fails.mean(-1)`` is what ``classifier.bound`` turns into the
-label-noise bound.
+Every env scans and plans once; that plan-time state (pose, joints, point memory, path, clock,
+stuck clock) is copied ``replays`` times, and each copy walks on through the collection's own
+loop (``rollout.loop``: the rest of this replan period, then whole replan periods with their
+scans, replans and samples) until its rollout ends, under the collection's rollout timeout
+and stuck rule and with its physics (the collection randomises neither friction nor mass, so
+neither does a replay). The copies differ only in their keys (the policy's observation noise,
+the sensors' noise after the plan); copy 0 keeps the env's own key, so it is the very run the
+collection would have made from that state. Each copy's first plan is labelled by
+``loop.label_env``, the collection's labeller: the corridor label, the blame label and the
+``keep`` filter (enough samples in the corridor, a rollout that ended with a finite state).
+``classifier.bound`` turns the labels into the label-noise bound.
 """
 from __future__ import annotations
 
@@ -23,85 +23,95 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
-from superedge_jax.data.dataset import FELL, STUCK
-from superedge_jax.rollout.blame import STUCK_AHEAD_M, blamed_index, path_projection
-from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv
-from superedge_jax.sim import scene as S
-
-FRICTION_RANGE = (0.6, 1.25)  # sim.locomotion.env.randomize
-MASS_RANGE = (-2.0, 5.0)      # kg added to the base
+from superedge_jax.rollout import loop
+from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord
 
 
 @dataclasses.dataclass(frozen=True)
 class ReplayConfig:
-  """How many replays of each plan, how long, and their perturbations."""
-  replays: int = 8            # M
-  steps: int = 500            # control steps per replay (50 Hz: 10 s)
-  xy_sigma: float = 0.02      # m, base position
-  yaw_sigma: float = 0.03     # rad, heading
-  vel_sigma: float = 0.05     # m/s, base linear velocity
-  randomize_dynamics: bool = True  # friction and base mass from the policy's training ranges
+  """How many replays of each plan, and how many replan periods each runs."""
+  replays: int = 8   # M
+  periods: int = 0   # replan periods after the plan's; 0: enough to reach the rollout timeout
 
-  def validate(self, ctrl_dt: float = None, timeout_s: float = None):
+  def validate(self):
     if int(self.replays) < 2:
       raise ValueError(f"replay.replays must be >= 2 (the leave-one-out bound needs two), got {self.replays}")
-    if int(self.steps) < 1:
-      raise ValueError(f"replay.steps must be >= 1, got {self.steps}")
-    for name in ("xy_sigma", "yaw_sigma", "vel_sigma"):
-      if not getattr(self, name) >= 0:
-        raise ValueError(f"replay.{name} must be >= 0, got {getattr(self, name)}")
-    if ctrl_dt is not None and timeout_s is not None and self.steps * ctrl_dt >= timeout_s:
-      raise ValueError(f"replay.steps={self.steps} ({self.steps * ctrl_dt:.1f} s) must be shorter than "
-                       f"collect.rollout_timeout_s={timeout_s}")
+    if int(self.periods) < 0:
+      raise ValueError(f"replay.periods must be >= 0 (0: until the rollout timeout), got {self.periods}")
     return self
 
 
-def _yaw_quat(q, dyaw):
-  """``q`` (w, x, y, z) turned by ``dyaw`` about the world z axis."""
-  c, s = jnp.cos(dyaw / 2), jnp.sin(dyaw / 2)
-  w, x, y, z = q[0], q[1], q[2], q[3]
-  return jnp.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
+def periods_to_timeout(env: RolloutEnv, warmup: int) -> int:
+  """Replan periods (the plan's included) a rollout planned after ``warmup`` whole periods
+  needs to reach the collection's rollout timeout."""
+  per = env.cfg.control_per_replan * env.ctrl_dt
+  return max(1, -int(-round(env.cfg.rollout_timeout_s / per, 6) // 1) - int(warmup))
 
 
-def perturbed(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig):
-  """One replay's start: ``(state, model)``, the state's base moved and turned a little, its
-  clock at 0, its own key; the model with this replay's friction and base mass."""
-  k_xy, k_yaw, k_v, k_f, k_m, k_run = jax.random.split(key, 6)
-  d = s.data
-  q = d.qpos.at[0:2].add(cfg.xy_sigma * jax.random.normal(k_xy, (2,)))
-  q = q.at[3:7].set(_yaw_quat(q[3:7], cfg.yaw_sigma * jax.random.normal(k_yaw)))
-  v = d.qvel.at[0:3].add(cfg.vel_sigma * jax.random.normal(k_v, (3,)))
-  model = env.scene.mjx_model
-  if cfg.randomize_dynamics:
-    f = jax.random.uniform(k_f, minval=FRICTION_RANGE[0], maxval=FRICTION_RANGE[1])
-    dm = jax.random.uniform(k_m, minval=MASS_RANGE[0], maxval=MASS_RANGE[1])
-    model = model.replace(geom_friction=model.geom_friction.at[:, 0].multiply(f),
-                          body_mass=model.body_mass.at[env.scene.base_body].add(dm))
-  d = mjx.kinematics(S.with_terrain(model, s.hdata), d.replace(qpos=q, qvel=v))
-  stuck = s.stuck._replace(anchor=q[0:2], anchor_time=jnp.float32(0))
-  return s.replace(data=d, time=jnp.float32(0), stuck=stuck, key=k_run), model
+def _light(rec: EdgeRecord) -> EdgeRecord:
+  """The record with 1x1 height fields (the labeller reads the geometry only)."""
+  empty = lambda x: jnp.zeros(x.shape[:-2] + (1, 1), x.dtype)
+  return rec._replace(heights=empty(rec.heights), counts=empty(rec.counts), heights_true=empty(rec.heights_true))
 
 
-def replay_once(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig) -> EnvState:
-  """One replay's final state (an ended rollout stays frozen where it ended)."""
-  s, model = perturbed(env, s, key, cfg)
-  return jax.lax.scan(lambda x, _: (env.control_step(x, model), None), s, None, length=cfg.steps)[0]
+def rest_of_period(env: RolloutEnv, s: EnvState):
+  """All envs (batched), right after the plan of lidar period 0: that period's samples and the
+  replan period's later lidar periods, as ``loop.replan_period`` runs them:
+  ``(s, Sample (envs, n_lidar, n_sample))``."""
+  s, first = loop.sample_periods(env, s)
+
+  def lidar_period(c, j):
+    return loop.sample_periods(env, env.scan_step(c, j))
+
+  s, rest = jax.lax.scan(lidar_period, s, jnp.arange(1, env.n_lidar))
+  rest = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), rest)
+  return s, jax.tree.map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first, rest)
 
 
-def failed_edges(rec: EdgeRecord, outcome, xy, corridor_width: float, stuck_ahead: float = STUCK_AHEAD_M):
-  """(K,) bool: the look-ahead edge a failure (``outcome`` FELL or STUCK at ``xy``) is blamed on."""
-  failed = (outcome == FELL) | (outcome == STUCK)
-  ahead = jnp.where(outcome == STUCK, stuck_ahead, 0.0)
-  k = blamed_index(rec.a, rec.b, rec.valid, xy, ahead)
-  near = jnp.min(path_projection(rec.a, rec.b, rec.valid, xy)[1]) <= corridor_width
-  return failed & near & rec.valid & (jnp.arange(rec.a.shape[0]) == k)
+def continue_rollouts(env: RolloutEnv, s: EnvState, rec: EdgeRecord, periods: int):
+  """Envs (batched) right after their plan ``rec`` (envs, K) walked on through the
+  collection's loop for ``periods`` replan periods in all (no resets: an ended rollout stays
+  where it ended): ``(edges (envs, periods, K) without their height fields, samples (envs, S),
+  rollouts (envs, 1))``, the records ``loop.label_env`` labels."""
+  s, first = rest_of_period(env, s)
+
+  def period(c, _):
+    c, (edges, samples) = loop.replan_period(env, c)
+    return c, (_light(edges), samples)
+
+  s, (edges, samples) = jax.lax.scan(period, s, None, length=periods - 1)
+  env_major = lambda t: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), t)
+  edges = jax.tree.map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), _light(rec), env_major(edges))
+  samples = jax.tree.map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first, env_major(samples))
+  samples = jax.tree.map(lambda x: x.reshape((x.shape[0], x.shape[1] * x.shape[2] * x.shape[3]) + x.shape[4:]),
+                         samples)
+  one = lambda x: x[:, None]
+  rolls = RolloutRecord(one(s.outcome), one(jnp.zeros_like(s.outcome)), one(jnp.zeros_like(s.time)),
+                        one(env.graph.nodes[s.goal]), one(s.time), one(s.walked))
+  return edges, samples, rolls
 
 
-def replay_plan(env: RolloutEnv, s: EnvState, rec: EdgeRecord, key, cfg: ReplayConfig):
-  """One env's plan replayed ``cfg.replays`` times: ``(fails (K, M) bool, outcomes (M,))``."""
-  ends = jax.vmap(lambda k: replay_once(env, s, k, cfg))(jax.random.split(key, cfg.replays))
-  fails = jax.vmap(lambda o, xy: failed_edges(rec, o, xy, env.cfg.edges.corridor_width))(
-      ends.outcome, ends.data.qpos[:, :2])
-  return fails.T, ends.outcome
+def replay_keys(s: EnvState, key, replays: int):
+  """(M, envs) keys: replay 0 the envs' own (the collection's run), the others drawn from ``key``."""
+  drawn = jax.vmap(lambda m: jax.random.split(jax.random.fold_in(key, m), s.key.shape[0]))(jnp.arange(1, replays))
+  return jnp.concatenate([s.key[None], drawn], axis=0)
+
+
+def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: int):
+  """Every env (batched, at the start of a replan period) plans, and its plan is replayed
+  ``cfg.replays`` times: ``(rec (envs, K), labels)`` with ``labels`` a dict of (envs, K, M)
+  arrays: ``corridor`` (the paper's label), ``blame``, ``kept`` (the dataset's filter) and
+  ``n_samples``, each as ``loop.label_env`` gives them for the plan's edges."""
+  s, rec = jax.vmap(env.plan)(env.scan_step(s, 0))
+  s = s.replace(rid=jnp.zeros_like(s.rid))
+  rec = rec._replace(rid=jnp.zeros_like(rec.rid))
+  m, n, k = int(cfg.replays), rec.valid.shape[0], rec.valid.shape[1]
+  tile = lambda x: jnp.broadcast_to(x[None], (m,) + x.shape).reshape((m * n,) + x.shape[1:])
+  copies = jax.tree.map(tile, s).replace(key=replay_keys(s, key, m).reshape((m * n,) + s.key.shape[1:]))
+  edges, samples, rolls = continue_rollouts(env, copies, jax.tree.map(tile, rec), periods)
+  lab = loop.label_chunk(env.cfg.edges, edges, samples, rolls)
+  first = lambda x: jnp.moveaxis(x[:, :k].reshape(m, n, k), 0, -1)  # the plan's edges: period 0
+  labels = {"corridor": first(lab["label"]).astype(jnp.uint8), "blame": first(lab["blame"]).astype(jnp.uint8),
+            "kept": first(lab["keep"]), "n_samples": first(lab["n_samples"])}
+  return rec, labels
