@@ -22,7 +22,7 @@ def _tall_patch_model():
   """Hand-made classifier: an edge is unsafe (p = 1) if its observed region rises 0.25 m."""
   def predict(h, c, d):
     return (jnp.max(jnp.where(c > 0, h, -jnp.inf), axis=(1, 2)) > 0.25).astype(jnp.float32)
-  return NV.EdgeModel(predict)
+  return NV.fixed_edge_model(predict)
 
 
 def _world_points():
@@ -89,16 +89,46 @@ def test_unobserved_edges_keep_their_optimistic_cost():
     NV.NavConfig(cost_scale=-1.0).validate()
 
 
-def test_lazy_evaluator_in_the_collection_loop():
+def _linear_bundles(grid):
+  """Two parameter bundles of one linear classifier config: random weights, and the same with
+  a bias that makes every edge risky."""
+  from superedge_jax.classifier import calibration as CAL
+  from superedge_jax.classifier import train as TRN
+  tcfg = TRN.TrainConfig(model="linear")
+  ch, na = TRN.input_dims(tcfg.spec)
+  params = TRN.build_model(tcfg).init(jax.random.key(3), jnp.zeros((1, grid, grid, ch)), jnp.zeros((1, na)))["params"]
+  platt = CAL.Platt(jnp.float32(1.0), jnp.float32(0.0))
+  risky = jax.tree.map(lambda x: x, params)
+  risky["Dense_0"]["bias"] = risky["Dense_0"]["bias"] + 8.0
+  return tcfg, {"params": params, "platt": platt}, {"params": risky, "platt": platt}
+
+
+def test_one_compiled_superedge_rollout_serves_every_checkpoint():
   import test_collect as TC  # pytest puts tests/ on sys.path
+  from superedge_jax.classifier import train as TRN
+  from superedge_jax.navigation import edge_model
   cfg = dataclasses.replace(TC.CFG, rollout_timeout_s=0.3)
-  col = C.make_collector(TC._stand, cfg, TC.DIST,
-                         planner=NV.superedge_planner(_tall_patch_model(), cfg.edges, NV.NavConfig(min_points=0)))
-  edges, samples, rolls, _ = col.run_chunk(jax.random.key(2))
+  tcfg, a, b = _linear_bundles(cfg.edges.grid)
+  model = edge_model.apply_edge_model(tcfg)
+  nav = NV.NavConfig(min_points=0, risk_weight=20.0)
+  col = C.make_collector(TC._stand, cfg, TC.DIST, planner=NV.superedge_planner(model, cfg.edges, nav),
+                         planner_params=a)
+  key = jax.random.key(2)
+  edges, samples, rolls, _ = col.run_chunk_with(key, a)
+  other, _, _, _ = col.run_chunk_with(key, b)
+  assert col.run_chunk_with._cache_size() == 1  # two checkpoints, one compiled program
   ev = np.asarray(edges.evaluations)[..., 0]  # (envs, replans)
   valid = np.asarray(edges.valid)[..., 0]
   assert ev[valid].min() > 0 and ev.max() < col.graph.num_edges
   assert np.asarray(rolls.end_time).max() > 0
+  assert not np.array_equal(np.asarray(other.evaluations), np.asarray(edges.evaluations))  # the params matter
+  # the same as a collector whose classifier weights are constants of its program
+  fixed = edge_model.classifier_edge_model(lambda batch: TRN.classifier_apply(tcfg)(a, batch))
+  alone = C.make_collector(TC._stand, cfg, TC.DIST, planner=NV.superedge_planner(fixed, cfg.edges, nav))
+  ref, _, ref_rolls, _ = alone.run_chunk(key)
+  for name in ("a", "b", "valid", "evaluations", "edge_id"):
+    np.testing.assert_array_equal(np.asarray(getattr(edges, name)), np.asarray(getattr(ref, name)), err_msg=name)
+  np.testing.assert_array_equal(np.asarray(rolls.outcome), np.asarray(ref_rolls.outcome))
 
 
 def test_navigation_results_resume_per_planner(tmp_path):
@@ -385,7 +415,7 @@ def test_hazard_risk_judges_the_raised_tile_and_not_the_flat_ones():
   def unsafe_above(h, c, d):  # relative to the ground under the edge's first node + the base height
     return (jnp.max(jnp.where(c > 0, h, -jnp.inf), axis=(1, 2)) > -0.3).astype(jnp.float32)
 
-  p = np.asarray(jax.jit(lambda h: edge_probabilities(NV.EdgeModel(unsafe_above), g, h, size, cell,
+  p = np.asarray(jax.jit(lambda h: edge_probabilities(NV.fixed_edge_model(unsafe_above), g, h, size, cell,
                                                       ED.EdgeConfig(half_side=0.5, grid=8)))(heights))
   tr, tc = edge_tiles(g, size, 2)
   a, b = np.asarray(g.nodes)[np.asarray(g.edges)[:, 0]], np.asarray(g.nodes)[np.asarray(g.edges)[:, 1]]
@@ -554,7 +584,7 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
     low = jnp.min(jnp.where(c > 0, h, 1.0), axis=(1, 2))
     return jax.nn.sigmoid(8.0 * (top - low) - 2.0)
 
-  model, bins = NV.EdgeModel(rough), EB.build_edge_bins(g, ecfg)
+  model, bins = NV.fixed_edge_model(rough), EB.build_edge_bins(g, ecfg)
 
   def plans(nav):
     f = jax.vmap(lambda p, v, z, gl: NV.superedge_plan(g, p, v, jnp.zeros(2), z, start, gl, model, ecfg, nav,

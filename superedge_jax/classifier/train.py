@@ -473,11 +473,22 @@ def classifier_outputs(cfg: TrainConfig, params, batch):
   return build_model(cfg).apply({"params": params}, x, aux)
 
 
-def load_classifier(path, calibrated: bool = True):
-  """(predict, cfg, params): ``predict(batch: EdgeBatch) -> probability`` (bce) or cost (mse).
-  A classifier's probability is calibrated with the Platt scaling its training chose
-  (``extra.calibration`` of its config; a checkpoint without one, or ``calibrated=False``,
-  gives the raw sigmoid of the logits)."""
+def classifier_apply(cfg: TrainConfig):
+  """``apply(bundle, batch) -> probability`` (bce, calibrated by ``bundle["platt"]``) or cost
+  (mse) of a model of ``cfg``; ``bundle`` (:func:`load_classifier_bundle`) holds the weights
+  and the calibration, so one compiled ``apply`` serves every checkpoint of this config."""
+
+  def apply(bundle, batch):
+    out = classifier_outputs(cfg, bundle["params"], batch)
+    return CAL.apply(out, bundle["platt"]) if cfg.loss == "bce" else out * cfg.spec.cost_scale
+
+  return apply
+
+
+def load_classifier_bundle(path, calibrated: bool = True):
+  """``(cfg, bundle)`` of a checkpoint: its config and ``{"params", "platt"}`` (the weights and
+  the Platt scaling its training chose; the identity for a checkpoint without one, or with
+  ``calibrated=False``), the data :func:`classifier_apply` reads."""
   import orbax.checkpoint as ocp
   path = Path(path).absolute()
   meta_file = path / CONFIG_FILE
@@ -503,13 +514,17 @@ def load_classifier(path, calibrated: bool = True):
       params = c.restore(ckpt, target)
   except Exception as e:  # orbax raises several types for damaged files
     raise ValueError(f"classifier parameters {ckpt} could not be restored: {e}") from e
-
   cal = meta.get("extra", {}).get("calibration") if calibrated else None
-  platt = CAL.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"])) if cal else CAL.IDENTITY
+  platt = CAL.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"])) if cal else CAL.Platt(
+      jnp.float32(CAL.IDENTITY.scale), jnp.float32(CAL.IDENTITY.bias))
+  return cfg, {"params": params, "platt": platt}
 
-  @jax.jit
-  def predict(batch):
-    out = classifier_outputs(cfg, params, batch)
-    return CAL.apply(out, platt) if cfg.loss == "bce" else out * cfg.spec.cost_scale
 
-  return predict, cfg, params
+def load_classifier(path, calibrated: bool = True):
+  """(predict, cfg, params): ``predict(batch: EdgeBatch) -> probability`` (bce) or cost (mse).
+  A classifier's probability is calibrated with the Platt scaling its training chose
+  (``extra.calibration`` of its config; a checkpoint without one, or ``calibrated=False``,
+  gives the raw sigmoid of the logits)."""
+  cfg, bundle = load_classifier_bundle(path, calibrated)
+  apply = jax.jit(classifier_apply(cfg))
+  return (lambda batch: apply(bundle, batch)), cfg, bundle["params"]

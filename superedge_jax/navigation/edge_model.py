@@ -1,16 +1,33 @@
-"""A trained classifier as the planner's edge model (``navigate.EdgeModel``)."""
+"""A trained classifier as the planner's edge model (``planning.risk.EdgeModel``)."""
 from __future__ import annotations
 
 import jax.numpy as jnp
 
+from superedge_jax.classifier import train
 from superedge_jax.data.batch import EdgeBatch
-from superedge_jax.planning.risk import EdgeModel
+from superedge_jax.planning.risk import EdgeModel, fixed_edge_model
+
+
+def _batch(h, c, d):
+  z = jnp.zeros(h.shape[0])
+  return EdgeBatch(h, c, z, z, z.astype(jnp.int32), d)
 
 
 def classifier_edge_model(predict_batch) -> EdgeModel:
-  """Wraps ``train.load_classifier``'s ``predict(EdgeBatch)`` (a probability model)."""
-  def predict(h, c, d):
-    z = jnp.zeros(h.shape[0])
-    return predict_batch(EdgeBatch(h, c, z, z, z.astype(jnp.int32), d))
+  """Wraps a ``predict(EdgeBatch)`` (e.g. ``train.load_classifier``'s) as a model without
+  parameters: its weights are constants of every program it enters."""
+  return fixed_edge_model(lambda h, c, d: predict_batch(_batch(h, c, d)))
 
-  return EdgeModel(predict)
+
+def apply_edge_model(cfg: train.TrainConfig) -> EdgeModel:
+  """The edge model of every checkpoint of config ``cfg``, without parameters yet: give them
+  with ``_replace(params=bundle)`` or as the planner's ``params``."""
+  apply = train.classifier_apply(cfg)
+  return EdgeModel(lambda bundle, h, c, d: apply(bundle, _batch(h, c, d)))
+
+
+def load_edge_model(path, calibrated: bool = True):
+  """``(EdgeModel, cfg)`` of a checkpoint: its weights and calibration as the model's
+  ``params`` (data of the compiled planner, so that checkpoints of one config share it)."""
+  cfg, bundle = train.load_classifier_bundle(path, calibrated)
+  return apply_edge_model(cfg)._replace(params=bundle), cfg

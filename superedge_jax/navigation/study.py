@@ -184,20 +184,41 @@ def collect_config(cfg: NavigationConfig) -> C.CollectConfig:
                              replans_per_chunk=cfg.replans, rollout_timeout_s=cfg.replans * C.replan_period_s(base))
 
 
-def plan_time(col, state) -> float:
-  """Warm wall-clock of one replan of all envs of a collector (its planner, jitted and vmapped)."""
+def plan_time(col, state, params=None) -> float:
+  """Warm wall-clock of one replan of all envs of a collector (its planner with ``params``,
+  jitted and vmapped)."""
   g = col.graph
 
-  def one(s):
+  def one(s, prm):
     xy = s.data.qpos[:2]
-    p, _ = col.env.planner(g, s.memory, xy, s.data.qpos[2], GR.nearest_node(g, xy), s.goal, col.cfg.max_path_len)
+    p, _ = col.env.planner(g, s.memory, xy, s.data.qpos[2], GR.nearest_node(g, xy), s.goal, col.cfg.max_path_len,
+                           None, prm)
     return p.cost
 
-  f = jax.jit(jax.vmap(one))
-  jax.block_until_ready(f(state))
+  f = jax.jit(jax.vmap(one, in_axes=(0, None)))
+  jax.block_until_ready(f(state, params))
   t0 = time.perf_counter()
-  jax.block_until_ready(f(state))
+  jax.block_until_ready(f(state, params))
   return time.perf_counter() - t0
+
+
+_COLLECTORS = {}  # (policy id, settings) -> (policy, collector): the compiled programs a process reuses
+_KEPT_COLLECTORS = 4
+
+
+def shared_collector(policy, collect: C.CollectConfig, model=None, nav=None, tcfg=None) -> C.Collector:
+  """The collector of these settings, built once per process: the naive planner's (``model``
+  None) or SuperEdge's with ``model``'s apply, ``nav`` and a classifier config ``tcfg``. Its
+  ``run_chunk_with(key, params)`` takes each checkpoint's parameters as data, so that every
+  checkpoint of one config runs through one compiled program (the last few settings are kept)."""
+  key = (id(policy), json.dumps(dataclasses.asdict(collect), default=str, sort_keys=True), repr(nav), repr(tcfg))
+  if key not in _COLLECTORS:
+    planner = RO.naive_planner if model is None else NV.superedge_planner(model, collect.edges, nav)
+    while len(_COLLECTORS) >= _KEPT_COLLECTORS:
+      _COLLECTORS.pop(next(iter(_COLLECTORS)))
+    _COLLECTORS[key] = (policy, C.make_collector(policy, collect, planner=planner,
+                                                 planner_params=None if model is None else model.params))
+  return _COLLECTORS[key][1]
 
 
 class NavigationRun:
@@ -209,11 +230,10 @@ class NavigationRun:
     planner whose chunks were all resumed runs one more chunk to time it)."""
     self.cfg, self.policy, self.log = cfg.validate(), policy, log
     self.before_chunk, self.time_planner = before_chunk, time_planner
-    predict, tcfg, _ = TRN.load_classifier(cfg.classifier)
-    offset, scale = cost_reading(cfg.classifier, tcfg.loss, cfg.cost_offset, cfg.cost_scale)
+    model, self.tcfg = edge_model.load_edge_model(cfg.classifier)
+    offset, scale = cost_reading(cfg.classifier, self.tcfg.loss, cfg.cost_offset, cfg.cost_scale)
     self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
     self.collect = collect_config(self.cfg)
-    model = edge_model.classifier_edge_model(predict)
     self.planners = {"naive": {}} if cfg.naive else {}
     for name, (w, t, h) in planner_names(cfg.risk_weights, cfg.block_thresholds, cfg.hystereses).items():
       nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset,
@@ -284,7 +304,7 @@ class NavigationRun:
       self.before_chunk(f"{name}.{c}")
     t0 = time.perf_counter()
     ck = self.key if self.cfg.env_chunks == 1 else jax.random.fold_in(self.key, c)
-    edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk(ck))
+    edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk_with(ck, self.params_of(name)))
     rec = REC.chunk_record(edges, rolls, REC.end_tiles(col.dist, ck, samples), samples)
     if self.cfg.examples_dir:
       C.save_labelled(col, Path(self.cfg.examples_dir) / name, c, edges, samples, rolls)
@@ -293,10 +313,15 @@ class NavigationRun:
     self.log(f"{name} env chunk {c + 1}/{self.cfg.env_chunks}: {rec['wall_s']:.1f} s")
     return rec
 
+  def params_of(self, name):
+    """The planner data of planner ``name`` (or one of its env chunks): the classifier's bundle, or None."""
+    kw = self.planners[self.planner_of(name)]
+    return kw["edge_model"].params if kw else None
+
   def run_planner(self, name) -> dict:
     kw = self.planners[name]
-    planner = NV.superedge_planner(kw["edge_model"], self.collect.edges, kw["nav"]) if kw else RO.naive_planner
-    col = C.make_collector(self.policy, self.collect, planner=planner)
+    col = (shared_collector(self.policy, self.collect, kw["edge_model"], kw["nav"], self.tcfg) if kw
+           else shared_collector(self.policy, self.collect))
     last = {}
     parts = self.resumed([f"{name}.{c}" for c in range(self.cfg.env_chunks)],
                          lambda part: self.run_chunk(col, name, int(part.rsplit(".", 1)[1]), last))
@@ -304,8 +329,8 @@ class NavigationRun:
     r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
     if self.time_planner:
       if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
-        _, _, _, last["state"] = col.run_chunk(self.key)
-      r["planning_s_per_replan_all_envs"] = plan_time(col, last["state"])
+        _, _, _, last["state"] = col.run_chunk_with(self.key, self.params_of(name))
+      r["planning_s_per_replan_all_envs"] = plan_time(col, last["state"], self.params_of(name))
       r["planning_envs"] = self.collect.num_envs  # the envs of one chunk: the batch the planning time is for
     self.log(f"{name} {json.dumps(r)}")
     return r

@@ -44,7 +44,7 @@ LazySP's result stays the best path under the scaled costs.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -104,8 +104,20 @@ class NavConfig:
 
 
 class EdgeModel(NamedTuple):
-  """``predict(heights (N, G, G), counts (N, G, G), distance (N,)) -> p_fall (N,)``, jittable."""
-  predict: Callable
+  """``apply(params, heights (N, G, G), counts (N, G, G), distance (N,)) -> p_fall (N,)``,
+  jittable, and its ``params`` (a pytree: a classifier's weights and calibration). The planner
+  passes ``params`` as data, so that a compiled program serves every model of the same
+  ``apply`` and parameter shapes."""
+  apply: Callable
+  params: Any = ()
+
+  def predict(self, heights, counts, distance):
+    return self.apply(self.params, heights, counts, distance)
+
+
+def fixed_edge_model(predict: Callable) -> EdgeModel:
+  """A rule without parameters, ``predict(heights, counts, distance) -> p``, as an EdgeModel."""
+  return EdgeModel(lambda _, h, c, d: predict(h, c, d))
 
 
 def edge_costs(p, length, observed, cfg: NavConfig):
@@ -178,17 +190,19 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
 def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig = NavConfig()):
   """A planner of the rollout env (``superedge_jax.rollout.env.Planner``): one SuperEdge replan
   (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
-  number of edges it judged."""
+  number of edges it judged. ``params`` given to the planner stand for ``model.params`` (the
+  rollout env passes its ``planner_params``, an argument of the compiled collector)."""
   cfg = cfg.validate()
   cache = {}  # the edge index of each graph (a concrete one: the rollout env's)
 
-  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int, previous=None):
+  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int, previous=None, params=None):
+    m = model if params is None else model._replace(params=params)
     bins = None
     if cfg.binning == "once":
       if id(graph) not in cache:
         cache[id(graph)] = (graph, EB.build_edge_bins(graph, edge_cfg))
       bins = cache[id(graph)][1]
-    res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, model, edge_cfg, cfg,
+    res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, m, edge_cfg, cfg,
                          max_path_len=max_path_len, bins=bins, previous=previous)
     return res.plan, res.evaluations
 

@@ -114,9 +114,10 @@ class Collector(NamedTuple):
   scene: S.Scene
   graph: GR.Graph
   dist: T.TerrainDistribution
-  run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state)
+  run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state), with the env's planner_params
   label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
   env: RO.RolloutEnv
+  run_chunk_with: Callable  # (key, planner_params) -> the same: one compiled program for every params of a shape
 
 
 def replan_period_s(cfg: CollectConfig, scene_cfg: S.SceneConfig = None) -> float:
@@ -137,15 +138,17 @@ def env_sharding(num_envs: int, devices=None):
 
 
 def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist: T.TerrainDistribution = None,
-                   scene_cfg: S.SceneConfig = None, planner: RO.Planner = RO.naive_planner) -> Collector:
+                   scene_cfg: S.SceneConfig = None, planner: RO.Planner = RO.naive_planner,
+                   planner_params=None) -> Collector:
   """The jitted chunk and label functions for ``policy(obs (45,)) -> action (12,)`` on
   terrains from ``dist`` (default: the distribution named ``cfg.terrain``), planning with
   ``planner`` (default the naive length-optimal one; SuperEdge's lazy planner is
-  ``superedge_jax.planning.risk.superedge_planner``)."""
+  ``superedge_jax.planning.risk.superedge_planner``) and its data ``planner_params`` (a
+  classifier's weights: an argument of the compiled chunk, see ``Collector.run_chunk_with``)."""
   dist = dist if dist is not None else T.load_distribution(cfg.terrain)
   scene_cfg = scene_cfg or S.scene_config_for(dist)
   cfg.validate(scene_cfg.cell)
-  env = RO.RolloutEnv.create(policy, cfg, dist, scene_cfg, planner)
+  env = RO.RolloutEnv.create(policy, cfg, dist, scene_cfg, planner, planner_params)
   chunk_s = cfg.replans_per_chunk * replan_period_s(cfg, env.scene.cfg)
   if cfg.rollout_timeout_s > chunk_s + 1e-6:
     # rollouts cut by the chunk's end are dropped, so one that may run longer than a chunk
@@ -155,9 +158,11 @@ def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist:
                      f"{cfg.control_per_replan} x {env.ctrl_dt:g} s)")
   block = int(math.ceil(cfg.reset_fraction * cfg.num_envs)) if cfg.reset_fraction > 0 else 0
   shard = env_sharding(cfg.num_envs)
-  run_chunk = jax.jit(lambda key: RL.run_chunk(env, key, block, shard))
+  run_chunk_with = jax.jit(lambda key, params: RL.run_chunk(dataclasses.replace(env, planner_params=params), key,
+                                                             block, shard))
   label = jax.jit(lambda edges, samples, rolls: RL.label_chunk(cfg.edges, edges, samples, rolls))
-  return Collector(cfg, env.scene, env.graph, dist, run_chunk, label, env)
+  return Collector(cfg, env.scene, env.graph, dist, lambda key: run_chunk_with(key, planner_params), label, env,
+                   run_chunk_with)
 
 
 def _first_keys(chunk_key, num_envs: int) -> jax.Array:

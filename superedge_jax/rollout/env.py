@@ -19,7 +19,7 @@ lidar and / or depth cameras (the pooled caster casts all envs' rays together). 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, NamedTuple, Tuple
+from typing import Any, Callable, NamedTuple, Protocol, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -105,17 +105,21 @@ class RolloutRecord(NamedTuple):
   walked: jax.Array    # distance walked, m
 
 
-# A planner: (graph, memory, robot xy, reference height, start node, goal node, max_path_len,
-# previous) -> (PL.Plan, evaluations); previous is the last plan's nodes (-1 padded; all -1
-# before the first plan, None outside a rollout), evaluations the number of edges it judged
-# (0 for the naive one).
-Planner = Callable[..., Tuple[PL.Plan, jax.Array]]
+class Planner(Protocol):
+  """One replan of one robot: ``(plan, evaluations)``. ``previous`` is the last plan's nodes
+  (-1 padded; all -1 before the first plan, None outside a rollout); ``params`` the planner's
+  data (the rollout env's ``planner_params``: a classifier's weights, None for a planner
+  without any); ``evaluations`` the number of edges it judged (0 for the naive one)."""
+
+  def __call__(self, graph: GR.Graph, memory: ME.PointMemory, xy, ref_z, start, goal, max_path_len: int,
+               previous=None, params=None) -> Tuple[PL.Plan, jax.Array]:
+    ...
 
 
 def naive_planner(graph: GR.Graph, memory: ME.PointMemory, xy, ref_z, start, goal, max_path_len: int,
-                  previous=None):
+                  previous=None, params=None):
   """A* on the edge lengths: the planner of data collection."""
-  del memory, xy, ref_z, previous
+  del memory, xy, ref_z, previous, params
   return PL.astar(graph, start, goal, graph.edge_length, max_path_len=max_path_len), jnp.int32(0)
 
 
@@ -143,16 +147,18 @@ class RolloutEnv:
   template: mjx.Data              # an empty MJX state on this process's device
   default_joints: jax.Array       # (12,) standing joint targets
   q_stand: jax.Array              # (19,) standing qpos
+  planner_params: Any = None      # the planner's data (a pytree), e.g. the SuperEdge classifier's weights
 
   @classmethod
   def create(cls, policy: Callable, cfg, dist: T.TerrainDistribution, scene_cfg: S.SceneConfig,
-             planner: Planner = naive_planner) -> "RolloutEnv":
+             planner: Planner = naive_planner, planner_params: Any = None) -> "RolloutEnv":
     scene = S.build_scene(scene_cfg)
     S.check_distribution(dist, scene.cfg)
     template = jax.device_put(mjx.make_data(scene.mjx_model, device=jax.local_devices()[0]))
     return cls(cfg, scene, GR.build_graph(tuple(dist.size), cfg.graph), dist, policy, planner,
                E.AnymalJoystick(scene, E.EnvConfig(fall=cfg.fall)), template,
-               jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32), jnp.asarray(scene.qpos_standing, jnp.float32))
+               jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32), jnp.asarray(scene.qpos_standing, jnp.float32),
+               planner_params)
 
   # -- static sizes ---------------------------------------------------------------------------
   @property
@@ -230,7 +236,7 @@ class RolloutEnv:
     xy = s.data.qpos[:2]
     start = GR.nearest_node(self.graph, xy)
     p, n_eval = self.planner(self.graph, s.memory, xy, s.data.qpos[2], start, s.goal, self.cfg.max_path_len,
-                            s.path_nodes)
+                             s.path_nodes, self.planner_params)
     valid = p.nodes >= 0
     path_xy = self.graph.nodes[jnp.maximum(p.nodes, 0)]
     a, b = path_xy[:K], path_xy[1:K + 1]
