@@ -15,6 +15,7 @@ walked length, route statistics, edges judged per replan.
 """
 import sys
 
+from absl import logging
 from experiments.common import define_config, enable_compile_cache, print_device, run_app
 from superedge_jax.navigation import study as NAV
 from superedge_jax.sim.locomotion import policy_by_name
@@ -29,6 +30,7 @@ def main(argv):
     NAV.config_from_dict(c)  # every value checked before anything is compiled
   except ValueError as e:
     sys.exit(f"navigate: error: {e}")
+  logging.set_verbosity(logging.WARNING)  # orbax's INFO lines on every checkpoint restore
   enable_compile_cache()
   NAV.run_and_write(c, policy_by_name(c.policy), print_device(), log=lambda s: print(s, flush=True))
 

@@ -60,9 +60,10 @@ def test_no_process_history_in_docs_package_or_scripts():
 
 
 def readme_table_modules():
-  """The ``python -m experiments.X`` modules named in the README's tables (rows starting with
-  '|'), and whether the ``superedge`` command is named there too."""
-  rows = [line for line in (ROOT / "README.md").read_text().splitlines() if line.startswith("|")]
+  """The ``python -m experiments.X`` modules named in the tables (rows starting with '|') of
+  the README and of docs/scripts.md, the full list it links to."""
+  rows = [line for f in ("README.md", "docs/scripts.md") for line in (ROOT / f).read_text().splitlines()
+          if line.startswith("|")]
   text = "\n".join(rows)
   mods = set(re.findall(r"python -m ((?:experiments|benchmarks)\.\w+)", text))
   # a row listing several benchmarks names the later ones by their script name alone

@@ -22,11 +22,9 @@ would not fit, and says so: the next run resumes there.
 """
 from __future__ import annotations
 
-import io
 import json
 import os
 import shutil
-import tarfile
 import time
 from pathlib import Path
 
@@ -36,6 +34,7 @@ from superedge_jax.data.dataset import write_json
 from superedge_jax.navigation import pool as POOL
 from superedge_jax.navigation import study as NAV
 from superedge_jax.pipeline import presets
+from superedge_jax.pipeline.staged import OutOfTime, Staged  # noqa: F401 (OutOfTime: this module's runs raise it)
 from superedge_jax.sim.locomotion import policy_by_name
 
 STAGES = ("train", "navigate", "pool")
@@ -123,69 +122,14 @@ def _nav_config(c, model, seed, work, weights, thresholds, hystereses=(0.0,)) ->
       config_from=str(w / "classifiers" / "config.json"))
 
 
-class OutOfTime(Exception):
-  """The next piece would not fit the run's time budget."""
-
-
-class StagedRun:
+class StagedRun(Staged):
   """One run of the staged study: unpack, do what is left, write the state after each piece."""
+  LOG = LOG
+  KEPT = KEPT
 
   def __init__(self, c, log=print):
     self.c, self.p = c, validate(c)
-    self.work, self.out = Path(c.work_dir), Path(c.out)
-    self.t0, self.last, self.open = time.perf_counter(), {}, None
-    self.lines = []
-    self._log = log
-    self.out.mkdir(parents=True, exist_ok=True)
-    earlier = Path(c.resume_from) / LOG if c.resume_from else self.out / LOG
-    self.history = earlier.read_text() if earlier.exists() else ""
-
-  def log(self, text):
-    self._log(text)
-    self.lines.append(text)
-    (self.out / LOG).write_text(self.history + "".join(f"{ln}\n" for ln in self.lines))
-
-  def unpack(self):
-    src = Path(self.c.resume_from) / STATE if self.c.resume_from else None
-    if src is None or not src.exists():
-      return
-    self.work.mkdir(parents=True, exist_ok=True)
-    with tarfile.open(src) as t:
-      t.extractall(self.work, filter="data")
-    self.log(f"resumed from {src}")
-
-  def pack(self):
-    """``state.tar`` of the work folder's kept parts, written atomically."""
-    buf = io.BytesIO()
-    with tarfile.open(fileobj=buf, mode="w") as t:
-      for name in KEPT:
-        if (self.work / name).exists():
-          t.add(self.work / name, arcname=name)
-    tmp = self.out / f"{STATE}.tmp"
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, self.out / STATE)
-
-  def piece(self, kind, name):
-    """Called before each piece: the last one is closed, the state so far written, the budget checked."""
-    self.close()
-    budget, spent = float(self.c.time_budget_s), time.perf_counter() - self.t0
-    if budget > 0 and kind in self.last and spent + self.last[kind] > budget:
-      raise OutOfTime(f"stopped before {name}: {spent:.0f} s spent, the last such piece took "
-                      f"{self.last[kind]:.0f} s, budget {budget:.0f} s")
-    self.open = (kind, time.perf_counter())
-
-  def close(self):
-    """The open piece (if any) finished; the state written once either way."""
-    if self.open is not None:
-      self.finished()
-    else:
-      self.pack()
-
-  def finished(self):
-    """The open piece is done: its duration kept for the budget, the state written."""
-    kind, t = self.open
-    self.last[kind], self.open = time.perf_counter() - t, None
-    self.pack()
+    super().__init__(c.work_dir, c.out, c.resume_from, c.time_budget_s, log)
 
   def train(self, seed, policy):
     from superedge_jax.pipeline import study

@@ -58,8 +58,10 @@ def _sphere(scn, p, r, rgba):
   scn.ngeom += 1
 
 
-def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=320, height=240, fps=10) -> Path:
-  """Renders rollout 0 of the first ``robots`` envs of a chunk run with ``col.cfg.trace``."""
+def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=320, height=240, fps=10,
+                    log=None) -> Path:
+  """Renders rollout 0 of the first ``robots`` envs of a chunk run with ``col.cfg.trace``;
+  ``log`` hears one line per robot (its frames) as the rendering goes."""
   from PIL import Image
 
   from superedge_jax.rollout import collect as C
@@ -77,6 +79,8 @@ def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=3
     s_ok = np.asarray(samples.valid[e]) & (np.asarray(samples.rid[e]) == 0)
     q = np.asarray(samples.qpos[e])[s_ok]
     t = np.asarray(samples.time[e])[s_ok]
+    if log is not None:
+      log(f"video: rendering robot {e + 1} of {robots}: {len(q)} frames of {width} x {height}")
     a, b = np.asarray(edges.a[e]), np.asarray(edges.b[e])            # (R, K, 2)
     t_plan, rid = np.asarray(edges.t_plan[e])[:, 0], np.asarray(edges.rid[e])[:, 0]
     valid = np.asarray(edges.valid[e])

@@ -180,11 +180,7 @@ def run_study(c, policy=None, log=print) -> dict:
     policy, _ = load_policy(c.policy or None)
 
   t0 = time.perf_counter()
-  col_train = C.make_collector(policy, ccfg)
-  C.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
-  col_test = (col_train if c.test_terrain == ccfg.terrain  # the same program: no second compile
-              else C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain)))
-  C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
+  collect_datasets(c, ccfg, run, policy, log)
   timings["collection_s"] = time.perf_counter() - t0
   # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
   # what the whole collection cost (a chunk's run and labels; the first chunk of each run
@@ -236,6 +232,17 @@ def run_study(c, policy=None, log=print) -> dict:
   return metrics
 
 
+def collect_datasets(c, ccfg, run: Path, policy, log=print) -> None:
+  """The run's training and test datasets (``run/dataset/{train,test}``), chunk by chunk from
+  the chunks already there: the same chunks wherever they are collected (the keys come from
+  ``c.seed``)."""
+  col_train = C.make_collector(policy, ccfg)
+  C.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
+  col_test = (col_train if c.test_terrain == ccfg.terrain  # the same program: no second compile
+              else C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain)))
+  C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
+
+
 def _rollouts(folder: Path) -> dict:
   tot = np.zeros(len(C.OUTCOMES), np.int64)
   for f in DS.chunk_paths(folder):
@@ -258,10 +265,12 @@ def _video(c, policy, ccfg, run: Path, log) -> dict:
     render.check_available(int(c.video.width), int(c.video.height))  # before the trace chunk's compile
     col = C.make_collector(policy, vcfg)
     key = jax.random.key(int(c.seed) + 7)
+    log(f"video: compiling and running a {steps}-replan chunk of {n} robots with their joint traces")
     edges, samples, rolls, _ = col.run_chunk(key)
     lab = col.label(edges, samples, rolls)
     path = render.render_rollouts(col, key, edges, samples, lab, run / "rollouts.gif", robots=n,
-                                  width=int(c.video.width), height=int(c.video.height), fps=int(c.video.fps))
+                                  width=int(c.video.width), height=int(c.video.height), fps=int(c.video.fps),
+                                  log=log)
     return {"path": path.name, "note": f"MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL', '(unset)')}"}
   except render.RenderUnavailable as e:
     log(f"video skipped: {e}")

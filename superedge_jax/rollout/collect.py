@@ -285,6 +285,9 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   # across resumed runs, outside the chunks so that the same seed gives the same files
   times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
   chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
+  if todo and col.run_chunk_with._cache_size() == 0:
+    log(f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
+        f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)")
   for c in todo:
     t0 = time.perf_counter()
     edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))

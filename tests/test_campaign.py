@@ -1,0 +1,71 @@
+"""The GPU campaign's smoke run under the tiny preset: a run cut after its first piece and
+resumed on a fresh work folder gives the results of one uninterrupted run; the headline file
+holds the finished steps' sections only; bad settings end in one error naming the key."""
+import json
+import os
+
+import jax.numpy as jnp
+import pytest
+
+from superedge_jax.pipeline import campaign
+
+FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0
+
+
+def _half_falling(obs):  # as in test_pipeline: robots asked to turn left fall, the others stand
+  return jnp.where(obs[-1] > 0.1, FOLD, 0.0)
+
+
+def _config(tmp, work, out, **kw):
+  c = campaign.get_config("tiny")
+  c.work_dir, c.out = str(tmp / work), str(tmp / out)
+  p = c.pipeline  # the tiny main job of test_pipeline: the same collector program
+  p.compile_cache = os.environ.get("SUPEREDGE_JAX_CACHE", str(tmp / "cache"))
+  p.collect.rollout_timeout_s = 0.5
+  p.train_chunks, p.test_chunks = 2, 2
+  p.collect.num_envs = 8
+  p.test_terrain = p.collect.terrain
+  c.curve.sizes = "6,12"
+  for k, v in kw.items():
+    c[k] = v
+  return c
+
+
+def _figures(res):
+  return {k: {f: v for f, v in r.items() if f not in ("device", "date")} for k, r in res.items()}
+
+
+def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
+  run = lambda c: campaign.Campaign(c, log=lambda s: None, policy=_half_falling).run()
+  assert run(_config(tmp_path, "a", "out_a", pieces="main_job,curve"))
+  whole = json.loads((tmp_path / "out_a" / campaign.RESULTS).read_text())
+  # cut after the main job, then gone on on a fresh work folder from the output folder alone
+  assert run(_config(tmp_path, "b1", "out_b1", pieces="main_job"))
+  assert run(_config(tmp_path, "b2", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b1")))
+  resumed = json.loads((tmp_path / "out_b2" / campaign.RESULTS).read_text())
+  assert set(resumed) == {"main_job", "curve"} and _figures(resumed) == _figures(whole)
+  log = (tmp_path / "out_b2" / campaign.Campaign.LOG).read_text()
+  assert "collecting it again" in log and "campaign: main_job done" in log  # b1's log goes on
+  assert log.count("campaign: main_job done") == 1  # not run again in b2
+  head = json.loads((tmp_path / "out_b2" / campaign.HEADLINE).read_text())
+  assert set(head) == {"classifier"}  # navigation and speed not measured: absent, not filled in
+  cls = head["classifier"]
+  assert {"device", "date", "command", "train_edges", "best_model", "best_auc", "best_auc_lookahead_0_1",
+          "tree_auc", "privileged_auc"} <= set(cls)
+  assert cls["best_model"] == "linear" and 0 <= cls["best_auc"] <= 1 and cls["train_edges"] > 0
+  # nothing left to do: the headline file is written from the earlier runs' results
+  pub = tmp_path / "docs" / "gpu_campaign.json"
+  assert run(_config(tmp_path, "b3", "out_b3", pieces="main_job,curve", resume_from=str(tmp_path / "out_b2"),
+                     publish=str(pub)))
+  assert json.loads(pub.read_text()) == head
+
+
+def test_campaign_settings_errors_name_the_key(tmp_path):
+  with pytest.raises(ValueError, match="config.pieces"):
+    campaign.validate(_config(tmp_path, "w", "o", pieces="main_job,fly"))
+  with pytest.raises(ValueError, match="config.out"):
+    campaign.validate(_config(tmp_path, "w", ""))
+  with pytest.raises(ValueError, match="config.preset"):
+    campaign.get_config("huge")
+  with pytest.raises(ValueError, match="needs main_job"):
+    campaign.Campaign(_config(tmp_path, "w", "o", pieces="curve"), log=lambda s: None, policy=_half_falling).run()
