@@ -25,14 +25,15 @@ def _config(tmp, work, out, **kw):
   p.train_chunks, p.test_chunks = 2, 2
   p.collect.num_envs = 8
   p.test_terrain = p.collect.terrain
-  c.curve.sizes = "6,12"
+  c.curve.sizes = "12,24"
   for k, v in kw.items():
     c[k] = v
   return c
 
 
-def _figures(res):
-  return {k: {f: v for f, v in r.items() if f not in ("device", "date")} for k, r in res.items()}
+def _figures(res):  # every figure but the stamps and the collection's speed (a wall-clock rate)
+  return {k: {f: v for f, v in r.items() if f not in ("device", "date", "labelled_edges_per_hour")}
+          for k, r in res.items()}
 
 
 def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
@@ -63,8 +64,12 @@ def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
 def test_campaign_settings_errors_name_the_key(tmp_path):
   with pytest.raises(ValueError, match="config.pieces"):
     campaign.validate(_config(tmp_path, "w", "o", pieces="main_job,fly"))
+  c = _config(tmp_path, "w", "o")
+  c.out = ""
   with pytest.raises(ValueError, match="config.out"):
-    campaign.validate(_config(tmp_path, "w", ""))
+    campaign.validate(c)
+  with pytest.raises(ValueError, match="config.nav"):
+    campaign.validate(_config(tmp_path, "w", "o", nav={**campaign.get_config("tiny").nav.to_dict(), "seeds": 2}))
   with pytest.raises(ValueError, match="config.preset"):
     campaign.get_config("huge")
   with pytest.raises(ValueError, match="needs main_job"):

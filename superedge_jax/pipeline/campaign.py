@@ -76,6 +76,7 @@ def get_config(preset: str = "gpu") -> ml_collections.ConfigDict:
   if preset == "gpu":
     p.collect.num_envs, p.train_chunks, p.test_chunks = 2048, 2, 1   # about 300k training edges
     p.models = "rescnn,cnn"
+    p.train.epochs = 15  # a model's seeds, observed and privileged, inside one run of a few minutes
   c.pipeline = p
   c.curve = ml_collections.ConfigDict({"sizes": "20000,50000,100000,200000" if preset == "gpu" else "12,24",
                                        "heights": "observed,true", "model": "rescnn" if preset == "gpu" else "linear"})
@@ -272,19 +273,19 @@ def classifier_figures(metrics: dict, run: Path) -> dict:
   its checkpoint), the tree baseline, the best privileged model, the training edges and the
   collection's labelled edges per hour."""
   s = metrics["studies"]["all"]
-  best = max(s["models"], key=lambda m: s["models"][m]["auc"])
+  best = max(s["learned"], key=lambda m: s["models"][m]["auc"])
   test = DS.load_labelled(run / "dataset" / "test", metrics.get("label", "failure"))
   near = np.asarray(test.lookahead) <= 1
   predict, _, _ = TRN.load_classifier(CS.checkpoint_dir(run / "studies" / "all", best, 0))
   p = np.asarray(predict(jax.tree.map(lambda a: np.asarray(a)[near], test)))
-  priv = s.get("privileged", {}).get("models", {})
+  priv = s.get("privileged", {})
   t = metrics["timings"]
   edges = metrics["dataset"]["train"]["examples"] + metrics["dataset"]["test"]["examples"]
   return {"train_edges": int(metrics["dataset"]["train"]["examples"]), "best_model": best,
           "best_auc": float(s["models"][best]["auc"]), "best_auc_seeds": s["models"][best].get("auc_seeds"),
           "best_auc_lookahead_0_1": float(MT.evaluate(np.asarray(test.label)[near], p)["auc"]),
-          "tree_auc": float(s["baselines"]["tree"]["auc"]) if "tree" in s["baselines"] else None,
-          "privileged_auc": max((float(v["auc"]) for v in priv.values()), default=None),
+          "tree_auc": float(s["models"]["tree"]["auc"]) if "tree" in s["models"] else None,
+          "privileged_auc": max((float(priv["models"][m]["auc"]) for m in priv.get("learned", ())), default=None),
           "labelled_edges_per_hour": edges / max(float(t["collection_chunks_s"]), 1e-9) * 3600.0}
 
 
