@@ -168,3 +168,23 @@ def run_config_app(default, main) -> None:
     main(flag.value)
 
   run_app(run)
+
+
+def staged_main(flag, run_class, name: str):
+  """``main(argv)`` of a script whose config runs as pieces (``pipeline.staged``): absl's
+  INFO lines off, the compile cache on, the run; exit 0 once every piece is done, 3 when the
+  time budget stopped it, one line for a bad setting."""
+  def main(argv):
+    del argv
+    import sys
+    from absl import logging
+    logging.set_verbosity(logging.WARNING)
+    enable_compile_cache(flag.value.pipeline.compile_cache)
+    print_device()
+    try:
+      done = run_class(flag.value, log=lambda s: print(s, flush=True)).run()
+    except ValueError as e:
+      sys.exit(f"{name}: error: {e}")
+    sys.exit(0 if done else 3)
+
+  return main

@@ -13,25 +13,11 @@ after every finished piece; copy that folder to where the next run can read it (
 ``stage/``) and give it as --config.resume_from. Exits 0 when every asked piece is done and 3
 when the time budget stopped it (run it again to go on).
 """
-import sys
-
-from absl import logging
-from experiments.common import define_config, enable_compile_cache, print_device, run_app
+from experiments.common import define_config, run_app, staged_main
 from superedge_jax.pipeline import campaign
 
 _CONFIG = define_config("experiments/configs/campaign.py:gpu")
-
-
-def main(argv):
-  del argv
-  logging.set_verbosity(logging.WARNING)
-  enable_compile_cache(_CONFIG.value.pipeline.compile_cache)
-  print_device()
-  try:
-    done = campaign.Campaign(_CONFIG.value, log=lambda s: print(s, flush=True)).run()
-  except ValueError as e:
-    sys.exit(f"gpu_campaign: error: {e}")
-  sys.exit(0 if done else 3)
+main = staged_main(_CONFIG, campaign.Campaign, "gpu_campaign")
 
 
 if __name__ == "__main__":

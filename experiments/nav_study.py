@@ -12,25 +12,11 @@ report.md) after every finished piece; copy that folder to where the next run ca
 fresh one, unpacks it and goes on; one killed mid-piece loses only that piece. The run exits 0
 when every stage is done and 3 when its time budget stopped it (run it again to go on).
 """
-import sys
-
-from absl import logging
-from experiments.common import define_config, enable_compile_cache, print_device, run_app
+from experiments.common import define_config, run_app, staged_main
 from superedge_jax.pipeline import nav_study
 
 _CONFIG = define_config("experiments/configs/nav_study.py:cpu")
-
-
-def main(argv):
-  del argv
-  logging.set_verbosity(logging.WARNING)
-  enable_compile_cache(_CONFIG.value.pipeline.compile_cache)
-  print_device()
-  try:
-    done = nav_study.StagedRun(_CONFIG.value, log=lambda s: print(s, flush=True)).run()
-  except ValueError as e:
-    sys.exit(f"nav_study: error: {e}")
-  sys.exit(0 if done else 3)
+main = staged_main(_CONFIG, nav_study.StagedRun, "nav_study")
 
 
 if __name__ == "__main__":
