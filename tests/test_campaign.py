@@ -38,8 +38,11 @@ def _figures(res):  # every figure but the stamps and the collection's speed (a 
 
 def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
   run = lambda c: campaign.Campaign(c, log=lambda s: None, policy=_half_falling).run()
-  assert run(_config(tmp_path, "a", "out_a", pieces="main_job,curve"))
+  assert run(_config(tmp_path, "a", "out_a", pieces="main_job,curve,bound"))
   whole = json.loads((tmp_path / "out_a" / campaign.RESULTS).read_text())
+  bound = whole.pop("bound")  # the bound piece: the main job's best model scored beside the bound
+  assert set(bound["labels"]) == {"corridor", "blame"} and bound["edges_planned"] > 0
+  assert set(bound["labels"]["corridor"]["classifiers"]) == {"observed/linear", "privileged/linear"}
   # cut after the main job, then gone on on a fresh work folder from the output folder alone
   assert run(_config(tmp_path, "b1", "out_b1", pieces="main_job"))
   assert run(_config(tmp_path, "b2", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b1")))

@@ -81,6 +81,8 @@ def get_config(preset: str = "gpu") -> ml_collections.ConfigDict:
   c.curve = ml_collections.ConfigDict({"sizes": "20000,50000,100000,200000" if preset == "gpu" else "12,24",
                                        "heights": "observed,true", "model": "rescnn" if preset == "gpu" else "linear"})
   c.bound = LB.get_config("gpu" if preset == "gpu" else "tiny")
+  if preset == "gpu":
+    c.bound.envs = 512  # 4,096 rollouts continued per round: a round inside a run of a few minutes
   c.nav = ml_collections.ConfigDict({"terrain": "nav_test", "envs": 1024, "env_chunks": 2, "replans": 60, "seeds": 2,
                                      "risk_weight": 20.0, "block_threshold": 0.5, "hysteresis": 0.2,
                                      "unobserved_p": 0.2})
@@ -110,7 +112,7 @@ class Campaign(Staged):
   LOG = "campaign.log"
   KEPT = ("run/config.json", "run/metrics.json", "run/dataset_summary.json", "run/report.md",
           "run/studies/all/checkpoints", "run/studies/all/privileged/checkpoints", "run/studies/all/metrics.json",
-          "run/studies/all/privileged/metrics.json", "curve.json", "bound/bound.json", "bound/settings.json", "nav",
+          "run/studies/all/privileged/metrics.json", "curve.json", "bound", "nav",
           RESULTS)
 
   def __init__(self, c, log=print, policy=None):
@@ -181,7 +183,9 @@ class Campaign(Staged):
   def bound(self):
     b = ml_collections.ConfigDict(self.c.bound.to_dict())
     b.run, b.out, b.models = str(self.run_dir), str(self.work / "bound"), self.best_model()
-    res = LB.run(b, self.the_policy(), log=self.log)
+    res = LB.run(b, self.the_policy(), log=self.log, before_round=lambda i: self.piece("bound", f"bound round {i}"))
+    if self.open is not None:
+      self.finished()
     self.record("bound", {k: v for k, v in res.items() if k != "config"})
 
   def best_model(self) -> str:
@@ -247,7 +251,7 @@ class Campaign(Staged):
           raise ValueError(f"config.pieces: {piece} needs main_job's results (run it first)")
         if piece == "pool" and "navigate" not in self.results():
           raise ValueError("config.pieces: pool needs navigate's results (run it first)")
-        if piece not in ("main_job", "navigate", "speed"):  # those time their own sub-pieces
+        if piece not in ("main_job", "bound", "navigate", "speed"):  # those time their own sub-pieces
           self.piece(piece, piece)
         getattr(self, piece)()
         self.close()

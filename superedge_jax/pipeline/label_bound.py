@@ -218,8 +218,9 @@ def out_dir(c) -> Path:
   return Path(c.run) / "bound" if c.run else Path(f"runs/label_bound_{c.preset}")
 
 
-def run(c, policy=None, log=print) -> dict:
-  """Every round not yet on disk, then ``bound.json``; returns its contents."""
+def run(c, policy=None, log=print, before_round=None) -> dict:
+  """Every round not yet on disk, then ``bound.json``; returns its contents. ``before_round(i)``
+  is called before each round that is run (not resumed), and may raise to stop the run there."""
   ccfg, warmups, rcfg = validate(c)
   out = out_dir(c)
   out.mkdir(parents=True, exist_ok=True)
@@ -229,6 +230,8 @@ def run(c, policy=None, log=print) -> dict:
     f = out / f"round_{i:03d}.npz"
     if f.exists():
       continue
+    if before_round is not None:
+      before_round(i)
     if col is None:
       if policy is None:
         policy, _ = load_policy(c.policy or None)
