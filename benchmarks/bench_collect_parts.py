@@ -18,6 +18,7 @@ carries, sampling, bookkeeping) is the full loop's period (``bench_collect``) mi
 (``scan_step``: the lidar, the four depth cameras, or both, into the point memory); ``scan_over_control_step``
 is one scan's time over one control step's.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,20 +27,25 @@ import jax
 import ml_collections
 
 from experiments.common import run_config_app, save_results, start_policy_bench, timed
-from superedge_jax.perception import cameras as CAM
-from superedge_jax.rollout import collect as C
-from superedge_jax.sim import scene as S
-from superedge_jax.sim.locomotion import env as E
+from superedge_jax.perception import cameras
+from superedge_jax.rollout import collect
+from superedge_jax.sim import scene
+from superedge_jax.sim.locomotion import env as locomotion_env
 
 
 def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled", sensors="lidar"):
-  base = C.CollectConfig()
-  cfg = dataclasses.replace(base, num_envs=n_envs, lidar_every=lidar_every, sensors=sensors,
-                            lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method))
-  col = C.make_collector(policy, cfg)
+  base = collect.CollectConfig()
+  cfg = dataclasses.replace(
+      base,
+      num_envs=n_envs,
+      lidar_every=lidar_every,
+      sensors=sensors,
+      lidar=dataclasses.replace(base.lidar, azimuth_steps=azimuths, method=lidar_method),
+  )
+  col = collect.make_collector(policy, cfg)
   env = col.env
   n_ctrl = cfg.control_per_replan
-  n_sub = E.EnvConfig().n_substeps  # the collector's physics substeps per control step
+  n_sub = locomotion_env.EnvConfig().n_substeps  # the collector's physics substeps per control step
   keys = jax.random.split(jax.random.key(0), n_envs)
   fresh = jax.jit(jax.vmap(lambda k: env.reset(k, 0)[0]))
   lidar = jax.jit(env.scan_step)  # every env's scan: vmapped, or pooled (lidar.method)
@@ -49,7 +55,7 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled",
     return jax.lax.scan(lambda c, _: (env.control_step(c), None), s, None, length=n_ctrl)[0]
 
   control = jax.jit(jax.vmap(period))
-  physics = jax.jit(S.batched_step(col.scene, n_sub * n_ctrl))
+  physics = jax.jit(scene.batched_step(col.scene, n_sub * n_ctrl))
   rows = {}
   c, t, s = timed(fresh, keys, repeats=repeats)
   rows["fresh"] = (c, t)
@@ -65,7 +71,7 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled",
   # the same substeps from the walking robots at the period's end (their last joint targets held):
   # MJX's solver stops early once converged, so standing robots may step faster than walking ones
   c, t, _ = timed(physics, s_walk.hdata, s_walk.data, repeats=repeats)
-  rows["physics_walking"] = (c, t)   # same shapes: its first call reuses the compiled physics
+  rows["physics_walking"] = (c, t)  # same shapes: its first call reuses the compiled physics
   stages = rows["fresh"][1] + rows["scan"][1] + rows["plan"][1] + rows["control"][1]
   per_replan = {k: v[1] for k, v in rows.items()}
   per_replan["control_minus_physics"] = rows["control"][1] - rows["physics"][1]
@@ -73,43 +79,55 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled",
   per_replan["stages_sum"] = stages
   rays = {"lidar": cfg.lidar.rays_per_scan, "cameras": cfg.cameras.rays_per_frame}
   rays["both"] = rays["lidar"] + rays["cameras"]
-  return {"envs": n_envs, "lidar_every": lidar_every, "lidar_method": lidar_method, "sensors": sensors,
-          "rays_per_scan": rays[sensors], "control_steps_per_replan": n_ctrl, "seconds_per_replan": per_replan,
-          "scan_over_control_step": one_scan / (rows["control"][1] / n_ctrl),
-          "compile_s": {k: v[0] for k, v in rows.items()},
-          "share_of_stages": {k: per_replan[k] / stages for k in ("fresh", "scan", "plan", "control")},
-          "stages_over_physics": stages / rows["physics"][1]}
+  return {
+      "envs": n_envs,
+      "lidar_every": lidar_every,
+      "lidar_method": lidar_method,
+      "sensors": sensors,
+      "rays_per_scan": rays[sensors],
+      "control_steps_per_replan": n_ctrl,
+      "seconds_per_replan": per_replan,
+      "scan_over_control_step": one_scan / (rows["control"][1] / n_ctrl),
+      "compile_s": {k: v[0] for k, v in rows.items()},
+      "share_of_stages": {k: per_replan[k] / stages for k in ("fresh", "scan", "plan", "control")},
+      "stages_over_physics": stages / rows["physics"][1],
+  }
 
 
 def get_config() -> ml_collections.ConfigDict:
   """The benchmark's settings: ``--config.<key>=<value>``."""
-  return ml_collections.ConfigDict({
-      "envs": "4",
-      "lidar_every": 25,
-      "azimuths": 180,
-      "repeats": 3,
-      "lidar_method": "pooled",  # the lidar caster (pooled, tiered, compact, ...)
-      "sensors": "lidar",  # comma list of the scan's sensors: lidar, cameras, both
-      "policy": "",  # locomotion policy .npz ("": the shipped one)
-      "out": "",  # JSON file for the rows
-  })
+  return ml_collections.ConfigDict(
+      {
+          "envs": "4",
+          "lidar_every": 25,
+          "azimuths": 180,
+          "repeats": 3,
+          "lidar_method": "pooled",  # the lidar caster (pooled, tiered, compact, ...)
+          "sensors": "lidar",  # comma list of the scan's sensors: lidar, cameras, both
+          "policy": "",  # locomotion policy .npz ("": the shipped one)
+          "out": "",  # JSON file for the rows
+      }
+  )
 
 
 def main(args):
   info, policy = start_policy_bench(args)
   rows = []
   sensors = args.sensors.split(",")
-  bad = [x for x in sensors if x not in C.SENSORS]
+  bad = [x for x in sensors if x not in collect.SENSORS]
   if bad:
-    raise SystemExit(f"config.sensors: {bad} not among {C.SENSORS}")
+    raise SystemExit(f"config.sensors: {bad} not among {collect.SENSORS}")
   for n in [int(x) for x in args.envs.split(",")]:
     for sensor in sensors:
       r = bench(policy, n, args.lidar_every, args.azimuths, args.repeats, args.lidar_method, sensor)
       rows.append(r)
       sec = r["seconds_per_replan"]
-      print(f"envs={n:5d} sensors={sensor:7s} per replan period (s): " + "  ".join(f"{k} {v:.4f}" for k, v in sec.items())
-            + f"  stages/physics {r['stages_over_physics']:.2f}  scan/control step {r['scan_over_control_step']:.2f}",
-            flush=True)
+      print(
+          f"envs={n:5d} sensors={sensor:7s} per replan period (s): "
+          + "  ".join(f"{k} {v:.4f}" for k, v in sec.items())
+          + f"  stages/physics {r['stages_over_physics']:.2f}  scan/control step {r['scan_over_control_step']:.2f}",
+          flush=True,
+      )
     save_results(args.out, info, rows)
 
 

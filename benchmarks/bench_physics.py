@@ -15,6 +15,7 @@ by commas; ``base`` is the default scene) in one run; ``config.nan_calls`` chain
 calls from the timed state and counts the envs whose state is no longer finite after all
 of them (``steps * (N + 1)`` steps in all).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,67 +25,82 @@ import jax.numpy as jnp
 import ml_collections
 
 from experiments.common import device_memory_bytes, print_device, run_config_app, save_results, timed
-from superedge_jax.sim import scene as S
-from superedge_jax.sim import terrain as T
+from superedge_jax.sim import scene as sim_scene
+from superedge_jax.sim import terrain
 
 
 def train_scene(**kw):
   """The scene of the ``train`` terrains (its height range widened to theirs, as the collector's)."""
-  return S.build_scene(S.scene_config_for(T.load_distribution("train"), **kw))
+  return sim_scene.build_scene(sim_scene.scene_config_for(terrain.load_distribution("train"), **kw))
 
 
 def make_batch(scene, n_envs, seed=0):
-  dist = T.load_distribution("train")
-  S.check_distribution(dist, scene.cfg)
+  dist = terrain.load_distribution("train")
+  sim_scene.check_distribution(dist, scene.cfg)
   keys = jax.random.split(jax.random.key(seed), n_envs)
-  heights = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data))(keys)
-  hd = jax.vmap(lambda h: S.hfield_data(h, scene.cfg))(heights)
-  d = S.standing_data(scene)
+  heights = jax.jit(jax.vmap(lambda k: terrain.sample_terrain(k, dist).heightfield.data))(keys)
+  hd = jax.vmap(lambda h: sim_scene.hfield_data(h, scene.cfg))(heights)
+  d = sim_scene.standing_data(scene)
   d = jax.tree.map(lambda x: jnp.broadcast_to(x, (n_envs,) + x.shape), d)
   return hd, jax.device_put(d, jax.devices()[0])
 
 
 def parse_variant(text: str) -> dict:
   """``"iterations=2,solver=CG"`` -> SceneConfig overrides (``"base"``: none)."""
-  fields = {f.name: f.type for f in dataclasses.fields(S.SceneConfig)}
+  fields = {f.name: f.type for f in dataclasses.fields(sim_scene.SceneConfig)}
   out = {}
   for item in [] if text.strip() == "base" else text.split(","):
     key, _, value = item.partition("=")
     key = key.strip()
     if key not in fields or not value:
-      raise SystemExit(f"config.variants: {item!r} is not key=value with key one of {sorted(fields)}")
-    out[key] = {"True": True, "False": False}.get(value, value) if key in ("solver", "body_collision") \
-        else type(getattr(S.SceneConfig, key))(value)
+      raise SystemExit(
+          f"config.variants: {item!r} is not key=value with key one of {sorted(fields)}"
+      )
+    out[key] = (
+        {"True": True, "False": False}.get(value, value)
+        if key in ("solver", "body_collision")
+        else type(getattr(sim_scene.SceneConfig, key))(value)
+    )
   return out
 
 
 def bench(n_envs, steps, overrides, nan_calls=0):
   scene = train_scene(**overrides)
   hd, d = make_batch(scene, n_envs)
-  step = jax.jit(S.batched_step(scene, steps))
+  step = jax.jit(sim_scene.batched_step(scene, steps))
   compile_s, best, out = timed(step, hd, d, repeats=3)
   for _ in range(nan_calls):
     out = step(hd, out)
   finite = jnp.all(jnp.isfinite(out.qpos), axis=-1) & jnp.all(jnp.isfinite(out.qvel), axis=-1)
   nan_envs = int(jnp.sum(~finite))
   rate = n_envs * steps / best
-  return {"envs": n_envs, "steps_per_call": steps, "variant": overrides,
-          "timestep": scene.cfg.timestep, "compile_plus_first_call_s": compile_s, "warm_call_s": best,
-          "env_steps_per_s": rate, "sim_s_per_s": rate * scene.cfg.timestep,
-          "steps_checked_for_nan": steps * (nan_calls + 1), "nan_envs": nan_envs,
-          "base_height_mean": float(jnp.mean(jnp.where(finite, out.qpos[:, 2], jnp.nan))),
-          "memory": device_memory_bytes()}
+  return {
+      "envs": n_envs,
+      "steps_per_call": steps,
+      "variant": overrides,
+      "timestep": scene.cfg.timestep,
+      "compile_plus_first_call_s": compile_s,
+      "warm_call_s": best,
+      "env_steps_per_s": rate,
+      "sim_s_per_s": rate * scene.cfg.timestep,
+      "steps_checked_for_nan": steps * (nan_calls + 1),
+      "nan_envs": nan_envs,
+      "base_height_mean": float(jnp.mean(jnp.where(finite, out.qpos[:, 2], jnp.nan))),
+      "memory": device_memory_bytes(),
+  }
 
 
 def get_config() -> ml_collections.ConfigDict:
   """The benchmark's settings: ``--config.<key>=<value>``."""
-  return ml_collections.ConfigDict({
-      "envs": "1,16",
-      "steps": 100,
-      "variants": "base",  # scene settings to compare, ';'-separated
-      "nan_calls": 0,  # further calls before counting non-finite envs
-      "out": "",  # JSON file for the rows
-  })
+  return ml_collections.ConfigDict(
+      {
+          "envs": "1,16",
+          "steps": 100,
+          "variants": "base",  # scene settings to compare, ';'-separated
+          "nan_calls": 0,  # further calls before counting non-finite envs
+          "out": "",  # JSON file for the rows
+      }
+  )
 
 
 def main(args):
@@ -95,10 +111,13 @@ def main(args):
     for n in [int(x) for x in args.envs.split(",")]:
       r = bench(n, args.steps, overrides, args.nan_calls)
       rows.append(r)
-      print(f"{str(overrides or 'base'):40s} envs={n:6d}  env-steps/s={r['env_steps_per_s']:12.0f}  "
-            f"sim-s/s={r['sim_s_per_s']:9.0f}  compile={r['compile_plus_first_call_s']:6.1f}s "
-            f"nan_envs={r['nan_envs']}/{r['steps_checked_for_nan']} steps  base_z={r['base_height_mean']:.3f}  "
-            f"peak_mem={r['memory'].get('peak_bytes_in_use', 0) / 2**30:.2f} GiB", flush=True)
+      print(
+          f"{str(overrides or 'base'):40s} envs={n:6d}  env-steps/s={r['env_steps_per_s']:12.0f}  "
+          f"sim-s/s={r['sim_s_per_s']:9.0f}  compile={r['compile_plus_first_call_s']:6.1f}s "
+          f"nan_envs={r['nan_envs']}/{r['steps_checked_for_nan']} steps  base_z={r['base_height_mean']:.3f}  "
+          f"peak_mem={r['memory'].get('peak_bytes_in_use', 0) / 2**30:.2f} GiB",
+          flush=True,
+      )
       save_results(args.out, info, rows)
 
 

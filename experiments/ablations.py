@@ -57,11 +57,12 @@ to a finished variant's settings is an error naming it. Navigation writes
 ``<variant>/nav_<model>.json`` (resume folder ``nav_<model>/``); the naive planner's results are
 shared between a variant's models. Writes ``<root>/ablations.json`` and ``<root>/ablations.md``.
 """
+
 from experiments.common import config_main, define_config, run_app
-from superedge_jax.pipeline import ablations as AB
+from superedge_jax.pipeline import ablations
 
 _CONFIG = define_config("experiments/configs/ablations.py")
-main = config_main(_CONFIG, "ablations", AB.run_ablations, AB.table)
+main = config_main(_CONFIG, "ablations", ablations.run_ablations, ablations.table)
 
 if __name__ == "__main__":
   run_app(main)

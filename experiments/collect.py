@@ -10,15 +10,22 @@ Several hosts: start the same command on each with ``--config.distributed.num_pr
 cluster itself, e.g. SLURM); each process runs its share of the chunks into the shared
 ``--config.out``, and process 0 writes the summary after all are done.
 """
+
 import json
 
 from absl import logging
 import jax
 
-from experiments.common import (define_config, enable_compile_cache, init_distributed, policy_from_flag, run_app,
-                                wait_for_all_processes)
-from superedge_jax.rollout import collect as C
-from superedge_jax.data import dataset as DS
+from experiments.common import (
+    define_config,
+    enable_compile_cache,
+    init_distributed,
+    policy_from_flag,
+    run_app,
+    wait_for_all_processes,
+)
+from superedge_jax.rollout import collect
+from superedge_jax.data import dataset
 
 _CONFIG = define_config("experiments/configs/collect.py")
 
@@ -29,14 +36,14 @@ def main(argv):
   cfg = _CONFIG.value
   enable_compile_cache(cfg.compile_cache)
   distributed = init_distributed(cfg.distributed)
-  ccfg = C.config_from_dict(cfg)
-  col = C.make_collector(policy_from_flag(cfg.policy), ccfg)
-  C.collect(col, cfg.out, cfg.num_chunks, cfg.seed)
+  ccfg = collect.config_from_dict(cfg)
+  col = collect.make_collector(policy_from_flag(cfg.policy), ccfg)
+  collect.collect(col, cfg.out, cfg.num_chunks, cfg.seed)
   if distributed:
     wait_for_all_processes("collect_done", cfg.distributed.barrier_timeout_s)
     if jax.process_index() != 0:
       return
-  summary = DS.summarize(cfg.out)
+  summary = dataset.summarize(cfg.out)
   print(json.dumps(summary, indent=2))
 
 

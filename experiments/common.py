@@ -1,4 +1,5 @@
 """Small helpers shared by the experiment scripts (no library logic)."""
+
 from __future__ import annotations
 
 import os
@@ -10,9 +11,14 @@ import jax
 
 def device_info() -> dict:
   dev = jax.devices()[0]
-  info = {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)),
-          "num_devices": jax.device_count(), "jax": jax.__version__, "host": platform.node(),
-          "cpu_count": os.cpu_count()}
+  info = {
+      "platform": dev.platform,
+      "device": getattr(dev, "device_kind", str(dev)),
+      "num_devices": jax.device_count(),
+      "jax": jax.__version__,
+      "host": platform.node(),
+      "cpu_count": os.cpu_count(),
+  }
   return info
 
 
@@ -43,6 +49,7 @@ from superedge_jax.data.dataset import write_json  # noqa: E402,F401  (re-export
 def policy_from_flag(name: str):
   """The locomotion policy a script's ``policy`` flag names (``sim.locomotion.policy_by_name``)."""
   from superedge_jax.sim.locomotion import policy_by_name
+
   return policy_by_name(name)
 
 
@@ -58,6 +65,7 @@ def start_policy_bench(config):
   ("" = the shipped one): ``(device info, policy)``."""
   info = print_device()
   from superedge_jax.sim.locomotion import load_policy
+
   policy, _ = load_policy(config.policy or None)
   return info, policy
 
@@ -79,11 +87,15 @@ def init_distributed(d) -> bool:
     jax.distributed.initialize()
     return _local_default()
   if n < 1 or not 0 <= i < n:
-    raise ValueError(f"distributed.num_processes={n} must be >= 1 and distributed.process_id={i} in [0, {n})")
+    raise ValueError(
+        f"distributed.num_processes={n} must be >= 1 and distributed.process_id={i} in [0, {n})"
+    )
   if n == 1:
     return False
   if not d.coordinator or ":" not in d.coordinator:
-    raise ValueError(f"distributed.coordinator must be 'host:port' with num_processes={n}, got {d.coordinator!r}")
+    raise ValueError(
+        f"distributed.coordinator must be 'host:port' with num_processes={n}, got {d.coordinator!r}"
+    )
   jax.distributed.initialize(coordinator_address=d.coordinator, num_processes=n, process_id=i)
   return _local_default()
 
@@ -99,6 +111,7 @@ def wait_for_all_processes(name: str, timeout_s: float):
   """A barrier of the ``jax.distributed`` coordination service (no device collective, so
   processes may arrive hours apart, up to ``timeout_s``)."""
   from jax._src import distributed
+
   distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
 
 
@@ -108,6 +121,7 @@ def run_app(main) -> None:
   import sys
 
   from absl import app, flags
+
   if any(a in ("-h", "--help", "--helpshort", "--helpfull") for a in sys.argv[1:]):
     doc = sys.modules["__main__"].__doc__ or ""
     print(doc.strip() + "\n\nflags:\n" + flags.FLAGS.main_module_help())
@@ -117,7 +131,8 @@ def run_app(main) -> None:
 
 def config_main(config, name: str, run, show):
   """The ``main(argv)`` of a config script: ``run(config.value, log=print)``, its result printed
-  with ``show``; a bad config value or a missing path ends the script in one line naming ``name``."""
+  with ``show``; a bad config value or a missing path ends the script in one line naming ``name``.
+  """
   import sys
 
   from absl import logging
@@ -147,6 +162,7 @@ def define_config(default):
   from ml_collections import config_flags
 
   from superedge_jax.pipeline.cli import override_error
+
   msg = override_error(sys.argv[1:], default)
   if msg:
     sys.exit(f"{Path(sys.argv[0]).stem}: error: {msg}")
@@ -160,6 +176,7 @@ def run_config_app(default, main) -> None:
   under absl: the form of a script whose module is also imported (the benchmarks), since a
   flag defined at import would clash with another module's ``--config``."""
   from absl import logging
+
   flag = define_config(default)
 
   def run(argv):
@@ -174,10 +191,12 @@ def staged_main(flag, run_class, name: str):
   """``main(argv)`` of a script whose config runs as pieces (``pipeline.staged``): absl's
   INFO lines off, the compile cache on, the run; exit 0 once every piece is done, 3 when the
   time budget stopped it, one line for a bad setting."""
+
   def main(argv):
     del argv
     import sys
     from absl import logging
+
     logging.set_verbosity(logging.WARNING)
     enable_compile_cache(flag.value.pipeline.compile_cache)
     print_device()

@@ -1,7 +1,8 @@
 """Print (and save as summary.json beside it) a dataset's counts and positive fractions.
 
-  python -m experiments.dataset_summary --config.path=runs/collect/dataset
+python -m experiments.dataset_summary --config.path=runs/collect/dataset
 """
+
 import ml_collections
 
 from experiments.common import define_config, run_app

@@ -6,22 +6,23 @@
 
 Every key: ``superedge_jax.sim.locomotion.evaluation.get_config`` (``EvalConfig``'s defaults).
 """
+
 from absl import logging
 
 from experiments.common import define_config, run_app
-from superedge_jax.sim.locomotion import evaluation as PE
+from superedge_jax.sim.locomotion import evaluation
 
-_CONFIG = define_config(PE.get_config())
+_CONFIG = define_config(evaluation.get_config())
 
 
 def main(argv):
   del argv
   logging.set_verbosity(logging.WARNING)
   try:
-    PE.config_from_dict(_CONFIG.value)  # every value checked before anything is compiled
+    evaluation.config_from_dict(_CONFIG.value)  # every value checked before anything is compiled
   except ValueError as e:
     raise SystemExit(f"eval_policy: error: {e}") from None
-  PE.evaluate_and_write(_CONFIG.value)
+  evaluation.evaluate_and_write(_CONFIG.value)
 
 
 if __name__ == "__main__":

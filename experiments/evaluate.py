@@ -17,6 +17,7 @@ run as it is:
 
 The keys: ``experiments/configs/evaluate.py`` (the classifier config and run, on, out, study).
 """
+
 import sys
 
 from absl import logging
@@ -33,8 +34,10 @@ def main(argv):
   logging.set_verbosity(logging.WARNING)  # orbax logs every checkpoint step at INFO
   c = _CONFIG.value
   if bool(c.on) != bool(c.out) or (c.on and not c.run):
-    sys.exit(f"evaluate: error: config.on ({c.on!r}) and config.out ({c.out!r}) go together, with config.run "
-             f"({c.run!r})")
+    sys.exit(
+        f"evaluate: error: config.on ({c.on!r}) and config.out ({c.out!r}) go together, with config.run "
+        f"({c.run!r})"
+    )
   if c.on:
     evaluate_on(c.run, c.on, c.out, c.study)
     print(f"metrics and figures of {c.run}'s classifiers on {c.on} written under {c.out}")

@@ -13,6 +13,7 @@ after every finished piece; copy that folder to where the next run can read it (
 ``stage/``) and give it as --config.resume_from. Exits 0 when every asked piece is done and 3
 when the time budget stopped it (run it again to go on).
 """
+
 from experiments.common import define_config, run_app, staged_main
 from superedge_jax.pipeline import campaign
 

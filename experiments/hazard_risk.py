@@ -11,11 +11,14 @@ With ``--config.observe_from=1,2,3`` each kind's edges are also judged as the li
 at them from that far sees them (``approach_observation``), with the share whose observed
 heights show a rise or drop, against the share whose ground has one.
 """
+
 from experiments.common import config_main, define_config, run_app
-from superedge_jax.navigation import hazards as HZ
+from superedge_jax.navigation import hazards
 
 _CONFIG = define_config("experiments/configs/hazard_risk.py")
-main = config_main(_CONFIG, "hazard_risk", HZ.run_and_write, lambda res: f"{len(res['rows'])} tile kinds")
+main = config_main(
+    _CONFIG, "hazard_risk", hazards.run_and_write, lambda res: f"{len(res['rows'])} tile kinds"
+)
 
 if __name__ == "__main__":
   run_app(main)

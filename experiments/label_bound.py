@@ -9,14 +9,19 @@ writes into <run>/bound (or --config.out) and adds the bound's table to the run'
 a main job run with --config.ceiling=True needs no privileged_run (its own ceiling models are
 scored). Rounds already on disk are not run again (the same command resumes).
 """
+
 import json
 
 from experiments.common import config_main, define_config, run_app
 from superedge_jax.pipeline import label_bound
 
 _CONFIG = define_config("experiments/configs/label_bound.py:cpu")
-main = config_main(_CONFIG, "label_bound", label_bound.run,
-                   lambda res: json.dumps({k: v for k, v in res.items() if k != "config"}, indent=1))
+main = config_main(
+    _CONFIG,
+    "label_bound",
+    label_bound.run,
+    lambda res: json.dumps({k: v for k, v in res.items() if k != "config"}, indent=1),
+)
 
 if __name__ == "__main__":
   run_app(main)

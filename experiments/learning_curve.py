@@ -5,6 +5,7 @@
       --config.sizes=1000,2000,5000,10000,20000 --config.out=runs/curve.json
 Re-running the same command resumes: the rows already in config.out are kept.
 """
+
 from absl import logging
 
 from experiments.common import define_config, run_app
@@ -24,8 +25,10 @@ def main(argv):
   except (ValueError, FileNotFoundError) as e:
     raise SystemExit(f"learning_curve: error: {e}") from None
   for k, t in res["trends"].items():
-    print(f"{k:20s} AUC = {t['intercept']:.3f} + {t['per_decade']:.3f} log10(edges); at 200k: "
-          f"{t['predict']['200000']:.3f}")
+    print(
+        f"{k:20s} AUC = {t['intercept']:.3f} + {t['per_decade']:.3f} log10(edges); at 200k: "
+        f"{t['predict']['200000']:.3f}"
+    )
 
 
 if __name__ == "__main__":

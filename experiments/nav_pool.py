@@ -9,8 +9,9 @@
 ``runs``: the ``resume_dir`` folders of ``experiments.navigate`` runs that differ only in
 ``seed`` (and ``envs``, ``env_chunks``); every key: ``experiments/configs/nav_pool.py``.
 """
+
 from experiments.common import define_config, run_app
-from superedge_jax.navigation import pool as POOL
+from superedge_jax.navigation import pool
 
 _CONFIG = define_config("experiments/configs/nav_pool.py")
 
@@ -18,7 +19,7 @@ _CONFIG = define_config("experiments/configs/nav_pool.py")
 def main(argv):
   del argv
   try:
-    POOL.pool_config(_CONFIG.value)
+    pool.pool_config(_CONFIG.value)
   except (ValueError, FileNotFoundError) as e:
     raise SystemExit(f"nav_pool: error: {e}") from None
 

@@ -12,6 +12,7 @@ report.md) after every finished piece; copy that folder to where the next run ca
 fresh one, unpacks it and goes on; one killed mid-piece loses only that piece. The run exits 0
 when every stage is done and 3 when its time budget stopped it (run it again to go on).
 """
+
 from experiments.common import define_config, run_app, staged_main
 from superedge_jax.pipeline import nav_study
 

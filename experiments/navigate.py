@@ -13,11 +13,12 @@ from there); ``examples_dir`` writes each planner's labelled edges; ``out`` the 
 and its figure. Reports per planner: success, fall, stuck and timeout rates, time to goal and
 walked length, route statistics, edges judged per replan.
 """
+
 import sys
 
 from absl import logging
 from experiments.common import define_config, enable_compile_cache, print_device, run_app
-from superedge_jax.navigation import study as NAV
+from superedge_jax.navigation import study
 from superedge_jax.sim.locomotion import policy_by_name
 
 _CONFIG = define_config("experiments/configs/navigate.py")
@@ -27,12 +28,14 @@ def main(argv):
   del argv
   c = _CONFIG.value
   try:
-    NAV.config_from_dict(c)  # every value checked before anything is compiled
+    study.config_from_dict(c)  # every value checked before anything is compiled
   except ValueError as e:
     sys.exit(f"navigate: error: {e}")
   logging.set_verbosity(logging.WARNING)  # orbax's INFO lines on every checkpoint restore
   enable_compile_cache()
-  NAV.run_and_write(c, policy_by_name(c.policy), print_device(), log=lambda s: print(s, flush=True))
+  study.run_and_write(
+      c, policy_by_name(c.policy), print_device(), log=lambda s: print(s, flush=True)
+  )
 
 
 if __name__ == "__main__":

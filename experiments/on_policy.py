@@ -7,6 +7,7 @@ run's data and the planner's own labelled edges, then navigates against the naiv
 writes <run>/on_policy (or --config.out): round_<r>/ and rounds.json / rounds.md. Steps on
 disk are not run again (the same command resumes).
 """
+
 from experiments.common import config_main, define_config, run_app
 from superedge_jax.pipeline import on_policy
 

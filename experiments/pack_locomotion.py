@@ -4,13 +4,15 @@ checkpoint only (enough to resume), the learning curve, the run log and the poli
   python -m experiments.pack_locomotion --config.workdir=runs/locomotion --config.tar=/path/to/loc.tar [--config.cache=DIR]
   tar xf /path/to/loc.tar          # on the other machine, from the same working directory
 """
+
 import ml_collections
 
 from experiments.common import define_config, run_app
 from superedge_jax.sim.locomotion.training import pack
 
-_CONFIG = define_config(ml_collections.ConfigDict(
-    {"workdir": "runs/locomotion", "tar": "", "cache": ""}))
+_CONFIG = define_config(
+    ml_collections.ConfigDict({"workdir": "runs/locomotion", "tar": "", "cache": ""})
+)
 
 
 def main(argv):

@@ -5,6 +5,7 @@
   python -m experiments.pipeline --config.run_dir=runs/demo2 --config.collect.num_envs=32
 Presets: cpu_demo, tiny, gpu, paper (see superedge_jax/pipeline/presets.py). Same as the `superedge` command.
 """
+
 import os
 import sys
 

@@ -5,6 +5,7 @@
       --config.variants="base;paper:spec.encoding=paper;mirror:train.augment=mirror" --config.out=runs/select.json
 Re-running the same command resumes: the rows already in config.out are kept.
 """
+
 from absl import logging
 
 from experiments.common import define_config, run_app

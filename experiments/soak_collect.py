@@ -6,6 +6,7 @@ resident memory after each one.
 Writes ``soak.json``: per-chunk wall time and RSS, rollouts done, and the RSS growth per chunk
 fitted over the second half of the run (after compilation and the allocator's warm-up).
 """
+
 import json
 
 

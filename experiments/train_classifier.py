@@ -3,6 +3,7 @@
   python -m experiments.train_classifier --config=experiments/configs/classifier.py \
       --config.train.epochs=5 --config.workdir=runs/clf
 """
+
 from absl import logging
 
 from experiments.common import define_config, run_app

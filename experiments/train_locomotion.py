@@ -1,9 +1,10 @@
 """Train the ANYmal C locomotion policy with Brax PPO (resumes from the workdir's checkpoints).
 
-  python -m experiments.train_locomotion --config.workdir=runs/locomotion
-  python -m experiments.train_locomotion --config.num_timesteps=100000000  # continue longer
-  python -m experiments.train_locomotion --config.time_budget_s=480       # stop cleanly, resume later
+python -m experiments.train_locomotion --config.workdir=runs/locomotion
+python -m experiments.train_locomotion --config.num_timesteps=100000000  # continue longer
+python -m experiments.train_locomotion --config.time_budget_s=480       # stop cleanly, resume later
 """
+
 from absl import logging
 from experiments.common import define_config, enable_compile_cache, run_app
 from superedge_jax.sim.locomotion.training import train_policy

@@ -1,4 +1,5 @@
 """superedge_jax: SuperEdge traversability learning with batched MJX rollouts."""
+
 import contextlib as _contextlib
 import io as _io
 import sys as _sys

@@ -1,4 +1,5 @@
 """The strong baselines and the rollout-bootstrap intervals, against plain loops and scikit-learn."""
+
 from pathlib import Path
 
 import numpy as np
@@ -38,8 +39,21 @@ def _loop_features(h, c, d):
   above = float(vals.max() - med) if len(seen) >= 2 else 0.0
   below = float(med - vals.min()) if len(seen) >= 2 else 0.0
   front = sum(1 for i, j in seen if j >= g // 2) / (g * g / 2)
-  return [len(seen) / g ** 2, np.log1p(c.sum()), var, rng, step(range(g)), s_var, s_rng, step(range(lo, hi)),
-          above, below, med, front, d]
+  return [
+      len(seen) / g**2,
+      np.log1p(c.sum()),
+      var,
+      rng,
+      step(range(g)),
+      s_var,
+      s_rng,
+      step(range(lo, hi)),
+      above,
+      below,
+      med,
+      front,
+      d,
+  ]
 
 
 def test_patch_features_match_a_cell_by_cell_loop():
@@ -47,15 +61,17 @@ def test_patch_features_match_a_cell_by_cell_loop():
   n, g = 12, 8
   h = rng.normal(-0.5, 0.1, (n, g, g))
   c = rng.integers(0, 3, (n, g, g)) * (rng.random((n, g, g)) < 0.6)
-  c[0] = 0            # nothing seen
+  c[0] = 0  # nothing seen
   c[1] = 0
-  c[1, 3, 3] = 2      # one cell seen
-  h[2] = -0.5         # flat: ties everywhere
+  c[1, 3, 3] = 2  # one cell seen
+  h[2] = -0.5  # flat: ties everywhere
   d = rng.uniform(0, 5, n)
   f = baselines.patch_features(np.where(c > 0, h, 0.0), c, d)
   assert f.shape == (n, len(baselines.FEATURES))
   for k in range(n):
-    np.testing.assert_allclose(f[k], _loop_features(np.where(c[k] > 0, h[k], 0.0), c[k], d[k]), atol=1e-12)
+    np.testing.assert_allclose(
+        f[k], _loop_features(np.where(c[k] > 0, h[k], 0.0), c[k], d[k]), atol=1e-12
+    )
   with pytest.raises(ValueError, match="patch_features"):
     baselines.patch_features(h, c[:, :4], d)
 
@@ -64,7 +80,9 @@ def test_lookahead_prior_is_the_training_rate_per_index():
   look = np.array([0, 0, 0, 1, 1, 2])
   y = np.array([1, 0, 0, 1, 1, 0])
   s = baselines.lookahead_prior(look, y, np.array([0, 1, 2, 5]))
-  np.testing.assert_allclose(s, [1 / 3, 1.0, 0.0, 0.5])  # index 5 unseen in training: the overall rate
+  np.testing.assert_allclose(
+      s, [1 / 3, 1.0, 0.0, 0.5]
+  )  # index 5 unseen in training: the overall rate
   with pytest.raises(ValueError, match="empty"):
     baselines.lookahead_prior(np.zeros(0), np.zeros(0), look)
 
@@ -74,17 +92,27 @@ def test_tree_baseline_finds_a_step_the_variance_misses():
   n, g = 3000, 8
 
   def make(n):
-    h = rng.normal(-0.5, 0.01, (n, g, g)) + rng.uniform(-0.1, 0.1, (n, 1, 1)) * np.arange(g)[None, None, :]
+    h = (
+        rng.normal(-0.5, 0.01, (n, g, g))
+        + rng.uniform(-0.1, 0.1, (n, 1, 1)) * np.arange(g)[None, None, :]
+    )
     y = rng.random(n) < 0.3
     col = rng.integers(1, g - 1, n)
     for i in np.nonzero(y)[0]:  # a 0.12 m step across the patch where the label is 1
-      h[i, :, col[i]:] += 0.12
+      h[i, :, col[i] :] += 0.12
     c = np.ones((n, g, g))
-    return EdgeBatch(h.astype(np.float32), c.astype(np.float32), y.astype(np.float32), np.zeros(n),
-                     np.zeros(n, np.int32), rng.uniform(0, 4, n).astype(np.float32))
+    return EdgeBatch(
+        h.astype(np.float32),
+        c.astype(np.float32),
+        y.astype(np.float32),
+        np.zeros(n),
+        np.zeros(n, np.int32),
+        rng.uniform(0, 4, n).astype(np.float32),
+    )
 
   tr, te = make(n), make(800)
   from sklearn.metrics import roc_auc_score
+
   tree = roc_auc_score(te.label, baselines.baseline_scores("tree", tr, te))
   var = roc_auc_score(te.label, baselines.baseline_scores("variance", tr, te))
   assert tree > 0.95 and tree > var + 0.1, (tree, var)
@@ -94,6 +122,7 @@ def test_tree_baseline_finds_a_step_the_variance_misses():
 
 def test_weighted_auc_ap_match_sklearn_with_ties_and_weights():
   from sklearn.metrics import average_precision_score, roc_auc_score
+
   rng = np.random.default_rng(2)
   y = (rng.random(400) < 0.25).astype(float)
   s = np.round(rng.normal(y, 1.0), 1)  # many ties
@@ -113,6 +142,7 @@ def test_grouped_bootstrap_resamples_whole_groups():
   g = np.arange(600) // 20
   r = intervals.grouped_bootstrap(y, s, g, n_boot=400, seed=0)
   from sklearn.metrics import roc_auc_score
+
   assert r["auc"] == pytest.approx(roc_auc_score(y, s)) and r["groups"] == 30
   assert r["auc_ci"][0] < r["auc"] < r["auc_ci"][1]
   # copies of the same edges in one group carry no new information: intervals by group are
@@ -122,73 +152,110 @@ def test_grouped_bootstrap_resamples_whole_groups():
   by_edge = intervals.grouped_bootstrap(yc, sc, np.arange(600), n_boot=400)
   width = lambda q: q["auc_ci"][1] - q["auc_ci"][0]  # noqa: E731
   assert width(by_group) > 2.5 * width(by_edge)
-  assert intervals.grouped_bootstrap(y, s, g, n_boot=50, seed=4) == intervals.grouped_bootstrap(y, s, g, n_boot=50, seed=4)
+  assert intervals.grouped_bootstrap(y, s, g, n_boot=50, seed=4) == intervals.grouped_bootstrap(
+      y, s, g, n_boot=50, seed=4
+  )
   with pytest.raises(ValueError, match="must be equal"):
     intervals.grouped_bootstrap(y, s[:10], g)
 
 
 def test_seed_summary():
   s = intervals.seed_summary([0.7, 0.8, 0.9])
-  assert (s["mean"], s["std"], s["seeds"]) == pytest.approx((0.8, 0.1, 3)) and s["values"] == [0.7, 0.8, 0.9]
-  assert intervals.seed_summary([0.7])["std"] == 0.0 and intervals.seed_summary([None])["mean"] is None
+  assert (s["mean"], s["std"], s["seeds"]) == pytest.approx((0.8, 0.1, 3)) and s["values"] == [
+      0.7,
+      0.8,
+      0.9,
+  ]
+  assert (
+      intervals.seed_summary([0.7])["std"] == 0.0 and intervals.seed_summary([None])["mean"] is None
+  )
 
 
 def test_variant_selection_and_learning_curve_resume(tmp_path):
   from experiments.configs.selection import get_config
-  from superedge_jax.classifier import selection as SEL
+  from superedge_jax.classifier import selection
+
   c = get_config()
   c.models = "linear"
   c.data.n_train, c.data.n_test = 400, 200
   c.train.update(epochs=2, batch_size=32, seeds=2)
-  variants = SEL.parse_variants("base;paper:spec.encoding=paper;aug:train.augment=mirror,train.dropout=0.1")
-  assert variants == {"base": {}, "paper": {"spec.encoding": "paper"},
-                      "aug": {"train.augment": "mirror", "train.dropout": "0.1"}}
-  res = SEL.compare_variants(c, variants, tmp_path / "sel.json", log=lambda s: None)
+  variants = selection.parse_variants(
+      "base;paper:spec.encoding=paper;aug:train.augment=mirror,train.dropout=0.1"
+  )
+  assert variants == {
+      "base": {},
+      "paper": {"spec.encoding": "paper"},
+      "aug": {"train.augment": "mirror", "train.dropout": "0.1"},
+  }
+  res = selection.compare_variants(c, variants, tmp_path / "sel.json", log=lambda s: None)
   assert len(res["rows"]) == 6 and res["best"] in variants
-  assert {r["variant"] for r in res["rows"] if r["changes"].get("train.dropout") == "0.1"} == {"aug"}
+  assert {r["variant"] for r in res["rows"] if r["changes"].get("train.dropout") == "0.1"} == {
+      "aug"
+  }
   assert all(0 <= r["val_auc"] <= 1 for r in res["rows"])
-  again = SEL.compare_variants(c, variants, tmp_path / "sel.json", log=lambda s: (_ for _ in ()).throw(AssertionError))
+  again = selection.compare_variants(
+      c, variants, tmp_path / "sel.json", log=lambda s: (_ for _ in ()).throw(AssertionError)
+  )
   assert again["rows"] == res["rows"]  # nothing trained again
-  for bad, msg in (("x:train.nope=1", "unknown"), ("x:data.seed=1", "must be train"), ("x:train.seeds", "key=value")):
+  for bad, msg in (
+      ("x:train.nope=1", "unknown"),
+      ("x:data.seed=1", "must be train"),
+      ("x:train.seeds", "key=value"),
+  ):
     with pytest.raises(ValueError, match=msg):
-      SEL.compare_variants(c, SEL.parse_variants(bad), tmp_path / "bad.json")
-  curve = SEL.learning_curve(c, [100, 300], tmp_path / "curve.json", heights=("observed",), log=lambda s: None)
+      selection.compare_variants(c, selection.parse_variants(bad), tmp_path / "bad.json")
+  curve = selection.learning_curve(
+      c, [100, 300], tmp_path / "curve.json", heights=("observed",), log=lambda s: None
+  )
   assert len(curve["rows"]) == 2 * 2 * 2  # sizes x seeds x (model, tree)
-  assert {r["edges"] for r in curve["rows"]} == {100, 300} and set(curve["trends"]) == {"observed/linear",
-                                                                                        "observed/tree"}
-  t = SEL.fit_trend([1000, 10000, 100000], [0.7, 0.75, 0.8])
+  assert {r["edges"] for r in curve["rows"]} == {100, 300} and set(curve["trends"]) == {
+      "observed/linear",
+      "observed/tree",
+  }
+  t = selection.fit_trend([1000, 10000, 100000], [0.7, 0.75, 0.8])
   assert t["per_decade"] == pytest.approx(0.05) and t["predict"]["1000000"] == pytest.approx(0.85)
 
 
 def test_subsample_rollouts_takes_whole_groups():
   from superedge_jax.classifier.selection import subsample_rollouts
+
   g = np.repeat(np.arange(50), np.arange(1, 51))
   idx = subsample_rollouts(g, 300, seed=1)
   assert len(idx) >= 300 and len(idx) - 300 < 50  # at most one group past the size
   for k in np.unique(g[idx]):  # every drawn group whole
     assert (g[idx] == k).sum() == (g == k).sum()
-  assert len(subsample_rollouts(g, 10 ** 6, seed=1)) == len(g)
+  assert len(subsample_rollouts(g, 10**6, seed=1)) == len(g)
 
 
 def test_export_compact_copies_whole_rollouts_under_the_limit(tmp_path):
   import jax
-  from superedge_jax.data import dataset as DS
-  from superedge_jax.data import synthetic as SY
-  b = jax.tree.map(np.asarray, SY.make_synthetic(jax.random.key(0), 2000))
+  from superedge_jax.data import dataset
+  from superedge_jax.data import synthetic
+
+  b = jax.tree.map(np.asarray, synthetic.make_synthetic(jax.random.key(0), 2000))
   for i in range(2):
-    part = jax.tree.map(lambda a: a[i * 1000:(i + 1) * 1000], b)
-    DS.save_chunk(tmp_path / "src", i, part, rollout=np.arange(1000) // 7 + 1000 * i, heights_true=part.heights,
-                  rollout_outcomes=np.arange(6))
-  r = DS.export_compact(tmp_path / "src", tmp_path / "dst", 0.3, 2)
+    part = jax.tree.map(lambda a: a[i * 1000 : (i + 1) * 1000], b)
+    dataset.save_chunk(
+        tmp_path / "src",
+        i,
+        part,
+        rollout=np.arange(1000) // 7 + 1000 * i,
+        heights_true=part.heights,
+        rollout_outcomes=np.arange(6),
+    )
+  r = dataset.export_compact(tmp_path / "src", tmp_path / "dst", 0.3, 2)
   assert 0 < r["examples"] < 2000 and r["examples"] + r["examples_left_out"] == 2000
   assert all(Path(f).stat().st_size <= 0.3e6 for f in r["files"])
-  src, dst = DS.load_examples(tmp_path / "src"), DS.load_examples(tmp_path / "dst")
+  src, dst = dataset.load_examples(tmp_path / "src"), dataset.load_examples(tmp_path / "dst")
   n = r["examples"]
   assert dst.heights.dtype == np.float16 and dst.counts.dtype == np.uint8
   np.testing.assert_allclose(dst.heights.astype(np.float32), src.heights[:n], atol=1e-3)
   np.testing.assert_array_equal(dst.counts, src.counts[:n])
   np.testing.assert_array_equal(dst.label, src.label[:n])
-  roll = DS.load_field(tmp_path / "dst", "rollout")
-  assert np.isin(DS.load_field(tmp_path / "src", "rollout")[:n], roll).all() and roll.max() < roll[0] + n
+  roll = dataset.load_field(tmp_path / "dst", "rollout")
+  assert (
+      np.isin(dataset.load_field(tmp_path / "src", "rollout")[:n], roll).all()
+      and roll.max() < roll[0] + n
+  )
   with pytest.raises(ValueError, match="files must be"):
-    DS.export_compact(tmp_path / "src", tmp_path / "x", 0.3, 0)
+    dataset.export_compact(tmp_path / "src", tmp_path / "x", 0.3, 0)

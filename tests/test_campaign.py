@@ -1,6 +1,7 @@
 """The GPU campaign's smoke run under the tiny preset: a run cut after its first piece and
 resumed on a fresh work folder gives the results of one uninterrupted run; the headline file
 holds the finished steps' sections only; bad settings end in one error naming the key."""
+
 import json
 import os
 
@@ -32,8 +33,10 @@ def _config(tmp, work, out, **kw):
 
 
 def _figures(res):  # every figure but the stamps and the collection's speed (a wall-clock rate)
-  return {k: {f: v for f, v in r.items() if f not in ("device", "date", "labelled_edges_per_hour")}
-          for k, r in res.items()}
+  return {
+      k: {f: v for f, v in r.items() if f not in ("device", "date", "labelled_edges_per_hour")}
+      for k, r in res.items()
+  }
 
 
 def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
@@ -45,7 +48,11 @@ def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
   assert set(bound["labels"]["corridor"]["classifiers"]) == {"observed/linear", "privileged/linear"}
   # cut after the main job, then gone on on a fresh work folder from the output folder alone
   assert run(_config(tmp_path, "b1", "out_b1", pieces="main_job"))
-  assert run(_config(tmp_path, "b2", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b1")))
+  assert run(
+      _config(
+          tmp_path, "b2", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b1")
+      )
+  )
   resumed = json.loads((tmp_path / "out_b2" / campaign.RESULTS).read_text())
   assert set(resumed) == {"main_job", "curve"} and _figures(resumed) == _figures(whole)
   log = (tmp_path / "out_b2" / campaign.Campaign.LOG).read_text()
@@ -54,13 +61,30 @@ def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
   head = json.loads((tmp_path / "out_b2" / campaign.HEADLINE).read_text())
   assert set(head) == {"classifier"}  # navigation and speed not measured: absent, not filled in
   cls = head["classifier"]
-  assert {"device", "date", "command", "train_edges", "best_model", "best_auc", "best_auc_lookahead_0_1",
-          "tree_auc", "privileged_auc"} <= set(cls)
+  assert {
+      "device",
+      "date",
+      "command",
+      "train_edges",
+      "best_model",
+      "best_auc",
+      "best_auc_lookahead_0_1",
+      "tree_auc",
+      "privileged_auc",
+  } <= set(cls)
   assert cls["best_model"] == "linear" and 0 <= cls["best_auc"] <= 1 and cls["train_edges"] > 0
   # nothing left to do: the headline file is written from the earlier runs' results
   pub = tmp_path / "docs" / "gpu_campaign.json"
-  assert run(_config(tmp_path, "b3", "out_b3", pieces="main_job,curve", resume_from=str(tmp_path / "out_b2"),
-                     publish=str(pub)))
+  assert run(
+      _config(
+          tmp_path,
+          "b3",
+          "out_b3",
+          pieces="main_job,curve",
+          resume_from=str(tmp_path / "out_b2"),
+          publish=str(pub),
+      )
+  )
   assert json.loads(pub.read_text()) == head
 
 
@@ -72,8 +96,12 @@ def test_campaign_settings_errors_name_the_key(tmp_path):
   with pytest.raises(ValueError, match="config.out"):
     campaign.validate(c)
   with pytest.raises(ValueError, match="config.nav"):
-    campaign.validate(_config(tmp_path, "w", "o", nav={**campaign.get_config("tiny").nav.to_dict(), "seeds": 2}))
+    campaign.validate(
+        _config(tmp_path, "w", "o", nav={**campaign.get_config("tiny").nav.to_dict(), "seeds": 2})
+    )
   with pytest.raises(ValueError, match="config.preset"):
     campaign.get_config("huge")
   with pytest.raises(ValueError, match="needs main_job"):
-    campaign.Campaign(_config(tmp_path, "w", "o", pieces="curve"), log=lambda s: None, policy=_half_falling).run()
+    campaign.Campaign(
+        _config(tmp_path, "w", "o", pieces="curve"), log=lambda s: None, policy=_half_falling
+    ).run()

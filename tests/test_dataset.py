@@ -2,42 +2,52 @@ import jax
 import numpy as np
 import pytest
 
-from superedge_jax.data import dataset as DS
-from superedge_jax.data import synthetic as SY
+from superedge_jax.data import dataset
+from superedge_jax.data import synthetic
 
 
 def test_chunks_round_trip_and_summary(tmp_path):
-  a = SY.make_synthetic(jax.random.key(0), 50, grid=8)
-  b = SY.make_synthetic(jax.random.key(1), 30, grid=8)
-  DS.save_chunk(tmp_path, 0, a, family=np.array(["bumps"] * 25 + ["pits"] * 25))
-  DS.save_chunk(tmp_path, 1, b, family=np.array(["pits"] * 30))
+  a = synthetic.make_synthetic(jax.random.key(0), 50, grid=8)
+  b = synthetic.make_synthetic(jax.random.key(1), 30, grid=8)
+  dataset.save_chunk(tmp_path, 0, a, family=np.array(["bumps"] * 25 + ["pits"] * 25))
+  dataset.save_chunk(tmp_path, 1, b, family=np.array(["pits"] * 30))
   assert not list(tmp_path.glob(".chunk_*"))  # no temporary files left behind
-  got = DS.load_examples(tmp_path)
+  got = dataset.load_examples(tmp_path)
   np.testing.assert_array_equal(got.heights, np.concatenate([a.heights, b.heights]))
   np.testing.assert_array_equal(got.label, np.concatenate([a.label, b.label]))
-  s = DS.summarize(tmp_path)
+  s = dataset.summarize(tmp_path)
   y = np.concatenate([a.label, b.label])
   assert s["examples"] == 80 and s["chunks"] == 2
   assert s["positive_fraction"] == pytest.approx(float(y.mean()))
   assert s["by_family"]["pits"]["count"] == 55
-  assert s["by_family"]["bumps"]["positive_fraction"] == pytest.approx(float(np.asarray(a.label[:25]).mean()))
+  assert s["by_family"]["bumps"]["positive_fraction"] == pytest.approx(
+      float(np.asarray(a.label[:25]).mean())
+  )
   assert "by_outcome" not in s  # these chunks carry no outcome field
-  DS.save_chunk(tmp_path, 2, b, family=np.array(["pits"] * 30), outcome=np.array([2] * 10 + [3] * 20))
+  dataset.save_chunk(
+      tmp_path, 2, b, family=np.array(["pits"] * 30), outcome=np.array([2] * 10 + [3] * 20)
+  )
   names = ("running", "goal", "fell", "stuck")
-  s3 = DS.summarize(tmp_path, names)
+  s3 = dataset.summarize(tmp_path, names)
   assert "by_outcome" not in s3  # chunks 0 and 1 lack it
   for f in tmp_path.glob("chunk_0000[01].npz"):
     f.unlink()
-  s3 = DS.summarize(tmp_path, names)
-  assert s3["by_outcome"]["fell"] == {"count": 10, "positive_fraction": pytest.approx(float(b.label[:10].mean()))}
+  s3 = dataset.summarize(tmp_path, names)
+  assert s3["by_outcome"]["fell"] == {
+      "count": 10,
+      "positive_fraction": pytest.approx(float(b.label[:10].mean())),
+  }
   assert s3["by_outcome"]["stuck"]["count"] == 20
   lines = []  # as experiments/dataset_summary.py prints and saves it
-  assert DS.write_summary(tmp_path, names, log=lines.append) == s3
-  assert lines[0].startswith("30 examples in 1 chunks") and any("fell" in x and "10 examples" in x for x in lines)
+  assert dataset.write_summary(tmp_path, names, log=lines.append) == s3
+  assert lines[0].startswith("30 examples in 1 chunks") and any(
+      "fell" in x and "10 examples" in x for x in lines
+  )
   import json
+
   assert json.loads((tmp_path / "summary.json").read_text())["by_outcome"]["stuck"]["count"] == 20
   with pytest.raises(ValueError, match=r"outcome codes \[2, 3\] outside 0..1"):
-    DS.summarize(tmp_path, names[:2])
+    dataset.summarize(tmp_path, names[:2])
   look = np.concatenate([a.lookahead, b.lookahead])
   for k, v in s["by_lookahead"].items():
     assert v["count"] == int((look == int(k)).sum())
@@ -53,81 +63,91 @@ def test_chunks_round_trip_and_summary(tmp_path):
 def test_observed_share_edge_cases():
   c = np.zeros((3, 2, 2), np.float32)
   c[0, 0, 0] = 2.0  # one of four cells seen
-  c[2] = 1.0        # all seen
-  got = DS.observed_share(c, np.array([1, 1, 0]))
+  c[2] = 1.0  # all seen
+  got = dataset.observed_share(c, np.array([1, 1, 0]))
   assert got == {"overall": pytest.approx(1.25 / 3), "by_lookahead": {"0": 1.0, "1": 0.125}}
-  assert DS.observed_share(np.zeros((0, 2, 2)), np.zeros(0, np.int32)) == {"overall": None, "by_lookahead": {}}
+  assert dataset.observed_share(np.zeros((0, 2, 2)), np.zeros(0, np.int32)) == {
+      "overall": None,
+      "by_lookahead": {},
+  }
   with pytest.raises(ValueError, match="counts has"):
-    DS.observed_share(c, np.array([0, 1]))
+    dataset.observed_share(c, np.array([0, 1]))
 
 
 def test_corrupt_or_missing_chunks_name_the_file(tmp_path):
   with pytest.raises(FileNotFoundError, match="does not exist"):
-    DS.load_examples(tmp_path / "nope")
+    dataset.load_examples(tmp_path / "nope")
   with pytest.raises(FileNotFoundError, match="no chunk_"):
-    DS.load_examples(tmp_path)
+    dataset.load_examples(tmp_path)
   (tmp_path / "chunk_00000.npz").write_bytes(b"not a zip")
   with pytest.raises(ValueError, match="chunk_00000.npz"):
-    DS.load_examples(tmp_path)
+    dataset.load_examples(tmp_path)
 
 
 def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
-  a = SY.make_synthetic(jax.random.key(2), 40, grid=8)
-  out = np.array([DS.FELL] * 15 + [DS.STUCK] * 15 + [DS.GOAL] * 10)
-  DS.save_chunk(tmp_path / "d", 0, a, outcome=out)
+  a = synthetic.make_synthetic(jax.random.key(2), 40, grid=8)
+  out = np.array([dataset.FELL] * 15 + [dataset.STUCK] * 15 + [dataset.GOAL] * 10)
+  dataset.save_chunk(tmp_path / "d", 0, a, outcome=out)
   y = np.asarray(a.label)
   assert y[:30].sum() > 0 and y[15:30].sum() > 0  # both failures have positives to tell apart
-  fall = DS.load_labelled(tmp_path / "d", "fall")
-  np.testing.assert_array_equal(fall.label, np.where(out == DS.FELL, y, 0))
+  fall = dataset.load_labelled(tmp_path / "d", "fall")
+  np.testing.assert_array_equal(fall.label, np.where(out == dataset.FELL, y, 0))
   np.testing.assert_array_equal(fall.heights, a.heights)
-  np.testing.assert_array_equal(DS.load_labelled(tmp_path / "d").label, y)  # "failure": as collected
+  np.testing.assert_array_equal(
+      dataset.load_labelled(tmp_path / "d").label, y
+  )  # "failure": as collected
   with pytest.raises(ValueError, match="'crash' unknown"):
-    DS.load_labelled(tmp_path / "d", "crash")
-  DS.save_chunk(tmp_path / "e", 0, a)
+    dataset.load_labelled(tmp_path / "d", "crash")
+  dataset.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'outcome' field"):
-    DS.load_labelled(tmp_path / "e", "fall")
+    dataset.load_labelled(tmp_path / "e", "fall")
 
 
 def test_blame_labels_load_with_their_weights(tmp_path):
-  a = SY.make_synthetic(jax.random.key(6), 12, grid=8)
+  a = synthetic.make_synthetic(jax.random.key(6), 12, grid=8)
   blame = np.array([1, 0, 1, 0, 0, 1, 0, 0, 0, 1, 1, 0], np.int8)
   w = np.where(blame == 1, 0.5, 1.0).astype(np.float32)
-  DS.save_chunk(tmp_path / "d", 0, a, blame=blame, blame_weight=w, rollout=np.arange(12) // 3)
-  b = DS.load_labelled(tmp_path / "d", "blame")
+  dataset.save_chunk(tmp_path / "d", 0, a, blame=blame, blame_weight=w, rollout=np.arange(12) // 3)
+  b = dataset.load_labelled(tmp_path / "d", "blame")
   np.testing.assert_array_equal(b.label, blame.astype(np.float32))
   np.testing.assert_array_equal(b.heights, a.heights)
-  np.testing.assert_array_equal(DS.example_weights(tmp_path / "d", "blame"), w)
-  np.testing.assert_array_equal(DS.example_weights(tmp_path / "d", "failure"), 1.0)
-  DS.save_chunk(tmp_path / "e", 0, a)
+  np.testing.assert_array_equal(dataset.example_weights(tmp_path / "d", "blame"), w)
+  np.testing.assert_array_equal(dataset.example_weights(tmp_path / "d", "failure"), 1.0)
+  dataset.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'blame' field"):
-    DS.load_labelled(tmp_path / "e", "blame")
+    dataset.load_labelled(tmp_path / "e", "blame")
 
 
 def test_true_heights_replace_the_observed_ones_with_every_cell_known(tmp_path):
-  a = SY.make_synthetic(jax.random.key(3), 20, grid=8)
+  a = synthetic.make_synthetic(jax.random.key(3), 20, grid=8)
   true = np.asarray(jax.random.normal(jax.random.key(4), (20, 8, 8)), np.float16)
-  DS.save_chunk(tmp_path / "d", 0, a, heights_true=true, outcome=np.full(20, DS.FELL))
-  b = DS.load_labelled(tmp_path / "d", heights="true")
+  dataset.save_chunk(tmp_path / "d", 0, a, heights_true=true, outcome=np.full(20, dataset.FELL))
+  b = dataset.load_labelled(tmp_path / "d", heights="true")
   np.testing.assert_array_equal(b.heights, true.astype(np.asarray(a.heights).dtype))
   np.testing.assert_array_equal(b.counts, 1.0)
   np.testing.assert_array_equal(b.label, a.label)  # the same edges and labels
-  np.testing.assert_array_equal(DS.load_labelled(tmp_path / "d").heights, a.heights)  # "observed": as binned
+  np.testing.assert_array_equal(
+      dataset.load_labelled(tmp_path / "d").heights, a.heights
+  )  # "observed": as binned
   with pytest.raises(ValueError, match="heights 'exact' unknown"):
-    DS.load_labelled(tmp_path / "d", heights="exact")
-  DS.save_chunk(tmp_path / "e", 0, a)
+    dataset.load_labelled(tmp_path / "d", heights="exact")
+  dataset.save_chunk(tmp_path / "e", 0, a)
   with pytest.raises(ValueError, match="without the 'heights_true' field"):
-    DS.load_labelled(tmp_path / "e", heights="true")
+    dataset.load_labelled(tmp_path / "e", heights="true")
 
 
 def test_validation_split_by_rollout_keeps_every_rollout_on_one_side():
-  from superedge_jax.classifier import train as TRN
+  from superedge_jax.classifier import train
+
   groups = np.repeat(np.arange(40), np.arange(1, 41))  # 40 rollouts of 1..40 edges
-  tr, va = TRN.split_groups(jax.random.key(0), groups, 0.2)
+  tr, va = train.split_groups(jax.random.key(0), groups, 0.2)
   assert len(tr) + len(va) == len(groups) and not set(tr) & set(va)
   assert not set(groups[tr]) & set(groups[va])  # no rollout on both sides
   assert len(set(groups[va])) == 8  # a fifth of the rollouts
   with pytest.raises(ValueError, match="at least 2 groups"):
-    TRN.split_groups(jax.random.key(0), np.zeros(10), 0.2)
-  a = SY.make_synthetic(jax.random.key(5), 300, grid=8)
-  res = TRN.fit(TRN.TrainConfig(model="linear", epochs=1, batch_size=32), a, groups=np.arange(300) // 10)
+    train.split_groups(jax.random.key(0), np.zeros(10), 0.2)
+  a = synthetic.make_synthetic(jax.random.key(5), 300, grid=8)
+  res = train.fit(
+      train.TrainConfig(model="linear", epochs=1, batch_size=32), a, groups=np.arange(300) // 10
+  )
   assert len(res.history) == 1

@@ -1,5 +1,6 @@
 """The documentation speaks of the software: no development-process words in the README,
 docs/, the package or the scripts; every command in the README's tables parses."""
+
 import codecs
 import os
 import re
@@ -14,39 +15,58 @@ ROOT = Path(__file__).resolve().parents[1]
 # words and phrases about how the work was organised, not about the software; kept in ROT13
 # (codecs "rot13": letters only, so every regex is the same) so that this file, like the
 # documents it checks, spells none of them
-PROCESS_WORDS = [codecs.decode(w, "rot13") for w in [
-    '\\ofrffvbaf?\\o',
-    '\\oyrag\\o',
-    '\\oyrnfrf?\\o',
-    '\\oonpx-?bssf?\\o',
-    '\\objrq\\o',
-    '\\oershfrq (pnyyf?|erdhrfgf?|znpuvarf?)\\o',
-    '\\o(pnyyf?|erdhrfgf?) (jrer |jnf )?ershfrq\\o',
-    '\\opnyy yvzvgf?\\o',
-    '\\o\\q+-zvahgr pnyyf?\\o',
-    '\\oarkg (tch )?(ebhaq|frffvba)\\o',
-    '\\ovffhr #?\\q+\\o',
-]]
+PROCESS_WORDS = [
+    codecs.decode(w, "rot13")
+    for w in [
+        "\\ofrffvbaf?\\o",
+        "\\oyrag\\o",
+        "\\oyrnfrf?\\o",
+        "\\oonpx-?bssf?\\o",
+        "\\objrq\\o",
+        "\\oershfrq (pnyyf?|erdhrfgf?|znpuvarf?)\\o",
+        "\\o(pnyyf?|erdhrfgf?) (jrer |jnf )?ershfrq\\o",
+        "\\opnyy yvzvgf?\\o",
+        "\\o\\q+-zvahgr pnyyf?\\o",
+        "\\oarkg (tch )?(ebhaq|frffvba)\\o",
+        "\\ovffhr #?\\q+\\o",
+    ]
+]
 _PATTERN = re.compile("|".join(PROCESS_WORDS), re.IGNORECASE)
 
 
 def _documents():
-  files = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted((ROOT / "terrains").glob("*.md"))]
-  for folder, exts in (("superedge_jax", (".py",)), ("experiments", (".py", ".sh", ".md", ".ipynb")),
-                       ("benchmarks", (".py", ".sh", ".md"))):
+  files = [
+      ROOT / "README.md",
+      *sorted((ROOT / "docs").rglob("*.md")),
+      *sorted((ROOT / "terrains").glob("*.md")),
+  ]
+  for folder, exts in (
+      ("superedge_jax", (".py",)),
+      ("experiments", (".py", ".sh", ".md", ".ipynb")),
+      ("benchmarks", (".py", ".sh", ".md")),
+  ):
     files += [p for p in sorted((ROOT / folder).rglob("*")) if p.suffix in exts]
   return files
 
 
 def process_word_hits(text: str):
   """``[(line number, matched text)]`` of the process words in ``text``."""
-  return [(i, m.group(0)) for i, line in enumerate(text.splitlines(), 1) for m in _PATTERN.finditer(line)]
+  return [
+      (i, m.group(0))
+      for i, line in enumerate(text.splitlines(), 1)
+      for m in _PATTERN.finditer(line)
+  ]
 
 
 def test_word_list_catches_process_words():
-  text = codecs.decode('bar yvar\nzrnfherq va frffvba 12 ba gur yrag znpuvar\npnyyf jrer ershfrq; gur TCH eha vf bjrq', "rot13")
+  text = codecs.decode(
+      "bar yvar\nzrnfherq va frffvba 12 ba gur yrag znpuvar\npnyyf jrer ershfrq; gur TCH eha vf bjrq",
+      "rot13",
+  )
   hits = [w.lower() for _, w in process_word_hits(text)]
-  assert hits == [codecs.decode(w, "rot13") for w in ['frffvba', 'yrag', 'pnyyf jrer ershfrq', 'bjrq']]
+  assert hits == [
+      codecs.decode(w, "rot13") for w in ["frffvba", "yrag", "pnyyf jrer ershfrq", "bjrq"]
+  ]
   assert process_word_hits("the release of a voxel; slots are released; a silent talent") == []
   assert process_word_hits("fixed in issue 9") == [(1, "issue 9")]
 
@@ -62,8 +82,12 @@ def test_no_process_history_in_docs_package_or_scripts():
 def readme_table_modules():
   """The ``python -m experiments.X`` modules named in the tables (rows starting with '|') of
   the README and of docs/scripts.md, the full list it links to."""
-  rows = [line for f in ("README.md", "docs/scripts.md") for line in (ROOT / f).read_text().splitlines()
-          if line.startswith("|")]
+  rows = [
+      line
+      for f in ("README.md", "docs/scripts.md")
+      for line in (ROOT / f).read_text().splitlines()
+      if line.startswith("|")
+  ]
   text = "\n".join(rows)
   mods = set(re.findall(r"python -m ((?:experiments|benchmarks)\.\w+)", text))
   # a row listing several benchmarks names the later ones by their script name alone
@@ -77,11 +101,19 @@ def test_every_readme_command_parses():
   mods = readme_table_modules()
   assert len(mods) >= 15 and "experiments.pipeline" in mods, mods
   for m in mods:
-    assert (ROOT / (m.replace(".", "/") + ".py")).exists(), f"README names {m}, which does not exist"
+    assert (
+        ROOT / (m.replace(".", "/") + ".py")
+    ).exists(), f"README names {m}, which does not exist"
   env = dict(os.environ, JAX_PLATFORMS="cpu")
-  cmds = [[sys.executable, "-m", m, "--help"] for m in mods] + [[sys.executable, "-m", "superedge_jax.pipeline.cli", "--help"]]
-  procs = [subprocess.Popen(c, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-           for c in cmds]
+  cmds = [[sys.executable, "-m", m, "--help"] for m in mods] + [
+      [sys.executable, "-m", "superedge_jax.pipeline.cli", "--help"]
+  ]
+  procs = [
+      subprocess.Popen(
+          c, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+      )
+      for c in cmds
+  ]
   failed = []
   for c, p in zip(cmds, procs):
     out, _ = p.communicate(timeout=300)
@@ -92,6 +124,7 @@ def test_every_readme_command_parses():
 
 def test_superedge_help_names_presets_keys_and_an_example():
   from superedge_jax.pipeline import cli, presets
+
   text = cli.help_text()
   for name in presets.PRESETS:
     assert name in text
@@ -100,35 +133,51 @@ def test_superedge_help_names_presets_keys_and_an_example():
   assert "example:" in text and "--config.collect.num_envs=" in text
 
 
-@pytest.mark.parametrize("arg, expected", [
-    ("--config.nonexistent=3", "unknown config key 'nonexistent': config has keys"),
-    ("--config.collect.foo=1", "unknown config key 'collect.foo': config.collect has keys"),
-    ("--config.collect.num_envs=abc", "config.collect.num_envs takes an integer, got 'abc'"),
-    ("--config.video.enabled=maybe", "config.video.enabled takes true or false, got 'maybe'"),
-    ("--config.collect.num_envs=-3", "collect.num_envs must be an integer >= 1, got -3"),
-    ("--config=experiments/configs/pipeline.py:nope", "unknown pipeline preset 'nope'"),
-])
+@pytest.mark.parametrize(
+    "arg, expected",
+    [
+        ("--config.nonexistent=3", "unknown config key 'nonexistent': config has keys"),
+        ("--config.collect.foo=1", "unknown config key 'collect.foo': config.collect has keys"),
+        ("--config.collect.num_envs=abc", "config.collect.num_envs takes an integer, got 'abc'"),
+        ("--config.video.enabled=maybe", "config.video.enabled takes true or false, got 'maybe'"),
+        ("--config.collect.num_envs=-3", "collect.num_envs must be an integer >= 1, got -3"),
+        ("--config=experiments/configs/pipeline.py:nope", "unknown pipeline preset 'nope'"),
+    ],
+)
 def test_bad_config_ends_in_one_line(arg, expected, capsys):
-  _one_line_error(["superedge", "--config=experiments/configs/pipeline.py:tiny", arg, "--config.run_dir=/nonexistent/x"],
-                  expected, capsys)
+  _one_line_error(
+      [
+          "superedge",
+          "--config=experiments/configs/pipeline.py:tiny",
+          arg,
+          "--config.run_dir=/nonexistent/x",
+      ],
+      expected,
+      capsys,
+  )
 
 
 def test_run_dir_that_is_a_file_and_either_flag_order(tmp_path, capsys):
   f = tmp_path / "afile"
   f.write_text("")
   # the override before --config=FILE:PRESET is read as typed, and the file named in one line
-  _one_line_error(["superedge", f"--config.run_dir={f}", "--config=experiments/configs/pipeline.py:tiny"],
-                  f"config.run_dir '{f}' is a file: name a folder", capsys)
+  _one_line_error(
+      ["superedge", f"--config.run_dir={f}", "--config=experiments/configs/pipeline.py:tiny"],
+      f"config.run_dir '{f}' is a file: name a folder",
+      capsys,
+  )
 
 
 def _one_line_error(argv, expected, capsys):
   from superedge_jax.pipeline import cli
+
   old = os.getcwd()
   os.chdir(ROOT)
   saved = sys.argv
   sys.argv = argv  # ml_collections' config flags read the overrides from sys.argv
   try:
     from absl import flags
+
     for name in [n for n in list(flags.FLAGS) if n == "config" or n.startswith("config.")]:
       delattr(flags.FLAGS, name)
     rc = cli.main(argv)

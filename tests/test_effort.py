@@ -1,19 +1,20 @@
 """The effort measures (mechanical power, speed-tracking error) against MuJoCo's C engine,
 and the edges' energy and tracking error against a NumPy reference over the samples."""
+
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
 
-from superedge_jax.sim import effort as EF
-from superedge_jax.sim import scene as S
+from superedge_jax.sim import effort
+from superedge_jax.sim import scene
 from superedge_jax.perception.edges import EdgeConfig, edge_effort, edge_traversal_cost
 from superedge_jax.sim.scene import anymal_c
 
 
 def test_power_and_tracking_error_match_the_c_engine():
-  sc = S.build_scene(S.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0))
+  sc = scene.build_scene(scene.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0))
   m = sc.mj_model
   rng = np.random.default_rng(0)
   d = mujoco.MjData(m)
@@ -30,13 +31,16 @@ def test_power_and_tracking_error_match_the_c_engine():
   dx = jax.jit(mjx.forward)(sc.mjx_model, mjx.put_data(m, d))
   want = np.sum(np.abs(d.qfrc_actuator[6:] * d.qvel[6:]))
   assert want > 1.0  # the PD actuators push against the joints' speeds
-  np.testing.assert_allclose(float(EF.mechanical_power(dx)), want, rtol=1e-4)
+  np.testing.assert_allclose(float(effort.mechanical_power(dx)), want, rtol=1e-4)
   R = np.zeros(9)
   mujoco.mju_quat2Mat(R, quat)
   v_body = R.reshape(3, 3).T @ d.qvel[:3]
   cmd = np.array([0.6, -0.1, 0.3])
-  np.testing.assert_allclose(float(EF.tracking_error(dx, jnp.asarray(cmd, jnp.float32))),
-                             np.linalg.norm(v_body[:2] - cmd[:2]), rtol=1e-5)
+  np.testing.assert_allclose(
+      float(effort.tracking_error(dx, jnp.asarray(cmd, jnp.float32))),
+      np.linalg.norm(v_body[:2] - cmd[:2]),
+      rtol=1e-5,
+  )
 
 
 def test_edge_effort_against_numpy():
@@ -55,7 +59,9 @@ def test_edge_effort_against_numpy():
   dist = np.min(np.linalg.norm(xy[:, None] - seg[None], axis=-1), axis=1)
   use = valid & (dist <= 0.4) & (t > 1.0)
   assert 3 < use.sum() < n
-  np.testing.assert_allclose(float(got.energy_per_m), energy[use].sum() / np.linalg.norm(b - a), rtol=1e-4)
+  np.testing.assert_allclose(
+      float(got.energy_per_m), energy[use].sum() / np.linalg.norm(b - a), rtol=1e-4
+  )
   np.testing.assert_allclose(float(got.tracking), track[use].mean(), rtol=1e-4)
   # the same samples as the traversal cost counts
   assert int(edge_traversal_cost(xy, energy, t, valid, a, b, 1.0, cfg).n_samples) == use.sum()

@@ -1,4 +1,5 @@
 """The classifier's input encodings, augmentation and checkpoint input contract."""
+
 import json
 
 import jax
@@ -6,40 +7,48 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax.classifier import train as TRN
+from superedge_jax.classifier import train
 from superedge_jax.data.batch import EdgeBatch
-from superedge_jax.perception import edges as ED
+from superedge_jax.perception import edges
 
 
 def _batch(h, c, d=1.0, look=0):
   h, c = np.asarray(h, np.float32), np.asarray(c, np.float32)
   n = len(h)
-  return EdgeBatch(h, c, np.zeros(n, np.float32), np.zeros(n, np.float32), np.full(n, look, np.int32),
-                   np.full(n, d, np.float32))
+  return EdgeBatch(
+      h,
+      c,
+      np.zeros(n, np.float32),
+      np.zeros(n, np.float32),
+      np.full(n, look, np.int32),
+      np.full(n, d, np.float32),
+  )
 
 
 def test_masked_and_paper_encoding_of_hand_built_patches():
   # 2 x 2 patches relative to the base: all seen, mixed, none seen
   h = [[[-0.5, -0.6], [-0.4, -0.1]], [[-0.5, 0.0], [-0.3, 0.0]], [[0.0, 0.0], [0.0, 0.0]]]
   c = [[[1, 2], [1, 3]], [[4, 0], [2, 0]], [[0, 0], [0, 0]]]
-  spec = TRN.InputSpec(height_scale=0.5, count_scale=3.0, distance_scale=2.0)
-  x, aux = TRN.make_inputs(_batch(h, c, d=3.0), spec)
+  spec = train.InputSpec(height_scale=0.5, count_scale=3.0, distance_scale=2.0)
+  x, aux = train.make_inputs(_batch(h, c, d=3.0), spec)
   assert x.shape == (3, 2, 2, 3) and aux.shape == (3, 3)
   # all seen: the median of the four cells (-0.45) is the reference
   np.testing.assert_allclose(x[0, ..., 0], (np.array(h[0]) + 0.45) / 0.5, atol=1e-6)
   # mixed: the median of the two seen cells (-0.4); the unseen cells sit at it (0), not at the base
   np.testing.assert_allclose(x[1, ..., 0], [[-0.2, 0.0], [0.2, 0.0]], atol=1e-6)
   np.testing.assert_array_equal(x[1, ..., 1], [[1, 0], [1, 0]])
-  np.testing.assert_allclose(x[1, ..., 2], np.log1p(np.array(c[1], float)) / np.log1p(3.0), atol=1e-6)
+  np.testing.assert_allclose(
+      x[1, ..., 2], np.log1p(np.array(c[1], float)) / np.log1p(3.0), atol=1e-6
+  )
   # none seen: zeros everywhere, no NaN
   np.testing.assert_array_equal(x[2], 0.0)
   np.testing.assert_allclose(aux, [[1.5, 1.0, -0.9], [1.5, 0.5, -0.8], [1.5, 0.0, 0.0]], atol=1e-6)
-  assert TRN.input_dims(spec) == (3, 3)
+  assert train.input_dims(spec) == (3, 3)
   # the paper's: heights relative to the base as stored, no mask, the distance alone
-  p = TRN.InputSpec(encoding="paper", height_scale=0.5, use_counts=False, distance_scale=2.0)
-  xp, auxp = TRN.make_inputs(_batch(h, c, d=3.0), p)
+  p = train.InputSpec(encoding="paper", height_scale=0.5, use_counts=False, distance_scale=2.0)
+  xp, auxp = train.make_inputs(_batch(h, c, d=3.0), p)
   np.testing.assert_allclose(xp[..., 0], np.array(h) / 0.5, atol=1e-6)
-  assert xp.shape == (3, 2, 2, 1) and TRN.input_dims(p) == (1, 1)
+  assert xp.shape == (3, 2, 2, 1) and train.input_dims(p) == (1, 1)
   np.testing.assert_allclose(auxp, [[1.5]] * 3)
 
 
@@ -50,23 +59,23 @@ def test_unseen_cell_looks_like_ground_at_base_height_only_under_the_paper_encod
   c = np.ones((1, 8, 8), np.float32)
   unseen, flat = h.copy(), h.copy()
   c_unseen = c.copy()
-  unseen[0, 2:5, 3:6] = 0.0   # not observed: stored at the fill value (the base's height)
+  unseen[0, 2:5, 3:6] = 0.0  # not observed: stored at the fill value (the base's height)
   c_unseen[0, 2:5, 3:6] = 0.0
-  flat[0, 2:5, 3:6] = 0.0     # observed ground at the base's height
+  flat[0, 2:5, 3:6] = 0.0  # observed ground at the base's height
   for enc, same in (("paper", True), ("masked", False)):
-    cfg = TRN.TrainConfig(model=model, spec=TRN.InputSpec(encoding=enc))
+    cfg = train.TrainConfig(model=model, spec=train.InputSpec(encoding=enc))
     a, b = _batch(unseen, c_unseen), _batch(flat, c)
-    net = TRN.build_model(cfg)
-    xa, aa = TRN.make_inputs(a, cfg.spec)
+    net = train.build_model(cfg)
+    xa, aa = train.make_inputs(a, cfg.spec)
     params = net.init(jax.random.key(1), xa, aa)["params"]
-    oa = TRN.classifier_outputs(cfg, params, a)
-    ob = TRN.classifier_outputs(cfg, params, b)
+    oa = train.classifier_outputs(cfg, params, a)
+    ob = train.classifier_outputs(cfg, params, b)
     assert bool(jnp.allclose(oa, ob)) == same, (enc, oa, ob)
 
 
 def test_mirror_is_the_reflection_across_the_edge_axis():
   """The patch of a point cloud reflected across the edge's line is the mirrored patch."""
-  cfg = ED.EdgeConfig(frame="edge", grid=8, half_side=1.0)
+  cfg = edges.EdgeConfig(frame="edge", grid=8, half_side=1.0)
   rng = np.random.default_rng(3)
   a, b = jnp.array([1.0, 2.0]), jnp.array([2.2, 2.9])
   pts = np.concatenate([rng.uniform(0, 3.5, (4000, 2)), rng.normal(0, 0.2, (4000, 1))], axis=1)
@@ -79,48 +88,53 @@ def test_mirror_is_the_reflection_across_the_edge_axis():
   refl = np.asarray(0.5 * (a + b)) + proj[:, None] * np.asarray(e) - (rel @ left)[:, None] * left
   pts_m = np.concatenate([refl, pts[:, 2:]], axis=1)
   valid = jnp.ones(len(pts), bool)
-  f = ED.edge_heightfield(jnp.asarray(pts, jnp.float32), valid, a, b, 0.0, cfg)
-  fm = ED.edge_heightfield(jnp.asarray(pts_m, jnp.float32), valid, a, b, 0.0, cfg)
+  f = edges.edge_heightfield(jnp.asarray(pts, jnp.float32), valid, a, b, 0.0, cfg)
+  fm = edges.edge_heightfield(jnp.asarray(pts_m, jnp.float32), valid, a, b, 0.0, cfg)
   assert float(jnp.max(jnp.abs(f.heights - f.heights[::-1]))) > 0.2  # the patch is asymmetric
-  spec = TRN.InputSpec()
-  x, _ = TRN.make_inputs(_batch(f.heights[None], f.counts[None]), spec)
-  xm, _ = TRN.make_inputs(_batch(fm.heights[None], fm.counts[None]), spec)
-  np.testing.assert_allclose(TRN.mirror(x), xm, atol=1e-5)
+  spec = train.InputSpec()
+  x, _ = train.make_inputs(_batch(f.heights[None], f.counts[None]), spec)
+  xm, _ = train.make_inputs(_batch(fm.heights[None], fm.counts[None]), spec)
+  np.testing.assert_allclose(train.mirror(x), xm, atol=1e-5)
 
 
 def test_augmentations_are_symmetries_of_each_example():
   x = jax.random.normal(jax.random.key(0), (64, 6, 6, 2))
-  m = TRN.augment_inputs(jax.random.key(1), x, "mirror")
+  m = train.augment_inputs(jax.random.key(1), x, "mirror")
   is_id = jnp.all(m == x, axis=(1, 2, 3))
-  is_m = jnp.all(m == TRN.mirror(x), axis=(1, 2, 3))
+  is_m = jnp.all(m == train.mirror(x), axis=(1, 2, 3))
   assert bool(jnp.all(is_id | is_m)) and 10 < int(is_m.sum()) < 54
-  d = TRN.augment_inputs(jax.random.key(2), x, "dihedral")
-  sym = jnp.stack([jnp.all(d == jnp.rot90(v, k, axes=(1, 2)), axis=(1, 2, 3))
-                   for v in (x, TRN.mirror(x)) for k in range(4)])
+  d = train.augment_inputs(jax.random.key(2), x, "dihedral")
+  sym = jnp.stack(
+      [
+          jnp.all(d == jnp.rot90(v, k, axes=(1, 2)), axis=(1, 2, 3))
+          for v in (x, train.mirror(x))
+          for k in range(4)
+      ]
+  )
   assert bool(jnp.all(sym.sum(0) == 1)) and int(jnp.sum(jnp.any(sym, axis=1))) == 8
-  assert TRN.augment_inputs(jax.random.key(1), x, "none") is x
+  assert train.augment_inputs(jax.random.key(1), x, "none") is x
 
 
 def test_bad_encoding_and_training_settings_name_the_key():
   with pytest.raises(ValueError, match="spec.encoding must be one of"):
-    TRN.TrainConfig(spec=TRN.InputSpec(encoding="raw")).validate()
+    train.TrainConfig(spec=train.InputSpec(encoding="raw")).validate()
   with pytest.raises(ValueError, match="train.augment must be one of"):
-    TRN.TrainConfig(augment="rotate").validate()
+    train.TrainConfig(augment="rotate").validate()
   with pytest.raises(ValueError, match="train.schedule must be one of"):
-    TRN.TrainConfig(schedule="step").validate()
+    train.TrainConfig(schedule="step").validate()
   with pytest.raises(ValueError, match="train.dropout"):
-    TRN.TrainConfig(dropout=1.0).validate()
+    train.TrainConfig(dropout=1.0).validate()
 
 
 def test_checkpoint_keeps_its_input_and_one_without_it_is_refused(tmp_path):
-  cfg = TRN.TrainConfig(model="linear")
+  cfg = train.TrainConfig(model="linear")
   x, aux = jnp.zeros((1, 8, 8, 3)), jnp.zeros((1, 3))
-  params = TRN.build_model(cfg).init(jax.random.key(0), x, aux)["params"]
-  path = TRN.save_classifier(tmp_path / "m", params, cfg, 8)
-  meta = json.loads((path / TRN.CONFIG_FILE).read_text())
+  params = train.build_model(cfg).init(jax.random.key(0), x, aux)["params"]
+  path = train.save_classifier(tmp_path / "m", params, cfg, 8)
+  meta = json.loads((path / train.CONFIG_FILE).read_text())
   assert meta["config"]["input"] == {"grid": 8, "channels": 3, "aux": 3, "encoding": "masked"}
-  assert TRN.load_classifier(path)[1] == cfg
+  assert train.load_classifier(path)[1] == cfg
   del meta["config"]["input"]
-  (path / TRN.CONFIG_FILE).write_text(json.dumps(meta))
+  (path / train.CONFIG_FILE).write_text(json.dumps(meta))
   with pytest.raises(ValueError, match="lacks config.input"):
-    TRN.load_classifier(path)
+    train.load_classifier(path)

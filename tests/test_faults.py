@@ -1,6 +1,7 @@
 """A collection killed mid-run (SIGKILL) on 2 devices resumes on 1 device to the dataset an
 uninterrupted 1-device run writes for the same seed; two processes joined by
 ``jax.distributed`` write that same dataset between them."""
+
 import os
 import signal
 import socket
@@ -13,22 +14,44 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-ARGS = ["--config.collect.terrain=tiny_train", "--config.collect.num_envs=2", "--config.collect.replans_per_chunk=2",
-        "--config.collect.control_per_replan=10", "--config.collect.lidar_every=5", "--config.collect.sample_every=5",
-        "--config.collect.rollout_timeout_s=0.3", "--config.collect.max_path_len=24", "--config.lidar.azimuth_steps=24",
-        "--config.lidar.max_range=5.0", "--config.memory.capacity=1024", "--config.graph.num_nodes=60",
-        "--config.graph.goal_band=1.0", "--config.edges.min_samples=2", "--config.policy=zero", "--config.seed=4"]
+ARGS = [
+    "--config.collect.terrain=tiny_train",
+    "--config.collect.num_envs=2",
+    "--config.collect.replans_per_chunk=2",
+    "--config.collect.control_per_replan=10",
+    "--config.collect.lidar_every=5",
+    "--config.collect.sample_every=5",
+    "--config.collect.rollout_timeout_s=0.3",
+    "--config.collect.max_path_len=24",
+    "--config.lidar.azimuth_steps=24",
+    "--config.lidar.max_range=5.0",
+    "--config.memory.capacity=1024",
+    "--config.graph.num_nodes=60",
+    "--config.graph.goal_band=1.0",
+    "--config.edges.min_samples=2",
+    "--config.policy=zero",
+    "--config.seed=4",
+]
 CHUNKS = 6
 
 
 def _cmd(out, cache):
-  return [sys.executable, "-m", "experiments.collect", f"--config.out={out}", f"--config.num_chunks={CHUNKS}",
-          f"--config.compile_cache={cache}", *ARGS]
+  return [
+      sys.executable,
+      "-m",
+      "experiments.collect",
+      f"--config.out={out}",
+      f"--config.num_chunks={CHUNKS}",
+      f"--config.compile_cache={cache}",
+      *ARGS,
+  ]
 
 
 def _env(devices):
   env = dict(os.environ, JAX_PLATFORMS="cpu")
-  env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}").strip()
+  env["XLA_FLAGS"] = (
+      env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}"
+  ).strip()
   return env
 
 
@@ -58,7 +81,9 @@ def _assert_same_dataset(ref, other):
 def test_killed_collection_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
   ref, cache = reference
   cut = tmp_path / "cut"
-  p = subprocess.Popen(_cmd(cut, cache), cwd=ROOT, env=_env(2), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+  p = subprocess.Popen(
+      _cmd(cut, cache), cwd=ROOT, env=_env(2), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+  )
   t0 = time.time()
   while not (cut / "chunk_00000.npz").exists():
     assert p.poll() is None, p.stderr.read().decode()[-2000:]
@@ -79,12 +104,25 @@ def test_two_processes_with_jax_distributed_write_the_same_dataset(reference, tm
   with socket.socket() as sock:
     sock.bind(("localhost", 0))
     port = sock.getsockname()[1]
-  dist = [f"--config.distributed.coordinator=localhost:{port}", "--config.distributed.num_processes=2"]
-  procs = [subprocess.Popen(_cmd(out, cache) + dist + [f"--config.distributed.process_id={i}"], cwd=ROOT,
-                            env=_env(1), stdout=subprocess.PIPE, stderr=subprocess.PIPE) for i in range(2)]
+  dist = [
+      f"--config.distributed.coordinator=localhost:{port}",
+      "--config.distributed.num_processes=2",
+  ]
+  procs = [
+      subprocess.Popen(
+          _cmd(out, cache) + dist + [f"--config.distributed.process_id={i}"],
+          cwd=ROOT,
+          env=_env(1),
+          stdout=subprocess.PIPE,
+          stderr=subprocess.PIPE,
+      )
+      for i in range(2)
+  ]
   outs = [p.communicate(timeout=600) for p in procs]
   for p, (_, err) in zip(procs, outs):
     assert p.returncode == 0, err.decode()[-3000:]
   assert (out / "collect.json").exists() and (out / "collect.1.json").exists()
-  assert b'"examples"' in outs[0][0] and b'"examples"' not in outs[1][0]  # process 0 prints the summary
+  assert (
+      b'"examples"' in outs[0][0] and b'"examples"' not in outs[1][0]
+  )  # process 0 prints the summary
   _assert_same_dataset(ref, out)

@@ -1,6 +1,7 @@
 """The package's layout follows the data flow: each stage imports only from itself and the
 stages before it, every stage says what comes in and what goes out, and no function in the
 package grows past 80 lines."""
+
 import ast
 import os
 import subprocess
@@ -10,7 +11,16 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parents[1] / "superedge_jax"
 
 # the stages in the order data flows through them
-STAGES = ("sim", "perception", "planning", "data", "rollout", "classifier", "navigation", "pipeline")
+STAGES = (
+    "sim",
+    "perception",
+    "planning",
+    "data",
+    "rollout",
+    "classifier",
+    "navigation",
+    "pipeline",
+)
 
 
 def stage_of(module: str):
@@ -41,7 +51,9 @@ def imports_of(path: Path, module: str):
     elif isinstance(node, ast.ImportFrom):
       base = node.module or ""
       if node.level:
-        base = ".".join(pkg.split(".")[: len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
+        base = ".".join(
+            pkg.split(".")[: len(pkg.split(".")) - node.level + 1] + ([base] if base else [])
+        )
       if base.startswith("superedge_jax"):
         out |= {f"{base}.{a.name}" for a in node.names} | {base}
   return out
@@ -65,7 +77,9 @@ def test_every_stage_says_what_comes_in_and_goes_out():
     init = PKG / stage / "__init__.py"
     assert init.exists(), f"superedge_jax/{stage}/ has no __init__.py"
     doc = ast.get_docstring(ast.parse(init.read_text())) or ""
-    assert "In:" in doc and "Out:" in doc, f"superedge_jax/{stage}/__init__.py's docstring names no In: / Out:"
+    assert (
+        "In:" in doc and "Out:" in doc
+    ), f"superedge_jax/{stage}/__init__.py's docstring names no In: / Out:"
 
 
 def test_no_function_in_the_package_is_over_80_lines():
@@ -81,7 +95,9 @@ def test_no_function_in_the_package_is_over_80_lines():
 
 def test_the_layout_check_sees_a_backward_import(tmp_path):
   f = tmp_path / "m.py"
-  f.write_text("def g():\n  from superedge_jax.classifier import models\n  import superedge_jax.sim.scene\n")
+  f.write_text(
+      "def g():\n  from superedge_jax.classifier import models\n  import superedge_jax.sim.scene\n"
+  )
   imps = imports_of(f, "superedge_jax.perception.m")
   assert "superedge_jax.classifier.models" in imps and "superedge_jax.sim.scene" in imps
   assert STAGES.index(stage_of("superedge_jax.classifier.models")) > STAGES.index("perception")
@@ -89,8 +105,12 @@ def test_the_layout_check_sees_a_backward_import(tmp_path):
 
 def _scripts():
   root = PKG.parent
-  return [p for d in ("experiments", "benchmarks") for p in sorted((root / d).glob("*.py"))
-          if p.name not in ("__init__.py", "common.py")]
+  return [
+      p
+      for d in ("experiments", "benchmarks")
+      for p in sorted((root / d).glob("*.py"))
+      if p.name not in ("__init__.py", "common.py")
+  ]
 
 
 def test_every_script_takes_one_config_and_is_thin():
@@ -101,16 +121,32 @@ def test_every_script_takes_one_config_and_is_thin():
   for p in _scripts():
     tree = ast.parse(p.read_text())
     names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | {
-        n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
-    imported = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names} | {
-        n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
-    if "argparse" in imported or any(x.startswith("DEFINE") for x in names) or "config_flags" in imported:
+        n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)
+    }
+    imported = {
+        a.name
+        for n in ast.walk(tree)
+        if isinstance(n, (ast.Import, ast.ImportFrom))
+        for a in n.names
+    } | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    if (
+        "argparse" in imported
+        or any(x.startswith("DEFINE") for x in names)
+        or "config_flags" in imported
+    ):
       bad.append(f"{p.name}: flags of its own (argparse, absl DEFINE_*, config_flags)")
-    if not {"define_config", "run_config_app"} & names and "superedge_jax.pipeline.cli" not in imported:
+    if (
+        not {"define_config", "run_config_app"} & names
+        and "superedge_jax.pipeline.cli" not in imported
+    ):
       bad.append(f"{p.name}: no --config (experiments.common.define_config / run_config_app)")
     if p.parent.name == "experiments":
       first = tree.body[0]
-      skip = first.end_lineno if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) else 0
+      skip = (
+          first.end_lineno
+          if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+          else 0
+      )
       code = [l for l in p.read_text().splitlines()[skip:] if l.strip()]
       if len(code) > 32:
         bad.append(f"{p.name}: {len(code)} lines of code")
@@ -133,14 +169,59 @@ def test_each_module_alias_means_one_module_everywhere():
   assert not clash, clash
 
 
+# the community's own short names; every other alias reads as a word (``lidar``, ``sim_terrain``)
+CONVENTIONAL_ALIASES = {"np", "jnp", "nn", "plt", "ocp", "mpimg", "skm"}
+
+
+def test_module_aliases_read_as_words():
+  """No capital-letter or one-letter module aliases (``T``, ``ED``, ``TRN``): a call site reads
+  ``terrain.height_at`` / ``perception_edges.edge_frame`` without a look-up, as Brax and MuJoCo
+  Playground write it."""
+  root = PKG.parent
+  bad = []
+  for p in [*PKG.rglob("*.py"), *_scripts(), *sorted((root / "tests").glob("*.py"))]:
+    for node in ast.walk(ast.parse(p.read_text())):
+      if isinstance(node, (ast.Import, ast.ImportFrom)):
+        for a in node.names:
+          name = a.asname
+          if (
+              name
+              and name not in CONVENTIONAL_ALIASES
+              and not (name.islower() and len(name) >= 3 and name.replace("_", "").isalnum())
+          ):
+            bad.append(f"{p.relative_to(root)}:{node.lineno}: as {name}")
+  assert not bad, "\n".join(bad)
+
+
 def test_importing_the_package_starts_no_jax_backend():
   """No module computes with JAX at import (a module-level ``jnp`` value starts the backend),
   so that a script can still call ``jax.distributed.initialize`` after its imports and its
   config file (``experiments/configs/collect.py`` imports the presets)."""
   mods = [m for _, m in _modules() if not m.endswith("__main__")]
-  code = ("import importlib, sys\nfrom jax._src import xla_bridge as xb\n"
-          f"for m in {mods!r}:\n  importlib.import_module(m)\n  assert not xb._backends, m\n"
-          "import experiments.common\nassert not xb._backends")
-  r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PKG.parent,
-                     env=dict(os.environ, JAX_PLATFORMS="cpu"))
+  code = (
+      "import importlib, sys\nfrom jax._src import xla_bridge as xb\n"
+      f"for m in {mods!r}:\n  importlib.import_module(m)\n  assert not xb._backends, m\n"
+      "import experiments.common\nassert not xb._backends"
+  )
+  r = subprocess.run(
+      [sys.executable, "-c", code],
+      capture_output=True,
+      text=True,
+      cwd=PKG.parent,
+      env=dict(os.environ, JAX_PLATFORMS="cpu"),
+  )
   assert r.returncode == 0, r.stderr[-800:]
+
+
+def test_code_is_formatted():
+  """The package, scripts and tests are as pyink formats them (``[tool.pyink]`` in
+  pyproject.toml: 2-space indents, 100 columns); ``pyink .`` applies it."""
+  root = PKG.parent
+  paths = [str(root / d) for d in ("superedge_jax", "experiments", "benchmarks", "tests")]
+  r = subprocess.run(
+      [sys.executable, "-m", "pyink", "--check", "--quiet", *paths],
+      capture_output=True,
+      text=True,
+      cwd=root,
+  )
+  assert r.returncode == 0, (r.stdout + r.stderr)[-2000:]

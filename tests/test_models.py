@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superedge_jax.classifier import metrics as MT
-from superedge_jax.classifier import models as MD
-from superedge_jax.data import synthetic as SY
-from superedge_jax.classifier import train as TRN
+from superedge_jax.classifier import metrics
+from superedge_jax.classifier import models
+from superedge_jax.data import synthetic
+from superedge_jax.classifier import train as classifier_train
 
 G = 16
 
@@ -16,7 +16,9 @@ G = 16
 @pytest.fixture(scope="module")
 def data():
   kw = dict(grid=G, max_lookahead=1)
-  return SY.make_synthetic(jax.random.key(0), 2500, **kw), SY.make_synthetic(jax.random.key(1), 800, **kw)
+  return synthetic.make_synthetic(jax.random.key(0), 2500, **kw), synthetic.make_synthetic(
+      jax.random.key(1), 800, **kw
+  )
 
 
 @pytest.fixture(scope="module")
@@ -24,9 +26,16 @@ def trained_cnn(data):
   train, _ = data
   # the paper's input (the synthetic rule is in the heights alone; the masked input's extra
   # channels learn it more slowly: 0.90 against 0.975 test AUC after these 9 epochs)
-  cfg = TRN.TrainConfig(model="cnn", epochs=9, learning_rate=2e-3, patience=9, seed=0, schedule="constant",
-                        spec=TRN.InputSpec(encoding="paper"))
-  return cfg, TRN.fit(cfg, train)
+  cfg = classifier_train.TrainConfig(
+      model="cnn",
+      epochs=9,
+      learning_rate=2e-3,
+      patience=9,
+      seed=0,
+      schedule="constant",
+      spec=classifier_train.InputSpec(encoding="paper"),
+  )
+  return cfg, classifier_train.fit(cfg, train)
 
 
 def _cnn_params(g):
@@ -34,23 +43,26 @@ def _cnn_params(g):
   return (9 * 16 + 16) + (9 * 16 * 32 + 32) + (p * p * 32 * 128 + 128) + (128 * 64 + 64) + 65
 
 
-@pytest.mark.parametrize("name,expected", [
-    ("cnn", _cnn_params(G)),
-    ("one_conv", (9 * 16 + 16) + ((G // 2) ** 2 * 16 * 128 + 128) + (128 * 64 + 64) + 65),
-    ("mlp", (G * G * 128 + 128) + (128 * 64 + 64) + 65),
-    ("linear", G * G + 1),
-    ("cnn_counts", _cnn_params(G) + 9 * 16),  # its first conv reads two channels
-    ("rescnn", None),
-])
+@pytest.mark.parametrize(
+    "name,expected",
+    [
+        ("cnn", _cnn_params(G)),
+        ("one_conv", (9 * 16 + 16) + ((G // 2) ** 2 * 16 * 128 + 128) + (128 * 64 + 64) + 65),
+        ("mlp", (G * G * 128 + 128) + (128 * 64 + 64) + 65),
+        ("linear", G * G + 1),
+        ("cnn_counts", _cnn_params(G) + 9 * 16),  # its first conv reads two channels
+        ("rescnn", None),
+    ],
+)
 def test_output_shape_and_parameter_count(name, expected):
-  model = MD.make_model(name)
+  model = models.make_model(name)
   x = jnp.zeros((5, G, G, 2))
   aux = jnp.zeros((5, 1))
   params = model.init(jax.random.key(0), x, aux)["params"]
   out = model.apply({"params": params}, x, aux)
   assert out.shape == (5,)
   if expected is not None:
-    assert MD.param_count(params) == expected
+    assert models.param_count(params) == expected
   else:
     # residual CNN reads the count channel and the distance: changing them changes the output
     x2 = x.at[..., 1].set(1.0)
@@ -58,27 +70,29 @@ def test_output_shape_and_parameter_count(name, expected):
 
 
 def test_paper_models_ignore_count_channel():
-  model = MD.make_model("cnn")
+  model = models.make_model("cnn")
   x = jax.random.normal(jax.random.key(0), (3, G, G, 2))
   params = model.init(jax.random.key(1), x, jnp.zeros((3, 1)))["params"]
   a = model.apply({"params": params}, x, jnp.zeros((3, 1)))
   b = model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.ones((3, 1)))
   np.testing.assert_allclose(a, b)
   # cnn_counts reads the count channel (but not the distance)
-  model = MD.make_model("cnn_counts")
+  model = models.make_model("cnn_counts")
   params = model.init(jax.random.key(1), x, jnp.zeros((3, 1)))["params"]
   a = model.apply({"params": params}, x, jnp.zeros((3, 1)))
-  assert not np.allclose(a, model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.zeros((3, 1))))
+  assert not np.allclose(
+      a, model.apply({"params": params}, x.at[..., 1].set(5.0), jnp.zeros((3, 1)))
+  )
   np.testing.assert_allclose(a, model.apply({"params": params}, x, jnp.ones((3, 1))))
 
 
 def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  x, aux = TRN.make_inputs(test, cfg.spec)
-  logits = TRN.predict_outputs(TRN.build_model(cfg), res.params, x, aux)
-  auc = MT.evaluate(test.label, logits)["auc"]
-  var_auc = MT.evaluate(test.label, MD.variance_score(test.heights, test.counts))["auc"]
+  x, aux = classifier_train.make_inputs(test, cfg.spec)
+  logits = classifier_train.predict_outputs(classifier_train.build_model(cfg), res.params, x, aux)
+  auc = metrics.evaluate(test.label, logits)["auc"]
+  var_auc = metrics.evaluate(test.label, models.variance_score(test.heights, test.counts))["auc"]
   assert auc >= 0.95, auc
   assert auc > var_auc + 0.05, (auc, var_auc)
   losses = [h["train_loss"] for h in res.history]
@@ -89,11 +103,13 @@ def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
 def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, G)
-  predict, cfg2, _ = TRN.load_classifier(path)
+  path = classifier_train.save_classifier(tmp_path / "clf", res.params, cfg, G)
+  predict, cfg2, _ = classifier_train.load_classifier(path)
   assert cfg2 == cfg
-  x, aux = TRN.make_inputs(test, cfg.spec)
-  ref = jax.nn.sigmoid(TRN.predict_outputs(TRN.build_model(cfg), res.params, x, aux))
+  x, aux = classifier_train.make_inputs(test, cfg.spec)
+  ref = jax.nn.sigmoid(
+      classifier_train.predict_outputs(classifier_train.build_model(cfg), res.params, x, aux)
+  )
   # the same function (inputs encoded inside the jitted predict: equal up to float rounding)
   np.testing.assert_allclose(np.asarray(predict(test)), np.asarray(ref), rtol=1e-5, atol=1e-6)
 
@@ -101,38 +117,48 @@ def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn
 def test_corrupted_or_missing_checkpoint_names_the_file(tmp_path, trained_cnn):
   cfg, res = trained_cnn
   with pytest.raises(FileNotFoundError, match="classifier.json"):
-    TRN.load_classifier(tmp_path / "nothing")
-  path = TRN.save_classifier(tmp_path / "clf", res.params, cfg, G)
+    classifier_train.load_classifier(tmp_path / "nothing")
+  path = classifier_train.save_classifier(tmp_path / "clf", res.params, cfg, G)
   (path / "classifier.json").write_text("{not json")
   with pytest.raises(ValueError, match="classifier.json is corrupt"):
-    TRN.load_classifier(path)
+    classifier_train.load_classifier(path)
 
 
 def test_deterministic_for_a_seed_and_regression_loss(data):
   train, _ = data
   small = jax.tree.map(lambda a: a[:600], train)
-  cfg = TRN.TrainConfig(model="linear", epochs=3, batch_size=64, seed=3)
-  a, b = TRN.fit(cfg, small), TRN.fit(cfg, small)
+  cfg = classifier_train.TrainConfig(model="linear", epochs=3, batch_size=64, seed=3)
+  a, b = classifier_train.fit(cfg, small), classifier_train.fit(cfg, small)
   for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
     np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-  c = TRN.fit(TRN.TrainConfig(model="linear", epochs=3, batch_size=64, seed=4), small)
-  assert not np.allclose(np.asarray(c.params["Dense_0"]["kernel"]), np.asarray(a.params["Dense_0"]["kernel"]))
-  reg = TRN.fit(TRN.TrainConfig(model="mlp", loss="mse", epochs=4, batch_size=64, pos_weight="none"), small)
+  c = classifier_train.fit(
+      classifier_train.TrainConfig(model="linear", epochs=3, batch_size=64, seed=4), small
+  )
+  assert not np.allclose(
+      np.asarray(c.params["Dense_0"]["kernel"]), np.asarray(a.params["Dense_0"]["kernel"])
+  )
+  reg = classifier_train.fit(
+      classifier_train.TrainConfig(
+          model="mlp", loss="mse", epochs=4, batch_size=64, pos_weight="none"
+      ),
+      small,
+  )
   assert reg.history[-1]["train_loss"] < reg.history[0]["train_loss"]
 
 
 def test_bad_train_config_rejected():
   with pytest.raises(ValueError, match="unknown model 'vgg'"):
-    TRN.TrainConfig(model="vgg").validate()
+    classifier_train.TrainConfig(model="vgg").validate()
   with pytest.raises(ValueError, match="loss"):
-    TRN.TrainConfig(loss="hinge").validate()
+    classifier_train.TrainConfig(loss="hinge").validate()
   with pytest.raises(ValueError, match="val_fraction"):
-    TRN.TrainConfig(val_fraction=1.5).validate()
+    classifier_train.TrainConfig(val_fraction=1.5).validate()
 
 
 def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   from experiments.configs.classifier import get_config
   from superedge_jax.classifier.study import evaluate_classifiers, train_classifiers
+
   cfg = get_config()
   cfg.models = "linear,mlp"
   cfg.data.n_train, cfg.data.n_test = 600, 300
@@ -140,80 +166,128 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   train_classifiers(cfg, tmp_path, log=lambda s: None)
   summary = evaluate_classifiers(cfg, tmp_path, log=lambda s: None)
   assert set(summary["models"]) == {"linear", "mlp", "variance", "lookahead", "tree"}
-  assert summary["learned"] == ["linear", "mlp"] and summary["test_rollouts"] == 300  # synthetic: one per edge
-  for name, m in summary["models"].items():  # every score with its interval, learned and trees over 2 seeds
-    assert m["auc_ci"][0] <= m["auc"] <= m["auc_ci"][1] and m["ap_ci"][0] <= m["ap"] <= m["ap_ci"][1], name
+  assert (
+      summary["learned"] == ["linear", "mlp"] and summary["test_rollouts"] == 300
+  )  # synthetic: one per edge
+  for name, m in summary[
+      "models"
+  ].items():  # every score with its interval, learned and trees over 2 seeds
+    assert (
+        m["auc_ci"][0] <= m["auc"] <= m["auc_ci"][1] and m["ap_ci"][0] <= m["ap"] <= m["ap_ci"][1]
+    ), name
     assert m["auc_seeds"]["seeds"] == (1 if name in ("variance", "lookahead") else 2), name
-  assert (tmp_path / "checkpoints" / "mlp").is_dir() and (tmp_path / "checkpoints" / "mlp_seed1").is_dir()
-  first = TRN.load_classifier(tmp_path / "checkpoints" / "mlp")[1]
-  assert (first.seed, TRN.load_classifier(tmp_path / "checkpoints" / "mlp_seed1")[1].seed) == (0, 1)
-  for f in ("metrics.json", "train_metrics.json", "figures/roc_pr.png", "figures/variance_hist.png",
-            "figures/gallery.png", "figures/auc_vs_lookahead.png", "figures/auc_vs_distance.png"):
+  assert (tmp_path / "checkpoints" / "mlp").is_dir() and (
+      tmp_path / "checkpoints" / "mlp_seed1"
+  ).is_dir()
+  first = classifier_train.load_classifier(tmp_path / "checkpoints" / "mlp")[1]
+  assert (
+      first.seed,
+      classifier_train.load_classifier(tmp_path / "checkpoints" / "mlp_seed1")[1].seed,
+  ) == (0, 1)
+  for f in (
+      "metrics.json",
+      "train_metrics.json",
+      "figures/roc_pr.png",
+      "figures/variance_hist.png",
+      "figures/gallery.png",
+      "figures/auc_vs_lookahead.png",
+      "figures/auc_vs_distance.png",
+  ):
     assert (tmp_path / f).exists(), f
   details = json.loads((tmp_path / "metrics.json").read_text())["details"]
   assert set(details["mlp"]["by_lookahead"]) == {"0", "1", "2", "3", "4"}
   # a re-run on the same data and config keeps the trained models (an interrupted study resumes)
   logs, fits = [], []
-  real_fit = TRN.fit
+  real_fit = classifier_train.fit
 
   def counting_fit(c, *a, **k):
     fits.append(c.model)
     return real_fit(c, *a, **k)
 
-  monkeypatch.setattr(TRN, "fit", counting_fit)
+  monkeypatch.setattr(classifier_train, "fit", counting_fit)
   before = json.loads((tmp_path / "train_metrics.json").read_text())
   again = train_classifiers(cfg, tmp_path, log=logs.append)
   assert fits == [] and sum(m.startswith("kept") for m in logs) == 4
   assert again == before
-  cfg.train.epochs = 3                      # another config: trained again
+  cfg.train.epochs = 3  # another config: trained again
   train_classifiers(cfg, tmp_path, log=logs.append)
   assert fits == ["linear"] * 2 + ["mlp"] * 2
-  cfg.data.n_train = 500                    # other data, same config: trained again
+  cfg.data.n_train = 500  # other data, same config: trained again
   train_classifiers(cfg, tmp_path, log=logs.append)
   assert fits == (["linear"] * 2 + ["mlp"] * 2) * 2
   cfg.models = "linear,vgg"
   with pytest.raises(ValueError, match="config.models: unknown model 'vgg'"):
     train_classifiers(cfg, tmp_path)
   cfg.models = "linear"
-  cfg.train.label = "fall"                  # falls only: needs a collected dataset's outcomes
-  with pytest.raises(ValueError, match="train.label='fall' / target='cost' / heights='observed' need data.source='dataset'"):
+  cfg.train.label = "fall"  # falls only: needs a collected dataset's outcomes
+  with pytest.raises(
+      ValueError,
+      match="train.label='fall' / target='cost' / heights='observed' need data.source='dataset'",
+  ):
     train_classifiers(cfg, tmp_path)
-  cfg.train.label, cfg.train.loss, cfg.train.target = "failure", "mse", "energy"   # efforts: a dataset's too
-  with pytest.raises(ValueError, match="train.label='failure' / target='energy' / heights='observed' need data.source='dataset'"):
+  cfg.train.label, cfg.train.loss, cfg.train.target = (
+      "failure",
+      "mse",
+      "energy",
+  )  # efforts: a dataset's too
+  with pytest.raises(
+      ValueError,
+      match="train.label='failure' / target='energy' / heights='observed' need data.source='dataset'",
+  ):
     train_classifiers(cfg, tmp_path)
 
 
 def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_path):
   from experiments.configs.classifier import get_config
   from superedge_jax.navigation.study import cost_reading
-  from superedge_jax.data import dataset as DS
+  from superedge_jax.data import dataset
   from superedge_jax.classifier.study import evaluate_classifiers, train_classifiers
+
   train, test = (jax.tree.map(lambda a: np.asarray(a[:n]), b) for b, n in zip(data, (600, 300)))
   rng = np.random.default_rng(0)
   # an effort target that grows with the field's relief, so that it can be learnt
-  effort = lambda b: (200.0 + 800.0 * np.ptp(b.heights.reshape(len(b.label), -1), axis=1)
-                      + rng.normal(0, 5.0, len(b.label))).astype(np.float32)
+  effort = lambda b: (
+      200.0
+      + 800.0 * np.ptp(b.heights.reshape(len(b.label), -1), axis=1)
+      + rng.normal(0, 5.0, len(b.label))
+  ).astype(np.float32)
   e_tr, e_te = effort(train), effort(test)
-  DS.save_chunk(tmp_path / "train", 0, train, energy=e_tr)
-  DS.save_chunk(tmp_path / "test", 0, test, energy=e_te)
+  dataset.save_chunk(tmp_path / "train", 0, train, energy=e_tr)
+  dataset.save_chunk(tmp_path / "test", 0, test, energy=e_te)
   cfg = get_config()
   cfg.models = "mlp"
-  cfg.data.update(source="dataset", train_path=str(tmp_path / "train"), test_path=str(tmp_path / "test"))
-  cfg.train.update(epochs=3, batch_size=64, loss="mse", target="energy", pos_weight="none", seeds=1,
-                   baselines="variance")
+  cfg.data.update(
+      source="dataset", train_path=str(tmp_path / "train"), test_path=str(tmp_path / "test")
+  )
+  cfg.train.update(
+      epochs=3,
+      batch_size=64,
+      loss="mse",
+      target="energy",
+      pos_weight="none",
+      seeds=1,
+      baselines="variance",
+  )
   cfg.spec.cost_scale = 300.0
   with pytest.raises(ValueError, match="val_split='rollout' needs the rollout of every example"):
-    train_classifiers(cfg, tmp_path / "study", log=lambda s: None)  # a hand-made dataset has no rollouts
+    train_classifiers(
+        cfg, tmp_path / "study", log=lambda s: None
+    )  # a hand-made dataset has no rollouts
   cfg.train.val_split = "example"
   train_classifiers(cfg, tmp_path / "study", log=lambda s: None)
   evaluate_classifiers(cfg, tmp_path / "study", log=lambda s: None)
-  reg = json.loads((tmp_path / "study" / "metrics.json").read_text())["details"]["mlp"]["regression"]
+  reg = json.loads((tmp_path / "study" / "metrics.json").read_text())["details"]["mlp"][
+      "regression"
+  ]
   assert reg["n"] == 300 and abs(reg["target_mean"] - float(e_te.mean())) < 1e-3 and reg["mae"] > 0
   ckpt = tmp_path / "study" / "checkpoints" / "mlp"
-  extra = json.loads((ckpt / TRN.CONFIG_FILE).read_text())["extra"]
+  extra = json.loads((ckpt / classifier_train.CONFIG_FILE).read_text())["extra"]
   assert extra["target"] == "energy"
-  np.testing.assert_allclose([extra["target_quantiles"][k] for k in ("q10", "q50", "q90")],
-                             np.quantile(e_tr.astype(np.float64), [0.1, 0.5, 0.9]), rtol=1e-6)
+  np.testing.assert_allclose(
+      [extra["target_quantiles"][k] for k in ("q10", "q50", "q90")],
+      np.quantile(e_tr.astype(np.float64), [0.1, 0.5, 0.9]),
+      rtol=1e-6,
+  )
   off, scale = cost_reading(ckpt, "mse", None, None)
   assert off == extra["target_quantiles"]["q50"] and scale == extra["target_quantiles"]["q90"] - off
   assert cost_reading(ckpt, "mse", 10.0, 5.0) == (10.0, 5.0)
@@ -235,6 +309,7 @@ def test_regression_metrics_match_sklearn_and_scipy():
   from scipy.stats import spearmanr
   from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
   from superedge_jax.classifier.evaluation import regression_metrics
+
   rng = np.random.default_rng(2)
   y = np.round(rng.gamma(2.0, 100.0, 500), 0)  # ties in the target
   p = y + rng.normal(0, 40.0, 500)

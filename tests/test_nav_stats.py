@@ -1,4 +1,5 @@
 """Paired statistics of navigation outcomes, and pooling navigate runs of several seeds."""
+
 import json
 
 import numpy as np
@@ -6,63 +7,86 @@ import pytest
 from scipy import stats
 
 from superedge_jax.navigation import pool as nav_pool
-from superedge_jax.navigation import records as REC
+from superedge_jax.navigation import records
 from superedge_jax.navigation.pool import pool
-from superedge_jax.rollout import collect as C
-from superedge_jax.navigation import stats as NS
+from superedge_jax.rollout import collect
+from superedge_jax.navigation import stats as navigation_stats
 
 
 @pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (10, 10), (17, 64), (41, 128)])
 def test_wilson_interval_matches_scipy(k, n):
   ref = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-  np.testing.assert_allclose(NS.wilson_interval(k, n), (ref.low, ref.high), atol=1e-6)
+  np.testing.assert_allclose(navigation_stats.wilson_interval(k, n), (ref.low, ref.high), atol=1e-6)
 
 
 def test_mcnemar_exact_matches_scipys_binomial_test():
   rng = np.random.default_rng(3)
   for _ in range(5):
     a, b = rng.random(80) < 0.4, rng.random(80) < 0.2
-    m = NS.mcnemar_exact(a, b)
+    m = navigation_stats.mcnemar_exact(a, b)
     assert (m["only_first"], m["only_second"]) == (int((a & ~b).sum()), int((~a & b).sum()))
     ref = stats.binomtest(m["only_first"], m["only_first"] + m["only_second"], 0.5).pvalue
     assert m["p_value"] == pytest.approx(ref, rel=1e-9)
-  assert NS.mcnemar_exact([True, False], [True, False])["p_value"] == 1.0  # no discordant pair
+  assert (
+      navigation_stats.mcnemar_exact([True, False], [True, False])["p_value"] == 1.0
+  )  # no discordant pair
 
 
 def test_paired_bootstrap_ratio():
   a = np.array([1, 1, 1, 1, 0, 0, 0, 0, 1, 1], bool)
   b = np.array([1, 0, 0, 0, 0, 0, 0, 0, 1, 0], bool)
-  r = NS.paired_bootstrap_ratio(a, b, seed=1, n_boot=2000)
+  r = navigation_stats.paired_bootstrap_ratio(a, b, seed=1, n_boot=2000)
   assert r["ratio"] == pytest.approx(2 / 6)
   assert r["low"] <= r["ratio"] <= r["high"] and 0 <= r["low"] and r["high"] <= 1  # b only where a
-  assert r == NS.paired_bootstrap_ratio(a, b, seed=1, n_boot=2000)  # the seed fixes it
-  none = NS.paired_bootstrap_ratio(np.zeros(4, bool), np.ones(4, bool), n_boot=10)
+  assert r == navigation_stats.paired_bootstrap_ratio(
+      a, b, seed=1, n_boot=2000
+  )  # the seed fixes it
+  none = navigation_stats.paired_bootstrap_ratio(np.zeros(4, bool), np.ones(4, bool), n_boot=10)
   assert none["ratio"] is None and none["undefined_resamples"] == 10
 
 
 def test_bad_inputs_name_the_values():
   with pytest.raises(ValueError, match="k=5, n=4"):
-    NS.wilson_interval(5, 4)
+    navigation_stats.wilson_interval(5, 4)
   with pytest.raises(ValueError, match="3 and 2"):
-    NS.mcnemar_exact([1, 0, 1], [1, 0])
+    navigation_stats.mcnemar_exact([1, 0, 1], [1, 0])
   with pytest.raises(ValueError, match="n_boot"):
-    NS.paired_bootstrap_ratio([1], [1], n_boot=0)
+    navigation_stats.paired_bootstrap_ratio([1], [1], n_boot=0)
 
 
 def _run(d, seed, naive, superedge, chunks=1, **extra):
   """A navigate resume folder with hand-made per-env outcomes, in ``chunks`` env chunks."""
   d.mkdir()
-  cfg = {"terrain": "nav_test", "envs": len(naive), "replans": 60, "seed": seed, "env_chunks": chunks, **extra}
-  own = {"classifier": "c", "cost_offset": 0.0, "cost_scale": 0.0, "risk_weight": 20.0, "block_threshold": 0.5}
+  cfg = {
+      "terrain": "nav_test",
+      "envs": len(naive),
+      "replans": 60,
+      "seed": seed,
+      "env_chunks": chunks,
+      **extra,
+  }
+  own = {
+      "classifier": "c",
+      "cost_offset": 0.0,
+      "cost_scale": 0.0,
+      "risk_weight": 20.0,
+      "block_threshold": 0.5,
+  }
   for name, out, more in (("naive", naive, {}), ("superedge", superedge, own)):
     for c, part in enumerate(np.array_split(np.asarray(out), chunks)):
-      rec = {"outcome": part.tolist(), "end_time": [10.0] * part.size, "walked": [5.0] * part.size,
-             "evaluations_sum": 30.0 * part.size, "evaluations_count": part.size, "wall_s": 1.0}
+      rec = {
+          "outcome": part.tolist(),
+          "end_time": [10.0] * part.size,
+          "walked": [5.0] * part.size,
+          "evaluations_sum": 30.0 * part.size,
+          "evaluations_count": part.size,
+          "wall_s": 1.0,
+      }
       (d / f"{name}.{c}.json").write_text(json.dumps({"config": {**cfg, **more}, "result": rec}))
   return d
 
 
-G, F, S, T = C.GOAL, C.FELL, C.STUCK, C.TIMEOUT
+G, F, S, T = collect.GOAL, collect.FELL, collect.STUCK, collect.TIMEOUT
 
 
 def test_pool_counts_and_pairs_over_seeds(tmp_path):
@@ -76,14 +100,19 @@ def test_pool_counts_and_pairs_over_seeds(tmp_path):
   assert res["fall_ratio"]["ratio"] == pytest.approx(0.2)
   assert (res["fall_mcnemar"]["only_first"], res["fall_mcnemar"]["only_second"]) == (4, 0)
   assert (res["success_mcnemar"]["only_first"], res["success_mcnemar"]["only_second"]) == (0, 2)
-  assert nv["fall_interval"] == NS.wilson_interval(5, 10)
+  assert nv["fall_interval"] == navigation_stats.wilson_interval(5, 10)
   # as experiments/nav_pool.py runs it: its config, the report lines, the JSON
   c = nav_pool.get_config()
   c.runs, c.boot, c.out = f"{r0},{r1}", 200, str(tmp_path / "pooled.json")
   lines = []
   assert nav_pool.pool_config(c, log=lines.append) == res
-  assert lines[0] == "2 runs (seeds [0, 1]), 10 paired rollouts" and "fall ratio superedge/naive 0.20" in lines[3]
-  assert json.loads((tmp_path / "pooled.json").read_text())["fall_ratio"]["ratio"] == pytest.approx(0.2)
+  assert (
+      lines[0] == "2 runs (seeds [0, 1]), 10 paired rollouts"
+      and "fall ratio superedge/naive 0.20" in lines[3]
+  )
+  assert json.loads((tmp_path / "pooled.json").read_text())["fall_ratio"]["ratio"] == pytest.approx(
+      0.2
+  )
   c.runs = ""
   with pytest.raises(ValueError, match="config.runs"):
     nav_pool.pool_config(c)
@@ -107,14 +136,18 @@ def test_pool_pairs_two_superedge_runs_across_folders(tmp_path):
   # the same seeds' rollouts with two classifiers: each folder's "superedge", one the baseline
   a0, a1 = _run(tmp_path / "a0", 0, [F, F, G], [F, G, G]), _run(tmp_path / "a1", 1, [F, G], [F, S])
   b0, b1 = _run(tmp_path / "b0", 0, [F, F, G], [G, G, G]), _run(tmp_path / "b1", 1, [F, G], [G, G])
-  res = nav_pool.pool([b0, b1], "superedge", baseline="superedge", baseline_runs=[a0, a1], n_boot=200)
+  res = nav_pool.pool(
+      [b0, b1], "superedge", baseline="superedge", baseline_runs=[a0, a1], n_boot=200
+  )
   assert res["baseline"] == "superedge (baseline)" and res["seeds"] == [0, 1]
   base, plan = res["summary"]["superedge (baseline)"], res["summary"]["superedge"]
   assert base["fall_rate"] == pytest.approx(2 / 5) and plan["fall_rate"] == pytest.approx(0.0)
   assert (res["fall_mcnemar"]["only_first"], res["fall_mcnemar"]["only_second"]) == (2, 0)
   assert (res["success_mcnemar"]["only_first"], res["success_mcnemar"]["only_second"]) == (0, 3)
   # the same as pooling each folder's naive against it: naive is read from --runs by default
-  assert nav_pool.pool([b0, b1], "superedge", n_boot=200)["summary"]["naive"]["fall_rate"] == pytest.approx(3 / 5)
+  assert nav_pool.pool([b0, b1], "superedge", n_boot=200)["summary"]["naive"][
+      "fall_rate"
+  ] == pytest.approx(3 / 5)
   with pytest.raises(ValueError, match="1 baseline run folders for 2 run folders"):
     nav_pool.pool([b0, b1], "superedge", baseline="superedge", baseline_runs=[a0])
   with pytest.raises(ValueError, match="same folders: give --baseline_runs"):
@@ -133,24 +166,34 @@ def test_pool_matches_planner_names_exactly(tmp_path):
   res = pool([d], "superedge_w1", n_boot=50)
   assert res["summary"]["superedge_w1"]["rollouts"] == 3
   with pytest.raises(ValueError, match="env chunks"):
-    pool([d], "superedge_w1.5")  # chunks 0 and 1 of a one-chunk run: refused, not pooled with superedge_w1's
+    pool(
+        [d], "superedge_w1.5"
+    )  # chunks 0 and 1 of a one-chunk run: refused, not pooled with superedge_w1's
 
 
 def test_paired_time_and_length_over_the_rollouts_both_finished():
   rng = np.random.default_rng(5)
   oa, ob = rng.choice([G, F, T], 40), rng.choice([G, F, S], 40)
   ta, tb, wa, wb = (rng.uniform(5, 60, 40) for _ in range(4))
-  rec = lambda o, t, w, sl: {"outcome": o[sl].tolist(), "end_time": t[sl].tolist(), "walked": w[sl].tolist()}
-  res = REC.paired_goal_stats([rec(oa, ta, wa, slice(0, 15)), rec(oa, ta, wa, slice(15, 40))],
-                              [rec(ob, tb, wb, slice(0, 40))])
+  rec = lambda o, t, w, sl: {
+      "outcome": o[sl].tolist(),
+      "end_time": t[sl].tolist(),
+      "walked": w[sl].tolist(),
+  }
+  res = records.paired_goal_stats(
+      [rec(oa, ta, wa, slice(0, 15)), rec(oa, ta, wa, slice(15, 40))],
+      [rec(ob, tb, wb, slice(0, 40))],
+  )
   both = (oa == G) & (ob == G)
   assert res["both_reached_goal"] == both.sum() > 0
   assert res["time_to_goal_s"]["first"] == pytest.approx(ta[both].mean())
   assert res["path_length_m"]["difference"] == pytest.approx((wb[both] - wa[both]).mean())
-  none = REC.paired_goal_stats([rec(np.full(3, F), ta, wa, slice(0, 3))], [rec(np.full(3, G), tb, wb, slice(0, 3))])
+  none = records.paired_goal_stats(
+      [rec(np.full(3, F), ta, wa, slice(0, 3))], [rec(np.full(3, G), tb, wb, slice(0, 3))]
+  )
   assert none == {"both_reached_goal": 0, "time_to_goal_s": None, "path_length_m": None}
   with pytest.raises(ValueError, match="not paired"):
-    REC.paired_goal_stats([rec(oa, ta, wa, slice(0, 3))], [rec(ob, tb, wb, slice(0, 4))])
+    records.paired_goal_stats([rec(oa, ta, wa, slice(0, 3))], [rec(ob, tb, wb, slice(0, 4))])
 
 
 def test_pool_across_classifiers_only_when_asked(tmp_path):
@@ -166,27 +209,48 @@ def test_pool_across_classifiers_only_when_asked(tmp_path):
 
 
 def test_route_stats_count_route_changes_turn_backs_and_progress():
-  from types import SimpleNamespace as NS_
+  from types import SimpleNamespace
   # one env, 5 replans, K = 2: progress (0->1 then 1->2), a route change (to 7), a turn back, then ended
   eid = np.array([[[0, 1], [1, 2], [7, 8], [9, 3], [0, 0]]])
-  a = np.array([[[0, 0], [1, 0]], [[1, 0], [2, 0]], [[1, 0], [1, 1]], [[1, 1], [1, 0]], [[0, 0], [0, 0]]], float)[None]
-  b = np.array([[[1, 0], [2, 0]], [[2, 0], [3, 0]], [[1, 1], [1, 2]], [[1, 0], [0, 0]], [[0, 0], [0, 0]]], float)[None]
+  a = np.array(
+      [[[0, 0], [1, 0]], [[1, 0], [2, 0]], [[1, 0], [1, 1]], [[1, 1], [1, 0]], [[0, 0], [0, 0]]],
+      float,
+  )[None]
+  b = np.array(
+      [[[1, 0], [2, 0]], [[2, 0], [3, 0]], [[1, 1], [1, 2]], [[1, 0], [0, 0]], [[0, 0], [0, 0]]],
+      float,
+  )[None]
   valid = np.array([[[True, True]] * 4 + [[False, False]]])
-  n_points = np.array([[[50, 50], [50, 50], [50, 50], [3, 50], [0, 0]]])  # the turn back onto an unobserved edge
-  edges = NS_(edge_id=eid, a=a, b=b, valid=valid, rid=np.zeros((1, 5, 2), int), n_points=n_points)
-  t = np.arange(1, 41, dtype=float)  # one sample a second; the robot walks from x = 10 to 0, the goal at x = -5
+  n_points = np.array(
+      [[[50, 50], [50, 50], [50, 50], [3, 50], [0, 0]]]
+  )  # the turn back onto an unobserved edge
+  edges = SimpleNamespace(
+      edge_id=eid, a=a, b=b, valid=valid, rid=np.zeros((1, 5, 2), int), n_points=n_points
+  )
+  t = np.arange(
+      1, 41, dtype=float
+  )  # one sample a second; the robot walks from x = 10 to 0, the goal at x = -5
   xy = np.stack([np.linspace(10, 0, 40), np.zeros(40)], 1)[None]
-  samples = NS_(valid=np.ones((1, 40), bool), rid=np.zeros((1, 40), int), time=t[None], xy=xy)
-  rolls = NS_(goal_xy=np.array([[[-5.0, 0.0], [0.0, 0.0]]]))
-  r = REC.route_stats(edges, samples, rolls, window_s=20.0)
+  samples = SimpleNamespace(
+      valid=np.ones((1, 40), bool), rid=np.zeros((1, 40), int), time=t[None], xy=xy
+  )
+  rolls = SimpleNamespace(goal_xy=np.array([[[-5.0, 0.0], [0.0, 0.0]]]))
+  r = records.route_stats(edges, samples, rolls, window_s=20.0)
   assert r["route_changes"] == [2] and r["turn_backs"] == [1]
   assert r["turn_backs_unobserved"] == [1] and r["first_unobserved"] == [1]
-  assert REC.route_stats(edges, samples, rolls, min_points=3)["turn_backs_unobserved"] == [0]
+  assert records.route_stats(edges, samples, rolls, min_points=3)["turn_backs_unobserved"] == [0]
   assert r["goal_distance"][0] == pytest.approx(5.0)
   step = 10 / 39
   assert r["progress_last"][0] == pytest.approx(20 * step)  # samples at t = 20 .. 40
-  out = np.array([C.GOAL])
-  s = REC.caution_summary([r], out)["route"]
+  out = np.array([collect.GOAL])
+  s = records.caution_summary([r], out)["route"]
   assert s["reached"]["rollouts"] == 1 and s["reached"]["route_changes"] == 2.0
-  assert s["still_walking"] == {"rollouts": 0, "route_changes": None, "turn_backs": None, "goal_distance": None,
-                                "progress_last": None, "turn_backs_unobserved": None, "first_unobserved": None}
+  assert s["still_walking"] == {
+      "rollouts": 0,
+      "route_changes": None,
+      "turn_backs": None,
+      "goal_distance": None,
+      "progress_last": None,
+      "turn_backs_unobserved": None,
+      "first_unobserved": None,
+  }

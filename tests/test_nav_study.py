@@ -3,6 +3,7 @@ fresh work folder resuming from the previous run's output folder, give the poole
 one uninterrupted run; a run killed inside an env chunk loses that chunk only; the training
 stage keeps each seed's checkpoints and resumes between seeds (with a stand-in study: the
 main job itself is tested end to end in test_pipeline)."""
+
 import json
 import os
 import shutil
@@ -14,19 +15,23 @@ from pathlib import Path
 
 import pytest
 
-from superedge_jax.navigation import study as NAV
-from superedge_jax.pipeline import nav_study as STG
+from superedge_jax.navigation import study as navigation_study
+from superedge_jax.pipeline import nav_study
 
 REPO = Path(__file__).resolve().parents[1]
+
+
 class Killed(Exception):
   """The stand-in for a run killed inside an env chunk."""
 
 
 def _config(tmp, work, out, **kw):
-  c = STG.get_config("tiny")
+  c = nav_study.get_config("tiny")
   c.work_dir, c.out = str(tmp / work), str(tmp / out)
   c.pipeline.compile_cache = str(tmp / "cache")
-  c.pipeline.collect.rollout_timeout_s = 0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  c.pipeline.collect.rollout_timeout_s = (
+      0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  )
   c.pipeline.collect.num_envs = 8
   c.pipeline.train_chunks, c.pipeline.test_chunks = 2, 2
   for k, v in kw.items():
@@ -35,14 +40,21 @@ def _config(tmp, work, out, **kw):
 
 
 def _members(out):
-  with tarfile.open(Path(out) / STG.STATE) as t:
+  with tarfile.open(Path(out) / nav_study.STATE) as t:
     return {m.name for m in t.getmembers() if m.isfile()}
 
 
 def _script(tmp, work, out, *flags):
   env = {**os.environ, "SUPEREDGE_JAX_CACHE": str(tmp / "cache"), "PYTHONPATH": str(REPO)}
-  args = [sys.executable, "-m", "experiments.nav_study", "--config=experiments/configs/nav_study.py:tiny",
-          f"--config.work_dir={tmp / work}", f"--config.out={tmp / out}", *flags]
+  args = [
+      sys.executable,
+      "-m",
+      "experiments.nav_study",
+      "--config=experiments/configs/nav_study.py:tiny",
+      f"--config.work_dir={tmp / work}",
+      f"--config.out={tmp / out}",
+      *flags,
+  ]
   return subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
 
 
@@ -54,17 +66,24 @@ def _trained(tmp, work, seeds=(0, 1)):
   from experiments.configs.classifier import get_config
   from superedge_jax.classifier.study import train_classifiers
   from superedge_jax.data.dataset import write_json
+
   cfg = get_config()
   cfg.models, cfg.data.n_train, cfg.data.n_test = "linear", 400, 100
   cfg.train.epochs, cfg.train.batch_size, cfg.train.seeds = 1, 64, 1
   train_classifiers(cfg, tmp / "clf", log=lambda s: None)
   state = tmp / "state"
   for seed in seeds:
-    shutil.copytree(tmp / "clf" / "checkpoints" / "linear", state / "classifiers" / f"seed{seed}" / "linear")
-    write_json(state / "classifiers" / f"seed{seed}" / "metrics.json", {"linear": {"auc": 0.6, "ap": 0.5}})
-  (state / "classifiers" / "config.json").write_text(json.dumps(STG.get_config("tiny").pipeline.to_dict()))
+    shutil.copytree(
+        tmp / "clf" / "checkpoints" / "linear", state / "classifiers" / f"seed{seed}" / "linear"
+    )
+    write_json(
+        state / "classifiers" / f"seed{seed}" / "metrics.json", {"linear": {"auc": 0.6, "ap": 0.5}}
+    )
+  (state / "classifiers" / "config.json").write_text(
+      json.dumps(nav_study.get_config("tiny").pipeline.to_dict())
+  )
   (tmp / work).mkdir()
-  with tarfile.open(tmp / work / STG.STATE, "w") as t:
+  with tarfile.open(tmp / work / nav_study.STATE, "w") as t:
     t.add(state / "classifiers", arcname="classifiers")
   return tmp / work
 
@@ -73,10 +92,11 @@ def _trained(tmp, work, seeds=(0, 1)):
 def whole(tmp_path_factory):
   """The training stage's output, and one uninterrupted run of the other stages from it."""
   from superedge_jax.pipeline.cache import enable_compile_cache
+
   tmp = tmp_path_factory.mktemp("nav_study")
   enable_compile_cache(str(tmp / "cache"))
   _trained(tmp, "out_b1")
-  assert STG.StagedRun(_config(tmp, "a", "out_a", resume_from=str(tmp / "out_b1"))).run()
+  assert nav_study.StagedRun(_config(tmp, "a", "out_a", resume_from=str(tmp / "out_b1"))).run()
   return tmp
 
 
@@ -90,23 +110,27 @@ def test_separate_processes_resuming_from_each_others_output_give_the_uninterrup
   assert "seed1: test AUC 0.600" in (tmp / "out_a" / "report.md").read_text()
   # a fresh work folder with the training stage's state: navigation stopped by its budget after
   # one env chunk (exit 3), then another fresh folder goes on from that run's output
-  r = _script(tmp, "b2", "out_b2", f"--config.resume_from={tmp / 'out_b1'}", "--config.time_budget_s=0.001")
+  r = _script(
+      tmp, "b2", "out_b2", f"--config.resume_from={tmp / 'out_b1'}", "--config.time_budget_s=0.001"
+  )
   assert r.returncode == 3, r.stdout + r.stderr
   assert "stopped before linear seed 0 naive.1" in r.stdout
   nav = {m for m in _members(tmp / "out_b2") if m.startswith("nav/")}
   assert nav == {"nav/linear/seed0/naive.0.json"}
   r = _script(tmp, "b3", "out_b3", f"--config.resume_from={tmp / 'out_b2'}")
   assert r.returncode == 0, r.stdout + r.stderr
-  assert "resumed from" in r.stdout and "env chunk 1/2" not in r.stdout.split("naive env chunk 2/2")[0]
+  assert (
+      "resumed from" in r.stdout and "env chunk 1/2" not in r.stdout.split("naive env chunk 2/2")[0]
+  )
   pooled_b = json.loads((tmp / "out_b3" / "pooled.json").read_text())
   assert pooled_b == pooled_a
-  log = (tmp / "out_b3" / STG.LOG).read_text()
+  log = (tmp / "out_b3" / nav_study.LOG).read_text()
   assert log.index("resumed from") < log.index("stopped before") < log.rindex("every stage done")
 
 
 def test_a_run_killed_inside_an_env_chunk_loses_that_chunk_only(whole, monkeypatch):
   tmp = whole
-  calls, real, kill = [], NAV.NavigationRun.run_chunk, [3]
+  calls, real, kill = [], navigation_study.NavigationRun.run_chunk, [3]
 
   def killed_in_third(self, col, name, c, last):
     calls.append(f"{name}.{c}")
@@ -116,60 +140,96 @@ def test_a_run_killed_inside_an_env_chunk_loses_that_chunk_only(whole, monkeypat
       raise Killed
     return real(self, col, name, c, last)
 
-  monkeypatch.setattr(NAV.NavigationRun, "run_chunk", killed_in_third)
+  monkeypatch.setattr(navigation_study.NavigationRun, "run_chunk", killed_in_third)
   with pytest.raises(Killed):
-    STG.StagedRun(_config(tmp, "c1", "out_c1", resume_from=str(tmp / "out_b1"))).run()
+    nav_study.StagedRun(_config(tmp, "c1", "out_c1", resume_from=str(tmp / "out_b1"))).run()
   nav = {m for m in _members(tmp / "out_c1") if m.startswith("nav/")}
-  assert nav == {"nav/linear/seed0/naive.0.json", "nav/linear/seed0/naive.1.json", "nav/linear/seed0/naive.json"}
+  assert nav == {
+      "nav/linear/seed0/naive.0.json",
+      "nav/linear/seed0/naive.1.json",
+      "nav/linear/seed0/naive.json",
+  }
   calls.clear()
-  assert STG.StagedRun(_config(tmp, "c2", "out_c2", resume_from=str(tmp / "out_c1"))).run()
+  assert nav_study.StagedRun(_config(tmp, "c2", "out_c2", resume_from=str(tmp / "out_c1"))).run()
   # the lost chunk, the rest of seed 0, then seed 1
   assert calls == ["superedge.0", "superedge.1", "naive.0", "naive.1", "superedge.0", "superedge.1"]
-  assert json.loads((tmp / "out_c2" / "pooled.json").read_text()) == \
-      json.loads((tmp / "out_a" / "pooled.json").read_text())
+  assert json.loads((tmp / "out_c2" / "pooled.json").read_text()) == json.loads(
+      (tmp / "out_a" / "pooled.json").read_text()
+  )
 
 
-def test_the_training_stage_keeps_each_seeds_checkpoints_and_stops_before_one_that_would_not_fit(tmp_path,
-                                                                                                monkeypatch):
+def test_the_training_stage_keeps_each_seeds_checkpoints_and_stops_before_one_that_would_not_fit(
+    tmp_path, monkeypatch
+):
   from superedge_jax.pipeline import study
+
   seen = []
 
-  def stand_in(p, policy, log=print):  # what run_study leaves that the stage reads: config, checkpoints
+  def stand_in(
+      p, policy, log=print
+  ):  # what run_study leaves that the stage reads: config, checkpoints
     seen.append((p.run_dir, p.train.seed, p.models))
     run = Path(p.run_dir)
     (run / "studies" / "all" / "checkpoints" / "linear").mkdir(parents=True, exist_ok=True)
     (run / "studies" / "all" / "checkpoints" / "linear" / "seed.txt").write_text(str(p.train.seed))
     (run / "config.json").write_text(json.dumps(p.to_dict()))
     time.sleep(0.2)
-    return {"studies": {"all": {"models": {"linear": {"auc": 0.5 + 0.1 * p.train.seed, "ap": 0.4}}}}}
+    return {
+        "studies": {"all": {"models": {"linear": {"auc": 0.5 + 0.1 * p.train.seed, "ap": 0.4}}}}
+    }
 
   monkeypatch.setattr(study, "run_study", stand_in)
   c = _config(tmp_path, "w", "o", stages="train", seeds="3,4,5", time_budget_s=0.3)
-  assert not STG.StagedRun(c).run(policy=lambda obs: obs)  # 0.2 s a seed: the second one would not fit
+  assert not nav_study.StagedRun(c).run(
+      policy=lambda obs: obs
+  )  # 0.2 s a seed: the second one would not fit
   assert [s[1] for s in seen] == [3]
-  assert _members(tmp_path / "o") == {"classifiers/config.json", "classifiers/seed3/metrics.json",
-                                      "classifiers/seed3/linear/seed.txt"}
-  c.time_budget_s, c.work_dir = 0.0, str(tmp_path / "w2")  # a fresh folder, from the first run's output
+  assert _members(tmp_path / "o") == {
+      "classifiers/config.json",
+      "classifiers/seed3/metrics.json",
+      "classifiers/seed3/linear/seed.txt",
+  }
+  c.time_budget_s, c.work_dir = 0.0, str(
+      tmp_path / "w2"
+  )  # a fresh folder, from the first run's output
   c.resume_from = str(tmp_path / "o")
   c.out = str(tmp_path / "o2")
-  assert STG.StagedRun(c).run(policy=lambda obs: obs)
-  assert [s[1] for s in seen] == [3, 4, 5] and all(s[2] == "linear" for s in seen)  # seed 3 kept, not re-run
+  assert nav_study.StagedRun(c).run(policy=lambda obs: obs)
+  assert [s[1] for s in seen] == [3, 4, 5] and all(
+      s[2] == "linear" for s in seen
+  )  # seed 3 kept, not re-run
   w2 = tmp_path / "w2" / "classifiers"
   assert (w2 / "seed5" / "linear" / "seed.txt").read_text() == "5"
-  assert json.loads((w2 / "seed4" / "metrics.json").read_text()) == {"linear": {"auc": 0.9, "ap": 0.4}}
+  assert json.loads((w2 / "seed4" / "metrics.json").read_text()) == {
+      "linear": {"auc": 0.9, "ap": 0.4}
+  }
 
 
-@pytest.mark.parametrize("key,value,match", [
-    ("stages", "train,fly", r"config.stages='train,fly': each of \('train', 'navigate', 'pool'\)"),
-    ("seeds", "0,0", "repeats a seed"),
-    ("seeds", "0,x", "comma list of integers"),
-    ("models", "cnn", "each must be one of config.pipeline.models='linear'"),
-    ("out", "", "config.out"),
-])
+@pytest.mark.parametrize(
+    "key,value,match",
+    [
+        (
+            "stages",
+            "train,fly",
+            r"config.stages='train,fly': each of \('train', 'navigate', 'pool'\)",
+        ),
+        ("seeds", "0,0", "repeats a seed"),
+        ("seeds", "0,x", "comma list of integers"),
+        ("models", "cnn", "each must be one of config.pipeline.models='linear'"),
+        ("out", "", "config.out"),
+    ],
+)
 def test_bad_values_name_the_key(tmp_path, key, value, match):
   c = _config(tmp_path, "w", "o")
   c[key] = value
   with pytest.raises(ValueError, match=match):
-    STG.StagedRun(c)
+    nav_study.StagedRun(c)
   with pytest.raises(ValueError, match="config.nav.risk_weight='x'"):
-    STG.validate(_config(tmp_path, "w", "o", nav={**_config(tmp_path, "w", "o").nav.to_dict(), "risk_weight": "x"}))
+    nav_study.validate(
+        _config(
+            tmp_path,
+            "w",
+            "o",
+            nav={**_config(tmp_path, "w", "o").nav.to_dict(), "risk_weight": "x"},
+        )
+    )

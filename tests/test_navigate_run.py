@@ -1,21 +1,25 @@
 """The navigation study of experiments/navigate.py (``navigation.study.run_and_write`` of its config) end to end under the tiny preset's collection settings (0.2 s replan
 periods): both planners' results, their resume records, and the labelled examples of the
 edges each planner's robots planned (``--examples_dir``)."""
+
 import json
 
 import numpy as np
 
-from superedge_jax.data import dataset as DS
+from superedge_jax.data import dataset
 from superedge_jax.pipeline import presets
 
 
 def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path, monkeypatch):
   from experiments.configs.classifier import get_config
   from experiments.configs.navigate import get_config as nav_config
-  from superedge_jax.navigation import study as NAV
+  from superedge_jax.navigation import study
   from superedge_jax.sim.locomotion import policy_by_name
   from superedge_jax.classifier.study import train_classifiers
-  monkeypatch.setenv("SUPEREDGE_JAX_CACHE", str(tmp_path / "cache"))  # the re-run's collectors: cache hits
+
+  monkeypatch.setenv(
+      "SUPEREDGE_JAX_CACHE", str(tmp_path / "cache")
+  )  # the re-run's collectors: cache hits
   run = tmp_path / "run"
   run.mkdir()
   (run / "config.json").write_text(json.dumps(presets.get_config("tiny").to_dict()))
@@ -25,26 +29,47 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   train_classifiers(cfg, tmp_path / "clf", log=lambda s: None)
   ex = tmp_path / "examples"
   args = nav_config()
-  args.update(classifier=str(tmp_path / "clf" / "checkpoints" / "linear"), envs=2, replans=3, policy="zero",
-              config_from=str(run), terrain="tiny_test", out=str(tmp_path / "nav.json"),
-              resume_dir=str(tmp_path / "resume"), examples_dir=str(ex))
+  args.update(
+      classifier=str(tmp_path / "clf" / "checkpoints" / "linear"),
+      envs=2,
+      replans=3,
+      policy="zero",
+      config_from=str(run),
+      terrain="tiny_test",
+      out=str(tmp_path / "nav.json"),
+      resume_dir=str(tmp_path / "resume"),
+      examples_dir=str(ex),
+  )
   device = {"platform": "cpu"}
-  nav = lambda c: NAV.run_and_write(c, policy_by_name(c.policy), device, log=lambda s: None)
+  nav = lambda c: study.run_and_write(c, policy_by_name(c.policy), device, log=lambda s: None)
   nav(args)
   saved = json.loads((tmp_path / "nav.json").read_text())
   res = saved["results"]
-  assert saved["device"] == device and saved["config"]["envs"] == 2 and saved["config"]["cost_scale"] == 0.0
+  assert (
+      saved["device"] == device
+      and saved["config"]["envs"] == 2
+      and saved["config"]["cost_scale"] == 0.0
+  )
   assert (tmp_path / "nav.png").exists()
-  assert set(res) == {"naive", "superedge"} and res["naive"]["rollouts"] == res["superedge"]["rollouts"] == 2
+  assert (
+      set(res) == {"naive", "superedge"}
+      and res["naive"]["rollouts"] == res["superedge"]["rollouts"] == 2
+  )
   assert res["superedge"]["evaluations_per_replan"] > 0 == res["naive"]["evaluations_per_replan"]
   first = {}
   for planner in ("naive", "superedge"):
     f = ex / planner / "chunk_00000.npz"
     with np.load(f) as z:
       first[planner] = {k: z[k] for k in z.files}
-    b = DS.load_examples(ex / planner)
-    assert b.label.size > 0 and set(np.unique(b.label)) <= {0.0, 1.0} and b.heights.shape[1:] == (16, 16)
-    assert first[planner]["rollout_outcomes"].sum() >= 2  # every env's rollout ended (it has the whole chunk)
+    b = dataset.load_examples(ex / planner)
+    assert (
+        b.label.size > 0
+        and set(np.unique(b.label)) <= {0.0, 1.0}
+        and b.heights.shape[1:] == (16, 16)
+    )
+    assert (
+        first[planner]["rollout_outcomes"].sum() >= 2
+    )  # every env's rollout ended (it has the whole chunk)
     assert np.all(first[planner]["lookahead"] < 4)
   # a re-run takes both records; one whose examples are missing runs again, to the same file
   naive_mtime = (ex / "naive" / "chunk_00000.npz").stat().st_mtime_ns
@@ -62,8 +87,15 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   # with its examples, copied from where this run wrote them; its own planner runs
   ex2 = tmp_path / "examples2"
   args2 = nav_config()
-  args2.update({**args.to_dict(), "examples_dir": str(ex2), "resume_dir": str(tmp_path / "resume2"),
-                "naive_from": str(tmp_path / "resume"), "out": str(tmp_path / "nav2.json")})
+  args2.update(
+      {
+          **args.to_dict(),
+          "examples_dir": str(ex2),
+          "resume_dir": str(tmp_path / "resume2"),
+          "naive_from": str(tmp_path / "resume"),
+          "out": str(tmp_path / "nav2.json"),
+      }
+  )
   nav(args2)
   for planner in ("naive", "superedge"):
     with np.load(ex2 / planner / "chunk_00000.npz") as z:
@@ -74,5 +106,5 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   assert other["naive"] == again["naive"]  # taken, timings and all
   assert untimed(other["superedge"]) == untimed(res["superedge"])
   # the examples read like the collection's datasets (scored by study.evaluate_on: test_pipeline)
-  b = DS.load_labelled(ex / "superedge")
+  b = dataset.load_labelled(ex / "superedge")
   assert b.label.size == first["superedge"]["label"].size

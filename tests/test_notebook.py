@@ -1,4 +1,5 @@
 """The example notebook runs on CPU (its code cells, in order, in one namespace)."""
+
 import json
 from pathlib import Path
 

@@ -1,4 +1,5 @@
 """The main job end to end on the tiny preset, and its start-up validation."""
+
 import json
 import os
 import subprocess
@@ -27,7 +28,9 @@ def tiny(tmp_path_factory):
   c = presets.get_config("tiny")
   c.run_dir = str(tmp_path / "run")
   c.compile_cache = str(tmp_path / "cache")
-  c.collect.rollout_timeout_s = 0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  c.collect.rollout_timeout_s = (
+      0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  )
   c.train_chunks, c.test_chunks = 2, 2
   c.collect.num_envs = 8
   c.test_terrain = c.collect.terrain
@@ -40,10 +43,19 @@ def tiny(tmp_path_factory):
 def test_tiny_pipeline_writes_every_artifact(tiny):
   tmp_path, c, m, lines = tiny
   run = tmp_path / "run"
-  for rel in ("config.json", "dataset_summary.json", "metrics.json", "report.md", "dataset/train/chunk_00000.npz",
-              "dataset/test/chunk_00001.npz", "studies/all/metrics.json", "studies/all/figures/roc_pr.png",
-              "studies/all/figures/auc_vs_lookahead.png", "studies/all/figures/auc_vs_distance.png",
-              "studies/all/checkpoints/linear"):
+  for rel in (
+      "config.json",
+      "dataset_summary.json",
+      "metrics.json",
+      "report.md",
+      "dataset/train/chunk_00000.npz",
+      "dataset/test/chunk_00001.npz",
+      "studies/all/metrics.json",
+      "studies/all/figures/roc_pr.png",
+      "studies/all/figures/auc_vs_lookahead.png",
+      "studies/all/figures/auc_vs_distance.png",
+      "studies/all/checkpoints/linear",
+  ):
     assert (run / rel).exists(), rel
   assert m["video"]["path"] is None or (run / m["video"]["path"]).stat().st_size > 0
   summary = json.loads((run / "dataset_summary.json").read_text())
@@ -55,7 +67,10 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   assert set(m["studies"]["all"]["models"]) == {"linear", "variance", "lookahead", "tree"}
   assert "AUC [95% CI]" in report and "tree (baseline)" in report
   priv = m["studies"]["all"]["privileged"]
-  assert set(priv["models"]) == {"linear", "variance", "lookahead", "tree"} and priv["n_test"] == m["studies"]["all"]["n_test"]
+  assert (
+      set(priv["models"]) == {"linear", "variance", "lookahead", "tree"}
+      and priv["n_test"] == m["studies"]["all"]["n_test"]
+  )
   assert (run / "studies/all/privileged/checkpoints/linear").exists()
   assert "The ceiling" in report and "| linear | " in report.split("The ceiling")[1]
   # a re-run resumes (every chunk and model is on disk) and still reports what the chunks cost
@@ -65,9 +80,13 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   m2 = study.run_study(c, policy=_half_falling, log=lines.append)
   assert m2["timings"]["collection_chunks_s"] == pytest.approx(first)
   assert m2["timings"]["collection_s"] < first
-  assert m2["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(m["studies"]["all"]["models"]["linear"]["auc"])
+  assert m2["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(
+      m["studies"]["all"]["models"]["linear"]["auc"]
+  )
   assert "collection_chunks" in (run / "report.md").read_text()
-  c.memory.policy = "voxel"  # other collection settings on the same chunks: an error before any work
+  c.memory.policy = (
+      "voxel"  # other collection settings on the same chunks: an error before any work
+  )
   with pytest.raises(ValueError, match=r"memory.policy: 'ring' there, 'voxel' now"):
     study.run_study(c, policy=_half_falling, log=lines.append)
   c.memory.policy = "ring"
@@ -75,16 +94,25 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   # keeps the run's timings; a folder that is not a finished run is named in the error
   (run / "report.md").unlink()
   m3 = study.reevaluate(run, log=lines.append)
-  assert m3["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(m2["studies"]["all"]["models"]["linear"]["auc"])
-  assert m3["timings"] == m2["timings"] and m3["studies"]["all"]["train"] == m2["studies"]["all"]["train"]
+  assert m3["studies"]["all"]["models"]["linear"]["auc"] == pytest.approx(
+      m2["studies"]["all"]["models"]["linear"]["auc"]
+  )
+  assert (
+      m3["timings"] == m2["timings"]
+      and m3["studies"]["all"]["train"] == m2["studies"]["all"]["train"]
+  )
   assert "AUC by robot-to-edge distance" in (run / "report.md").read_text()
   with pytest.raises(FileNotFoundError, match="not a finished study run"):
     study.reevaluate(tmp_path / "cache")
   # the run's classifiers scored on another dataset folder (here its own test set: the same
   # scores), written elsewhere; the run's metrics stay
   m4 = study.evaluate_on(run, run / "dataset" / "test", tmp_path / "on_test", log=lines.append)
-  assert m4["models"]["linear"]["auc"] == pytest.approx(m3["studies"]["all"]["models"]["linear"]["auc"])
-  assert (tmp_path / "on_test" / "metrics.json").exists() and (tmp_path / "on_test" / "figures" / "roc_pr.png").exists()
+  assert m4["models"]["linear"]["auc"] == pytest.approx(
+      m3["studies"]["all"]["models"]["linear"]["auc"]
+  )
+  assert (tmp_path / "on_test" / "metrics.json").exists() and (
+      tmp_path / "on_test" / "figures" / "roc_pr.png"
+  ).exists()
   assert json.loads((run / "metrics.json").read_text())["studies"] == m3["studies"]
   with pytest.raises(ValueError, match="study 'nope' is not one of"):
     study.evaluate_on(run, run / "dataset" / "test", tmp_path / "x", study="nope")
@@ -94,62 +122,88 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
 
 
 def test_on_policy_rounds_train_on_the_planners_own_edges_and_resume(tiny):
-  from superedge_jax.data import dataset as DS
-  from superedge_jax.pipeline import on_policy as OP
+  from superedge_jax.data import dataset
+  from superedge_jax.pipeline import on_policy
+
   tmp_path, c, _, _ = tiny
-  oc = OP.get_config("tiny")
-  oc.run, oc.model, oc.rounds, oc.epochs, oc.out = str(tmp_path / "run"), "linear", 1, 1, str(tmp_path / "op")
-  oc.nav.terrain = oc.collect.terrain = c.collect.terrain  # one SuperEdge program for collecting and navigating
+  oc = on_policy.get_config("tiny")
+  oc.run, oc.model, oc.rounds, oc.epochs, oc.out = (
+      str(tmp_path / "run"),
+      "linear",
+      1,
+      1,
+      str(tmp_path / "op"),
+  )
+  oc.nav.terrain = oc.collect.terrain = (
+      c.collect.terrain
+  )  # one SuperEdge program for collecting and navigating
   lines = []
-  rows = OP.run(oc, log=lines.append, policy=_half_falling)
+  rows = on_policy.run(oc, log=lines.append, policy=_half_falling)
   out = tmp_path / "op"
   assert [r["round"] for r in rows] == [0, 1]
-  own = DS.chunk_paths(out / "round_1" / "examples" / "superedge")
-  union = DS.chunk_paths(out / "round_1" / "union")
-  assert own and len(union) == len(DS.chunk_paths(tmp_path / "run" / "dataset" / "train")) + len(own)
-  n_own = len(DS.load_field(out / "round_1" / "examples" / "superedge", "label"))
+  own = dataset.chunk_paths(out / "round_1" / "examples" / "superedge")
+  union = dataset.chunk_paths(out / "round_1" / "union")
+  assert own and len(union) == len(
+      dataset.chunk_paths(tmp_path / "run" / "dataset" / "train")
+  ) + len(own)
+  n_own = len(dataset.load_field(out / "round_1" / "examples" / "superedge", "label"))
   assert rows[1]["train_examples"] == rows[0]["train_examples"] + n_own > rows[0]["train_examples"]
   assert (out / "round_1" / "studies" / "all" / "checkpoints" / "linear").exists()
-  for r in rows:  # the planner's own edges on the navigation terrain, scored where they hold both classes
-    assert r["own_edges"]["n"] > 0 and (r["own_edges"]["auc"] is None) == (r["own_edges"]["positives"] in (0, 1))
-    assert 0 <= r["falls"] <= 1 and r["naive_falls"] == rows[0]["naive_falls"]  # one naive run for every round
+  for (
+      r
+  ) in (
+      rows
+  ):  # the planner's own edges on the navigation terrain, scored where they hold both classes
+    assert r["own_edges"]["n"] > 0 and (r["own_edges"]["auc"] is None) == (
+        r["own_edges"]["positives"] in (0, 1)
+    )
+    assert (
+        0 <= r["falls"] <= 1 and r["naive_falls"] == rows[0]["naive_falls"]
+    )  # one naive run for every round
   saved = json.loads((out / "rounds.json").read_text())
-  assert saved["rounds"] == json.loads(json.dumps(rows)) and (out / "rounds.md").read_text().count("\n| ") == 3
+  assert (
+      saved["rounds"] == json.loads(json.dumps(rows))
+      and (out / "rounds.md").read_text().count("\n| ") == 3
+  )
   again = []  # everything is on disk: nothing runs again
-  assert OP.run(oc, log=again.append, policy=_half_falling) == rows
+  assert on_policy.run(oc, log=again.append, policy=_half_falling) == rows
   assert not any("env chunk" in s or s.startswith("trained") for s in again), again
   oc.model = "cnn"
   with pytest.raises(ValueError, match="config.model='cnn' must be one of the run's models"):
-    OP.run(oc)
+    on_policy.run(oc)
 
 
 def test_the_collection_sections_are_the_dataclass_defaults():
   """One source of the collection defaults: every config section holds every field of its
   dataclass at its default (the main job's chunk size aside), and converts back to it."""
   import dataclasses
-  from superedge_jax.rollout import collect as C
-  c, d = presets.collect_sections(), C.CollectConfig()
-  assert set(c) == {"collect", *C.SECTIONS}
-  for name, cls in C.SECTIONS.items():
+  from superedge_jax.rollout import collect
+
+  c, d = presets.collect_sections(), collect.CollectConfig()
+  assert set(c) == {"collect", *collect.SECTIONS}
+  for name, cls in collect.SECTIONS.items():
     assert dict(c[name]) == dataclasses.asdict(getattr(d, name)), name
-  assert set(c.collect) == {f.name for f in dataclasses.fields(d)} - set(C.SECTIONS)
-  assert C.config_from_dict(c) == dataclasses.replace(d, num_envs=16, replans_per_chunk=30)
+  assert set(c.collect) == {f.name for f in dataclasses.fields(d)} - set(collect.SECTIONS)
+  assert collect.config_from_dict(c) == dataclasses.replace(d, num_envs=16, replans_per_chunk=30)
   saved = json.loads(json.dumps(c.to_dict()))  # as a run's config.json holds them (tuples as lists)
-  assert C.config_from_dict(saved) == C.config_from_dict(c)
+  assert collect.config_from_dict(saved) == collect.config_from_dict(c)
 
 
-@pytest.mark.parametrize("key, value, match", [
-    ("edges.half_side", -1.0, "half_side"),
-    ("collect.num_envs", 0, "num_envs"),
-    ("edges.grid", 200, "edges.grid"),
-    ("collect.lidar_every", 7, "lidar_every"),
-    ("train_chunks", 0, "train_chunks"),
-    ("train.label", "crash", "train.label"),
-    ("models", "cnn,vgg", "unknown model 'vgg'"),
-    ("models", " , ", "config.models is empty"),
-    ("train.target", "speed", "train.target must be one of"),
-    ("train.target", "energy", "needs config.train.loss='mse'"),
-])
+@pytest.mark.parametrize(
+    "key, value, match",
+    [
+        ("edges.half_side", -1.0, "half_side"),
+        ("collect.num_envs", 0, "num_envs"),
+        ("edges.grid", 200, "edges.grid"),
+        ("collect.lidar_every", 7, "lidar_every"),
+        ("train_chunks", 0, "train_chunks"),
+        ("train.label", "crash", "train.label"),
+        ("models", "cnn,vgg", "unknown model 'vgg'"),
+        ("models", " , ", "config.models is empty"),
+        ("train.target", "speed", "train.target must be one of"),
+        ("train.target", "energy", "needs config.train.loss='mse'"),
+    ],
+)
 def test_bad_values_fail_at_start(key, value, match):
   c = presets.get_config("tiny")
   sec, _, name = key.rpartition(".")
@@ -158,29 +212,58 @@ def test_bad_values_fail_at_start(key, value, match):
     study.validate(c)
 
 
-@pytest.mark.parametrize("argv, expected", [
-    (["experiments.ablations", "--config=experiments/configs/ablations.py:tiny", "--config.pipeline.collect.envs=3"],
-     "ablations: error: unknown config key 'pipeline.collect.envs': config.pipeline.collect has keys "
-     "control_per_replan, lidar_every"),
-    (["experiments.dataset_summary", "--config.pth=x"], "dataset_summary: error: unknown config key 'pth': config "
-                                                         "has keys path"),
-    # a known key parses, and the script runs to its own check of the value
-    (["experiments.dataset_summary", "--config.path=/nonexistent"], "dataset_summary: error: dataset /nonexistent "
-                                                                     "does not exist"),
-])
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (
+            [
+                "experiments.ablations",
+                "--config=experiments/configs/ablations.py:tiny",
+                "--config.pipeline.collect.envs=3",
+            ],
+            "ablations: error: unknown config key 'pipeline.collect.envs': config.pipeline.collect has keys "
+            "control_per_replan, lidar_every",
+        ),
+        (
+            ["experiments.dataset_summary", "--config.pth=x"],
+            "dataset_summary: error: unknown config key 'pth': config " "has keys path",
+        ),
+        # a known key parses, and the script runs to its own check of the value
+        (
+            ["experiments.dataset_summary", "--config.path=/nonexistent"],
+            "dataset_summary: error: dataset /nonexistent " "does not exist",
+        ),
+    ],
+)
 def test_a_scripts_unknown_config_key_ends_it_in_one_line(argv, expected):
   env = dict(os.environ, JAX_PLATFORMS="cpu")
-  r = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, env=env,
-                     cwd=os.path.dirname(os.path.dirname(__file__)))
+  r = subprocess.run(
+      [sys.executable, "-m", *argv],
+      capture_output=True,
+      text=True,
+      env=env,
+      cwd=os.path.dirname(os.path.dirname(__file__)),
+  )
   assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
   assert r.stderr.strip().splitlines()[-1].startswith(expected), r.stderr
 
 
 def test_unknown_override_names_the_key(tmp_path):
   env = dict(os.environ, JAX_PLATFORMS="cpu")
-  r = subprocess.run([sys.executable, "-m", "experiments.pipeline", "--config=experiments/configs/pipeline.py:tiny",
-                      "--config.collect.bogus_key=1", f"--config.run_dir={tmp_path}"],
-                     capture_output=True, text=True, env=env, cwd=os.path.dirname(os.path.dirname(__file__)))
+  r = subprocess.run(
+      [
+          sys.executable,
+          "-m",
+          "experiments.pipeline",
+          "--config=experiments/configs/pipeline.py:tiny",
+          "--config.collect.bogus_key=1",
+          f"--config.run_dir={tmp_path}",
+      ],
+      capture_output=True,
+      text=True,
+      env=env,
+      cwd=os.path.dirname(os.path.dirname(__file__)),
+  )
   assert r.returncode != 0
   assert "bogus_key" in r.stderr
 
@@ -191,17 +274,30 @@ def test_presets_are_cpu_demo_and_the_keys_they_change_and_training_has_one_sour
   defaults but the study's shorter run), in the main job's and the classifier script's configs."""
   import dataclasses
 
-  from superedge_jax.classifier import study as CS
-  from superedge_jax.classifier import train as TRN
+  from superedge_jax.classifier import study as classifier_study
+  from superedge_jax.classifier import train
   from superedge_jax.pipeline.cli import load_config
+
   base = presets.get_config("cpu_demo")
   for name in presets.PRESETS:
     got = {k for k, _, _ in study.config_changes(base, presets.get_config(name))}
-    assert got == set(presets.PRESET_CHANGES[name]) | ({"preset", "run_dir"} if name != "cpu_demo" else set()), name
+    assert got == set(presets.PRESET_CHANGES[name]) | (
+        {"preset", "run_dir"} if name != "cpu_demo" else set()
+    ), name
   clf = load_config("experiments/configs/classifier.py")
   for c in (base, clf):
-    assert c.train.to_dict() == CS.training_sections().train.to_dict() and c.spec.to_dict() == dataclasses.asdict(
-        TRN.InputSpec())
-  made = CS.train_config(base, "cnn")
-  assert dataclasses.replace(made, **{k: getattr(TRN.TrainConfig(), k) for k in CS.STUDY_TRAINING}) == TRN.TrainConfig()
-  assert (made.epochs, made.learning_rate) == (CS.STUDY_TRAINING["epochs"], CS.STUDY_TRAINING["learning_rate"])
+    assert (
+        c.train.to_dict() == classifier_study.training_sections().train.to_dict()
+        and c.spec.to_dict() == dataclasses.asdict(train.InputSpec())
+    )
+  made = classifier_study.train_config(base, "cnn")
+  assert (
+      dataclasses.replace(
+          made, **{k: getattr(train.TrainConfig(), k) for k in classifier_study.STUDY_TRAINING}
+      )
+      == train.TrainConfig()
+  )
+  assert (made.epochs, made.learning_rate) == (
+      classifier_study.STUDY_TRAINING["epochs"],
+      classifier_study.STUDY_TRAINING["learning_rate"],
+  )

@@ -5,21 +5,23 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from superedge_jax.planning import graph as GR
-from superedge_jax.planning import planner as PL
-from superedge_jax.planning import tracker as TRK
+from superedge_jax.planning import graph as planning_graph
+from superedge_jax.planning import planner
+from superedge_jax.planning import tracker
 
 N_NODES = 80
 
 
 @pytest.fixture(scope="module")
 def graph():
-  return GR.build_graph(5.0, GR.GraphConfig(num_nodes=N_NODES, k=5, goal_band=1.0))
+  return planning_graph.build_graph(
+      5.0, planning_graph.GraphConfig(num_nodes=N_NODES, k=5, goal_band=1.0)
+  )
 
 
 @pytest.fixture(scope="module")
 def batched_astar(graph):
-  f = lambda s, g, c, w: PL.astar(graph, s, g, c, w, max_path_len=N_NODES)
+  f = lambda s, g, c, w: planner.astar(graph, s, g, c, w, max_path_len=N_NODES)
   return jax.jit(jax.vmap(f, in_axes=(0, 0, 0, None)), static_argnums=3)
 
 
@@ -55,18 +57,22 @@ def test_graph_structure(graph):
   np.testing.assert_allclose(np.asarray(graph.nodes[0]), [0, 0])
   e = np.asarray(graph.edges)
   assert np.all(e[:, 0] < e[:, 1]) and len(np.unique(e, axis=0)) == len(e)
-  np.testing.assert_allclose(np.asarray(graph.edge_length),
-                             np.linalg.norm(np.asarray(graph.nodes)[e[:, 0]] - np.asarray(graph.nodes)[e[:, 1]], axis=1),
-                             rtol=1e-6)
+  np.testing.assert_allclose(
+      np.asarray(graph.edge_length),
+      np.linalg.norm(np.asarray(graph.nodes)[e[:, 0]] - np.asarray(graph.nodes)[e[:, 1]], axis=1),
+      rtol=1e-6,
+  )
   nb, ne = np.asarray(graph.nbr), np.asarray(graph.nbr_edge)
   for i in range(N_NODES):
     for j, k in zip(nb[i], ne[i]):
       if j >= 0:
         assert set(e[k]) == {i, j}
-  border = np.minimum(5 - np.abs(np.asarray(graph.nodes)[np.asarray(graph.goal_nodes)]), 5).min(axis=1)
+  border = np.minimum(5 - np.abs(np.asarray(graph.nodes)[np.asarray(graph.goal_nodes)]), 5).min(
+      axis=1
+  )
   assert np.all(border <= 1.0)
-  assert int(GR.nearest_node(graph, jnp.array([0.05, -0.02]))) == 0
-  h = GR.halton(5, 2)
+  assert int(planning_graph.nearest_node(graph, jnp.array([0.05, -0.02]))) == 0
+  h = planning_graph.halton(5, 2)
   np.testing.assert_allclose(h[:, 0], [0.5, 0.25, 0.75, 0.125, 0.625])
   np.testing.assert_allclose(h[:3, 1], [1 / 3, 2 / 3, 1 / 9])
 
@@ -99,14 +105,14 @@ def test_vmapped_equals_per_env(graph, batched_astar):
   s, g, c = _random_instances(graph, rng, 4, True)
   batched = batched_astar(jnp.asarray(s), jnp.asarray(g), jnp.asarray(c), 1.0)
   for i in range(4):
-    one = PL.astar(graph, s[i], g[i], jnp.asarray(c[i]), 1.0, max_path_len=N_NODES)
+    one = planner.astar(graph, s[i], g[i], jnp.asarray(c[i]), 1.0, max_path_len=N_NODES)
     np.testing.assert_array_equal(np.asarray(one.nodes), np.asarray(batched.nodes[i]))
     assert float(one.cost) == pytest.approx(float(batched.cost[i])) or np.isinf(float(one.cost))
 
 
 def test_path_longer_than_bound_is_not_found(graph):
   far = int(np.argmax(np.linalg.norm(np.asarray(graph.nodes), axis=1)))
-  p = PL.astar(graph, 0, far, graph.edge_length, max_path_len=2)
+  p = planner.astar(graph, 0, far, graph.edge_length, max_path_len=2)
   assert not bool(p.found)
 
 
@@ -115,7 +121,10 @@ def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch):
   rng = np.random.default_rng(3)
   length = graph.edge_length
   b = 32
-  true = np.asarray(length)[None] * (1 + rng.exponential(1.0, (b, graph.num_edges)) * (rng.uniform(size=(b, graph.num_edges)) < 0.4))
+  true = np.asarray(length)[None] * (
+      1
+      + rng.exponential(1.0, (b, graph.num_edges)) * (rng.uniform(size=(b, graph.num_edges)) < 0.4)
+  )
   true[rng.uniform(size=true.shape) < 0.1] = np.inf
   true = jnp.asarray(true, jnp.float32)
   starts = jnp.zeros(b, jnp.int32)
@@ -125,10 +134,15 @@ def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch):
     def evaluate(e, m):
       assert e.shape == m.shape == ((N_NODES - 1,) if eval_batch is None else (eval_batch,))
       return tc[e]
-    return PL.lazy_plan(graph, s, g, length, evaluate, max_path_len=N_NODES, max_rounds=256, eval_batch=eval_batch)
+
+    return planner.lazy_plan(
+        graph, s, g, length, evaluate, max_path_len=N_NODES, max_rounds=256, eval_batch=eval_batch
+    )
 
   res = jax.jit(jax.vmap(lazy))(starts, goals, true)
-  full = jax.jit(jax.vmap(lambda s, g, tc: PL.astar(graph, s, g, tc, max_path_len=N_NODES)))(starts, goals, true)
+  full = jax.jit(jax.vmap(lambda s, g, tc: planner.astar(graph, s, g, tc, max_path_len=N_NODES)))(
+      starts, goals, true
+  )
   np.testing.assert_array_equal(np.asarray(res.plan.found), np.asarray(full.found))
   f = np.asarray(full.found)
   np.testing.assert_allclose(np.asarray(res.plan.cost)[f], np.asarray(full.cost)[f], rtol=1e-5)
@@ -141,7 +155,7 @@ def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch):
     assert np.asarray(res.evaluated[i])[pe[pe >= 0]].all()
   assert np.asarray(res.rounds).max() < 256
   with pytest.raises(ValueError, match="eval_batch"):
-    PL.lazy_plan(graph, 0, 1, length, lambda e, m: length[e], max_path_len=8, eval_batch=8)
+    planner.lazy_plan(graph, 0, 1, length, lambda e, m: length[e], max_path_len=8, eval_batch=8)
 
 
 def _drive(path_xy, pose, cfg, dt=0.02, steps=1500):
@@ -149,17 +163,25 @@ def _drive(path_xy, pose, cfg, dt=0.02, steps=1500):
   valid = jnp.ones(path_xy.shape[0], bool)
 
   def step(pose, _):
-    cmd = TRK.pure_pursuit(pose, path_xy, valid, cfg)
+    cmd = tracker.pure_pursuit(pose, path_xy, valid, cfg)
     x, y, th = pose
-    new = jnp.array([x + dt * cmd.forward * jnp.cos(th), y + dt * cmd.forward * jnp.sin(th), th + dt * cmd.yaw_rate])
+    new = jnp.array(
+        [
+            x + dt * cmd.forward * jnp.cos(th),
+            y + dt * cmd.forward * jnp.sin(th),
+            th + dt * cmd.yaw_rate,
+        ]
+    )
     return new, (new, cmd.forward, cmd.yaw_rate, cmd.cross_track)
 
-  _, out = jax.jit(lambda p: jax.lax.scan(step, p, None, length=steps))(jnp.asarray(pose, jnp.float32))
+  _, out = jax.jit(lambda p: jax.lax.scan(step, p, None, length=steps))(
+      jnp.asarray(pose, jnp.float32)
+  )
   return [np.asarray(o) for o in out]
 
 
 def test_pure_pursuit_straight_line():
-  cfg = TRK.TrackerConfig(lookahead=0.6, max_speed=1.0, max_yaw_rate=1.0)
+  cfg = tracker.TrackerConfig(lookahead=0.6, max_speed=1.0, max_yaw_rate=1.0)
   path = np.stack([np.linspace(0, 10, 11), np.zeros(11)], 1)
   poses, v, wz, xte = _drive(path, [0.0, 0.5, 0.3], cfg, steps=700)
   assert np.all(v <= 1.0 + 1e-6) and np.all(np.abs(wz) <= 1.0 + 1e-6)
@@ -170,7 +192,7 @@ def test_pure_pursuit_straight_line():
 
 
 def test_pure_pursuit_circle():
-  cfg = TRK.TrackerConfig(lookahead=0.5, max_speed=0.8, max_yaw_rate=1.0, turn_slowdown=0.5)
+  cfg = tracker.TrackerConfig(lookahead=0.5, max_speed=0.8, max_yaw_rate=1.0, turn_slowdown=0.5)
   a = np.linspace(0, 1.8 * np.pi, 120)
   path = np.stack([3 * np.cos(a), 3 * np.sin(a)], 1)
   poses, v, wz, xte = _drive(path, [3.0, 0.0, np.pi / 2], cfg, steps=1600)
@@ -181,30 +203,30 @@ def test_pure_pursuit_circle():
 
 
 def test_turn_in_place_and_goal_and_stuck():
-  cfg = TRK.TrackerConfig()
+  cfg = tracker.TrackerConfig()
   path = jnp.array([[0.0, 0.0], [-3.0, 0.0]])
-  cmd = TRK.pure_pursuit(jnp.array([0.0, 0.0, 0.0]), path, jnp.ones(2, bool), cfg)
+  cmd = tracker.pure_pursuit(jnp.array([0.0, 0.0, 0.0]), path, jnp.ones(2, bool), cfg)
   assert float(cmd.forward) == 0.0 and abs(float(cmd.yaw_rate)) == pytest.approx(cfg.max_yaw_rate)
-  assert bool(TRK.goal_reached(jnp.array([1.0, 1.0]), jnp.array([1.2, 1.1]), 0.5))
-  st = TRK.init_stuck(jnp.zeros(2), 0.0)
-  st, stuck = TRK.update_stuck(st, jnp.array([0.05, 0.0]), 3.0, 0.2, 5.0)
+  assert bool(tracker.goal_reached(jnp.array([1.0, 1.0]), jnp.array([1.2, 1.1]), 0.5))
+  st = tracker.init_stuck(jnp.zeros(2), 0.0)
+  st, stuck = tracker.update_stuck(st, jnp.array([0.05, 0.0]), 3.0, 0.2, 5.0)
   assert not bool(stuck)
-  st, stuck = TRK.update_stuck(st, jnp.array([0.1, 0.0]), 6.0, 0.2, 5.0)
+  st, stuck = tracker.update_stuck(st, jnp.array([0.1, 0.0]), 6.0, 0.2, 5.0)
   assert bool(stuck)
-  st, stuck = TRK.update_stuck(st, jnp.array([1.0, 0.0]), 7.0, 0.2, 5.0)
+  st, stuck = tracker.update_stuck(st, jnp.array([1.0, 0.0]), 7.0, 0.2, 5.0)
   assert not bool(stuck) and float(st.anchor_time) == 7.0
 
 
 def test_pure_pursuit_on_a_padded_path_matches_the_unpadded_one():
   """Planner paths are fixed-length with -1 padding; the padding must not pull the path's
   end back to its start (which read as 'arrived' and stopped the robot)."""
-  cfg = TRK.TrackerConfig()
+  cfg = tracker.TrackerConfig()
   path = jnp.array([[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]])
   padded = jnp.concatenate([path, jnp.full((5, 2), 7.0)])
   valid = jnp.arange(8) < 3
   for pose in ([0.0, 0.0, 0.0], [0.5, -0.2, 1.0], [1.8, 1.2, 0.3]):
-    a = TRK.pure_pursuit(jnp.array(pose), path, jnp.ones(3, bool), cfg)
-    b = TRK.pure_pursuit(jnp.array(pose), padded, valid, cfg)
+    a = tracker.pure_pursuit(jnp.array(pose), path, jnp.ones(3, bool), cfg)
+    b = tracker.pure_pursuit(jnp.array(pose), padded, valid, cfg)
     for x, y in zip(a, b):
       np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-5)
     assert float(b.forward) > 0 or abs(float(b.yaw_rate)) > 0

@@ -3,4 +3,5 @@ with preset one of the main job's (cpu_demo default, tiny, gpu, paper); defined 
 ``superedge_jax/pipeline/ablations.py`` (``get_config``): ``variants``, ``root``, ``pipeline``
 (the preset's main-job config, for every variant) and ``nav`` (navigate's keys; ``nav.envs``
 0: no navigation)."""
+
 from superedge_jax.pipeline.ablations import get_config  # noqa: F401

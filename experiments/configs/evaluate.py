@@ -4,6 +4,7 @@ run instead: ``run`` (a finished main-job run folder, evaluated again with this 
 evaluation; the classifier keys are then unused), ``on`` (with ``run``: a labelled dataset
 folder to score the run's classifiers on, leaving the run as it is), ``out`` (with ``on``: where
 that evaluation goes) and ``study`` (with ``on``: the run's study whose classifiers are scored)."""
+
 from experiments.configs import classifier
 
 

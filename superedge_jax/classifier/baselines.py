@@ -14,6 +14,7 @@ a look-ahead prior, and gradient-boosted trees on mask-aware patch statistics.
 Everything here is NumPy / scikit-learn: the baselines are scored offline, never inside a
 compiled rollout.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -21,11 +22,31 @@ import warnings
 import numpy as np
 
 BASELINES = ("variance", "lookahead", "tree", "tree_lookahead")
-FEATURES = ("observed_share", "log_points", "variance", "range", "max_step", "strip_variance", "strip_range",
-            "strip_max_step", "max_above_median", "max_below_median", "median", "front_share", "distance")
+FEATURES = (
+    "observed_share",
+    "log_points",
+    "variance",
+    "range",
+    "max_step",
+    "strip_variance",
+    "strip_range",
+    "strip_max_step",
+    "max_above_median",
+    "max_below_median",
+    "median",
+    "front_share",
+    "distance",
+)
 # scikit-learn's early stopping ("auto": on from 10,000 training edges, on its own held-out share)
-TREE_SETTINGS = {"max_iter": 300, "learning_rate": 0.05, "max_leaf_nodes": 31, "l2_regularization": 1.0,
-                 "early_stopping": "auto", "validation_fraction": 0.15, "n_iter_no_change": 30}
+TREE_SETTINGS = {
+    "max_iter": 300,
+    "learning_rate": 0.05,
+    "max_leaf_nodes": 31,
+    "l2_regularization": 1.0,
+    "early_stopping": "auto",
+    "validation_fraction": 0.15,
+    "n_iter_no_change": 30,
+}
 
 
 def _masked_stats(h, m):
@@ -51,7 +72,9 @@ def _max_step(h, m):
   for axis in (1, 2):
     a = np.take(h, range(h.shape[axis] - 1), axis=axis)
     b = np.take(h, range(1, h.shape[axis]), axis=axis)
-    both = np.take(m, range(h.shape[axis] - 1), axis=axis) & np.take(m, range(1, h.shape[axis]), axis=axis)
+    both = np.take(m, range(h.shape[axis] - 1), axis=axis) & np.take(
+        m, range(1, h.shape[axis]), axis=axis
+    )
     steps.append(np.where(both, np.abs(a - b), 0.0).reshape(len(h), -1).max(axis=1, initial=0.0))
   return np.maximum(*steps)
 
@@ -66,15 +89,30 @@ def patch_features(heights, counts, distance) -> np.ndarray:
   m = np.asarray(counts) > 0
   n, g = h.shape[0], h.shape[-1]
   if h.shape != m.shape or h.ndim != 3 or np.shape(distance) != (n,):
-    raise ValueError(f"patch_features: heights {h.shape}, counts {m.shape} and distance {np.shape(distance)} "
-                     f"must be (N, G, G), (N, G, G) and (N,)")
+    raise ValueError(
+        f"patch_features: heights {h.shape}, counts {m.shape} and distance {np.shape(distance)} "
+        f"must be (N, G, G), (N, G, G) and (N,)"
+    )
   flat_h, flat_m = h.reshape(n, -1), m.reshape(n, -1)
   var, rng, med, above, below = _masked_stats(flat_h, flat_m)
   lo, hi = g // 4, g - g // 4
   s_var, s_rng, _, _, _ = _masked_stats(h[:, lo:hi].reshape(n, -1), m[:, lo:hi].reshape(n, -1))
   pts = np.log1p(np.asarray(counts, np.float64).reshape(n, -1).sum(axis=1))
-  cols = [flat_m.mean(axis=1), pts, var, rng, _max_step(h, m), s_var, s_rng, _max_step(h[:, lo:hi], m[:, lo:hi]),
-          above, below, med, m[:, :, g // 2:].reshape(n, -1).mean(axis=1), np.asarray(distance, np.float64)]
+  cols = [
+      flat_m.mean(axis=1),
+      pts,
+      var,
+      rng,
+      _max_step(h, m),
+      s_var,
+      s_rng,
+      _max_step(h[:, lo:hi], m[:, lo:hi]),
+      above,
+      below,
+      med,
+      m[:, :, g // 2 :].reshape(n, -1).mean(axis=1),
+      np.asarray(distance, np.float64),
+  ]
   return np.stack(cols, axis=1)
 
 
@@ -97,7 +135,11 @@ def tree_scores(train, test, seed: int = 0, lookahead: bool = False, weights=Non
 
   def feats(b):
     f = patch_features(b.heights, b.counts, b.distance)
-    return np.concatenate([f, np.asarray(b.lookahead, np.float64)[:, None]], axis=1) if lookahead else f
+    return (
+        np.concatenate([f, np.asarray(b.lookahead, np.float64)[:, None]], axis=1)
+        if lookahead
+        else f
+    )
 
   y = np.asarray(train.label) > 0.5
   if y.all() or not y.any():
@@ -111,9 +153,10 @@ def tree_scores(train, test, seed: int = 0, lookahead: bool = False, weights=Non
 
 def baseline_scores(name: str, train, test, seed: int = 0, weights=None) -> np.ndarray:
   """Test scores of baseline ``name`` (see :data:`BASELINES`), fitted on ``train``."""
-  from superedge_jax.classifier import models as MD
+  from superedge_jax.classifier import models
+
   if name == "variance":
-    return np.asarray(MD.variance_score(test.heights, test.counts))
+    return np.asarray(models.variance_score(test.heights, test.counts))
   if name == "lookahead":
     return lookahead_prior(train.lookahead, train.label, test.lookahead)
   if name in ("tree", "tree_lookahead"):

@@ -18,6 +18,7 @@ label it is scored on, stands where the leave-one-out frequency stands). A repla
 an edge unlabelled (the dataset's filters: too few samples in its corridor, a rollout that
 did not end): ``kept`` (n, M) says which labels exist, and every figure uses those alone.
 """
+
 from __future__ import annotations
 
 import jax
@@ -30,9 +31,13 @@ from superedge_jax.classifier import intervals
 def _check_frequencies(p, what="p"):
   p = np.asarray(p, np.float64)
   if p.ndim != 1 or p.size < 2:
-    raise ValueError(f"{what} must be a 1-D array of at least 2 failure frequencies, got shape {p.shape}")
+    raise ValueError(
+        f"{what} must be a 1-D array of at least 2 failure frequencies, got shape {p.shape}"
+    )
   if not np.all(np.isfinite(p) & (p >= 0) & (p <= 1)):
-    raise ValueError(f"{what} must lie in [0, 1]; found {p[~(np.isfinite(p) & (p >= 0) & (p <= 1))][:5].tolist()}")
+    raise ValueError(
+        f"{what} must lie in [0, 1]; found {p[~(np.isfinite(p) & (p >= 0) & (p <= 1))][:5].tolist()}"
+    )
   return p
 
 
@@ -46,7 +51,7 @@ def _bayes_auc(p):
   ends = jnp.searchsorted(ps, ps, side="right")
   cq = jnp.concatenate([jnp.zeros(1, p.dtype), jnp.cumsum(qs)])
   below = cq[starts]
-  tie = cq[ends] - cq[starts] - qs          # the group's other members
+  tie = cq[ends] - cq[starts] - qs  # the group's other members
   num = jnp.sum(ps * (below + 0.5 * tie))
   den = jnp.sum(p) * jnp.sum(q) - jnp.sum(p * q)
   return num / den
@@ -58,7 +63,9 @@ def bayes_auc(p) -> float:
   one positive and one negative (every ``p`` 0, or every ``p`` 1)."""
   p = _check_frequencies(p)
   if np.sum(p) * np.sum(1 - p) - np.sum(p * (1 - p)) <= 0:
-    raise ValueError("p: no edge pair can be one failure and one success (all frequencies are 0, or all 1)")
+    raise ValueError(
+        "p: no edge pair can be one failure and one success (all frequencies are 0, or all 1)"
+    )
   return float(_bayes_auc(jnp.asarray(p, jnp.float32)))
 
 
@@ -95,7 +102,11 @@ def loo_auc(fails, kept=None) -> float:
     others = np.delete(np.arange(f.shape[1]), m)
     n_other = k[:, others].sum(1)
     rest = (f[:, others] * k[:, others]).sum(1) / np.maximum(n_other, 1)
-    aucs.append(intervals.weighted_auc_ap(f[:, m], rest, (k[:, m] & (n_other > 0))[None].astype(np.float64))[0][0])
+    aucs.append(
+        intervals.weighted_auc_ap(
+            f[:, m], rest, (k[:, m] & (n_other > 0))[None].astype(np.float64)
+        )[0][0]
+    )
   return _mean_defined(aucs, "fails")
 
 
@@ -106,7 +117,10 @@ def sampled_auc(fails, scores, kept=None) -> float:
   s = np.asarray(scores, np.float64)
   if s.shape != (f.shape[0],):
     raise ValueError(f"scores must be ({f.shape[0]},), one per edge of fails, got {s.shape}")
-  aucs = [intervals.weighted_auc_ap(f[:, m], s, k[:, m][None].astype(np.float64))[0][0] for m in range(f.shape[1])]
+  aucs = [
+      intervals.weighted_auc_ap(f[:, m], s, k[:, m][None].astype(np.float64))[0][0]
+      for m in range(f.shape[1])
+  ]
   return _mean_defined(aucs, "fails")
 
 
@@ -148,8 +162,11 @@ def bound_summary(fails, lookahead=None, kept=None) -> dict:
     g, gk = f[sel], k[sel]
     p = frequencies(g, gk) if g.size else np.zeros(0)
     p = p[np.isfinite(p)]
-    out = {"edges": int(g.shape[0]), "failure_rate": float(p.mean()) if p.size else None,
-           "edges_ever_failed": int(np.sum(p > 0))}
+    out = {
+        "edges": int(g.shape[0]),
+        "failure_rate": float(p.mean()) if p.size else None,
+        "edges_ever_failed": int(np.sum(p > 0)),
+    }
     for name, fn, args in (("bayes_auc", bayes_auc, (p,)), ("loo_auc", loo_auc, (g, gk))):
       try:
         out[name] = fn(*args)

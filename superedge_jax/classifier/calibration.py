@@ -9,6 +9,7 @@ scaling alone cannot undo; Platt scaling, p = sigmoid(a * logit + b), is tempera
 
 Everything here is jittable with static shapes (``n_bins`` is static).
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -22,9 +23,10 @@ N_BINS = 15
 
 class Reliability(NamedTuple):
   """A reliability curve over equal-width probability bins."""
+
   confidence: jax.Array  # (B,) mean predicted probability in each bin (0 where empty)
-  frequency: jax.Array   # (B,) share of positives in each bin (0 where empty)
-  count: jax.Array       # (B,) examples in each bin
+  frequency: jax.Array  # (B,) share of positives in each bin (0 where empty)
+  count: jax.Array  # (B,) examples in each bin
 
 
 def reliability(labels, probs, n_bins: int = N_BINS) -> Reliability:
@@ -46,6 +48,7 @@ def expected_calibration_error(labels, probs, n_bins: int = N_BINS) -> jax.Array
 
 class Platt(NamedTuple):
   """p = sigmoid(scale * logit + bias); (1, 0) is the identity."""
+
   scale: jax.Array
   bias: jax.Array
 
@@ -58,7 +61,9 @@ def apply(logits, c: Platt) -> jax.Array:
   return jax.nn.sigmoid(c.scale * jnp.asarray(logits, jnp.float32) + c.bias)
 
 
-def fit_platt(logits, labels, iters: int = 100, ridge: float = 1e-6, max_step: float = 0.5) -> Platt:
+def fit_platt(
+    logits, labels, iters: int = 100, ridge: float = 1e-6, max_step: float = 0.5
+) -> Platt:
   """The scale and bias minimising the mean log loss of ``sigmoid(scale * logit + bias)``
   against ``labels``: Newton's method on the two parameters from the identity, each step at
   most ``max_step`` long (saturated logits make the Hessian small and a full step overshoot)."""
@@ -81,9 +86,18 @@ def choose(logits, labels, n_bins: int = N_BINS) -> dict:
   """Fits Platt scaling on validation ``logits`` / ``labels``; returns the parameters to use
   (the fit where it lowers the validation ECE, else the identity) with both errors."""
   fit = fit_platt(logits, labels)
-  raw = float(expected_calibration_error(labels, jax.nn.sigmoid(jnp.asarray(logits, jnp.float32)), n_bins))
+  raw = float(
+      expected_calibration_error(labels, jax.nn.sigmoid(jnp.asarray(logits, jnp.float32)), n_bins)
+  )
   cal = float(expected_calibration_error(labels, apply(logits, fit), n_bins))
   use = cal < raw
   c = fit if use else IDENTITY
-  return {"scale": float(c.scale), "bias": float(c.bias), "fitted_scale": float(fit.scale),
-          "fitted_bias": float(fit.bias), "val_ece_raw": raw, "val_ece_calibrated": cal, "used": bool(use)}
+  return {
+      "scale": float(c.scale),
+      "bias": float(c.bias),
+      "fitted_scale": float(fit.scale),
+      "fitted_bias": float(fit.bias),
+      "val_ece_raw": raw,
+      "val_ece_calibrated": cal,
+      "used": bool(use),
+  }

@@ -1,6 +1,7 @@
 """Evaluating edge classifiers on a test set: overall, by look-ahead index, by distance from the
 robot at plan time, and by how much of the edge region was observed; the variance baseline's
 threshold is fit on training data."""
+
 from __future__ import annotations
 
 from typing import Dict
@@ -8,9 +9,9 @@ from typing import Dict
 import jax.numpy as jnp
 import numpy as np
 
-from superedge_jax.classifier import calibration as CAL
-from superedge_jax.classifier import metrics as MT
-from superedge_jax.classifier import models as MD
+from superedge_jax.classifier import calibration
+from superedge_jax.classifier import metrics
+from superedge_jax.classifier import models
 
 COMPLETENESS_BINS = (0.0, 0.25, 0.5, 0.75, 1.0001)
 DISTANCE_BINS = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, np.inf)  # m, robot to edge at plan time
@@ -36,17 +37,20 @@ def fit_threshold(labels, scores) -> float:
 
 
 def variance_baseline(train_batch, test_batch) -> Dict:
-  tr = np.asarray(MD.variance_score(train_batch.heights, train_batch.counts))
-  te = np.asarray(MD.variance_score(test_batch.heights, test_batch.counts))
+  tr = np.asarray(models.variance_score(train_batch.heights, train_batch.counts))
+  te = np.asarray(models.variance_score(test_batch.heights, test_batch.counts))
   return {"scores": te, "threshold": fit_threshold(train_batch.label, tr), "train_scores": tr}
 
 
 def _safe(labels, scores, threshold):
   y = np.asarray(labels)
   if len(y) == 0 or y.min() == y.max():
-    return {"n": int(len(y)), "positive_fraction": float(y.mean()) if len(y) else None,
-            "note": "single class or empty: AUC/AP undefined"}
-  return MT.evaluate(y, scores, threshold)
+    return {
+        "n": int(len(y)),
+        "positive_fraction": float(y.mean()) if len(y) else None,
+        "note": "single class or empty: AUC/AP undefined",
+    }
+  return metrics.evaluate(y, scores, threshold)
 
 
 def grouped_metrics(batch, scores, threshold, distance_bins=DISTANCE_BINS) -> Dict:
@@ -55,20 +59,28 @@ def grouped_metrics(batch, scores, threshold, distance_bins=DISTANCE_BINS) -> Di
   observed-fraction bin. Every example falls in one bin of each grouping, or it is an error."""
   y = np.asarray(batch.label)
   s = np.asarray(scores)
-  out = {"overall": MT.evaluate(y, s, threshold, what="test labels"), "by_lookahead": {}, "by_distance": {},
-         "by_completeness": {}}
+  out = {
+      "overall": metrics.evaluate(y, s, threshold, what="test labels"),
+      "by_lookahead": {},
+      "by_distance": {},
+      "by_completeness": {},
+  }
   look = np.asarray(batch.lookahead)
   for k in np.unique(look):
     m = look == k
     out["by_lookahead"][str(int(k))] = _safe(y[m], s[m], threshold)
   edges = np.asarray(distance_bins, np.float64)
   if edges.ndim != 1 or len(edges) < 2 or np.any(np.diff(edges) <= 0) or np.isnan(edges).any():
-    raise ValueError(f"grouped_metrics: distance_bins {tuple(distance_bins)} must be >= 2 increasing edges")
+    raise ValueError(
+        f"grouped_metrics: distance_bins {tuple(distance_bins)} must be >= 2 increasing edges"
+    )
   dist = np.asarray(batch.distance, np.float64)
   outside = ~((dist >= edges[0]) & (dist < edges[-1]))
   if outside.any():
-    raise ValueError(f"grouped_metrics: {int(outside.sum())} distances outside the bins "
-                     f"[{edges[0]:g}, {edges[-1]:g}), e.g. {dist[outside][0]!r}")
+    raise ValueError(
+        f"grouped_metrics: {int(outside.sum())} distances outside the bins "
+        f"[{edges[0]:g}, {edges[-1]:g}), e.g. {dist[outside][0]!r}"
+    )
   for name, lo, hi in zip(distance_bin_names(edges), edges[:-1], edges[1:]):
     m = (dist >= lo) & (dist < hi)
     out["by_distance"][name] = _safe(y[m], s[m], threshold)
@@ -96,29 +108,42 @@ def regression_metrics(target, pred) -> Dict:
   y = np.asarray(target, np.float64)
   p = np.asarray(pred, np.float64)
   if y.shape != p.shape or y.ndim != 1 or len(y) == 0:
-    raise ValueError(f"regression_metrics: target {y.shape} and prediction {p.shape} must be equal, non-empty 1-D")
+    raise ValueError(
+        f"regression_metrics: target {y.shape} and prediction {p.shape} must be equal, non-empty 1-D"
+    )
   err = p - y
   sst = float(np.sum((y - y.mean()) ** 2))
   ry, rp = _ranks(y), _ranks(p)
   const = np.ptp(y) == 0 or np.ptp(p) == 0
-  return {"n": int(len(y)), "mae": float(np.mean(np.abs(err))), "rmse": float(np.sqrt(np.mean(err ** 2))),
-          "r2": 1.0 - float(np.sum(err ** 2)) / sst if sst > 0 else None,
-          "spearman": None if const else float(np.corrcoef(ry, rp)[0, 1]),
-          "target_mean": float(y.mean())}
+  return {
+      "n": int(len(y)),
+      "mae": float(np.mean(np.abs(err))),
+      "rmse": float(np.sqrt(np.mean(err**2))),
+      "r2": 1.0 - float(np.sum(err**2)) / sst if sst > 0 else None,
+      "spearman": None if const else float(np.corrcoef(ry, rp)[0, 1]),
+      "target_mean": float(y.mean()),
+  }
 
 
-def calibration_metrics(labels, probs, raw_probs=None, n_bins: int = CAL.N_BINS) -> Dict:
+def calibration_metrics(labels, probs, raw_probs=None, n_bins: int = calibration.N_BINS) -> Dict:
   """Expected calibration error of ``probs`` (and of ``raw_probs``, before calibration) and
   the reliability curve of ``probs`` (per bin: mean probability, share of positives, count)."""
   y = np.asarray(labels, np.float32)
-  r = CAL.reliability(y, np.asarray(probs, np.float32), n_bins)
-  out = {"ece": float(CAL.expected_calibration_error(y, np.asarray(probs, np.float32), n_bins)),
-         "bins": n_bins, "confidence": np.asarray(r.confidence).tolist(),
-         "frequency": np.asarray(r.frequency).tolist(), "count": np.asarray(r.count).astype(int).tolist()}
+  r = calibration.reliability(y, np.asarray(probs, np.float32), n_bins)
+  out = {
+      "ece": float(
+          calibration.expected_calibration_error(y, np.asarray(probs, np.float32), n_bins)
+      ),
+      "bins": n_bins,
+      "confidence": np.asarray(r.confidence).tolist(),
+      "frequency": np.asarray(r.frequency).tolist(),
+      "count": np.asarray(r.count).astype(int).tolist(),
+  }
   if raw_probs is not None:
-    out["ece_raw"] = float(CAL.expected_calibration_error(y, np.asarray(raw_probs, np.float32), n_bins))
+    out["ece_raw"] = float(
+        calibration.expected_calibration_error(y, np.asarray(raw_probs, np.float32), n_bins)
+    )
   return out
-
 
 
 def overall_auc_ap(labels, scores) -> Dict:
@@ -126,5 +151,5 @@ def overall_auc_ap(labels, scores) -> Dict:
   y = np.asarray(labels)
   if len(y) == 0 or y.min() == y.max():
     return {"auc": None, "ap": None}
-  m = MT.evaluate(y, scores)
+  m = metrics.evaluate(y, scores)
   return {"auc": m["auc"], "ap": m["ap"]}

@@ -6,6 +6,7 @@ resamples whole groups (rollouts) with replacement; each draw weighs every edge 
 its group was drawn, and the weighted AUC and AP (scikit-learn's definitions with
 ``sample_weight``, ties as one threshold) are computed for all draws at once on one sort.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,18 +44,23 @@ def weighted_auc_ap(labels, scores, weights):
   return np.where(bad, np.nan, auc), np.where(bad, np.nan, ap)
 
 
-def grouped_bootstrap(labels, scores, groups, n_boot: int = 1000, seed: int = 0, level: float = 0.95,
-                      block: int = 100) -> dict:
+def grouped_bootstrap(
+    labels, scores, groups, n_boot: int = 1000, seed: int = 0, level: float = 0.95, block: int = 100
+) -> dict:
   """AUC and AP with their ``level`` percentile intervals over ``n_boot`` draws of whole
   ``groups`` (one id per edge, e.g. its rollout) with replacement. Draws that hold one class
   only are left out and counted (``dropped``)."""
   y = np.asarray(labels)
   g = np.asarray(groups)
   if not (y.shape == np.shape(scores) == g.shape) or y.ndim != 1 or len(y) == 0:
-    raise ValueError(f"grouped_bootstrap: labels {y.shape}, scores {np.shape(scores)} and groups {g.shape} "
-                     f"must be equal, non-empty 1-D")
+    raise ValueError(
+        f"grouped_bootstrap: labels {y.shape}, scores {np.shape(scores)} and groups {g.shape} "
+        f"must be equal, non-empty 1-D"
+    )
   if int(n_boot) < 1 or not 0 < level < 1:
-    raise ValueError(f"grouped_bootstrap: n_boot must be >= 1 and level in (0, 1), got {n_boot}, {level}")
+    raise ValueError(
+        f"grouped_bootstrap: n_boot must be >= 1 and level in (0, 1), got {n_boot}, {level}"
+    )
   uniq, inv = np.unique(g, return_inverse=True)
   auc0, ap0 = weighted_auc_ap(y, scores, np.ones((1, len(y))))
   rng = np.random.default_rng(int(seed))
@@ -71,8 +77,16 @@ def grouped_bootstrap(labels, scores, groups, n_boot: int = 1000, seed: int = 0,
   ok = np.isfinite(aucs)
   q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
   ci = lambda v: [float(x) for x in np.percentile(v[ok], q)] if ok.any() else [None, None]  # noqa: E731
-  return {"auc": float(auc0[0]), "auc_ci": ci(aucs), "ap": float(ap0[0]), "ap_ci": ci(aps),
-          "groups": int(len(uniq)), "n_boot": int(n_boot), "dropped": int((~ok).sum()), "level": level}
+  return {
+      "auc": float(auc0[0]),
+      "auc_ci": ci(aucs),
+      "ap": float(ap0[0]),
+      "ap_ci": ci(aps),
+      "groups": int(len(uniq)),
+      "n_boot": int(n_boot),
+      "dropped": int((~ok).sum()),
+      "level": level,
+  }
 
 
 def seed_summary(values) -> dict:
@@ -80,5 +94,9 @@ def seed_summary(values) -> dict:
   v = np.asarray([x for x in values if x is not None], np.float64)
   if v.size == 0:
     return {"mean": None, "std": None, "seeds": 0, "values": []}
-  return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0, "seeds": int(v.size),
-          "values": [float(x) for x in v]}
+  return {
+      "mean": float(v.mean()),
+      "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+      "seeds": int(v.size),
+      "values": [float(x) for x in v],
+  }

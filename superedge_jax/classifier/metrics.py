@@ -7,6 +7,7 @@ score, ties handled as one threshold. ``label = 1`` is the positive (untraversab
 The jittable functions assume both classes are present; :func:`check_binary_labels` (and
 :func:`evaluate`, which calls it) raises a clear error otherwise instead of returning NaN.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -18,10 +19,11 @@ import numpy as np
 
 class Curve(NamedTuple):
   """A ROC or precision-recall curve padded to a static length, with the mask of its valid prefix."""
-  x: jax.Array           # (n + 1,) fpr (ROC) or recall (PR)
-  y: jax.Array           # (n + 1,) tpr (ROC) or precision (PR)
+
+  x: jax.Array  # (n + 1,) fpr (ROC) or recall (PR)
+  y: jax.Array  # (n + 1,) tpr (ROC) or precision (PR)
   thresholds: jax.Array  # (n + 1,)
-  valid: jax.Array       # (n + 1,) bool, a prefix
+  valid: jax.Array  # (n + 1,) bool, a prefix
 
 
 def check_binary_labels(labels, what: str = "labels") -> None:
@@ -32,8 +34,10 @@ def check_binary_labels(labels, what: str = "labels") -> None:
   if not np.all(np.isin(vals, [0, 1])):
     raise ValueError(f"{what} must be 0/1, found values {vals[:10].tolist()}")
   if len(vals) < 2:
-    raise ValueError(f"{what} hold a single class ({int(vals[0])}: {y.size} examples); ROC AUC and AP "
-                     f"need both traversable (0) and untraversable (1) examples")
+    raise ValueError(
+        f"{what} hold a single class ({int(vals[0])}: {y.size} examples); ROC AUC and AP "
+        f"need both traversable (0) and untraversable (1) examples"
+    )
 
 
 def _counts(labels, scores):
@@ -97,6 +101,7 @@ def average_precision(labels, scores) -> jax.Array:
 
 class ThresholdMetrics(NamedTuple):
   """Accuracy, precision, recall and F1 at one score threshold."""
+
   accuracy: jax.Array
   precision: jax.Array
   recall: jax.Array
@@ -129,7 +134,16 @@ def evaluate(labels, scores, threshold=0.5, what="labels") -> dict:
     raise ValueError(f"scores contain {int((~np.isfinite(scores)).sum())} non-finite values")
   labels = np.asarray(labels, np.float32)
   t = _thr(labels, scores, threshold)
-  return {"auc": float(_roc_auc(labels, scores)), "ap": float(_ap(labels, scores)),
-          "accuracy": float(t.accuracy), "precision": float(t.precision), "recall": float(t.recall),
-          "f1": float(t.f1), "threshold": float(threshold), "n": int(labels.size),
-          "positive_fraction": float(labels.mean()), "naive_auc": 0.5, "naive_ap": float(labels.mean())}
+  return {
+      "auc": float(_roc_auc(labels, scores)),
+      "ap": float(_ap(labels, scores)),
+      "accuracy": float(t.accuracy),
+      "precision": float(t.precision),
+      "recall": float(t.recall),
+      "f1": float(t.f1),
+      "threshold": float(threshold),
+      "n": int(labels.size),
+      "positive_fraction": float(labels.mean()),
+      "naive_auc": 0.5,
+      "naive_ap": float(labels.mean()),
+  }

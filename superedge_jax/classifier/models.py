@@ -20,6 +20,7 @@ under the masked encoding every model reads every channel (heights, the observed
 counts) and the scalar inputs. The variance baseline is not trained: its score is the variance
 of the observed cells' heights (``variance_score``), thresholded for hard decisions.
 """
+
 from __future__ import annotations
 
 from typing import Sequence
@@ -47,6 +48,7 @@ class PaperCNN(nn.Module):
   """The paper's CNN: two convolutions and two hidden dense layers over the edge height field.
   ``paper_input``: the paper's input, the height channel alone (all channels with
   ``all_channels``) and no scalar inputs; otherwise every channel and the scalars."""
+
   conv_features: Sequence[int] = (16, 32)
   hidden: Sequence[int] = (128, 64)
   all_channels: bool = False
@@ -65,6 +67,7 @@ class PaperCNN(nn.Module):
 
 class MLP(nn.Module):
   """A multilayer perceptron over the flattened edge height field (an ablation of the paper's CNN)."""
+
   hidden: Sequence[int] = (128, 64)
   paper_input: bool = True
   dropout: float = 0.0
@@ -77,6 +80,7 @@ class MLP(nn.Module):
 
 class Linear(nn.Module):
   """A logistic regression over the flattened edge height field (an ablation of the paper's CNN)."""
+
   paper_input: bool = True
   dropout: float = 0.0  # no hidden layer: unused
 
@@ -88,6 +92,7 @@ class Linear(nn.Module):
 
 class ResBlock(nn.Module):
   """Two 3 x 3 convolutions with a residual connection."""
+
   features: int
 
   @nn.compact
@@ -100,6 +105,7 @@ class ResBlock(nn.Module):
 class ResCNN(nn.Module):
   """A residual CNN over every input channel that also reads the scalar inputs (both
   encodings: it is not one of the paper's models)."""
+
   features: int = 16
   blocks: int = 3
   hidden: int = 64
@@ -131,7 +137,9 @@ BASELINES = ("variance",)
 
 def make_model(name: str, **kwargs) -> nn.Module:
   if name not in MODELS:
-    raise ValueError(f"unknown model {name!r}; known: {sorted(MODELS)} (baselines: {list(BASELINES)})")
+    raise ValueError(
+        f"unknown model {name!r}; known: {sorted(MODELS)} (baselines: {list(BASELINES)})"
+    )
   return MODELS[name](**kwargs)
 
 

@@ -9,6 +9,7 @@ number of training edges (whole rollouts drawn at random), with a log-linear tre
 Both write their rows to a JSON file after every trained model and skip the rows already
 there, so an interrupted run resumes.
 """
+
 from __future__ import annotations
 
 import json
@@ -19,10 +20,10 @@ import numpy as np
 
 from superedge_jax.classifier import baselines
 from superedge_jax.classifier import intervals
-from superedge_jax.classifier import metrics as MT
-from superedge_jax.classifier import study as CS
-from superedge_jax.classifier import train as TRN
-from superedge_jax.data import dataset as DS
+from superedge_jax.classifier import metrics
+from superedge_jax.classifier import study
+from superedge_jax.classifier import train as classifier_train
+from superedge_jax.data import dataset
 
 
 def parse_variants(text: str) -> dict:
@@ -57,7 +58,9 @@ def _apply(config, changes: dict):
     for p in path:
       sec = sec[p]
     if leaf not in sec:
-      raise ValueError(f"variant key {k!r} unknown; known in {'.'.join(path) or 'config'}: {sorted(sec.keys())}")
+      raise ValueError(
+          f"variant key {k!r} unknown; known in {'.'.join(path) or 'config'}: {sorted(sec.keys())}"
+      )
     old = sec[leaf]
     if isinstance(old, bool):
       if v.lower() not in ("true", "false"):
@@ -77,39 +80,58 @@ def _rows(path) -> list:
 
 
 def _save(path, rows, extra) -> None:
-  DS.write_json(path, {**extra, "rows": rows})
+  dataset.write_json(path, {**extra, "rows": rows})
 
 
 def compare_variants(config, variants: dict, out, log=print) -> dict:
   """Trains ``config.models``' first model under each variant at ``config.train.seeds`` seeds
   and scores each on its validation split; returns (and writes to ``out``) the rows and per
   variant the mean and spread of the validation AUC, and the best variant by the mean."""
-  CS.validate_config(config)
+  study.validate_config(config)
   if config.data.source == "dataset":  # the test data are never read
-    train = DS.load_labelled(config.data.train_path, CS.label_of(config), CS.target_of(config), CS.heights_of(config))
+    train = dataset.load_labelled(
+        config.data.train_path,
+        study.label_of(config),
+        study.target_of(config),
+        study.heights_of(config),
+    )
   else:
-    train, _ = CS.load_data(config)
-  groups, weights = CS._split_groups_and_weights(config)
+    train, _ = study.load_data(config)
+  groups, weights = study._split_groups_and_weights(config)
   rows = _rows(out)
   done = {(r["variant"], r["seed"]) for r in rows}
   for name, changes in variants.items():
     c = _apply(config, changes)
-    CS.validate_config(c)
-    model = CS.models_of(c)[0]
-    for k in range(CS.seeds_of(config)):
+    study.validate_config(c)
+    model = study.models_of(c)[0]
+    for k in range(study.seeds_of(config)):
       if (name, k) in done:
         continue
-      cfg = CS.train_config(c, model, k)
-      res = TRN.fit(cfg, train, groups=groups, weights=weights)
-      rows.append({"variant": name, "changes": changes, "model": model, "seed": k, "val_auc": res.val_auc,
-                   "best_epoch": res.best_epoch, "epochs_run": len(res.history),
-                   "val_loss": res.history[res.best_epoch]["val_loss"], "train_time_s": res.train_time_s})
-      log(f"{name:24s} seed {k}: val AUC {res.val_auc:.3f} (best epoch {res.best_epoch} of {len(res.history)})")
+      cfg = study.train_config(c, model, k)
+      res = classifier_train.fit(cfg, train, groups=groups, weights=weights)
+      rows.append(
+          {
+              "variant": name,
+              "changes": changes,
+              "model": model,
+              "seed": k,
+              "val_auc": res.val_auc,
+              "best_epoch": res.best_epoch,
+              "epochs_run": len(res.history),
+              "val_loss": res.history[res.best_epoch]["val_loss"],
+              "train_time_s": res.train_time_s,
+          }
+      )
+      log(
+          f"{name:24s} seed {k}: val AUC {res.val_auc:.3f} (best epoch {res.best_epoch} of {len(res.history)})"
+      )
       _save(out, rows, {"examples": int(len(train.label))})
-  summary = {v: intervals.seed_summary([r["val_auc"] for r in rows if r["variant"] == v]) for v in variants}
+  summary = {
+      v: intervals.seed_summary([r["val_auc"] for r in rows if r["variant"] == v]) for v in variants
+  }
   best = max(summary, key=lambda v: summary[v]["mean"] if summary[v]["mean"] is not None else -1)
   result = {"examples": int(len(train.label)), "rows": rows, "summary": summary, "best": best}
-  DS.write_json(out, result)
+  dataset.write_json(out, result)
   return result
 
 
@@ -129,8 +151,13 @@ def fit_trend(sizes, aucs) -> dict:
   if len(np.unique(x)) < 2:
     raise ValueError("fit_trend: at least two training sizes are needed")
   b, a = np.polyfit(x, y, 1)
-  return {"intercept": float(a), "per_decade": float(b),
-          "predict": {str(n): float(a + b * np.log10(n)) for n in (10_000, 100_000, 200_000, 1_000_000)}}
+  return {
+      "intercept": float(a),
+      "per_decade": float(b),
+      "predict": {
+          str(n): float(a + b * np.log10(n)) for n in (10_000, 100_000, 200_000, 1_000_000)
+      },
+  }
 
 
 def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) -> dict:
@@ -142,15 +169,15 @@ def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) 
   for hsrc in heights:
     c = config.copy_and_resolve_references()
     c.train.heights = hsrc
-    CS.validate_config(c)
-    train, test = CS.load_data(c)
-    groups, weights = CS._split_groups_and_weights(c)
+    study.validate_config(c)
+    train, test = study.load_data(c)
+    groups, weights = study._split_groups_and_weights(c)
     n = len(train.label)
     groups = np.arange(n) if groups is None else groups  # synthetic data: each edge its own rollout
     weights = np.ones(n, np.float32) if weights is None else weights
-    model = CS.models_of(c)[0]
+    model = study.models_of(c)[0]
     for size in sizes:
-      for k in range(CS.seeds_of(c)):
+      for k in range(study.seeds_of(c)):
         idx = subsample_rollouts(groups, int(size), int(c.train.seed) + 1000 * k + int(size))
         sub = jax.tree.map(lambda a: np.asarray(a)[idx], train)
         for m in (model, "tree"):
@@ -159,12 +186,24 @@ def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) 
           if m == "tree":
             s = baselines.tree_scores(sub, test, seed=k, weights=weights[idx])
           else:
-            cfg = CS.train_config(c, m, k)
-            res = TRN.fit(cfg, sub, groups=groups[idx], weights=weights[idx])
-            s = np.asarray(jax.jit(TRN.classifier_outputs, static_argnums=0)(cfg, res.params, test))
-          auc = float(MT.evaluate(test.label, s)["auc"])
-          rows.append({"heights": hsrc, "model": m, "size": int(size), "edges": int(len(idx)), "seed": k,
-                       "test_auc": auc})
+            cfg = study.train_config(c, m, k)
+            res = classifier_train.fit(cfg, sub, groups=groups[idx], weights=weights[idx])
+            s = np.asarray(
+                jax.jit(classifier_train.classifier_outputs, static_argnums=0)(
+                    cfg, res.params, test
+                )
+            )
+          auc = float(metrics.evaluate(test.label, s)["auc"])
+          rows.append(
+              {
+                  "heights": hsrc,
+                  "model": m,
+                  "size": int(size),
+                  "edges": int(len(idx)),
+                  "seed": k,
+                  "test_auc": auc,
+              }
+          )
           log(f"{hsrc:8s} {m:10s} {len(idx):7d} edges seed {k}: test AUC {auc:.3f}")
           _save(out, rows, {})
   trends = {}
@@ -174,5 +213,5 @@ def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) 
       if len({r["size"] for r in rs}) >= 2:
         trends[f"{hsrc}/{m}"] = fit_trend([r["edges"] for r in rs], [r["test_auc"] for r in rs])
   result = {"rows": rows, "trends": trends}
-  DS.write_json(out, result)
+  dataset.write_json(out, result)
   return result

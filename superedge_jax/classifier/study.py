@@ -5,6 +5,7 @@
 ``train_metrics.json``; ``evaluate_classifiers(config, workdir)`` reloads the checkpoints
 and writes ``metrics.json`` and the figures. Notebooks call the same functions.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -15,14 +16,14 @@ import jax
 import ml_collections
 import numpy as np
 
-from superedge_jax.data import dataset as DS
+from superedge_jax.data import dataset
 from superedge_jax.classifier import baselines
-from superedge_jax.classifier import evaluation as EV
+from superedge_jax.classifier import evaluation
 from superedge_jax.classifier import intervals
-from superedge_jax.classifier import models as MD
+from superedge_jax.classifier import models
 from superedge_jax.classifier import figures as plots
-from superedge_jax.data import synthetic as SY
-from superedge_jax.classifier import train as TRN
+from superedge_jax.data import synthetic
+from superedge_jax.classifier import train as classifier_train
 
 
 def models_of(config):
@@ -31,8 +32,8 @@ def models_of(config):
   if not names:
     raise ValueError("config.models is empty: name at least one model")
   for m in names:
-    if m not in MD.MODELS:
-      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(MD.MODELS)}")
+    if m not in models.MODELS:
+      raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(models.MODELS)}")
   return names
 
 
@@ -47,7 +48,9 @@ def validate_config(config):
     if int(d.grid) % 4:
       raise ValueError(f"config.data.grid must be a multiple of 4 (two 2x2 poolings), got {d.grid}")
   elif not d.train_path or not d.test_path:
-    raise ValueError("config.data.train_path and config.data.test_path are required for source='dataset'")
+    raise ValueError(
+        "config.data.train_path and config.data.test_path are required for source='dataset'"
+    )
   models_of(config)
   train_config(config, "cnn")
   seeds_of(config)
@@ -67,8 +70,11 @@ DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_s
 # tree trained once per seed), the baselines scored beside the models, the bootstrap draws
 STUDY_KEYS = {"seeds": 3, "baselines": "variance,lookahead,tree", "bootstrap": 1000}
 # TrainConfig's fields that config.train holds (the model and its kwargs are per model, spec a section)
-TRAIN_FIELDS = tuple(f.name for f in dataclasses.fields(TRN.TrainConfig) if f.name not in ("model", "model_kwargs",
-                                                                                          "spec"))
+TRAIN_FIELDS = tuple(
+    f.name
+    for f in dataclasses.fields(classifier_train.TrainConfig)
+    if f.name not in ("model", "model_kwargs", "spec")
+)
 
 
 def training_sections() -> ml_collections.ConfigDict:
@@ -76,19 +82,20 @@ def training_sections() -> ml_collections.ConfigDict:
   ``experiments/configs/classifier.py``'s, one source): :class:`TrainConfig`'s and
   :class:`InputSpec`'s fields at their defaults but :data:`STUDY_TRAINING`, the dataset keys
   :data:`DATA_KEYS` and the study's :data:`STUDY_KEYS`."""
-  d = TRN.TrainConfig()
+  d = classifier_train.TrainConfig()
   c = ml_collections.ConfigDict()
-  c.train = ml_collections.ConfigDict({**{k: getattr(d, k) for k in TRAIN_FIELDS}, **STUDY_TRAINING, **DATA_KEYS,
-                                       **STUDY_KEYS})
+  c.train = ml_collections.ConfigDict(
+      {**{k: getattr(d, k) for k in TRAIN_FIELDS}, **STUDY_TRAINING, **DATA_KEYS, **STUDY_KEYS}
+  )
   c.spec = ml_collections.ConfigDict(dataclasses.asdict(d.spec))
   return c
 
 
-def train_config(config, model: str, seed_index: int = 0) -> TRN.TrainConfig:
+def train_config(config, model: str, seed_index: int = 0) -> classifier_train.TrainConfig:
   """The TrainConfig of ``model`` from ``config.train`` / ``config.spec`` (every field read
   from its section by name, the section's value cast to the field's default's type), at the
   ``seed_index``-th training seed."""
-  d = TRN.TrainConfig()
+  d = classifier_train.TrainConfig()
   kw = {}
   for k in TRAIN_FIELDS:
     v = config.train.get(k, getattr(d, k))
@@ -96,10 +103,12 @@ def train_config(config, model: str, seed_index: int = 0) -> TRN.TrainConfig:
     kw[k] = v if isinstance(default, str) or k == "pos_weight" else type(default)(v)
   kw["seed"] = kw["seed"] + int(seed_index)
   try:
-    spec = TRN.InputSpec(**config.spec.to_dict())
+    spec = classifier_train.InputSpec(**config.spec.to_dict())
   except TypeError as e:
-    raise ValueError(f"config.spec: {e}; keys: {[f.name for f in dataclasses.fields(TRN.InputSpec)]}") from None
-  return TRN.TrainConfig(model=model, spec=spec, **kw).validate()
+    raise ValueError(
+        f"config.spec: {e}; keys: {[f.name for f in dataclasses.fields(classifier_train.InputSpec)]}"
+    ) from None
+  return classifier_train.TrainConfig(model=model, spec=spec, **kw).validate()
 
 
 def seeds_of(config) -> int:
@@ -111,10 +120,16 @@ def seeds_of(config) -> int:
 
 def baselines_of(config) -> list:
   """The baselines of ``config.train.baselines`` (comma-separated, see ``baselines.BASELINES``)."""
-  names = [b.strip() for b in str(config.train.get("baselines", STUDY_KEYS["baselines"])).split(",") if b.strip()]
+  names = [
+      b.strip()
+      for b in str(config.train.get("baselines", STUDY_KEYS["baselines"])).split(",")
+      if b.strip()
+  ]
   for b in names:
     if b not in baselines.BASELINES:
-      raise ValueError(f"config.train.baselines: unknown baseline {b!r}; known: {baselines.BASELINES}")
+      raise ValueError(
+          f"config.train.baselines: unknown baseline {b!r}; known: {baselines.BASELINES}"
+      )
   return names
 
 
@@ -127,16 +142,26 @@ def checkpoint_dir(workdir, model: str, seed_index: int = 0) -> Path:
 def load_data(config):
   d = config.data
   if d.source == "synthetic":
-    if label_of(config) != "failure" or target_of(config) != "cost" or heights_of(config) != "observed":
-      raise ValueError(f"config.train.label={label_of(config)!r} / target={target_of(config)!r} / "
-                       f"heights={heights_of(config)!r} need data.source='dataset' (the synthetic set has no "
-                       f"rollout outcomes, efforts or true heights)")
+    if (
+        label_of(config) != "failure"
+        or target_of(config) != "cost"
+        or heights_of(config) != "observed"
+    ):
+      raise ValueError(
+          f"config.train.label={label_of(config)!r} / target={target_of(config)!r} / "
+          f"heights={heights_of(config)!r} need data.source='dataset' (the synthetic set has no "
+          f"rollout outcomes, efforts or true heights)"
+      )
     kw = dict(grid=int(d.grid), max_lookahead=int(d.max_lookahead))
     k_tr, k_te = jax.random.split(jax.random.key(int(d.seed)))
-    return SY.make_synthetic(k_tr, int(d.n_train), **kw), SY.make_synthetic(k_te, int(d.n_test), **kw)
+    return synthetic.make_synthetic(k_tr, int(d.n_train), **kw), synthetic.make_synthetic(
+        k_te, int(d.n_test), **kw
+    )
   label, target, heights = label_of(config), target_of(config), heights_of(config)
-  return (DS.load_labelled(d.train_path, label, target, heights),
-          DS.load_labelled(d.test_path, label, target, heights))
+  return (
+      dataset.load_labelled(d.train_path, label, target, heights),
+      dataset.load_labelled(d.test_path, label, target, heights),
+  )
 
 
 def label_of(config) -> str:
@@ -144,8 +169,8 @@ def label_of(config) -> str:
   collected; "fall": falls only; "blame": the failure blamed on one edge of the plan that led
   there, ``rollout.blame``)."""
   label = config.train.get("label", DATA_KEYS["label"])
-  if label not in DS.LABELS:
-    raise ValueError(f"config.train.label must be one of {DS.LABELS}, got {label!r}")
+  if label not in dataset.LABELS:
+    raise ValueError(f"config.train.label must be one of {dataset.LABELS}, got {label!r}")
   return label
 
 
@@ -153,8 +178,8 @@ def heights_of(config) -> str:
   """``config.train.heights`` (default "observed": binned from the robot's point memory;
   "true": the terrain's own heights over the same cells, the privileged ceiling)."""
   heights = config.train.get("heights", DATA_KEYS["heights"])
-  if heights not in DS.HEIGHTS:
-    raise ValueError(f"config.train.heights must be one of {DS.HEIGHTS}, got {heights!r}")
+  if heights not in dataset.HEIGHTS:
+    raise ValueError(f"config.train.heights must be one of {dataset.HEIGHTS}, got {heights!r}")
   return heights
 
 
@@ -176,11 +201,13 @@ def target_of(config) -> str:
   """``config.train.target``, what a regression (loss "mse") learns (default "cost": the
   failure cost as collected; "energy": J per metre of edge; "tracking": m/s)."""
   target = config.train.get("target", DATA_KEYS["target"])
-  if target not in DS.TARGETS:
-    raise ValueError(f"config.train.target must be one of {DS.TARGETS}, got {target!r}")
+  if target not in dataset.TARGETS:
+    raise ValueError(f"config.train.target must be one of {dataset.TARGETS}, got {target!r}")
   if target != "cost" and config.train.loss != "mse":
-    raise ValueError(f"config.train.target={target!r} is a regression target: it needs config.train.loss='mse', "
-                     f"got {config.train.loss!r}")
+    raise ValueError(
+        f"config.train.target={target!r} is a regression target: it needs config.train.loss='mse', "
+        f"got {config.train.loss!r}"
+    )
   return target
 
 
@@ -192,18 +219,23 @@ def _split_groups_and_weights(config):
   groups = None
   if val_split_of(config) == "rollout":
     try:
-      groups = DS.load_field(config.data.train_path, "rollout")
+      groups = dataset.load_field(config.data.train_path, "rollout")
     except ValueError as e:
-      raise ValueError(f"config.train.val_split='rollout' needs the rollout of every example ({e}); "
-                       f"use config.train.val_split='example'") from None
-  return groups, DS.example_weights(config.data.train_path, label_of(config))
+      raise ValueError(
+          f"config.train.val_split='rollout' needs the rollout of every example ({e}); "
+          f"use config.train.val_split='example'"
+      ) from None
+  return groups, dataset.example_weights(config.data.train_path, label_of(config))
 
 
 def _data_key(train) -> dict:
   """The training data's fingerprint: a model trained on the same data with the same config is
   kept on a re-run (an interrupted study resumes with the next model)."""
-  return {"examples": int(len(train.label)), "positives": float(np.sum(train.label)),
-          "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64))}
+  return {
+      "examples": int(len(train.label)),
+      "positives": float(np.sum(train.label)),
+      "height_sum": float(np.sum(np.asarray(train.heights), dtype=np.float64)),
+  }
 
 
 def train_classifiers(config, workdir, log=print) -> dict:
@@ -223,36 +255,58 @@ def train_classifiers(config, workdir, log=print) -> dict:
       cfg = train_config(config, name, k)
       ckpt = checkpoint_dir(workdir, name, k)
       done = ckpt.parent / f"{ckpt.name}.trained.json"
-      key = {"config": TRN._config_dict(cfg), "data": data_key, "label": label_of(config),
-             "target": target_of(config), "heights": heights_of(config), "val_split": val_split_of(config)}
+      key = {
+          "config": classifier_train._config_dict(cfg),
+          "data": data_key,
+          "label": label_of(config),
+          "target": target_of(config),
+          "heights": heights_of(config),
+          "val_split": val_split_of(config),
+      }
       if done.exists() and ckpt.exists():
         prev = json.loads(done.read_text())
         if json.loads(json.dumps(key, default=str)) == prev["key"]:
           records.append(prev["result"])
           log(f"kept    {ckpt.name:9s} (trained before on the same data and config: {done})")
           continue
-      res = TRN.fit(cfg, train, log=None, groups=groups, weights=weights)
+      res = classifier_train.fit(cfg, train, log=None, groups=groups, weights=weights)
       extra = {}
       if res.calibration is not None:
         extra["calibration"] = res.calibration
-      if cfg.loss == "mse":  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
+      if (
+          cfg.loss == "mse"
+      ):  # what a planner needs to read the predicted cost (navigate's cost_offset/scale)
         y = np.asarray(train.cost, np.float64)
-        extra.update(target=target_of(config), target_quantiles={f"q{q}": float(np.quantile(y, q / 100))
-                                                                 for q in (10, 50, 90)})
-      TRN.save_classifier(ckpt, res.params, cfg, grid, extra)
-      rec = {"seed": cfg.seed, "best_epoch": res.best_epoch, "examples_per_s": res.examples_per_s,
-             "train_time_s": res.train_time_s, "num_params": res.num_params, "history": res.history,
-             "calibration": res.calibration, "val_auc": res.val_auc}
+        extra.update(
+            target=target_of(config),
+            target_quantiles={f"q{q}": float(np.quantile(y, q / 100)) for q in (10, 50, 90)},
+        )
+      classifier_train.save_classifier(ckpt, res.params, cfg, grid, extra)
+      rec = {
+          "seed": cfg.seed,
+          "best_epoch": res.best_epoch,
+          "examples_per_s": res.examples_per_s,
+          "train_time_s": res.train_time_s,
+          "num_params": res.num_params,
+          "history": res.history,
+          "calibration": res.calibration,
+          "val_auc": res.val_auc,
+      }
       records.append(rec)
       tmp = done.with_suffix(".tmp")
       tmp.write_text(json.dumps({"key": key, "result": rec}, default=str))
       tmp.replace(done)
       val = f" val_auc={res.val_auc:.3f}" if res.val_auc is not None else ""
-      log(f"trained {ckpt.name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
-          f"val_loss={res.history[res.best_epoch]['val_loss']:.4f}{val} throughput={res.examples_per_s:,.0f} ex/s")
-    out[name] = {**records[0], "seeds": records,
-                 "val_auc_seeds": intervals.seed_summary([r.get("val_auc") for r in records])}
-  DS.write_json(workdir / "train_metrics.json", out)
+      log(
+          f"trained {ckpt.name:9s} params={res.num_params:8d} best_epoch={res.best_epoch:3d} "
+          f"val_loss={res.history[res.best_epoch]['val_loss']:.4f}{val} throughput={res.examples_per_s:,.0f} ex/s"
+      )
+    out[name] = {
+        **records[0],
+        "seeds": records,
+        "val_auc_seeds": intervals.seed_summary([r.get("val_auc") for r in records]),
+    }
+  dataset.write_json(workdir / "train_metrics.json", out)
   return out
 
 
@@ -260,7 +314,7 @@ def _test_groups(config, n: int) -> np.ndarray:
   """The test edges' bootstrap groups: their rollouts (a dataset), else each edge its own."""
   if config.data.source == "dataset":
     try:
-      return DS.load_field(config.data.test_path, "rollout")
+      return dataset.load_field(config.data.test_path, "rollout")
     except ValueError:
       pass
   return np.arange(n)
@@ -269,9 +323,11 @@ def _test_groups(config, n: int) -> np.ndarray:
 def _spread(labels, per_seed, groups, n_boot: int) -> dict:
   """The first seed's scores' bootstrap interval by ``groups`` and the AUC / AP over every
   seed's scores (``per_seed``, first seed first)."""
-  aucs_aps = [EV.overall_auc_ap(labels, p) for p in per_seed]
-  return {"intervals": intervals.grouped_bootstrap(labels, per_seed[0], groups, n_boot),
-          "seeds": {m: intervals.seed_summary([a[m] for a in aucs_aps]) for m in ("auc", "ap")}}
+  aucs_aps = [evaluation.overall_auc_ap(labels, p) for p in per_seed]
+  return {
+      "intervals": intervals.grouped_bootstrap(labels, per_seed[0], groups, n_boot),
+      "seeds": {m: intervals.seed_summary([a[m] for a in aucs_aps]) for m in ("auc", "ap")},
+  }
 
 
 def _score_models(config, workdir, train, test, groups) -> tuple:
@@ -282,17 +338,27 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
   for name in models_of(config):
     per_seed = []
     for k in range(seeds_of(config)):
-      predict, cfg, params = TRN.load_classifier(checkpoint_dir(workdir, name, k))
+      predict, cfg, params = classifier_train.load_classifier(checkpoint_dir(workdir, name, k))
       s = np.asarray(predict(jax.tree.map(np.asarray, test)))
       if k == 0:
-        thr = 0.5 if cfg.loss == "bce" else EV.fit_threshold(train.label, np.asarray(predict(train)))
+        thr = (
+            0.5
+            if cfg.loss == "bce"
+            else evaluation.fit_threshold(train.label, np.asarray(predict(train)))
+        )
         scores[name] = s
-        results[name] = EV.grouped_metrics(test, s, thr)
+        results[name] = evaluation.grouped_metrics(test, s, thr)
         if cfg.loss == "bce":  # the probabilities as the planner reads them, and before calibration
-          raw = np.asarray(jax.nn.sigmoid(jax.jit(TRN.classifier_outputs, static_argnums=0)(cfg, params, test)))
-          results[name]["calibration"] = EV.calibration_metrics(test.label, s, raw)
-        if cfg.loss == "mse":  # how well the regression predicts its own target (test.cost holds it)
-          results[name]["regression"] = EV.regression_metrics(np.asarray(test.cost), s)
+          raw = np.asarray(
+              jax.nn.sigmoid(
+                  jax.jit(classifier_train.classifier_outputs, static_argnums=0)(cfg, params, test)
+              )
+          )
+          results[name]["calibration"] = evaluation.calibration_metrics(test.label, s, raw)
+        if (
+            cfg.loss == "mse"
+        ):  # how well the regression predicts its own target (test.cost holds it)
+          results[name]["regression"] = evaluation.regression_metrics(np.asarray(test.cost), s)
       per_seed.append(s)
     results[name].update(_spread(test.label, per_seed, groups, n_boot))
   return scores, results
@@ -307,16 +373,20 @@ def _score_baselines(config, train, test, groups) -> tuple:
   for name in baselines_of(config):
     seeds = range(seeds_of(config)) if name.startswith("tree") else range(1)
     base = int(config.train.seed)
-    per_seed = [baselines.baseline_scores(name, train, test, seed=base + k, weights=weights) for k in seeds]
+    per_seed = [
+        baselines.baseline_scores(name, train, test, seed=base + k, weights=weights) for k in seeds
+    ]
     s = per_seed[0]
     if name == "variance":
-      thr = EV.variance_baseline(train, test)["threshold"]
+      thr = evaluation.variance_baseline(train, test)["threshold"]
     elif name == "lookahead":
-      thr = EV.fit_threshold(train.label, baselines.lookahead_prior(train.lookahead, train.label, train.lookahead))
+      thr = evaluation.fit_threshold(
+          train.label, baselines.lookahead_prior(train.lookahead, train.label, train.lookahead)
+      )
     else:
       thr = 0.5  # class-balanced trees: 0.5 is the balanced decision
     scores[name] = s
-    results[name] = EV.grouped_metrics(test, s, thr)
+    results[name] = evaluation.grouped_metrics(test, s, thr)
     results[name].update(_spread(test.label, per_seed, groups, n_boot))
   return scores, results
 
@@ -338,32 +408,53 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   scores.update(b_scores)
   results.update(b_results)
   y = np.asarray(test.label)
-  summary = {"n_test": int(len(y)), "positive_fraction": float(y.mean()), "test_rollouts": int(len(np.unique(groups))),
-             "naive_auc": 0.5, "naive_ap": float(y.mean()), "seeds": seeds_of(config),
-             "learned": models_of(config), "baselines": baselines_of(config),
-             "models": {k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
-                        for k, v in results.items()}}
+  summary = {
+      "n_test": int(len(y)),
+      "positive_fraction": float(y.mean()),
+      "test_rollouts": int(len(np.unique(groups))),
+      "naive_auc": 0.5,
+      "naive_ap": float(y.mean()),
+      "seeds": seeds_of(config),
+      "learned": models_of(config),
+      "baselines": baselines_of(config),
+      "models": {
+          k: {m: v["overall"][m] for m in ("auc", "ap", "accuracy", "precision", "recall")}
+          for k, v in results.items()
+      },
+  }
   for k, v in results.items():
     iv = v["intervals"]
-    summary["models"][k].update(auc_ci=iv["auc_ci"], ap_ci=iv["ap_ci"], auc_seeds=v["seeds"]["auc"],
-                                ap_seeds=v["seeds"]["ap"])
-  summary["by_distance"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_distance"].items()}
-                            for k, v in results.items()}
-  summary["by_lookahead"] = {k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_lookahead"].items()}
-                             for k, v in results.items()}
+    summary["models"][k].update(
+        auc_ci=iv["auc_ci"],
+        ap_ci=iv["ap_ci"],
+        auc_seeds=v["seeds"]["auc"],
+        ap_seeds=v["seeds"]["ap"],
+    )
+  summary["by_distance"] = {
+      k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_distance"].items()}
+      for k, v in results.items()
+  }
+  summary["by_lookahead"] = {
+      k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_lookahead"].items()}
+      for k, v in results.items()
+  }
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]
     if "calibration" in v:
       summary["models"][k].update(ece=v["calibration"]["ece"], ece_raw=v["calibration"]["ece_raw"])
-  DS.write_json(out / "metrics.json", {"summary": summary, "details": results})
+  dataset.write_json(out / "metrics.json", {"summary": summary, "details": results})
   _figures(out / "figures", test, y, scores, results, calibrated)
   for k, v in summary["models"].items():
     lo, hi = v["auc_ci"]
     sd = v["auc_seeds"]
-    spread = f", {sd['mean']:.3f} +- {sd['std']:.3f} over {sd['seeds']} seeds" if sd["seeds"] > 1 else ""
-    log(f"{k:14s} AUC {v['auc']:.3f} [{_f(lo)}, {_f(hi)}]{spread}  AP {v['ap']:.3f}  "
-        f"(naive AUC 0.500, AP {summary['naive_ap']:.3f})")
+    spread = (
+        f", {sd['mean']:.3f} +- {sd['std']:.3f} over {sd['seeds']} seeds" if sd["seeds"] > 1 else ""
+    )
+    log(
+        f"{k:14s} AUC {v['auc']:.3f} [{_f(lo)}, {_f(hi)}]{spread}  AP {v['ap']:.3f}  "
+        f"(naive AUC 0.500, AP {summary['naive_ap']:.3f})"
+    )
   return summary
 
 

@@ -6,6 +6,7 @@ orbax checkpoints with the model's config beside them.
 ``load_classifier(path)`` returns a jittable ``predict(batch) -> probability`` (or the
 predicted cost for regression) that rebuilds the model from ``classifier.json``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -20,9 +21,9 @@ import numpy as np
 import optax
 from flax.training import train_state
 
-from superedge_jax.classifier import calibration as CAL
-from superedge_jax.classifier import metrics as MT
-from superedge_jax.classifier import models as MD
+from superedge_jax.classifier import calibration as classifier_calibration
+from superedge_jax.classifier import metrics
+from superedge_jax.classifier import models
 from superedge_jax.data.batch import EdgeBatch
 
 LOSSES = ("bce", "mse")
@@ -42,12 +43,13 @@ SCHEDULES = ("constant", "cosine")
 @dataclasses.dataclass(frozen=True)
 class InputSpec:
   """How an EdgeBatch becomes network input; saved with the checkpoint (same at test time)."""
+
   encoding: str = "masked"
-  height_scale: float = 0.3     # heights are divided by this (m)
-  use_counts: bool = True       # one more channel: log(1 + count) / log(1 + count_scale)
+  height_scale: float = 0.3  # heights are divided by this (m)
+  use_counts: bool = True  # one more channel: log(1 + count) / log(1 + count_scale)
   count_scale: float = 8.0
-  distance_scale: float = 5.0   # aux input: distance / distance_scale
-  cost_scale: float = 10000.0   # regression targets: cost / cost_scale
+  distance_scale: float = 5.0  # aux input: distance / distance_scale
+  cost_scale: float = 10000.0  # regression targets: cost / cost_scale
 
   def validate(self):
     if self.encoding not in ENCODINGS:
@@ -119,31 +121,37 @@ def augment_inputs(key, x, kind: str):
 class TrainConfig:
   """Classifier training: model, loss, class weighting, optimiser, schedule, regularisation,
   augmentation, epochs and early stopping."""
+
   model: str = "cnn"
   model_kwargs: tuple = ()
   loss: str = "bce"
   pos_weight: Any = "balanced"  # "none", "balanced" or a float
   learning_rate: float = 1e-3
   weight_decay: float = 1e-4
-  schedule: str = "cosine"      # learning rate: constant, or cosine decay over the epochs
-  dropout: float = 0.0          # after each hidden dense layer
+  schedule: str = "cosine"  # learning rate: constant, or cosine decay over the epochs
+  dropout: float = 0.0  # after each hidden dense layer
   label_smoothing: float = 0.0  # bce targets y (1 - s) + s / 2
-  augment: str = "none"         # see AUGMENTS
+  augment: str = "none"  # see AUGMENTS
   batch_size: int = 128
   epochs: int = 30
   patience: int = 5
   val_fraction: float = 0.2
   seed: int = 0
-  devices: int = 0              # data-parallel over this many local devices (0: all of them)
+  devices: int = 0  # data-parallel over this many local devices (0: all of them)
   spec: InputSpec = InputSpec()
 
   def validate(self):
-    if self.model not in MD.MODELS:
-      raise ValueError(f"train.model: unknown model {self.model!r}; known: {sorted(MD.MODELS)}")
+    if self.model not in models.MODELS:
+      raise ValueError(f"train.model: unknown model {self.model!r}; known: {sorted(models.MODELS)}")
     if self.loss not in LOSSES:
       raise ValueError(f"train.loss must be one of {LOSSES}, got {self.loss!r}")
-    if not (self.pos_weight in ("none", "balanced") or (isinstance(self.pos_weight, (int, float)) and self.pos_weight > 0)):
-      raise ValueError(f"train.pos_weight must be 'none', 'balanced' or > 0, got {self.pos_weight!r}")
+    if not (
+        self.pos_weight in ("none", "balanced")
+        or (isinstance(self.pos_weight, (int, float)) and self.pos_weight > 0)
+    ):
+      raise ValueError(
+          f"train.pos_weight must be 'none', 'balanced' or > 0, got {self.pos_weight!r}"
+      )
     for name in ("batch_size", "epochs", "patience"):
       if int(getattr(self, name)) < 1:
         raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
@@ -157,21 +165,28 @@ class TrainConfig:
       if getattr(self, name) not in allowed:
         raise ValueError(f"train.{name} must be one of {allowed}, got {getattr(self, name)!r}")
     if not (0 <= self.dropout < 1 and 0 <= self.label_smoothing < 1):
-      raise ValueError(f"train.dropout and train.label_smoothing must be in [0, 1), got {self.dropout}, "
-                       f"{self.label_smoothing}")
+      raise ValueError(
+          f"train.dropout and train.label_smoothing must be in [0, 1), got {self.dropout}, "
+          f"{self.label_smoothing}"
+      )
     self.spec.validate()
     return self
 
 
 def build_model(cfg: TrainConfig):
   """The Flax module of ``cfg``: its model, kwargs, dropout and input encoding."""
-  return MD.make_model(cfg.model, paper_input=cfg.spec.encoding == "paper", dropout=float(cfg.dropout),
-                       **dict(cfg.model_kwargs))
+  return models.make_model(
+      cfg.model,
+      paper_input=cfg.spec.encoding == "paper",
+      dropout=float(cfg.dropout),
+      **dict(cfg.model_kwargs),
+  )
 
 
 class TrainResult(NamedTuple):
   """A trained model's parameters, per-epoch history, best epoch and throughput, and (for a
   classifier) the calibration chosen on the validation split (``calibration.choose``)."""
+
   params: Any
   history: list
   best_epoch: int
@@ -179,7 +194,9 @@ class TrainResult(NamedTuple):
   train_time_s: float
   num_params: int
   calibration: Optional[dict] = None
-  val_auc: Optional[float] = None  # the best epoch's ROC AUC on the validation split (bce, both classes there)
+  val_auc: Optional[float] = (
+      None  # the best epoch's ROC AUC on the validation split (bce, both classes there)
+  )
 
 
 def split(key, n: int, val_fraction: float):
@@ -245,7 +262,9 @@ def make_optimizer(cfg: TrainConfig, steps_per_epoch: int = 1):
   """AdamW at ``cfg.learning_rate``, constant or decayed along a cosine over every step."""
   lr = cfg.learning_rate
   if cfg.schedule == "cosine":
-    lr = optax.cosine_decay_schedule(cfg.learning_rate, max(1, int(cfg.epochs) * int(steps_per_epoch)))
+    lr = optax.cosine_decay_schedule(
+        cfg.learning_rate, max(1, int(cfg.epochs) * int(steps_per_epoch))
+    )
   return optax.adamw(lr, weight_decay=cfg.weight_decay)
 
 
@@ -261,7 +280,9 @@ def batch_sharding(batch_size: int, devices: int = 0):
   if n == 1:
     return None
   if batch_size % n:
-    raise ValueError(f"train.batch_size={batch_size} must be a multiple of the {n} devices it is split over")
+    raise ValueError(
+        f"train.batch_size={batch_size} must be a multiple of the {n} devices it is split over"
+    )
   mesh = jax.sharding.Mesh(np.array(avail[:n]), ("batch",))
   return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
@@ -284,6 +305,7 @@ def shard_rows(shard, *arrays):
 
 class Arrays(NamedTuple):
   """Network inputs, targets and loss weights of a set of examples."""
+
   x: jax.Array
   aux: jax.Array
   y: jax.Array
@@ -299,8 +321,9 @@ def train_step(state: train_state.TrainState, data: Arrays, idx, key, cfg: Train
   k_aug, k_drop = jax.random.split(jax.random.fold_in(key, state.step))
   xb = augment_inputs(k_aug, b.x, cfg.augment)
   rng = k_drop if cfg.dropout > 0 else None
-  l, g = jax.value_and_grad(loss_value, argnums=1)(state.apply_fn, state.params, xb, b.aux, b.y, b.w, cfg.loss,
-                                                   cfg.label_smoothing, rng)
+  l, g = jax.value_and_grad(loss_value, argnums=1)(
+      state.apply_fn, state.params, xb, b.aux, b.y, b.w, cfg.loss, cfg.label_smoothing, rng
+  )
   return state.apply_gradients(grads=g), l
 
 
@@ -313,7 +336,7 @@ def train_epoch(step_fn, state, data: Arrays, perm, key, batch_size: int):
   nb = perm.shape[0] // bs
   losses = []
   for i in range(nb):
-    state, loss = step_fn(state, data, perm[i * bs:(i + 1) * bs], key)
+    state, loss = step_fn(state, data, perm[i * bs : (i + 1) * bs], key)
     losses.append(loss)
   return state, jnp.mean(jnp.stack(losses))
 
@@ -326,20 +349,28 @@ def predict_outputs(model, params, x, aux, batch_size: int = 4096):
   xp = jnp.pad(x, ((0, pad),) + ((0, 0),) * (x.ndim - 1))
   ap = jnp.pad(aux, ((0, pad), (0, 0)))
   f = jax.jit(lambda xx, aa: model.apply({"params": params}, xx, aa))
-  out = jnp.concatenate([f(xp[i * batch_size:(i + 1) * batch_size], ap[i * batch_size:(i + 1) * batch_size])
-                         for i in range(nb)])
+  out = jnp.concatenate(
+      [
+          f(xp[i * batch_size : (i + 1) * batch_size], ap[i * batch_size : (i + 1) * batch_size])
+          for i in range(nb)
+      ]
+  )
   return out[:n]
 
 
-def create_state(cfg: TrainConfig, model, x, aux, key, steps_per_epoch: int) -> train_state.TrainState:
+def create_state(
+    cfg: TrainConfig, model, x, aux, key, steps_per_epoch: int
+) -> train_state.TrainState:
   """Flax's TrainState of ``model``, initialised from ``key`` on one example."""
   params = model.init(key, x[:1], aux[:1])["params"]
-  return train_state.TrainState.create(apply_fn=model.apply, params=params,
-                                       tx=make_optimizer(cfg, steps_per_epoch))
+  return train_state.TrainState.create(
+      apply_fn=model.apply, params=params, tx=make_optimizer(cfg, steps_per_epoch)
+  )
 
 
 class Trained(NamedTuple):
   """What :func:`train_loop` found: the best parameters, the history and the timing."""
+
   params: Any
   history: list
   best_epoch: int
@@ -347,7 +378,9 @@ class Trained(NamedTuple):
   train_time_s: float
 
 
-def train_loop(cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=None, log=None) -> Trained:
+def train_loop(
+    cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=None, log=None
+) -> Trained:
   """Epochs until ``cfg.epochs`` or ``cfg.patience`` epochs without a lower validation loss;
   keeps the parameters of the best one."""
   n = int(train.y.shape[0])
@@ -361,7 +394,9 @@ def train_loop(cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=N
   for epoch in range(cfg.epochs):
     perm = jax.random.permutation(jax.random.fold_in(k_shuffle, epoch), n)
     t0 = time.perf_counter()
-    state, tl = train_epoch(step_fn, state, train, perm, jax.random.fold_in(k_epoch, epoch), cfg.batch_size)
+    state, tl = train_epoch(
+        step_fn, state, train, perm, jax.random.fold_in(k_epoch, epoch), cfg.batch_size
+    )
     tl = float(tl)
     if epoch > 0:  # epoch 0 includes compilation
       t_train += time.perf_counter() - t0
@@ -388,14 +423,20 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) 
   cfg.validate()
   n = int(data.label.shape[0])
   k_split, k_init, k_train = jax.random.split(jax.random.key(cfg.seed), 3)
-  tr, va = split(k_split, n, cfg.val_fraction) if groups is None else split_groups(k_split, groups, cfg.val_fraction)
+  tr, va = (
+      split(k_split, n, cfg.val_fraction)
+      if groups is None
+      else split_groups(k_split, groups, cfg.val_fraction)
+  )
   if len(tr) < cfg.batch_size:
     raise ValueError(f"train.batch_size={cfg.batch_size} exceeds the {len(tr)} training examples")
   model = build_model(cfg)
   x, aux = make_inputs(data, cfg.spec)
   y = _targets(data, cfg)
   wtr = np.ones(len(tr)) if weights is None else np.asarray(weights, np.float64)[tr]
-  w = example_weights(y, cfg, class_weight(np.asarray(data.label)[tr], wtr, cfg.pos_weight), weights)
+  w = example_weights(
+      y, cfg, class_weight(np.asarray(data.label)[tr], wtr, cfg.pos_weight), weights
+  )
   state = create_state(cfg, model, x, aux, k_init, len(tr) // cfg.batch_size)
   shard = batch_sharding(cfg.batch_size, cfg.devices)
   # on N devices the training rows are split over them (the validation rows stay whole on one)
@@ -404,11 +445,19 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) 
   calib, val_auc = None, None
   if cfg.loss == "bce":  # Platt scaling of the best model's logits, fitted on the validation split
     logits, yva = predict_outputs(model, res.params, val.x, val.aux), np.asarray(data.label)[va]
-    calib = CAL.choose(logits, yva)
+    calib = classifier_calibration.choose(logits, yva)
     if 0 < yva.sum() < len(yva):
-      val_auc = float(MT.roc_auc(yva, logits))
-  return TrainResult(res.params, res.history, res.best_epoch, res.examples_per_s, res.train_time_s,
-                     MD.param_count(res.params), calib, val_auc)
+      val_auc = float(metrics.roc_auc(yva, logits))
+  return TrainResult(
+      res.params,
+      res.history,
+      res.best_epoch,
+      res.examples_per_s,
+      res.train_time_s,
+      models.param_count(res.params),
+      calib,
+      val_auc,
+  )
 
 
 # ---------------------------------------------------------------------------------------
@@ -423,18 +472,24 @@ def _config_dict(cfg: TrainConfig) -> dict:
   return d
 
 
-def save_classifier(path, params, cfg: TrainConfig, grid: int, extra: Optional[Dict] = None) -> Path:
+def save_classifier(
+    path, params, cfg: TrainConfig, grid: int, extra: Optional[Dict] = None
+) -> Path:
   """Writes ``params`` (orbax) and ``classifier.json``: the config, with the input the
   parameters were trained on (``config.input``: grid, channels, scalar inputs, encoding), and
   ``extra`` (e.g. the calibration)."""
   import orbax.checkpoint as ocp
+
   path = Path(path).absolute()
   path.mkdir(parents=True, exist_ok=True)
   ckpt = path / "params"
   with ocp.StandardCheckpointer() as c:
     c.save(ckpt, params, force=True)
   ch, na = input_dims(cfg.spec)
-  conf = {**_config_dict(cfg), "input": {"grid": int(grid), "channels": ch, "aux": na, "encoding": cfg.spec.encoding}}
+  conf = {
+      **_config_dict(cfg),
+      "input": {"grid": int(grid), "channels": ch, "aux": na, "encoding": cfg.spec.encoding},
+  }
   meta = {"config": conf, "extra": extra or {}}
   tmp = path / (CONFIG_FILE + ".tmp")
   tmp.write_text(json.dumps(meta, indent=2))
@@ -449,7 +504,9 @@ def config_from_dict(d: dict) -> TrainConfig:
   d = dict(d)
   d.pop("input", None)
   d["spec"] = InputSpec(**d["spec"])
-  d["model_kwargs"] = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in d["model_kwargs"].items()))
+  d["model_kwargs"] = tuple(
+      sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in d["model_kwargs"].items())
+  )
   return TrainConfig(**d).validate()
 
 
@@ -459,11 +516,15 @@ def _checkpoint_input(meta: dict, meta_file) -> dict:
   inp = meta.get("config", {}).get("input")
   missing = [k for k in INPUT_KEYS if not isinstance(inp, dict) or k not in inp]
   if missing or "encoding" not in meta["config"].get("spec", {}):
-    raise ValueError(f"classifier config {meta_file} lacks config.input {missing or ''} / config.spec.encoding: "
-                     f"it was saved without the input it was trained on; train it again")
+    raise ValueError(
+        f"classifier config {meta_file} lacks config.input {missing or ''} / config.spec.encoding: "
+        f"it was saved without the input it was trained on; train it again"
+    )
   if inp["encoding"] != meta["config"]["spec"]["encoding"]:
-    raise ValueError(f"classifier config {meta_file}: config.input.encoding {inp['encoding']!r} differs from "
-                     f"config.spec.encoding {meta['config']['spec']['encoding']!r}")
+    raise ValueError(
+        f"classifier config {meta_file}: config.input.encoding {inp['encoding']!r} differs from "
+        f"config.spec.encoding {meta['config']['spec']['encoding']!r}"
+    )
   return inp
 
 
@@ -480,7 +541,11 @@ def classifier_apply(cfg: TrainConfig):
 
   def apply(bundle, batch):
     out = classifier_outputs(cfg, bundle["params"], batch)
-    return CAL.apply(out, bundle["platt"]) if cfg.loss == "bce" else out * cfg.spec.cost_scale
+    return (
+        classifier_calibration.apply(out, bundle["platt"])
+        if cfg.loss == "bce"
+        else out * cfg.spec.cost_scale
+    )
 
   return apply
 
@@ -490,10 +555,13 @@ def load_classifier_bundle(path, calibrated: bool = True):
   the Platt scaling its training chose; the identity for a checkpoint without one, or with
   ``calibrated=False``), the data :func:`classifier_apply` reads."""
   import orbax.checkpoint as ocp
+
   path = Path(path).absolute()
   meta_file = path / CONFIG_FILE
   if not meta_file.exists():
-    raise FileNotFoundError(f"classifier config {meta_file} is missing (is {path} a classifier checkpoint?)")
+    raise FileNotFoundError(
+        f"classifier config {meta_file} is missing (is {path} a classifier checkpoint?)"
+    )
   try:
     meta = json.loads(meta_file.read_text())
     inp = _checkpoint_input(meta, meta_file)
@@ -502,9 +570,13 @@ def load_classifier_bundle(path, calibrated: bool = True):
     raise ValueError(f"classifier config {meta_file} is corrupt: {e}") from e
   g, ch, na = int(inp["grid"]), int(inp["channels"]), int(inp["aux"])
   if (ch, na) != input_dims(cfg.spec):
-    raise ValueError(f"classifier config {meta_file}: config.input has {ch} channels / {na} scalars, its spec "
-                     f"gives {input_dims(cfg.spec)}")
-  target = build_model(cfg).init(jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, na)))["params"]
+    raise ValueError(
+        f"classifier config {meta_file}: config.input has {ch} channels / {na} scalars, its spec "
+        f"gives {input_dims(cfg.spec)}"
+    )
+  target = build_model(cfg).init(jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, na)))[
+      "params"
+  ]
   target = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
   ckpt = path / "params"
   if not ckpt.exists():
@@ -515,8 +587,14 @@ def load_classifier_bundle(path, calibrated: bool = True):
   except Exception as e:  # orbax raises several types for damaged files
     raise ValueError(f"classifier parameters {ckpt} could not be restored: {e}") from e
   cal = meta.get("extra", {}).get("calibration") if calibrated else None
-  platt = CAL.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"])) if cal else CAL.Platt(
-      jnp.float32(CAL.IDENTITY.scale), jnp.float32(CAL.IDENTITY.bias))
+  platt = (
+      classifier_calibration.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"]))
+      if cal
+      else classifier_calibration.Platt(
+          jnp.float32(classifier_calibration.IDENTITY.scale),
+          jnp.float32(classifier_calibration.IDENTITY.bias),
+      )
+  )
   return cfg, {"params": params, "platt": platt}
 
 

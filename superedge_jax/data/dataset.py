@@ -4,6 +4,7 @@ A dataset is a folder of ``chunk_00000.npz``, ``chunk_00001.npz``, ... (or a sin
 ``.npz``). Each chunk is written to a temporary name and renamed, so an interrupted writer
 leaves only complete chunks behind.
 """
+
 from __future__ import annotations
 
 import os
@@ -39,6 +40,7 @@ def write_json(path, obj, default=None) -> None:
   """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
   leaves the old file or the new one, never half of one. ``default`` as in ``json.dump``."""
   import json
+
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
   tmp = f"{path}.tmp"
   with open(tmp, "w") as f:
@@ -108,7 +110,9 @@ def _batch(parts) -> EdgeBatch:
   return EdgeBatch(*[np.concatenate([p[k] for p in parts]) for k in FIELDS])
 
 
-def load_labelled(path, label: str = "failure", target: str = "cost", heights: str = "observed") -> EdgeBatch:
+def load_labelled(
+    path, label: str = "failure", target: str = "cost", heights: str = "observed"
+) -> EdgeBatch:
   """``load_examples`` with the labels of ``label`` (see ``LABELS``), the regression target
   ``target`` in the ``cost`` field (see ``TARGETS``) and the heights ``heights`` (see
   ``HEIGHTS``): "fall" keeps a positive only where its rollout ended in a fall, the same
@@ -126,13 +130,19 @@ def load_labelled(path, label: str = "failure", target: str = "cost", heights: s
   b = _batch(parts)
   need = {"outcome": "label='fall'"} if label == "fall" else {}
   if label == "blame":
-    need["blame"] = "label='blame' (re-collect the dataset with experiments.collect, which stores it)"
+    need["blame"] = (
+        "label='blame' (re-collect the dataset with experiments.collect, which stores it)"
+    )
   if heights == "true":
-    need["heights_true"] = ("heights='true' (re-collect the dataset with experiments.collect, which stores "
-                            "the terrain's own heights of every edge)")
+    need["heights_true"] = (
+        "heights='true' (re-collect the dataset with experiments.collect, which stores "
+        "the terrain's own heights of every edge)"
+    )
   if target != "cost":
-    need[target] = (f"target={target!r} (re-collect the dataset with experiments.collect, which "
-                    f"stores the energy and tracking fields)")
+    need[target] = (
+        f"target={target!r} (re-collect the dataset with experiments.collect, which "
+        f"stores the energy and tracking fields)"
+    )
   for field, why in need.items():
     if not all(field in p for p in parts):
       raise ValueError(f"dataset {path} has chunks without the {field!r} field, needed for {why}")
@@ -181,7 +191,10 @@ def _fractions(labels, groups):
   out = {}
   for g in np.unique(groups):
     m = groups == g
-    out[str(g.item() if hasattr(g, "item") else g)] = {"count": int(m.sum()), "positive_fraction": float(labels[m].mean())}
+    out[str(g.item() if hasattr(g, "item") else g)] = {
+        "count": int(m.sum()),
+        "positive_fraction": float(labels[m].mean()),
+    }
   return out
 
 
@@ -193,8 +206,10 @@ def observed_share(counts, lookahead) -> dict:
   if counts.shape[:1] != look.shape:
     raise ValueError(f"counts has {counts.shape[:1]} examples, lookahead {look.shape}")
   per = (counts.reshape(len(counts), -1) > 0).mean(axis=1) if counts.size else np.zeros(0)
-  return {"overall": float(per.mean()) if per.size else None,
-          "by_lookahead": {str(int(k)): float(per[look == k].mean()) for k in np.unique(look)}}
+  return {
+      "overall": float(per.mean()) if per.size else None,
+      "by_lookahead": {str(int(k)): float(per[look == k].mean()) for k in np.unique(look)},
+  }
 
 
 def summarize(path, outcome_names=None) -> dict:
@@ -206,18 +221,23 @@ def summarize(path, outcome_names=None) -> dict:
   files, parts = _load_all(path)
   label = np.concatenate([p["label"] for p in parts])
   look = np.concatenate([p["lookahead"] for p in parts])
-  out = {"chunks": len(files), "examples": int(label.size),
-         "positive_fraction": float(label.mean()) if label.size else None,
-         "by_lookahead": _fractions(label, look) if label.size else {},
-         "observed_share": observed_share(np.concatenate([p["counts"] for p in parts]), look)}
+  out = {
+      "chunks": len(files),
+      "examples": int(label.size),
+      "positive_fraction": float(label.mean()) if label.size else None,
+      "by_lookahead": _fractions(label, look) if label.size else {},
+      "observed_share": observed_share(np.concatenate([p["counts"] for p in parts]), look),
+  }
   if all("family" in p for p in parts) and label.size:
     out["by_family"] = _fractions(label, np.concatenate([p["family"] for p in parts]))
   if all("outcome" in p for p in parts) and label.size:
     code = np.concatenate([p["outcome"] for p in parts])
     if outcome_names is not None:
       if code.min() < 0 or code.max() >= len(outcome_names):
-        raise ValueError(f"dataset {path}: outcome codes {sorted(set(code.tolist()))} outside "
-                         f"0..{len(outcome_names) - 1} of {tuple(outcome_names)}")
+        raise ValueError(
+            f"dataset {path}: outcome codes {sorted(set(code.tolist()))} outside "
+            f"0..{len(outcome_names) - 1} of {tuple(outcome_names)}"
+        )
       code = np.asarray(outcome_names)[code]
     out["by_outcome"] = _fractions(label, code)
   return out
@@ -225,10 +245,14 @@ def summarize(path, outcome_names=None) -> dict:
 
 def summary_lines(s: dict) -> list:
   """A :func:`summarize` result as printed lines."""
-  lines = [f"{s['examples']} examples in {s['chunks']} chunks, positive fraction {s['positive_fraction']}"]
+  lines = [
+      f"{s['examples']} examples in {s['chunks']} chunks, positive fraction {s['positive_fraction']}"
+  ]
   for name in ("by_lookahead", "by_family", "by_outcome"):
     for k, v in s.get(name, {}).items():
-      lines.append(f"  {name[3:]:9s} {k:>16s}: {v['count']:8d} examples, {v['positive_fraction']:.3f} positive")
+      lines.append(
+          f"  {name[3:]:9s} {k:>16s}: {v['count']:8d} examples, {v['positive_fraction']:.3f} positive"
+      )
   return lines
 
 
@@ -270,12 +294,18 @@ def export_compact(src, dst, max_mb: float, files: int = 1) -> dict:
   if int(files) < 1 or not float(max_mb) > 0:
     raise ValueError(f"export: files must be >= 1 and max_mb > 0, got {files}, {max_mb}")
   if any("rollout" not in p for p in parts):
-    raise ValueError(f"export: dataset {src} has chunks without the 'rollout' field (whole rollouts are copied)")
+    raise ValueError(
+        f"export: dataset {src} has chunks without the 'rollout' field (whole rollouts are copied)"
+    )
   n = len(parts[0]["label"])
-  keys = [k for k, v in parts[0].items() if np.ndim(v) >= 1 and len(v) == n and k != "rollout_outcomes"]
+  keys = [
+      k for k, v in parts[0].items() if np.ndim(v) >= 1 and len(v) == n and k != "rollout_outcomes"
+  ]
   data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
   total = len(data["label"])
-  per = sum(_compact(k, v[:1]).nbytes for k, v in data.items())  # bytes per example before compression
+  per = sum(
+      _compact(k, v[:1]).nbytes for k, v in data.items()
+  )  # bytes per example before compression
   dst = Path(dst)
   dst.mkdir(parents=True, exist_ok=True)
   _, first = np.unique(data["rollout"], return_index=True)
@@ -309,5 +339,11 @@ def export_compact(src, dst, max_mb: float, files: int = 1) -> dict:
     written.append(str(path))
     start = end
   rollouts = min(start, len(order))
-  return {"source_chunks": len(files_in), "examples": copied, "examples_left_out": total - copied,
-          "rollouts": rollouts, "rollouts_left_out": len(order) - rollouts, "files": written}
+  return {
+      "source_chunks": len(files_in),
+      "examples": copied,
+      "examples_left_out": total - copied,
+      "rollouts": rollouts,
+      "rollouts_left_out": len(order) - rollouts,
+      "files": written,
+  }

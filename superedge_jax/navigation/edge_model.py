@@ -1,4 +1,5 @@
 """A trained classifier as the planner's edge model (``planning.risk.EdgeModel``)."""
+
 from __future__ import annotations
 
 import jax.numpy as jnp

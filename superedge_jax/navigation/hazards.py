@@ -8,6 +8,7 @@ judged as the lidar of a robot walking at them from that far sees them
 (:func:`approach_observation`), with the share whose observed heights show a rise or drop,
 against the share whose ground has one.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -19,14 +20,14 @@ import ml_collections
 import numpy as np
 from ml_collections import config_dict
 
-from superedge_jax.classifier import train as TRN
+from superedge_jax.classifier import train
 from superedge_jax.navigation import edge_model
 from superedge_jax.navigation.study import run_collect_config
-from superedge_jax.perception import edges as ED
-from superedge_jax.perception import lidar as LI
-from superedge_jax.planning import graph as GR
-from superedge_jax.planning import risk as NV
-from superedge_jax.sim import terrain as T
+from superedge_jax.perception import edges
+from superedge_jax.perception import lidar
+from superedge_jax.planning import graph as planning_graph
+from superedge_jax.planning import risk
+from superedge_jax.sim import terrain as sim_terrain
 from superedge_jax.sim.scene.anymal_c import STANDING_HEIGHT
 
 THRESHOLDS = (0.05, 0.1, 0.2, 0.5)
@@ -35,15 +36,15 @@ SPREAD = 0.15  # m: a rise or drop along an edge that counts as a hazard seen or
 
 def edge_probabilities(model, graph, heights, size, cell, edge_cfg, batch=64):
   """p of every graph edge on one fully observed field (rows, cols)."""
-  x, y = T.grid_xy(heights.shape, size, cell)
+  x, y = sim_terrain.grid_xy(heights.shape, size, cell)
   pts = jnp.stack([x.ravel(), y.ravel(), heights.ravel()], 1)
   valid = jnp.ones(pts.shape[0], bool)
   a, b = graph.nodes[graph.edges[:, 0]], graph.nodes[graph.edges[:, 1]]
 
   def one(ab):
     aa, bb = ab
-    ground = T.height_at(T.HeightField(heights, size, cell), aa[0], aa[1])
-    f = ED.edge_heightfield(pts, valid, aa, bb, ground + STANDING_HEIGHT, edge_cfg)
+    ground = sim_terrain.height_at(sim_terrain.HeightField(heights, size, cell), aa[0], aa[1])
+    f = edges.edge_heightfield(pts, valid, aa, bb, ground + STANDING_HEIGHT, edge_cfg)
     return f.heights, f.counts
 
   h, c = jax.lax.map(one, (a, b), batch_size=batch)
@@ -59,13 +60,15 @@ def kind_edges(on, kind):
   return (on == kind).any(1) & np.isin(on, ["flat", kind]).all(1)
 
 
-def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cfg, scans=4, step=0.5):
+def approach_observation(
+    heights, size, cell, a, b, distance, lidar_cfg, edge_cfg, scans=4, step=0.5
+):
   """One edge as a robot walking straight at it sees it: the points of ``scans`` lidar
   revolutions taken from ``distance``, ``distance + step``, ... metres before its first node
   ``a`` on the line through ``b`` (base at the standing height over the ground there, heading
   along the edge), binned with the last pose's base height as reference: the edge field of a
   memory that holds only these scans."""
-  hf = T.HeightField(heights, size, cell)
+  hf = sim_terrain.HeightField(heights, size, cell)
   u = (b - a) / jnp.maximum(jnp.linalg.norm(b - a), 1e-6)
   yaw = jnp.arctan2(u[1], u[0])
   quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
@@ -73,12 +76,12 @@ def approach_observation(heights, size, cell, a, b, distance, lidar_cfg, edge_cf
 
   def one(d):
     xy = a - d * u
-    pos = jnp.array([xy[0], xy[1], T.height_at(hf, xy[0], xy[1]) + STANDING_HEIGHT])
-    sc = LI.scan(jax.random.key(0), hf, pos, quat, lidar_cfg)
+    pos = jnp.array([xy[0], xy[1], sim_terrain.height_at(hf, xy[0], xy[1]) + STANDING_HEIGHT])
+    sc = lidar.scan(jax.random.key(0), hf, pos, quat, lidar_cfg)
     return sc.points, sc.valid, pos[2]
 
   pts, ok, z = jax.vmap(one)(back)
-  return ED.edge_heightfield(pts.reshape(-1, 3), ok.reshape(-1), a, b, z[-1], edge_cfg)
+  return edges.edge_heightfield(pts.reshape(-1, 3), ok.reshape(-1), a, b, z[-1], edge_cfg)
 
 
 def corridor_spread(field, a, b, edge_cfg, width=0.3):
@@ -87,8 +90,11 @@ def corridor_spread(field, a, b, edge_cfg, width=0.3):
   g, r = int(edge_cfg.grid), edge_cfg.half_side
   cc = (jnp.arange(g) + 0.5) / g * 2 * r - r
   cx, cy = jnp.meshgrid(cc, cc)  # [row = region y, col = region x]
-  ends = ED.region_coords(jnp.stack([a, b]), a, b, edge_cfg)
-  near = ED.segment_distance(jnp.stack([cx.ravel(), cy.ravel()], 1), ends[0], ends[1]).reshape(g, g) < width
+  ends = edges.region_coords(jnp.stack([a, b]), a, b, edge_cfg)
+  near = (
+      edges.segment_distance(jnp.stack([cx.ravel(), cy.ravel()], 1), ends[0], ends[1]).reshape(g, g)
+      < width
+  )
   seen = near & (field.counts > 0)
   hi = jnp.max(jnp.where(seen, field.heights, -jnp.inf))
   lo = jnp.min(jnp.where(seen, field.heights, jnp.inf))
@@ -97,9 +103,9 @@ def corridor_spread(field, a, b, edge_cfg, width=0.3):
 
 def ground_spread(heights, size, cell, a, b, samples=41):
   """Max minus min of the terrain height along the segment a-b (the ground truth)."""
-  hf = T.HeightField(heights, size, cell)
+  hf = sim_terrain.HeightField(heights, size, cell)
   xy = a[None] + jnp.linspace(0.0, 1.0, samples)[:, None] * (b - a)[None]
-  z = jax.vmap(lambda q: T.height_at(hf, q[0], q[1]))(xy)
+  z = jax.vmap(lambda q: sim_terrain.height_at(hf, q[0], q[1]))(xy)
   return jnp.max(z) - jnp.min(z)
 
 
@@ -108,27 +114,32 @@ def edge_tiles(graph, size, tiles, samples=21):
   a = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 0]]
   b = np.asarray(graph.nodes)[np.asarray(graph.edges)[:, 1]]
   s = np.linspace(0.0, 1.0, samples)[:, None, None]
-  tr, tc = T.tile_of(a[None] + s * (b - a)[None], size, tiles)
+  tr, tc = sim_terrain.tile_of(a[None] + s * (b - a)[None], size, tiles)
   return np.asarray(tr), np.asarray(tc)
 
 
 @dataclasses.dataclass(frozen=True)
 class HazardConfig:
   """One hazard table: the classifier, the tiled distribution and how its edges are seen."""
+
   classifier: str
-  terrain: str = "nav_test"          # a distribution of one tiled mixture component
+  terrain: str = "nav_test"  # a distribution of one tiled mixture component
   fields: int = 16
   seed: int = 7
-  config_from: str | None = None     # the classifier's run folder or config.json: its graph and edge settings
-  observe_from: tuple = ()           # distances (m) to judge each kind's edges from, as the lidar sees them
-  scans: int = 4                     # revolutions, 0.5 m apart
+  config_from: str | None = (
+      None  # the classifier's run folder or config.json: its graph and edge settings
+  )
+  observe_from: tuple = ()  # distances (m) to judge each kind's edges from, as the lidar sees them
+  scans: int = 4  # revolutions, 0.5 m apart
   edges_per_kind: int = 200
   lidar_pitch_deg: float | None = None
 
   def validate(self):
     if any(not d >= 0 for d in self.observe_from) or self.scans < 1 or self.edges_per_kind < 1:
-      raise ValueError(f"config.observe_from distances must be >= 0, scans and edges_per_kind >= 1; got "
-                       f"{self.observe_from}, {self.scans}, {self.edges_per_kind}")
+      raise ValueError(
+          f"config.observe_from distances must be >= 0, scans and edges_per_kind >= 1; got "
+          f"{self.observe_from}, {self.scans}, {self.edges_per_kind}"
+      )
     if self.fields < 1:
       raise ValueError(f"fields={self.fields} must be >= 1")
     return self
@@ -151,9 +162,13 @@ def config_from_dict(c) -> HazardConfig:
   if not kw.get("classifier"):
     raise ValueError("config.classifier: a classifier checkpoint folder (bce) is required")
   try:
-    kw["observe_from"] = tuple(float(x) for x in str(kw.get("observe_from", "")).split(",") if x.strip())
+    kw["observe_from"] = tuple(
+        float(x) for x in str(kw.get("observe_from", "")).split(",") if x.strip()
+    )
   except ValueError:
-    raise ValueError(f"config.observe_from={c['observe_from']!r} must be comma-separated distances in metres") from None
+    raise ValueError(
+        f"config.observe_from={c['observe_from']!r} must be comma-separated distances in metres"
+    ) from None
   kw["config_from"] = kw.get("config_from") or None
   return HazardConfig(**kw).validate()
 
@@ -163,6 +178,7 @@ def run_and_write(c, log=print) -> dict:
   res = hazard_table(config_from_dict(c), log=log)
   if c.out:
     from superedge_jax.data.dataset import write_json
+
     write_json(c.out, {"config": c.to_dict(), **res})
   return res
 
@@ -171,36 +187,47 @@ def hazard_table(a: HazardConfig, log=print) -> dict:
   """{"rows": per tile kind the edges' p quantiles, fully observed; "observed_from": per kind
   and distance, as the lidar sees them (empty without ``observe_from``)}."""
   a = a.validate()
-  dist = T.load_distribution(a.terrain)
-  p = T.tiled_mixture(dist)
+  dist = sim_terrain.load_distribution(a.terrain)
+  p = sim_terrain.tiled_mixture(dist)
   if p is None:
-    raise ValueError(f"terrain={a.terrain!r} must have one component of family 'mixture', "
-                     f"got {[c.family for c in dist.components]}")
+    raise ValueError(
+        f"terrain={a.terrain!r} must have one component of family 'mixture', "
+        f"got {[c.family for c in dist.components]}"
+    )
   names = list(p["families"])
-  predict, _, _ = TRN.load_classifier(a.classifier)
+  predict, _, _ = train.load_classifier(a.classifier)
   model = edge_model.classifier_edge_model(predict)
   cfg = run_collect_config(a.config_from)
   if a.lidar_pitch_deg is not None:
     try:
-      cfg = dataclasses.replace(cfg, lidar=dataclasses.replace(cfg.lidar, pitch_deg=a.lidar_pitch_deg).validate())
+      cfg = dataclasses.replace(
+          cfg, lidar=dataclasses.replace(cfg.lidar, pitch_deg=a.lidar_pitch_deg).validate()
+      )
     except ValueError as e:
       raise ValueError(f"lidar_pitch_deg={a.lidar_pitch_deg}: {e}") from None
-  graph = GR.build_graph(tuple(dist.size), cfg.graph)
+  graph = planning_graph.build_graph(tuple(dist.size), cfg.graph)
   keys = jax.random.split(jax.random.key(a.seed), a.fields)
-  fields = jax.jit(jax.vmap(lambda k: T.sample_terrain(k, dist).heightfield.data))(keys)
-  tiles = np.asarray(jax.vmap(lambda k: T.sample_tiles(k, dist))(keys))  # (F, t, t)
+  fields = jax.jit(jax.vmap(lambda k: sim_terrain.sample_terrain(k, dist).heightfield.data))(keys)
+  tiles = np.asarray(jax.vmap(lambda k: sim_terrain.sample_tiles(k, dist))(keys))  # (F, t, t)
   tr, tc = edge_tiles(graph, dist.size, tiles.shape[1])
   prob = jax.jit(lambda h: edge_probabilities(model, graph, h, dist.size, dist.cell, cfg.edges))
   probs = np.stack([np.asarray(prob(h)) for h in fields])  # (F, E)
   kinds = [n for n in dict.fromkeys(names) if n != "flat"]
-  on = np.asarray(names)[tiles[:, tr, tc]]  # (F, samples, E) family name under each sample of each edge
+  on = np.asarray(names)[
+      tiles[:, tr, tc]
+  ]  # (F, samples, E) family name under each sample of each edge
   rows = {}
   for kind in ["flat"] + kinds:
     pk = probs[kind_edges(on, kind)]
-    rows[kind] = {"edges": int(pk.size), "median_p": float(np.median(pk)) if pk.size else None,
-                  **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS}}
+    rows[kind] = {
+        "edges": int(pk.size),
+        "median_p": float(np.median(pk)) if pk.size else None,
+        **{f"p>{t:g}": float((pk > t).mean()) if pk.size else None for t in THRESHOLDS},
+    }
     log(f"{kind} {json.dumps(rows[kind])}")
-  observed = observed_rows(a, model, graph, fields, dist, cfg, on, kinds, log) if a.observe_from else {}
+  observed = (
+      observed_rows(a, model, graph, fields, dist, cfg, on, kinds, log) if a.observe_from else {}
+  )
   return {"rows": rows, "observed_from": observed}
 
 
@@ -209,7 +236,7 @@ def observed_rows(a, model, graph, fields, dist, cfg, on, kinds, log=print):
   SPREAD along them, then per distance the share the planner counts as observed (>=
   NavConfig.min_points points), whose observed heights spread by more than SPREAD near the
   edge (``corridor_spread``), and observed with p above each threshold."""
-  min_points = NV.NavConfig().min_points
+  min_points = risk.NavConfig().min_points
   rng = np.random.default_rng(a.seed)
   a_xy, b_xy = graph.nodes[graph.edges[:, 0]], graph.nodes[graph.edges[:, 1]]
 
@@ -217,13 +244,32 @@ def observed_rows(a, model, graph, fields, dist, cfg, on, kinds, log=print):
   def judge(fi, ei, d):
     def one(args):
       f_, e_ = args
-      fld = approach_observation(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_], d, cfg.lidar,
-                                 cfg.edges, a.scans)
-      return fld.heights, fld.counts, fld.n_points, corridor_spread(fld, a_xy[e_], b_xy[e_], cfg.edges)
+      fld = approach_observation(
+          fields[f_],
+          tuple(dist.size),
+          dist.cell,
+          a_xy[e_],
+          b_xy[e_],
+          d,
+          cfg.lidar,
+          cfg.edges,
+          a.scans,
+      )
+      return (
+          fld.heights,
+          fld.counts,
+          fld.n_points,
+          corridor_spread(fld, a_xy[e_], b_xy[e_], cfg.edges),
+      )
+
     h, c, n, sp = jax.lax.map(one, (fi, ei), batch_size=32)
     return model.predict(h, c, jnp.zeros(h.shape[0])), n, sp
 
-  truth = jax.jit(jax.vmap(lambda f_, e_: ground_spread(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_])))
+  truth = jax.jit(
+      jax.vmap(
+          lambda f_, e_: ground_spread(fields[f_], tuple(dist.size), dist.cell, a_xy[e_], b_xy[e_])
+      )
+  )
 
   out = {}
   for kind in ["flat"] + kinds:
@@ -238,9 +284,13 @@ def observed_rows(a, model, graph, fields, dist, cfg, on, kinds, log=print):
     for d in a.observe_from:
       p, n, sp = (np.asarray(x) for x in judge(fi, ei, jnp.float32(d)))
       seen = n >= min_points
-      row = {"edges": int(p.size), "observed": float(seen.mean()), "median_points": float(np.median(n)),
-             f"observed_spread>{SPREAD:g}": float((seen & (sp > SPREAD)).mean()),
-             **{f"observed_and_p>{t:g}": float((seen & (p > t)).mean()) for t in THRESHOLDS}}
+      row = {
+          "edges": int(p.size),
+          "observed": float(seen.mean()),
+          "median_points": float(np.median(n)),
+          f"observed_spread>{SPREAD:g}": float((seen & (sp > SPREAD)).mean()),
+          **{f"observed_and_p>{t:g}": float((seen & (p > t)).mean()) for t in THRESHOLDS},
+      }
       out[kind][f"{d:g}"] = row
       log(f"{kind} from {d:g} m {json.dumps(row)}")
   return out

@@ -12,6 +12,7 @@ folder and in the same order (the same seeds and settings but SuperEdge's own kn
 pairs, say, two classifiers' SuperEdge runs. Where the two planners have one name, the
 baseline's summary is keyed ``<name> (baseline)``.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,18 +21,20 @@ from pathlib import Path
 import ml_collections
 import numpy as np
 
-from superedge_jax.navigation import records as REC
-from superedge_jax.navigation import stats as NS
+from superedge_jax.navigation import records
+from superedge_jax.navigation import stats
 from superedge_jax.navigation.study import SUPEREDGE_KEYS
-from superedge_jax.rollout import collect as C
+from superedge_jax.rollout import collect
 
 
 def load_records(run_dir, planner):
   """The env-chunk records of one planner in one run folder, in chunk order, and their config."""
   d = Path(run_dir)
   by_chunk = {}
-  for f in d.glob("*.json"):  # <planner>.<chunk>.json with this planner's exact name (not one that extends it)
-    name, _, chunk = f.name[:-len(".json")].rpartition(".")
+  for f in d.glob(
+      "*.json"
+  ):  # <planner>.<chunk>.json with this planner's exact name (not one that extends it)
+    name, _, chunk = f.name[: -len(".json")].rpartition(".")
     if name == planner and chunk.isdigit():
       by_chunk[int(chunk)] = f
   if not by_chunk:
@@ -43,10 +46,14 @@ def load_records(run_dir, planner):
     raise ValueError(f"planner {planner!r} in {d} has env chunks {chunks}, not 0..{len(files) - 1}")
   cfgs = [s["config"] for s in saved]
   if any(c != cfgs[0] for c in cfgs):
-    raise ValueError(f"planner {planner!r} in {d}: its env chunks were written under different configs")
+    raise ValueError(
+        f"planner {planner!r} in {d}: its env chunks were written under different configs"
+    )
   n_chunks = cfgs[0].get("env_chunks", 1)
   if len(files) != n_chunks:
-    raise ValueError(f"planner {planner!r} in {d} has {len(files)} of its {n_chunks} env chunks: the run is unfinished")
+    raise ValueError(
+        f"planner {planner!r} in {d} has {len(files)} of its {n_chunks} env chunks: the run is unfinished"
+    )
   return [s["result"] for s in saved], cfgs[0]
 
 
@@ -54,7 +61,9 @@ def load_records(run_dir, planner):
 _SAMPLE_KEYS = ("seed", "envs", "env_chunks")
 
 
-def _setting(cfg):  # what must agree between a run's planners (everything but SuperEdge's own knobs)
+def _setting(
+    cfg,
+):  # what must agree between a run's planners (everything but SuperEdge's own knobs)
   return {k: v for k, v in cfg.items() if k not in SUPEREDGE_KEYS}
 
 
@@ -64,7 +73,9 @@ def _graph_edges(run_dir, planner) -> int:
   return int(json.loads(f.read_text())["result"]["graph_edges"]) if f.exists() else 0
 
 
-def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_runs=None, vary=()) -> dict:
+def pool(
+    run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_runs=None, vary=()
+) -> dict:
   """Pooled, paired comparison of ``planner`` against ``baseline`` over ``run_dirs`` (the
   baseline's records from ``baseline_runs``, one folder per run folder, where given).
   ``vary``: settings besides the seed and env count that may differ between the runs, e.g.
@@ -73,10 +84,16 @@ def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_run
     raise ValueError("pool needs at least one run folder")
   base_dirs = list(run_dirs) if baseline_runs is None else list(baseline_runs)
   if len(base_dirs) != len(run_dirs):
-    raise ValueError(f"{len(base_dirs)} baseline run folders for {len(run_dirs)} run folders: give one per run, "
-                     f"in the same order")
-  if baseline == planner and all(Path(b).resolve() == Path(d).resolve() for b, d in zip(base_dirs, run_dirs)):
-    raise ValueError(f"baseline and planner are both {planner!r} in the same folders: give --baseline_runs")
+    raise ValueError(
+        f"{len(base_dirs)} baseline run folders for {len(run_dirs)} run folders: give one per run, "
+        f"in the same order"
+    )
+  if baseline == planner and all(
+      Path(b).resolve() == Path(d).resolve() for b, d in zip(base_dirs, run_dirs)
+  ):
+    raise ValueError(
+        f"baseline and planner are both {planner!r} in the same folders: give --baseline_runs"
+    )
   bkey = baseline if baseline != planner else f"{baseline} (baseline)"
   recs = {bkey: [], planner: []}
   seen, ref = {}, None
@@ -85,76 +102,101 @@ def pool(run_dirs, planner, baseline="naive", seed=0, n_boot=10000, baseline_run
     plan_rec, plan_cfg = load_records(d, planner)
     where = str(d) if bd == d else f"{bd} and {d}"
     if _setting(base_cfg) != _setting(plan_cfg):
-      raise ValueError(f"{where}: {baseline!r} and {planner!r} ran under different settings "
-                       f"({_setting(base_cfg)} against {_setting(plan_cfg)})")
+      raise ValueError(
+          f"{where}: {baseline!r} and {planner!r} ran under different settings "
+          f"({_setting(base_cfg)} against {_setting(plan_cfg)})"
+      )
     s = base_cfg["seed"]
     if s in seen:
-      raise ValueError(f"{d} and {seen[s]} are both seed {s}: their rollouts are the same ones, pooled twice")
+      raise ValueError(
+          f"{d} and {seen[s]} are both seed {s}: their rollouts are the same ones, pooled twice"
+      )
     seen[s] = d
     other = {k: v for k, v in plan_cfg.items() if k not in _SAMPLE_KEYS + tuple(vary)}
     if ref is None:
       ref = (d, other)
     elif other != ref[1]:
-      raise ValueError(f"{d} differs from {ref[0]} in more than the seed and env count"
-                       f"{' and ' + ', '.join(vary) if vary else ''}: {other} against {ref[1]}")
+      raise ValueError(
+          f"{d} differs from {ref[0]} in more than the seed and env count"
+          f"{' and ' + ', '.join(vary) if vary else ''}: {other} against {ref[1]}"
+      )
     recs[bkey] += base_rec
     recs[planner] += plan_rec
-  out = {k: REC.column(v, "outcome", np.int32) for k, v in recs.items()}
+  out = {k: records.column(v, "outcome", np.int32) for k, v in recs.items()}
   if out[bkey].size != out[planner].size:
-    raise ValueError(f"{baseline!r} has {out[bkey].size} rollouts and {planner!r} {out[planner].size}: not paired")
-  res = {"runs": [str(d) for d in run_dirs], "baseline_runs": [str(d) for d in base_dirs], "seeds": sorted(seen),
-         "baseline": bkey, "planner": planner, "setting": ref[1], "summary": {}}
+    raise ValueError(
+        f"{baseline!r} has {out[bkey].size} rollouts and {planner!r} {out[planner].size}: not paired"
+    )
+  res = {
+      "runs": [str(d) for d in run_dirs],
+      "baseline_runs": [str(d) for d in base_dirs],
+      "seeds": sorted(seen),
+      "baseline": bkey,
+      "planner": planner,
+      "setting": ref[1],
+      "summary": {},
+  }
   edges = {bkey: _graph_edges(base_dirs[0], baseline), planner: _graph_edges(run_dirs[0], planner)}
   for k, v in recs.items():
-    sm = REC.summarize(v, edges[k])
+    sm = records.summarize(v, edges[k])
     n = int(out[k].size)
-    sm["success_interval"] = NS.wilson_interval(int((out[k] == C.GOAL).sum()), n)
-    sm["fall_interval"] = NS.wilson_interval(int((out[k] == C.FELL).sum()), n)
+    sm["success_interval"] = stats.wilson_interval(int((out[k] == collect.GOAL).sum()), n)
+    sm["fall_interval"] = stats.wilson_interval(int((out[k] == collect.FELL).sum()), n)
     res["summary"][k] = sm
-  for name, code in (("fall", C.FELL), ("success", C.GOAL)):
+  for name, code in (("fall", collect.FELL), ("success", collect.GOAL)):
     a, b = out[bkey] == code, out[planner] == code
-    res[f"{name}_ratio"] = NS.paired_bootstrap_ratio(a, b, seed=seed, n_boot=n_boot)
-    res[f"{name}_mcnemar"] = NS.mcnemar_exact(a, b)
-  res["paired_goal"] = REC.paired_goal_stats(recs[bkey], recs[planner])  # first: the baseline
+    res[f"{name}_ratio"] = stats.paired_bootstrap_ratio(a, b, seed=seed, n_boot=n_boot)
+    res[f"{name}_mcnemar"] = stats.mcnemar_exact(a, b)
+  res["paired_goal"] = records.paired_goal_stats(recs[bkey], recs[planner])  # first: the baseline
   return res
 
 
 def report(res) -> list:
   """The pooled comparison as printed lines."""
   bkey, planner = res["baseline"], res["planner"]
-  lines = [f"{len(res['runs'])} runs (seeds {res['seeds']}), {res['summary'][bkey]['rollouts']} paired rollouts"]
+  lines = [
+      f"{len(res['runs'])} runs (seeds {res['seeds']}), {res['summary'][bkey]['rollouts']} paired rollouts"
+  ]
   for k in (bkey, planner):
     s = res["summary"][k]
     (lo, hi), (flo, fhi) = s["success_interval"], s["fall_interval"]
-    lines.append(f"{k:>16s}: success {s['success_rate']:.3f} [{lo:.3f}, {hi:.3f}]  falls {s['fall_rate']:.3f} "
-                 f"[{flo:.3f}, {fhi:.3f}]  stuck {s['stuck_rate']:.3f}  timeout {s['timeout_or_running_rate']:.3f}")
+    lines.append(
+        f"{k:>16s}: success {s['success_rate']:.3f} [{lo:.3f}, {hi:.3f}]  falls {s['fall_rate']:.3f} "
+        f"[{flo:.3f}, {fhi:.3f}]  stuck {s['stuck_rate']:.3f}  timeout {s['timeout_or_running_rate']:.3f}"
+    )
   for name in ("fall", "success"):
     r, m = res[f"{name}_ratio"], res[f"{name}_mcnemar"]
     iv = f"[{r['low']:.2f}, {r['high']:.2f}]" if r["low"] is not None else "[undefined]"
     ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "undefined"
-    lines.append(f"{name} ratio {planner}/{bkey} {ratio} {iv}; McNemar: {m['only_first']} only {bkey}, "
-                 f"{m['only_second']} only {planner}, p = {m['p_value']:.2g}")
+    lines.append(
+        f"{name} ratio {planner}/{bkey} {ratio} {iv}; McNemar: {m['only_first']} only {bkey}, "
+        f"{m['only_second']} only {planner}, p = {m['p_value']:.2g}"
+    )
   g = res["paired_goal"]
   for key, unit in (("time_to_goal_s", "s"), ("path_length_m", "m")):
     if g[key] is not None:
-      lines.append(f"{key} over the {g['both_reached_goal']} rollouts both finished: {g[key]['first']:.2f} {unit} "
-                   f"-> {g[key]['second']:.2f} {unit} (mean difference {g[key]['difference']:+.2f})")
+      lines.append(
+          f"{key} over the {g['both_reached_goal']} rollouts both finished: {g[key]['first']:.2f} {unit} "
+          f"-> {g[key]['second']:.2f} {unit} (mean difference {g[key]['difference']:+.2f})"
+      )
   return lines
 
 
 def get_config() -> ml_collections.ConfigDict:
   """The config of ``experiments/nav_pool.py`` (``experiments/configs/nav_pool.py``): the
   arguments of :func:`pool`, the folder lists comma-separated."""
-  return ml_collections.ConfigDict({
-      "runs": "",            # navigate resume_dir folders, one per seed
-      "planner": "superedge",  # the planner's name in those folders (e.g. superedge_w20)
-      "baseline": "naive",
-      "baseline_runs": "",   # folders to read the baseline from, one per runs folder ("": those)
-      "vary": "",            # settings that may differ between the runs besides seed and envs, e.g. classifier
-      "boot": 10000,         # bootstrap resamples
-      "seed": 0,             # bootstrap seed
-      "out": "",             # "" = print only
-  })
+  return ml_collections.ConfigDict(
+      {
+          "runs": "",  # navigate resume_dir folders, one per seed
+          "planner": "superedge",  # the planner's name in those folders (e.g. superedge_w20)
+          "baseline": "naive",
+          "baseline_runs": "",  # folders to read the baseline from, one per runs folder ("": those)
+          "vary": "",  # settings that may differ between the runs besides seed and envs, e.g. classifier
+          "boot": 10000,  # bootstrap resamples
+          "seed": 0,  # bootstrap seed
+          "out": "",  # "" = print only
+      }
+  )
 
 
 def pool_config(c, log=print) -> dict:
@@ -162,12 +204,22 @@ def pool_config(c, log=print) -> dict:
   where set."""
   split = lambda v: [x for x in str(v).split(",") if x]
   if not split(c.runs):
-    raise ValueError("config.runs: comma-separated navigation resume folders, one per seed, are required")
-  res = pool(split(c.runs), c.planner, c.baseline, seed=int(c.seed), n_boot=int(c.boot),
-             baseline_runs=split(c.baseline_runs) or None, vary=tuple(split(c.vary)))
+    raise ValueError(
+        "config.runs: comma-separated navigation resume folders, one per seed, are required"
+    )
+  res = pool(
+      split(c.runs),
+      c.planner,
+      c.baseline,
+      seed=int(c.seed),
+      n_boot=int(c.boot),
+      baseline_runs=split(c.baseline_runs) or None,
+      vary=tuple(split(c.vary)),
+  )
   for line in report(res):
     log(line)
   if c.out:
     from superedge_jax.data.dataset import write_json
+
     write_json(c.out, res)
   return res

@@ -4,13 +4,14 @@ A chunk record holds rollout 0 of every env (same terrain, start and goal for ev
 planner): its outcome, end time and walked length, the edges the planner judged, and where
 the distribution is one tiled ``mixture`` (``nav_test``), the tile family it ended on.
 """
+
 from __future__ import annotations
 
 import jax
 import numpy as np
 
-from superedge_jax.rollout import collect as C
-from superedge_jax.sim import terrain as T
+from superedge_jax.rollout import collect
+from superedge_jax.sim import terrain
 
 
 def _last_sample(samples):
@@ -29,7 +30,11 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int =
   optimistic cost); ``first_unobserved``: the replans whose first edge does;
   ``goal_distance``: base-to-goal distance at the rollout's last sample; ``progress_last``:
   how much nearer the goal it came over its last ``window_s`` seconds (negative: farther)."""
-  eid, a, b = np.asarray(edges.edge_id)[..., 0], np.asarray(edges.a)[..., 0, :], np.asarray(edges.b)[..., 0, :]
+  eid, a, b = (
+      np.asarray(edges.edge_id)[..., 0],
+      np.asarray(edges.a)[..., 0, :],
+      np.asarray(edges.b)[..., 0, :],
+  )
   ok = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
   second = np.asarray(edges.edge_id)[..., 1] if np.asarray(edges.edge_id).shape[-1] > 1 else eid
   d = b - a
@@ -48,10 +53,14 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int =
   gd = np.where(has, dist[rows, last], np.nan)
   prog = np.where(has, dist[rows, first] - dist[rows, last], np.nan)
   as_list = lambda v: [None if not np.isfinite(x) else float(x) for x in v]
-  return {"route_changes": changed.sum(1).tolist(), "turn_backs": back.sum(1).tolist(),
-          "turn_backs_unobserved": (back & blind[:, 1:]).sum(1).tolist(),
-          "first_unobserved": (ok & blind).sum(1).tolist(),
-          "goal_distance": as_list(gd), "progress_last": as_list(prog)}
+  return {
+      "route_changes": changed.sum(1).tolist(),
+      "turn_backs": back.sum(1).tolist(),
+      "turn_backs_unobserved": (back & blind[:, 1:]).sum(1).tolist(),
+      "first_unobserved": (ok & blind).sum(1).tolist(),
+      "goal_distance": as_list(gd),
+      "progress_last": as_list(prog),
+  }
 
 
 def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
@@ -59,9 +68,13 @@ def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
   ``samples``, the :func:`route_stats` too)."""
   valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
   ev = np.asarray(edges.evaluations)[..., 0]
-  rec = {"outcome": np.asarray(rolls.outcome)[:, 0].tolist(), "end_time": np.asarray(rolls.end_time)[:, 0].tolist(),
-         "walked": np.asarray(rolls.walked)[:, 0].tolist(), "evaluations_sum": float(ev[valid].sum()),
-         "evaluations_count": int(valid.sum())}
+  rec = {
+      "outcome": np.asarray(rolls.outcome)[:, 0].tolist(),
+      "end_time": np.asarray(rolls.end_time)[:, 0].tolist(),
+      "walked": np.asarray(rolls.walked)[:, 0].tolist(),
+      "evaluations_sum": float(ev[valid].sum()),
+      "evaluations_count": int(valid.sum()),
+  }
   if end_tile is not None:
     rec["end_tile"] = list(end_tile)
   if samples is not None:
@@ -81,20 +94,25 @@ def end_xy(samples) -> np.ndarray:
 def end_tiles(dist, chunk_key, samples):
   """The family of the tile each env's rollout 0 ended on, for a distribution of one tiled
   ``mixture`` component (``nav_test``); None for any other distribution."""
-  p = T.tiled_mixture(dist)
+  p = terrain.tiled_mixture(dist)
   if p is None:
     return None
   xy = end_xy(samples)
-  keys = C.first_terrain_keys(chunk_key, xy.shape[0])
-  grid = np.asarray(jax.vmap(lambda k: T.sample_tiles(k, dist))(keys))  # (envs, tiles, tiles)
-  r, c = (np.asarray(v) for v in T.tile_of(xy, dist.size, grid.shape[1]))
+  keys = collect.first_terrain_keys(chunk_key, xy.shape[0])
+  grid = np.asarray(jax.vmap(lambda k: terrain.sample_tiles(k, dist))(keys))  # (envs, tiles, tiles)
+  r, c = (np.asarray(v) for v in terrain.tile_of(xy, dist.size, grid.shape[1]))
   return np.asarray(p["families"])[grid[np.arange(xy.shape[0]), r, c]].tolist()
 
 
 def outcomes_by_tile(outcome, tile) -> dict:
   """{tile kind: {outcome name: rollouts that ended so on a tile of that kind}}."""
-  return {kind: {name: int(((outcome == code) & (tile == kind)).sum()) for code, name in enumerate(C.OUTCOMES)}
-          for kind in dict.fromkeys(tile.tolist())}
+  return {
+      kind: {
+          name: int(((outcome == code) & (tile == kind)).sum())
+          for code, name in enumerate(collect.OUTCOMES)
+      }
+      for kind in dict.fromkeys(tile.tolist())
+  }
 
 
 def column(records, key, dtype=np.float64) -> np.ndarray:
@@ -107,15 +125,27 @@ def caution_summary(records, out) -> dict:
   still walking at the end (running or timed out); {} for records without them."""
   if not all("route_changes" in r for r in records):
     return {}
-  groups = {"reached": out == C.GOAL, "still_walking": (out == C.RUNNING) | (out == C.TIMEOUT)}
+  groups = {
+      "reached": out == collect.GOAL,
+      "still_walking": (out == collect.RUNNING) | (out == collect.TIMEOUT),
+  }
   res = {}
   for g, sel in groups.items():
     row = {"rollouts": int(sel.sum())}
-    for key in ("route_changes", "turn_backs", "turn_backs_unobserved", "first_unobserved", "goal_distance",
-                "progress_last"):
+    for key in (
+        "route_changes",
+        "turn_backs",
+        "turn_backs_unobserved",
+        "first_unobserved",
+        "goal_distance",
+        "progress_last",
+    ):
       if not all(key in r for r in records):  # records written before the key existed
         continue
-      v = np.array([np.nan if x is None else x for x in np.concatenate([r[key] for r in records])], np.float64)[sel]
+      v = np.array(
+          [np.nan if x is None else x for x in np.concatenate([r[key] for r in records])],
+          np.float64,
+      )[sel]
       row[key] = float(np.nanmean(v)) if np.isfinite(v).any() else None
     res[g] = row
   return {"route": res}
@@ -123,19 +153,37 @@ def caution_summary(records, out) -> dict:
 
 def summarize(records, graph_edges: int) -> dict:
   """Rates over all rollouts; time to goal and walked length over each planner's successes."""
-  out, t, w = column(records, "outcome", np.int32), column(records, "end_time"), column(records, "walked")
+  out, t, w = (
+      column(records, "outcome", np.int32),
+      column(records, "end_time"),
+      column(records, "walked"),
+  )
   n_ev = sum(r["evaluations_count"] for r in records)
-  goal = out == C.GOAL
-  return {"rollouts": int(out.size), "ended": int((out != C.RUNNING).sum()), "success_rate": float(goal.mean()),
-          "fall_rate": float((out == C.FELL).mean()), "stuck_rate": float((out == C.STUCK).mean()),
-          "timeout_or_running_rate": float(((out == C.TIMEOUT) | (out == C.RUNNING)).mean()),
-          "time_to_goal_s": float(t[goal].mean()) if goal.any() else None,
-          "path_length_m": float(w[goal].mean()) if goal.any() else None,
-          "evaluations_per_replan": sum(r["evaluations_sum"] for r in records) / n_ev if n_ev else 0.0,
-          "graph_edges": int(graph_edges),
-          **caution_summary(records, out),
-          **({"outcomes_by_end_tile": outcomes_by_tile(out, np.concatenate([r["end_tile"] for r in records]))}
-             if all("end_tile" in r for r in records) else {})}
+  goal = out == collect.GOAL
+  return {
+      "rollouts": int(out.size),
+      "ended": int((out != collect.RUNNING).sum()),
+      "success_rate": float(goal.mean()),
+      "fall_rate": float((out == collect.FELL).mean()),
+      "stuck_rate": float((out == collect.STUCK).mean()),
+      "timeout_or_running_rate": float(
+          ((out == collect.TIMEOUT) | (out == collect.RUNNING)).mean()
+      ),
+      "time_to_goal_s": float(t[goal].mean()) if goal.any() else None,
+      "path_length_m": float(w[goal].mean()) if goal.any() else None,
+      "evaluations_per_replan": sum(r["evaluations_sum"] for r in records) / n_ev if n_ev else 0.0,
+      "graph_edges": int(graph_edges),
+      **caution_summary(records, out),
+      **(
+          {
+              "outcomes_by_end_tile": outcomes_by_tile(
+                  out, np.concatenate([r["end_tile"] for r in records])
+              )
+          }
+          if all("end_tile" in r for r in records)
+          else {}
+      ),
+  }
 
 
 def paired_goal_stats(first, second) -> dict:
@@ -144,10 +192,13 @@ def paired_goal_stats(first, second) -> dict:
   oa, ob = column(first, "outcome", np.int32), column(second, "outcome", np.int32)
   if oa.size != ob.size:
     raise ValueError(f"paired_goal_stats: {oa.size} and {ob.size} rollouts are not paired")
-  both = (oa == C.GOAL) & (ob == C.GOAL)
+  both = (oa == collect.GOAL) & (ob == collect.GOAL)
   res = {"both_reached_goal": int(both.sum())}
   for key, name in (("end_time", "time_to_goal_s"), ("walked", "path_length_m")):
     a, b = column(first, key)[both], column(second, key)[both]
-    res[name] = {"first": float(a.mean()), "second": float(b.mean()), "difference": float((b - a).mean())} \
-        if both.any() else None
+    res[name] = (
+        {"first": float(a.mean()), "second": float(b.mean()), "difference": float((b - a).mean())}
+        if both.any()
+        else None
+    )
   return res

@@ -4,6 +4,7 @@ A navigation run is many pieces (planners, and each planner's env chunks); each 
 ``<folder>/<name>.json`` with the config it was made under, so that a killed run, or one on
 another machine given the folder, goes on where it stopped and never mixes settings.
 """
+
 from __future__ import annotations
 
 import json
@@ -38,8 +39,17 @@ def _taken(name, cfg, shared_from, complete, adopt, log):
   return None
 
 
-def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lambda name: True, log=print,
-                      complete=lambda name: True, adopt=None) -> dict:
+def resumable_results(
+    names,
+    run,
+    resume_dir,
+    config,
+    shared_from=(),
+    shared=lambda name: True,
+    log=print,
+    complete=lambda name: True,
+    adopt=None,
+) -> dict:
   """``{name: run(name)}``, each result written atomically to ``resume_dir/<name>.json`` with
   its config (``config``: a dict, or ``config(name) -> dict``) as soon as it exists; names
   already there (for the same config) are loaded, not re-run. A file that is unreadable or
@@ -59,7 +69,9 @@ def resumable_results(names, run, resume_dir, config, shared_from=(), shared=lam
     if f is not None and f.exists():
       result, saved_cfg = saved_result(f, name)
       if saved_cfg != cfg:
-        raise ValueError(f"navigation result {f} was written with another config; use another resume_dir")
+        raise ValueError(
+            f"navigation result {f} was written with another config; use another resume_dir"
+        )
       if complete(name):
         out[name] = result
         continue

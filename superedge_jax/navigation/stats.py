@@ -5,6 +5,7 @@ outcomes come in pairs (one per env): a rate's uncertainty is a binomial interva
 comparison of two planners is a paired one (McNemar's test on the discordant pairs, and a
 bootstrap over envs for the ratio of two rates).
 """
+
 from __future__ import annotations
 
 import math
@@ -29,7 +30,7 @@ def mcnemar_exact(a, b) -> dict:
   a, b = _pairs(a, b)
   only_a, only_b = int((a & ~b).sum()), int((~a & b).sum())
   d = only_a + only_b
-  tail = sum(math.comb(d, i) for i in range(min(only_a, only_b) + 1)) / 2.0 ** d if d else 1.0
+  tail = sum(math.comb(d, i) for i in range(min(only_a, only_b) + 1)) / 2.0**d if d else 1.0
   return {"only_first": only_a, "only_second": only_b, "p_value": min(1.0, 2 * tail)}
 
 
@@ -39,7 +40,9 @@ def paired_bootstrap_ratio(a, b, seed: int = 0, n_boot: int = 10000, level: floa
   is 0 have no ratio and are left out (their count is returned)."""
   a, b = _pairs(a, b)
   if n_boot < 1 or not 0 < level < 1:
-    raise ValueError(f"paired_bootstrap_ratio needs n_boot >= 1 and 0 < level < 1, got {n_boot}, {level}")
+    raise ValueError(
+        f"paired_bootstrap_ratio needs n_boot >= 1 and 0 < level < 1, got {n_boot}, {level}"
+    )
   a, b = a.astype(np.float64), b.astype(np.float64)
   idx = np.random.default_rng(seed).integers(0, a.size, size=(n_boot, a.size))
   ma, mb = a[idx].mean(1), b[idx].mean(1)
@@ -48,11 +51,18 @@ def paired_bootstrap_ratio(a, b, seed: int = 0, n_boot: int = 10000, level: floa
   if not ok.any():
     return {"ratio": ratio, "low": None, "high": None, "undefined_resamples": int(n_boot)}
   lo, hi = np.quantile(mb[ok] / ma[ok], [(1 - level) / 2, (1 + level) / 2])
-  return {"ratio": ratio, "low": float(lo), "high": float(hi), "undefined_resamples": int((~ok).sum())}
+  return {
+      "ratio": ratio,
+      "low": float(lo),
+      "high": float(hi),
+      "undefined_resamples": int((~ok).sum()),
+  }
 
 
 def _pairs(a, b):
   a, b = np.asarray(a).astype(bool).ravel(), np.asarray(b).astype(bool).ravel()
   if a.size != b.size or a.size == 0:
-    raise ValueError(f"paired outcomes need two non-empty arrays of one size, got {a.size} and {b.size}")
+    raise ValueError(
+        f"paired outcomes need two non-empty arrays of one size, got {a.size} and {b.size}"
+    )
   return a, b

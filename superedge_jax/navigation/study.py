@@ -6,6 +6,7 @@ The envs run in ``env_chunks`` jitted calls; each finished chunk, and each plann
 its chunks are, is written to ``resume_dir`` (see :mod:`superedge_jax.navigation.resume`),
 so that a killed run goes on inside a planner and loses at most its current chunk.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -19,19 +20,26 @@ import jax
 import ml_collections
 from ml_collections import config_dict
 
-from superedge_jax.classifier import train as TRN
-from superedge_jax.data import dataset as DS
+from superedge_jax.classifier import train
+from superedge_jax.data import dataset
 from superedge_jax.navigation import edge_model
-from superedge_jax.navigation import records as REC
+from superedge_jax.navigation import records
 from superedge_jax.navigation.resume import resumable_results, saved_result
-from superedge_jax.planning import graph as GR
-from superedge_jax.planning import risk as NV
-from superedge_jax.rollout import collect as C
-from superedge_jax.rollout import env as RO
+from superedge_jax.planning import graph
+from superedge_jax.planning import risk
+from superedge_jax.rollout import collect as rollout_collect
+from superedge_jax.rollout import env
 
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
-SUPEREDGE_KEYS = ("classifier", "cost_offset", "cost_scale", "risk_weight", "block_threshold", "hysteresis",
-                  "unobserved_p")
+SUPEREDGE_KEYS = (
+    "classifier",
+    "cost_offset",
+    "cost_scale",
+    "risk_weight",
+    "block_threshold",
+    "hysteresis",
+    "unobserved_p",
+)
 
 
 def parse_numbers(name: str, text) -> tuple:
@@ -45,24 +53,27 @@ def parse_numbers(name: str, text) -> tuple:
 @dataclasses.dataclass(frozen=True)
 class NavigationConfig:
   """One navigation study: which classifier, where, how many robots for how long."""
-  classifier: str                      # checkpoint folder: a fall classifier (bce) or a cost regression (mse)
-  policy: str = ""                     # locomotion policy .npz ("" = shipped; "zero": standing stand-in)
+
+  classifier: str  # checkpoint folder: a fall classifier (bce) or a cost regression (mse)
+  policy: str = ""  # locomotion policy .npz ("" = shipped; "zero": standing stand-in)
   terrain: str = "test"
   envs: int = 256
-  replans: int = 60                    # replan periods per rollout: the rollout budget
-  risk_weights: tuple = (4.0,)         # one SuperEdge planner per (weight, threshold) pair
+  replans: int = 60  # replan periods per rollout: the rollout budget
+  risk_weights: tuple = (4.0,)  # one SuperEdge planner per (weight, threshold) pair
   block_thresholds: tuple = (0.5,)
-  hystereses: tuple = (0.0,)           # and per hysteresis (planning.risk.NavConfig.hysteresis)
-  unobserved_p: float = 0.0            # every SuperEdge planner's NavConfig.unobserved_p
-  cost_offset: float | None = None     # regression models only (default: from the training targets)
+  hystereses: tuple = (0.0,)  # and per hysteresis (planning.risk.NavConfig.hysteresis)
+  unobserved_p: float = 0.0  # every SuperEdge planner's NavConfig.unobserved_p
+  cost_offset: float | None = None  # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0
   env_chunks: int = 1
   resume_dir: str | None = None
-  naive_from: tuple = ()               # other resume folders to take the naive planner's results from
-  config_from: str | None = None       # a main-job run folder (or its config.json): its collection settings
-  examples_dir: str | None = None      # write each planner's labelled edges here, a dataset per planner
-  naive: bool = True                   # also run the naive planner (the baseline; not needed to collect)
+  naive_from: tuple = ()  # other resume folders to take the naive planner's results from
+  config_from: str | None = (
+      None  # a main-job run folder (or its config.json): its collection settings
+  )
+  examples_dir: str | None = None  # write each planner's labelled edges here, a dataset per planner
+  naive: bool = True  # also run the naive planner (the baseline; not needed to collect)
 
   def validate(self) -> "NavigationConfig":
     if self.env_chunks < 1 or self.envs % self.env_chunks:
@@ -70,20 +81,42 @@ class NavigationConfig:
     for w in self.risk_weights:  # checked before the checkpoint is read
       for t in self.block_thresholds:
         for h in self.hystereses:
-          NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=1.0, hysteresis=h,
-                       unobserved_p=self.unobserved_p).validate()
+          risk.NavConfig(
+              risk_weight=w,
+              block_threshold=t,
+              cost_scale=1.0,
+              hysteresis=h,
+              unobserved_p=self.unobserved_p,
+          ).validate()
     return self
 
   def key(self) -> dict:
     """The settings every planner's results depend on, as saved beside them (flag names)."""
-    c = {k: v for k, v in dataclasses.asdict(self).items()
-         if k not in ("resume_dir", "risk_weights", "block_thresholds", "hystereses", "unobserved_p", "naive",
-                      "config_from", "naive_from", "examples_dir")}
+    c = {
+        k: v
+        for k, v in dataclasses.asdict(self).items()
+        if k
+        not in (
+            "resume_dir",
+            "risk_weights",
+            "block_thresholds",
+            "hystereses",
+            "unobserved_p",
+            "naive",
+            "config_from",
+            "naive_from",
+            "examples_dir",
+        )
+    }
     return c
 
 
 # the swept NavigationConfig fields and their config keys (comma lists in the config)
-SWEEPS = {"risk_weight": "risk_weights", "block_threshold": "block_thresholds", "hysteresis": "hystereses"}
+SWEEPS = {
+    "risk_weight": "risk_weights",
+    "block_threshold": "block_thresholds",
+    "hysteresis": "hystereses",
+}
 PATHS = ("resume_dir", "config_from", "examples_dir")  # "" in the config: None
 
 
@@ -113,7 +146,9 @@ def config_from_dict(c) -> "NavigationConfig":
   one ValueError naming the key for an unknown key or a bad value."""
   c = dict(c)
   c.pop("out", None)
-  known = {f.name for f in dataclasses.fields(NavigationConfig)} - set(SWEEPS.values()) | set(SWEEPS)
+  known = {f.name for f in dataclasses.fields(NavigationConfig)} - set(SWEEPS.values()) | set(
+      SWEEPS
+  )
   bad = sorted(set(c) - known)
   if bad:
     raise ValueError(f"unknown config key config.{bad[0]}; known: {sorted(known)}")
@@ -134,8 +169,15 @@ def config_from_dict(c) -> "NavigationConfig":
 def planner_names(weights, thresholds, hystereses=(0.0,)) -> dict:
   """{name: (weight, threshold, hysteresis)}: superedge[_w<weight>][_b<threshold>][_h<hysteresis>],
   the weight and threshold suffixes where swept, the hysteresis one where it is not 0."""
-  return {"superedge" + (f"_w{w:g}" if len(weights) > 1 else "") + (f"_b{t:g}" if len(thresholds) > 1 else "")
-          + (f"_h{h:g}" if h else ""): (w, t, h) for w in weights for t in thresholds for h in hystereses}
+  return {
+      "superedge"
+      + (f"_w{w:g}" if len(weights) > 1 else "")
+      + (f"_b{t:g}" if len(thresholds) > 1 else "")
+      + (f"_h{h:g}" if h else ""): (w, t, h)
+      for w in weights
+      for t in thresholds
+      for h in hystereses
+  }
 
 
 def cost_reading(checkpoint, loss: str, offset, scale):
@@ -143,26 +185,34 @@ def cost_reading(checkpoint, loss: str, offset, scale):
   be unset), else the given values or the defaults from the regression's training targets."""
   if loss != "mse":
     if offset is not None or scale is not None:
-      raise ValueError(f"cost_offset / cost_scale are for regression checkpoints; {checkpoint} is a {loss!r} "
-                       f"classifier")
+      raise ValueError(
+          f"cost_offset / cost_scale are for regression checkpoints; {checkpoint} is a {loss!r} "
+          f"classifier"
+      )
     return 0.0, 0.0
-  q = json.loads((Path(checkpoint) / TRN.CONFIG_FILE).read_text())["extra"].get("target_quantiles")
+  q = json.loads((Path(checkpoint) / train.CONFIG_FILE).read_text())["extra"].get(
+      "target_quantiles"
+  )
   if q is None and (offset is None or scale is None):
-    raise ValueError(f"{checkpoint} holds no training-target quantiles (the 'target_quantiles' field of its "
-                     f"config.json 'extra'): retrain it with experiments.train_classifier, or give cost_offset "
-                     f"and cost_scale")
+    raise ValueError(
+        f"{checkpoint} holds no training-target quantiles (the 'target_quantiles' field of its "
+        f"config.json 'extra'): retrain it with experiments.train_classifier, or give cost_offset "
+        f"and cost_scale"
+    )
   offset = q["q50"] if offset is None else offset
   scale = q["q90"] - q["q50"] if scale is None else scale
   if not scale > 0:
-    raise ValueError(f"cost_scale must be > 0, got {scale} (from {checkpoint}'s training targets: {q})")
+    raise ValueError(
+        f"cost_scale must be > 0, got {scale} (from {checkpoint}'s training targets: {q})"
+    )
   return float(offset), float(scale)
 
 
-def run_collect_config(path) -> C.CollectConfig:
+def run_collect_config(path) -> rollout_collect.CollectConfig:
   """The collection config of a main-job run (its ``config.json``, or the run folder), or the
   defaults when ``path`` is None."""
   if path is None:
-    return C.CollectConfig()
+    return rollout_collect.CollectConfig()
   f = Path(path) / "config.json" if Path(path).is_dir() else Path(path)
   if not f.exists():
     raise FileNotFoundError(f"config_from: {f} does not exist")
@@ -172,16 +222,21 @@ def run_collect_config(path) -> C.CollectConfig:
     raise ValueError(f"config_from: {f} is not JSON ({e})") from e
   if "collect" not in c:
     raise ValueError(f"config_from: {f} has no 'collect' section (not a main-job config.json)")
-  return C.config_from_dict(c)  # reads the collection sections only
+  return rollout_collect.config_from_dict(c)  # reads the collection sections only
 
 
-def collect_config(cfg: NavigationConfig) -> C.CollectConfig:
+def collect_config(cfg: NavigationConfig) -> rollout_collect.CollectConfig:
   """The navigation's collection config: the ``config_from`` run's, one chunk of ``replans``
   replan periods per env chunk, each rollout given the whole chunk (``replans`` times the
   run's own replan period)."""
   base = run_collect_config(cfg.config_from)
-  return dataclasses.replace(base, num_envs=cfg.envs // cfg.env_chunks, terrain=cfg.terrain,
-                             replans_per_chunk=cfg.replans, rollout_timeout_s=cfg.replans * C.replan_period_s(base))
+  return dataclasses.replace(
+      base,
+      num_envs=cfg.envs // cfg.env_chunks,
+      terrain=cfg.terrain,
+      replans_per_chunk=cfg.replans,
+      rollout_timeout_s=cfg.replans * rollout_collect.replan_period_s(base),
+  )
 
 
 def plan_time(col, state, params=None) -> float:
@@ -191,8 +246,17 @@ def plan_time(col, state, params=None) -> float:
 
   def one(s, prm):
     xy = s.data.qpos[:2]
-    p, _ = col.env.planner(g, s.memory, xy, s.data.qpos[2], GR.nearest_node(g, xy), s.goal, col.cfg.max_path_len,
-                           None, prm)
+    p, _ = col.env.planner(
+        g,
+        s.memory,
+        xy,
+        s.data.qpos[2],
+        graph.nearest_node(g, xy),
+        s.goal,
+        col.cfg.max_path_len,
+        None,
+        prm,
+    )
     return p.cost
 
   f = jax.jit(jax.vmap(one, in_axes=(0, None)))
@@ -202,29 +266,46 @@ def plan_time(col, state, params=None) -> float:
   return time.perf_counter() - t0
 
 
-_COLLECTORS = {}  # (policy id, settings) -> (policy, collector): the compiled programs a process reuses
+_COLLECTORS = (
+    {}
+)  # (policy id, settings) -> (policy, collector): the compiled programs a process reuses
 _KEPT_COLLECTORS = 4
 
 
-def shared_collector(policy, collect: C.CollectConfig, model=None, nav=None, tcfg=None) -> C.Collector:
+def shared_collector(
+    policy, collect: rollout_collect.CollectConfig, model=None, nav=None, tcfg=None
+) -> rollout_collect.Collector:
   """The collector of these settings, built once per process: the naive planner's (``model``
   None) or SuperEdge's with ``model``'s apply, ``nav`` and a classifier config ``tcfg``. Its
   ``run_chunk_with(key, params)`` takes each checkpoint's parameters as data, so that every
   checkpoint of one config runs through one compiled program (the last few settings are kept)."""
-  key = (id(policy), json.dumps(dataclasses.asdict(collect), default=str, sort_keys=True), repr(nav), repr(tcfg))
+  key = (
+      id(policy),
+      json.dumps(dataclasses.asdict(collect), default=str, sort_keys=True),
+      repr(nav),
+      repr(tcfg),
+  )
   if key not in _COLLECTORS:
-    planner = RO.naive_planner if model is None else NV.superedge_planner(model, collect.edges, nav)
+    planner = (
+        env.naive_planner if model is None else risk.superedge_planner(model, collect.edges, nav)
+    )
     while len(_COLLECTORS) >= _KEPT_COLLECTORS:
       _COLLECTORS.pop(next(iter(_COLLECTORS)))
-    _COLLECTORS[key] = (policy, C.make_collector(policy, collect, planner=planner,
-                                                 planner_params=None if model is None else model.params))
+    _COLLECTORS[key] = (
+        policy,
+        rollout_collect.make_collector(
+            policy, collect, planner=planner, planner_params=None if model is None else model.params
+        ),
+    )
   return _COLLECTORS[key][1]
 
 
 class NavigationRun:
   """The planners of one study and how each piece of it is named, keyed and resumed."""
 
-  def __init__(self, cfg: NavigationConfig, policy, log=print, before_chunk=None, time_planner=True):
+  def __init__(
+      self, cfg: NavigationConfig, policy, log=print, before_chunk=None, time_planner=True
+  ):
     """``before_chunk(name)`` is called before each env chunk that is run (not resumed), and may
     raise to stop the run there; ``time_planner`` false leaves the planning time out (else a
     planner whose chunks were all resumed runs one more chunk to time it)."""
@@ -235,27 +316,42 @@ class NavigationRun:
     self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
     self.collect = collect_config(self.cfg)
     self.planners = {"naive": {}} if cfg.naive else {}
-    for name, (w, t, h) in planner_names(cfg.risk_weights, cfg.block_thresholds, cfg.hystereses).items():
-      nav = NV.NavConfig(risk_weight=w, block_threshold=t, cost_scale=scale, cost_offset=offset,
-                         hysteresis=h, unobserved_p=cfg.unobserved_p).validate()
+    for name, (w, t, h) in planner_names(
+        cfg.risk_weights, cfg.block_thresholds, cfg.hystereses
+    ).items():
+      nav = risk.NavConfig(
+          risk_weight=w,
+          block_threshold=t,
+          cost_scale=scale,
+          cost_offset=offset,
+          hysteresis=h,
+          unobserved_p=cfg.unobserved_p,
+      ).validate()
       self.planners[name] = {"edge_model": model, "nav": nav}
     self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
     self.key = jax.random.key(cfg.seed)
 
-  def planner_of(self, name):  # "<planner>" or "<planner>.<env chunk>" (names may hold dots: superedge_b0.5)
+  def planner_of(
+      self, name
+  ):  # "<planner>" or "<planner>.<env chunk>" (names may hold dots: superedge_b0.5)
     return name if name in self.planners else name.rsplit(".", 1)[0]
 
   def same(self, name) -> dict:
     """What a piece's results depend on: the collection settings, not the folder they came from."""
     c = {**self.cfg.key(), "collect": self.collect_key}
     planner = self.planner_of(name)
-    if planner == "naive":  # the same with any classifier: its result can be copied between resume folders
+    if (
+        planner == "naive"
+    ):  # the same with any classifier: its result can be copied between resume folders
       for k in SUPEREDGE_KEYS:
         c.pop(k, None)
     else:
       nav = self.planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
-      for k in ("hysteresis", "unobserved_p"):  # (results written before these existed are those of 0)
+      for k in (
+          "hysteresis",
+          "unobserved_p",
+      ):  # (results written before these existed are those of 0)
         if getattr(nav, k):
           c[k] = getattr(nav, k)
     return c
@@ -267,11 +363,14 @@ class NavigationRun:
     return range(self.cfg.env_chunks) if name in self.planners else [int(name.rsplit(".", 1)[1])]
 
   def example_file(self, planner, i):
-    return DS.chunk_file(Path(self.cfg.examples_dir) / planner, i)
+    return dataset.chunk_file(Path(self.cfg.examples_dir) / planner, i)
 
-  def has_examples(self, name):  # a record is taken only with its examples, where they are asked for
-    return not self.cfg.examples_dir or all(self.example_file(self.planner_of(name), i).exists()
-                                            for i in self.chunks_of(name))
+  def has_examples(
+      self, name
+  ):  # a record is taken only with its examples, where they are asked for
+    return not self.cfg.examples_dir or all(
+        self.example_file(self.planner_of(name), i).exists() for i in self.chunks_of(name)
+    )
 
   def adopt_examples(self, name, other) -> bool:
     """A record taken from resume folder ``other``: copy its examples from where its own run
@@ -294,9 +393,17 @@ class NavigationRun:
     return True
 
   def resumed(self, names, run) -> dict:
-    return resumable_results(names, run, self.cfg.resume_dir, self.same, self.cfg.naive_from, self.is_naive,
-                             log=self.log, complete=self.has_examples,
-                             adopt=self.adopt_examples if self.cfg.examples_dir else None)
+    return resumable_results(
+        names,
+        run,
+        self.cfg.resume_dir,
+        self.same,
+        self.cfg.naive_from,
+        self.is_naive,
+        log=self.log,
+        complete=self.has_examples,
+        adopt=self.adopt_examples if self.cfg.examples_dir else None,
+    )
 
   def run_chunk(self, col, name, c, last) -> dict:
     """Env chunk ``c`` of planner ``name``: its own keys (the same for every planner)."""
@@ -304,10 +411,14 @@ class NavigationRun:
       self.before_chunk(f"{name}.{c}")
     t0 = time.perf_counter()
     ck = self.key if self.cfg.env_chunks == 1 else jax.random.fold_in(self.key, c)
-    edges, samples, rolls, last["state"] = jax.block_until_ready(col.run_chunk_with(ck, self.params_of(name)))
-    rec = REC.chunk_record(edges, rolls, REC.end_tiles(col.dist, ck, samples), samples)
+    edges, samples, rolls, last["state"] = jax.block_until_ready(
+        col.run_chunk_with(ck, self.params_of(name))
+    )
+    rec = records.chunk_record(edges, rolls, records.end_tiles(col.dist, ck, samples), samples)
     if self.cfg.examples_dir:
-      C.save_labelled(col, Path(self.cfg.examples_dir) / name, c, edges, samples, rolls)
+      rollout_collect.save_labelled(
+          col, Path(self.cfg.examples_dir) / name, c, edges, samples, rolls
+      )
       rec["examples"] = str(self.example_file(name, c).resolve())
     rec["wall_s"] = time.perf_counter() - t0
     self.log(f"{name} env chunk {c + 1}/{self.cfg.env_chunks}: {rec['wall_s']:.1f} s")
@@ -320,18 +431,27 @@ class NavigationRun:
 
   def run_planner(self, name) -> dict:
     kw = self.planners[name]
-    col = (shared_collector(self.policy, self.collect, kw["edge_model"], kw["nav"], self.tcfg) if kw
-           else shared_collector(self.policy, self.collect))
+    col = (
+        shared_collector(self.policy, self.collect, kw["edge_model"], kw["nav"], self.tcfg)
+        if kw
+        else shared_collector(self.policy, self.collect)
+    )
     last = {}
-    parts = self.resumed([f"{name}.{c}" for c in range(self.cfg.env_chunks)],
-                         lambda part: self.run_chunk(col, name, int(part.rsplit(".", 1)[1]), last))
-    r = REC.summarize(list(parts.values()), col.graph.num_edges)
+    parts = self.resumed(
+        [f"{name}.{c}" for c in range(self.cfg.env_chunks)],
+        lambda part: self.run_chunk(col, name, int(part.rsplit(".", 1)[1]), last),
+    )
+    r = records.summarize(list(parts.values()), col.graph.num_edges)
     r["wall_s_incl_compile"] = sum(p["wall_s"] for p in parts.values())
     if self.time_planner:
-      if "state" not in last:  # every chunk was resumed: one more to time the planner on real states
+      if (
+          "state" not in last
+      ):  # every chunk was resumed: one more to time the planner on real states
         _, _, _, last["state"] = col.run_chunk_with(self.key, self.params_of(name))
       r["planning_s_per_replan_all_envs"] = plan_time(col, last["state"], self.params_of(name))
-      r["planning_envs"] = self.collect.num_envs  # the envs of one chunk: the batch the planning time is for
+      r["planning_envs"] = (
+          self.collect.num_envs
+      )  # the envs of one chunk: the batch the planning time is for
     self.log(f"{name} {json.dumps(r)}")
     return r
 
@@ -356,11 +476,13 @@ def run_and_write(c, policy, device: dict, log=print) -> dict:
   if c.out:
     from superedge_jax.data.dataset import write_json
     from superedge_jax.navigation import figures
+
     saved = {**c.to_dict(), "cost_offset": run.cfg.cost_offset, "cost_scale": run.cfg.cost_scale}
     write_json(c.out, {"device": device, "config": saved, "results": rows})
     fig = Path(c.out).with_suffix(".png")
-    figures.navigation_figure(rows, fig,
-                              title=f"{c.terrain}: {c.envs} rollouts, {run.collect.rollout_timeout_s:g} s each")
+    figures.navigation_figure(
+        rows, fig, title=f"{c.terrain}: {c.envs} rollouts, {run.collect.rollout_timeout_s:g} s each"
+    )
     log(f"navigation figure: {fig}")
   return rows
 
@@ -375,6 +497,8 @@ def fall_lines(rows) -> list:
     if name == "naive":
       continue
     ratio = f"x{s['fall_rate'] / n['fall_rate']:.2f}" if n["fall_rate"] > 0 else "(naive: no falls)"
-    lines.append(f"{name}: fall rate {n['fall_rate']:.3f} -> {s['fall_rate']:.3f} {ratio}, "
-                 f"success {n['success_rate']:.2f} -> {s['success_rate']:.2f}")
+    lines.append(
+        f"{name}: fall rate {n['fall_rate']:.3f} -> {s['fall_rate']:.3f} {ratio}, "
+        f"success {n['success_rate']:.2f} -> {s['success_rate']:.2f}"
+    )
   return lines

@@ -18,6 +18,7 @@ right ``(0, +-0.07646, 0.02905)``; the quaternions are yaw 0 / 180 / 90 / -90 de
 after a 30 deg pitch about y, zero roll. The optical axis is taken as the geom frame's +x
 (the front camera's then looks 30 deg below the heading) and the image's horizontal as its y.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superedge_jax.perception import lidar as LI
+from superedge_jax.perception import lidar
 from superedge_jax.sim.rotations import quat_to_mat
 from superedge_jax.sim.terrain.heightfield import HeightField
 
@@ -35,24 +36,28 @@ _FRONT = (0.46165, 0.0, -0.0292, 0.0, 30.0)
 _BACK = (-0.46165, 0.0, -0.0292, 180.0, 30.0)
 _LEFT = (0.0, 0.07646, 0.02905, 90.0, 30.0)
 _RIGHT = (0.0, -0.07646, 0.02905, -90.0, 30.0)
-MOUNTS = {"anymal_c": (_FRONT, _BACK, _LEFT, _RIGHT), "anymal_c_front": (_FRONT,),
-          "anymal_c_front_back": (_FRONT, _BACK)}
+MOUNTS = {
+    "anymal_c": (_FRONT, _BACK, _LEFT, _RIGHT),
+    "anymal_c_front": (_FRONT,),
+    "anymal_c_front_back": (_FRONT, _BACK),
+}
 
 
 @dataclasses.dataclass(frozen=True)
 class CameraConfig:
   """Depth cameras (defaults: the ANYmal C's four, RealSense D435 class, 32 x 18 rays each)."""
-  mounts: str = "anymal_c"   # a key of MOUNTS
+
+  mounts: str = "anymal_c"  # a key of MOUNTS
   hfov_deg: float = 87.0
   vfov_deg: float = 58.0
-  width: int = 32            # rays per image row (the sensor's 848 columns subsampled)
-  height: int = 18           # rays per image column (of 480 rows)
+  width: int = 32  # rays per image row (the sensor's 848 columns subsampled)
+  height: int = 18  # rays per image column (of 480 rows)
   min_depth: float = 0.3
   max_depth: float = 3.0
-  every: int = 1             # scan periods (collect.lidar_every control steps) between frames
-  depth_noise: float = 0.0   # std of the depth noise at 1 m depth, m; scales with depth^2
-  dropout: float = 0.0       # probability that a pixel's return is lost
-  method: str = "pooled"     # ray caster, as lidar.method
+  every: int = 1  # scan periods (collect.lidar_every control steps) between frames
+  depth_noise: float = 0.0  # std of the depth noise at 1 m depth, m; scales with depth^2
+  dropout: float = 0.0  # probability that a pixel's return is lost
+  method: str = "pooled"  # ray caster, as lidar.method
 
   def validate(self):
     if self.mounts not in MOUNTS:
@@ -65,12 +70,16 @@ class CameraConfig:
       if not 0.0 < getattr(self, name) < 180.0:
         raise ValueError(f"cameras.{name} must be in (0, 180), got {getattr(self, name)!r}")
     if not 0.0 <= self.min_depth < self.max_depth:
-      raise ValueError(f"cameras needs 0 <= min_depth < max_depth, got {self.min_depth}, {self.max_depth}")
+      raise ValueError(
+          f"cameras needs 0 <= min_depth < max_depth, got {self.min_depth}, {self.max_depth}"
+      )
     if not 0.0 <= self.dropout < 1.0 or self.depth_noise < 0.0:
-      raise ValueError(f"cameras.dropout must be in [0, 1) and depth_noise >= 0, got {self.dropout}, "
-                       f"{self.depth_noise}")
-    if self.method not in LI.METHODS:
-      raise ValueError(f"cameras.method must be one of {LI.METHODS}, got {self.method!r}")
+      raise ValueError(
+          f"cameras.dropout must be in [0, 1) and depth_noise >= 0, got {self.dropout}, "
+          f"{self.depth_noise}"
+      )
+    if self.method not in lidar.METHODS:
+      raise ValueError(f"cameras.method must be one of {lidar.METHODS}, got {self.method!r}")
     return self
 
   @property
@@ -84,7 +93,7 @@ def pixel_rays(cfg: CameraConfig):
   image up), row-major from the top-left pixel, ``(height * width, 3)``, and each ray's
   cosine to the optical axis (depth = range * cosine)."""
   tx, ty = np.tan(np.deg2rad(cfg.hfov_deg) / 2), np.tan(np.deg2rad(cfg.vfov_deg) / 2)
-  u = tx * ((2 * np.arange(cfg.width) + 1) / cfg.width - 1)    # image right, at unit depth
+  u = tx * ((2 * np.arange(cfg.width) + 1) / cfg.width - 1)  # image right, at unit depth
   v = ty * ((2 * np.arange(cfg.height) + 1) / cfg.height - 1)  # image down
   V, U = np.meshgrid(v, u, indexing="ij")
   d = np.stack([np.ones_like(U), -U, -V], -1).reshape(-1, 3)
@@ -125,32 +134,37 @@ def _pose_rays(base_pos, base_quat, cfg: CameraConfig):
   return jnp.asarray(base_pos, jnp.float32) + jnp.asarray(o) @ R.T, jnp.asarray(v) @ R.T
 
 
-def _returns(key, origins, dirs, dist, cfg: CameraConfig) -> LI.Scan:
+def _returns(key, origins, dirs, dist, cfg: CameraConfig) -> lidar.Scan:
   """Depth limits, depth noise and dropout applied to exact ranges; the returns as points."""
   cos = jnp.asarray(camera_rays(cfg)[2])
   k_noise, k_drop = jax.random.split(key)
   depth = dist * cos
-  noisy = depth + cfg.depth_noise * depth ** 2 * jax.random.normal(k_noise, dist.shape)
+  noisy = depth + cfg.depth_noise * depth**2 * jax.random.normal(k_noise, dist.shape)
   keep = jax.random.uniform(k_drop, dist.shape) >= cfg.dropout
   valid = (dist >= 0) & keep & (noisy >= cfg.min_depth) & (noisy <= cfg.max_depth)
   rng = jnp.where(valid, noisy / cos, 0.0)
-  return LI.Scan(origins + dirs * rng[:, None], valid, jnp.where(valid, rng, LI.MISS))
+  return lidar.Scan(origins + dirs * rng[:, None], valid, jnp.where(valid, rng, lidar.MISS))
 
 
-def frame(key, hf: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=None) -> LI.Scan:
+def frame(key, hf: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=None) -> lidar.Scan:
   """One frame of every camera on a base at ``base_pos`` / ``base_quat`` (w, x, y, z):
   world-frame points, validity and measured ranges along the rays, ``(N,)`` each."""
   o, v = _pose_rays(base_pos, base_quat, cfg)
-  dist = LI.cast_rays(hf, o, v, 0.0, max_ray_length(cfg), floor, method=cfg.method)
+  dist = lidar.cast_rays(hf, o, v, 0.0, max_ray_length(cfg), floor, method=cfg.method)
   return _returns(key, o, v, dist, cfg)
 
 
-def frame_batch(keys, hfs: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=None) -> LI.Scan:
+def frame_batch(
+    keys, hfs: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=None
+) -> lidar.Scan:
   """:func:`frame` of E envs (keys (E,), fields (E, rows, cols), poses (E, 3) / (E, 4)); with
   ``cfg.method == "pooled"`` the rays of all envs are cast together."""
   if cfg.method != "pooled":
-    return jax.vmap(lambda k, d, p, q: frame(k, HeightField(data=d, size=hfs.size, cell=hfs.cell), p, q, cfg,
-                                             floor))(keys, hfs.data, base_pos, base_quat)
+    return jax.vmap(
+        lambda k, d, p, q: frame(
+            k, HeightField(data=d, size=hfs.size, cell=hfs.cell), p, q, cfg, floor
+        )
+    )(keys, hfs.data, base_pos, base_quat)
   o, v = jax.vmap(lambda p, q: _pose_rays(p, q, cfg))(base_pos, base_quat)
-  dist = LI.cast_rays_pooled(hfs, o, v, 0.0, max_ray_length(cfg), floor)
+  dist = lidar.cast_rays_pooled(hfs, o, v, 0.0, max_ray_length(cfg), floor)
   return jax.vmap(lambda k, oo, vv, d: _returns(k, oo, vv, d, cfg))(keys, o, v, dist)

@@ -20,6 +20,7 @@ two failures apart either way.
 
 Everything is written for one edge; vmap over the K edges of a plan and over envs.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -37,14 +38,15 @@ FRAMES = ("world", "edge")
 @dataclasses.dataclass(frozen=True)
 class EdgeConfig:
   """An edge's region (a square of half side R around its midpoint, binned G x G), corridor and failure costs."""
-  half_side: float = 1.0        # R, m
-  grid: int = 16                # G
-  frame: str = "edge"           # edge-aligned patches (x along the edge); "world": the paper's
-  fill: float = 0.0             # value of empty cells (after subtracting ref_z)
-  corridor_width: float = 0.4   # m, for traversal costs
+
+  half_side: float = 1.0  # R, m
+  grid: int = 16  # G
+  frame: str = "edge"  # edge-aligned patches (x along the edge); "world": the paper's
+  fill: float = 0.0  # value of empty cells (after subtracting ref_z)
+  corridor_width: float = 0.4  # m, for traversal costs
   min_samples: int = 3
-  fall_cost: float = 10000.0     # cost of the sample where a rollout ends in a fall
-  stuck_cost: float = 10000.0    # ... and where it ends stuck (0: fall-only labels, as in the paper)
+  fall_cost: float = 10000.0  # cost of the sample where a rollout ends in a fall
+  stuck_cost: float = 10000.0  # ... and where it ends stuck (0: fall-only labels, as in the paper)
 
   def validate(self, terrain_cell: float = None):
     if self.frame not in FRAMES:
@@ -54,18 +56,24 @@ class EdgeConfig:
     if int(self.grid) < 1:
       raise ValueError(f"edges.grid (G) must be >= 1, got {self.grid}")
     if not self.corridor_width > 0 or int(self.min_samples) < 1:
-      raise ValueError(f"edges.corridor_width must be > 0 and min_samples >= 1, got "
-                       f"{self.corridor_width}, {self.min_samples}")
+      raise ValueError(
+          f"edges.corridor_width must be > 0 and min_samples >= 1, got "
+          f"{self.corridor_width}, {self.min_samples}"
+      )
     for name in ("fall_cost", "stuck_cost"):
       v = getattr(self, name)
       if not (np.isfinite(v) and v >= 0):
         raise ValueError(f"edges.{name} must be finite and >= 0, got {v!r}")
     if not self.fall_cost > 0:
-      raise ValueError(f"edges.fall_cost must be > 0 (a fall is the failure labels mark), got {self.fall_cost!r}")
+      raise ValueError(
+          f"edges.fall_cost must be > 0 (a fall is the failure labels mark), got {self.fall_cost!r}"
+      )
     if terrain_cell is not None and 2 * self.half_side / self.grid < terrain_cell / 4:
-      raise ValueError(f"edges.grid={self.grid} over 2R={2 * self.half_side} m gives cells of "
-                       f"{2 * self.half_side / self.grid:.3f} m, under a quarter of the terrain cell "
-                       f"{terrain_cell} m: most cells would be empty")
+      raise ValueError(
+          f"edges.grid={self.grid} over 2R={2 * self.half_side} m gives cells of "
+          f"{2 * self.half_side / self.grid:.3f} m, under a quarter of the terrain cell "
+          f"{terrain_cell} m: most cells would be empty"
+      )
     return self
 
 
@@ -83,8 +91,9 @@ def region_coords(points_xy, a, b, cfg: EdgeConfig):
 
 class EdgeField(NamedTuple):
   """One edge's height field binned from the point memory, with points per cell."""
+
   heights: jax.Array  # (G, G) mean relative height per cell (row = region y, col = region x)
-  counts: jax.Array   # (G, G) points per cell
+  counts: jax.Array  # (G, G) points per cell
   n_points: jax.Array  # () points in the region
 
 
@@ -133,10 +142,11 @@ def segment_distance(p, a, b):
 
 class EdgeCost(NamedTuple):
   """One edge's traversal cost from its corridor's samples, and its label."""
-  cost: jax.Array       # () mean sample cost in the corridor after the plan time
+
+  cost: jax.Array  # () mean sample cost in the corridor after the plan time
   n_samples: jax.Array  # () samples counted
-  keep: jax.Array       # () bool: n_samples >= min_samples
-  label: jax.Array      # () 1.0 if cost > 0 (the rollout failed on this edge), else 0.0
+  keep: jax.Array  # () bool: n_samples >= min_samples
+  label: jax.Array  # () 1.0 if cost > 0 (the rollout failed on this edge), else 0.0
 
 
 def _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg: EdgeConfig):
@@ -145,8 +155,9 @@ def _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg: EdgeConfi
   return sample_valid & near & (sample_time > t_plan)
 
 
-def edge_traversal_cost(sample_xy, sample_cost, sample_time, sample_valid, a, b, t_plan,
-                        cfg: EdgeConfig) -> EdgeCost:
+def edge_traversal_cost(
+    sample_xy, sample_cost, sample_time, sample_valid, a, b, t_plan, cfg: EdgeConfig
+) -> EdgeCost:
   use = _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg)
   n = jnp.sum(use).astype(jnp.int32)
   cost = jnp.sum(jnp.where(use, sample_cost, 0.0)) / jnp.maximum(n, 1)
@@ -155,17 +166,29 @@ def edge_traversal_cost(sample_xy, sample_cost, sample_time, sample_valid, a, b,
 
 class EdgeEffort(NamedTuple):
   """One edge's mechanical energy per metre and mean speed-tracking error from its corridor's samples."""
+
   energy_per_m: jax.Array  # () the samples' energy in the corridor / the edge's length, J/m
-  tracking: jax.Array      # () mean of the samples' speed-tracking errors in the corridor, m/s
+  tracking: jax.Array  # () mean of the samples' speed-tracking errors in the corridor, m/s
 
 
-def edge_effort(sample_xy, sample_energy, sample_tracking, sample_time, sample_valid, a, b, t_plan,
-                cfg: EdgeConfig) -> EdgeEffort:
+def edge_effort(
+    sample_xy,
+    sample_energy,
+    sample_tracking,
+    sample_time,
+    sample_valid,
+    a,
+    b,
+    t_plan,
+    cfg: EdgeConfig,
+) -> EdgeEffort:
   """The effort the robot spent on edge a-b, over the same samples as
   :func:`edge_traversal_cost`: the energy of those sample periods per metre of edge (time
   spent stalling on the edge counts), and their mean speed-tracking error (0 without samples)."""
   use = _corridor(sample_xy, sample_time, sample_valid, a, b, t_plan, cfg)
   n = jnp.maximum(jnp.sum(use), 1)
   length = jnp.maximum(jnp.linalg.norm(b - a), 1e-6)
-  return EdgeEffort(jnp.sum(jnp.where(use, sample_energy, 0.0)) / length,
-                    jnp.sum(jnp.where(use, sample_tracking, 0.0)) / n)
+  return EdgeEffort(
+      jnp.sum(jnp.where(use, sample_energy, 0.0)) / length,
+      jnp.sum(jnp.where(use, sample_tracking, 0.0)) / n,
+  )

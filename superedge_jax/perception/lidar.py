@@ -13,6 +13,7 @@ Misses return ``MISS`` (-1.0) as the distance. Only hits with distance in
 The robot's own body does not block rays: the caster sees only the terrain (the real
 sensor's self-returns are filtered by a body mask, which this models exactly).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -36,6 +37,7 @@ class HitBounds(NamedTuple):
   """Per-terrain data computed once and shared by all rays: the field's z extent (padded by
   1 mm, the box the traversal searches), the highest vertex of every ``BLOCK x BLOCK`` block
   of cells, and the exact bottom of the side walls."""
+
   z_floor: jax.Array
   z_top: jax.Array
   block_max: jax.Array  # (ceil((nrow-1)/B), ceil((ncol-1)/B))
@@ -45,12 +47,18 @@ class HitBounds(NamedTuple):
 def hit_bounds(hf: HeightField, floor: Optional[float] = None) -> HitBounds:
   """``floor``: bottom of the side walls (MuJoCo: geom z - base depth); default min height."""
   top = jnp.max(hf.data)
-  bottom = jnp.min(hf.data) if floor is None else jnp.minimum(jnp.asarray(floor, jnp.float32), jnp.min(hf.data))
+  bottom = (
+      jnp.min(hf.data)
+      if floor is None
+      else jnp.minimum(jnp.asarray(floor, jnp.float32), jnp.min(hf.data))
+  )
   nrow, ncol = hf.shape
   nbr, nbc = -(-(nrow - 1) // BLOCK), -(-(ncol - 1) // BLOCK)
   # block (i, j) covers cells [i*B, i*B + B - 1], i.e. vertices [i*B, i*B + B]
   pad = jnp.pad(hf.data, ((0, nbr * BLOCK + 1 - nrow), (0, nbc * BLOCK + 1 - ncol)), mode="edge")
-  bm = jax.lax.reduce_window(pad, -jnp.inf, jax.lax.max, (BLOCK + 1, BLOCK + 1), (BLOCK, BLOCK), "VALID")
+  bm = jax.lax.reduce_window(
+      pad, -jnp.inf, jax.lax.max, (BLOCK + 1, BLOCK + 1), (BLOCK, BLOCK), "VALID"
+  )
   # pad the box so that a surface lying exactly on its top (flat ground) is not missed; the
   # side walls still end at the exact floor (a ray 0.5 mm below it passes under them)
   return HitBounds(bottom - 1e-3, top + 1e-3, bm, bottom)
@@ -115,15 +123,21 @@ def _entry(hf: HeightField, bounds: HitBounds, origin, direction, min_range, max
   hx = data[r0, col_w] + (fr - r0) * (data[r0 + 1, col_w] - data[r0, col_w])
   hy = data[row_w, c0] + (fc - c0) * (data[row_w, c0 + 1] - data[row_w, c0])
   h_wall = jnp.where(on_x_wall, hx, hy)
-  wall_hit = ((on_x_wall | on_y_wall) & (t_in >= 0) & (pe[2] <= h_wall) & (pe[2] >= bounds.z_wall_bottom)
-              & (t_in <= t_out))
+  wall_hit = (
+      (on_x_wall | on_y_wall)
+      & (t_in >= 0)
+      & (pe[2] <= h_wall)
+      & (pe[2] >= bounds.z_wall_bottom)
+      & (t_in <= t_out)
+  )
   # The bottom face: a ray rising from below the floor meets it first where it lies inside the
   # field's (x, y) extent (MuJoCo's height field is a closed solid).
   zb = bounds.z_wall_bottom
   t_b = (zb - o[2]) / jnp.where(v[2] > 1e-12, v[2], 1.0)
   pb = o + t_b * v
-  bottom_hit = ((v[2] > 1e-12) & (o[2] < zb) & (jnp.abs(pb[0]) <= sx) & (jnp.abs(pb[1]) <= sy)
-                & ~wall_hit)
+  bottom_hit = (
+      (v[2] > 1e-12) & (o[2] < zb) & (jnp.abs(pb[0]) <= sx) & (jnp.abs(pb[1]) <= sy) & ~wall_hit
+  )
   t_in = jnp.where(bottom_hit, t_b, t_in)
   return o, v, t_in, t_start, t_end, wall_hit | bottom_hit
 
@@ -149,6 +163,7 @@ def _finish(best, t_in, t_start, t_end, wall_hit, min_range, max_range):
 
 class _Ray(NamedTuple):
   """Per-ray constants of the grid traversal."""
+
   o: jax.Array
   v: jax.Array
   t_in: jax.Array
@@ -166,6 +181,7 @@ class _Ray(NamedTuple):
 class _Walk(NamedTuple):
   """Per-ray state of the grid traversal: current cell, entry distance into it, distances to
   the next x / y cell boundary, nearest hit so far, iterations done."""
+
   r: jax.Array
   c: jax.Array
   t_lo: jax.Array
@@ -194,8 +210,15 @@ def _walk_start(hf: HeightField, bounds: HitBounds, origin, direction, min_range
   dtx = jnp.where(jnp.abs(inv_x) < _BIG, cell * jnp.abs(inv_x), _BIG)
   dty = jnp.where(jnp.abs(inv_y) < _BIG, cell * jnp.abs(inv_y), _BIG)
   ray = _Ray(o, v, t_in, t_start, t_end, wall_hit, step_c, step_r, inv_x, inv_y, dtx, dty)
-  walk = _Walk(r, c, t_start, _next_t(hf, c, step_c, o[0], inv_x, sx), _next_t(hf, r, step_r, o[1], inv_y, sy),
-               jnp.float32(_BIG), jnp.int32(0))
+  walk = _Walk(
+      r,
+      c,
+      t_start,
+      _next_t(hf, c, step_c, o[0], inv_x, sx),
+      _next_t(hf, r, step_r, o[1], inv_y, sy),
+      jnp.float32(_BIG),
+      jnp.int32(0),
+  )
   return ray, walk
 
 
@@ -207,8 +230,15 @@ def _walk_live(hf: HeightField, ray: _Ray, w: _Walk):
   """Whether the traversal of a ray still has cells to visit (no hit yet, inside the field
   and its search interval, under the iteration bound)."""
   nrow, ncol = hf.shape
-  return ((w.best >= _BIG) & (w.t_lo <= ray.t_end) & (w.r >= 0) & (w.r <= nrow - 2) & (w.c >= 0)
-          & (w.c <= ncol - 2) & (w.i < _max_iters(hf)))
+  return (
+      (w.best >= _BIG)
+      & (w.t_lo <= ray.t_end)
+      & (w.r >= 0)
+      & (w.r <= nrow - 2)
+      & (w.c >= 0)
+      & (w.c <= ncol - 2)
+      & (w.i < _max_iters(hf))
+  )
 
 
 def _walk_step(hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blocks: bool) -> _Walk:
@@ -229,13 +259,21 @@ def _walk_step(hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blo
   t_bexit = jnp.minimum(tbx, tby)
   t_b1 = jnp.minimum(t_bexit, ray.t_end)
   z_low = jnp.minimum(o[2] + w.t_lo * v[2], o[2] + t_b1 * v[2])
-  skip = skip_blocks & (z_low > bounds.block_max[jnp.clip(br, 0, nb_r - 1), jnp.clip(bc, 0, nb_c - 1)] + 1e-5)
+  skip = skip_blocks & (
+      z_low > bounds.block_max[jnp.clip(br, 0, nb_r - 1), jnp.clip(bc, 0, nb_c - 1)] + 1e-5
+  )
   exit_x = tbx < tby
   p_exit = o + t_bexit * v
-  c_s = jnp.where(exit_x, jnp.where(step_c > 0, (bc + 1) * BLOCK, bc * BLOCK - 1),
-                  jnp.clip(jnp.floor((p_exit[0] + sx) / cell), bc * BLOCK, bc * BLOCK + BLOCK - 1)).astype(jnp.int32)
-  r_s = jnp.where(exit_x, jnp.clip(jnp.floor((p_exit[1] + sy) / cell), br * BLOCK, br * BLOCK + BLOCK - 1),
-                  jnp.where(step_r > 0, (br + 1) * BLOCK, br * BLOCK - 1)).astype(jnp.int32)
+  c_s = jnp.where(
+      exit_x,
+      jnp.where(step_c > 0, (bc + 1) * BLOCK, bc * BLOCK - 1),
+      jnp.clip(jnp.floor((p_exit[0] + sx) / cell), bc * BLOCK, bc * BLOCK + BLOCK - 1),
+  ).astype(jnp.int32)
+  r_s = jnp.where(
+      exit_x,
+      jnp.clip(jnp.floor((p_exit[1] + sy) / cell), br * BLOCK, br * BLOCK + BLOCK - 1),
+      jnp.where(step_r > 0, (br + 1) * BLOCK, br * BLOCK - 1),
+  ).astype(jnp.int32)
   tmx_s = _next_t(hf, c_s, step_c, o[0], inv_x, sx)
   tmy_s = _next_t(hf, r_s, step_r, o[1], inv_y, sy)
   # Otherwise: test this cell's two triangles and step to the next cell.
@@ -247,23 +285,42 @@ def _walk_step(hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blo
   tlo_n = jnp.minimum(w.tmx, w.tmy)
   tmx_n = jnp.where(go_x, w.tmx + ray.dtx, w.tmx)
   tmy_n = jnp.where(go_x, w.tmy, w.tmy + ray.dty)
-  return _Walk(jnp.where(skip, r_s, r_n), jnp.where(skip, c_s, c_n), jnp.where(skip, t_bexit, tlo_n),
-               jnp.where(skip, tmx_s, tmx_n), jnp.where(skip, tmy_s, tmy_n), t, w.i + 1)
+  return _Walk(
+      jnp.where(skip, r_s, r_n),
+      jnp.where(skip, c_s, c_n),
+      jnp.where(skip, t_bexit, tlo_n),
+      jnp.where(skip, tmx_s, tmx_n),
+      jnp.where(skip, tmy_s, tmy_n),
+      t,
+      w.i + 1,
+  )
 
 
-def _walk(hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blocks: bool, max_iters=None) -> _Walk:
+def _walk(
+    hf: HeightField, bounds: HitBounds, ray: _Ray, w: _Walk, skip_blocks: bool, max_iters=None
+) -> _Walk:
   """Run the traversal of one ray until it is done (or has made ``max_iters`` iterations)."""
   cap = _max_iters(hf) if max_iters is None else max_iters
-  return jax.lax.while_loop(lambda s: _walk_live(hf, ray, s) & (s.i < cap),
-                            lambda s: _walk_step(hf, bounds, ray, s, skip_blocks), w)
+  return jax.lax.while_loop(
+      lambda s: _walk_live(hf, ray, s) & (s.i < cap),
+      lambda s: _walk_step(hf, bounds, ray, s, skip_blocks),
+      w,
+  )
 
 
 def _walk_finish(ray: _Ray, w: _Walk, min_range, max_range):
   return _finish(w.best, ray.t_in, ray.t_start, ray.t_end, ray.wall_hit, min_range, max_range)
 
 
-def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
-             skip_blocks: bool = True):
+def cast_ray(
+    hf: HeightField,
+    bounds: HitBounds,
+    origin,
+    direction,
+    min_range=0.0,
+    max_range=100.0,
+    skip_blocks: bool = True,
+):
   """Distance along unit ``direction`` from ``origin`` (world frame) to the terrain, or MISS.
 
   ``skip_blocks``: jump over ``BLOCK x BLOCK`` blocks the ray passes above (same result,
@@ -272,8 +329,18 @@ def cast_ray(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.
   return _walk_finish(ray, _walk(hf, bounds, ray, w, skip_blocks), min_range, max_range)
 
 
-def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, min_range=0.0, max_range=100.0,
-                      skip_blocks: bool = True, first_iters: int = 16, batch: int = 0, levels=None):
+def cast_rays_compact(
+    hf: HeightField,
+    bounds: HitBounds,
+    origins,
+    directions,
+    min_range=0.0,
+    max_range=100.0,
+    skip_blocks: bool = True,
+    first_iters: int = 16,
+    batch: int = 0,
+    levels=None,
+):
   """:func:`cast_ray` for many rays, compacting the slow ones. Under ``vmap`` a traversal
   loop runs as long as its longest ray, and most rays end (hit, or leave the field or the
   range) in a few iterations. So every ray first makes at most ``first_iters`` iterations;
@@ -289,8 +356,17 @@ def cast_rays_compact(hf: HeightField, bounds: HitBounds, origins, directions, m
   longest ray few (see :func:`tiered_levels`)."""
   n = directions.shape[0]
   levels = _check_levels(n, first_iters, batch, levels)
-  return _compacted(lambda e: (hf, bounds), jnp.zeros((n,), jnp.int32), origins, directions, min_range,
-                    max_range, skip_blocks, first_iters, levels)
+  return _compacted(
+      lambda e: (hf, bounds),
+      jnp.zeros((n,), jnp.int32),
+      origins,
+      directions,
+      min_range,
+      max_range,
+      skip_blocks,
+      first_iters,
+      levels,
+  )
 
 
 def _check_levels(n, first_iters, batch, levels):
@@ -298,15 +374,21 @@ def _check_levels(n, first_iters, batch, levels):
     levels = ((int(batch) if batch else max(1, -(-n // 8)), None),)
   levels = tuple((int(b), None if c is None else int(c)) for b, c in levels)
   if first_iters < 0 or not levels or any(b < 1 for b, _ in levels) or levels[-1][1] is not None:
-    raise ValueError(f"compact lidar needs first_iters >= 0, every level's batch >= 1 and a last level "
-                     f"without a cap; got first_iters={first_iters}, batch={batch}, levels={levels}")
+    raise ValueError(
+        f"compact lidar needs first_iters >= 0, every level's batch >= 1 and a last level "
+        f"without a cap; got first_iters={first_iters}, batch={batch}, levels={levels}"
+    )
   caps = [first_iters] + [c for _, c in levels[:-1]]
   if any(b <= a for a, b in zip(caps, caps[1:])):
-    raise ValueError(f"compact lidar level caps must grow past first_iters={first_iters}, got levels={levels}")
+    raise ValueError(
+        f"compact lidar level caps must grow past first_iters={first_iters}, got levels={levels}"
+    )
   return levels
 
 
-def _compacted(view, env, origins, directions, min_range, max_range, skip_blocks, first_iters, levels):
+def _compacted(
+    view, env, origins, directions, min_range, max_range, skip_blocks, first_iters, levels
+):
   """The compacted traversal of rays ``(N, 3)``; ray i sees the field ``view(env[i])``, a
   ``(HeightField, HitBounds)`` pair (one field for :func:`cast_rays_compact`, the field of
   the ray's env for :func:`cast_rays_pooled`)."""
@@ -320,6 +402,7 @@ def _compacted(view, env, origins, directions, min_range, max_range, skip_blocks
     def one(e, r_, w_):
       h, b = view(e)
       return _walk(h, b, r_, w_, skip_blocks, cap)
+
     return jax.vmap(one)
 
   def live(e, r_, w_):
@@ -338,7 +421,9 @@ def _compacted(view, env, origins, directions, min_range, max_range, skip_blocks
       w, pending = s
       idx = jnp.nonzero(pending, size=size, fill_value=n)[0]
       take = jnp.minimum(idx, n - 1)
-      sub_w = walk(cap)(env[take], jax.tree.map(lambda a: a[take], ray), jax.tree.map(lambda a: a[take], w))
+      sub_w = walk(cap)(
+          env[take], jax.tree.map(lambda a: a[take], ray), jax.tree.map(lambda a: a[take], w)
+      )
       w = jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), w, sub_w)
       return w, pending.at[idx].set(False, mode="drop")
 
@@ -371,8 +456,17 @@ def pooled_levels(n: int):
   return ((q(2), 8), (q(4), 16), (q(12), 32), (q(64), None))
 
 
-def cast_rays_pooled(hfs: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
-                     skip_blocks: bool = True, first_iters: int = 0, levels=None):
+def cast_rays_pooled(
+    hfs: HeightField,
+    origins,
+    directions,
+    min_range=0.0,
+    max_range=100.0,
+    floor=None,
+    skip_blocks: bool = True,
+    first_iters: int = 0,
+    levels=None,
+):
   """:func:`cast_rays` of many envs at once, their rays compacted together: ``hfs`` holds one
   field per env (data ``(E, rows, cols)``), ``origins`` ``(E, 3)`` or ``(E, N, 3)``,
   ``directions`` ``(E, N, 3)``; returns ``(E, N)`` distances, equal to :func:`cast_ray`'s.
@@ -384,21 +478,36 @@ def cast_rays_pooled(hfs: HeightField, origins, directions, min_range=0.0, max_r
   field and bounds. On several devices the gathers cross the env shards: meant for one."""
   data = jnp.asarray(hfs.data, jnp.float32)
   if data.ndim != 3 or jnp.ndim(directions) != 3 or directions.shape[0] != data.shape[0]:
-    raise ValueError(f"cast_rays_pooled needs fields (E, rows, cols) and directions (E, N, 3) of one E, got "
-                     f"{tuple(data.shape)} and {tuple(jnp.shape(directions))}")
+    raise ValueError(
+        f"cast_rays_pooled needs fields (E, rows, cols) and directions (E, N, 3) of one E, got "
+        f"{tuple(data.shape)} and {tuple(jnp.shape(directions))}"
+    )
   n_env, n = directions.shape[:2]
   b = jax.vmap(lambda d: hit_bounds(HeightField(data=d, size=hfs.size, cell=hfs.cell), floor))(data)
   env = jnp.repeat(jnp.arange(n_env, dtype=jnp.int32), n)
-  origins = jnp.broadcast_to(jnp.asarray(origins, jnp.float32).reshape(n_env, -1, 3), directions.shape)
+  origins = jnp.broadcast_to(
+      jnp.asarray(origins, jnp.float32).reshape(n_env, -1, 3), directions.shape
+  )
 
   def view(e):
-    return (HeightField(data=_EnvRows(data, e), size=hfs.size, cell=hfs.cell),
-            HitBounds(b.z_floor[e], b.z_top[e], _EnvRows(b.block_max, e), b.z_wall_bottom[e]))
+    return (
+        HeightField(data=_EnvRows(data, e), size=hfs.size, cell=hfs.cell),
+        HitBounds(b.z_floor[e], b.z_top[e], _EnvRows(b.block_max, e), b.z_wall_bottom[e]),
+    )
 
   total = n_env * n
   levels = _check_levels(total, first_iters, 0, pooled_levels(total) if levels is None else levels)
-  d = _compacted(view, env, origins.reshape(total, 3), jnp.asarray(directions, jnp.float32).reshape(total, 3),
-                 min_range, max_range, skip_blocks, first_iters, levels)
+  d = _compacted(
+      view,
+      env,
+      origins.reshape(total, 3),
+      jnp.asarray(directions, jnp.float32).reshape(total, 3),
+      min_range,
+      max_range,
+      skip_blocks,
+      first_iters,
+      levels,
+  )
   return d.reshape(n_env, n)
 
 
@@ -416,8 +525,15 @@ def column_count(hf: HeightField, max_range: float) -> int:
   return int(min(np.ceil(max_range / hf.cell) + 2, max(hf.shape) - 1))
 
 
-def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_range=0.0, max_range=100.0,
-                     chunk: int = 8):
+def cast_ray_columns(
+    hf: HeightField,
+    bounds: HitBounds,
+    origin,
+    direction,
+    min_range=0.0,
+    max_range=100.0,
+    chunk: int = 8,
+):
   """Same result as :func:`cast_ray`, without a data-dependent loop: the cells a ray crosses
   are enumerated in closed form. Along its major axis (x or y, whichever its direction has
   more of) the ray crosses at most ``column_count`` columns of cells, and inside one column
@@ -458,8 +574,10 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
     used = (lo <= hi) & (j >= 0) & (j < n_major) & (moving | (k == 0))
     m_lo = jnp.floor(m0 + lo * dm).astype(jnp.int32)
     m_hi = jnp.floor(m0 + hi * dm).astype(jnp.int32)
-    t = jnp.minimum(jnp.where((m_lo >= 0) & (m_lo < n_minor), cell_hit(j, m_lo), _BIG),
-                    jnp.where((m_hi >= 0) & (m_hi < n_minor), cell_hit(j, m_hi), _BIG))
+    t = jnp.minimum(
+        jnp.where((m_lo >= 0) & (m_lo < n_minor), cell_hit(j, m_lo), _BIG),
+        jnp.where((m_hi >= 0) & (m_hi < n_minor), cell_hit(j, m_hi), _BIG),
+    )
     return jnp.where(used, t, _BIG)
 
   def body(best, ks):
@@ -473,8 +591,16 @@ def cast_ray_columns(hf: HeightField, bounds: HitBounds, origin, direction, min_
 METHODS = ("traverse", "columns", "compact", "tiered", "pooled")
 
 
-def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100.0, floor=None,
-              skip_blocks: bool = True, method: str = "traverse"):
+def cast_rays(
+    hf: HeightField,
+    origins,
+    directions,
+    min_range=0.0,
+    max_range=100.0,
+    floor=None,
+    skip_blocks: bool = True,
+    method: str = "traverse",
+):
   """Vmapped caster over rays: origins, directions (N, 3) -> distances (N,). ``method``:
   ``"traverse"`` (:func:`cast_ray`, cell by cell with early exit), ``"columns"``
   (:func:`cast_ray_columns`, a fixed amount of work per ray), ``"compact"``
@@ -488,13 +614,23 @@ def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100
   directions = jnp.asarray(directions, jnp.float32)
   if method == "pooled":
     one_env = HeightField(data=jnp.asarray(hf.data)[None], size=hf.size, cell=hf.cell)
-    return cast_rays_pooled(one_env, origins[None], directions[None], min_range, max_range, floor, skip_blocks)[0]
+    return cast_rays_pooled(
+        one_env, origins[None], directions[None], min_range, max_range, floor, skip_blocks
+    )[0]
   b = hit_bounds(hf, floor)
   if method == "compact":
     return cast_rays_compact(hf, b, origins, directions, min_range, max_range, skip_blocks)
   if method == "tiered":
-    return cast_rays_compact(hf, b, origins, directions, min_range, max_range, skip_blocks,
-                             levels=tiered_levels(directions.shape[0]))
+    return cast_rays_compact(
+        hf,
+        b,
+        origins,
+        directions,
+        min_range,
+        max_range,
+        skip_blocks,
+        levels=tiered_levels(directions.shape[0]),
+    )
   if method == "columns":
     one = lambda o, v: cast_ray_columns(hf, b, o, v, min_range, max_range)
   else:
@@ -509,38 +645,47 @@ def cast_rays(hf: HeightField, origins, directions, min_range=0.0, max_range=100
 @dataclasses.dataclass(frozen=True)
 class LidarConfig:
   """A spinning multi-channel lidar (defaults: Velodyne VLP-16 class)."""
+
   channels: int = 16
   min_elevation_deg: float = -15.0
   max_elevation_deg: float = 15.0
-  azimuth_steps: int = 360        # rays per channel per revolution (360 -> 1 deg)
-  rate_hz: float = 10.0           # revolutions per second; one scan = one revolution
+  azimuth_steps: int = 360  # rays per channel per revolution (360 -> 1 deg)
+  rate_hz: float = 10.0  # revolutions per second; one scan = one revolution
   min_range: float = 0.3
   max_range: float = 15.0
-  range_noise: float = 0.0        # std of additive Gaussian range noise, m
-  dropout: float = 0.0            # probability that a return is lost
+  range_noise: float = 0.0  # std of additive Gaussian range noise, m
+  dropout: float = 0.0  # probability that a return is lost
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)
-  pitch_deg: float = 0.0          # the spin axis tilted forward by this much (> 0: the front rays
-                                  # look down; ANYmal C's lidar sits level, 0)
-  method: str = "pooled"          # ray caster: "pooled" (traversal, the rays of all envs of a batch
-                                  # gathered together in shrinking batches, see scan_batch; meant for
-                                  # envs on one device), "tiered" (the same per env: slow rays gathered
-                                  # after a few steps), "compact" (per env, one batch size),
-                                  # "traverse" (cell by cell) or "columns" (fixed work per ray)
+  pitch_deg: float = 0.0  # the spin axis tilted forward by this much (> 0: the front rays
+  # look down; ANYmal C's lidar sits level, 0)
+  method: str = "pooled"  # ray caster: "pooled" (traversal, the rays of all envs of a batch
+  # gathered together in shrinking batches, see scan_batch; meant for
+  # envs on one device), "tiered" (the same per env: slow rays gathered
+  # after a few steps), "compact" (per env, one batch size),
+  # "traverse" (cell by cell) or "columns" (fixed work per ray)
 
   def validate(self):
     if self.channels < 1 or self.azimuth_steps < 1:
-      raise ValueError(f"lidar channels and azimuth_steps must be >= 1, got {self.channels}, {self.azimuth_steps}")
+      raise ValueError(
+          f"lidar channels and azimuth_steps must be >= 1, got {self.channels}, {self.azimuth_steps}"
+      )
     if not self.min_elevation_deg <= self.max_elevation_deg:
-      raise ValueError(f"lidar min_elevation_deg={self.min_elevation_deg} > max_elevation_deg={self.max_elevation_deg}")
+      raise ValueError(
+          f"lidar min_elevation_deg={self.min_elevation_deg} > max_elevation_deg={self.max_elevation_deg}"
+      )
     if not 0 <= self.min_range < self.max_range:
-      raise ValueError(f"lidar needs 0 <= min_range < max_range, got {self.min_range}, {self.max_range}")
+      raise ValueError(
+          f"lidar needs 0 <= min_range < max_range, got {self.min_range}, {self.max_range}"
+      )
     if self.method not in METHODS:
       raise ValueError(f"lidar.method must be one of {METHODS}, got {self.method!r}")
     if not -90.0 < self.pitch_deg < 90.0:
       raise ValueError(f"lidar pitch_deg must be in (-90, 90), got {self.pitch_deg!r}")
     if not 0 <= self.dropout < 1 or self.range_noise < 0 or self.rate_hz <= 0:
-      raise ValueError(f"lidar dropout must be in [0, 1), range_noise >= 0, rate_hz > 0; got "
-                       f"{self.dropout}, {self.range_noise}, {self.rate_hz}")
+      raise ValueError(
+          f"lidar dropout must be in [0, 1), range_noise >= 0, rate_hz > 0; got "
+          f"{self.dropout}, {self.range_noise}, {self.rate_hz}"
+      )
     return self
 
   @property
@@ -562,8 +707,9 @@ def scan_directions(cfg: LidarConfig) -> np.ndarray:
 
 class Scan(NamedTuple):
   """One lidar revolution: world-frame points, their validity and measured ranges."""
+
   points: jax.Array  # (N, 3) world-frame points (undefined where not valid)
-  valid: jax.Array   # (N,) bool: a return within range, not dropped
+  valid: jax.Array  # (N,) bool: a return within range, not dropped
   distance: jax.Array  # (N,) measured range (MISS where no return)
 
 
@@ -586,8 +732,15 @@ def _returns(key, origin, dirs, dist, cfg: LidarConfig) -> Scan:
   return Scan(points, valid, measured)
 
 
-def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None,
-         skip_blocks: bool = True) -> Scan:
+def scan(
+    key,
+    hf: HeightField,
+    base_pos,
+    base_quat,
+    cfg: LidarConfig,
+    floor=None,
+    skip_blocks: bool = True,
+) -> Scan:
   """One revolution from the lidar mounted on a base at ``base_pos``/``base_quat`` (w, x, y, z).
 
   The revolution is taken as instantaneous at the current pose (the base moves a few cm
@@ -598,14 +751,24 @@ def scan(key, hf: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None
   return _returns(key, origin, dirs, dist, cfg)
 
 
-def scan_batch(keys, hfs: HeightField, base_pos, base_quat, cfg: LidarConfig, floor=None,
-               skip_blocks: bool = True) -> Scan:
+def scan_batch(
+    keys,
+    hfs: HeightField,
+    base_pos,
+    base_quat,
+    cfg: LidarConfig,
+    floor=None,
+    skip_blocks: bool = True,
+) -> Scan:
   """:func:`scan` of E envs (keys (E,), fields (E, rows, cols), poses (E, 3) / (E, 4)), the
   same as ``jax.vmap(scan)``; with ``cfg.method == "pooled"`` the rays of all envs are
   cast together (:func:`cast_rays_pooled`)."""
   if cfg.method != "pooled":
-    return jax.vmap(lambda k, d, p, q: scan(k, HeightField(data=d, size=hfs.size, cell=hfs.cell), p, q, cfg,
-                                            floor, skip_blocks))(keys, hfs.data, base_pos, base_quat)
+    return jax.vmap(
+        lambda k, d, p, q: scan(
+            k, HeightField(data=d, size=hfs.size, cell=hfs.cell), p, q, cfg, floor, skip_blocks
+        )
+    )(keys, hfs.data, base_pos, base_quat)
   origin, dirs = jax.vmap(lambda p, q: _pose_rays(p, q, cfg))(base_pos, base_quat)
   dist = cast_rays_pooled(hfs, origin, dirs, cfg.min_range, cfg.max_range, floor, skip_blocks)
   return jax.vmap(lambda k, o, v, d: _returns(k, o, v, d, cfg))(keys, origin, dirs, dist)

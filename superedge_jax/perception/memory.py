@@ -13,6 +13,7 @@ Two insertion policies, both jittable and vmappable (one memory per env under ``
   buffer is full, new points overwrite the oldest ones, as in the ring, and their voxels
   are released.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,6 +29,7 @@ _EMPTY = -1  # a Python constant: no device array (and no backend start) at impo
 @dataclasses.dataclass(frozen=True)
 class MemoryConfig:
   """Point memory capacity and policy: ring (newest points) or voxel (one point per voxel)."""
+
   capacity: int = 20000
   policy: str = "ring"
   voxel_size: float = 0.1
@@ -48,20 +50,26 @@ class MemoryConfig:
 @struct.dataclass
 class PointMemory:
   """A fixed-capacity point memory (a pytree): points, validity, write head and the voxel table."""
-  points: jax.Array   # (C, 3) float32
-  valid: jax.Array    # (C,) bool
-  head: jax.Array     # () int32: next slot to write
-  count: jax.Array    # () int32: number of valid points
-  voxel: jax.Array    # (C,) int32 voxel key of each slot (-1: none)
-  table: jax.Array    # (T,) int32 hash table of occupied voxel keys (-1: empty); T = 1 for ring
+
+  points: jax.Array  # (C, 3) float32
+  valid: jax.Array  # (C,) bool
+  head: jax.Array  # () int32: next slot to write
+  count: jax.Array  # () int32: number of valid points
+  voxel: jax.Array  # (C,) int32 voxel key of each slot (-1: none)
+  table: jax.Array  # (T,) int32 hash table of occupied voxel keys (-1: empty); T = 1 for ring
 
 
 def init_memory(cfg: MemoryConfig) -> PointMemory:
   c = int(cfg.capacity)
   t = c * int(cfg.table_factor) if cfg.policy == "voxel" else 1
-  return PointMemory(points=jnp.zeros((c, 3), jnp.float32), valid=jnp.zeros((c,), bool),
-                     head=jnp.int32(0), count=jnp.int32(0), voxel=jnp.full((c,), -1, jnp.int32),
-                     table=jnp.full((t,), -1, jnp.int32))
+  return PointMemory(
+      points=jnp.zeros((c, 3), jnp.float32),
+      valid=jnp.zeros((c,), bool),
+      head=jnp.int32(0),
+      count=jnp.int32(0),
+      voxel=jnp.full((c,), -1, jnp.int32),
+      table=jnp.full((t,), -1, jnp.int32),
+  )
 
 
 def voxel_keys(points, voxel_size):
@@ -99,8 +107,9 @@ def _write(mem: PointMemory, points, keep, keys):
     table = table.at[jnp.where(keep, hn, table.shape[0])].set(keys, mode="drop")
   count = jnp.minimum(mem.count + n_new, cap)
   head = (mem.head + jnp.minimum(n_new, cap)) % cap
-  return PointMemory(points_out, valid_out, head.astype(jnp.int32), count.astype(jnp.int32),
-                     voxel_out, table)
+  return PointMemory(
+      points_out, valid_out, head.astype(jnp.int32), count.astype(jnp.int32), voxel_out, table
+  )
 
 
 def insert(mem: PointMemory, points, valid, cfg: MemoryConfig) -> PointMemory:

@@ -9,6 +9,7 @@ variant starts from) and ``nav`` (``experiments/configs/navigate.py``'s keys; ``
 no navigation). Out, in ``root``: one main-job run folder per variant, ``ablations.json`` and
 ``ablations.md``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -19,7 +20,7 @@ import ml_collections
 
 from superedge_jax.classifier.study import models_of
 from superedge_jax.data.dataset import write_json
-from superedge_jax.navigation import study as NAV
+from superedge_jax.navigation import study as navigation_study
 from superedge_jax.pipeline import presets, study
 from superedge_jax.pipeline.cache import enable_compile_cache
 from superedge_jax.sim.locomotion import policy_by_name
@@ -43,11 +44,23 @@ VARIANTS = {
     "nodes_200": {"graph.num_nodes": 200},
     "nodes_800": {"graph.num_nodes": 800},
     "regression": {"train.loss": "mse"},
-    "energy_regression": {"train.loss": "mse", "train.target": "energy", "spec.cost_scale": ENERGY_SCALE},
-    "tracking_regression": {"train.loss": "mse", "train.target": "tracking", "spec.cost_scale": TRACKING_SCALE},
+    "energy_regression": {
+        "train.loss": "mse",
+        "train.target": "energy",
+        "spec.cost_scale": ENERGY_SCALE,
+    },
+    "tracking_regression": {
+        "train.loss": "mse",
+        "train.target": "tracking",
+        "spec.cost_scale": TRACKING_SCALE,
+    },
     "fall_labels": {"train.label": "fall"},
-    "privileged": {"train.heights": "true"},  # the same models on the terrain itself: the observation's ceiling
-    "blame_labels": {"train.label": "blame"},  # each failure once, on the edge of the plan that led there
+    "privileged": {
+        "train.heights": "true"
+    },  # the same models on the terrain itself: the observation's ceiling
+    "blame_labels": {
+        "train.label": "blame"
+    },  # each failure once, on the edge of the plan that led there
     # the sensors (perception.cameras): the four depth cameras alone, or with the lidar, into one
     # memory; the naive planner walks the same rollouts whatever the sensors see
     "cameras": {"collect.sensors": "cameras"},
@@ -56,8 +69,17 @@ VARIANTS = {
     "lidar_pitch20": {"lidar.pitch_deg": 20.0},
     "pits_pitch20": {"collect.terrain": "train_pits", "lidar.pitch_deg": 20.0},
 }
-TRAINING_ONLY = ("paper_input", "no_counts", "counts_cnn", "regression", "energy_regression", "tracking_regression", "fall_labels",
-                 "privileged", "blame_labels")
+TRAINING_ONLY = (
+    "paper_input",
+    "no_counts",
+    "counts_cnn",
+    "regression",
+    "energy_regression",
+    "tracking_regression",
+    "fall_labels",
+    "privileged",
+    "blame_labels",
+)
 
 
 def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
@@ -73,7 +95,7 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.root = "runs/ablations"
   c.pipeline = presets.get_config(c.preset)
   c.pipeline.video.enabled = False
-  c.nav = NAV.get_config()
+  c.nav = navigation_study.get_config()
   c.nav.envs, c.nav.replans = 0, 60
   return c
 
@@ -99,11 +121,15 @@ def switches(name: str) -> dict:
   for part in name.split("+"):
     if part not in VARIANTS:
       where = f" in {name!r}" if part != name else ""
-      raise ValueError(f"unknown ablation variant {part!r}{where}; known: {sorted(VARIANTS)} (combine with '+')")
+      raise ValueError(
+          f"unknown ablation variant {part!r}{where}; known: {sorted(VARIANTS)} (combine with '+')"
+      )
     for key, value in VARIANTS[part].items():
       if key in out and out[key] != value:
-        raise ValueError(f"ablation variant {name!r}: {owner[key]!r} sets {key}={out[key]!r} but {part!r} sets "
-                         f"{key}={value!r}")
+        raise ValueError(
+            f"ablation variant {name!r}: {owner[key]!r} sets {key}={out[key]!r} but {part!r} sets "
+            f"{key}={value!r}"
+        )
       out[key], owner[key] = value, part
   return out
 
@@ -134,12 +160,19 @@ def table(rows: dict) -> str:
   """AUC / AP per model (a regression's predicted cost ranks the failure labels), the CNN's
   fit to its own regression target where it has one (R^2 / Spearman), the navigation."""
   models = sorted({m for r in rows.values() for m in r["models"]})
-  head = ("| variant | " + " | ".join(f"{m} AUC / AP" for m in models) + " | cnn regression R^2 / Spearman "
-          "| navigation: success / fall |")
+  head = (
+      "| variant | "
+      + " | ".join(f"{m} AUC / AP" for m in models)
+      + " | cnn regression R^2 / Spearman "
+      "| navigation: success / fall |"
+  )
   lines = [head, "| --- |" + " ---: |" * (len(models) + 2)]
   num = lambda x: "-" if x is None else f"{x:.3f}"
   for name, r in rows.items():
-    cells = [f"{r['models'][m]['auc']:.3f} / {r['models'][m]['ap']:.3f}" if m in r["models"] else "-" for m in models]
+    cells = [
+        f"{r['models'][m]['auc']:.3f} / {r['models'][m]['ap']:.3f}" if m in r["models"] else "-"
+        for m in models
+    ]
     reg = r["models"].get("cnn", {}).get("regression")
     reg_s = f"{num(reg['r2'])} / {num(reg['spearman'])}" if reg else "-"
     nav = r.get("navigation")
@@ -161,8 +194,10 @@ def to_run(name: str, c, run: Path):
     return None
   if {k for k, _, _ in changes} != {"models"}:
     said = "; ".join(f"{k}: {o!r} there, {v!r} now" for k, o, v in changes if k != "models")
-    raise ValueError(f"ablation {name!r}: {run} finished under other settings ({said}); use another --root, or "
-                     f"delete {run / 'metrics.json'} to run it again under these")
+    raise ValueError(
+        f"ablation {name!r}: {run} finished under other settings ({said}); use another --root, or "
+        f"delete {run / 'metrics.json'} to run it again under these"
+    )
   have = models_of(ml_collections.ConfigDict(old))
   new = [m for m in models_of(c) if m not in have]
   if not new:  # the models asked for are among those trained
@@ -187,20 +222,37 @@ def _navigate(n, c, run: Path, study_name: str, nav: dict, log) -> dict:
   model = nav_model(c)
   out, resume = run / f"nav_{model}.json", run / f"nav_{model}"
   others = tuple(str(d) for d in sorted(run.glob("nav_*")) if d.is_dir() and d != resume)
-  cfg = NAV.NavigationConfig(**{"policy": c.policy, **nav}, classifier=str(run / "studies" / study_name / "checkpoints" / model),
-                             config_from=str(run), resume_dir=str(resume), naive_from=others)
-  key = json.loads(json.dumps({k: v for k, v in dataclasses.asdict(cfg).items() if k != "naive_from"}))
+  cfg = navigation_study.NavigationConfig(
+      **{"policy": c.policy, **nav},
+      classifier=str(run / "studies" / study_name / "checkpoints" / model),
+      config_from=str(run),
+      resume_dir=str(resume),
+      naive_from=others,
+  )
+  key = json.loads(
+      json.dumps({k: v for k, v in dataclasses.asdict(cfg).items() if k != "naive_from"})
+  )
   if not (out.exists() and json.loads(out.read_text()).get("config") == key):
     log(f"== navigation {n} with its {model}")
-    rows = NAV.navigate(cfg, policy_by_name(cfg.policy), log=log)
+    rows = navigation_study.navigate(cfg, policy_by_name(cfg.policy), log=log)
     write_json(out, {"config": key, "results": rows})
   res = json.loads(out.read_text())["results"]
-  superedge = next(k for k in res if k != "naive")  # the one SuperEdge planner (its name tells its hysteresis)
+  superedge = next(
+      k for k in res if k != "naive"
+  )  # the one SuperEdge planner (its name tells its hysteresis)
   return {"nav_model": model, "navigation": res[superedge], "navigation_naive": res["naive"]}
 
 
 # the keys of ``config.nav`` that are each variant's own (set here, never by the user)
-OWN_NAV_KEYS = ("classifier", "config_from", "resume_dir", "naive_from", "examples_dir", "out", "policy")
+OWN_NAV_KEYS = (
+    "classifier",
+    "config_from",
+    "resume_dir",
+    "naive_from",
+    "examples_dir",
+    "out",
+    "policy",
+)
 
 
 def nav_settings(nav) -> dict | None:
@@ -209,16 +261,20 @@ def nav_settings(nav) -> dict | None:
   weight, threshold and hysteresis per run)."""
   if int(nav.envs) == 0:
     return None
-  default = NAV.get_config()
+  default = navigation_study.get_config()
   for k in OWN_NAV_KEYS:
     if k in nav and nav[k] != default[k]:
-      raise ValueError(f"config.nav.{k} is each variant's own (set by the ablations); leave it unset")
+      raise ValueError(
+          f"config.nav.{k} is each variant's own (set by the ablations); leave it unset"
+      )
   c = ml_collections.ConfigDict(nav.to_dict())
   c.classifier = "each variant's"
-  cfg = NAV.config_from_dict(c)
+  cfg = navigation_study.config_from_dict(c)
   if max(len(cfg.risk_weights), len(cfg.block_thresholds), len(cfg.hystereses)) > 1:
-    raise ValueError(f"config.nav takes one risk_weight, block_threshold and hysteresis per run, got "
-                     f"{nav.risk_weight!r}, {nav.block_threshold!r}, {nav.hysteresis!r}")
+    raise ValueError(
+        f"config.nav takes one risk_weight, block_threshold and hysteresis per run, got "
+        f"{nav.risk_weight!r}, {nav.block_threshold!r}, {nav.hysteresis!r}"
+    )
   return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in OWN_NAV_KEYS}
 
 
@@ -230,11 +286,17 @@ def run_ablations(c, log=print) -> dict:
   names = ordered([v.strip() for v in str(c.variants).split(",") if v.strip()])
   if not names:
     raise ValueError("config.variants names no variant; known: " + ", ".join(sorted(VARIANTS)))
-  configs = {n: variant_config(c.pipeline, n, root) for n in names}  # every config checked before any run
+  configs = {
+      n: variant_config(c.pipeline, n, root) for n in names
+  }  # every config checked before any run
   for vc in configs.values():
     study.validate(vc)
-  changed = {k: v for k, _, v in study.config_changes(variant_config(c.preset, "base", root),
-                                                       variant_config(c.pipeline, "base", root))}
+  changed = {
+      k: v
+      for k, _, v in study.config_changes(
+          variant_config(c.preset, "base", root), variant_config(c.pipeline, "base", root)
+      )
+  }
   enable_compile_cache(configs[names[0]].compile_cache)
   rows = {}
   for n in names:
@@ -250,8 +312,13 @@ def run_ablations(c, log=print) -> dict:
     metrics = json.loads((run / "metrics.json").read_text())
     study_name = "all" if "all" in metrics["studies"] else next(iter(metrics["studies"]))
     st = metrics["studies"][study_name]
-    rows[n] = {"switches": own, "models": {m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
-                                           for m, v in st["models"].items()}}
+    rows[n] = {
+        "switches": own,
+        "models": {
+            m: {k: v[k] for k in ("auc", "ap", "regression") if k in v}
+            for m, v in st["models"].items()
+        },
+    }
     if nav is not None:
       rows[n].update(_navigate(n, vc, run, study_name, nav, log))
     write_json(root / "ablations.json", {"preset": c.preset, "set": changed, "variants": rows})

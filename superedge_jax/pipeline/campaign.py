@@ -26,6 +26,7 @@ fresh machine collects it again, chunk by chunk as the main job does, with the s
 (collection is deterministic in its keys), and the main job's classifiers, restored from the
 state, are not trained again.
 """
+
 from __future__ import annotations
 
 import datetime
@@ -39,15 +40,15 @@ import jax
 import ml_collections
 import numpy as np
 
-from superedge_jax.classifier import metrics as MT
+from superedge_jax.classifier import metrics as classifier_metrics
 from superedge_jax.classifier import selection
-from superedge_jax.classifier import study as CS
-from superedge_jax.classifier import train as TRN
-from superedge_jax.data import dataset as DS
+from superedge_jax.classifier import study as classifier_study
+from superedge_jax.classifier import train
+from superedge_jax.data import dataset as data_dataset
 from superedge_jax.data.dataset import write_json
-from superedge_jax.navigation import pool as POOL
-from superedge_jax.navigation import study as NAV
-from superedge_jax.pipeline import label_bound as LB
+from superedge_jax.navigation import pool as navigation_pool
+from superedge_jax.navigation import study as navigation_study
+from superedge_jax.pipeline import label_bound
 from superedge_jax.pipeline import presets
 from superedge_jax.pipeline import study
 from superedge_jax.pipeline.staged import OutOfTime, Staged
@@ -70,22 +71,37 @@ def get_config(preset: str = "gpu") -> ml_collections.ConfigDict:
   c.resume_from = ""
   c.time_budget_s = 0.0
   c.pieces = ",".join(PIECES)
-  c.publish = ""           # a second path for the headline file, e.g. docs/data/gpu_campaign.json
+  c.publish = ""  # a second path for the headline file, e.g. docs/data/gpu_campaign.json
   p = presets.get_config(preset)
   p.ceiling, p.video.enabled = True, False
   if preset == "gpu":
-    p.collect.num_envs, p.train_chunks, p.test_chunks = 2048, 2, 1   # about 300k training edges
+    p.collect.num_envs, p.train_chunks, p.test_chunks = 2048, 2, 1  # about 300k training edges
     p.models = "rescnn,cnn"
     p.train.epochs = 15  # a model's seeds, observed and privileged, inside one run of a few minutes
   c.pipeline = p
-  c.curve = ml_collections.ConfigDict({"sizes": "20000,50000,100000,200000" if preset == "gpu" else "12,24",
-                                       "heights": "observed,true", "model": "rescnn" if preset == "gpu" else "linear"})
-  c.bound = LB.get_config("gpu" if preset == "gpu" else "tiny")
+  c.curve = ml_collections.ConfigDict(
+      {
+          "sizes": "20000,50000,100000,200000" if preset == "gpu" else "12,24",
+          "heights": "observed,true",
+          "model": "rescnn" if preset == "gpu" else "linear",
+      }
+  )
+  c.bound = label_bound.get_config("gpu" if preset == "gpu" else "tiny")
   if preset == "gpu":
     c.bound.envs = 512  # 4,096 rollouts continued per round: a round inside a run of a few minutes
-  c.nav = ml_collections.ConfigDict({"terrain": "nav_test", "envs": 1024, "env_chunks": 2, "replans": 60, "seeds": 2,
-                                     "risk_weight": 20.0, "block_threshold": 0.5, "hysteresis": 0.2,
-                                     "unobserved_p": 0.2})
+  c.nav = ml_collections.ConfigDict(
+      {
+          "terrain": "nav_test",
+          "envs": 1024,
+          "env_chunks": 2,
+          "replans": 60,
+          "seeds": 2,
+          "risk_weight": 20.0,
+          "block_threshold": 0.5,
+          "hysteresis": 0.2,
+          "unobserved_p": 0.2,
+      }
+  )
   c.speed = ml_collections.ConfigDict({"envs": 8192, "limit_s": 240})
   if preset == "tiny":
     c.nav.update({"terrain": "tiny_test", "envs": 2, "env_chunks": 1, "replans": 3, "seeds": 1})
@@ -100,20 +116,35 @@ def validate(c) -> list:
     raise ValueError(f"config.pieces={c.pieces!r}: each of {PIECES}, comma-separated")
   if not c.out:
     raise ValueError("config.out: a folder to write the campaign's state into is required")
-  if not 1 <= int(c.nav.seeds) <= int(c.pipeline.train.seeds) or int(c.nav.envs) % int(c.nav.env_chunks):
-    raise ValueError(f"config.nav: 1 <= seeds <= config.pipeline.train.seeds (one checkpoint per training seed) "
-                     f"and env_chunks dividing envs required, got seeds {c.nav.seeds}, env_chunks "
-                     f"{c.nav.env_chunks}, envs {c.nav.envs}")
+  if not 1 <= int(c.nav.seeds) <= int(c.pipeline.train.seeds) or int(c.nav.envs) % int(
+      c.nav.env_chunks
+  ):
+    raise ValueError(
+        f"config.nav: 1 <= seeds <= config.pipeline.train.seeds (one checkpoint per training seed) "
+        f"and env_chunks dividing envs required, got seeds {c.nav.seeds}, env_chunks "
+        f"{c.nav.env_chunks}, envs {c.nav.envs}"
+    )
   return pieces
 
 
 class Campaign(Staged):
   """One run of the campaign: unpack, do the pieces not done yet, write the state after each."""
+
   LOG = "campaign.log"
-  KEPT = ("run/config.json", "run/metrics.json", "run/dataset_summary.json", "run/report.md",
-          "run/studies/all/checkpoints", "run/studies/all/privileged/checkpoints", "run/studies/all/metrics.json",
-          "run/studies/all/privileged/metrics.json", "curve.json", "bound", "nav",
-          RESULTS)
+  KEPT = (
+      "run/config.json",
+      "run/metrics.json",
+      "run/dataset_summary.json",
+      "run/report.md",
+      "run/studies/all/checkpoints",
+      "run/studies/all/privileged/checkpoints",
+      "run/studies/all/metrics.json",
+      "run/studies/all/privileged/metrics.json",
+      "curve.json",
+      "bound",
+      "nav",
+      RESULTS,
+  )
 
   def __init__(self, c, log=print, policy=None):
     """``policy``: the locomotion policy (default: the one ``config.pipeline.policy`` names)."""
@@ -131,7 +162,11 @@ class Campaign(Staged):
     """A finished piece's figures, stamped with this machine's device and the date."""
     res = self.results()
     dev = jax.devices()[0]
-    res[piece] = {**value, "device": getattr(dev, "device_kind", str(dev)), "date": datetime.date.today().isoformat()}
+    res[piece] = {
+        **value,
+        "device": getattr(dev, "device_kind", str(dev)),
+        "date": datetime.date.today().isoformat(),
+    }
     write_json(self.work / RESULTS, res, default=str)
     write_json(self.out / RESULTS, res, default=str)
 
@@ -153,12 +188,15 @@ class Campaign(Staged):
     models = [m for m in str(self.c.pipeline.models).split(",") if m]
     done = self.run_dir / "metrics.json"
     for i in range(len(models)):
-      if i < len(models) - 1 and done.exists() and set(models[:i + 1]) <= set(
-          json.loads(done.read_text())["studies"]["all"]["models"]):
+      if (
+          i < len(models) - 1
+          and done.exists()
+          and set(models[: i + 1]) <= set(json.loads(done.read_text())["studies"]["all"]["models"])
+      ):
         continue  # trained and evaluated by an earlier run
       self.piece("main_job", f"the main job with {models[i]}")
       p = self.main_config()
-      p.models = ",".join(models[:i + 1])
+      p.models = ",".join(models[: i + 1])
       metrics = study.run_study(p, self.the_policy(), log=self.log)
       self.finished()
     self.record("main_job", classifier_figures(metrics, self.run_dir))
@@ -169,21 +207,35 @@ class Campaign(Staged):
     if not list((self.run_dir / "dataset" / "test").glob("chunk_*.npz")):
       self.log("the dataset is not on this machine: collecting it again with the run's seeds")
       study.collect_datasets(p, study.validate(p), self.run_dir, self.the_policy(), self.log)
-    return study.classifier_config(p, str(self.run_dir / "dataset" / "train"), str(self.run_dir / "dataset" / "test"),
-                                   str(self.work / "curve_work"))
+    return study.classifier_config(
+        p,
+        str(self.run_dir / "dataset" / "train"),
+        str(self.run_dir / "dataset" / "test"),
+        str(self.work / "curve_work"),
+    )
 
   def curve(self):
     cc = self.dataset()
     cc.models = str(self.c.curve.model)
     sizes = [int(s) for s in str(self.c.curve.sizes).split(",")]
-    res = selection.learning_curve(cc, sizes, self.work / "curve.json", tuple(str(self.c.curve.heights).split(",")),
-                                   log=self.log)
+    res = selection.learning_curve(
+        cc,
+        sizes,
+        self.work / "curve.json",
+        tuple(str(self.c.curve.heights).split(",")),
+        log=self.log,
+    )
     self.record("curve", {"trends": res["trends"], "rows": res["rows"]})
 
   def bound(self):
     b = ml_collections.ConfigDict(self.c.bound.to_dict())
     b.run, b.out, b.models = str(self.run_dir), str(self.work / "bound"), self.best_model()
-    res = LB.run(b, self.the_policy(), log=self.log, before_round=lambda i: self.piece("bound", f"bound round {i}"))
+    res = label_bound.run(
+        b,
+        self.the_policy(),
+        log=self.log,
+        before_round=lambda i: self.piece("bound", f"bound round {i}"),
+    )
     if self.open is not None:
       self.finished()
     self.record("bound", {k: v for k, v in res.items() if k != "config"})
@@ -191,20 +243,34 @@ class Campaign(Staged):
   def best_model(self) -> str:
     return self.results()["main_job"]["best_model"]
 
-  def nav_config(self, seed: int) -> NAV.NavigationConfig:
+  def nav_config(self, seed: int) -> navigation_study.NavigationConfig:
     n = self.c.nav
-    ck = CS.checkpoint_dir(self.run_dir / "studies" / "all", self.best_model(), seed)
-    return NAV.NavigationConfig(
-        classifier=str(ck), policy=str(self.c.pipeline.policy), terrain=str(n.terrain), envs=int(n.envs),
-        replans=int(n.replans), risk_weights=(float(n.risk_weight),), block_thresholds=(float(n.block_threshold),),
-        hystereses=(float(n.hysteresis),), unobserved_p=float(n.unobserved_p), seed=seed,
-        env_chunks=int(n.env_chunks), resume_dir=str(self.work / "nav" / f"seed{seed}"),
-        config_from=str(self.run_dir / "config.json"))
+    ck = classifier_study.checkpoint_dir(self.run_dir / "studies" / "all", self.best_model(), seed)
+    return navigation_study.NavigationConfig(
+        classifier=str(ck),
+        policy=str(self.c.pipeline.policy),
+        terrain=str(n.terrain),
+        envs=int(n.envs),
+        replans=int(n.replans),
+        risk_weights=(float(n.risk_weight),),
+        block_thresholds=(float(n.block_threshold),),
+        hystereses=(float(n.hysteresis),),
+        unobserved_p=float(n.unobserved_p),
+        seed=seed,
+        env_chunks=int(n.env_chunks),
+        resume_dir=str(self.work / "nav" / f"seed{seed}"),
+        config_from=str(self.run_dir / "config.json"),
+    )
 
   def navigate(self):
     for seed in range(int(self.c.nav.seeds)):
-      run = NAV.NavigationRun(self.nav_config(seed), self.the_policy(), log=self.log, time_planner=seed == 0,
-                              before_chunk=lambda name, s=seed: self.piece("navigate", f"navigation seed {s} {name}"))
+      run = navigation_study.NavigationRun(
+          self.nav_config(seed),
+          self.the_policy(),
+          log=self.log,
+          time_planner=seed == 0,
+          before_chunk=lambda name, s=seed: self.piece("navigate", f"navigation seed {s} {name}"),
+      )
       run.run()
       if self.open is not None:
         self.finished()
@@ -212,9 +278,16 @@ class Campaign(Staged):
 
   def pool(self):
     dirs = [self.work / "nav" / f"seed{s}" for s in range(int(self.c.nav.seeds))]
-    name = next(iter(NAV.planner_names((float(self.c.nav.risk_weight),), (float(self.c.nav.block_threshold),),
-                                       (float(self.c.nav.hysteresis),))))
-    res = POOL.pool(dirs, name, vary=("classifier",))
+    name = next(
+        iter(
+            navigation_study.planner_names(
+                (float(self.c.nav.risk_weight),),
+                (float(self.c.nav.block_threshold),),
+                (float(self.c.nav.hysteresis),),
+            )
+        )
+    )
+    res = navigation_pool.pool(dirs, name, vary=("classifier",))
     first = json.loads((dirs[0] / f"{name}.json").read_text())
     res["replan_s"] = first.get("planning_s_per_replan_all_envs")
     res["replan_envs"] = first.get("planning_envs")
@@ -224,17 +297,33 @@ class Campaign(Staged):
     out = self.work / "speed"
     out.mkdir(parents=True, exist_ok=True)
     n = int(self.c.speed.envs)
-    runs = {"physics": ["benchmarks.bench_physics", f"--config.envs={n}", "--config.steps=500"],
-            "lidar": ["benchmarks.bench_lidar", f"--config.envs={n}", "--config.azimuths=180", "--config.max_range=10",
-                      "--config.variants=pooled"],
-            "loop": ["benchmarks.bench_collect", f"--config.envs={n}", "--config.replans=10", "--config.azimuths=180"]}
+    runs = {
+        "physics": ["benchmarks.bench_physics", f"--config.envs={n}", "--config.steps=500"],
+        "lidar": [
+            "benchmarks.bench_lidar",
+            f"--config.envs={n}",
+            "--config.azimuths=180",
+            "--config.max_range=10",
+            "--config.variants=pooled",
+        ],
+        "loop": [
+            "benchmarks.bench_collect",
+            f"--config.envs={n}",
+            "--config.replans=10",
+            "--config.azimuths=180",
+        ],
+    }
     rows = {}
     for name, cmd in runs.items():
       f = out / f"{name}.json"
       if not f.exists():
         self.piece("speed", f"the {name} benchmark")
-        subprocess.run([sys.executable, "-m", *cmd, f"--config.out={f}"], check=True,
-                       timeout=float(self.c.speed.limit_s), env=dict(os.environ))
+        subprocess.run(
+            [sys.executable, "-m", *cmd, f"--config.out={f}"],
+            check=True,
+            timeout=float(self.c.speed.limit_s),
+            env=dict(os.environ),
+        )
         self.finished()
       rows[name] = json.loads(f.read_text())["results"][0]
     self.record("speed", speed_figures(rows, n))
@@ -251,7 +340,12 @@ class Campaign(Staged):
           raise ValueError(f"config.pieces: {piece} needs main_job's results (run it first)")
         if piece == "pool" and "navigate" not in self.results():
           raise ValueError("config.pieces: pool needs navigate's results (run it first)")
-        if piece not in ("main_job", "bound", "navigate", "speed"):  # those time their own sub-pieces
+        if piece not in (
+            "main_job",
+            "bound",
+            "navigate",
+            "speed",
+        ):  # those time their own sub-pieces
           self.piece(piece, piece)
         getattr(self, piece)()
         self.close()
@@ -278,27 +372,41 @@ def classifier_figures(metrics: dict, run: Path) -> dict:
   collection's labelled edges per hour."""
   s = metrics["studies"]["all"]
   best = max(s["learned"], key=lambda m: s["models"][m]["auc"])
-  test = DS.load_labelled(run / "dataset" / "test", metrics.get("label", "failure"))
+  test = data_dataset.load_labelled(run / "dataset" / "test", metrics.get("label", "failure"))
   near = np.asarray(test.lookahead) <= 1
-  predict, _, _ = TRN.load_classifier(CS.checkpoint_dir(run / "studies" / "all", best, 0))
+  predict, _, _ = train.load_classifier(
+      classifier_study.checkpoint_dir(run / "studies" / "all", best, 0)
+  )
   p = np.asarray(predict(jax.tree.map(lambda a: np.asarray(a)[near], test)))
   priv = s.get("privileged", {})
   t = metrics["timings"]
   edges = metrics["dataset"]["train"]["examples"] + metrics["dataset"]["test"]["examples"]
-  return {"train_edges": int(metrics["dataset"]["train"]["examples"]), "best_model": best,
-          "best_auc": float(s["models"][best]["auc"]), "best_auc_seeds": s["models"][best].get("auc_seeds"),
-          "best_auc_lookahead_0_1": float(MT.evaluate(np.asarray(test.label)[near], p)["auc"]),
-          "tree_auc": float(s["models"]["tree"]["auc"]) if "tree" in s["models"] else None,
-          "privileged_auc": max((float(priv["models"][m]["auc"]) for m in priv.get("learned", ())), default=None),
-          "labelled_edges_per_hour": edges / max(float(t["collection_chunks_s"]), 1e-9) * 3600.0}
+  return {
+      "train_edges": int(metrics["dataset"]["train"]["examples"]),
+      "best_model": best,
+      "best_auc": float(s["models"][best]["auc"]),
+      "best_auc_seeds": s["models"][best].get("auc_seeds"),
+      "best_auc_lookahead_0_1": float(
+          classifier_metrics.evaluate(np.asarray(test.label)[near], p)["auc"]
+      ),
+      "tree_auc": float(s["models"]["tree"]["auc"]) if "tree" in s["models"] else None,
+      "privileged_auc": max(
+          (float(priv["models"][m]["auc"]) for m in priv.get("learned", ())), default=None
+      ),
+      "labelled_edges_per_hour": edges / max(float(t["collection_chunks_s"]), 1e-9) * 3600.0,
+  }
 
 
 def speed_figures(rows: dict, envs: int) -> dict:
   """The speed headline from the benchmarks' first rows."""
   loop = rows["loop"]
-  return {"envs": envs, "physics_steps_per_s": rows["physics"]["env_steps_per_s"],
-          "lidar_rays_per_s": rows["lidar"]["rays_per_s"], "loop_vs_physics": loop["ratio_full_to_physics"],
-          "labelled_edges_per_hour": loop["labelled_edges_per_min"] * 60.0}
+  return {
+      "envs": envs,
+      "physics_steps_per_s": rows["physics"]["env_steps_per_s"],
+      "lidar_rays_per_s": rows["lidar"]["rays_per_s"],
+      "loop_vs_physics": loop["ratio_full_to_physics"],
+      "labelled_edges_per_hour": loop["labelled_edges_per_min"] * 60.0,
+  }
 
 
 def headline(res: dict) -> dict:
@@ -308,21 +416,41 @@ def headline(res: dict) -> dict:
   out = {}
   if "main_job" in res:
     m = res["main_job"]
-    out["classifier"] = {**stamp(m), **{k: m[k] for k in ("train_edges", "best_model", "best_auc",
-                                                          "best_auc_lookahead_0_1", "tree_auc", "privileged_auc")}}
+    out["classifier"] = {
+        **stamp(m),
+        **{
+            k: m[k]
+            for k in (
+                "train_edges",
+                "best_model",
+                "best_auc",
+                "best_auc_lookahead_0_1",
+                "tree_auc",
+                "privileged_auc",
+            )
+        },
+    }
   if "pool" in res:
     p = res["pool"]
-    base, name = p["baseline"], p["planner"]
+    name = p["planner"]
     out["navigation"] = {
-        **stamp(p), "paired_per_seed": int(p["summary"][name]["rollouts"]) // max(int(res["navigate"]["seeds"]), 1),
-        "seeds": int(res["navigate"]["seeds"]), "falls_ratio": p["fall_ratio"]["ratio"],
+        **stamp(p),
+        "paired_per_seed": int(p["summary"][name]["rollouts"])
+        // max(int(res["navigate"]["seeds"]), 1),
+        "seeds": int(res["navigate"]["seeds"]),
+        "falls_ratio": p["fall_ratio"]["ratio"],
         "falls_ratio_ci": [p["fall_ratio"]["low"], p["fall_ratio"]["high"]],
         "success_ratio": p["success_ratio"]["ratio"],
         "still_walking_share": p["summary"][name]["timeout_or_running_rate"],
-        f"replan_s_{p['replan_envs']}": p["replan_s"]}
+        f"replan_s_{p['replan_envs']}": p["replan_s"],
+    }
   if "speed" in res:
     s, n = res["speed"], res["speed"]["envs"]
-    out["speed"] = {**stamp(s), f"physics_steps_per_s_{n}": s["physics_steps_per_s"],
-                    "lidar_rays_per_s": s["lidar_rays_per_s"], f"loop_vs_physics_{n}": s["loop_vs_physics"],
-                    "labelled_edges_per_gpu_hour": s["labelled_edges_per_hour"]}
+    out["speed"] = {
+        **stamp(s),
+        f"physics_steps_per_s_{n}": s["physics_steps_per_s"],
+        "lidar_rays_per_s": s["lidar_rays_per_s"],
+        f"loop_vs_physics_{n}": s["loop_vs_physics"],
+        "labelled_edges_per_gpu_hour": s["labelled_edges_per_hour"],
+    }
   return out

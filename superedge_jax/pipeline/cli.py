@@ -1,15 +1,18 @@
 """Console entry point ``superedge`` (= ``python -m experiments.pipeline``): the main job.
 
-  superedge                                   # cpu_demo preset, report in runs/cpu_demo/report.md
-  superedge --config=experiments/configs/pipeline.py:gpu --config.collect.num_envs=8192
-  superedge --help                            # presets, main config keys, an example
+superedge                                   # cpu_demo preset, report in runs/cpu_demo/report.md
+superedge --config=experiments/configs/pipeline.py:gpu --config.collect.num_envs=8192
+superedge --help                            # presets, main config keys, an example
 """
+
 from __future__ import annotations
 
 import os
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; must precede importing mujoco
+os.environ.setdefault(
+    "MUJOCO_GL", "egl"
+)  # headless offscreen rendering; must precede importing mujoco
 
 PROG = "superedge"
 
@@ -17,7 +20,10 @@ PROG = "superedge"
 MAIN_KEYS = (
     ("run_dir", "output folder of the run (config, datasets, checkpoints, figures, report.md)"),
     ("seed", "seed of the collection (terrains, starts, goals, lidar noise)"),
-    ("train_chunks", "collection chunks for the training set (each num_envs x replans_per_chunk s)"),
+    (
+        "train_chunks",
+        "collection chunks for the training set (each num_envs x replans_per_chunk s)",
+    ),
     ("test_chunks", "collection chunks for the test set, on test_terrain"),
     ("test_terrain", "held-out terrain distribution of the test set (terrains/*.json)"),
     ("models", "classifiers to train: cnn, cnn_counts, one_conv, mlp, linear, rescnn"),
@@ -26,11 +32,17 @@ MAIN_KEYS = (
     ("collect.replans_per_chunk", "replan periods (1 s each) per collection chunk"),
     ("lidar.pitch_deg", "lidar spin axis tilted forward by this many degrees"),
     ("memory.policy", "point memory: ring (newest points) or voxel (one point per voxel)"),
-    ("edges.frame", "edge height-field frame: edge (turned to the edge's heading) or world (the paper's)"),
+    (
+        "edges.frame",
+        "edge height-field frame: edge (turned to the edge's heading) or world (the paper's)",
+    ),
     ("graph.num_nodes", "nodes of the Halton planning graph"),
     ("train.epochs", "classifier training epochs (early stopping on the validation loss)"),
     ("train.seeds", "training seeds per classifier (mean and spread reported)"),
-    ("spec.encoding", "classifier input: masked (observed-cell mask, unseen at the median) or paper"),
+    (
+        "spec.encoding",
+        "classifier input: masked (observed-cell mask, unseen at the median) or paper",
+    ),
     ("train.label", "positives: failure (fell or stuck) or fall (falls only)"),
     ("video.enabled", "render the rollout GIF (MuJoCo offscreen, needs EGL or OSMesa)"),
 )
@@ -39,6 +51,7 @@ MAIN_KEYS = (
 def help_text() -> str:
   """The ``--help`` text: what the job does, its presets, its main keys and an example."""
   from superedge_jax.pipeline import presets
+
   base = presets.get_config("cpu_demo")
   lines = [
       f"usage: {PROG} [--config=FILE[:PRESET]] [--config.KEY=VALUE ...]",
@@ -54,13 +67,21 @@ def help_text() -> str:
   ]
   for name, what in presets.PRESET_HELP.items():
     lines.append(f"  {name:10s} {what}")
-  lines += ["", "main config keys (cpu_demo default in brackets; every key: --config.<section>.<key>):"]
+  lines += [
+      "",
+      "main config keys (cpu_demo default in brackets; every key: --config.<section>.<key>):",
+  ]
   for key, what in MAIN_KEYS:
     lines.append(f"  {key:28s} {what} [{_lookup(base, key)}]")
-  lines += ["", f"config sections: {', '.join(k for k, v in base.items() if hasattr(v, 'items'))}",
-            "", "example:",
-            f"  {PROG} --config=experiments/configs/pipeline.py:gpu --config.collect.num_envs=2048 "
-            "--config.models=cnn,cnn_counts --config.run_dir=runs/gpu2048", ""]
+  lines += [
+      "",
+      f"config sections: {', '.join(k for k, v in base.items() if hasattr(v, 'items'))}",
+      "",
+      "example:",
+      f"  {PROG} --config=experiments/configs/pipeline.py:gpu --config.collect.num_envs=2048 "
+      "--config.models=cnn,cnn_counts --config.run_dir=runs/gpu2048",
+      "",
+  ]
   return "\n".join(lines)
 
 
@@ -78,8 +99,10 @@ def unknown_key(cfg, dotted: str):
     keys = list(node.keys()) if hasattr(node, "keys") else []
     if part not in keys:
       where = "config" + "".join(f".{p}" for p in path)
-      return (f"unknown config key {'.'.join(path + [part])!r}: {where} has keys "
-              f"{', '.join(sorted(keys)) if keys else '(none: it is a value)'}")
+      return (
+          f"unknown config key {'.'.join(path + [part])!r}: {where} has keys "
+          f"{', '.join(sorted(keys)) if keys else '(none: it is a value)'}"
+      )
     node, path = node[part], path + [part]
   return None
 
@@ -88,6 +111,7 @@ def load_config(spec: str):
   """The ConfigDict of ``FILE[:PRESET]`` (the file's ``get_config(preset)``), as
   ``--config`` loads it."""
   import importlib.util
+
   path, _, preset = spec.partition(":")
   if not os.path.isfile(path):
     raise OSError(f"no config file {path!r}")
@@ -112,7 +136,7 @@ def override_error(args, default):
       return f"--config={spec}: {e}"
   for a in args:
     if a.startswith("--config."):
-      key, eq, value = a[len("--config."):].partition("=")
+      key, eq, value = a[len("--config.") :].partition("=")
       msg = unknown_key(base, key) or (bad_value(base, key, value) if eq else None)
       if msg:
         return msg
@@ -123,9 +147,11 @@ def bad_value(cfg, dotted: str, value: str):
   """``None`` if ``value`` reads as the type of key ``dotted``'s value, else a one-line error
   naming the key, what it takes and what was given."""
   old = _lookup(cfg, dotted)
-  kinds = ((bool, "true or false", lambda v: v.lower() in ("true", "false", "1", "0")),
-           (int, "an integer", lambda v: v.lstrip("+-").isdigit()),
-           (float, "a number", lambda v: _is_float(v)))
+  kinds = (
+      (bool, "true or false", lambda v: v.lower() in ("true", "false", "1", "0")),
+      (int, "an integer", lambda v: v.lstrip("+-").isdigit()),
+      (float, "a number", lambda v: _is_float(v)),
+  )
   for kind, what, ok in kinds:
     if type(old) is kind:
       return None if ok(value) else f"config.{dotted} takes {what}, got {value!r}"
@@ -163,14 +189,18 @@ def main(argv=None) -> int:
   from ml_collections import config_flags
 
   from superedge_jax.pipeline import presets
-  msg = override_error(args, f"{presets.__file__}:cpu_demo")  # before the flag: defining it parses argv
+
+  msg = override_error(
+      args, f"{presets.__file__}:cpu_demo"
+  )  # before the flag: defining it parses argv
   if msg:
     return _fail(msg)
   argv = argv[:1] + config_first(args)
   sys.argv = argv  # defining the flag reads sys.argv, where --config=FILE must come first
   if "config" not in flags.FLAGS:
-    config_flags.DEFINE_config_file("config", f"{presets.__file__}:cpu_demo",
-                                    "pipeline preset file[:preset]", lock_config=True)
+    config_flags.DEFINE_config_file(
+        "config", f"{presets.__file__}:cpu_demo", "pipeline preset file[:preset]", lock_config=True
+    )
   try:
     flags.FLAGS(argv)
   except flags.Error as e:
@@ -179,6 +209,7 @@ def main(argv=None) -> int:
   logging.set_verbosity(logging.WARNING)
   from superedge_jax.pipeline import study
   from superedge_jax.pipeline.cache import enable_compile_cache
+
   try:
     study.validate(cfg)
   except ValueError as e:

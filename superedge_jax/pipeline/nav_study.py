@@ -20,6 +20,7 @@ the same one; a run that is killed loses at most the piece it was in. With
 ``config.time_budget_s`` > 0 a run stops before a piece that its kind's last duration says
 would not fit, and says so: the next run resumes there.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,8 +32,8 @@ from pathlib import Path
 import ml_collections
 
 from superedge_jax.data.dataset import write_json
-from superedge_jax.navigation import pool as POOL
-from superedge_jax.navigation import study as NAV
+from superedge_jax.navigation import pool as navigation_pool
+from superedge_jax.navigation import study as navigation_study
 from superedge_jax.pipeline import presets
 from superedge_jax.pipeline.staged import OutOfTime, Staged  # noqa: F401 (OutOfTime: this module's runs raise it)
 from superedge_jax.sim.locomotion import policy_by_name
@@ -52,9 +53,9 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c = ml_collections.ConfigDict()
   c.preset = preset
   c.work_dir = f"runs/nav_study_{preset}"
-  c.out = ""                # where each run writes state.tar, study.log, pooled.json, report.md
-  c.resume_from = ""        # an earlier run's out folder ("" = start from the work folder alone)
-  c.time_budget_s = 0.0     # > 0: stop before a piece that would not fit
+  c.out = ""  # where each run writes state.tar, study.log, pooled.json, report.md
+  c.resume_from = ""  # an earlier run's out folder ("" = start from the work folder alone)
+  c.time_budget_s = 0.0  # > 0: stop before a piece that would not fit
   c.stages = ",".join(STAGES)
   c.seeds = "0,1"
   c.models = "cnn_counts"
@@ -62,9 +63,19 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   p.video.enabled = False
   p.models = c.models
   p.studies = "all"
-  c.nav = ml_collections.ConfigDict({"terrain": "nav_test", "envs": 1024, "env_chunks": 4, "replans": 60,
-                                     "risk_weight": "20", "block_threshold": "0.5", "hysteresis": "0",
-                                     "unobserved_p": 0.0, "policy": ""})
+  c.nav = ml_collections.ConfigDict(
+      {
+          "terrain": "nav_test",
+          "envs": 1024,
+          "env_chunks": 4,
+          "replans": 60,
+          "risk_weight": "20",
+          "block_threshold": "0.5",
+          "hysteresis": "0",
+          "unobserved_p": 0.0,
+          "policy": "",
+      }
+  )
   if preset == "tiny":
     p.models = c.models = "linear"
     p.test_terrain = p.collect.terrain  # one collector program for both sets
@@ -95,35 +106,56 @@ def validate(c) -> dict:
   except ValueError:
     raise ValueError(f"config.seeds={c.seeds!r} must be a comma list of integers") from None
   if len(set(seeds)) != len(seeds):
-    raise ValueError(f"config.seeds={c.seeds!r} repeats a seed: pooled rollouts must be independent")
+    raise ValueError(
+        f"config.seeds={c.seeds!r} repeats a seed: pooled rollouts must be independent"
+    )
   models = [m for m in str(c.models).split(",") if m]
   missing = [m for m in models if m not in str(c.pipeline.models).split(",")]
   if not models or missing:
-    raise ValueError(f"config.models={c.models!r}: each must be one of config.pipeline.models={c.pipeline.models!r}")
+    raise ValueError(
+        f"config.models={c.models!r}: each must be one of config.pipeline.models={c.pipeline.models!r}"
+    )
   if not c.out:
     raise ValueError("config.out: a folder to write the run's state into is required")
-  weights = NAV.parse_numbers("config.nav.risk_weight", c.nav.risk_weight)
-  thresholds = NAV.parse_numbers("config.nav.block_threshold", c.nav.block_threshold)
-  hystereses = NAV.parse_numbers("config.nav.hysteresis", c.nav.hysteresis)
+  weights = navigation_study.parse_numbers("config.nav.risk_weight", c.nav.risk_weight)
+  thresholds = navigation_study.parse_numbers("config.nav.block_threshold", c.nav.block_threshold)
+  hystereses = navigation_study.parse_numbers("config.nav.hysteresis", c.nav.hysteresis)
   for s in seeds:
     _nav_config(c, "unused", s, "unused", weights, thresholds, hystereses).validate()
-  return {"stages": stages, "seeds": seeds, "models": models, "weights": weights, "thresholds": thresholds,
-          "hystereses": hystereses}
+  return {
+      "stages": stages,
+      "seeds": seeds,
+      "models": models,
+      "weights": weights,
+      "thresholds": thresholds,
+      "hystereses": hystereses,
+  }
 
 
-def _nav_config(c, model, seed, work, weights, thresholds, hystereses=(0.0,)) -> NAV.NavigationConfig:
+def _nav_config(
+    c, model, seed, work, weights, thresholds, hystereses=(0.0,)
+) -> navigation_study.NavigationConfig:
   w = Path(work)
-  return NAV.NavigationConfig(
-      classifier=str(w / "classifiers" / f"seed{seed}" / model), policy=str(c.nav.policy), terrain=str(c.nav.terrain),
-      envs=int(c.nav.envs), replans=int(c.nav.replans), risk_weights=weights, block_thresholds=thresholds,
-      hystereses=hystereses, unobserved_p=float(c.nav.unobserved_p), seed=seed,
+  return navigation_study.NavigationConfig(
+      classifier=str(w / "classifiers" / f"seed{seed}" / model),
+      policy=str(c.nav.policy),
+      terrain=str(c.nav.terrain),
+      envs=int(c.nav.envs),
+      replans=int(c.nav.replans),
+      risk_weights=weights,
+      block_thresholds=thresholds,
+      hystereses=hystereses,
+      unobserved_p=float(c.nav.unobserved_p),
+      seed=seed,
       env_chunks=int(c.nav.env_chunks),
       resume_dir=str(w / "nav" / model / f"seed{seed}"),
-      config_from=str(w / "classifiers" / "config.json"))
+      config_from=str(w / "classifiers" / "config.json"),
+  )
 
 
 class StagedRun(Staged):
   """One run of the staged study: unpack, do what is left, write the state after each piece."""
+
   LOG = LOG
   KEPT = KEPT
 
@@ -133,6 +165,7 @@ class StagedRun(Staged):
 
   def train(self, seed, policy):
     from superedge_jax.pipeline import study
+
     dst = self.work / "classifiers" / f"seed{seed}"
     if all((dst / m).exists() for m in self.p["models"]) and (dst / "metrics.json").exists():
       return
@@ -145,8 +178,11 @@ class StagedRun(Staged):
     shutil.rmtree(tmp, ignore_errors=True)
     for m in self.p["models"]:
       shutil.copytree(ck / m, tmp / m)
-    write_json(tmp / "metrics.json", {m: metrics["studies"]["all"]["models"][m] for m in self.p["models"]},
-               default=str)
+    write_json(
+        tmp / "metrics.json",
+        {m: metrics["studies"]["all"]["models"][m] for m in self.p["models"]},
+        default=str,
+    )
     shutil.copyfile(self.work / "train" / "config.json", self.work / "classifiers" / "config.json")
     shutil.rmtree(dst, ignore_errors=True)
     os.replace(tmp, dst)
@@ -154,12 +190,30 @@ class StagedRun(Staged):
     self.log(f"training seed {seed}: done ({self.last['train']:.0f} s)")
 
   def navigate(self, model, seed):
-    cfg = _nav_config(self.c, model, seed, self.work, self.p["weights"], self.p["thresholds"], self.p["hystereses"])
-    names = ["naive", *NAV.planner_names(self.p["weights"], self.p["thresholds"], self.p["hystereses"])]
+    cfg = _nav_config(
+        self.c,
+        model,
+        seed,
+        self.work,
+        self.p["weights"],
+        self.p["thresholds"],
+        self.p["hystereses"],
+    )
+    names = [
+        "naive",
+        *navigation_study.planner_names(
+            self.p["weights"], self.p["thresholds"], self.p["hystereses"]
+        ),
+    ]
     if all((Path(cfg.resume_dir) / f"{n}.json").exists() for n in names):
       return
-    run = NAV.NavigationRun(cfg, policy_by_name(cfg.policy), log=self.log, time_planner=False,
-                            before_chunk=lambda name: self.piece("navigate", f"{model} seed {seed} {name}"))
+    run = navigation_study.NavigationRun(
+        cfg,
+        policy_by_name(cfg.policy),
+        log=self.log,
+        time_planner=False,
+        before_chunk=lambda name: self.piece("navigate", f"{model} seed {seed} {name}"),
+    )
     run.run()
     if self.open is not None:
       self.finished()
@@ -169,9 +223,15 @@ class StagedRun(Staged):
     for m in self.p["models"]:
       dirs = [self.work / "nav" / m / f"seed{s}" for s in self.p["seeds"]]
       pooled[m] = {}
-      for n in NAV.planner_names(self.p["weights"], self.p["thresholds"], self.p["hystereses"]):
-        res = POOL.pool(dirs, n, vary=("classifier",))  # one classifier per training seed
-        res["runs"] = res["baseline_runs"] = [str(d.relative_to(self.work)) for d in dirs]  # the same on any machine
+      for n in navigation_study.planner_names(
+          self.p["weights"], self.p["thresholds"], self.p["hystereses"]
+      ):
+        res = navigation_pool.pool(
+            dirs, n, vary=("classifier",)
+        )  # one classifier per training seed
+        res["runs"] = res["baseline_runs"] = [
+            str(d.relative_to(self.work)) for d in dirs
+        ]  # the same on any machine
         pooled[m][n] = res
     write_json(self.work / "pooled.json", pooled)
     (self.work / "report.md").write_text(report(pooled, self.work))
@@ -207,14 +267,18 @@ class StagedRun(Staged):
 def _ratio(r) -> str:
   if r["ratio"] is None:
     return "undefined"
-  return f"x{r['ratio']:.2f}" + (f" [{r['low']:.2f}, {r['high']:.2f}]" if r["low"] is not None else "")
+  return f"x{r['ratio']:.2f}" + (
+      f" [{r['low']:.2f}, {r['high']:.2f}]" if r["low"] is not None else ""
+  )
 
 
 def _row(name, s, ratios="- | -", pair="-") -> str:
   t = "-" if s["time_to_goal_s"] is None else f"{s['time_to_goal_s']:.1f} s"
   length = "-" if s["path_length_m"] is None else f"{s['path_length_m']:.1f} m"
-  return (f"| {name} | {s['rollouts']} | {s['success_rate']:.1%} | {s['fall_rate']:.1%} | {s['stuck_rate']:.1%} | "
-          f"{s['timeout_or_running_rate']:.1%} | {t} | {length} | {ratios} | {pair} |")
+  return (
+      f"| {name} | {s['rollouts']} | {s['success_rate']:.1%} | {s['fall_rate']:.1%} | {s['stuck_rate']:.1%} | "
+      f"{s['timeout_or_running_rate']:.1%} | {t} | {length} | {ratios} | {pair} |"
+  )
 
 
 def report(pooled, work) -> str:
@@ -225,16 +289,28 @@ def report(pooled, work) -> str:
     for f in sorted((Path(work) / "classifiers").glob("seed*/metrics.json")):
       v = json.loads(f.read_text())[m]
       lines.append(f"- {f.parent.name}: test AUC {v['auc']:.3f}, AP {v['ap']:.3f}")
-    lines += ["", "| planner | rollouts | success | falls | stuck | still walking | time to goal | path | "
-              "fall ratio [95%] | success ratio [95%] | both finished: time, path (rollouts) |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines += [
+        "",
+        "| planner | rollouts | success | falls | stuck | still walking | time to goal | path | "
+        "fall ratio [95%] | success ratio [95%] | both finished: time, path (rollouts) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for i, (name, res) in enumerate(by_planner.items()):
       g, base = res["paired_goal"], res["baseline"]
-      pair = (lambda w: "-" if g["time_to_goal_s"] is None else
-              f"{g['time_to_goal_s'][w]:.1f} s, {g['path_length_m'][w]:.1f} m ({g['both_reached_goal']})")
+      pair = (
+          lambda w: "-"
+          if g["time_to_goal_s"] is None
+          else f"{g['time_to_goal_s'][w]:.1f} s, {g['path_length_m'][w]:.1f} m ({g['both_reached_goal']})"
+      )
       if i == 0:
         lines.append(_row(base, res["summary"][base], pair=pair("first")))
-      lines.append(_row(name, res["summary"][name], f"{_ratio(res['fall_ratio'])} | {_ratio(res['success_ratio'])}",
-                        pair("second")))
+      lines.append(
+          _row(
+              name,
+              res["summary"][name],
+              f"{_ratio(res['fall_ratio'])} | {_ratio(res['success_ratio'])}",
+              pair("second"),
+          )
+      )
     lines.append("")
   return "\n".join(lines)

@@ -6,6 +6,7 @@
 - ``paper``: the paper's data sizes (796 train / 400 test examples drawn from the collection)
   and then the same study on all collected data.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,7 +14,7 @@ import dataclasses
 import ml_collections
 
 from superedge_jax.classifier.study import training_sections
-from superedge_jax.rollout import collect as C
+from superedge_jax.rollout import collect
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
 PRESET_HELP = {
@@ -29,12 +30,13 @@ def collect_sections():
   field of :class:`superedge_jax.rollout.collect.CollectConfig` and of its stage configs at
   its default, the one source of these defaults, except the main job's chunk (16 envs, 30
   replans)."""
-  d = C.CollectConfig()
+  d = collect.CollectConfig()
   c = ml_collections.ConfigDict()
-  c.collect = ml_collections.ConfigDict({f.name: getattr(d, f.name) for f in dataclasses.fields(d)
-                                         if f.name not in C.SECTIONS})
+  c.collect = ml_collections.ConfigDict(
+      {f.name: getattr(d, f.name) for f in dataclasses.fields(d) if f.name not in collect.SECTIONS}
+  )
   c.collect.update({"num_envs": 16, "replans_per_chunk": 30})
-  for name in C.SECTIONS:
+  for name in collect.SECTIONS:
     c[name] = ml_collections.ConfigDict(dataclasses.asdict(getattr(d, name)))
   return c
 
@@ -49,17 +51,18 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.preset = preset
   c.run_dir = f"runs/{preset}"
   c.seed = 0
-  c.policy = ""                 # locomotion policy .npz ("" = the shipped policy)
-  c.compile_cache = ""          # "" = ~/.cache/superedge_jax/jax
-  c.test_terrain = "test"       # held-out terrain distribution of the test set
+  c.policy = ""  # locomotion policy .npz ("" = the shipped policy)
+  c.compile_cache = ""  # "" = ~/.cache/superedge_jax/jax
+  c.test_terrain = "test"  # held-out terrain distribution of the test set
   c.train_chunks = 2
   c.test_chunks = 1
-  c.studies = "all"             # "796:400,all": train/test subsets drawn from the data, "all" = everything
+  c.studies = "all"  # "796:400,all": train/test subsets drawn from the data, "all" = everything
   c.models = "cnn,mlp,rescnn"
-  c.ceiling = False             # also train the models on the terrain's own heights (the privileged ceiling)
-  c.update(training_sections())     # train and spec: the classifier study's, one source
-  c.video = ml_collections.ConfigDict({"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240,
-                                       "fps": 10})
+  c.ceiling = False  # also train the models on the terrain's own heights (the privileged ceiling)
+  c.update(training_sections())  # train and spec: the classifier study's, one source
+  c.video = ml_collections.ConfigDict(
+      {"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240, "fps": 10}
+  )
   for key, value in PRESET_CHANGES[preset].items():
     set_key(c, key, value)
   return c
@@ -77,22 +80,47 @@ def set_key(c, dotted: str, value) -> None:
 PRESET_CHANGES = {
     "cpu_demo": {},
     "tiny": {
-        "collect.terrain": "tiny_train", "test_terrain": "tiny_test", "collect.num_envs": 2,
-        "collect.replans_per_chunk": 3, "collect.control_per_replan": 10, "collect.lidar_every": 5,
-        "collect.rollout_timeout_s": 0.6, "collect.max_path_len": 24,
-        "lidar.azimuth_steps": 24, "lidar.max_range": 5.0, "memory.capacity": 1024, "graph.num_nodes": 60,
-        "graph.goal_band": 1.0, "edges.min_samples": 2, "train_chunks": 1, "models": "linear",
-        "train.epochs": 2, "train.batch_size": 8, "train.seeds": 1, "train.bootstrap": 200, "video.robots": 1,
-        "video.seconds": 0.4, "video.width": 64,
+        "collect.terrain": "tiny_train",
+        "test_terrain": "tiny_test",
+        "collect.num_envs": 2,
+        "collect.replans_per_chunk": 3,
+        "collect.control_per_replan": 10,
+        "collect.lidar_every": 5,
+        "collect.rollout_timeout_s": 0.6,
+        "collect.max_path_len": 24,
+        "lidar.azimuth_steps": 24,
+        "lidar.max_range": 5.0,
+        "memory.capacity": 1024,
+        "graph.num_nodes": 60,
+        "graph.goal_band": 1.0,
+        "edges.min_samples": 2,
+        "train_chunks": 1,
+        "models": "linear",
+        "train.epochs": 2,
+        "train.batch_size": 8,
+        "train.seeds": 1,
+        "train.bootstrap": 200,
+        "video.robots": 1,
+        "video.seconds": 0.4,
+        "video.width": 64,
         "video.height": 48,
     },
     "gpu": {
-        "collect.num_envs": 4096, "collect.replans_per_chunk": 40, "train_chunks": 12, "test_chunks": 4,
-        "models": "cnn,one_conv,mlp,linear,rescnn", "train.batch_size": 1024,
+        "collect.num_envs": 4096,
+        "collect.replans_per_chunk": 40,
+        "train_chunks": 12,
+        "test_chunks": 4,
+        "models": "cnn,one_conv,mlp,linear,rescnn",
+        "train.batch_size": 1024,
     },
     "paper": {  # the paper's patches and input too: world-aligned, heights against the base, no mask
-        "collect.num_envs": 1024, "train_chunks": 4, "test_chunks": 2, "studies": "796:400,all",
-        "models": "cnn,one_conv,mlp,linear", "edges.frame": "world", "spec.encoding": "paper",
+        "collect.num_envs": 1024,
+        "train_chunks": 4,
+        "test_chunks": 2,
+        "studies": "796:400,all",
+        "models": "cnn,one_conv,mlp,linear",
+        "edges.frame": "world",
+        "spec.encoding": "paper",
         "train.augment": "none",
     },
 }

@@ -7,6 +7,7 @@ backend chosen with ``MUJOCO_GL`` before ``mujoco`` is imported: ``egl`` (GPU dr
 Mesa's ``libegl1``; headless) or ``osmesa`` (``libosmesa6``, software). Where none works
 :func:`render_rollouts` raises :class:`RenderUnavailable` with the reason.
 """
+
 from __future__ import annotations
 
 import os
@@ -15,12 +16,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from superedge_jax.sim import scene as S
-from superedge_jax.sim import terrain as T
+from superedge_jax.sim import scene as sim_scene
+from superedge_jax.sim import terrain
 
 
 class RenderUnavailable(RuntimeError):
   """No offscreen OpenGL context could be made (the message says why)."""
+
   pass
 
 
@@ -29,14 +31,18 @@ def _renderer(m, height: int, width: int):
   try:
     return mujoco.Renderer(m, int(height), int(width))
   except Exception as err:  # no GL context for this backend
-    raise RenderUnavailable(f"MuJoCo offscreen rendering failed with MUJOCO_GL="
-                            f"{os.environ.get('MUJOCO_GL', '(unset)')}: {err}") from err
+    raise RenderUnavailable(
+        f"MuJoCo offscreen rendering failed with MUJOCO_GL="
+        f"{os.environ.get('MUJOCO_GL', '(unset)')}: {err}"
+    ) from err
 
 
 def check_available(width: int = 64, height: int = 48) -> None:
   """Raises :class:`RenderUnavailable` (with the reason) where MuJoCo's offscreen renderer
   cannot start, so that a caller can skip the work of a video before doing it."""
-  m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1 1 0.1' type='plane'/></worldbody></mujoco>")
+  m = mujoco.MjModel.from_xml_string(
+      "<mujoco><worldbody><geom size='1 1 0.1' type='plane'/></worldbody></mujoco>"
+  )
   _renderer(m, height, width).close()
 
 
@@ -44,35 +50,55 @@ def _edge_geom(scn, a, b, za, zb, rgba, width=0.04):
   if scn.ngeom >= scn.maxgeom:
     return
   g = scn.geoms[scn.ngeom]
-  mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                      np.asarray(rgba, np.float32))
-  mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, width, np.array([a[0], a[1], za]), np.array([b[0], b[1], zb]))
+  mujoco.mjv_initGeom(
+      g,
+      mujoco.mjtGeom.mjGEOM_CAPSULE,
+      np.zeros(3),
+      np.zeros(3),
+      np.eye(3).ravel(),
+      np.asarray(rgba, np.float32),
+  )
+  mujoco.mjv_connector(
+      g,
+      mujoco.mjtGeom.mjGEOM_CAPSULE,
+      width,
+      np.array([a[0], a[1], za]),
+      np.array([b[0], b[1], zb]),
+  )
   scn.ngeom += 1
 
 
 def _sphere(scn, p, r, rgba):
   if scn.ngeom >= scn.maxgeom:
     return
-  mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([r, 0, 0]), np.asarray(p, float),
-                      np.eye(3).ravel(), np.asarray(rgba, np.float32))
+  mujoco.mjv_initGeom(
+      scn.geoms[scn.ngeom],
+      mujoco.mjtGeom.mjGEOM_SPHERE,
+      np.array([r, 0, 0]),
+      np.asarray(p, float),
+      np.eye(3).ravel(),
+      np.asarray(rgba, np.float32),
+  )
   scn.ngeom += 1
 
 
-def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=320, height=240, fps=10,
-                    log=None) -> Path:
+def render_rollouts(
+    col, chunk_key, edges, samples, lab, path, robots=2, width=320, height=240, fps=10, log=None
+) -> Path:
   """Renders rollout 0 of the first ``robots`` envs of a chunk run with ``col.cfg.trace``;
   ``log`` hears one line per robot (its frames) as the rendering goes."""
   from PIL import Image
 
-  from superedge_jax.rollout import collect as C
+  from superedge_jax.rollout import collect
+
   if samples.qpos.shape[-1] == 0:
     raise ValueError("render_rollouts needs a chunk collected with CollectConfig(trace=True)")
   robots = min(int(robots), col.cfg.num_envs)
   panels = []
   K = col.cfg.lookahead_edges
   for e in range(robots):
-    hf = C.first_terrain(col, chunk_key, e)
-    scene = S.build_scene(col.scene.cfg, hf)
+    hf = collect.first_terrain(col, chunk_key, e)
+    scene = sim_scene.build_scene(col.scene.cfg, hf)
     m = scene.mj_model
     r = _renderer(m, height, width)
     d = mujoco.MjData(m)
@@ -81,13 +107,13 @@ def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=3
     t = np.asarray(samples.time[e])[s_ok]
     if log is not None:
       log(f"video: rendering robot {e + 1} of {robots}: {len(q)} frames of {width} x {height}")
-    a, b = np.asarray(edges.a[e]), np.asarray(edges.b[e])            # (R, K, 2)
+    a, b = np.asarray(edges.a[e]), np.asarray(edges.b[e])  # (R, K, 2)
     t_plan, rid = np.asarray(edges.t_plan[e])[:, 0], np.asarray(edges.rid[e])[:, 0]
     valid = np.asarray(edges.valid[e])
     keep = np.asarray(lab["keep"][e]).reshape(-1, K)
     label = np.asarray(lab["label"][e]).reshape(-1, K)
-    goal = np.asarray(C.first_goal(col, chunk_key, e))
-    ground = lambda p: float(T.height_at(hf, float(p[0]), float(p[1])))
+    goal = np.asarray(collect.first_goal(col, chunk_key, e))
+    ground = lambda p: float(terrain.height_at(hf, float(p[0]), float(p[1])))
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.distance, cam.elevation, cam.azimuth = 5.0, -35.0, 135.0
@@ -103,8 +129,14 @@ def render_rollouts(col, chunk_key, edges, samples, lab, path, robots=2, width=3
         for k in range(K):
           if not valid[p, k]:
             continue
-          rgba = (0.6, 0.6, 0.6, 0.8) if not keep[p, k] else ((0.9, 0.1, 0.1, 0.9) if label[p, k] else (0.1, 0.8, 0.2, 0.9))
-          _edge_geom(r.scene, a[p, k], b[p, k], ground(a[p, k]) + 0.05, ground(b[p, k]) + 0.05, rgba)
+          rgba = (
+              (0.6, 0.6, 0.6, 0.8)
+              if not keep[p, k]
+              else ((0.9, 0.1, 0.1, 0.9) if label[p, k] else (0.1, 0.8, 0.2, 0.9))
+          )
+          _edge_geom(
+              r.scene, a[p, k], b[p, k], ground(a[p, k]) + 0.05, ground(b[p, k]) + 0.05, rgba
+          )
       _sphere(r.scene, (goal[0], goal[1], ground(goal) + 0.3), 0.15, (0.2, 0.4, 1.0, 0.9))
       frames.append(r.render().copy())
     r.close()

@@ -1,4 +1,5 @@
 """``report.md`` of a study run folder, from its ``metrics.json`` content."""
+
 from __future__ import annotations
 
 import json
@@ -10,17 +11,35 @@ def _fmt(x, nd=3):
 
 
 def _dataset_section(name, s, rollouts):
-  lines = [f"### {name}: {s['examples']} examples in {s['chunks']} chunks, positive fraction "
-           f"{_fmt(s['positive_fraction'])}", "",
-           "rollout outcomes: " + ", ".join(f"{k} {v}" for k, v in rollouts.items() if v), "",
-           "| look-ahead index | examples | positive fraction |", "| ---: | ---: | ---: |"]
-  lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_lookahead"].items()]
+  lines = [
+      f"### {name}: {s['examples']} examples in {s['chunks']} chunks, positive fraction "
+      f"{_fmt(s['positive_fraction'])}",
+      "",
+      "rollout outcomes: " + ", ".join(f"{k} {v}" for k, v in rollouts.items() if v),
+      "",
+      "| look-ahead index | examples | positive fraction |",
+      "| ---: | ---: | ---: |",
+  ]
+  lines += [
+      f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |"
+      for k, v in s["by_lookahead"].items()
+  ]
   if "by_family" in s:
     lines += ["", "| terrain family | examples | positive fraction |", "| --- | ---: | ---: |"]
-    lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_family"].items()]
+    lines += [
+        f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |"
+        for k, v in s["by_family"].items()
+    ]
   if "by_outcome" in s:
-    lines += ["", "| how the example's rollout ended | examples | positive fraction |", "| --- | ---: | ---: |"]
-    lines += [f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |" for k, v in s["by_outcome"].items()]
+    lines += [
+        "",
+        "| how the example's rollout ended | examples | positive fraction |",
+        "| --- | ---: | ---: |",
+    ]
+    lines += [
+        f"| {k} | {v['count']} | {_fmt(v['positive_fraction'])} |"
+        for k, v in s["by_outcome"].items()
+    ]
   return lines + [""]
 
 
@@ -37,43 +56,70 @@ def _seeds(v, key):
 
 
 def _study_section(name, r):
-  lines = [f"### Study `{name}`: {r['n_test']} test examples, positive fraction {_fmt(r['positive_fraction'])}", "",
-           f"AUC and AP of the first training seed with 95% bootstrap intervals over the "
-           f"{r.get('test_rollouts', '?')} test rollouts (whole rollouts resampled); mean +- standard deviation "
-           f"over the training seeds (their number in brackets). Baselines: "
-           f"{', '.join(r.get('baselines', ['variance']))} (see `classifier.baselines`).", "",
-           "| model | AUC [95% CI] | AUC over seeds | AP [95% CI] | AP over seeds | accuracy | precision | recall "
-           "| ECE (before calibration) |",
-           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
-           f"| naive (constant) | 0.500 | - | {_fmt(r['naive_ap'])} | - | - | - | - | - |"]
+  lines = [
+      f"### Study `{name}`: {r['n_test']} test examples, positive fraction {_fmt(r['positive_fraction'])}",
+      "",
+      f"AUC and AP of the first training seed with 95% bootstrap intervals over the "
+      f"{r.get('test_rollouts', '?')} test rollouts (whole rollouts resampled); mean +- standard deviation "
+      f"over the training seeds (their number in brackets). Baselines: "
+      f"{', '.join(r.get('baselines', ['variance']))} (see `classifier.baselines`).",
+      "",
+      "| model | AUC [95% CI] | AUC over seeds | AP [95% CI] | AP over seeds | accuracy | precision | recall "
+      "| ECE (before calibration) |",
+      "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+      f"| naive (constant) | 0.500 | - | {_fmt(r['naive_ap'])} | - | - | - | - | - |",
+  ]
   for m, v in r["models"].items():
     ece = f"{_fmt(v['ece'])} ({_fmt(v['ece_raw'])})" if "ece" in v else "-"
     kind = "" if m in r.get("learned", r["models"]) else " (baseline)"
-    lines.append(f"| {m}{kind} | {_fmt(v['auc'])}{_ci(v, 'auc')} | {_seeds(v, 'auc')} | {_fmt(v['ap'])}{_ci(v, 'ap')} "
-                 f"| {_seeds(v, 'ap')} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | {_fmt(v['recall'])} | {ece} |")
+    lines.append(
+        f"| {m}{kind} | {_fmt(v['auc'])}{_ci(v, 'auc')} | {_seeds(v, 'auc')} | {_fmt(v['ap'])}{_ci(v, 'ap')} "
+        f"| {_seeds(v, 'ap')} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | {_fmt(v['recall'])} | {ece} |"
+    )
   fig = f"studies/{name}/figures"
   if any("ece" in v for v in r["models"].values()):
-    lines += ["", "Calibration: expected calibration error over 15 equal-width bins of the probability the "
-              "planner reads (Platt scaling fitted on the validation split where it lowered the error there):",
-              "", f"![reliability]({fig}/reliability.png)"]
-  lines += ["", f"![ROC and PR curves]({fig}/roc_pr.png)", "",
-            "Look-ahead analysis (how well far, partly observed edges are judged):", "",
-            f"![AUC against look-ahead index]({fig}/auc_vs_lookahead.png)", ""]
+    lines += [
+        "",
+        "Calibration: expected calibration error over 15 equal-width bins of the probability the "
+        "planner reads (Platt scaling fitted on the validation split where it lowered the error there):",
+        "",
+        f"![reliability]({fig}/reliability.png)",
+    ]
+  lines += [
+      "",
+      f"![ROC and PR curves]({fig}/roc_pr.png)",
+      "",
+      "Look-ahead analysis (how well far, partly observed edges are judged):",
+      "",
+      f"![AUC against look-ahead index]({fig}/auc_vs_lookahead.png)",
+      "",
+  ]
   if "by_distance" in r:  # metrics.json of runs before the distance breakdown have none
     per = r["by_distance"]
     first = next(iter(per.values()))
     bins = list(first)
-    lines += ["AUC by robot-to-edge distance at plan time:", "", "| model | " + " | ".join(f"{b} m" for b in bins) + " |",
-              "| --- |" + " ---: |" * len(bins),
-              "| test examples | " + " | ".join(str(first[b]["n"]) for b in bins) + " |"]
-    lines += [f"| {m} | " + " | ".join(_fmt(v[b]["auc"]) for b in bins) + " |" for m, v in per.items()]
+    lines += [
+        "AUC by robot-to-edge distance at plan time:",
+        "",
+        "| model | " + " | ".join(f"{b} m" for b in bins) + " |",
+        "| --- |" + " ---: |" * len(bins),
+        "| test examples | " + " | ".join(str(first[b]["n"]) for b in bins) + " |",
+    ]
+    lines += [
+        f"| {m} | " + " | ".join(_fmt(v[b]["auc"]) for b in bins) + " |" for m, v in per.items()
+    ]
     lines += ["", f"![AUC against distance]({fig}/auc_vs_distance.png)", ""]
   if "privileged" in r:
     lines += _ceiling_section(r)
   if "train" in r:
-    lines += ["| model | parameters | training examples/s | training time (s) |", "| --- | ---: | ---: | ---: |"]
-    lines += [f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} |"
-              for m, v in r["train"].items()]
+    lines += [
+        "| model | parameters | training examples/s | training time (s) |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    lines += [
+        f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} |"
+        for m, v in r["train"].items()
+    ]
   lines += ["", f"Examples: ![gallery]({fig}/gallery.png)", ""]
   return lines
 
@@ -82,41 +128,71 @@ def _ceiling_section(r):
   """Observed against privileged (the terrain's own heights) on the same test edges and labels."""
   obs, priv = r, r["privileged"]
   looks = sorted({b for v in obs.get("by_lookahead", {}).values() for b in v}, key=int)
-  lines = ["The ceiling: the same models, edges and labels with the terrain's own heights over each edge "
-           "(`ceiling=True`); observed / privileged AUC, overall and by look-ahead index:", "",
-           "| model | overall | " + " | ".join(f"look-ahead {b}" for b in looks) + " |",
-           "| --- | ---: |" + " ---: |" * len(looks)]
+  lines = [
+      "The ceiling: the same models, edges and labels with the terrain's own heights over each edge "
+      "(`ceiling=True`); observed / privileged AUC, overall and by look-ahead index:",
+      "",
+      "| model | overall | " + " | ".join(f"look-ahead {b}" for b in looks) + " |",
+      "| --- | ---: |" + " ---: |" * len(looks),
+  ]
   for m in obs["models"]:
     if m not in priv["models"]:
       continue
-    cells = [f"{_fmt(obs['by_lookahead'].get(m, {}).get(b, {}).get('auc'))} / "
-             f"{_fmt(priv['by_lookahead'].get(m, {}).get(b, {}).get('auc'))}" for b in looks]
-    lines.append(f"| {m} | {_fmt(obs['models'][m]['auc'])} / {_fmt(priv['models'][m]['auc'])} | " + " | ".join(cells) + " |")
+    cells = [
+        f"{_fmt(obs['by_lookahead'].get(m, {}).get(b, {}).get('auc'))} / "
+        f"{_fmt(priv['by_lookahead'].get(m, {}).get(b, {}).get('auc'))}"
+        for b in looks
+    ]
+    lines.append(
+        f"| {m} | {_fmt(obs['models'][m]['auc'])} / {_fmt(priv['models'][m]['auc'])} | "
+        + " | ".join(cells)
+        + " |"
+    )
   return lines + [""]
 
 
 def _bound_section(b: dict):
   """The label-noise bound (``pipeline.label_bound``) beside the look-ahead prior and the
   classifiers on the same replayed edges, per label."""
-  lines = ["## The label-noise bound", "",
-           f"{b['edges']} test-terrain edges (of {b['edges_planned']} planned; kept by at least two replays), each "
-           f"plan replayed {b['replays']} times from its plan-time state through the rest of its rollout "
-           "under the collection's loop and labelled by its rules (`experiments.label_bound`; replay 0 is "
-           "the dataset's own run). The bound is the best AUC any classifier can reach against one "
-           "sampled label (leave-one-out; plug-in with the replay frequency as the truth); the look-ahead "
-           "prior and the classifiers are scored against the same replayed labels.", ""]
+  lines = [
+      "## The label-noise bound",
+      "",
+      f"{b['edges']} test-terrain edges (of {b['edges_planned']} planned; kept by at least two replays), each "
+      f"plan replayed {b['replays']} times from its plan-time state through the rest of its rollout "
+      "under the collection's loop and labelled by its rules (`experiments.label_bound`; replay 0 is "
+      "the dataset's own run). The bound is the best AUC any classifier can reach against one "
+      "sampled label (leave-one-out; plug-in with the replay frequency as the truth); the look-ahead "
+      "prior and the classifiers are scored against the same replayed labels.",
+      "",
+  ]
   for label, r in b["labels"].items():
     looks = sorted(r.get("by_lookahead", {}), key=int)
-    head = ["| | all | " + " | ".join(f"look-ahead {k}" for k in looks) + " |",
-            "| --- | ---: |" + " ---: |" * len(looks)]
-    row = lambda name, key: (f"| {name} | {_fmt(r.get(key))} | "
-                             + " | ".join(_fmt(r["by_lookahead"][k].get(key)) for k in looks) + " |")
-    fig = lambda name, v: f"| {name} | {_fmt(v.get('all'))} | " + " | ".join(_fmt(v.get(k)) for k in looks) + " |"
+    head = [
+        "| | all | " + " | ".join(f"look-ahead {k}" for k in looks) + " |",
+        "| --- | ---: |" + " ---: |" * len(looks),
+    ]
+    row = lambda name, key: (
+        f"| {name} | {_fmt(r.get(key))} | "
+        + " | ".join(_fmt(r["by_lookahead"][k].get(key)) for k in looks)
+        + " |"
+    )
+    fig = (
+        lambda name, v: f"| {name} | {_fmt(v.get('all'))} | "
+        + " | ".join(_fmt(v.get(k)) for k in looks)
+        + " |"
+    )
     ag = r["agreement"]
-    lines += [f"Label `{label}`: a replay repeats the dataset's label on {_fmt(ag['same'])} of the edges both "
-              f"keep ({_fmt(ag['positive'])} of its positives, {_fmt(ag['negative'])} of its negatives).", ""]
-    lines += head + [row("Bayes bound, leave-one-out", "loo_auc"), row("Bayes bound, plug-in", "bayes_auc"),
-                     fig("look-ahead prior", r["lookahead_prior"]), row("replay failure rate", "failure_rate")]
+    lines += [
+        f"Label `{label}`: a replay repeats the dataset's label on {_fmt(ag['same'])} of the edges both "
+        f"keep ({_fmt(ag['positive'])} of its positives, {_fmt(ag['negative'])} of its negatives).",
+        "",
+    ]
+    lines += head + [
+        row("Bayes bound, leave-one-out", "loo_auc"),
+        row("Bayes bound, plug-in", "bayes_auc"),
+        fig("look-ahead prior", r["lookahead_prior"]),
+        row("replay failure rate", "failure_rate"),
+    ]
     lines += [fig(name, v) for name, v in r.get("classifiers", {}).items()] + [""]
   return lines
 
@@ -125,28 +201,52 @@ def write_report(run: Path, metrics: dict) -> Path:
   run = Path(run)
   hw = metrics["hardware"]
   d = metrics["dataset"]
-  lines = [f"# SuperEdge study: preset `{metrics['preset']}`", "",
-           f"Hardware: {hw['device']} ({hw['platform']}, {hw['devices']} device(s)), {hw['cpu_count']} CPU cores, "
-           f"jax {hw['jax']}.", "", "## Datasets", ""]
+  lines = [
+      f"# SuperEdge study: preset `{metrics['preset']}`",
+      "",
+      f"Hardware: {hw['device']} ({hw['platform']}, {hw['devices']} device(s)), {hw['cpu_count']} CPU cores, "
+      f"jax {hw['jax']}.",
+      "",
+      "## Datasets",
+      "",
+  ]
   lines += _dataset_section("train", d["train"], d["rollouts"]["train"])
   lines += _dataset_section("test (held-out terrains)", d["test"], d["rollouts"]["test"])
-  what = {"failure": "the rollout failed on the edge (fell or got stuck)",
-          "fall": "the rollout fell on the edge (falls only; stuck edges count as negatives)"}
+  what = {
+      "failure": "the rollout failed on the edge (fell or got stuck)",
+      "fall": "the rollout fell on the edge (falls only; stuck edges count as negatives)",
+  }
   lab = metrics.get("label", "failure")
-  lines += ["## Classifiers", "", f"Positive label (`train.label={lab}`): {what.get(lab, lab)}.", "",
-            "AUC / AP on the test set; the naive references are a constant score "
-            "(AUC 0.5, AP = positive fraction). `variance` is the height-variance baseline.", ""]
+  lines += [
+      "## Classifiers",
+      "",
+      f"Positive label (`train.label={lab}`): {what.get(lab, lab)}.",
+      "",
+      "AUC / AP on the test set; the naive references are a constant score "
+      "(AUC 0.5, AP = positive fraction). `variance` is the height-variance baseline.",
+      "",
+  ]
   for name, r in metrics["studies"].items():
     lines += _study_section(name, r)
   bound = run / "bound" / "bound.json"
   if bound.exists():
     lines += _bound_section(json.loads(bound.read_text()))
   v = metrics["video"]
-  lines += ["## Video", "", f"![robots of a collection chunk]({v['path']})" if v["path"] else "no video", "",
-            f"({v['note']})", "", "## Timings", "",
-            "Seconds of this run of the folder; `collection_chunks` sums the wall times the dataset's chunks "
-            "took when they were collected (by this run or an earlier, resumed one), compile included.", "",
-            "| stage | seconds |", "| --- | ---: |"]
+  lines += [
+      "## Video",
+      "",
+      f"![robots of a collection chunk]({v['path']})" if v["path"] else "no video",
+      "",
+      f"({v['note']})",
+      "",
+      "## Timings",
+      "",
+      "Seconds of this run of the folder; `collection_chunks` sums the wall times the dataset's chunks "
+      "took when they were collected (by this run or an earlier, resumed one), compile included.",
+      "",
+      "| stage | seconds |",
+      "| --- | ---: |",
+  ]
   lines += [f"| {k[:-2]} | {val:.1f} |" for k, val in metrics["timings"].items()]
   path = run / "report.md"
   path.write_text("\n".join(lines) + "\n")

@@ -7,6 +7,7 @@ earlier run's ``out``) unpacks that tar first, so it goes on on a fresh machine 
 same one; a killed run loses at most the piece it was in. With a time budget > 0 a run stops
 before a piece that its kind's last duration says would not fit (:class:`OutOfTime`).
 """
+
 from __future__ import annotations
 
 import io
@@ -22,6 +23,7 @@ class OutOfTime(Exception):
 
 class Staged:
   """The state, log and time budget of a run of pieces (subclasses name ``LOG`` and ``KEPT``)."""
+
   STATE = "state.tar"
   LOG = "run.log"
   KEPT = ()  # what the state tar holds of the work folder
@@ -68,8 +70,10 @@ class Staged:
     """Called before each piece: the last one is closed, the state so far written, the budget checked."""
     self.close()
     if self.budget > 0 and kind in self.last and self.spent() + self.last[kind] > self.budget:
-      raise OutOfTime(f"stopped before {name}: {self.spent():.0f} s spent, the last such piece took "
-                      f"{self.last[kind]:.0f} s, budget {self.budget:.0f} s")
+      raise OutOfTime(
+          f"stopped before {name}: {self.spent():.0f} s spent, the last such piece took "
+          f"{self.last[kind]:.0f} s, budget {self.budget:.0f} s"
+      )
     self.open = (kind, time.perf_counter())
 
   def close(self):

@@ -12,6 +12,7 @@ their ablations trained and evaluated, a video and a report, in one run folder.
   metrics.json             every study's AUC/AP table, timings, hardware
   report.md                the report
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -23,10 +24,10 @@ import jax
 import ml_collections
 import numpy as np
 
-from superedge_jax.rollout import collect as C
-from superedge_jax.data import dataset as DS
+from superedge_jax.rollout import collect
+from superedge_jax.data import dataset
 from superedge_jax.pipeline import presets
-from superedge_jax.sim import terrain as T
+from superedge_jax.sim import terrain
 from superedge_jax.data.batch import EdgeBatch
 
 
@@ -52,9 +53,18 @@ def parse_studies(spec: str):
 def classifier_config(c, train_path, test_path, workdir) -> ml_collections.ConfigDict:
   cc = ml_collections.ConfigDict()
   cc.workdir = str(workdir)
-  cc.data = ml_collections.ConfigDict({"source": "dataset", "train_path": str(train_path), "test_path": str(test_path),
-                                       "n_train": 1, "n_test": 1, "grid": int(c.edges.grid), "max_lookahead": 4,
-                                       "seed": int(c.seed)})
+  cc.data = ml_collections.ConfigDict(
+      {
+          "source": "dataset",
+          "train_path": str(train_path),
+          "test_path": str(test_path),
+          "n_train": 1,
+          "n_test": 1,
+          "grid": int(c.edges.grid),
+          "max_lookahead": 4,
+          "seed": int(c.seed),
+      }
+  )
   cc.models = c.models
   cc.train = ml_collections.ConfigDict(c.train.to_dict())
   cc.spec = ml_collections.ConfigDict(c.spec.to_dict())
@@ -66,38 +76,62 @@ def validate(c):
   if c.preset not in presets.PRESETS:
     raise ValueError(f"config.preset: unknown preset {c.preset!r}; known: {presets.PRESETS}")
   if Path(c.run_dir).exists() and not Path(c.run_dir).is_dir():
-    raise ValueError(f"config.run_dir {c.run_dir!r} is a file: name a folder (new, or a run to resume)")
+    raise ValueError(
+        f"config.run_dir {c.run_dir!r} is a file: name a folder (new, or a run to resume)"
+    )
   for name in ("train_chunks", "test_chunks"):
     if int(c[name]) < 1:
       raise ValueError(f"config.{name} must be >= 1, got {c[name]}")
-  dist = T.load_distribution(c.collect.terrain)
-  test_dist = T.load_distribution(c.test_terrain)
+  dist = terrain.load_distribution(c.collect.terrain)
+  test_dist = terrain.load_distribution(c.test_terrain)
   if tuple(test_dist.size) != tuple(dist.size) or test_dist.cell != dist.cell:
-    raise ValueError(f"config.test_terrain {c.test_terrain!r} has another size/cell than {c.collect.terrain!r}")
-  ccfg = C.config_from_dict(c).validate(dist.cell)
+    raise ValueError(
+        f"config.test_terrain {c.test_terrain!r} has another size/cell than {c.collect.terrain!r}"
+    )
+  ccfg = collect.config_from_dict(c).validate(dist.cell)
   parse_studies(c.studies)
   if not isinstance(c.ceiling, bool):
     raise ValueError(f"config.ceiling must be True or False, got {c.ceiling!r}")
   if c.ceiling and c.train.heights != "observed":
-    raise ValueError(f"config.ceiling=True compares the observed heights with the terrain's own; it needs "
-                     f"train.heights='observed', got {c.train.heights!r}")
+    raise ValueError(
+        f"config.ceiling=True compares the observed heights with the terrain's own; it needs "
+        f"train.heights='observed', got {c.train.heights!r}"
+    )
   if c.train.augment == "mirror" and c.edges.frame != "edge":
-    raise ValueError(f"config.train.augment='mirror' mirrors each patch across the edge axis, a symmetry of "
-                     f"edge-aligned patches only: it needs config.edges.frame='edge', got {c.edges.frame!r} (for "
-                     f"world-aligned patches use train.augment='dihedral' or 'none')")
-  from superedge_jax.classifier import study as CS
-  CS.validate_config(classifier_config(c, "-", "-", "-"))  # models and training sections; no data paths yet
+    raise ValueError(
+        f"config.train.augment='mirror' mirrors each patch across the edge axis, a symmetry of "
+        f"edge-aligned patches only: it needs config.edges.frame='edge', got {c.edges.frame!r} (for "
+        f"world-aligned patches use train.augment='dihedral' or 'none')"
+    )
+  from superedge_jax.classifier import study as classifier_study
+
+  classifier_study.validate_config(
+      classifier_config(c, "-", "-", "-")
+  )  # models and training sections; no data paths yet
   return ccfg
 
 
 # the config keys a run's dataset depends on: a run folder holding chunks resumes under the same
-DATA_KEYS = ("collect", "lidar", "cameras", "memory", "edges", "graph", "tracker", "fall", "seed", "policy", "test_terrain")
+DATA_KEYS = (
+    "collect",
+    "lidar",
+    "cameras",
+    "memory",
+    "edges",
+    "graph",
+    "tracker",
+    "fall",
+    "seed",
+    "policy",
+    "test_terrain",
+)
 
 
 def config_changes(old, new, keys=None) -> list:
   """``[(dotted key, old value, new value)]`` where two configs (dicts or ConfigDicts, compared
   as JSON) differ, over the top-level ``keys`` (default: all); a key on one side only counts,
   with ``None`` for the missing value."""
+
   def flat(d, pre=""):
     out = {}
     for k, v in d.items():
@@ -107,10 +141,16 @@ def config_changes(old, new, keys=None) -> list:
         out[f"{pre}{k}"] = v
     return out
 
-  a, b = (flat(json.loads(json.dumps(x.to_dict() if hasattr(x, "to_dict") else x, default=str))) for x in (old, new))
+  a, b = (
+      flat(json.loads(json.dumps(x.to_dict() if hasattr(x, "to_dict") else x, default=str)))
+      for x in (old, new)
+  )
   top = lambda k: k.split(".", 1)[0]
-  return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
-          if (keys is None or top(k) in keys) and a.get(k) != b.get(k)]
+  return [
+      (k, a.get(k), b.get(k))
+      for k in sorted(set(a) | set(b))
+      if (keys is None or top(k) in keys) and a.get(k) != b.get(k)
+  ]
 
 
 class StudyError(ValueError):
@@ -123,13 +163,15 @@ def check_resume(c, run: Path):
   its ``config.json``) than ``c``'s, naming each changed key: resuming would mix two datasets."""
   f = run / "config.json"
   splits = [run / "dataset" / s for s in ("train", "test")]
-  if not f.exists() or not any(d.exists() and DS.chunk_paths(d) for d in splits):
+  if not f.exists() or not any(d.exists() and dataset.chunk_paths(d) for d in splits):
     return
   changes = config_changes(json.loads(f.read_text()), c, DATA_KEYS)
   if changes:
     said = "; ".join(f"{k}: {o!r} there, {n!r} now" for k, o, n in changes)
-    raise StudyError(f"{run / 'dataset'} was collected under other settings ({said}); resuming would mix two "
-                     f"datasets: use another run_dir, or delete that dataset")
+    raise StudyError(
+        f"{run / 'dataset'} was collected under other settings ({said}); resuming would mix two "
+        f"datasets: use another run_dir, or delete that dataset"
+    )
 
 
 def _study_data(run: Path, name: str, split: str, n) -> Path:
@@ -144,8 +186,12 @@ def _subset(run: Path, name: str, split: str, n, key) -> Path:
   out = _study_data(run, name, split, n)
   if n is None:
     return out
-  _, parts = DS.load_chunks(run / "dataset" / split)
-  keys = [k for k in parts[0] if all(k in p and np.ndim(p[k]) >= 1 and len(p[k]) == len(p["label"]) for p in parts)]
+  _, parts = dataset.load_chunks(run / "dataset" / split)
+  keys = [
+      k
+      for k in parts[0]
+      if all(k in p and np.ndim(p[k]) >= 1 and len(p[k]) == len(p["label"]) for p in parts)
+  ]
   data = {k: np.concatenate([p[k] for p in parts]) for k in keys}
   total = len(data["label"])
   idx = np.sort(np.asarray(jax.random.permutation(key, total))[: min(n, total)])
@@ -153,7 +199,7 @@ def _subset(run: Path, name: str, split: str, n, key) -> Path:
   batch = EdgeBatch(*[sub.pop(k) for k in EdgeBatch._fields])
   for old in out.glob("chunk_*.npz"):
     old.unlink()
-  DS.save_chunk(out, 0, batch, **sub)
+  dataset.save_chunk(out, 0, batch, **sub)
   return out
 
 
@@ -161,8 +207,64 @@ def _hardware():
   dev = jax.devices()[0]
   import os
   import platform
-  return {"platform": dev.platform, "device": getattr(dev, "device_kind", str(dev)), "devices": jax.device_count(),
-          "jax": jax.__version__, "cpu_count": os.cpu_count(), "host": platform.node()}
+
+  return {
+      "platform": dev.platform,
+      "device": getattr(dev, "device_kind", str(dev)),
+      "devices": jax.device_count(),
+      "jax": jax.__version__,
+      "cpu_count": os.cpu_count(),
+      "host": platform.node(),
+  }
+
+
+def _dataset_summary(run: Path) -> dict:
+  """Counts of the run's two datasets (``dataset_summary.json``); refuses a one-class dataset."""
+  summary = {k: dataset.summarize(run / "dataset" / k, collect.OUTCOMES) for k in ("train", "test")}
+  summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
+  dataset.write_json(run / "dataset_summary.json", summary)
+  for s in ("train", "test"):
+    lab = dataset.load_examples(run / "dataset" / s).label
+    if lab.size == 0 or lab.min() == lab.max():
+      raise StudyError(
+          f"the {s} dataset in {run / 'dataset' / s} holds {lab.size} examples of a single class; "
+          f"collect more (config.{s}_chunks, config.collect.num_envs) or harder terrain"
+      )
+  return summary
+
+
+def _run_studies(c, run: Path, timings: dict, log) -> dict:
+  """Trains and evaluates the classifiers of every study in ``c.studies`` (and, with
+  ``c.ceiling``, the same on the terrain's own heights); adds each study's time to ``timings``."""
+  from superedge_jax.classifier import study as classifier_study
+
+  results = {}
+  for i, (name, n_tr, n_te) in enumerate(parse_studies(c.studies)):
+    t0 = time.perf_counter()
+    sd = run / "studies" / name
+    k_tr, k_te = jax.random.split(jax.random.key(int(c.seed) + 100 + i))
+    tr = _subset(run, name, "train", n_tr, k_tr)
+    te = _subset(run, name, "test", n_te, k_te)
+    cc = classifier_config(c, tr, te, sd)
+    train_out = classifier_study.train_classifiers(cc, sd, log=log)
+    results[name] = classifier_study.evaluate_classifiers(cc, sd, log=log)
+    results[name]["train"] = {
+        k: {
+            "examples_per_s": v["examples_per_s"],
+            "train_time_s": v["train_time_s"],
+            "num_params": v["num_params"],
+        }
+        for k, v in train_out.items()
+    }
+    if c.ceiling:  # the same models, edges and labels on the terrain's own heights
+      pc = classifier_config(c, tr, te, sd / "privileged")
+      pc.train.heights = "true"
+      classifier_study.train_classifiers(pc, sd / "privileged", log=log)
+      results[name]["privileged"] = classifier_study.evaluate_classifiers(
+          pc, sd / "privileged", log=log
+      )
+    timings[f"study_{name}_s"] = time.perf_counter() - t0
+  return results
 
 
 def run_study(c, policy=None, log=print) -> dict:
@@ -173,10 +275,11 @@ def run_study(c, policy=None, log=print) -> dict:
   run = Path(c.run_dir)
   check_resume(c, run)
   run.mkdir(parents=True, exist_ok=True)
-  DS.write_json(run / "config.json", c.to_dict(), default=str)
+  dataset.write_json(run / "config.json", c.to_dict(), default=str)
   timings = {}
   if policy is None:
     from superedge_jax.sim.locomotion import load_policy
+
     policy, _ = load_policy(c.policy or None)
 
   t0 = time.perf_counter()
@@ -185,50 +288,42 @@ def run_study(c, policy=None, log=print) -> dict:
   # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
   # what the whole collection cost (a chunk's run and labels; the first chunk of each run
   # includes the compile)
-  timings["collection_chunks_s"] = sum(C.chunk_seconds(run / "dataset" / s) for s in ("train", "test"))
-  summary = {k: DS.summarize(run / "dataset" / k, C.OUTCOMES) for k in ("train", "test")}
-  summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
-  DS.write_json(run / "dataset_summary.json", summary)
-  for s in ("train", "test"):
-    lab = DS.load_examples(run / "dataset" / s).label
-    if lab.size == 0 or lab.min() == lab.max():
-      raise StudyError(f"the {s} dataset in {run / 'dataset' / s} holds {lab.size} examples of a single class; "
-                         f"collect more (config.{s}_chunks, config.collect.num_envs) or harder terrain")
+  timings["collection_chunks_s"] = sum(
+      collect.chunk_seconds(run / "dataset" / s) for s in ("train", "test")
+  )
+  summary = _dataset_summary(run)
 
-  from superedge_jax.classifier import study as CS
-  results = {}
-  for i, (name, n_tr, n_te) in enumerate(parse_studies(c.studies)):
-    t0 = time.perf_counter()
-    sd = run / "studies" / name
-    k_tr, k_te = jax.random.split(jax.random.key(int(c.seed) + 100 + i))
-    tr = _subset(run, name, "train", n_tr, k_tr)
-    te = _subset(run, name, "test", n_te, k_te)
-    cc = classifier_config(c, tr, te, sd)
-    train_out = CS.train_classifiers(cc, sd, log=log)
-    results[name] = CS.evaluate_classifiers(cc, sd, log=log)
-    results[name]["train"] = {k: {"examples_per_s": v["examples_per_s"], "train_time_s": v["train_time_s"],
-                                  "num_params": v["num_params"]} for k, v in train_out.items()}
-    if c.ceiling:  # the same models, edges and labels on the terrain's own heights
-      pc = classifier_config(c, tr, te, sd / "privileged")
-      pc.train.heights = "true"
-      CS.train_classifiers(pc, sd / "privileged", log=log)
-      results[name]["privileged"] = CS.evaluate_classifiers(pc, sd / "privileged", log=log)
-    timings[f"study_{name}_s"] = time.perf_counter() - t0
+  from superedge_jax.classifier import study as classifier_study
+
+  results = _run_studies(c, run, timings, log)
 
   t0 = time.perf_counter()
   video = _video(c, policy, ccfg, run, log)
   timings["video_s"] = time.perf_counter() - t0
   timings["total_s"] = time.perf_counter() - t_all
   cc = classifier_config(c, "-", "-", "-")
-  metrics = {"preset": c.preset, "hardware": _hardware(), "timings": timings, "dataset": summary,
-             "label": CS.label_of(cc), "target": CS.target_of(cc) if c.train.loss == "mse" else None,
-             "studies": results, "video": video}
-  DS.write_json(run / "metrics.json", metrics, default=str)
+  metrics = {
+      "preset": c.preset,
+      "hardware": _hardware(),
+      "timings": timings,
+      "dataset": summary,
+      "label": classifier_study.label_of(cc),
+      "target": classifier_study.target_of(cc) if c.train.loss == "mse" else None,
+      "studies": results,
+      "video": video,
+  }
+  dataset.write_json(run / "metrics.json", metrics, default=str)
   from superedge_jax.pipeline import report
+
   path = report.write_report(run, metrics)
-  best = max(((s, m, v["auc"]) for s, r in results.items() for m, v in r["models"].items()), key=lambda x: x[2])
-  log(f"superedge: report at {path} ({summary['train']['examples']} train / {summary['test']['examples']} test "
-      f"examples; best AUC {best[2]:.3f} by {best[1]} in study {best[0]}; {timings['total_s']:.0f} s)")
+  best = max(
+      ((s, m, v["auc"]) for s, r in results.items() for m, v in r["models"].items()),
+      key=lambda x: x[2],
+  )
+  log(
+      f"superedge: report at {path} ({summary['train']['examples']} train / {summary['test']['examples']} test "
+      f"examples; best AUC {best[2]:.3f} by {best[1]} in study {best[0]}; {timings['total_s']:.0f} s)"
+  )
   return metrics
 
 
@@ -236,42 +331,68 @@ def collect_datasets(c, ccfg, run: Path, policy, log=print) -> None:
   """The run's training and test datasets (``run/dataset/{train,test}``), chunk by chunk from
   the chunks already there: the same chunks wherever they are collected (the keys come from
   ``c.seed``)."""
-  col_train = C.make_collector(policy, ccfg)
-  C.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
-  col_test = (col_train if c.test_terrain == ccfg.terrain  # the same program: no second compile
-              else C.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain)))
-  C.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
+  col_train = collect.make_collector(policy, ccfg)
+  collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
+  col_test = (
+      col_train
+      if c.test_terrain == ccfg.terrain  # the same program: no second compile
+      else collect.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
+  )
+  collect.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
 
 
 def _rollouts(folder: Path) -> dict:
-  tot = np.zeros(len(C.OUTCOMES), np.int64)
-  for f in DS.chunk_paths(folder):
+  tot = np.zeros(len(collect.OUTCOMES), np.int64)
+  for f in dataset.chunk_paths(folder):
     with np.load(f) as z:
       if "rollout_outcomes" in z.files:
         tot += z["rollout_outcomes"]
-  return {n: int(v) for n, v in zip(C.OUTCOMES, tot)}
+  return {n: int(v) for n, v in zip(collect.OUTCOMES, tot)}
 
 
 def _video(c, policy, ccfg, run: Path, log) -> dict:
   if not c.video.enabled:
     return {"path": None, "note": "disabled (config.video.enabled=False)"}
   from superedge_jax.pipeline import render
+
   n = int(c.video.robots)
-  period = C.replan_period_s(ccfg)
+  period = collect.replan_period_s(ccfg)
   steps = max(1, int(round(float(c.video.seconds) / period)))
-  vcfg = dataclasses.replace(ccfg, num_envs=n, replans_per_chunk=steps, trace=True,  # a short chunk: the GIF's
-                             rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * period))
+  vcfg = dataclasses.replace(
+      ccfg,
+      num_envs=n,
+      replans_per_chunk=steps,
+      trace=True,  # a short chunk: the GIF's
+      rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * period),
+  )
   try:
-    render.check_available(int(c.video.width), int(c.video.height))  # before the trace chunk's compile
-    col = C.make_collector(policy, vcfg)
+    render.check_available(
+        int(c.video.width), int(c.video.height)
+    )  # before the trace chunk's compile
+    col = collect.make_collector(policy, vcfg)
     key = jax.random.key(int(c.seed) + 7)
-    log(f"video: compiling and running a {steps}-replan chunk of {n} robots with their joint traces")
+    log(
+        f"video: compiling and running a {steps}-replan chunk of {n} robots with their joint traces"
+    )
     edges, samples, rolls, _ = col.run_chunk(key)
     lab = col.label(edges, samples, rolls)
-    path = render.render_rollouts(col, key, edges, samples, lab, run / "rollouts.gif", robots=n,
-                                  width=int(c.video.width), height=int(c.video.height), fps=int(c.video.fps),
-                                  log=log)
-    return {"path": path.name, "note": f"MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL', '(unset)')}"}
+    path = render.render_rollouts(
+        col,
+        key,
+        edges,
+        samples,
+        lab,
+        run / "rollouts.gif",
+        robots=n,
+        width=int(c.video.width),
+        height=int(c.video.height),
+        fps=int(c.video.fps),
+        log=log,
+    )
+    return {
+        "path": path.name,
+        "note": f"MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL', '(unset)')}",
+    }
   except render.RenderUnavailable as e:
     log(f"video skipped: {e}")
     return {"path": None, "note": f"skipped: {e}"}
@@ -283,8 +404,10 @@ def _finished_run(run: Path, caller: str):
   for f in ("config.json", "metrics.json"):
     if not (run / f).exists():
       raise FileNotFoundError(f"{caller}: {run / f} is missing; {run} is not a finished study run")
-  return (ml_collections.ConfigDict(json.loads((run / "config.json").read_text())),
-          json.loads((run / "metrics.json").read_text()))
+  return (
+      ml_collections.ConfigDict(json.loads((run / "config.json").read_text())),
+      json.loads((run / "metrics.json").read_text()),
+  )
 
 
 def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
@@ -295,15 +418,18 @@ def evaluate_on(run, test_path, out, study: str = "all", log=print) -> dict:
   run is left as it is."""
   run, test_path = Path(run), Path(test_path)
   c, _ = _finished_run(run, "evaluate_on")
-  if not DS.chunk_paths(test_path):
+  if not dataset.chunk_paths(test_path):
     raise FileNotFoundError(f"evaluate_on: test_path {test_path} holds no dataset chunks")
   studies = {name: n_tr for name, n_tr, _ in parse_studies(c.studies)}
   if study not in studies:
     raise ValueError(f"evaluate_on: study {study!r} is not one of {run}'s ({', '.join(studies)})")
-  from superedge_jax.classifier import study as CS
+  from superedge_jax.classifier import study as classifier_study
+
   sd = run / "studies" / study
   tr = _study_data(run, study, "train", studies[study])
-  return CS.evaluate_classifiers(classifier_config(c, tr, test_path, sd), sd, log=log, out=out)
+  return classifier_study.evaluate_classifiers(
+      classifier_config(c, tr, test_path, sd), sd, log=log, out=out
+  )
 
 
 def reevaluate(run, log=print) -> dict:
@@ -313,17 +439,21 @@ def reevaluate(run, log=print) -> dict:
   timings and training figures stay as they were."""
   run = Path(run)
   c, metrics = _finished_run(run, "reevaluate")
-  from superedge_jax.classifier import study as CS
+  from superedge_jax.classifier import study as classifier_study
+
   for name, n_tr, n_te in parse_studies(c.studies):
     sd = run / "studies" / name
     if name not in metrics["studies"]:
-      raise ValueError(f"reevaluate: study {name!r} of {run / 'config.json'} has no results in {run / 'metrics.json'}")
+      raise ValueError(
+          f"reevaluate: study {name!r} of {run / 'config.json'} has no results in {run / 'metrics.json'}"
+      )
     tr, te = _study_data(run, name, "train", n_tr), _study_data(run, name, "test", n_te)
-    new = CS.evaluate_classifiers(classifier_config(c, tr, te, sd), sd, log=log)
+    new = classifier_study.evaluate_classifiers(classifier_config(c, tr, te, sd), sd, log=log)
     if "train" in metrics["studies"][name]:
       new["train"] = metrics["studies"][name]["train"]
     metrics["studies"][name] = new
-  DS.write_json(run / "metrics.json", metrics)
+  dataset.write_json(run / "metrics.json", metrics)
   from superedge_jax.pipeline import report
+
   report.write_report(run, metrics)
   return metrics

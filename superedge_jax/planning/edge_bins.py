@@ -8,6 +8,7 @@ around it, and one segment sum gives every edge's cell sums and counts. The fiel
 of ``edge_heightfield`` (the same points in the same cells; only the order of the float sums
 differs).
 """
+
 from __future__ import annotations
 
 import math
@@ -17,26 +18,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superedge_jax.perception import edges as ED
+from superedge_jax.perception import edges as perception_edges
 from superedge_jax.planning.graph import Graph
 
 
 class EdgeBins(NamedTuple):
   """A coarse grid over the edges' regions: ``cell_edges[c]`` the edges (padded with E) whose
   region may hold a point of grid cell ``c``."""
+
   cell_edges: np.ndarray  # (C, M) int32 (NumPy: a constant of the programs that use it)
-  origin: np.ndarray     # (2,) lower corner of the grid, m
-  cell: float            # grid cell side, m
-  shape: tuple           # (nx, ny) cells
+  origin: np.ndarray  # (2,) lower corner of the grid, m
+  cell: float  # grid cell side, m
+  shape: tuple  # (nx, ny) cells
 
 
-def build_edge_bins(graph: Graph, cfg: ED.EdgeConfig, cell: float = 0.25) -> EdgeBins:
+def build_edge_bins(graph: Graph, cfg: perception_edges.EdgeConfig, cell: float = 0.25) -> EdgeBins:
   """The index of a concrete graph (NumPy, once per graph and edge config)."""
   try:
     nodes, edges = np.asarray(graph.nodes, np.float64), np.asarray(graph.edges)
   except jax.errors.TracerArrayConversionError:
-    raise ValueError("build_edge_bins needs a concrete graph (not one traced under jit): build the index "
-                     "outside the jitted function") from None
+    raise ValueError(
+        "build_edge_bins needs a concrete graph (not one traced under jit): build the index "
+        "outside the jitted function"
+    ) from None
   if not cell > 0:
     raise ValueError(f"build_edge_bins: cell must be > 0, got {cell}")
   mid = 0.5 * (nodes[edges[:, 0]] + nodes[edges[:, 1]])
@@ -46,8 +50,12 @@ def build_edge_bins(graph: Graph, cfg: ED.EdgeConfig, cell: float = 0.25) -> Edg
   shape = tuple(int(v) for v in np.maximum(np.ceil((mid.max(0) + reach - origin) / cell), 1))
   cx = origin[0] + (np.arange(shape[0]) + 0.5) * cell
   cy = origin[1] + (np.arange(shape[1]) + 0.5) * cell
-  centres = np.stack(np.meshgrid(cx, cy, indexing="ij"), -1).reshape(-1, 2)  # cell (ix, iy) -> ix * ny + iy
-  near = np.all(np.abs(centres[:, None, :] - mid[None, :, :]) <= reach + 0.5 * cell + 1e-6, axis=-1)  # (C, E)
+  centres = np.stack(np.meshgrid(cx, cy, indexing="ij"), -1).reshape(
+      -1, 2
+  )  # cell (ix, iy) -> ix * ny + iy
+  near = np.all(
+      np.abs(centres[:, None, :] - mid[None, :, :]) <= reach + 0.5 * cell + 1e-6, axis=-1
+  )  # (C, E)
   m = max(int(near.sum(1).max()), 1)
   order = np.argsort(~near, axis=1, kind="stable")[:, :m]
   table = np.where(np.take_along_axis(near, order, 1), order, edges.shape[0]).astype(np.int32)
@@ -61,8 +69,16 @@ def oriented_edges(graph: Graph, robot_xy):
   return jnp.where(swap, b0, a0), jnp.where(swap, a0, b0)
 
 
-def all_edge_fields(bins: EdgeBins, graph: Graph, points, valid, robot_xy, ref_z, cfg: ED.EdgeConfig,
-                    point_chunk: int = 2048) -> ED.EdgeField:
+def all_edge_fields(
+    bins: EdgeBins,
+    graph: Graph,
+    points,
+    valid,
+    robot_xy,
+    ref_z,
+    cfg: perception_edges.EdgeConfig,
+    point_chunk: int = 2048,
+) -> perception_edges.EdgeField:
   """Every edge's field from one robot's memory (P, 3) / (P,): heights and counts (E, G, G),
   n_points (E,), as ``edge_heightfield`` of each edge oriented by :func:`oriented_edges`.
   The points go through in chunks of ``point_chunk`` (the memory they take is a chunk's)."""
@@ -70,13 +86,17 @@ def all_edge_fields(bins: EdgeBins, graph: Graph, points, valid, robot_xy, ref_z
   a, b = oriented_edges(graph, robot_xy)
   a, b = jnp.concatenate([a, a[:1]]), jnp.concatenate([b, b[:1]])  # row E: the padding's stand-in
   n = -(-points.shape[0] // point_chunk) * point_chunk
-  pts = jnp.zeros((n, 3), points.dtype).at[:points.shape[0]].set(points).reshape(-1, point_chunk, 3)
-  ok = jnp.zeros((n,), bool).at[:points.shape[0]].set(valid).reshape(-1, point_chunk)
+  pts = (
+      jnp.zeros((n, 3), points.dtype).at[: points.shape[0]].set(points).reshape(-1, point_chunk, 3)
+  )
+  ok = jnp.zeros((n,), bool).at[: points.shape[0]].set(valid).reshape(-1, point_chunk)
 
   def add(acc, chunk):
     seg, rel = _segments(bins, a, b, n_e, chunk[0], chunk[1], ref_z, cfg)
     sums = jax.ops.segment_sum(rel, seg, num_segments=n_e * g * g + 1)
-    cnt = jax.ops.segment_sum((seg < n_e * g * g).astype(jnp.float32), seg, num_segments=n_e * g * g + 1)
+    cnt = jax.ops.segment_sum(
+        (seg < n_e * g * g).astype(jnp.float32), seg, num_segments=n_e * g * g + 1
+    )
     return (acc[0] + sums, acc[1] + cnt), None
 
   zero = jnp.zeros((n_e * g * g + 1,), jnp.float32)
@@ -84,7 +104,7 @@ def all_edge_fields(bins: EdgeBins, graph: Graph, points, valid, robot_xy, ref_z
   sums, cnt = sums[:-1], cnt[:-1]
   mean = jnp.where(cnt > 0, sums / jnp.maximum(cnt, 1.0), cfg.fill)
   n_points = jnp.sum(cnt.reshape(n_e, -1), axis=1).astype(jnp.int32)
-  return ED.EdgeField(mean.reshape(n_e, g, g), cnt.reshape(n_e, g, g), n_points)
+  return perception_edges.EdgeField(mean.reshape(n_e, g, g), cnt.reshape(n_e, g, g), n_points)
 
 
 def _segments(bins, a, b, n_e, points, valid, ref_z, cfg):
@@ -92,12 +112,20 @@ def _segments(bins, a, b, n_e, points, valid, ref_z, cfg):
   it is outside), and its height relative to ``ref_z`` (0 outside)."""
   g, r = int(cfg.grid), cfg.half_side
   q = jnp.floor((points[:, :2] - bins.origin) / bins.cell).astype(jnp.int32)
-  in_grid = valid & (q[:, 0] >= 0) & (q[:, 0] < bins.shape[0]) & (q[:, 1] >= 0) & (q[:, 1] < bins.shape[1])
+  in_grid = (
+      valid
+      & (q[:, 0] >= 0)
+      & (q[:, 0] < bins.shape[0])
+      & (q[:, 1] >= 0)
+      & (q[:, 1] < bins.shape[1])
+  )
   cell = jnp.where(in_grid, q[:, 0] * bins.shape[1] + q[:, 1], 0)
   cand = jnp.where(in_grid[:, None], jnp.asarray(bins.cell_edges)[cell], n_e)  # (P, M)
 
   def coords(p_xy, e):  # the point in each candidate edge's region frame: (M, 2)
-    return jax.vmap(lambda aa, bb: ED.region_coords(p_xy[None], aa, bb, cfg)[0])(a[e], b[e])
+    return jax.vmap(lambda aa, bb: perception_edges.region_coords(p_xy[None], aa, bb, cfg)[0])(
+        a[e], b[e]
+    )
 
   d = jax.vmap(coords)(points[:, :2], cand)  # (P, M, 2)
   inside = (cand < n_e) & (jnp.abs(d[..., 0]) < r) & (jnp.abs(d[..., 1]) < r)

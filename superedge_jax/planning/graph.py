@@ -9,6 +9,7 @@ list each node's neighbours and the edge ids to them, padded with -1.
 Node 0 is the terrain centre (the start area, as in the paper); goal nodes are the nodes in
 the outer border band (``goal_band`` metres from the edge of the square).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -45,12 +46,13 @@ def halton(n: int, dims: int = 2, skip: int = 1, scramble_seed=None) -> np.ndarr
 @dataclasses.dataclass(frozen=True)
 class GraphConfig:
   """A Halton planning graph's size, connectivity and start and goal areas."""
+
   num_nodes: int = 1000
-  k: int = 8                 # neighbours per node (the union of both directions is kept)
-  margin: float = 0.5        # nodes stay this far inside the terrain square, m
-  goal_band: float = 1.5     # goal nodes lie within this distance of the square's border, m
+  k: int = 8  # neighbours per node (the union of both directions is kept)
+  margin: float = 0.5  # nodes stay this far inside the terrain square, m
+  goal_band: float = 1.5  # goal nodes lie within this distance of the square's border, m
   start_radius: float = 1.0  # nodes within this radius of the centre form the start area
-  scramble_seed: int = -1    # < 0: plain Halton
+  scramble_seed: int = -1  # < 0: plain Halton
 
   def validate(self):
     if self.num_nodes < 3:
@@ -58,20 +60,23 @@ class GraphConfig:
     if not 1 <= self.k < self.num_nodes:
       raise ValueError(f"graph k must be in [1, num_nodes), got k={self.k}")
     if self.margin < 0 or self.goal_band <= 0 or self.start_radius < 0:
-      raise ValueError(f"graph margin >= 0, goal_band > 0, start_radius >= 0 required; got "
-                       f"{self.margin}, {self.goal_band}, {self.start_radius}")
+      raise ValueError(
+          f"graph margin >= 0, goal_band > 0, start_radius >= 0 required; got "
+          f"{self.margin}, {self.goal_band}, {self.start_radius}"
+      )
     return self
 
 
 @struct.dataclass
 class Graph:
   """A k-nearest-neighbour Halton graph over the terrain square, with padded adjacency tables."""
-  nodes: jax.Array        # (N, 2) world xy
-  edges: jax.Array        # (E, 2) int32 node pairs, i < j
+
+  nodes: jax.Array  # (N, 2) world xy
+  edges: jax.Array  # (E, 2) int32 node pairs, i < j
   edge_length: jax.Array  # (E,) Euclidean lengths
-  nbr: jax.Array          # (N, D) int32 neighbour node ids, -1 padded
-  nbr_edge: jax.Array     # (N, D) int32 edge ids, -1 padded
-  goal_nodes: jax.Array   # (G,) int32 nodes in the border band
+  nbr: jax.Array  # (N, D) int32 neighbour node ids, -1 padded
+  nbr_edge: jax.Array  # (N, D) int32 edge ids, -1 padded
+  goal_nodes: jax.Array  # (G,) int32 nodes in the border band
   start_nodes: jax.Array  # (S,) int32 nodes in the start area (node 0 first)
 
   @property
@@ -95,7 +100,7 @@ def build_graph(half_extent, cfg: GraphConfig = GraphConfig()) -> Graph:
   nodes = np.concatenate([[[0.0, 0.0]], lo + u * (hi - lo)], axis=0)
   d = np.linalg.norm(nodes[:, None] - nodes[None], axis=-1)
   np.fill_diagonal(d, np.inf)
-  knn = np.argsort(d, axis=1)[:, :cfg.k]
+  knn = np.argsort(d, axis=1)[:, : cfg.k]
   pairs = {(min(i, j), max(i, j)) for i in range(len(nodes)) for j in knn[i]}
   edges = np.array(sorted(pairs), np.int32)
   length = np.linalg.norm(nodes[edges[:, 0]] - nodes[edges[:, 1]], axis=1)
@@ -114,8 +119,15 @@ def build_graph(half_extent, cfg: GraphConfig = GraphConfig()) -> Graph:
   start = np.nonzero(np.linalg.norm(nodes, axis=1) <= cfg.start_radius)[0].astype(np.int32)
   if len(goal) == 0:
     raise ValueError(f"no graph node lies within goal_band={cfg.goal_band} m of the border")
-  return Graph(jnp.asarray(nodes, jnp.float32), jnp.asarray(edges), jnp.asarray(length, jnp.float32),
-               jnp.asarray(nbr), jnp.asarray(nbr_edge), jnp.asarray(goal), jnp.asarray(start))
+  return Graph(
+      jnp.asarray(nodes, jnp.float32),
+      jnp.asarray(edges),
+      jnp.asarray(length, jnp.float32),
+      jnp.asarray(nbr),
+      jnp.asarray(nbr_edge),
+      jnp.asarray(goal),
+      jnp.asarray(start),
+  )
 
 
 def nearest_node(graph: Graph, xy) -> jax.Array:

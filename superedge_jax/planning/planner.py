@@ -6,6 +6,7 @@ graph is shared). Edge costs must be >= 0; ``inf`` marks a blocked edge. With
 every edge costs at least its length (the naive and SuperEdge costs do); use 0 (Dijkstra)
 for arbitrary non-negative costs.
 """
+
 from __future__ import annotations
 
 from typing import Callable, NamedTuple, Optional
@@ -20,16 +21,24 @@ INF = jnp.inf
 
 class Plan(NamedTuple):
   """A planned path: its nodes and edges (padded), cost, and search statistics."""
-  nodes: jax.Array   # (L,) node path start..goal, -1 padded
-  edges: jax.Array   # (L-1,) edge ids along the path, -1 padded
-  cost: jax.Array    # () total cost (inf if not found)
-  found: jax.Array   # () bool: a path exists and fits in L nodes
+
+  nodes: jax.Array  # (L,) node path start..goal, -1 padded
+  edges: jax.Array  # (L-1,) edge ids along the path, -1 padded
+  cost: jax.Array  # () total cost (inf if not found)
+  found: jax.Array  # () bool: a path exists and fits in L nodes
   num_nodes: jax.Array  # () int32 nodes on the path
-  expanded: jax.Array   # () int32 nodes expanded
+  expanded: jax.Array  # () int32 nodes expanded
 
 
-def astar(graph: Graph, start, goal, edge_cost, heuristic_weight: float = 1.0,
-          max_path_len: int = 128, max_iters: Optional[int] = None) -> Plan:
+def astar(
+    graph: Graph,
+    start,
+    goal,
+    edge_cost,
+    heuristic_weight: float = 1.0,
+    max_path_len: int = 128,
+    max_iters: Optional[int] = None,
+) -> Plan:
   """Shortest path from ``start`` to ``goal`` under ``edge_cost`` (E,)."""
   n = graph.num_nodes
   max_iters = n if max_iters is None else max_iters
@@ -38,7 +47,14 @@ def astar(graph: Graph, start, goal, edge_cost, heuristic_weight: float = 1.0,
   h = heuristic_weight * jnp.linalg.norm(graph.nodes - graph.nodes[goal], axis=-1)
   g0 = jnp.full((n,), INF).at[start].set(0.0)
   open0 = jnp.zeros((n,), bool).at[start].set(True)
-  state0 = (g0, open0, jnp.zeros((n,), bool), jnp.full((n,), -1, jnp.int32), jnp.bool_(False), jnp.int32(0))
+  state0 = (
+      g0,
+      open0,
+      jnp.zeros((n,), bool),
+      jnp.full((n,), -1, jnp.int32),
+      jnp.bool_(False),
+      jnp.int32(0),
+  )
 
   def cond(s):
     g, op, closed, parent, done, it = s
@@ -96,16 +112,27 @@ def path_edges(graph: Graph, path) -> jax.Array:
 
 class LazyResult(NamedTuple):
   """LazySP's plan with the edges it evaluated and the costs it knew at the end."""
+
   plan: Plan
   evaluations: jax.Array  # () int32 edges evaluated
-  rounds: jax.Array       # () int32 plan/evaluate rounds
+  rounds: jax.Array  # () int32 plan/evaluate rounds
   cost_estimate: jax.Array  # (E,) costs known at the end (evaluated or optimistic)
-  evaluated: jax.Array    # (E,) bool
+  evaluated: jax.Array  # (E,) bool
 
 
-def lazy_plan(graph: Graph, start, goal, optimistic_cost, evaluate: Callable, heuristic_weight=1.0,
-              max_path_len: int = 128, max_rounds: int = 64, evaluated=None, cost_estimate=None,
-              eval_batch: int = None) -> LazyResult:
+def lazy_plan(
+    graph: Graph,
+    start,
+    goal,
+    optimistic_cost,
+    evaluate: Callable,
+    heuristic_weight=1.0,
+    max_path_len: int = 128,
+    max_rounds: int = 64,
+    evaluated=None,
+    cost_estimate=None,
+    eval_batch: int = None,
+) -> LazyResult:
   """LazySP: plan on optimistic costs, evaluate the path's unevaluated edges in one batch,
   update, and replan until the best path is fully evaluated.
 
@@ -121,7 +148,9 @@ def lazy_plan(graph: Graph, start, goal, optimistic_cost, evaluate: Callable, he
   """
   nb = max_path_len - 1 if eval_batch is None else int(eval_batch)
   if not 1 <= nb <= max_path_len - 1:
-    raise ValueError(f"lazy_plan: eval_batch must be in [1, max_path_len - 1 = {max_path_len - 1}], got {eval_batch!r}")
+    raise ValueError(
+        f"lazy_plan: eval_batch must be in [1, max_path_len - 1 = {max_path_len - 1}], got {eval_batch!r}"
+    )
   e = graph.num_edges
   est0 = jnp.asarray(optimistic_cost if cost_estimate is None else cost_estimate, jnp.float32)
   ev0 = jnp.zeros((e,), bool) if evaluated is None else evaluated
@@ -153,5 +182,6 @@ def lazy_plan(graph: Graph, start, goal, optimistic_cost, evaluate: Callable, he
   p0 = plan(est0)
   done0 = ~p0.found | ~jnp.any((p0.edges >= 0) & ~ev0[jnp.maximum(p0.edges, 0)])
   est, ev, p, n_eval, rounds, _ = jax.lax.while_loop(
-      cond, body, (est0, ev0, p0, jnp.int32(0), jnp.int32(0), done0))
+      cond, body, (est0, ev0, p0, jnp.int32(0), jnp.int32(0), done0)
+  )
   return LazyResult(p, n_eval, rounds, est, ev)

@@ -41,6 +41,7 @@ as the memory fills make the robot turn back and forth.) A* then runs with the h
 weight 1 - h, which keeps it admissible, and the optimistic costs are scaled alike, so that
 LazySP's result stays the best path under the scaled costs.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -49,11 +50,10 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from superedge_jax.perception import edges as ED
-from superedge_jax.planning import edge_bins as EB
-from superedge_jax.planning import planner as PL
+from superedge_jax.perception import edges
+from superedge_jax.planning import edge_bins
+from superedge_jax.planning import planner
 from superedge_jax.planning.graph import Graph
-
 
 BINNINGS = ("once", "per_edge")
 
@@ -61,28 +61,39 @@ BINNINGS = ("once", "per_edge")
 @dataclasses.dataclass(frozen=True)
 class NavConfig:
   """How SuperEdge turns a classifier's output into edge costs, and LazySP's limits."""
+
   risk_weight: float = 4.0
   block_threshold: float = 0.5
   block_cost: float = 1000.0
   min_points: int = 10
   max_rounds: int = 32
-  eval_batch: int = 16          # edges judged per LazySP round (the path's first unevaluated ones)
-  cost_scale: float = 0.0       # 0: the model gives probabilities; > 0: a regression's cost, see above
+  eval_batch: int = 16  # edges judged per LazySP round (the path's first unevaluated ones)
+  cost_scale: float = 0.0  # 0: the model gives probabilities; > 0: a regression's cost, see above
   cost_offset: float = 0.0
-  binning: str = "once"         # "once": every edge's field in one pass per replan (edge_bins); "per_edge"
-  prefetch: int = 0             # > 0: the first round also judges this many edges nearest the robot
-  hysteresis: float = 0.0       # in [0, 1): the last plan's edges cost (1 - hysteresis) times theirs
-  unobserved_p: float = 0.0     # the p an unobserved edge is costed at (0: its length)
-  settle_unobserved: bool = False  # binning "once": edges under min_points count as judged (known cost)
+  binning: str = "once"  # "once": every edge's field in one pass per replan (edge_bins); "per_edge"
+  prefetch: int = 0  # > 0: the first round also judges this many edges nearest the robot
+  hysteresis: float = 0.0  # in [0, 1): the last plan's edges cost (1 - hysteresis) times theirs
+  unobserved_p: float = 0.0  # the p an unobserved edge is costed at (0: its length)
+  settle_unobserved: bool = (
+      False  # binning "once": edges under min_points count as judged (known cost)
+  )
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
-    if self.risk_weight < 0 or not self.block_threshold > 0 or self.block_cost < 0 or (
-        self.cost_scale == 0 and self.block_threshold > 1):
-      raise ValueError(f"navigate: risk_weight >= 0, block_threshold > 0{top}, block_cost >= 0 required; got "
-                       f"{self.risk_weight}, {self.block_threshold}, {self.block_cost}")
+    if (
+        self.risk_weight < 0
+        or not self.block_threshold > 0
+        or self.block_cost < 0
+        or (self.cost_scale == 0 and self.block_threshold > 1)
+    ):
+      raise ValueError(
+          f"navigate: risk_weight >= 0, block_threshold > 0{top}, block_cost >= 0 required; got "
+          f"{self.risk_weight}, {self.block_threshold}, {self.block_cost}"
+      )
     if not self.cost_scale >= 0:
-      raise ValueError(f"navigate: cost_scale >= 0 required (0: probabilities), got {self.cost_scale}")
+      raise ValueError(
+          f"navigate: cost_scale >= 0 required (0: probabilities), got {self.cost_scale}"
+      )
     if int(self.eval_batch) < 1:
       raise ValueError(f"navigate: eval_batch >= 1 required; got {self.eval_batch}")
     if self.binning not in BINNINGS:
@@ -90,16 +101,22 @@ class NavConfig:
     if int(self.prefetch) < 0:
       raise ValueError(f"navigate: prefetch >= 0 required; got {self.prefetch}")
     if not 0.0 <= self.unobserved_p <= self.block_threshold:
-      raise ValueError(f"navigate: unobserved_p must be in [0, block_threshold = {self.block_threshold}]; got "
-                       f"{self.unobserved_p}")
+      raise ValueError(
+          f"navigate: unobserved_p must be in [0, block_threshold = {self.block_threshold}]; got "
+          f"{self.unobserved_p}"
+      )
     if not 0.0 <= self.hysteresis < 1.0:
       raise ValueError(f"navigate: hysteresis must be in [0, 1); got {self.hysteresis}")
     if self.settle_unobserved and self.binning != "once":
-      raise ValueError(f"navigate: settle_unobserved needs binning='once' (the edges' point counts before the "
-                       f"first plan); got binning={self.binning!r}")
+      raise ValueError(
+          f"navigate: settle_unobserved needs binning='once' (the edges' point counts before the "
+          f"first plan); got binning={self.binning!r}"
+      )
     if int(self.min_points) < 0 or int(self.max_rounds) < 1:
-      raise ValueError(f"navigate: min_points >= 0 and max_rounds >= 1 required; got {self.min_points}, "
-                       f"{self.max_rounds}")
+      raise ValueError(
+          f"navigate: min_points >= 0 and max_rounds >= 1 required; got {self.min_points}, "
+          f"{self.max_rounds}"
+      )
     return self
 
 
@@ -108,6 +125,7 @@ class EdgeModel(NamedTuple):
   jittable, and its ``params`` (a pytree: a classifier's weights and calibration). The planner
   passes ``params`` as data, so that a compiled program serves every model of the same
   ``apply`` and parameter shapes."""
+
   apply: Callable
   params: Any = ()
 
@@ -133,26 +151,43 @@ def route_scale(graph: Graph, previous, start, hysteresis: float) -> jax.Array:
   """(E,) cost factors: 1 - ``hysteresis`` on the edges of the last plan ``previous`` (its
   nodes, -1 padded) from node ``start`` on (all of them where it does not pass ``start``), so
   that the edges behind the robot are not favoured; 1 elsewhere."""
-  eids = PL.path_edges(graph, previous)
+  eids = planner.path_edges(graph, previous)
   at = previous[:-1] == start
   ahead = jnp.where(jnp.any(at), jnp.arange(eids.shape[0]) >= jnp.argmax(at), True)
-  on = jnp.zeros((graph.num_edges,), bool).at[jnp.where((eids >= 0) & ahead, eids, graph.num_edges)].set(
-      True, mode="drop")
+  on = (
+      jnp.zeros((graph.num_edges,), bool)
+      .at[jnp.where((eids >= 0) & ahead, eids, graph.num_edges)]
+      .set(True, mode="drop")
+  )
   return jnp.where(on, 1.0 - hysteresis, 1.0).astype(jnp.float32)
 
 
-def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, model: EdgeModel,
-                   edge_cfg: ED.EdgeConfig, cfg: NavConfig, max_path_len: int = 64, bins: EB.EdgeBins = None,
-                   previous=None) -> PL.LazyResult:
+def superedge_plan(
+    graph: Graph,
+    points,
+    valid,
+    robot_xy,
+    ref_z,
+    start,
+    goal,
+    model: EdgeModel,
+    edge_cfg: edges.EdgeConfig,
+    cfg: NavConfig,
+    max_path_len: int = 64,
+    bins: edge_bins.EdgeBins = None,
+    previous=None,
+) -> planner.LazyResult:
   """One replan of one robot with the classifier as lazy edge evaluator (see module doc).
   ``binning="once"`` reads ``bins`` (:func:`superedge_jax.planning.edge_bins.build_edge_bins`
   of this graph and edge config), built here when not given (the graph must then be concrete).
   ``previous``: the last plan's nodes (-1 padded), whose route ahead ``cfg.hysteresis`` favours (None:
   no last plan). The plan's cost is under the scaled costs."""
   if cfg.binning == "once":
-    bins = EB.build_edge_bins(graph, edge_cfg) if bins is None else bins  # a concrete graph's index
-    every = EB.all_edge_fields(bins, graph, points, valid, robot_xy, ref_z, edge_cfg)
-  a_all, b_all = EB.oriented_edges(graph, robot_xy)
+    bins = (
+        edge_bins.build_edge_bins(graph, edge_cfg) if bins is None else bins
+    )  # a concrete graph's index
+    every = edge_bins.all_edge_fields(bins, graph, points, valid, robot_xy, ref_z, edge_cfg)
+  a_all, b_all = edge_bins.oriented_edges(graph, robot_xy)
   keep = cfg.hysteresis > 0 and previous is not None
   scale = route_scale(graph, previous, start, cfg.hysteresis) if keep else None
   optimistic = graph.edge_length * scale if keep else graph.edge_length
@@ -160,10 +195,12 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
   def evaluate(eids, mask):
     a, b = a_all[eids], b_all[eids]
     if cfg.binning == "once":
-      f = ED.EdgeField(every.heights[eids], every.counts[eids], every.n_points[eids])
+      f = edges.EdgeField(every.heights[eids], every.counts[eids], every.n_points[eids])
     else:
-      f = jax.vmap(lambda aa, bb: ED.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(a, b)
-    dist = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
+      f = jax.vmap(lambda aa, bb: edges.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(
+          a, b
+      )
+    dist = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
     p = model.predict(f.heights, f.counts, dist)
     c = edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
     return c * scale[eids] if keep else c
@@ -171,23 +208,34 @@ def superedge_plan(graph: Graph, points, valid, robot_xy, ref_z, start, goal, mo
   est, ev = None, None
   if cfg.settle_unobserved:  # their cost is known without the classifier: nothing to judge
     ev = every.n_points < cfg.min_points
-    unseen = edge_costs(jnp.zeros_like(graph.edge_length), graph.edge_length, jnp.zeros_like(ev), cfg)
+    unseen = edge_costs(
+        jnp.zeros_like(graph.edge_length), graph.edge_length, jnp.zeros_like(ev), cfg
+    )
     est = jnp.where(ev, unseen * scale if keep else unseen, optimistic).astype(jnp.float32)
   k = min(int(cfg.prefetch), graph.num_edges)
   if k > 0:  # the edges nearest the robot (observed ones first where settled), judged in one batch
-    d = jax.vmap(lambda aa, bb: ED.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
+    d = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
     near = jax.lax.top_k(-d if ev is None else -jnp.where(ev, d + 1e6, d), k)[1]
     est = optimistic.astype(jnp.float32) if est is None else est
     est = est.at[near].set(evaluate(near, jnp.ones((k,), bool)))
     ev = (jnp.zeros((graph.num_edges,), bool) if ev is None else ev).at[near].set(True)
-  res = PL.lazy_plan(graph, start, goal, optimistic, evaluate, max_path_len=max_path_len,
-                     heuristic_weight=1.0 - cfg.hysteresis if keep else 1.0,
-                     max_rounds=cfg.max_rounds, eval_batch=min(int(cfg.eval_batch), max_path_len - 1),
-                     evaluated=ev, cost_estimate=est)
+  res = planner.lazy_plan(
+      graph,
+      start,
+      goal,
+      optimistic,
+      evaluate,
+      max_path_len=max_path_len,
+      heuristic_weight=1.0 - cfg.hysteresis if keep else 1.0,
+      max_rounds=cfg.max_rounds,
+      eval_batch=min(int(cfg.eval_batch), max_path_len - 1),
+      evaluated=ev,
+      cost_estimate=est,
+  )
   return res._replace(evaluations=res.evaluations + k)
 
 
-def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig = NavConfig()):
+def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConfig = NavConfig()):
   """A planner of the rollout env (``superedge_jax.rollout.env.Planner``): one SuperEdge replan
   (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
   number of edges it judged. ``params`` given to the planner stand for ``model.params`` (the
@@ -195,16 +243,30 @@ def superedge_planner(model: EdgeModel, edge_cfg: ED.EdgeConfig, cfg: NavConfig 
   cfg = cfg.validate()
   cache = {}  # the edge index of each graph (a concrete one: the rollout env's)
 
-  def plan(graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int, previous=None, params=None):
+  def plan(
+      graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int, previous=None, params=None
+  ):
     m = model if params is None else model._replace(params=params)
     bins = None
     if cfg.binning == "once":
       if id(graph) not in cache:
-        cache[id(graph)] = (graph, EB.build_edge_bins(graph, edge_cfg))
+        cache[id(graph)] = (graph, edge_bins.build_edge_bins(graph, edge_cfg))
       bins = cache[id(graph)][1]
-    res = superedge_plan(graph, memory.points, memory.valid, xy, ref_z, start, goal, m, edge_cfg, cfg,
-                         max_path_len=max_path_len, bins=bins, previous=previous)
+    res = superedge_plan(
+        graph,
+        memory.points,
+        memory.valid,
+        xy,
+        ref_z,
+        start,
+        goal,
+        m,
+        edge_cfg,
+        cfg,
+        max_path_len=max_path_len,
+        bins=bins,
+        previous=previous,
+    )
     return res.plan, res.evaluations
 
   return plan
-

@@ -3,6 +3,7 @@
 ``pure_pursuit`` maps a base pose and a padded path to a (forward speed, yaw rate) command
 inside the locomotion policy's command range. Written for one env; vmap over envs.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -15,31 +16,35 @@ import jax.numpy as jnp
 @dataclasses.dataclass(frozen=True)
 class TrackerConfig:
   """Pure pursuit's look-ahead, speed and yaw-rate limits, and the goal tolerance."""
-  lookahead: float = 0.8        # m
-  max_speed: float = 1.0        # m/s, policy's forward command limit
+
+  lookahead: float = 0.8  # m
+  max_speed: float = 1.0  # m/s, policy's forward command limit
   min_speed: float = 0.0
-  max_yaw_rate: float = 1.0     # rad/s, policy's yaw command limit
-  turn_slowdown: float = 1.0    # speed scale 1 / (1 + turn_slowdown * |curvature|)
+  max_yaw_rate: float = 1.0  # rad/s, policy's yaw command limit
+  turn_slowdown: float = 1.0  # speed scale 1 / (1 + turn_slowdown * |curvature|)
   turn_in_place_angle: float = 1.2  # rad: above this heading error, stop and turn
-  goal_slowdown: float = 1.0    # speed <= goal_slowdown * distance to the path end
-  yaw_gain: float = 2.0         # yaw rate per rad of heading error when turning in place
-  goal_tolerance: float = 0.5   # m
+  goal_slowdown: float = 1.0  # speed <= goal_slowdown * distance to the path end
+  yaw_gain: float = 2.0  # yaw rate per rad of heading error when turning in place
+  goal_tolerance: float = 0.5  # m
 
   def validate(self):
     for name in ("lookahead", "max_speed", "max_yaw_rate", "goal_tolerance"):
       if not getattr(self, name) > 0:
         raise ValueError(f"tracker {name} must be > 0, got {getattr(self, name)}")
     if not 0 <= self.min_speed <= self.max_speed:
-      raise ValueError(f"tracker needs 0 <= min_speed <= max_speed, got {self.min_speed}, {self.max_speed}")
+      raise ValueError(
+          f"tracker needs 0 <= min_speed <= max_speed, got {self.min_speed}, {self.max_speed}"
+      )
     return self
 
 
 class Command(NamedTuple):
   """A velocity command for the policy, with the tracking error and the look-ahead point."""
+
   forward: jax.Array
   yaw_rate: jax.Array
   cross_track: jax.Array  # distance from the base to the path, m
-  target: jax.Array       # (2,) the lookahead point
+  target: jax.Array  # (2,) the lookahead point
 
 
 def _project(points, valid, xy):
@@ -74,7 +79,9 @@ def pure_pursuit(pose, path_xy, path_valid, cfg: TrackerConfig) -> Command:
   path_xy = jnp.where(path_valid[:, None], path_xy, path_xy[0])
   n_valid = jnp.sum(path_valid)
   # a single-node path: pursue that node
-  pts = jnp.where((n_valid == 1) & (jnp.arange(path_xy.shape[0]) == 1)[:, None], path_xy[0], path_xy)
+  pts = jnp.where(
+      (n_valid == 1) & (jnp.arange(path_xy.shape[0]) == 1)[:, None], path_xy[0], path_xy
+  )
   ok = path_valid | ((n_valid == 1) & (jnp.arange(path_xy.shape[0]) == 1))
   _, _, dist, s_near, cum, seg_len = _project(pts, ok, xy)
   target = point_at(pts, cum, seg_len, s_near + cfg.lookahead)
@@ -103,7 +110,8 @@ def goal_reached(xy, goal_xy, tolerance) -> jax.Array:
 
 class StuckState(NamedTuple):
   """Where and when the robot last made progress (for the stuck rule)."""
-  anchor: jax.Array       # (2,) position when progress was last made
+
+  anchor: jax.Array  # (2,) position when progress was last made
   anchor_time: jax.Array  # () time of that position, s
 
 
@@ -115,6 +123,8 @@ def update_stuck(state: StuckState, xy, time, min_progress: float, window: float
   """(new state, stuck flag): stuck when the base stayed within ``min_progress`` of its
   anchor for longer than ``window`` seconds."""
   moved = jnp.linalg.norm(jnp.asarray(xy) - state.anchor) > min_progress
-  new = StuckState(jnp.where(moved, jnp.asarray(xy, jnp.float32), state.anchor),
-                   jnp.where(moved, jnp.asarray(time, jnp.float32), state.anchor_time))
+  new = StuckState(
+      jnp.where(moved, jnp.asarray(xy, jnp.float32), state.anchor),
+      jnp.where(moved, jnp.asarray(time, jnp.float32), state.anchor_time),
+  )
   return new, (~moved) & (time - state.anchor_time > window)

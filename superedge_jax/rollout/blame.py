@@ -18,6 +18,7 @@ record of that edge from the rollout's plans before the failure is a positive (t
 led the robot there, seen from near and far), each weighted 1 / their number; every other
 record is a negative.
 """
+
 from __future__ import annotations
 
 import jax
@@ -34,9 +35,13 @@ def failure_events(samples: Sample, n_slots: int):
   that carries a failure cost; a rollout has at most one)."""
   fail = samples.valid & (samples.cost > 0)
   seg = jnp.where(fail, samples.rid, n_slots)
-  t = jax.ops.segment_max(jnp.where(fail, samples.time, -jnp.inf), seg, num_segments=n_slots + 1)[:-1]
+  t = jax.ops.segment_max(jnp.where(fail, samples.time, -jnp.inf), seg, num_segments=n_slots + 1)[
+      :-1
+  ]
   cnt = jax.ops.segment_sum(fail.astype(jnp.float32), seg, num_segments=n_slots + 1)[:-1]
-  xy = jax.ops.segment_sum(jnp.where(fail[:, None], samples.xy, 0.0), seg, num_segments=n_slots + 1)[:-1]
+  xy = jax.ops.segment_sum(
+      jnp.where(fail[:, None], samples.xy, 0.0), seg, num_segments=n_slots + 1
+  )[:-1]
   return cnt > 0, t, xy / jnp.maximum(cnt, 1.0)[:, None]
 
 
@@ -60,7 +65,9 @@ def blamed_index(a, b, valid, p, ahead):
   return jnp.clip(jnp.sum(valid & (s0 <= target)) - 1, 0, jnp.maximum(n_valid - 1, 0))
 
 
-def blame_labels(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord, stuck_ahead: float = STUCK_AHEAD_M):
+def blame_labels(
+    edges: EdgeRecord, samples: Sample, rolls: RolloutRecord, stuck_ahead: float = STUCK_AHEAD_M
+):
   """``(blame, blame_weight)``, each (replans, K): see the module doc."""
   n_slots = rolls.outcome.shape[0]
   failed, t_fail, xy_fail = failure_events(samples, n_slots)
@@ -74,8 +81,14 @@ def blame_labels(edges: EdgeRecord, samples: Sample, rolls: RolloutRecord, stuck
   k_blame = jax.vmap(blamed_index)(edges.a, edges.b, edges.valid, xy_fail[rid], ahead)
   eid_blame = jnp.take_along_axis(edges.edge_id, k_blame[:, None], axis=1)[:, 0]
   rollout_eid = jax.ops.segment_max(jnp.where(is_last, eid_blame, -1), rid, num_segments=n_slots)
-  blamed = (before[:, None] & edges.valid & (edges.edge_id == rollout_eid[rid][:, None])
-            & (rollout_eid[rid][:, None] >= 0))
-  per_rollout = jax.ops.segment_sum(jnp.sum(blamed, axis=1).astype(jnp.float32), rid, num_segments=n_slots)
+  blamed = (
+      before[:, None]
+      & edges.valid
+      & (edges.edge_id == rollout_eid[rid][:, None])
+      & (rollout_eid[rid][:, None] >= 0)
+  )
+  per_rollout = jax.ops.segment_sum(
+      jnp.sum(blamed, axis=1).astype(jnp.float32), rid, num_segments=n_slots
+  )
   weight = jnp.where(blamed, 1.0 / jnp.maximum(per_rollout[rid][:, None], 1.0), 1.0)
   return blamed.astype(jnp.int32), weight

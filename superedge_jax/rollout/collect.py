@@ -16,6 +16,7 @@ holds at least ``min_samples`` samples. :func:`collect` runs and writes chunks w
 chunks are independent (own keys from the seed and the chunk index), so a resumed
 collection equals an uninterrupted one.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -25,21 +26,20 @@ from typing import Callable, NamedTuple
 import jax
 import numpy as np
 
-from superedge_jax.perception import edges as ED
-from superedge_jax.planning import graph as GR
-from superedge_jax.perception import cameras as CAM
-from superedge_jax.perception import lidar as LI
-from superedge_jax.perception import memory as ME
-from superedge_jax.rollout import env as RO
-from superedge_jax.rollout import loop as RL
-from superedge_jax.sim import scene as S
-from superedge_jax.sim import terrain as T
-from superedge_jax.planning import tracker as TRK
-from superedge_jax.sim.locomotion import fall as F
+from superedge_jax.perception import edges as perception_edges
+from superedge_jax.planning import graph as planning_graph
+from superedge_jax.perception import cameras as perception_cameras
+from superedge_jax.perception import lidar as perception_lidar
+from superedge_jax.perception import memory as perception_memory
+from superedge_jax.rollout import env as rollout_env
+from superedge_jax.rollout import loop
+from superedge_jax.sim import scene as sim_scene
+from superedge_jax.sim import terrain as sim_terrain
+from superedge_jax.planning import tracker as planning_tracker
+from superedge_jax.sim.locomotion import fall as locomotion_fall
 
 # rollout outcomes (the codes of the dataset's ``outcome`` field)
 from superedge_jax.data.dataset import FELL, GOAL, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
-
 
 SENSORS = ("lidar", "cameras", "both")
 
@@ -47,15 +47,18 @@ SENSORS = ("lidar", "cameras", "both")
 @dataclasses.dataclass(frozen=True)
 class CollectConfig:
   """Settings of the collection loop (sizes, periods, end rules) and of its stages."""
+
   num_envs: int = 2
-  terrain: str = "train"            # terrain distribution (terrains/<name>.json)
-  replans_per_chunk: int = 40       # replan periods per chunk (one jitted call)
-  control_per_replan: int = 50      # control steps (50 Hz) between replans: 1 s
-  lidar_every: int = 25             # control steps between lidar scans: 0.5 s
-  sample_every: int = 5             # control steps between samples: 0.1 s
-  lookahead_edges: int = 4          # K: edges of each plan turned into examples
-  rollout_timeout_s: float = 30.0   # at most the chunk's length (checked): a longer rollout could never end in one
-  stuck_window_s: float = 6.0       # stuck: moved less than stuck_progress in this long
+  terrain: str = "train"  # terrain distribution (terrains/<name>.json)
+  replans_per_chunk: int = 40  # replan periods per chunk (one jitted call)
+  control_per_replan: int = 50  # control steps (50 Hz) between replans: 1 s
+  lidar_every: int = 25  # control steps between lidar scans: 0.5 s
+  sample_every: int = 5  # control steps between samples: 0.1 s
+  lookahead_edges: int = 4  # K: edges of each plan turned into examples
+  rollout_timeout_s: float = (
+      30.0  # at most the chunk's length (checked): a longer rollout could never end in one
+  )
+  stuck_window_s: float = 6.0  # stuck: moved less than stuck_progress in this long
   stuck_progress: float = 0.3
   max_path_len: int = 64
   # > 0: every replan, only the envs whose rollout ended draw their next terrain, start and
@@ -63,28 +66,43 @@ class CollectConfig:
   # needed); 0: every env draws every replan and keeps the draw where its rollout ended.
   # Same data either way (tested); the blocks add compile time and paid nothing on CPU.
   reset_fraction: float = 0.0
-  sensors: str = "lidar"            # what scans into the point memory: "lidar", "cameras" or "both"
-  lidar: LI.LidarConfig = LI.LidarConfig(azimuth_steps=180, max_range=10.0)
-  cameras: CAM.CameraConfig = CAM.CameraConfig()
-  memory: ME.MemoryConfig = ME.MemoryConfig(capacity=16384)
-  edges: ED.EdgeConfig = ED.EdgeConfig()
-  graph: GR.GraphConfig = GR.GraphConfig(num_nodes=400)
-  tracker: TRK.TrackerConfig = TRK.TrackerConfig(max_speed=0.8, max_yaw_rate=1.0)
-  fall: F.FallConfig = F.FallConfig()
-  trace: bool = False               # also record the full qpos at every sample (for videos)
+  sensors: str = "lidar"  # what scans into the point memory: "lidar", "cameras" or "both"
+  lidar: perception_lidar.LidarConfig = perception_lidar.LidarConfig(
+      azimuth_steps=180, max_range=10.0
+  )
+  cameras: perception_cameras.CameraConfig = perception_cameras.CameraConfig()
+  memory: perception_memory.MemoryConfig = perception_memory.MemoryConfig(capacity=16384)
+  edges: perception_edges.EdgeConfig = perception_edges.EdgeConfig()
+  graph: planning_graph.GraphConfig = planning_graph.GraphConfig(num_nodes=400)
+  tracker: planning_tracker.TrackerConfig = planning_tracker.TrackerConfig(
+      max_speed=0.8, max_yaw_rate=1.0
+  )
+  fall: locomotion_fall.FallConfig = locomotion_fall.FallConfig()
+  trace: bool = False  # also record the full qpos at every sample (for videos)
 
   def validate(self, terrain_cell=None):
-    for name in ("num_envs", "replans_per_chunk", "control_per_replan", "lidar_every", "sample_every",
-                 "lookahead_edges", "max_path_len"):
+    for name in (
+        "num_envs",
+        "replans_per_chunk",
+        "control_per_replan",
+        "lidar_every",
+        "sample_every",
+        "lookahead_edges",
+        "max_path_len",
+    ):
       v = getattr(self, name)
       if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
         raise ValueError(f"collect.{name} must be an integer >= 1, got {v!r}")
     if self.control_per_replan % self.lidar_every:
-      raise ValueError(f"collect.control_per_replan={self.control_per_replan} must be a multiple of "
-                       f"collect.lidar_every={self.lidar_every}")
+      raise ValueError(
+          f"collect.control_per_replan={self.control_per_replan} must be a multiple of "
+          f"collect.lidar_every={self.lidar_every}"
+      )
     if self.lidar_every % self.sample_every:
-      raise ValueError(f"collect.lidar_every={self.lidar_every} must be a multiple of "
-                       f"collect.sample_every={self.sample_every}")
+      raise ValueError(
+          f"collect.lidar_every={self.lidar_every} must be a multiple of "
+          f"collect.sample_every={self.sample_every}"
+      )
     if self.lookahead_edges > self.max_path_len - 1:
       raise ValueError(f"collect.lookahead_edges={self.lookahead_edges} exceeds max_path_len - 1")
     if not 0.0 <= self.reset_fraction <= 1.0:
@@ -97,9 +115,11 @@ class CollectConfig:
     self.lidar.validate()
     self.cameras.validate()
     if (self.control_per_replan // self.lidar_every) % self.cameras.every:
-      raise ValueError(f"cameras.every={self.cameras.every} must divide the scans per replan "
-                       f"(collect.control_per_replan / collect.lidar_every = "
-                       f"{self.control_per_replan // self.lidar_every})")
+      raise ValueError(
+          f"cameras.every={self.cameras.every} must divide the scans per replan "
+          f"(collect.control_per_replan / collect.lidar_every = "
+          f"{self.control_per_replan // self.lidar_every})"
+      )
     self.memory.validate()
     self.edges.validate(terrain_cell)
     self.graph.validate()
@@ -110,19 +130,22 @@ class CollectConfig:
 class Collector(NamedTuple):
   """A collection program: its config, scene, graph and terrains, the jitted chunk and label
   functions, and the rollout env whose steps they scan (for profiling its stages alone)."""
+
   cfg: CollectConfig
-  scene: S.Scene
-  graph: GR.Graph
-  dist: T.TerrainDistribution
-  run_chunk: Callable    # (key) -> (edges, samples, rollouts, final state), with the env's planner_params
-  label: Callable        # (edges, samples, rollouts) -> dict of per-edge arrays
-  env: RO.RolloutEnv
+  scene: sim_scene.Scene
+  graph: planning_graph.Graph
+  dist: sim_terrain.TerrainDistribution
+  run_chunk: (
+      Callable  # (key) -> (edges, samples, rollouts, final state), with the env's planner_params
+  )
+  label: Callable  # (edges, samples, rollouts) -> dict of per-edge arrays
+  env: rollout_env.RolloutEnv
   run_chunk_with: Callable  # (key, planner_params) -> the same: one compiled program for every params of a shape
 
 
-def replan_period_s(cfg: CollectConfig, scene_cfg: S.SceneConfig = None) -> float:
+def replan_period_s(cfg: CollectConfig, scene_cfg: sim_scene.SceneConfig = None) -> float:
   """Seconds between replans: ``cfg.control_per_replan`` control steps."""
-  return cfg.control_per_replan * RO.control_dt(scene_cfg)
+  return cfg.control_per_replan * rollout_env.control_dt(scene_cfg)
 
 
 def env_sharding(num_envs: int, devices=None):
@@ -131,38 +154,58 @@ def env_sharding(num_envs: int, devices=None):
   :func:`collect`."""
   devices = list(devices or jax.local_devices())
   if num_envs % len(devices):
-    raise ValueError(f"collect.num_envs={num_envs} must be a multiple of the number of devices "
-                     f"({len(devices)}): each device runs the same number of envs")
+    raise ValueError(
+        f"collect.num_envs={num_envs} must be a multiple of the number of devices "
+        f"({len(devices)}): each device runs the same number of envs"
+    )
   mesh = jax.sharding.Mesh(np.array(devices), ("envs",))
   return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("envs"))
 
 
-def make_collector(policy: Callable, cfg: CollectConfig = CollectConfig(), dist: T.TerrainDistribution = None,
-                   scene_cfg: S.SceneConfig = None, planner: RO.Planner = RO.naive_planner,
-                   planner_params=None) -> Collector:
+def make_collector(
+    policy: Callable,
+    cfg: CollectConfig = CollectConfig(),
+    dist: sim_terrain.TerrainDistribution = None,
+    scene_cfg: sim_scene.SceneConfig = None,
+    planner: rollout_env.Planner = rollout_env.naive_planner,
+    planner_params=None,
+) -> Collector:
   """The jitted chunk and label functions for ``policy(obs (45,)) -> action (12,)`` on
   terrains from ``dist`` (default: the distribution named ``cfg.terrain``), planning with
   ``planner`` (default the naive length-optimal one; SuperEdge's lazy planner is
   ``superedge_jax.planning.risk.superedge_planner``) and its data ``planner_params`` (a
   classifier's weights: an argument of the compiled chunk, see ``Collector.run_chunk_with``)."""
-  dist = dist if dist is not None else T.load_distribution(cfg.terrain)
-  scene_cfg = scene_cfg or S.scene_config_for(dist)
+  dist = dist if dist is not None else sim_terrain.load_distribution(cfg.terrain)
+  scene_cfg = scene_cfg or sim_scene.scene_config_for(dist)
   cfg.validate(scene_cfg.cell)
-  env = RO.RolloutEnv.create(policy, cfg, dist, scene_cfg, planner, planner_params)
+  env = rollout_env.RolloutEnv.create(policy, cfg, dist, scene_cfg, planner, planner_params)
   chunk_s = cfg.replans_per_chunk * replan_period_s(cfg, env.scene.cfg)
   if cfg.rollout_timeout_s > chunk_s + 1e-6:
     # rollouts cut by the chunk's end are dropped, so one that may run longer than a chunk
     # could never be labelled: the timeout would never fire and long rollouts would be lost
-    raise ValueError(f"collect.rollout_timeout_s={cfg.rollout_timeout_s} exceeds the chunk's {chunk_s:g} s "
-                     f"(collect.replans_per_chunk={cfg.replans_per_chunk} x control_per_replan="
-                     f"{cfg.control_per_replan} x {env.ctrl_dt:g} s)")
+    raise ValueError(
+        f"collect.rollout_timeout_s={cfg.rollout_timeout_s} exceeds the chunk's {chunk_s:g} s "
+        f"(collect.replans_per_chunk={cfg.replans_per_chunk} x control_per_replan="
+        f"{cfg.control_per_replan} x {env.ctrl_dt:g} s)"
+    )
   block = int(math.ceil(cfg.reset_fraction * cfg.num_envs)) if cfg.reset_fraction > 0 else 0
   shard = env_sharding(cfg.num_envs)
-  run_chunk_with = jax.jit(lambda key, params: RL.run_chunk(dataclasses.replace(env, planner_params=params), key,
-                                                             block, shard))
-  label = jax.jit(lambda edges, samples, rolls: RL.label_chunk(cfg.edges, edges, samples, rolls))
-  return Collector(cfg, env.scene, env.graph, dist, lambda key: run_chunk_with(key, planner_params), label, env,
-                   run_chunk_with)
+  run_chunk_with = jax.jit(
+      lambda key, params: loop.run_chunk(
+          dataclasses.replace(env, planner_params=params), key, block, shard
+      )
+  )
+  label = jax.jit(lambda edges, samples, rolls: loop.label_chunk(cfg.edges, edges, samples, rolls))
+  return Collector(
+      cfg,
+      env.scene,
+      env.graph,
+      dist,
+      lambda key: run_chunk_with(key, planner_params),
+      label,
+      env,
+      run_chunk_with,
+  )
 
 
 def _first_keys(chunk_key, num_envs: int) -> jax.Array:
@@ -177,21 +220,33 @@ def first_terrain_keys(chunk_key, num_envs: int) -> jax.Array:
   return _first_keys(chunk_key, num_envs)[:, 0]
 
 
-def first_terrain(col: Collector, chunk_key, env: int) -> T.HeightField:
+def first_terrain(col: Collector, chunk_key, env: int) -> sim_terrain.HeightField:
   """The terrain of rollout 0 of ``env`` in the chunk run with ``chunk_key`` (for rendering)."""
-  return T.sample_terrain(first_terrain_keys(chunk_key, col.cfg.num_envs)[env], col.dist).heightfield
+  return sim_terrain.sample_terrain(
+      first_terrain_keys(chunk_key, col.cfg.num_envs)[env], col.dist
+  ).heightfield
 
 
 def first_goal(col: Collector, chunk_key, env: int) -> jax.Array:
   """The goal (x, y) of rollout 0 of ``env`` in the chunk run with ``chunk_key``."""
-  return col.graph.nodes[GR.sample_goal(_first_keys(chunk_key, col.cfg.num_envs)[env, 2], col.graph)]
+  return col.graph.nodes[
+      planning_graph.sample_goal(_first_keys(chunk_key, col.cfg.num_envs)[env, 2], col.graph)
+  ]
 
 
-def chunk_examples(col: Collector, edges: RO.EdgeRecord, lab: dict, rolls: RO.RolloutRecord, chunk: int) -> dict:
+def chunk_examples(
+    col: Collector,
+    edges: rollout_env.EdgeRecord,
+    lab: dict,
+    rolls: rollout_env.RolloutRecord,
+    chunk: int,
+) -> dict:
   """The kept examples of one chunk as NumPy arrays (the dataset's fields, see README)."""
   g = col.cfg.edges.grid
-  flat = {k: np.asarray(v).reshape((col.cfg.num_envs, -1) + np.asarray(v).shape[3:])
-          for k, v in edges._asdict().items()}
+  flat = {
+      k: np.asarray(v).reshape((col.cfg.num_envs, -1) + np.asarray(v).shape[3:])
+      for k, v in edges._asdict().items()
+  }
   lab = {k: np.asarray(v) for k, v in lab.items()}
   keep = lab["keep"]
   env_idx = np.broadcast_to(np.arange(col.cfg.num_envs)[:, None], keep.shape)
@@ -199,37 +254,58 @@ def chunk_examples(col: Collector, edges: RO.EdgeRecord, lab: dict, rolls: RO.Ro
   names = np.asarray(col.dist.family_names)
   comp = lab["component"][keep]
   out = {
-      "heights": flat["heights"][keep].reshape(-1, g, g), "counts": flat["counts"][keep].reshape(-1, g, g),
+      "heights": flat["heights"][keep].reshape(-1, g, g),
+      "counts": flat["counts"][keep].reshape(-1, g, g),
       "heights_true": flat["heights_true"][keep].reshape(-1, g, g),
-      "label": lab["label"][keep].astype(np.float32), "cost": lab["cost"][keep].astype(np.float32),
-      "energy": lab["energy"][keep].astype(np.float32), "tracking": lab["tracking"][keep].astype(np.float32),
-      "lookahead": flat["lookahead"][keep].astype(np.int32), "distance": flat["distance"][keep].astype(np.float32),
-      "n_points": flat["n_points"][keep].astype(np.int32), "n_samples": lab["n_samples"][keep].astype(np.int32),
-      "family": names[comp], "component": comp.astype(np.int32),
+      "label": lab["label"][keep].astype(np.float32),
+      "cost": lab["cost"][keep].astype(np.float32),
+      "energy": lab["energy"][keep].astype(np.float32),
+      "tracking": lab["tracking"][keep].astype(np.float32),
+      "lookahead": flat["lookahead"][keep].astype(np.int32),
+      "distance": flat["distance"][keep].astype(np.float32),
+      "n_points": flat["n_points"][keep].astype(np.int32),
+      "n_samples": lab["n_samples"][keep].astype(np.int32),
+      "family": names[comp],
+      "component": comp.astype(np.int32),
       "difficulty": lab["difficulty"][keep].astype(np.float32),
-      "rollout": ((chunk * col.cfg.num_envs + env_idx[keep]) * n_r + flat["rid"][keep]).astype(np.int64),
-      "edge_a": flat["a"][keep].astype(np.float32), "edge_b": flat["b"][keep].astype(np.float32),
-      "edge_id": flat["edge_id"][keep].astype(np.int32), "t_plan": flat["t_plan"][keep].astype(np.float32),
-      "outcome": lab["outcome"][keep].astype(np.int32), "blame": lab["blame"][keep].astype(np.int8),
+      "rollout": ((chunk * col.cfg.num_envs + env_idx[keep]) * n_r + flat["rid"][keep]).astype(
+          np.int64
+      ),
+      "edge_a": flat["a"][keep].astype(np.float32),
+      "edge_b": flat["b"][keep].astype(np.float32),
+      "edge_id": flat["edge_id"][keep].astype(np.int32),
+      "t_plan": flat["t_plan"][keep].astype(np.float32),
+      "outcome": lab["outcome"][keep].astype(np.int32),
+      "blame": lab["blame"][keep].astype(np.int8),
       "blame_weight": lab["blame_weight"][keep].astype(np.float32),
   }
   return out
 
 
-def save_labelled(col: Collector, out_dir, chunk: int, edges: RO.EdgeRecord, samples, rolls: RO.RolloutRecord):
+def save_labelled(
+    col: Collector,
+    out_dir,
+    chunk: int,
+    edges: rollout_env.EdgeRecord,
+    samples,
+    rolls: rollout_env.RolloutRecord,
+):
   """Labels one chunk's edges and writes its kept examples (with the chunk's rollout outcome
   counts) atomically as ``out_dir/chunk_<chunk>.npz``; returns (its EdgeBatch, the counts)."""
-  from superedge_jax.data import dataset as DS
+  from superedge_jax.data import dataset
   from superedge_jax.data.batch import EdgeBatch
+
   lab = col.label(edges, samples, rolls)
   ex = chunk_examples(col, edges, lab, rolls, chunk)
   counts = rollout_counts(rolls, edges)
   batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
-  DS.save_chunk(out_dir, chunk, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES]))
+  dataset.save_chunk(
+      out_dir, chunk, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES])
+  )
   return batch, counts
 
 
-def rollout_counts(rolls: RO.RolloutRecord, edges: RO.EdgeRecord) -> dict:
+def rollout_counts(rolls: rollout_env.RolloutRecord, edges: rollout_env.EdgeRecord) -> dict:
   """Outcome counts of the rollouts of one chunk (rollout slots never started are skipped:
   ``edges`` tells which were, since every started rollout planned at least once)."""
   out = np.asarray(rolls.outcome)
@@ -243,14 +319,51 @@ def resident_mb():
   """This process's resident memory now (MB, from /proc/self/statm), None where unavailable."""
   try:
     import os
+
     with open("/proc/self/statm") as f:
       return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
   except (OSError, ValueError, IndexError):
     return None
 
 
-def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: bool = True, log=print,
-            process_index: int = None, process_count: int = None) -> dict:
+def _my_chunks(num_chunks: int, process_index, process_count):
+  """This process's index and count (JAX's unless given) and the chunks it runs."""
+  pi = jax.process_index() if process_index is None else int(process_index)
+  pc = jax.process_count() if process_count is None else int(process_count)
+  if not 0 <= pi < pc:
+    raise ValueError(f"collect process_index={pi} must be in [0, process_count={pc})")
+  mine = [c for c in range(int(num_chunks)) if c % pc == pi]
+  return pi, pc, mine
+
+
+def _run_chunk(col: "Collector", out_dir, root, c: int) -> dict:
+  """Runs, labels and writes chunk ``c``; its line of the run log."""
+  import time
+
+  t0 = time.perf_counter()
+  edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
+  batch, counts = save_labelled(col, out_dir, c, edges, samples, rolls)
+  dt = time.perf_counter() - t0
+  return {
+      "chunk": c,
+      "examples": int(batch.label.size),
+      "positives": int(batch.label.sum()),
+      "wall_s": dt,
+      "rollouts": counts,
+      "rss_mb": resident_mb(),
+  }
+
+
+def collect(
+    col: Collector,
+    out_dir,
+    num_chunks: int,
+    seed: int = 0,
+    progress: bool = True,
+    log=print,
+    process_index: int = None,
+    process_count: int = None,
+) -> dict:
   """Runs chunks ``0 .. num_chunks-1`` into ``out_dir`` (one ``chunk_NNNNN.npz`` each, written
   atomically), skipping chunks already there: a re-run after an interrupt resumes.
 
@@ -260,25 +373,24 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   the seed and the chunk index only, so the dataset is the same for any number of
   processes and devices. Process ``i > 0`` writes its run log as ``collect.<i>.json``."""
   import json
-  import time
   from pathlib import Path
 
-  from superedge_jax.data import dataset as DS
+  from superedge_jax.data import dataset
+
   if int(num_chunks) < 1:
     raise ValueError(f"collect num_chunks must be >= 1, got {num_chunks}")
   out_dir = Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
-  pi = jax.process_index() if process_index is None else int(process_index)
-  pc = jax.process_count() if process_count is None else int(process_count)
-  if not 0 <= pi < pc:
-    raise ValueError(f"collect process_index={pi} must be in [0, process_count={pc})")
+  pi, pc, mine = _my_chunks(num_chunks, process_index, process_count)
   root = jax.random.key(int(seed))
-  mine = [c for c in range(int(num_chunks)) if c % pc == pi]
-  todo = [c for c in mine if not DS.chunk_file(out_dir, c).exists()]
-  log(f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}")
+  todo = [c for c in mine if not dataset.chunk_file(out_dir, c).exists()]
+  log(
+      f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}"
+  )
   bar = None
   if progress:
     from tqdm import tqdm
+
     bar = tqdm(total=len(todo), desc="collect chunks", unit="chunk")
   stats = []
   # each chunk's wall time (run, labels and write; a run's first chunk includes the compile), kept
@@ -286,28 +398,33 @@ def collect(col: Collector, out_dir, num_chunks: int, seed: int = 0, progress: b
   times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
   chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
   if todo and col.run_chunk_with._cache_size() == 0:
-    log(f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
-        f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)")
+    log(
+        f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
+        f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)"
+    )
   for c in todo:
-    t0 = time.perf_counter()
-    edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
-    batch, counts = save_labelled(col, out_dir, c, edges, samples, rolls)
-    dt = time.perf_counter() - t0
-    st = {"chunk": c, "examples": int(batch.label.size), "positives": int(batch.label.sum()), "wall_s": dt,
-          "rollouts": counts, "rss_mb": resident_mb()}
+    st = _run_chunk(col, out_dir, root, c)
     stats.append(st)
-    chunk_times[str(c)] = dt
-    DS.write_json(times_file, chunk_times)  # after every chunk: a killed run keeps its chunks' times
+    chunk_times[str(c)] = st["wall_s"]
+    # after every chunk: a killed run keeps its chunks' times
+    dataset.write_json(times_file, chunk_times)
     if bar is not None:
       bar.update(1)
       bar.set_postfix(examples=st["examples"], pos=st["positives"])
   if bar is not None:
     bar.close()
-  meta = {"num_chunks": int(num_chunks), "seed": int(seed), "terrain": col.dist.name,
-          "families": list(col.dist.family_names), "outcomes": list(OUTCOMES),
-          "config": dataclasses.asdict(col.cfg), "process": [pi, pc], "this_run": stats}
+  meta = {
+      "num_chunks": int(num_chunks),
+      "seed": int(seed),
+      "terrain": col.dist.name,
+      "families": list(col.dist.family_names),
+      "outcomes": list(OUTCOMES),
+      "config": dataclasses.asdict(col.cfg),
+      "process": [pi, pc],
+      "this_run": stats,
+  }
   name = "collect.json" if pi == 0 else f"collect.{pi}.json"
-  DS.write_json(out_dir / name, meta, default=str)
+  dataset.write_json(out_dir / name, meta, default=str)
   return meta
 
 
@@ -317,9 +434,12 @@ def chunk_seconds(out_dir) -> float:
   import json
   from pathlib import Path
 
-  from superedge_jax.data import dataset as DS
+  from superedge_jax.data import dataset
+
   out_dir = Path(out_dir)
-  present = {str(int(p.stem[len("chunk_"):])) for p in DS.chunk_paths(out_dir)}  # chunk_00012 -> "12"
+  present = {
+      str(int(p.stem[len("chunk_") :])) for p in dataset.chunk_paths(out_dir)
+  }  # chunk_00012 -> "12"
   times = {}
   for f in sorted(out_dir.glob("chunk_times*.json")):
     times.update(json.loads(f.read_text()))
@@ -327,8 +447,15 @@ def chunk_seconds(out_dir) -> float:
 
 
 # the stage configs a CollectConfig holds, by section name (the config files' sections)
-SECTIONS = {"lidar": LI.LidarConfig, "cameras": CAM.CameraConfig, "memory": ME.MemoryConfig, "edges": ED.EdgeConfig,
-            "graph": GR.GraphConfig, "tracker": TRK.TrackerConfig, "fall": F.FallConfig}
+SECTIONS = {
+    "lidar": perception_lidar.LidarConfig,
+    "cameras": perception_cameras.CameraConfig,
+    "memory": perception_memory.MemoryConfig,
+    "edges": perception_edges.EdgeConfig,
+    "graph": planning_graph.GraphConfig,
+    "tracker": planning_tracker.TrackerConfig,
+    "fall": locomotion_fall.FallConfig,
+}
 
 
 def config_from_dict(c) -> CollectConfig:

@@ -16,6 +16,7 @@ env, ``sample`` records a sample period; ``scan_step`` scans every env of a batc
 lidar and / or depth cameras (the pooled caster casts all envs' rays together). The nested scans over these steps are in
 ``superedge_jax.rollout.loop``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,48 +27,52 @@ import jax.numpy as jnp
 from flax import struct
 from mujoco import mjx
 
-from superedge_jax.perception import edges as ED
-from superedge_jax.sim import effort as EF
-from superedge_jax.planning import graph as GR
-from superedge_jax.perception import cameras as CAM
-from superedge_jax.perception import lidar as LI
-from superedge_jax.perception import memory as ME
-from superedge_jax.planning import planner as PL
-from superedge_jax.sim import scene as S
-from superedge_jax.sim import terrain as T
-from superedge_jax.planning import tracker as TRK
+from superedge_jax.perception import edges
+from superedge_jax.sim import effort
+from superedge_jax.planning import graph as planning_graph
+from superedge_jax.perception import cameras
+from superedge_jax.perception import lidar
+from superedge_jax.perception import memory as perception_memory
+from superedge_jax.planning import planner as graph_search
+from superedge_jax.sim import scene as sim_scene
+from superedge_jax.sim import terrain
+from superedge_jax.planning import tracker
 from superedge_jax.data.dataset import FELL, GOAL, NONFINITE, RUNNING, STUCK, TIMEOUT
-from superedge_jax.sim.locomotion import env as E
-from superedge_jax.sim.locomotion import fall as F
+from superedge_jax.sim.locomotion import env
+from superedge_jax.sim.locomotion import fall
 from superedge_jax.sim.scene import anymal_c
 
 
 @struct.dataclass
 class EnvState:
   """One env's rollout state (batched with a leading env axis under ``vmap``)."""
+
   data: mjx.Data
-  hdata: jax.Array        # (rows*cols,) this rollout's terrain as MuJoCo hfield data
-  last_act: jax.Array     # (12,)
-  command: jax.Array      # (3,)
-  memory: ME.PointMemory
-  path_xy: jax.Array      # (L, 2)
-  path_valid: jax.Array   # (L,)
-  path_nodes: jax.Array   # (L,) int32 the current plan's nodes, -1 padded (the planner's ``previous``)
-  goal: jax.Array         # () goal node
-  time: jax.Array         # () rollout time, s
-  alive: jax.Array        # () bool: the rollout is running
-  fell_now: jax.Array     # () bool: fell since the last sample
-  outcome: jax.Array      # () int32 outcome code of the current rollout
-  rid: jax.Array          # () int32 rollout index within the chunk
-  stuck: TRK.StuckState
-  walked: jax.Array       # () distance walked in this rollout, m
-  energy: jax.Array       # () actuators' mechanical energy since the last sample, J
-  track: jax.Array        # () time integral of the speed-tracking error since the last sample, m
+  hdata: jax.Array  # (rows*cols,) this rollout's terrain as MuJoCo hfield data
+  last_act: jax.Array  # (12,)
+  command: jax.Array  # (3,)
+  memory: perception_memory.PointMemory
+  path_xy: jax.Array  # (L, 2)
+  path_valid: jax.Array  # (L,)
+  path_nodes: (
+      jax.Array
+  )  # (L,) int32 the current plan's nodes, -1 padded (the planner's ``previous``)
+  goal: jax.Array  # () goal node
+  time: jax.Array  # () rollout time, s
+  alive: jax.Array  # () bool: the rollout is running
+  fell_now: jax.Array  # () bool: fell since the last sample
+  outcome: jax.Array  # () int32 outcome code of the current rollout
+  rid: jax.Array  # () int32 rollout index within the chunk
+  stuck: tracker.StuckState
+  walked: jax.Array  # () distance walked in this rollout, m
+  energy: jax.Array  # () actuators' mechanical energy since the last sample, J
+  track: jax.Array  # () time integral of the speed-tracking error since the last sample, m
   key: jax.Array
 
 
 class EdgeRecord(NamedTuple):
   """One look-ahead edge of one replan of one env."""
+
   heights: jax.Array
   counts: jax.Array
   a: jax.Array
@@ -80,29 +85,33 @@ class EdgeRecord(NamedTuple):
   lookahead: jax.Array
   valid: jax.Array
   evaluations: jax.Array  # edges the planner evaluated at this replan (0 for the naive planner)
-  heights_true: jax.Array  # (G, G) the terrain itself over the edge's region, same grid and reference
+  heights_true: (
+      jax.Array
+  )  # (G, G) the terrain itself over the edge's region, same grid and reference
 
 
 class Sample(NamedTuple):
   """One sample period of one env."""
+
   xy: jax.Array
   cost: jax.Array
   time: jax.Array
   rid: jax.Array
   valid: jax.Array
   qpos: jax.Array  # (19,) with cfg.trace, else (0,)
-  energy: jax.Array    # actuators' mechanical energy over the sample period, J (effort.py)
+  energy: jax.Array  # actuators' mechanical energy over the sample period, J (effort.py)
   tracking: jax.Array  # mean speed-tracking error over the sample period, m/s
 
 
 class RolloutRecord(NamedTuple):
   """One rollout of one env: how it ended and on which terrain."""
+
   outcome: jax.Array
   component: jax.Array
   difficulty: jax.Array
   goal_xy: jax.Array
   end_time: jax.Array  # rollout time at its end, s (at the chunk's end for a running one)
-  walked: jax.Array    # distance walked, m
+  walked: jax.Array  # distance walked, m
 
 
 class Planner(Protocol):
@@ -111,21 +120,42 @@ class Planner(Protocol):
   data (the rollout env's ``planner_params``: a classifier's weights, None for a planner
   without any); ``evaluations`` the number of edges it judged (0 for the naive one)."""
 
-  def __call__(self, graph: GR.Graph, memory: ME.PointMemory, xy, ref_z, start, goal, max_path_len: int,
-               previous=None, params=None) -> Tuple[PL.Plan, jax.Array]:
+  def __call__(
+      self,
+      graph: planning_graph.Graph,
+      memory: perception_memory.PointMemory,
+      xy,
+      ref_z,
+      start,
+      goal,
+      max_path_len: int,
+      previous=None,
+      params=None,
+  ) -> Tuple[graph_search.Plan, jax.Array]:
     ...
 
 
-def naive_planner(graph: GR.Graph, memory: ME.PointMemory, xy, ref_z, start, goal, max_path_len: int,
-                  previous=None, params=None):
+def naive_planner(
+    graph: planning_graph.Graph,
+    memory: perception_memory.PointMemory,
+    xy,
+    ref_z,
+    start,
+    goal,
+    max_path_len: int,
+    previous=None,
+    params=None,
+):
   """A* on the edge lengths: the planner of data collection."""
   del memory, xy, ref_z, previous, params
-  return PL.astar(graph, start, goal, graph.edge_length, max_path_len=max_path_len), jnp.int32(0)
+  return graph_search.astar(
+      graph, start, goal, graph.edge_length, max_path_len=max_path_len
+  ), jnp.int32(0)
 
 
-def control_dt(scene_cfg: S.SceneConfig = None) -> float:
+def control_dt(scene_cfg: sim_scene.SceneConfig = None) -> float:
   """Seconds per control step: the locomotion env's physics substeps times the scene's timestep."""
-  return E.EnvConfig().n_substeps * (scene_cfg or S.SceneConfig()).timestep
+  return env.EnvConfig().n_substeps * (scene_cfg or sim_scene.SceneConfig()).timestep
 
 
 def yaw_of(quat):
@@ -137,28 +167,47 @@ def yaw_of(quat):
 @dataclasses.dataclass(frozen=True)
 class RolloutEnv:
   """Static data of the collection's rollouts; its methods are pure functions of the state."""
-  cfg: Any                        # superedge_jax.rollout.collect.CollectConfig (validated)
-  scene: S.Scene
-  graph: GR.Graph
-  dist: T.TerrainDistribution
+
+  cfg: Any  # superedge_jax.rollout.collect.CollectConfig (validated)
+  scene: sim_scene.Scene
+  graph: planning_graph.Graph
+  dist: terrain.TerrainDistribution
   policy: Callable
   planner: Planner
-  loco: E.AnymalJoystick          # observation, fall rule, action scale and substeps
-  template: mjx.Data              # an empty MJX state on this process's device
-  default_joints: jax.Array       # (12,) standing joint targets
-  q_stand: jax.Array              # (19,) standing qpos
-  planner_params: Any = None      # the planner's data (a pytree), e.g. the SuperEdge classifier's weights
+  loco: env.AnymalJoystick  # observation, fall rule, action scale and substeps
+  template: mjx.Data  # an empty MJX state on this process's device
+  default_joints: jax.Array  # (12,) standing joint targets
+  q_stand: jax.Array  # (19,) standing qpos
+  planner_params: Any = (
+      None  # the planner's data (a pytree), e.g. the SuperEdge classifier's weights
+  )
 
   @classmethod
-  def create(cls, policy: Callable, cfg, dist: T.TerrainDistribution, scene_cfg: S.SceneConfig,
-             planner: Planner = naive_planner, planner_params: Any = None) -> "RolloutEnv":
-    scene = S.build_scene(scene_cfg)
-    S.check_distribution(dist, scene.cfg)
+  def create(
+      cls,
+      policy: Callable,
+      cfg,
+      dist: terrain.TerrainDistribution,
+      scene_cfg: sim_scene.SceneConfig,
+      planner: Planner = naive_planner,
+      planner_params: Any = None,
+  ) -> "RolloutEnv":
+    scene = sim_scene.build_scene(scene_cfg)
+    sim_scene.check_distribution(dist, scene.cfg)
     template = jax.device_put(mjx.make_data(scene.mjx_model, device=jax.local_devices()[0]))
-    return cls(cfg, scene, GR.build_graph(tuple(dist.size), cfg.graph), dist, policy, planner,
-               E.AnymalJoystick(scene, E.EnvConfig(fall=cfg.fall)), template,
-               jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32), jnp.asarray(scene.qpos_standing, jnp.float32),
-               planner_params)
+    return cls(
+        cfg,
+        scene,
+        planning_graph.build_graph(tuple(dist.size), cfg.graph),
+        dist,
+        policy,
+        planner,
+        env.AnymalJoystick(scene, env.EnvConfig(fall=cfg.fall)),
+        template,
+        jnp.asarray(anymal_c.STANDING_JOINTS, jnp.float32),
+        jnp.asarray(scene.qpos_standing, jnp.float32),
+        planner_params,
+    )
 
   # -- static sizes ---------------------------------------------------------------------------
   @property
@@ -177,36 +226,58 @@ class RolloutEnv:
   def floor(self) -> float:  # bottom of the height field's side walls
     return self.scene.cfg.z_min - self.scene.cfg.base_depth
 
-  def terrain_of(self, s: EnvState) -> T.HeightField:
-    return F.heightfield_from_hdata(s.hdata, self.scene.cfg)
+  def terrain_of(self, s: EnvState) -> terrain.HeightField:
+    return fall.heightfield_from_hdata(s.hdata, self.scene.cfg)
 
   # -- the steps ------------------------------------------------------------------------------
   def reset(self, key, rid) -> Tuple[EnvState, RolloutRecord]:
     """A fresh rollout: terrain from the distribution, the robot standing at the centre with a
     random heading, a random goal on the border, an empty memory."""
     k_t, k_yaw, k_goal, k_next = jax.random.split(key, 4)
-    t = T.sample_terrain(k_t, self.dist)  # keep in step with collect.first_terrain_keys()
-    hd = S.hfield_data(t.heightfield.data, self.scene.cfg)
+    t = terrain.sample_terrain(k_t, self.dist)  # keep in step with collect.first_terrain_keys()
+    hd = sim_scene.hfield_data(t.heightfield.data, self.scene.cfg)
     yaw = jax.random.uniform(k_yaw, minval=-jnp.pi, maxval=jnp.pi)
-    ground = T.height_at(t.heightfield, 0.0, 0.0)
+    ground = terrain.height_at(t.heightfield, 0.0, 0.0)
     q = self.q_stand.at[0:2].set(0.0).at[2].set(ground + anymal_c.STANDING_HEIGHT + 0.02)
     q = q.at[3:7].set(jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
     # the body and geom poses only: the first control step's mjx.step runs the whole forward
     # pass (contacts, constraints, solver) from qpos, qvel and ctrl alone, so a full
     # mjx.forward here changed no result and put a second forward pass in the program
-    d = mjx.kinematics(S.with_terrain(self.scene.mjx_model, hd),
-                       self.template.replace(qpos=q, ctrl=self.default_joints))
-    goal = GR.sample_goal(k_goal, self.graph)
+    d = mjx.kinematics(
+        sim_scene.with_terrain(self.scene.mjx_model, hd),
+        self.template.replace(qpos=q, ctrl=self.default_joints),
+    )
+    goal = planning_graph.sample_goal(k_goal, self.graph)
     L = self.cfg.max_path_len
     st = EnvState(
-        data=d, hdata=hd, last_act=jnp.zeros(12), command=jnp.zeros(3), memory=ME.init_memory(self.cfg.memory),
-        path_xy=jnp.zeros((L, 2)), path_valid=jnp.zeros((L,), bool),
-        path_nodes=jnp.full((L,), -1, jnp.int32), goal=goal, time=jnp.float32(0),
-        alive=jnp.bool_(True), fell_now=jnp.bool_(False), outcome=jnp.int32(RUNNING),
-        rid=jnp.asarray(rid, jnp.int32), stuck=TRK.init_stuck(jnp.zeros(2)), walked=jnp.float32(0),
-        energy=jnp.float32(0), track=jnp.float32(0), key=k_next)
-    return st, RolloutRecord(jnp.int32(RUNNING), t.component, t.difficulty, self.graph.nodes[goal],
-                             jnp.float32(0), jnp.float32(0))
+        data=d,
+        hdata=hd,
+        last_act=jnp.zeros(12),
+        command=jnp.zeros(3),
+        memory=perception_memory.init_memory(self.cfg.memory),
+        path_xy=jnp.zeros((L, 2)),
+        path_valid=jnp.zeros((L,), bool),
+        path_nodes=jnp.full((L,), -1, jnp.int32),
+        goal=goal,
+        time=jnp.float32(0),
+        alive=jnp.bool_(True),
+        fell_now=jnp.bool_(False),
+        outcome=jnp.int32(RUNNING),
+        rid=jnp.asarray(rid, jnp.int32),
+        stuck=tracker.init_stuck(jnp.zeros(2)),
+        walked=jnp.float32(0),
+        energy=jnp.float32(0),
+        track=jnp.float32(0),
+        key=k_next,
+    )
+    return st, RolloutRecord(
+        jnp.int32(RUNNING),
+        t.component,
+        t.difficulty,
+        self.graph.nodes[goal],
+        jnp.float32(0),
+        jnp.float32(0),
+    )
 
   def scan_step(self, s: EnvState, j=0) -> EnvState:
     """Every env's scan into its point memory (``s`` batched over envs) at scan period ``j`` of
@@ -218,39 +289,67 @@ class RolloutEnv:
     pos, quat = s.data.qpos[:, :3], s.data.qpos[:, 3:7]
 
     def insert(mem, scan):
-      return jax.vmap(lambda m, p, v, a: ME.insert(m, p, v & a, cfg.memory))(mem, scan.points, scan.valid, s.alive)
+      return jax.vmap(lambda m, p, v, a: perception_memory.insert(m, p, v & a, cfg.memory))(
+          mem, scan.points, scan.valid, s.alive
+      )
 
     mem = s.memory
     if cfg.sensors in ("lidar", "both"):
-      mem = insert(mem, LI.scan_batch(ks[:, 1], hfs, pos, quat, cfg.lidar, self.floor))
+      mem = insert(mem, lidar.scan_batch(ks[:, 1], hfs, pos, quat, cfg.lidar, self.floor))
     if cfg.sensors in ("cameras", "both"):
       k_cam = jax.vmap(lambda k: jax.random.fold_in(k, 1))(ks[:, 1])
-      frame = lambda m: insert(m, CAM.frame_batch(k_cam, hfs, pos, quat, cfg.cameras, self.floor))
-      mem = frame(mem) if cfg.cameras.every == 1 else jax.lax.cond(j % cfg.cameras.every == 0, frame,
-                                                                    lambda m: m, mem)
+      frame = lambda m: insert(
+          m, cameras.frame_batch(k_cam, hfs, pos, quat, cfg.cameras, self.floor)
+      )
+      mem = (
+          frame(mem)
+          if cfg.cameras.every == 1
+          else jax.lax.cond(j % cfg.cameras.every == 0, frame, lambda m: m, mem)
+      )
     return s.replace(memory=mem, key=ks[:, 0])
 
   def plan(self, s: EnvState) -> Tuple[EnvState, EdgeRecord]:
     """Replans one env; its first K edges become edge height fields from the memory."""
     K, e_cfg = self.cfg.lookahead_edges, self.cfg.edges
     xy = s.data.qpos[:2]
-    start = GR.nearest_node(self.graph, xy)
-    p, n_eval = self.planner(self.graph, s.memory, xy, s.data.qpos[2], start, s.goal, self.cfg.max_path_len,
-                             s.path_nodes, self.planner_params)
+    start = planning_graph.nearest_node(self.graph, xy)
+    p, n_eval = self.planner(
+        self.graph,
+        s.memory,
+        xy,
+        s.data.qpos[2],
+        start,
+        s.goal,
+        self.cfg.max_path_len,
+        s.path_nodes,
+        self.planner_params,
+    )
     valid = p.nodes >= 0
     path_xy = self.graph.nodes[jnp.maximum(p.nodes, 0)]
-    a, b = path_xy[:K], path_xy[1:K + 1]
-    ok = valid[1:K + 1] & s.alive
+    a, b = path_xy[:K], path_xy[1 : K + 1]
+    ok = valid[1 : K + 1] & s.alive
     ref_z = s.data.qpos[2]
-    fields = jax.vmap(lambda aa, bb: ED.edge_heightfield(s.memory.points, s.memory.valid, aa, bb, ref_z, e_cfg))(a, b)
-    dist_k = jax.vmap(lambda aa, bb: ED.segment_distance(xy[None], aa, bb)[0])(a, b)
+    fields = jax.vmap(
+        lambda aa, bb: edges.edge_heightfield(s.memory.points, s.memory.valid, aa, bb, ref_z, e_cfg)
+    )(a, b)
+    dist_k = jax.vmap(lambda aa, bb: edges.segment_distance(xy[None], aa, bb)[0])(a, b)
     hf = self.terrain_of(s)
-    true = jax.vmap(lambda aa, bb: ED.true_heightfield(hf, aa, bb, ref_z, e_cfg))(a, b)
+    true = jax.vmap(lambda aa, bb: edges.true_heightfield(hf, aa, bb, ref_z, e_cfg))(a, b)
     rec = EdgeRecord(
-        heights=fields.heights.astype(jnp.float16), counts=fields.counts.astype(jnp.float16), a=a, b=b,
-        edge_id=p.edges[:K], n_points=fields.n_points, distance=dist_k, t_plan=jnp.broadcast_to(s.time, (K,)),
-        rid=jnp.broadcast_to(s.rid, (K,)), lookahead=jnp.arange(K, dtype=jnp.int32), valid=ok,
-        evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)), heights_true=true.astype(jnp.float16))
+        heights=fields.heights.astype(jnp.float16),
+        counts=fields.counts.astype(jnp.float16),
+        a=a,
+        b=b,
+        edge_id=p.edges[:K],
+        n_points=fields.n_points,
+        distance=dist_k,
+        t_plan=jnp.broadcast_to(s.time, (K,)),
+        rid=jnp.broadcast_to(s.rid, (K,)),
+        lookahead=jnp.arange(K, dtype=jnp.int32),
+        valid=ok,
+        evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)),
+        heights_true=true.astype(jnp.float16),
+    )
     return s.replace(path_xy=path_xy, path_valid=valid & p.found, path_nodes=p.nodes), rec
 
   def control_step(self, s: EnvState, model: mjx.Model = None) -> EnvState:
@@ -260,31 +359,49 @@ class RolloutEnv:
     replay's friction and mass)."""
     cfg, d, loco = self.cfg, s.data, self.loco
     pose = jnp.stack([d.qpos[0], d.qpos[1], yaw_of(d.qpos[3:7])])
-    cmd = TRK.pure_pursuit(pose, s.path_xy, s.path_valid, cfg.tracker)
+    cmd = tracker.pure_pursuit(pose, s.path_xy, s.path_valid, cfg.tracker)
     command = jnp.array([cmd.forward, 0.0, cmd.yaw_rate]) * jnp.any(s.path_valid)
     k, k_obs = jax.random.split(s.key)
-    act = self.policy(E.observation(d, s.last_act, command, self.default_joints, k_obs, loco.cfg.obs_noise))
-    m = S.with_terrain(self.scene.mjx_model if model is None else model, s.hdata)
-    d2 = S.step_n(m, d.replace(ctrl=self.default_joints + loco.cfg.action_scale * act), loco.cfg.n_substeps)
+    act = self.policy(
+        env.observation(d, s.last_act, command, self.default_joints, k_obs, loco.cfg.obs_noise)
+    )
+    m = sim_scene.with_terrain(self.scene.mjx_model if model is None else model, s.hdata)
+    d2 = sim_scene.step_n(
+        m, d.replace(ctrl=self.default_joints + loco.cfg.action_scale * act), loco.cfg.n_substeps
+    )
     t2 = s.time + self.ctrl_dt
     finite = jnp.all(jnp.isfinite(d2.qpos)) & jnp.all(jnp.isfinite(d2.qvel))
     # a blown-up step is not kept: the env holds its last finite state until it resets
     d2 = jax.tree.map(lambda a, b: jnp.where(finite, a, b), d2, d)
     fell = loco.fallen(self.terrain_of(s), d2) & finite
-    reached = TRK.goal_reached(d2.qpos[:2], self.graph.nodes[s.goal], cfg.tracker.goal_tolerance) & finite
-    stuck_state, stuck = TRK.update_stuck(s.stuck, d2.qpos[:2], t2, cfg.stuck_progress, cfg.stuck_window_s)
+    reached = (
+        tracker.goal_reached(d2.qpos[:2], self.graph.nodes[s.goal], cfg.tracker.goal_tolerance)
+        & finite
+    )
+    stuck_state, stuck = tracker.update_stuck(
+        s.stuck, d2.qpos[:2], t2, cfg.stuck_progress, cfg.stuck_window_s
+    )
     # on the control step whose nominal time reaches the timeout: the float32 sum of ctrl_dt's
     # drifts (30 steps of 0.02 s can sum to just under 0.6), and a timeout at the chunk's length
     # that missed its last step left the rollout running, its edges unlabelled
     timeout = t2 >= cfg.rollout_timeout_s - 0.5 * self.ctrl_dt
-    outcome = jnp.select([~finite, fell, reached, stuck, timeout],
-                         [NONFINITE, FELL, GOAL, STUCK, TIMEOUT], RUNNING).astype(jnp.int32)
+    outcome = jnp.select(
+        [~finite, fell, reached, stuck, timeout], [NONFINITE, FELL, GOAL, STUCK, TIMEOUT], RUNNING
+    ).astype(jnp.int32)
     new = s.replace(
-        data=d2, last_act=act, command=command, time=t2, stuck=stuck_state, key=k,
+        data=d2,
+        last_act=act,
+        command=command,
+        time=t2,
+        stuck=stuck_state,
+        key=k,
         walked=s.walked + jnp.linalg.norm(d2.qpos[:2] - d.qpos[:2]),
-        energy=s.energy + EF.mechanical_power(d2) * self.ctrl_dt,
-        track=s.track + EF.tracking_error(d2, command) * self.ctrl_dt,
-        alive=outcome == RUNNING, fell_now=s.fell_now | fell, outcome=outcome)
+        energy=s.energy + effort.mechanical_power(d2) * self.ctrl_dt,
+        track=s.track + effort.tracking_error(d2, command) * self.ctrl_dt,
+        alive=outcome == RUNNING,
+        fell_now=s.fell_now | fell,
+        outcome=outcome,
+    )
     return jax.tree.map(lambda n, o: jnp.where(s.alive, n, o), new, s.replace(key=k))
 
   def sample(self, s: EnvState, was_alive) -> Tuple[EnvState, Sample]:
@@ -294,6 +411,14 @@ class RolloutEnv:
     ended_stuck = was_alive & (s.outcome == STUCK)
     cost = jnp.where(s.fell_now, e_cfg.fall_cost, jnp.where(ended_stuck, e_cfg.stuck_cost, 0.0))
     sample_s = self.cfg.sample_every * self.ctrl_dt
-    rec = Sample(s.data.qpos[:2], cost, s.time, s.rid, was_alive & (s.outcome != NONFINITE),
-                 s.data.qpos if self.cfg.trace else jnp.zeros((0,)), s.energy, s.track / sample_s)
+    rec = Sample(
+        s.data.qpos[:2],
+        cost,
+        s.time,
+        s.rid,
+        was_alive & (s.outcome != NONFINITE),
+        s.data.qpos if self.cfg.trace else jnp.zeros((0,)),
+        s.energy,
+        s.track / sample_s,
+    )
     return s.replace(fell_now=jnp.bool_(False), energy=jnp.float32(0), track=jnp.float32(0)), rec

@@ -16,14 +16,15 @@ static-shaped (no ``lax.cond`` under ``vmap``)::
       sample period (scan per env, lidar_every / sample_every times):
         control steps (scan, sample_every times), then one sample
 """
+
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 
-from superedge_jax.perception import edges as ED
+from superedge_jax.perception import edges as perception_edges
 from superedge_jax.data.dataset import NONFINITE, RUNNING
-from superedge_jax.rollout import blame as BL
+from superedge_jax.rollout import blame as rollout_blame
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
 
 
@@ -31,7 +32,9 @@ def sample_periods(env: RolloutEnv, s: EnvState):
   """Every env's sample periods of one lidar period: ``(s, Sample (envs, n_sample))``."""
 
   def control_steps(c):
-    return jax.lax.scan(lambda x, _: (env.control_step(x), None), c, None, length=env.cfg.sample_every)[0]
+    return jax.lax.scan(
+        lambda x, _: (env.control_step(x), None), c, None, length=env.cfg.sample_every
+    )[0]
 
   def sample_period(c, _):
     was_alive = c.alive | c.fell_now
@@ -58,7 +61,9 @@ def replan_period(env: RolloutEnv, s: EnvState):
 
   edges0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(plan_all, s)[1])
   (s, edges), samples = jax.lax.scan(lidar_period, (s, edges0), jnp.arange(env.n_lidar))
-  samples = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), samples)  # (envs, lidar periods, samples, ...)
+  samples = jax.tree.map(
+      lambda x: jnp.swapaxes(x, 0, 1), samples
+  )  # (envs, lidar periods, samples, ...)
   return s, (edges, samples)
 
 
@@ -116,7 +121,9 @@ def finish_env(s: EnvState, tables, edges, samples, rolls, started, roll0):
   outcomes = outcomes.at[s.rid].set(s.outcome)
   end_t = end_t.at[s.rid].set(s.time)
   walked = walked.at[s.rid].set(s.walked)
-  samples = jax.tree.map(lambda x: x.reshape((x.shape[0] * x.shape[1] * x.shape[2],) + x.shape[3:]), samples)
+  samples = jax.tree.map(
+      lambda x: x.reshape((x.shape[0] * x.shape[1] * x.shape[2],) + x.shape[3:]), samples
+  )
   rid_started = jnp.cumsum(started.astype(jnp.int32))  # rollout id started at each replan
   slot = jnp.where(started, rid_started, outcomes.shape[0])
 
@@ -139,8 +146,11 @@ def run_chunk(env: RolloutEnv, key, block: int = 0, shard=None):
     keys = jax.lax.with_sharding_constraint(keys, shard)
   s, roll0 = jax.vmap(env.reset, (0, None))(keys, 0)
   n_r = cfg.replans_per_chunk + 1
-  tables = (jnp.zeros((cfg.num_envs, n_r), jnp.int32), jnp.zeros((cfg.num_envs, n_r), jnp.float32),
-            jnp.zeros((cfg.num_envs, n_r), jnp.float32))
+  tables = (
+      jnp.zeros((cfg.num_envs, n_r), jnp.int32),
+      jnp.zeros((cfg.num_envs, n_r), jnp.float32),
+      jnp.zeros((cfg.num_envs, n_r), jnp.float32),
+  )
 
   def step(carry, i):  # all envs: the resets at the batch level, the rest per env
     s, tables = carry
@@ -151,13 +161,19 @@ def run_chunk(env: RolloutEnv, key, block: int = 0, shard=None):
     return (s, tables), (edges, samples, roll_new, started)
 
   (s, tables), (edges, samples, rolls, started) = jax.lax.scan(
-      step, (s, tables), jnp.arange(1, cfg.replans_per_chunk + 1))
-  env_major = lambda t: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), t)  # (replans, envs) -> (envs, replans)
-  return jax.vmap(finish_env)(s, tables, env_major(edges), env_major(samples), env_major(rolls),
-                              env_major(started), roll0)
+      step, (s, tables), jnp.arange(1, cfg.replans_per_chunk + 1)
+  )
+  env_major = lambda t: jax.tree.map(
+      lambda x: jnp.swapaxes(x, 0, 1), t
+  )  # (replans, envs) -> (envs, replans)
+  return jax.vmap(finish_env)(
+      s, tables, env_major(edges), env_major(samples), env_major(rolls), env_major(started), roll0
+  )
 
 
-def label_env(e_cfg: ED.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord) -> dict:
+def label_env(
+    e_cfg: perception_edges.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord
+) -> dict:
   """One env's edges labelled from its samples: the mean sample cost in each edge's corridor
   after its plan time within its rollout (the paper's label), the blame label
   (``rollout.blame``), energy and tracking, and whether the edge is kept (its rollout ended
@@ -166,20 +182,39 @@ def label_env(e_cfg: ED.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: R
 
   def one(a, b, t_plan, rid):
     ok = samples.valid & (samples.rid == rid)
-    return (ED.edge_traversal_cost(samples.xy, samples.cost, samples.time, ok, a, b, t_plan, e_cfg),
-            ED.edge_effort(samples.xy, samples.energy, samples.tracking, samples.time, ok, a, b, t_plan, e_cfg))
+    return (
+        perception_edges.edge_traversal_cost(
+            samples.xy, samples.cost, samples.time, ok, a, b, t_plan, e_cfg
+        ),
+        perception_edges.edge_effort(
+            samples.xy, samples.energy, samples.tracking, samples.time, ok, a, b, t_plan, e_cfg
+        ),
+    )
 
   c, eff = jax.vmap(one)(flat.a, flat.b, flat.t_plan, flat.rid)
   out = rolls.outcome[flat.rid]
   keep = flat.valid & c.keep & (out != RUNNING) & (out != NONFINITE)
-  blame, blame_w = BL.blame_labels(edges, samples, rolls)
-  return {"keep": keep, "label": c.label, "cost": c.cost, "n_samples": c.n_samples, "outcome": out,
-          "blame": blame.reshape(-1), "blame_weight": blame_w.reshape(-1),
-          "energy": eff.energy_per_m, "tracking": eff.tracking,
-          "component": rolls.component[flat.rid], "difficulty": rolls.difficulty[flat.rid]}
+  blame, blame_w = rollout_blame.blame_labels(edges, samples, rolls)
+  return {
+      "keep": keep,
+      "label": c.label,
+      "cost": c.cost,
+      "n_samples": c.n_samples,
+      "outcome": out,
+      "blame": blame.reshape(-1),
+      "blame_weight": blame_w.reshape(-1),
+      "energy": eff.energy_per_m,
+      "tracking": eff.tracking,
+      "component": rolls.component[flat.rid],
+      "difficulty": rolls.difficulty[flat.rid],
+  }
 
 
-def label_chunk(e_cfg: ED.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord) -> dict:
+def label_chunk(
+    e_cfg: perception_edges.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord
+) -> dict:
   """:func:`label_env` of every env of a chunk (mapped in batches of at most 64 envs)."""
   n_envs = rolls.outcome.shape[0]
-  return jax.lax.map(lambda x: label_env(e_cfg, *x), (edges, samples, rolls), batch_size=min(n_envs, 64))
+  return jax.lax.map(
+      lambda x: label_env(e_cfg, *x), (edges, samples, rolls), batch_size=min(n_envs, 64)
+  )

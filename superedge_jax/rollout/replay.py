@@ -17,6 +17,7 @@ collection would have made from that state. Each copy's first plan is labelled b
 ``keep`` filter (enough samples in the corridor, a rollout that ended with a finite state).
 ``classifier.bound`` turns the labels into the label-noise bound.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,14 +32,19 @@ from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutR
 @dataclasses.dataclass(frozen=True)
 class ReplayConfig:
   """How many replays of each plan, and how many replan periods each runs."""
-  replays: int = 8   # M
-  periods: int = 0   # replan periods after the plan's; 0: enough to reach the rollout timeout
+
+  replays: int = 8  # M
+  periods: int = 0  # replan periods after the plan's; 0: enough to reach the rollout timeout
 
   def validate(self):
     if int(self.replays) < 2:
-      raise ValueError(f"replay.replays must be >= 2 (the leave-one-out bound needs two), got {self.replays}")
+      raise ValueError(
+          f"replay.replays must be >= 2 (the leave-one-out bound needs two), got {self.replays}"
+      )
     if int(self.periods) < 0:
-      raise ValueError(f"replay.periods must be >= 0 (0: until the rollout timeout), got {self.periods}")
+      raise ValueError(
+          f"replay.periods must be >= 0 (0: until the rollout timeout), got {self.periods}"
+      )
     return self
 
 
@@ -52,7 +58,9 @@ def periods_to_timeout(env: RolloutEnv, warmup: int) -> int:
 def _light(rec: EdgeRecord) -> EdgeRecord:
   """The record with 1x1 height fields (the labeller reads the geometry only)."""
   empty = lambda x: jnp.zeros(x.shape[:-2] + (1, 1), x.dtype)
-  return rec._replace(heights=empty(rec.heights), counts=empty(rec.counts), heights_true=empty(rec.heights_true))
+  return rec._replace(
+      heights=empty(rec.heights), counts=empty(rec.counts), heights_true=empty(rec.heights_true)
+  )
 
 
 def rest_of_period(env: RolloutEnv, s: EnvState):
@@ -82,19 +90,32 @@ def continue_rollouts(env: RolloutEnv, s: EnvState, rec: EdgeRecord, periods: in
 
   s, (edges, samples) = jax.lax.scan(period, s, None, length=periods - 1)
   env_major = lambda t: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), t)
-  edges = jax.tree.map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), _light(rec), env_major(edges))
-  samples = jax.tree.map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first, env_major(samples))
-  samples = jax.tree.map(lambda x: x.reshape((x.shape[0], x.shape[1] * x.shape[2] * x.shape[3]) + x.shape[4:]),
-                         samples)
+  edges = jax.tree.map(
+      lambda a, b: jnp.concatenate([a[:, None], b], axis=1), _light(rec), env_major(edges)
+  )
+  samples = jax.tree.map(
+      lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first, env_major(samples)
+  )
+  samples = jax.tree.map(
+      lambda x: x.reshape((x.shape[0], x.shape[1] * x.shape[2] * x.shape[3]) + x.shape[4:]), samples
+  )
   one = lambda x: x[:, None]
-  rolls = RolloutRecord(one(s.outcome), one(jnp.zeros_like(s.outcome)), one(jnp.zeros_like(s.time)),
-                        one(env.graph.nodes[s.goal]), one(s.time), one(s.walked))
+  rolls = RolloutRecord(
+      one(s.outcome),
+      one(jnp.zeros_like(s.outcome)),
+      one(jnp.zeros_like(s.time)),
+      one(env.graph.nodes[s.goal]),
+      one(s.time),
+      one(s.walked),
+  )
   return edges, samples, rolls
 
 
 def replay_keys(s: EnvState, key, replays: int):
   """(M, envs) keys: replay 0 the envs' own (the collection's run), the others drawn from ``key``."""
-  drawn = jax.vmap(lambda m: jax.random.split(jax.random.fold_in(key, m), s.key.shape[0]))(jnp.arange(1, replays))
+  drawn = jax.vmap(lambda m: jax.random.split(jax.random.fold_in(key, m), s.key.shape[0]))(
+      jnp.arange(1, replays)
+  )
   return jnp.concatenate([s.key[None], drawn], axis=0)
 
 
@@ -108,10 +129,16 @@ def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: 
   rec = rec._replace(rid=jnp.zeros_like(rec.rid))
   m, n, k = int(cfg.replays), rec.valid.shape[0], rec.valid.shape[1]
   tile = lambda x: jnp.broadcast_to(x[None], (m,) + x.shape).reshape((m * n,) + x.shape[1:])
-  copies = jax.tree.map(tile, s).replace(key=replay_keys(s, key, m).reshape((m * n,) + s.key.shape[1:]))
+  copies = jax.tree.map(tile, s).replace(
+      key=replay_keys(s, key, m).reshape((m * n,) + s.key.shape[1:])
+  )
   edges, samples, rolls = continue_rollouts(env, copies, jax.tree.map(tile, rec), periods)
   lab = loop.label_chunk(env.cfg.edges, edges, samples, rolls)
   first = lambda x: jnp.moveaxis(x[:, :k].reshape(m, n, k), 0, -1)  # the plan's edges: period 0
-  labels = {"corridor": first(lab["label"]).astype(jnp.uint8), "blame": first(lab["blame"]).astype(jnp.uint8),
-            "kept": first(lab["keep"]), "n_samples": first(lab["n_samples"])}
+  labels = {
+      "corridor": first(lab["label"]).astype(jnp.uint8),
+      "blame": first(lab["blame"]).astype(jnp.uint8),
+      "kept": first(lab["keep"]),
+      "n_samples": first(lab["n_samples"]),
+  }
   return rec, labels

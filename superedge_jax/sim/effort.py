@@ -10,6 +10,7 @@ The collection integrates both over each sample period (``rollout.Sample.energy`
 ``Sample.tracking`` mean m/s) and the labelling turns them into each edge's energy per metre
 and mean tracking error in its corridor (:func:`superedge_jax.perception.edges.edge_effort`).
 """
+
 from __future__ import annotations
 
 import jax.numpy as jnp

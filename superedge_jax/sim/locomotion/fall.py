@@ -10,6 +10,7 @@ Clearances are measured geometrically against the env's own height field (sphere
 height minus the surface height below it minus the radius), so the rule does not depend on
 the contact solver's output layout.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -23,6 +24,7 @@ from superedge_jax.sim.terrain.heightfield import HeightField, grid_shape, heigh
 @dataclasses.dataclass(frozen=True)
 class FallConfig:
   """The fall rule: base tilt limit and which bodies touching the ground count as a fall."""
+
   max_tilt_deg: float = 60.0
   contact_margin: float = 0.02
   knee_contact: bool = True
@@ -51,8 +53,15 @@ def up_z(quat):
   return 1.0 - 2.0 * (quat[1] ** 2 + quat[2] ** 2)
 
 
-def fell(hf: HeightField, base_quat, base_centres, base_radii, knee_centres, knee_radii,
-         cfg: FallConfig = FallConfig()) -> jax.Array:
+def fell(
+    hf: HeightField,
+    base_quat,
+    base_centres,
+    base_radii,
+    knee_centres,
+    knee_radii,
+    cfg: FallConfig = FallConfig(),
+) -> jax.Array:
   tilt = up_z(base_quat) < jnp.cos(jnp.deg2rad(cfg.max_tilt_deg))
   body = jnp.min(clearance(hf, base_centres, base_radii)) < cfg.contact_margin
   knee = jnp.min(clearance(hf, knee_centres, knee_radii)) < cfg.contact_margin

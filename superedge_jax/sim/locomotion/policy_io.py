@@ -5,6 +5,7 @@ A policy file is an ``.npz`` of the observation normaliser and policy network pa
 rebuilds Brax's PPO inference function from them: ``policy(obs) -> action`` (deterministic),
 jittable and vmappable.
 """
+
 from __future__ import annotations
 
 import json
@@ -16,7 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-SHIPPED = Path(__file__).resolve().parents[2] / "assets" / "anymal_policy.npz"  # superedge_jax/assets/
+SHIPPED = (
+    Path(__file__).resolve().parents[2] / "assets" / "anymal_policy.npz"
+)  # superedge_jax/assets/
 
 
 def _flatten(d, prefix=""):
@@ -44,18 +47,24 @@ def _unflatten(flat):
 def _networks(meta):
   from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
+
   return ppo_networks.make_ppo_networks(
-      meta["observation_size"], meta["action_size"],
+      meta["observation_size"],
+      meta["action_size"],
       preprocess_observations_fn=running_statistics.normalize,
       policy_hidden_layer_sizes=tuple(meta["policy_hidden_layer_sizes"]),
-      value_hidden_layer_sizes=tuple(meta["value_hidden_layer_sizes"]))
+      value_hidden_layer_sizes=tuple(meta["value_hidden_layer_sizes"]),
+  )
 
 
 def _templates(meta):
   from brax.training import acme
   from brax.training.acme import running_statistics
+
   nets = _networks(meta)
-  norm = running_statistics.init_state(acme.specs.Array((meta["observation_size"],), jnp.dtype("float32")))
+  norm = running_statistics.init_state(
+      acme.specs.Array((meta["observation_size"],), jnp.dtype("float32"))
+  )
   pol = nets.policy_network.init(jax.random.PRNGKey(0))
   return nets, norm, pol
 
@@ -66,6 +75,7 @@ def policy_normalizer(normalizer_params, obs_key: str = "state"):
   if not isinstance(normalizer_params.mean, Mapping):
     return normalizer_params
   from brax.training.networks import normalizer_select
+
   return normalizer_select(normalizer_params, obs_key)
 
 
@@ -86,6 +96,7 @@ def load_policy(path=None):
   """(policy, meta): ``policy(obs (..., 45)) -> action (..., 12)`` from a policy file
   (default: the policy shipped in the package)."""
   from brax.training.agents.ppo import networks as ppo_networks
+
   path = Path(path) if path is not None else SHIPPED
   if not path.exists():
     raise FileNotFoundError(f"locomotion policy file {path} does not exist")

@@ -7,6 +7,7 @@ origin; its vertical range ``[z_min, z_max]`` is fixed per scene and each env's 
 of ``hfield_data`` arrays and ``model.replace(hfield_data=...)`` inside the vmapped
 function, so one compiled step serves every terrain (see :func:`batched_step`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -21,32 +22,34 @@ from mujoco import mjx
 from superedge_jax.sim.scene import anymal_c
 from superedge_jax.sim.terrain.heightfield import HeightField, grid_shape
 
-
 BACKENDS = ("jax", "warp")  # mjx.put_model's impl
 
 
 @dataclasses.dataclass(frozen=True)
 class SceneConfig:
   """The MuJoCo scene: terrain grid and height range, timestep, solver, collision set."""
+
   size: Tuple[float, float] = (10.0, 10.0)  # terrain half extents, m
-  cell: float = 0.1                          # terrain grid spacing, m
-  z_min: float = -1.0                        # lowest height the terrain may take, m
-  z_max: float = 2.5                         # highest height the terrain may take, m
-  base_depth: float = 0.5                    # hfield box depth below z_min, m
+  cell: float = 0.1  # terrain grid spacing, m
+  z_min: float = -1.0  # lowest height the terrain may take, m
+  z_max: float = 2.5  # highest height the terrain may take, m
+  base_depth: float = 0.5  # hfield box depth below z_min, m
   timestep: float = 0.004
-  iterations: int = 4                        # 4, not 1: MJX with 1 iteration keeps oscillating
+  iterations: int = 4  # 4, not 1: MJX with 1 iteration keeps oscillating
   ls_iterations: int = 4
-  solver: str = "Newton"                     # MuJoCo's constraint solver: "Newton" or "CG"
+  solver: str = "Newton"  # MuJoCo's constraint solver: "Newton" or "CG"
   impratio: float = 100.0
-  body_collision: bool = True                # False: feet-only contacts (policy training)
-  backend: str = "jax"                       # MJX implementation: "jax" (every env its own terrain) or "warp"
+  body_collision: bool = True  # False: feet-only contacts (policy training)
+  backend: str = "jax"  # MJX implementation: "jax" (every env its own terrain) or "warp"
 
   def validate(self):
     grid_shape(self.size, self.cell)
     if not self.z_max > self.z_min:
       raise ValueError(f"scene z_max={self.z_max} must exceed z_min={self.z_min}")
     if self.z_min > 0 or self.z_max < 0:
-      raise ValueError(f"scene height range [{self.z_min}, {self.z_max}] must contain 0 (the start area)")
+      raise ValueError(
+          f"scene height range [{self.z_min}, {self.z_max}] must contain 0 (the start area)"
+      )
     for name in ("timestep", "base_depth"):
       if not getattr(self, name) > 0:
         raise ValueError(f"scene {name} must be > 0, got {getattr(self, name)}")
@@ -100,6 +103,7 @@ def scene_xml(cfg: SceneConfig) -> str:
 @dataclasses.dataclass(frozen=True)
 class Scene:
   """A built scene: the C and MJX models of the ANYmal C on its height field, and ids of note."""
+
   cfg: SceneConfig
   mj_model: mujoco.MjModel
   mjx_model: mjx.Model
@@ -117,7 +121,9 @@ class Scene:
     return grid_shape(self.cfg.size, self.cfg.cell)
 
 
-def build_scene(cfg: Optional[SceneConfig] = None, heightfield: Optional[HeightField] = None) -> Scene:
+def build_scene(
+    cfg: Optional[SceneConfig] = None, heightfield: Optional[HeightField] = None
+) -> Scene:
   """Compiles the scene on ``heightfield`` (default: flat ground at z = 0)."""
   cfg = (cfg or SceneConfig()).validate()
   mj_model = mujoco.MjModel.from_xml_string(scene_xml(cfg))
@@ -128,13 +134,18 @@ def build_scene(cfg: Optional[SceneConfig] = None, heightfield: Optional[HeightF
   G = mujoco.mjtObj.mjOBJ_GEOM
   key = mj_model.key("standing")
   return Scene(
-      cfg=cfg, mj_model=mj_model, mjx_model=put_model(mj_model, cfg.backend),
-      terrain_geom=name(G, "terrain"), base_body=name(mujoco.mjtObj.mjOBJ_BODY, "base"),
+      cfg=cfg,
+      mj_model=mj_model,
+      mjx_model=put_model(mj_model, cfg.backend),
+      terrain_geom=name(G, "terrain"),
+      base_body=name(mujoco.mjtObj.mjOBJ_BODY, "base"),
       lidar_site=name(mujoco.mjtObj.mjOBJ_SITE, "lidar"),
       foot_geoms=tuple(name(G, f"{l}_FOOT") for l in anymal_c.LEGS),
       base_geoms=tuple(name(G, f"base_col{i}") for i in range(len(anymal_c.BASE_SPHERES))),
       knee_geoms=tuple(name(G, f"{l}_KNEE") for l in anymal_c.LEGS),
-      qpos_standing=np.array(key.qpos), ctrl_standing=np.array(key.ctrl))
+      qpos_standing=np.array(key.qpos),
+      ctrl_standing=np.array(key.ctrl),
+  )
 
 
 def put_model(mj_model: mujoco.MjModel, backend: str) -> mjx.Model:
@@ -142,8 +153,10 @@ def put_model(mj_model: mujoco.MjModel, backend: str) -> mjx.Model:
   try:
     return mjx.put_model(mj_model, device=jax.local_devices()[0], impl=backend)
   except RuntimeError as e:  # MJX raises RuntimeError when warp-lang is missing
-    raise ValueError(f"scene backend={backend!r} cannot be used here ({e}); allowed: {list(BACKENDS)}, "
-                     f"'jax' needs nothing beyond mujoco-mjx") from e
+    raise ValueError(
+        f"scene backend={backend!r} cannot be used here ({e}); allowed: {list(BACKENDS)}, "
+        f"'jax' needs nothing beyond mujoco-mjx"
+    ) from e
 
 
 def check_heights(heights, cfg: SceneConfig, what: str = "terrain") -> None:
@@ -152,8 +165,10 @@ def check_heights(heights, cfg: SceneConfig, what: str = "terrain") -> None:
   if not np.all(np.isfinite(h)):
     raise ValueError(f"{what} heights contain NaN or inf")
   if h.min() < cfg.z_min - 1e-6 or h.max() > cfg.z_max + 1e-6:
-    raise ValueError(f"{what} heights span [{h.min():.3f}, {h.max():.3f}] m, outside the scene range "
-                     f"[z_min={cfg.z_min}, z_max={cfg.z_max}]; widen SceneConfig.z_min/z_max")
+    raise ValueError(
+        f"{what} heights span [{h.min():.3f}, {h.max():.3f}] m, outside the scene range "
+        f"[z_min={cfg.z_min}, z_max={cfg.z_max}]; widen SceneConfig.z_min/z_max"
+    )
 
 
 def widened(cfg: SceneConfig, lo: float, hi: float) -> SceneConfig:
@@ -170,12 +185,16 @@ def scene_config_for(dist, **kw) -> SceneConfig:
 def check_distribution(dist, cfg: SceneConfig) -> None:
   """Static check that a terrain distribution fits the scene (grid and height range)."""
   if tuple(dist.size) != tuple(cfg.size) or abs(dist.cell - cfg.cell) > 1e-9:
-    raise ValueError(f"terrain distribution {dist.name!r} has size={dist.size}, cell={dist.cell} but "
-                     f"the scene has size={cfg.size}, cell={cfg.cell}")
+    raise ValueError(
+        f"terrain distribution {dist.name!r} has size={dist.size}, cell={dist.cell} but "
+        f"the scene has size={cfg.size}, cell={cfg.cell}"
+    )
   lo, hi = dist.height_bounds()
   if lo < cfg.z_min or hi > cfg.z_max:
-    raise ValueError(f"terrain distribution {dist.name!r} reaches heights [{lo:.3f}, {hi:.3f}] m, outside "
-                     f"the scene range [z_min={cfg.z_min}, z_max={cfg.z_max}]")
+    raise ValueError(
+        f"terrain distribution {dist.name!r} reaches heights [{lo:.3f}, {hi:.3f}] m, outside "
+        f"the scene range [z_min={cfg.z_min}, z_max={cfg.z_max}]"
+    )
 
 
 def hfield_data(heights: jax.Array, cfg: SceneConfig) -> jax.Array:
@@ -187,8 +206,10 @@ def hfield_data(heights: jax.Array, cfg: SceneConfig) -> jax.Array:
 def set_terrain(mj_model: mujoco.MjModel, hf: HeightField, cfg: SceneConfig) -> None:
   """Writes a HeightField into a C ``MjModel`` (for the C engine, mj_ray, rendering)."""
   if tuple(hf.shape) != grid_shape(cfg.size, cfg.cell):
-    raise ValueError(f"heightfield shape {hf.shape} does not match the scene grid "
-                     f"{grid_shape(cfg.size, cfg.cell)}")
+    raise ValueError(
+        f"heightfield shape {hf.shape} does not match the scene grid "
+        f"{grid_shape(cfg.size, cfg.cell)}"
+    )
   check_heights(hf.data, cfg)
   mj_model.hfield_data[:] = np.asarray(hfield_data(hf.data, cfg))
 
@@ -199,8 +220,10 @@ def with_terrain(model: mjx.Model, hdata: jax.Array) -> mjx.Model:
   Only the JAX backend: MJX's Warp implementation does not batch ``hfield_data``, so under
   ``vmap`` every env would silently step on env 0's terrain; this refuses instead."""
   if getattr(model, "impl", mjx.Impl.JAX) != mjx.Impl.JAX:
-    raise ValueError(f"scene backend={model.impl.name.lower()!r} does not take per-env terrain "
-                     "(MJX's Warp implementation reads one hfield_data for every env); use backend='jax'")
+    raise ValueError(
+        f"scene backend={model.impl.name.lower()!r} does not take per-env terrain "
+        "(MJX's Warp implementation reads one hfield_data for every env); use backend='jax'"
+    )
   return model.replace(hfield_data=hdata)
 
 

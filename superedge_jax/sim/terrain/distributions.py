@@ -9,6 +9,7 @@ A distribution file looks like::
 ``sample_terrain(key, dist)`` draws one terrain (jittable and vmappable over keys): a
 component by weight, a difficulty uniformly in its range, then the family's field.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,6 +36,7 @@ def terrains_dir() -> Path:
 @struct.dataclass
 class Component:
   """One component of a terrain distribution: a family, its weight, difficulty range and parameters."""
+
   family: str
   weight: float
   difficulty: Tuple[float, float]
@@ -53,6 +55,7 @@ class Component:
 @struct.dataclass
 class TerrainDistribution:
   """A weighted mixture of terrain families on one grid (``terrains/<name>.json``)."""
+
   name: str = struct.field(pytree_node=False)
   size: Tuple[float, float] = struct.field(pytree_node=False)
   cell: float = struct.field(pytree_node=False)
@@ -81,7 +84,11 @@ def _freeze(v):
 
 
 def _thaw(v):
-  if isinstance(v, tuple) and v and all(isinstance(x, tuple) and len(x) == 2 and isinstance(x[0], str) for x in v):
+  if (
+      isinstance(v, tuple)
+      and v
+      and all(isinstance(x, tuple) and len(x) == 2 and isinstance(x[0], str) for x in v)
+  ):
     return {k: _thaw(x) for k, x in v}
   if isinstance(v, tuple):
     return [_thaw(x) for x in v]
@@ -94,7 +101,9 @@ def distribution_from_dict(d: dict, source: str = "<dict>") -> TerrainDistributi
       raise ValueError(f"terrain distribution {source} is missing key {key!r}")
   size = tuple(float(s) for s in d["size"])
   if len(size) != 2 or min(size) <= 0:
-    raise ValueError(f"terrain distribution {source}: size must be two positive half extents, got {d['size']}")
+    raise ValueError(
+        f"terrain distribution {source}: size must be two positive half extents, got {d['size']}"
+    )
   cell = float(d["cell"])
   grid_shape(size, cell)  # validates divisibility
   comps = []
@@ -103,26 +112,34 @@ def distribution_from_dict(d: dict, source: str = "<dict>") -> TerrainDistributi
   for i, c in enumerate(d["components"]):
     fam = c.get("family")
     if fam not in families.FAMILIES:
-      raise ValueError(f"terrain distribution {source}: component {i} has unknown family {fam!r}; "
-                       f"known: {sorted(families.FAMILIES)}")
+      raise ValueError(
+          f"terrain distribution {source}: component {i} has unknown family {fam!r}; "
+          f"known: {sorted(families.FAMILIES)}"
+      )
     w = float(c.get("weight", 1.0))
     if not w > 0:
       raise ValueError(f"terrain distribution {source}: component {i} weight must be > 0, got {w}")
     lo, hi = (float(x) for x in c.get("difficulty", (0.0, 1.0)))
     if not 0.0 <= lo <= hi <= 1.0:
-      raise ValueError(f"terrain distribution {source}: component {i} difficulty must satisfy "
-                       f"0 <= lo <= hi <= 1, got {[lo, hi]}")
+      raise ValueError(
+          f"terrain distribution {source}: component {i} difficulty must satisfy "
+          f"0 <= lo <= hi <= 1, got {[lo, hi]}"
+      )
     params = c.get("params", {})
     families._with_defaults(fam, params)  # validates the parameter names
     label = c.get("name", "")
     if not isinstance(label, str):
-      raise ValueError(f"terrain distribution {source}: component {i} name must be a string, got {label!r}")
+      raise ValueError(
+          f"terrain distribution {source}: component {i} name must be a string, got {label!r}"
+      )
     comps.append(Component(fam, w, (lo, hi), _freeze(params), label))
   names = [c.name for c in comps]
   dup = sorted({n for n in names if names.count(n) > 1})
   if dup:
-    raise ValueError(f"terrain distribution {source}: components share the name(s) {dup}; give each a distinct "
-                     f"\"name\" (e.g. \"stairs_down\") so that datasets can tell them apart")
+    raise ValueError(
+        f"terrain distribution {source}: components share the name(s) {dup}; give each a distinct "
+        f'"name" (e.g. "stairs_down") so that datasets can tell them apart'
+    )
   return TerrainDistribution(d["name"], size, cell, tuple(comps))
 
 
@@ -134,7 +151,9 @@ def load_distribution(name: str, directory: Optional[str] = None) -> TerrainDist
     path = path / f"{name}.json"
   if not path.exists():
     avail = sorted(p.stem for p in path.parent.glob("*.json")) if path.parent.exists() else []
-    raise FileNotFoundError(f"terrain distribution {name!r} not found at {path}; available: {avail}")
+    raise FileNotFoundError(
+        f"terrain distribution {name!r} not found at {path}; available: {avail}"
+    )
   with open(path) as f:
     try:
       d = json.load(f)
@@ -146,6 +165,7 @@ def load_distribution(name: str, directory: Optional[str] = None) -> TerrainDist
 @struct.dataclass
 class TerrainSample:
   """A terrain drawn from a distribution, with its component index and difficulty."""
+
   heightfield: HeightField
   component: jax.Array  # index into dist.components
   difficulty: jax.Array
@@ -174,8 +194,10 @@ def sample_tiles(key, dist: TerrainDistribution) -> jax.Array:
   ``sample_terrain(key, dist)`` draws, for a ``dist`` of one tiled mixture component."""
   p = tiled_mixture(dist)
   if p is None:
-    raise ValueError(f"terrain distribution {dist.name!r} is not one mixture component: "
-                     f"{[c.family for c in dist.components]}")
+    raise ValueError(
+        f"terrain distribution {dist.name!r} is not one mixture component: "
+        f"{[c.family for c in dist.components]}"
+    )
   return families.mixture_tiles(field_key(key), p)
 
 
@@ -190,8 +212,9 @@ def sample_terrain(key, dist: TerrainDistribution) -> TerrainSample:
   shape = dist.shape
 
   def branch(c):
-    return lambda k, dd: families.generate(c.family, k, dd, shape, dist.size, dist.cell,
-                                           _thaw(c.params) if c.params else {})
+    return lambda k, dd: families.generate(
+        c.family, k, dd, shape, dist.size, dist.cell, _thaw(c.params) if c.params else {}
+    )
 
   data = jax.lax.switch(comp, [branch(c) for c in dist.components], k_field, diff)
   return TerrainSample(HeightField(data, dist.size, dist.cell), comp.astype(jnp.int32), diff)

@@ -11,6 +11,7 @@ Features that are scattered (bumps, pits, trenches) are given as densities, not 
 a larger field (the 50 x 50 m evaluation field) has the same terrain per square metre as
 the 20 x 20 m collection field.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,11 +29,29 @@ COMMON_DEFAULTS = {"start_radius": 1.0, "start_blend": 0.5}
 
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "flat": {},
-    "fractal": {"max_amplitude": 1.0, "octaves": 4, "base_wavelength": 2.0, "persistence": 0.6, "crest": 0.0},
-    "bumps": {"max_height": 0.65, "density": 0.625, "min_radius": 0.15, "max_radius": 0.6, "down": 0.0},
+    "fractal": {
+        "max_amplitude": 1.0,
+        "octaves": 4,
+        "base_wavelength": 2.0,
+        "persistence": 0.6,
+        "crest": 0.0,
+    },
+    "bumps": {
+        "max_height": 0.65,
+        "density": 0.625,
+        "min_radius": 0.15,
+        "max_radius": 0.6,
+        "down": 0.0,
+    },
     "stairs": {"max_step": 0.25, "step_width": 0.35, "steps": 4, "down": 0.0},
     "slopes": {"max_angle_deg": 39.0, "period": 6.0, "down": 0.0},
-    "pits": {"max_depth": 0.5, "trench_density": 0.4, "trench_width": 0.4, "pit_density": 0.05, "pit_size": 0.8},
+    "pits": {
+        "max_depth": 0.5,
+        "trench_density": 0.4,
+        "trench_width": 0.4,
+        "pit_density": 0.05,
+        "pit_size": 0.8,
+    },
     "periodic_bumps": {"max_amplitude": 0.5, "wavelength": 1.2, "jitter": 0.3},
 }
 # Units of the density parameters: bumps per m^2 (``density``), pits per m^2
@@ -57,7 +76,7 @@ def _with_defaults(name: str, params) -> dict:
     raise KeyError(f"unknown terrain family {name!r}; known: {sorted(FAMILIES)}")
   base = dict(COMMON_DEFAULTS)
   base.update(DEFAULTS.get(name, {}))
-  for k in (params or {}):
+  for k in params or {}:
     if k not in base and name != "mixture":
       raise KeyError(f"unknown parameter {k!r} for terrain family {name!r}; known: {sorted(base)}")
   base.update(params or {})
@@ -123,9 +142,14 @@ def bumps(key, difficulty, p, shape, size, cell):
     r0 = jnp.clip(jnp.round((c[1] + size[1]) / cell).astype(jnp.int32) - half, 0, rows - w_r)
     x = -size[0] + cell * (c0 + jnp.arange(w_c, dtype=jnp.int32)).astype(jnp.float32)
     y = -size[1] + cell * (r0 + jnp.arange(w_r, dtype=jnp.int32)).astype(jnp.float32)
-    d2 = (x[None, :] - c[0])**2 + (y[:, None] - c[1])**2
+    d2 = (x[None, :] - c[0]) ** 2 + (y[:, None] - c[1]) ** 2
     win = jax.lax.dynamic_slice(acc, (r0, c0), (w_r, w_c))
-    return jax.lax.dynamic_update_slice(acc, jnp.maximum(win, h * jnp.exp(-0.5 * d2 / r**2)), (r0, c0)), None
+    return (
+        jax.lax.dynamic_update_slice(
+            acc, jnp.maximum(win, h * jnp.exp(-0.5 * d2 / r**2)), (r0, c0)
+        ),
+        None,
+    )
 
   field, _ = jax.lax.scan(one, jnp.zeros(shape), (centres, heights, radii))
   return _sign(p) * difficulty * p["max_height"] * field
@@ -146,7 +170,9 @@ def _triangle(d, period):
 def _sign(p) -> float:
   """+1 (above the ground) or -1 (mirrored below it) from the family's ``down`` flag (0 or 1)."""
   if p["down"] not in (0, 1):
-    raise ValueError(f"terrain parameter down={p['down']!r} must be 0 (above the ground) or 1 (mirrored below it)")
+    raise ValueError(
+        f"terrain parameter down={p['down']!r} must be 0 (above the ground) or 1 (mirrored below it)"
+    )
   return -1.0 if p["down"] else 1.0
 
 
@@ -171,15 +197,19 @@ def pits(key, difficulty, p, shape, size, cell):
   kt1, kt2 = jax.random.split(k_t)
   theta = jax.random.uniform(kt1, (nt,), minval=0.0, maxval=jnp.pi)
   offset = jax.random.uniform(kt2, (nt,), minval=-1.0, maxval=1.0) * max(size)
-  dist = jnp.abs(x[None] * jnp.cos(theta)[:, None, None] + y[None] * jnp.sin(theta)[:, None, None]
-                 - offset[:, None, None])
+  dist = jnp.abs(
+      x[None] * jnp.cos(theta)[:, None, None]
+      + y[None] * jnp.sin(theta)[:, None, None]
+      - offset[:, None, None]
+  )
   hole = jnp.any(dist < p["trench_width"] / 2, axis=0)
   npit = scattered_count(p["pit_density"], 4 * size[0] * size[1], "pit_density")
   kp1, kp2 = jax.random.split(k_p)
   centres = jax.random.uniform(kp1, (npit, 2), minval=-1.0, maxval=1.0) * jnp.asarray(size)
   side = jax.random.uniform(kp2, (npit,), minval=0.5, maxval=1.0) * p["pit_size"]
-  inside = ((jnp.abs(x[None] - centres[:, 0, None, None]) < side[:, None, None] / 2)
-            & (jnp.abs(y[None] - centres[:, 1, None, None]) < side[:, None, None] / 2))
+  inside = (jnp.abs(x[None] - centres[:, 0, None, None]) < side[:, None, None] / 2) & (
+      jnp.abs(y[None] - centres[:, 1, None, None]) < side[:, None, None] / 2
+  )
   hole = hole | jnp.any(inside, axis=0)
   return -difficulty * p["max_depth"] * hole.astype(jnp.float32)
 
@@ -211,16 +241,21 @@ def height_bounds(name: str, params=None) -> Tuple[float, float]:
   if name == "mixture":
     bs = [height_bounds(f, p.get("family_params", {}).get(f)) for f in p["families"]]
     return min(b[0] for b in bs), max(b[1] for b in bs)
+
   def signed(lo_hi):  # bumps, stairs and slopes mirrored below the ground with down = 1
     return (-lo_hi[1], 0.0) if p.get("down") else lo_hi
 
   return {
       "flat": (0.0, 0.0),
-      "fractal": (-p.get("max_amplitude", 0) * (1 + p.get("crest", 0)),
-                  p.get("max_amplitude", 0) * (1 - p.get("crest", 0))),
+      "fractal": (
+          -p.get("max_amplitude", 0) * (1 + p.get("crest", 0)),
+          p.get("max_amplitude", 0) * (1 - p.get("crest", 0)),
+      ),
       "bumps": signed((0.0, p.get("max_height", 0))),
       "stairs": signed((0.0, p.get("max_step", 0) * p.get("steps", 0))),
-      "slopes": signed((0.0, math.tan(math.radians(p.get("max_angle_deg", 0))) * p.get("period", 0) / 2)),
+      "slopes": signed(
+          (0.0, math.tan(math.radians(p.get("max_angle_deg", 0))) * p.get("period", 0) / 2)
+      ),
       "pits": (-p.get("max_depth", 0), 0.0),
       "periodic_bumps": (0.0, p.get("max_amplitude", 0)),
   }[name]
@@ -248,11 +283,23 @@ def mixture(key, difficulty, p, shape, size, cell):
   names = tuple(p["families"])
   tiles = int(p.get("tiles", 4))
   k_fam = jax.random.split(key, len(names) + 1)[1:]
-  fields = jnp.stack([
-      FAMILIES[n](k, difficulty, {**_with_defaults(n, p.get("family_params", {}).get(n)),
-                                  "start_radius": 0.0, "start_blend": 1e-6},
-                  shape, size, cell)
-      for n, k in zip(names, k_fam)])
+  fields = jnp.stack(
+      [
+          FAMILIES[n](
+              k,
+              difficulty,
+              {
+                  **_with_defaults(n, p.get("family_params", {}).get(n)),
+                  "start_radius": 0.0,
+                  "start_blend": 1e-6,
+              },
+              shape,
+              size,
+              cell,
+          )
+          for n, k in zip(names, k_fam)
+      ]
+  )
   choice = mixture_tiles(key, p)
   rows, cols = shape
   ti = jnp.minimum(jnp.arange(rows) * tiles // rows, tiles - 1)

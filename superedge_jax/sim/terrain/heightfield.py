@@ -6,6 +6,7 @@ Convention (the same as MuJoCo's ``hfield`` geom placed at the world origin):
 columns along x. Each cell is split into two triangles along the diagonal from
 vertex ``(r, c)`` to ``(r + 1, c + 1)``.
 """
+
 from __future__ import annotations
 
 from typing import Tuple
@@ -19,6 +20,7 @@ from flax import struct
 @struct.dataclass
 class HeightField:
   """A terrain height field (a pytree): heights on a grid of half extents ``size`` and spacing ``cell``."""
+
   data: jax.Array  # (rows, cols) heights in metres (leading batch dims allowed)
   size: Tuple[float, float] = struct.field(pytree_node=False)  # half extents (x, y), m
   cell: float = struct.field(pytree_node=False)  # grid spacing, m
@@ -46,7 +48,8 @@ def grid_shape(size: Tuple[float, float], cell: float) -> Tuple[int, int]:
     if abs(n - round(n)) > 1e-6 or round(n) < 1:
       raise ValueError(
           f"terrain extent 2*size along {name} must be a positive multiple of cell={cell}; "
-          f"got size={size}")
+          f"got size={size}"
+      )
   return int(round(rows)) + 1, int(round(cols)) + 1
 
 
@@ -56,9 +59,11 @@ def make_heightfield(data, size: Tuple[float, float], cell: float) -> HeightFiel
   if tuple(np.shape(data)[-2:]) != (rows, cols):
     raise ValueError(
         f"height data shape {tuple(np.shape(data))} does not match size={size}, cell={cell} "
-        f"(expected (..., {rows}, {cols}))")
-  return HeightField(data=jnp.asarray(data, jnp.float32), size=tuple(float(s) for s in size),
-                     cell=float(cell))
+        f"(expected (..., {rows}, {cols}))"
+    )
+  return HeightField(
+      data=jnp.asarray(data, jnp.float32), size=tuple(float(s) for s in size), cell=float(cell)
+  )
 
 
 def grid_xy(hf_or_shape, size=None, cell=None):

@@ -1,4 +1,5 @@
 """Loading user heightmaps (.npy, 16-bit .png) into HeightFields, and saving them."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -17,7 +18,9 @@ def _check(data: np.ndarray, path) -> np.ndarray:
   bad = ~np.isfinite(data)
   if bad.any():
     r, c = np.argwhere(bad)[0]
-    raise ValueError(f"heightmap {path} has {int(bad.sum())} non-finite values (first at row {r}, col {c})")
+    raise ValueError(
+        f"heightmap {path} has {int(bad.sum())} non-finite values (first at row {r}, col {c})"
+    )
   return data
 
 
@@ -37,13 +40,18 @@ def load_heightmap(path, cell: float, z_range: Optional[Tuple[float, float]] = N
     data = np.load(path, allow_pickle=False).astype(np.float64)
   elif suffix == ".png":
     if z_range is None or len(z_range) != 2 or not z_range[1] > z_range[0]:
-      raise ValueError(f"a PNG heightmap needs z_range=(z_min, z_max) with z_max > z_min, got {z_range}")
+      raise ValueError(
+          f"a PNG heightmap needs z_range=(z_min, z_max) with z_max > z_min, got {z_range}"
+      )
     from PIL import Image
+
     with Image.open(path) as img:
       arr = np.asarray(img)
       mode = img.mode
     if arr.ndim != 2:
-      raise ValueError(f"heightmap {path} must be a single-channel grey image, got mode {mode} shape {arr.shape}")
+      raise ValueError(
+          f"heightmap {path} must be a single-channel grey image, got mode {mode} shape {arr.shape}"
+      )
     top = 65535.0 if arr.dtype == np.uint16 or mode.startswith("I") else 255.0
     data = z_range[0] + (arr.astype(np.float64) / top) * (z_range[1] - z_range[0])
   else:
@@ -57,9 +65,12 @@ def load_heightmap(path, cell: float, z_range: Optional[Tuple[float, float]] = N
 def save_heightmap_png(hf: HeightField, path, z_range: Tuple[float, float]) -> None:
   """Writes a 16-bit PNG; heights outside ``z_range`` raise instead of being clipped."""
   from PIL import Image
+
   data = np.asarray(hf.data, np.float64)
   lo, hi = z_range
   if data.min() < lo or data.max() > hi:
-    raise ValueError(f"heights span [{data.min():.4f}, {data.max():.4f}] m, outside z_range={z_range}")
+    raise ValueError(
+        f"heights span [{data.min():.4f}, {data.max():.4f}] m, outside z_range={z_range}"
+    )
   codes = np.round((data - lo) / (hi - lo) * 65535.0).astype(np.uint16)
   Image.fromarray(codes).save(path)
