@@ -12,6 +12,7 @@ PKG = Path(__file__).resolve().parents[1] / "superedge_jax"
 
 # the stages in the order data flows through them
 STAGES = (
+    "core",
     "sim",
     "perception",
     "planning",

@@ -16,6 +16,7 @@ import jax
 import ml_collections
 import numpy as np
 
+from superedge_jax.core import sections
 from superedge_jax.data import dataset
 from superedge_jax.classifier import baselines
 from superedge_jax.classifier import evaluation
@@ -69,12 +70,9 @@ DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_s
 # the study's own keys of config.train: training seeds (seed, seed + 1, ...: every model and
 # tree trained once per seed), the baselines scored beside the models, the bootstrap draws
 STUDY_KEYS = {"seeds": 3, "baselines": "variance,lookahead,tree", "bootstrap": 1000}
-# TrainConfig's fields that config.train holds (the model and its kwargs are per model, spec a section)
-TRAIN_FIELDS = tuple(
-    f.name
-    for f in dataclasses.fields(classifier_train.TrainConfig)
-    if f.name not in ("model", "model_kwargs", "spec")
-)
+# TrainConfig's fields that config.train does not hold (the model and its kwargs are per model,
+# spec a section of its own)
+NOT_IN_TRAIN = ("model", "model_kwargs", "spec")
 
 
 def training_sections() -> ml_collections.ConfigDict:
@@ -84,10 +82,8 @@ def training_sections() -> ml_collections.ConfigDict:
   :data:`DATA_KEYS` and the study's :data:`STUDY_KEYS`."""
   d = classifier_train.TrainConfig()
   c = ml_collections.ConfigDict()
-  c.train = ml_collections.ConfigDict(
-      {**{k: getattr(d, k) for k in TRAIN_FIELDS}, **STUDY_TRAINING, **DATA_KEYS, **STUDY_KEYS}
-  )
-  c.spec = ml_collections.ConfigDict(dataclasses.asdict(d.spec))
+  c.train = sections.to_section(d, NOT_IN_TRAIN, **STUDY_TRAINING, **DATA_KEYS, **STUDY_KEYS)
+  c.spec = sections.to_section(d.spec)
   return c
 
 
@@ -96,19 +92,22 @@ def train_config(config, model: str, seed_index: int = 0) -> classifier_train.Tr
   from its section by name, the section's value cast to the field's default's type), at the
   ``seed_index``-th training seed."""
   d = classifier_train.TrainConfig()
-  kw = {}
-  for k in TRAIN_FIELDS:
-    v = config.train.get(k, getattr(d, k))
-    default = getattr(d, k)
-    kw[k] = v if isinstance(default, str) or k == "pos_weight" else type(default)(v)
-  kw["seed"] = kw["seed"] + int(seed_index)
-  try:
-    spec = classifier_train.InputSpec(**config.spec.to_dict())
-  except TypeError as e:
-    raise ValueError(
-        f"config.spec: {e}; keys: {[f.name for f in dataclasses.fields(classifier_train.InputSpec)]}"
-    ) from None
-  return classifier_train.TrainConfig(model=model, spec=spec, **kw).validate()
+  casts = {  # a number given as another number type (a JSON int for a float field, say)
+      f.name: type(getattr(d, f.name))
+      for f in dataclasses.fields(d)
+      if type(getattr(d, f.name)) in (int, float) and f.name != "pos_weight"
+  }
+  spec = sections.from_section(classifier_train.InputSpec, config.spec, "config.spec")
+  cfg = sections.from_section(
+      classifier_train.TrainConfig,
+      config.train,
+      "config.train",
+      parse=casts,
+      ignore=(*DATA_KEYS, *STUDY_KEYS),
+      model=model,
+      spec=spec,
+  )
+  return dataclasses.replace(cfg, seed=cfg.seed + int(seed_index)).validate()
 
 
 def seeds_of(config) -> int:

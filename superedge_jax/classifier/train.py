@@ -22,6 +22,7 @@ import optax
 from flax.training import train_state
 
 from superedge_jax.classifier import calibration as classifier_calibration
+from superedge_jax.core import sections
 from superedge_jax.classifier import metrics
 from superedge_jax.classifier import models
 from superedge_jax.data.batch import EdgeBatch
@@ -467,9 +468,7 @@ CONFIG_FILE = "classifier.json"
 
 
 def _config_dict(cfg: TrainConfig) -> dict:
-  d = dataclasses.asdict(cfg)
-  d["model_kwargs"] = dict(cfg.model_kwargs)
-  return d
+  return {**sections.to_dict(cfg), "model_kwargs": dict(cfg.model_kwargs)}
 
 
 def save_classifier(
@@ -500,14 +499,15 @@ def save_classifier(
 INPUT_KEYS = ("grid", "channels", "aux", "encoding")
 
 
+def _model_kwargs(d: dict) -> tuple:
+  return tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in dict(d).items()))
+
+
 def config_from_dict(d: dict) -> TrainConfig:
-  d = dict(d)
-  d.pop("input", None)
-  d["spec"] = InputSpec(**d["spec"])
-  d["model_kwargs"] = tuple(
-      sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in d["model_kwargs"].items())
-  )
-  return TrainConfig(**d).validate()
+  """The TrainConfig of a checkpoint's ``classifier.json`` config (its ``input`` aside)."""
+  return sections.from_section(
+      TrainConfig, d, "config", parse={"model_kwargs": _model_kwargs}, ignore=("input",)
+  ).validate()
 
 
 def _checkpoint_input(meta: dict, meta_file) -> dict:

@@ -21,6 +21,7 @@ import numpy as np
 from ml_collections import config_dict
 
 from superedge_jax.classifier import train
+from superedge_jax.core import sections
 from superedge_jax.navigation import edge_model
 from superedge_jax.navigation.study import run_collect_config
 from superedge_jax.perception import edges
@@ -150,7 +151,7 @@ def get_config() -> ml_collections.ConfigDict:
   :class:`HazardConfig`'s fields at their defaults (the one source), ``observe_from`` a comma
   list of distances, the optional ones unset, and ``out``: a results JSON ("" none)."""
   d = HazardConfig(classifier="")
-  c = {f.name: getattr(d, f.name) for f in dataclasses.fields(d)}
+  c = sections.to_dict(d)
   c.update(observe_from="", config_from="", out="", lidar_pitch_deg=config_dict.placeholder(float))
   return ml_collections.ConfigDict(c)
 
@@ -158,19 +159,10 @@ def get_config() -> ml_collections.ConfigDict:
 def config_from_dict(c) -> HazardConfig:
   """The :class:`HazardConfig` of a :func:`get_config`-shaped config (``out`` aside), checked;
   one ValueError naming the key."""
-  kw = {k: v for k, v in dict(c).items() if k != "out"}
-  if not kw.get("classifier"):
+  if not c.get("classifier"):
     raise ValueError("config.classifier: a classifier checkpoint folder (bce) is required")
-  try:
-    kw["observe_from"] = tuple(
-        float(x) for x in str(kw.get("observe_from", "")).split(",") if x.strip()
-    )
-  except ValueError:
-    raise ValueError(
-        f"config.observe_from={c['observe_from']!r} must be comma-separated distances in metres"
-    ) from None
-  kw["config_from"] = kw.get("config_from") or None
-  return HazardConfig(**kw).validate()
+  parse = {"observe_from": sections.comma_list(float), "config_from": lambda v: v or None}
+  return sections.from_section(HazardConfig, c, "config", parse, ignore=("out",)).validate()
 
 
 def run_and_write(c, log=print) -> dict:

@@ -21,6 +21,7 @@ import ml_collections
 from ml_collections import config_dict
 
 from superedge_jax.classifier import train
+from superedge_jax.core import sections
 from superedge_jax.data import dataset
 from superedge_jax.navigation import edge_model
 from superedge_jax.navigation import records
@@ -126,44 +127,38 @@ def get_config() -> ml_collections.ConfigDict:
   single names as comma lists (``risk_weight="4,20"``), ``naive_from`` a comma list, the
   optional paths "" for none, the cost reading unset, and ``out``: a results JSON ("" none)."""
   d = NavigationConfig(classifier="")
-  c = ml_collections.ConfigDict()
-  for f in dataclasses.fields(d):
-    v = getattr(d, f.name)
-    if f.name in SWEEPS.values():
-      c[next(k for k, x in SWEEPS.items() if x == f.name)] = ",".join(f"{x:g}" for x in v)
-    elif f.name == "naive_from":
-      c[f.name] = ",".join(v)
-    elif f.name in ("cost_offset", "cost_scale"):
-      c[f.name] = config_dict.placeholder(float)
-    else:
-      c[f.name] = "" if f.name in PATHS else v
-  c.out = ""
-  return c
+  return sections.to_section(
+      d,
+      exclude=SWEEPS.values(),
+      **{k: ",".join(f"{x:g}" for x in getattr(d, f)) for k, f in SWEEPS.items()},
+      naive_from=",".join(d.naive_from),
+      cost_offset=config_dict.placeholder(float),
+      cost_scale=config_dict.placeholder(float),
+      **{k: "" for k in PATHS},
+      out="",
+  )
 
 
 def config_from_dict(c) -> "NavigationConfig":
   """The :class:`NavigationConfig` of a :func:`get_config`-shaped config (``out`` aside), checked;
   one ValueError naming the key for an unknown key or a bad value."""
-  c = dict(c)
-  c.pop("out", None)
-  known = {f.name for f in dataclasses.fields(NavigationConfig)} - set(SWEEPS.values()) | set(
-      SWEEPS
+  parse = {
+      **{k: sections.comma_list(float, min_items=1) for k in SWEEPS},
+      "naive_from": sections.comma_list(str),
+      **{k: (lambda v: v or None) for k in PATHS},
+  }
+  cfg = sections.from_section(
+      NavigationConfig,
+      c,
+      "config",
+      parse,
+      ignore=("out",),
+      rename=SWEEPS,
+      classifier=dict(c).get("classifier") or "",
   )
-  bad = sorted(set(c) - known)
-  if bad:
-    raise ValueError(f"unknown config key config.{bad[0]}; known: {sorted(known)}")
-  kw = {k: v for k, v in c.items() if k not in SWEEPS}
-  for k, field in SWEEPS.items():
-    if k in c:
-      kw[field] = parse_numbers(f"config.{k}", c[k])
-  if "naive_from" in c:
-    kw["naive_from"] = tuple(x for x in str(c["naive_from"]).split(",") if x)
-  for k in PATHS:
-    if k in kw and not kw[k]:
-      kw[k] = None
-  if not kw.get("classifier"):
+  if not cfg.classifier:
     raise ValueError("config.classifier: a classifier checkpoint folder is required")
-  return NavigationConfig(**kw).validate()
+  return cfg.validate()
 
 
 def planner_names(weights, thresholds, hystereses=(0.0,)) -> dict:

@@ -34,6 +34,7 @@ import ml_collections
 import numpy as np
 
 from superedge_jax.classifier import bound
+from superedge_jax.core import sections
 from superedge_jax.classifier.train import load_classifier
 from superedge_jax.data.batch import EdgeBatch
 from superedge_jax.data.dataset import write_json
@@ -79,7 +80,7 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.policy = ""
   c.envs = {"tiny": 2, "cpu": 16, "gpu": 2048}[preset]
   c.warmups = {"tiny": "1", "cpu": "2,5,8", "gpu": "1,3,6,10"}[preset]  # one round per entry
-  c.replay = ml_collections.ConfigDict(dataclasses.asdict(replay.ReplayConfig()))
+  c.replay = sections.to_section(replay.ReplayConfig())
   p = presets.get_config({"tiny": "tiny", "cpu": "cpu_demo", "gpu": "gpu"}[preset])
   c.collection = ml_collections.ConfigDict({k: p[k] for k in presets.collect_sections()})
   c.test_terrain = p.test_terrain
@@ -112,12 +113,7 @@ def validate(c):
         "config.privileged_run needs config.run (the observed classifiers to compare with)"
     )
   ccfg = dataclasses.replace(ccfg, terrain=terrain, num_envs=int(c.envs))
-  try:
-    rcfg = replay.ReplayConfig(**c.replay.to_dict()).validate()
-  except TypeError as e:
-    raise ValueError(
-        f"config.replay: {e}; keys: {[f.name for f in dataclasses.fields(replay.ReplayConfig)]}"
-    ) from None
+  rcfg = sections.from_section(replay.ReplayConfig, c.replay, "config.replay").validate()
   return ccfg, warmups, rcfg
 
 

@@ -9,11 +9,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import ml_collections
 
 from superedge_jax.classifier.study import training_sections
+from superedge_jax.core import sections
 from superedge_jax.rollout import collect
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
@@ -32,12 +32,9 @@ def collect_sections():
   replans)."""
   d = collect.CollectConfig()
   c = ml_collections.ConfigDict()
-  c.collect = ml_collections.ConfigDict(
-      {f.name: getattr(d, f.name) for f in dataclasses.fields(d) if f.name not in collect.SECTIONS}
-  )
-  c.collect.update({"num_envs": 16, "replans_per_chunk": 30})
+  c.collect = sections.to_section(d, exclude=collect.SECTIONS, num_envs=16, replans_per_chunk=30)
   for name in collect.SECTIONS:
-    c[name] = ml_collections.ConfigDict(dataclasses.asdict(getattr(d, name)))
+    c[name] = sections.to_section(getattr(d, name))
   return c
 
 

@@ -78,12 +78,15 @@ def all_edge_fields(
     ref_z,
     cfg: perception_edges.EdgeConfig,
     point_chunk: int = 2048,
+    oriented=None,
 ) -> perception_edges.EdgeField:
   """Every edge's field from one robot's memory (P, 3) / (P,): heights and counts (E, G, G),
   n_points (E,), as ``edge_heightfield`` of each edge oriented by :func:`oriented_edges`.
-  The points go through in chunks of ``point_chunk`` (the memory they take is a chunk's)."""
+  The points go through in chunks of ``point_chunk`` (the memory they take is a chunk's).
+  ``oriented``: the edges' ``(a, b)`` as :func:`oriented_edges` gives them, where the caller
+  has them already."""
   g, n_e = int(cfg.grid), graph.edges.shape[0]
-  a, b = oriented_edges(graph, robot_xy)
+  a, b = oriented_edges(graph, robot_xy) if oriented is None else oriented
   a, b = jnp.concatenate([a, a[:1]]), jnp.concatenate([b, b[:1]])  # row E: the padding's stand-in
   n = -(-points.shape[0] // point_chunk) * point_chunk
   pts = (

@@ -182,12 +182,15 @@ def superedge_plan(
   of this graph and edge config), built here when not given (the graph must then be concrete).
   ``previous``: the last plan's nodes (-1 padded), whose route ahead ``cfg.hysteresis`` favours (None:
   no last plan). The plan's cost is under the scaled costs."""
+  a_all, b_all = edge_bins.oriented_edges(
+      graph, robot_xy
+  )  # once: the fields and the judge share them
   if cfg.binning == "once":
-    bins = (
-        edge_bins.build_edge_bins(graph, edge_cfg) if bins is None else bins
-    )  # a concrete graph's index
-    every = edge_bins.all_edge_fields(bins, graph, points, valid, robot_xy, ref_z, edge_cfg)
-  a_all, b_all = edge_bins.oriented_edges(graph, robot_xy)
+    # a concrete graph's index where none is given
+    bins = edge_bins.build_edge_bins(graph, edge_cfg) if bins is None else bins
+    every = edge_bins.all_edge_fields(
+        bins, graph, points, valid, robot_xy, ref_z, edge_cfg, oriented=(a_all, b_all)
+    )
   keep = cfg.hysteresis > 0 and previous is not None
   scale = route_scale(graph, previous, start, cfg.hysteresis) if keep else None
   optimistic = graph.edge_length * scale if keep else graph.edge_length

@@ -31,6 +31,7 @@ from superedge_jax.planning import graph as planning_graph
 from superedge_jax.perception import cameras as perception_cameras
 from superedge_jax.perception import lidar as perception_lidar
 from superedge_jax.perception import memory as perception_memory
+from superedge_jax.core import sections
 from superedge_jax.rollout import env as rollout_env
 from superedge_jax.rollout import loop
 from superedge_jax.sim import scene as sim_scene
@@ -462,15 +463,7 @@ def config_from_dict(c) -> CollectConfig:
   """A :class:`CollectConfig` from a nested dict / ConfigDict with sections ``collect``,
   ``lidar``, ``cameras``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
   ``experiments/configs/collect.py``); unknown keys raise, naming the key."""
-  sections = SECTIONS
-
-  def build(cls, d, where):
-    d = dict(d)
-    known = {f.name for f in dataclasses.fields(cls)}
-    bad = sorted(set(d) - known)
-    if bad:
-      raise ValueError(f"unknown config key {where}.{bad[0]}; known: {sorted(known)}")
-    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-
-  kw = {name: build(cls, c[name], name) for name, cls in sections.items() if name in c}
-  return build(CollectConfig, {**dict(c["collect"]), **kw}, "collect")
+  kw = {
+      name: sections.from_section(cls, c[name], name) for name, cls in SECTIONS.items() if name in c
+  }
+  return sections.from_section(CollectConfig, c["collect"], "collect", **kw)

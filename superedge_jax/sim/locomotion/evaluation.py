@@ -17,6 +17,7 @@ import ml_collections
 import numpy as np
 from mujoco import mjx
 
+from superedge_jax.core import sections
 from superedge_jax.sim import scene as sim_scene
 from superedge_jax.sim import terrain as sim_terrain
 from superedge_jax.sim.locomotion import env as locomotion_env
@@ -279,12 +280,9 @@ def get_config() -> ml_collections.ConfigDict:
   that terrain distribution's components, with their params, instead of ``families``),
   ``policy`` ("" the shipped one) and ``out`` ("" print only)."""
   d = EvalConfig()
-  c = {
-      f.name: getattr(d, f.name)
-      for f in dataclasses.fields(d)
-      if f.name not in ("family_params", "components")
-  }
-  c.update(
+  return sections.to_section(
+      d,
+      exclude=("family_params", "components"),
       families=",".join(d.families),
       difficulties=",".join(f"{x:g}" for x in d.difficulties),
       params="{}",
@@ -292,34 +290,29 @@ def get_config() -> ml_collections.ConfigDict:
       policy="",
       out="",
   )
-  return ml_collections.ConfigDict(c)
 
 
 def config_from_dict(c) -> EvalConfig:
   """The :class:`EvalConfig` of a :func:`get_config` config; one ValueError naming the key."""
   import json
 
-  kw = {k: v for k, v in dict(c).items() if k not in ("params", "distribution", "policy", "out")}
   try:
     params = json.loads(c["params"])
   except json.JSONDecodeError as e:
     raise ValueError(f"config.params is not JSON ({e}): {c['params']!r}") from None
-  try:
-    kw["difficulties"] = tuple(float(x) for x in str(c["difficulties"]).split(","))
-  except ValueError:
-    raise ValueError(
-        f"config.difficulties={c['difficulties']!r}: comma-separated numbers"
-    ) from None
-  kw["families"] = tuple(x for x in str(c["families"]).split(",") if x)
+  parse = {"difficulties": sections.comma_list(float, 1), "families": sections.comma_list(str)}
+  cfg = sections.from_section(
+      EvalConfig, c, "config", parse, ignore=("params", "distribution", "policy", "out")
+  )
   comps = None
   if c["distribution"]:
-    if params or kw["families"] != EvalConfig().families:
+    if params or cfg.families != EvalConfig().families:
       raise ValueError(
           "config.distribution takes its components' families and params; leave config.families "
           "and config.params at their defaults"
       )
     comps = distribution_components(sim_terrain.load_distribution(c["distribution"]))
-  return EvalConfig(**kw, family_params=params, components=comps)
+  return dataclasses.replace(cfg, family_params=params, components=comps)
 
 
 def evaluate_and_write(c) -> list:

@@ -1,0 +1,6 @@
+"""Core: what every stage shares, below the data flow.
+
+In: a stage's frozen config dataclass (its fields and defaults, the one source of its keys).
+Out: its ``ml_collections.ConfigDict`` section and the dataclass read back from a section
+(``sections.to_section`` / ``sections.from_section``), one error naming the key.
+"""
