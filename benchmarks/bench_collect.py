@@ -65,7 +65,7 @@ def bench(
   _, phys_best, _ = timed(phys, hd, d, repeats=2)
   phys_rate = n_envs * cfg.control_per_replan / phys_best
   rate = control_steps / loop_s
-  n = int(ex["label"].size)
+  n = int(ex.label.size)
   return {
       "envs": n_envs,
       "replans_per_chunk": replans,

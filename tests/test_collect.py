@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from superedge_jax.rollout import collect
-from superedge_jax.data import dataset
+from superedge_jax.data import batch, dataset
 from superedge_jax.planning import graph
 from superedge_jax.perception import lidar
 from superedge_jax.perception import memory
@@ -65,6 +65,10 @@ def test_records_are_self_consistent(standing, standing_data):
   b = dataset.load_examples(standing_data)
   with np.load(standing_data / "chunk_00000.npz") as z:
     ex = {k: z[k] for k in z.files}
+  # a chunk holds the example schema's fields at its dtypes (data.batch), and the outcome counts
+  assert list(ex) == [*batch.Example._fields, "rollout_outcomes"]
+  assert all(ex[k].dtype == np.dtype(t) or t is np.str_ for k, t in batch.EXAMPLE_DTYPES.items())
+  assert ex["family"].dtype.kind == "U"
   assert b.label.size > 0
   np.testing.assert_array_equal(b.label, (b.cost > 0).astype(np.float32))
   # a standing robot never falls; it gets stuck (no progress in the 0.25 s window) before the
@@ -172,18 +176,18 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
   assert np.all(
       np.isfinite(np.asarray(state.data.qpos))
   )  # blown-up envs hold their last finite state
-  assert ex["label"].size > 0
-  assert np.all(ex["outcome"] == collect.FELL)  # no example comes from a non-finite rollout
+  assert ex.label.size > 0
+  assert np.all(ex.outcome == collect.FELL)  # no example comes from a non-finite rollout
   out = np.asarray(rolls.outcome)
   n_r = CFG.replans_per_chunk + 1
   bad = {e * n_r + r for e, r in zip(*np.nonzero(out == collect.NONFINITE))}
-  assert not bad & set(ex["rollout"].tolist())
+  assert not bad & set(ex.rollout.tolist())
   # the edge the robot stood on when it collapsed carries the fall cost
-  first = ex["lookahead"] == 0
-  assert first.any() and np.all(ex["label"][first] == 1.0)
-  assert np.all(ex["cost"][ex["label"] == 1] > 0)
+  first = ex.lookahead == 0
+  assert first.any() and np.all(ex.label[first] == 1.0)
+  assert np.all(ex.cost[ex.label == 1] > 0)
   np.testing.assert_allclose(
-      (ex["cost"] * ex["n_samples"])[ex["label"] == 1], CFG.edges.fall_cost, rtol=1e-6
+      (ex.cost * ex.n_samples)[ex.label == 1], CFG.edges.fall_cost, rtol=1e-6
   )
 
   # each edge's energy per metre and mean tracking error, from the samples, in NumPy
@@ -195,7 +199,7 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
   sx, st = np.asarray(samples.xy), np.asarray(samples.time)
   sv = np.asarray(samples.valid)
   se, sk = np.asarray(samples.energy), np.asarray(samples.tracking)
-  le, lt = np.asarray(lab["energy"]), np.asarray(lab["tracking"])
+  le, lt = np.asarray(lab.energy), np.asarray(lab.tracking)
   checked = 0
   for e in range(A.shape[0]):
     for i in range(A.shape[1]):

@@ -152,7 +152,7 @@ def test_replay_zero_is_the_collections_own_run(standing):  # noqa: F811
     got = np.asarray(lab[ours])
     assert got.shape == rec.valid.shape + (3,)
     np.testing.assert_array_equal(
-        got[..., 0], np.asarray(ref[theirs][:, :k]).astype(got.dtype), err_msg=ours
+        got[..., 0], np.asarray(getattr(ref, theirs)[:, :k]).astype(got.dtype), err_msg=ours
     )
     # a standing robot ignores its observation noise: every replay is the same run
     np.testing.assert_array_equal(got[..., 1], got[..., 0], err_msg=ours)

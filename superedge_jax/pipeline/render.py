@@ -110,8 +110,8 @@ def render_rollouts(
     a, b = np.asarray(edges.a[e]), np.asarray(edges.b[e])  # (R, K, 2)
     t_plan, rid = np.asarray(edges.t_plan[e])[:, 0], np.asarray(edges.rid[e])[:, 0]
     valid = np.asarray(edges.valid[e])
-    keep = np.asarray(lab["keep"][e]).reshape(-1, K)
-    label = np.asarray(lab["label"][e]).reshape(-1, K)
+    keep = np.asarray(lab.keep[e]).reshape(-1, K)
+    label = np.asarray(lab.label[e]).reshape(-1, K)
     goal = np.asarray(collect.first_goal(col, chunk_key, e))
     ground = lambda p: float(terrain.height_at(hf, float(p[0]), float(p[1])))
     cam = mujoco.MjvCamera()

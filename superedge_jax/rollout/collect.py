@@ -32,6 +32,7 @@ from superedge_jax.perception import cameras as perception_cameras
 from superedge_jax.perception import lidar as perception_lidar
 from superedge_jax.perception import memory as perception_memory
 from superedge_jax.core import sections
+from superedge_jax.data import batch
 from superedge_jax.rollout import env as rollout_env
 from superedge_jax.rollout import loop
 from superedge_jax.sim import scene as sim_scene
@@ -241,46 +242,28 @@ def chunk_examples(
     lab: dict,
     rolls: rollout_env.RolloutRecord,
     chunk: int,
-) -> dict:
-  """The kept examples of one chunk as NumPy arrays (the dataset's fields, see README)."""
+) -> batch.Example:
+  """The kept examples of one chunk (the dataset's fields, ``data.batch.Example``)."""
   g = col.cfg.edges.grid
   flat = {
       k: np.asarray(v).reshape((col.cfg.num_envs, -1) + np.asarray(v).shape[3:])
       for k, v in edges._asdict().items()
   }
-  lab = {k: np.asarray(v) for k, v in lab.items()}
-  keep = lab["keep"]
+  lab = batch.EdgeLabels(*[np.asarray(v) for v in lab])
+  keep = lab.keep
   env_idx = np.broadcast_to(np.arange(col.cfg.num_envs)[:, None], keep.shape)
   n_r = col.cfg.replans_per_chunk + 1
-  names = np.asarray(col.dist.family_names)
-  comp = lab["component"][keep]
-  out = {
-      "heights": flat["heights"][keep].reshape(-1, g, g),
-      "counts": flat["counts"][keep].reshape(-1, g, g),
-      "heights_true": flat["heights_true"][keep].reshape(-1, g, g),
-      "label": lab["label"][keep].astype(np.float32),
-      "cost": lab["cost"][keep].astype(np.float32),
-      "energy": lab["energy"][keep].astype(np.float32),
-      "tracking": lab["tracking"][keep].astype(np.float32),
-      "lookahead": flat["lookahead"][keep].astype(np.int32),
-      "distance": flat["distance"][keep].astype(np.float32),
-      "n_points": flat["n_points"][keep].astype(np.int32),
-      "n_samples": lab["n_samples"][keep].astype(np.int32),
-      "family": names[comp],
-      "component": comp.astype(np.int32),
-      "difficulty": lab["difficulty"][keep].astype(np.float32),
-      "rollout": ((chunk * col.cfg.num_envs + env_idx[keep]) * n_r + flat["rid"][keep]).astype(
-          np.int64
-      ),
-      "edge_a": flat["a"][keep].astype(np.float32),
-      "edge_b": flat["b"][keep].astype(np.float32),
-      "edge_id": flat["edge_id"][keep].astype(np.int32),
-      "t_plan": flat["t_plan"][keep].astype(np.float32),
-      "outcome": lab["outcome"][keep].astype(np.int32),
-      "blame": lab["blame"][keep].astype(np.int8),
-      "blame_weight": lab["blame_weight"][keep].astype(np.float32),
+  rid = flat["rid"][keep]
+  fields = {
+      **{k: flat[k][keep] for k in ("lookahead", "distance", "n_points", "edge_id", "t_plan")},
+      **{k: flat[k][keep].reshape(-1, g, g) for k in ("heights", "counts", "heights_true")},
+      **{k: v[keep] for k, v in lab._asdict().items() if k != "keep"},
+      "family": np.asarray(col.dist.family_names)[lab.component[keep]],
+      "rollout": (chunk * col.cfg.num_envs + env_idx[keep]).astype(np.int64) * n_r + rid,
+      "edge_a": flat["a"][keep],
+      "edge_b": flat["b"][keep],
   }
-  return out
+  return batch.as_example(fields)
 
 
 def save_labelled(
@@ -294,16 +277,15 @@ def save_labelled(
   """Labels one chunk's edges and writes its kept examples (with the chunk's rollout outcome
   counts) atomically as ``out_dir/chunk_<chunk>.npz``; returns (its EdgeBatch, the counts)."""
   from superedge_jax.data import dataset
-  from superedge_jax.data.batch import EdgeBatch
 
-  lab = col.label(edges, samples, rolls)
-  ex = chunk_examples(col, edges, lab, rolls, chunk)
+  ex = chunk_examples(col, edges, col.label(edges, samples, rolls), rolls, chunk)
   counts = rollout_counts(rolls, edges)
-  batch = EdgeBatch(*[ex.pop(k) for k in EdgeBatch._fields])
+  rest = {k: v for k, v in ex._asdict().items() if k not in batch.EdgeBatch._fields}
+  edge_batch = batch.edge_batch(ex)
   dataset.save_chunk(
-      out_dir, chunk, batch, **ex, rollout_outcomes=np.array([counts[n] for n in OUTCOMES])
+      out_dir, chunk, edge_batch, **rest, rollout_outcomes=np.array([counts[n] for n in OUTCOMES])
   )
-  return batch, counts
+  return edge_batch, counts
 
 
 def rollout_counts(rolls: rollout_env.RolloutRecord, edges: rollout_env.EdgeRecord) -> dict:
@@ -343,12 +325,12 @@ def _run_chunk(col: "Collector", out_dir, root, c: int) -> dict:
 
   t0 = time.perf_counter()
   edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
-  batch, counts = save_labelled(col, out_dir, c, edges, samples, rolls)
+  examples, counts = save_labelled(col, out_dir, c, edges, samples, rolls)
   dt = time.perf_counter() - t0
   return {
       "chunk": c,
-      "examples": int(batch.label.size),
-      "positives": int(batch.label.sum()),
+      "examples": int(examples.label.size),
+      "positives": int(examples.label.sum()),
       "wall_s": dt,
       "rollouts": counts,
       "rss_mb": resident_mb(),

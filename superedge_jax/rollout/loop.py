@@ -19,13 +19,24 @@ static-shaped (no ``lax.cond`` under ``vmap``)::
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
 from superedge_jax.perception import edges as perception_edges
+from superedge_jax.data.batch import EdgeLabels
 from superedge_jax.data.dataset import NONFINITE, RUNNING
 from superedge_jax.rollout import blame as rollout_blame
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
+
+
+class RolloutTables(NamedTuple):
+  """One env's rollout tables over a chunk, indexed by rollout id (one slot per replan + 1)."""
+
+  outcome: jax.Array  # int32: how each rollout ended (``dataset.OUTCOMES``)
+  end_time: jax.Array  # float32: its end time, s
+  walked: jax.Array  # float32: the distance it walked, m
 
 
 def sample_periods(env: RolloutEnv, s: EnvState):
@@ -103,24 +114,22 @@ def reset_ended_envs(env: RolloutEnv, s: EnvState, i, block: int):
   return s, roll
 
 
-def end_record(s: EnvState, tables):
+def end_record(s: EnvState, tables: RolloutTables) -> RolloutTables:
   """One env: if its rollout ended, its outcome, end time and distance walked go into the
   rollout tables (the next rollout starts at this replan)."""
-  outcomes, end_t, walked = tables
   ended = ~s.alive
-  outcomes = outcomes.at[s.rid].set(jnp.where(ended, s.outcome, outcomes[s.rid]))
-  end_t = end_t.at[s.rid].set(jnp.where(ended, s.time, end_t[s.rid]))
-  walked = walked.at[s.rid].set(jnp.where(ended, s.walked, walked[s.rid]))
-  return outcomes, end_t, walked
+  now = (s.outcome, s.time, s.walked)
+  return RolloutTables(
+      *[t.at[s.rid].set(jnp.where(ended, v, t[s.rid])) for t, v in zip(tables, now)]
+  )
 
 
-def finish_env(s: EnvState, tables, edges, samples, rolls, started, roll0):
+def finish_env(s: EnvState, tables: RolloutTables, edges, samples, rolls, started, roll0):
   """One env after the chunk: its rollout table (index r holds rollout r's terrain, rollout 0
   from the chunk start; the last rollout RUNNING if cut by the chunk's end) and its records."""
-  outcomes, end_t, walked = tables
-  outcomes = outcomes.at[s.rid].set(s.outcome)
-  end_t = end_t.at[s.rid].set(s.time)
-  walked = walked.at[s.rid].set(s.walked)
+  outcomes = tables.outcome.at[s.rid].set(s.outcome)
+  end_t = tables.end_time.at[s.rid].set(s.time)
+  walked = tables.walked.at[s.rid].set(s.walked)
   samples = jax.tree.map(
       lambda x: x.reshape((x.shape[0] * x.shape[1] * x.shape[2],) + x.shape[3:]), samples
   )
@@ -146,7 +155,7 @@ def run_chunk(env: RolloutEnv, key, block: int = 0, shard=None):
     keys = jax.lax.with_sharding_constraint(keys, shard)
   s, roll0 = jax.vmap(env.reset, (0, None))(keys, 0)
   n_r = cfg.replans_per_chunk + 1
-  tables = (
+  tables = RolloutTables(
       jnp.zeros((cfg.num_envs, n_r), jnp.int32),
       jnp.zeros((cfg.num_envs, n_r), jnp.float32),
       jnp.zeros((cfg.num_envs, n_r), jnp.float32),
@@ -173,7 +182,7 @@ def run_chunk(env: RolloutEnv, key, block: int = 0, shard=None):
 
 def label_env(
     e_cfg: perception_edges.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord
-) -> dict:
+) -> EdgeLabels:
   """One env's edges labelled from its samples: the mean sample cost in each edge's corridor
   after its plan time within its rollout (the paper's label), the blame label
   (``rollout.blame``), energy and tracking, and whether the edge is kept (its rollout ended
@@ -195,24 +204,24 @@ def label_env(
   out = rolls.outcome[flat.rid]
   keep = flat.valid & c.keep & (out != RUNNING) & (out != NONFINITE)
   blame, blame_w = rollout_blame.blame_labels(edges, samples, rolls)
-  return {
-      "keep": keep,
-      "label": c.label,
-      "cost": c.cost,
-      "n_samples": c.n_samples,
-      "outcome": out,
-      "blame": blame.reshape(-1),
-      "blame_weight": blame_w.reshape(-1),
-      "energy": eff.energy_per_m,
-      "tracking": eff.tracking,
-      "component": rolls.component[flat.rid],
-      "difficulty": rolls.difficulty[flat.rid],
-  }
+  return EdgeLabels(
+      keep=keep,
+      label=c.label,
+      cost=c.cost,
+      n_samples=c.n_samples,
+      outcome=out,
+      blame=blame.reshape(-1),
+      blame_weight=blame_w.reshape(-1),
+      energy=eff.energy_per_m,
+      tracking=eff.tracking,
+      component=rolls.component[flat.rid],
+      difficulty=rolls.difficulty[flat.rid],
+  )
 
 
 def label_chunk(
     e_cfg: perception_edges.EdgeConfig, edges: EdgeRecord, samples: Sample, rolls: RolloutRecord
-) -> dict:
+) -> EdgeLabels:
   """:func:`label_env` of every env of a chunk (mapped in batches of at most 64 envs)."""
   n_envs = rolls.outcome.shape[0]
   return jax.lax.map(

@@ -136,9 +136,9 @@ def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: 
   lab = loop.label_chunk(env.cfg.edges, edges, samples, rolls)
   first = lambda x: jnp.moveaxis(x[:, :k].reshape(m, n, k), 0, -1)  # the plan's edges: period 0
   labels = {
-      "corridor": first(lab["label"]).astype(jnp.uint8),
-      "blame": first(lab["blame"]).astype(jnp.uint8),
-      "kept": first(lab["keep"]),
-      "n_samples": first(lab["n_samples"]),
+      "corridor": first(lab.label).astype(jnp.uint8),
+      "blame": first(lab.blame).astype(jnp.uint8),
+      "kept": first(lab.keep),
+      "n_samples": first(lab.n_samples),
   }
   return rec, labels
