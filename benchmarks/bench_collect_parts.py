@@ -15,7 +15,7 @@ masks), and physics alone (the same substeps under PD, from the standing robots 
 Control minus physics is the control step's own overhead. What the stages leave out (scan
 carries, sampling, bookkeeping) is the full loop's period (``bench_collect``) minus their sum.
 ``config.sensors`` (comma list of lidar, cameras, both) times each sensor setting's scan
-(``scan_step``: the lidar, the four depth cameras, or both, into the point memory); ``scan_over_control_step``
+(``loop.scan_all``: the lidar, the four depth cameras, or both, into the point memory); ``scan_over_control_step``
 is one scan's time over one control step's.
 """
 
@@ -27,8 +27,7 @@ import jax
 import ml_collections
 
 from experiments.common import run_config_app, save_results, start_policy_bench, timed
-from superedge_jax.perception import cameras
-from superedge_jax.rollout import collect
+from superedge_jax.rollout import collect, loop
 from superedge_jax.sim import scene
 from superedge_jax.sim.locomotion import env as locomotion_env
 
@@ -48,7 +47,9 @@ def bench(policy, n_envs, lidar_every, azimuths, repeats, lidar_method="pooled",
   n_sub = locomotion_env.EnvConfig().n_substeps  # the collector's physics substeps per control step
   keys = jax.random.split(jax.random.key(0), n_envs)
   fresh = jax.jit(jax.vmap(lambda k: env.reset(k, 0)[0]))
-  lidar = jax.jit(env.scan_step)  # every env's scan: vmapped, or pooled (lidar.method)
+  lidar = jax.jit(
+      lambda s, j=0: loop.scan_all(env, s, j)
+  )  # every env's scan: vmapped, or pooled (lidar.method)
   plan = jax.jit(jax.vmap(lambda s: env.plan(s)[0]))
 
   def period(s):

@@ -190,7 +190,8 @@ def test_config_errors_name_the_key():
     collect.config_from_dict({"collect": {}, "cameras": {"fov": 3}})
 
 
-def test_scan_step_writes_the_chosen_sensors_into_memory():
+def test_scan_all_writes_the_chosen_sensors_into_memory():
+  from superedge_jax.rollout import loop
   from superedge_jax.rollout.env import RolloutEnv
   from superedge_jax.sim.locomotion import policy_by_name
 
@@ -210,7 +211,7 @@ def test_scan_step_writes_the_chosen_sensors_into_memory():
     ).validate()
     env = RolloutEnv.create(policy_by_name("zero"), cfg, dist, scene.scene_config_for(dist))
     s = jax.vmap(lambda k: env.reset(k, 0)[0])(jax.random.split(jax.random.key(0), 2))
-    step = jax.jit(env.scan_step)
+    step = jax.jit(lambda x, j, env=env: loop.scan_all(env, x, j))
     counts[sensors] = [np.asarray(step(s, j).memory.count) for j in (0, 1)]
   # the same envs' returns, cast here (no noise or dropout: the keys do not matter)
   hfs = jax.vmap(env.terrain_of)(s)

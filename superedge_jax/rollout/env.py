@@ -12,8 +12,9 @@ edge), :class:`Sample` (one per sample period) and :class:`RolloutRecord` (one p
 policy, planner), in the style of MuJoCo Playground's locomotion envs: ``reset(key, rid)``
 draws a fresh rollout, ``plan`` replans one env and turns the first K edges into edge
 height fields, ``control_step`` runs pursuit, policy, physics and the end rules for one
-env, ``sample`` records a sample period; ``scan_step`` scans every env of a batch with its
-lidar and / or depth cameras (the pooled caster casts all envs' rays together). The nested scans over these steps are in
+env, ``sample`` records a sample period, ``observe`` puts a sensor's returns into its point
+memory; every step is one env's. The nested scans over these steps, and the sensors' ray
+casting of all envs at once (the pooled caster casts all envs' rays together), are in
 ``superedge_jax.rollout.loop``.
 """
 
@@ -30,7 +31,6 @@ from mujoco import mjx
 from superedge_jax.perception import edges
 from superedge_jax.sim import effort
 from superedge_jax.planning import graph as planning_graph
-from superedge_jax.perception import cameras
 from superedge_jax.perception import lidar
 from superedge_jax.perception import memory as perception_memory
 from superedge_jax.planning import planner as graph_search
@@ -279,34 +279,15 @@ class RolloutEnv:
         jnp.float32(0),
     )
 
-  def scan_step(self, s: EnvState, j=0) -> EnvState:
-    """Every env's scan into its point memory (``s`` batched over envs) at scan period ``j`` of
-    the replan period: the lidar's, the depth cameras' (on the periods ``cfg.cameras.every``
-    divides: a batch-level cond) or both, as ``cfg.sensors`` says."""
-    cfg = self.cfg
-    ks = jax.vmap(jax.random.split)(s.key)
-    hfs = jax.vmap(self.terrain_of)(s)
-    pos, quat = s.data.qpos[:, :3], s.data.qpos[:, 3:7]
+  def next_key(self, s: EnvState) -> Tuple[EnvState, jax.Array]:
+    """One env: its state with the next key, and the key of this scan period's sensors."""
+    k, k_scan = jax.random.split(s.key)
+    return s.replace(key=k), k_scan
 
-    def insert(mem, scan):
-      return jax.vmap(lambda m, p, v, a: perception_memory.insert(m, p, v & a, cfg.memory))(
-          mem, scan.points, scan.valid, s.alive
-      )
-
-    mem = s.memory
-    if cfg.sensors in ("lidar", "both"):
-      mem = insert(mem, lidar.scan_batch(ks[:, 1], hfs, pos, quat, cfg.lidar, self.floor))
-    if cfg.sensors in ("cameras", "both"):
-      k_cam = jax.vmap(lambda k: jax.random.fold_in(k, 1))(ks[:, 1])
-      frame = lambda m: insert(
-          m, cameras.frame_batch(k_cam, hfs, pos, quat, cfg.cameras, self.floor)
-      )
-      mem = (
-          frame(mem)
-          if cfg.cameras.every == 1
-          else jax.lax.cond(j % cfg.cameras.every == 0, frame, lambda m: m, mem)
-      )
-    return s.replace(memory=mem, key=ks[:, 0])
+  def observe(self, s: EnvState, scan: lidar.Scan) -> EnvState:
+    """One env: a sensor's returns (``lidar.Scan``) into its point memory, while it is alive."""
+    mem = perception_memory.insert(s.memory, scan.points, scan.valid & s.alive, self.cfg.memory)
+    return s.replace(memory=mem)
 
   def plan(self, s: EnvState) -> Tuple[EnvState, EdgeRecord]:
     """Replans one env; its first K edges become edge height fields from the memory."""

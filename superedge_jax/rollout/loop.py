@@ -24,7 +24,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from superedge_jax.perception import cameras
 from superedge_jax.perception import edges as perception_edges
+from superedge_jax.perception import lidar
 from superedge_jax.data.batch import EdgeLabels
 from superedge_jax.data.dataset import NONFINITE, RUNNING
 from superedge_jax.rollout import blame as rollout_blame
@@ -37,6 +39,27 @@ class RolloutTables(NamedTuple):
   outcome: jax.Array  # int32: how each rollout ended (``dataset.OUTCOMES``)
   end_time: jax.Array  # float32: its end time, s
   walked: jax.Array  # float32: the distance it walked, m
+
+
+def scan_all(env: RolloutEnv, s: EnvState, j=0) -> EnvState:
+  """Every env's scan into its point memory (``s`` batched over envs) at scan period ``j`` of
+  the replan period: the lidar's, the depth cameras' (on the periods ``cfg.cameras.every``
+  divides: a batch-level cond) or both, as ``cfg.sensors`` says. The rays of all envs are
+  cast at the batch level (``method="pooled"`` casts them together); each env keeps its own
+  returns (``RolloutEnv.observe``)."""
+  cfg = env.cfg
+  s, k_scan = jax.vmap(env.next_key)(s)
+  hfs = jax.vmap(env.terrain_of)(s)
+  pos, quat = s.data.qpos[:, :3], s.data.qpos[:, 3:7]
+  observe = jax.vmap(env.observe)
+  if cfg.sensors in ("lidar", "both"):
+    s = observe(s, lidar.scan_batch(k_scan, hfs, pos, quat, cfg.lidar, env.floor))
+  if cfg.sensors in ("cameras", "both"):
+    k_cam = jax.vmap(lambda k: jax.random.fold_in(k, 1))(k_scan)
+    frame = lambda x: observe(x, cameras.frame_batch(k_cam, hfs, pos, quat, cfg.cameras, env.floor))
+    every = cfg.cameras.every
+    s = frame(s) if every == 1 else jax.lax.cond(j % every == 0, frame, lambda x: x, s)
+  return s
 
 
 def sample_periods(env: RolloutEnv, s: EnvState):
@@ -65,7 +88,7 @@ def replan_period(env: RolloutEnv, s: EnvState):
 
   def lidar_period(c, j):
     s, edges = c
-    s = env.scan_step(s, j)
+    s = scan_all(env, s, j)
     s, edges = jax.lax.cond(j == 0, plan_all, lambda x: (x, edges), s)
     s, samples = sample_periods(env, s)
     return (s, edges), samples

@@ -70,7 +70,7 @@ def rest_of_period(env: RolloutEnv, s: EnvState):
   s, first = loop.sample_periods(env, s)
 
   def lidar_period(c, j):
-    return loop.sample_periods(env, env.scan_step(c, j))
+    return loop.sample_periods(env, loop.scan_all(env, c, j))
 
   s, rest = jax.lax.scan(lidar_period, s, jnp.arange(1, env.n_lidar))
   rest = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), rest)
@@ -124,7 +124,7 @@ def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: 
   ``cfg.replays`` times: ``(rec (envs, K), labels)`` with ``labels`` a dict of (envs, K, M)
   arrays: ``corridor`` (the paper's label), ``blame``, ``kept`` (the dataset's filter) and
   ``n_samples``, each as ``loop.label_env`` gives them for the plan's edges."""
-  s, rec = jax.vmap(env.plan)(env.scan_step(s, 0))
+  s, rec = jax.vmap(env.plan)(loop.scan_all(env, s, 0))
   s = s.replace(rid=jnp.zeros_like(s.rid))
   rec = rec._replace(rid=jnp.zeros_like(rec.rid))
   m, n, k = int(cfg.replays), rec.valid.shape[0], rec.valid.shape[1]
