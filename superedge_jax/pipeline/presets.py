@@ -13,8 +13,7 @@ from __future__ import annotations
 import ml_collections
 
 from superedge_jax.classifier.study import training_sections
-from superedge_jax.core import sections
-from superedge_jax.rollout import collect
+from superedge_jax.rollout import config as rollout_config
 
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
 PRESET_HELP = {
@@ -30,12 +29,7 @@ def collect_sections():
   field of :class:`superedge_jax.rollout.collect.CollectConfig` and of its stage configs at
   its default, the one source of these defaults, except the main job's chunk (16 envs, 30
   replans)."""
-  d = collect.CollectConfig()
-  c = ml_collections.ConfigDict()
-  c.collect = sections.to_section(d, exclude=collect.SECTIONS, num_envs=16, replans_per_chunk=30)
-  for name in collect.SECTIONS:
-    c[name] = sections.to_section(getattr(d, name))
-  return c
+  return rollout_config.to_sections(num_envs=16, replans_per_chunk=30)
 
 
 def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:

@@ -26,107 +26,18 @@ from typing import Callable, NamedTuple
 import jax
 import numpy as np
 
-from superedge_jax.perception import edges as perception_edges
 from superedge_jax.planning import graph as planning_graph
-from superedge_jax.perception import cameras as perception_cameras
-from superedge_jax.perception import lidar as perception_lidar
-from superedge_jax.perception import memory as perception_memory
-from superedge_jax.core import sections
 from superedge_jax.data import batch
 from superedge_jax.rollout import env as rollout_env
 from superedge_jax.rollout import loop
 from superedge_jax.sim import scene as sim_scene
 from superedge_jax.sim import terrain as sim_terrain
-from superedge_jax.planning import tracker as planning_tracker
-from superedge_jax.sim.locomotion import fall as locomotion_fall
+
+# the collection's config (its own module, read by the rollout env too)
+from superedge_jax.rollout.config import SECTIONS, SENSORS, CollectConfig, config_from_dict  # noqa: F401
 
 # rollout outcomes (the codes of the dataset's ``outcome`` field)
 from superedge_jax.data.dataset import FELL, GOAL, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
-
-SENSORS = ("lidar", "cameras", "both")
-
-
-@dataclasses.dataclass(frozen=True)
-class CollectConfig:
-  """Settings of the collection loop (sizes, periods, end rules) and of its stages."""
-
-  num_envs: int = 2
-  terrain: str = "train"  # terrain distribution (terrains/<name>.json)
-  replans_per_chunk: int = 40  # replan periods per chunk (one jitted call)
-  control_per_replan: int = 50  # control steps (50 Hz) between replans: 1 s
-  lidar_every: int = 25  # control steps between lidar scans: 0.5 s
-  sample_every: int = 5  # control steps between samples: 0.1 s
-  lookahead_edges: int = 4  # K: edges of each plan turned into examples
-  rollout_timeout_s: float = (
-      30.0  # at most the chunk's length (checked): a longer rollout could never end in one
-  )
-  stuck_window_s: float = 6.0  # stuck: moved less than stuck_progress in this long
-  stuck_progress: float = 0.3
-  max_path_len: int = 64
-  # > 0: every replan, only the envs whose rollout ended draw their next terrain, start and
-  # goal, in blocks of ceil(reset_fraction * num_envs) envs (a loop of as many blocks as
-  # needed); 0: every env draws every replan and keeps the draw where its rollout ended.
-  # Same data either way (tested); the blocks add compile time and paid nothing on CPU.
-  reset_fraction: float = 0.0
-  sensors: str = "lidar"  # what scans into the point memory: "lidar", "cameras" or "both"
-  lidar: perception_lidar.LidarConfig = perception_lidar.LidarConfig(
-      azimuth_steps=180, max_range=10.0
-  )
-  cameras: perception_cameras.CameraConfig = perception_cameras.CameraConfig()
-  memory: perception_memory.MemoryConfig = perception_memory.MemoryConfig(capacity=16384)
-  edges: perception_edges.EdgeConfig = perception_edges.EdgeConfig()
-  graph: planning_graph.GraphConfig = planning_graph.GraphConfig(num_nodes=400)
-  tracker: planning_tracker.TrackerConfig = planning_tracker.TrackerConfig(
-      max_speed=0.8, max_yaw_rate=1.0
-  )
-  fall: locomotion_fall.FallConfig = locomotion_fall.FallConfig()
-  trace: bool = False  # also record the full qpos at every sample (for videos)
-
-  def validate(self, terrain_cell=None):
-    for name in (
-        "num_envs",
-        "replans_per_chunk",
-        "control_per_replan",
-        "lidar_every",
-        "sample_every",
-        "lookahead_edges",
-        "max_path_len",
-    ):
-      v = getattr(self, name)
-      if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
-        raise ValueError(f"collect.{name} must be an integer >= 1, got {v!r}")
-    if self.control_per_replan % self.lidar_every:
-      raise ValueError(
-          f"collect.control_per_replan={self.control_per_replan} must be a multiple of "
-          f"collect.lidar_every={self.lidar_every}"
-      )
-    if self.lidar_every % self.sample_every:
-      raise ValueError(
-          f"collect.lidar_every={self.lidar_every} must be a multiple of "
-          f"collect.sample_every={self.sample_every}"
-      )
-    if self.lookahead_edges > self.max_path_len - 1:
-      raise ValueError(f"collect.lookahead_edges={self.lookahead_edges} exceeds max_path_len - 1")
-    if not 0.0 <= self.reset_fraction <= 1.0:
-      raise ValueError(f"collect.reset_fraction must be in [0, 1], got {self.reset_fraction!r}")
-    for name in ("rollout_timeout_s", "stuck_window_s", "stuck_progress"):
-      if not getattr(self, name) > 0:
-        raise ValueError(f"collect.{name} must be > 0, got {getattr(self, name)}")
-    if self.sensors not in SENSORS:
-      raise ValueError(f"collect.sensors must be one of {SENSORS}, got {self.sensors!r}")
-    self.lidar.validate()
-    self.cameras.validate()
-    if (self.control_per_replan // self.lidar_every) % self.cameras.every:
-      raise ValueError(
-          f"cameras.every={self.cameras.every} must divide the scans per replan "
-          f"(collect.control_per_replan / collect.lidar_every = "
-          f"{self.control_per_replan // self.lidar_every})"
-      )
-    self.memory.validate()
-    self.edges.validate(terrain_cell)
-    self.graph.validate()
-    self.fall.validate()
-    return self
 
 
 class Collector(NamedTuple):
@@ -137,10 +48,9 @@ class Collector(NamedTuple):
   scene: sim_scene.Scene
   graph: planning_graph.Graph
   dist: sim_terrain.TerrainDistribution
-  run_chunk: (
-      Callable  # (key) -> (edges, samples, rollouts, final state), with the env's planner_params
-  )
-  label: Callable  # (edges, samples, rollouts) -> dict of per-edge arrays
+  # (key) -> (edges, samples, rollouts, final state), with the env's planner_params
+  run_chunk: Callable
+  label: Callable  # (edges, samples, rollouts) -> data.batch.EdgeLabels of every planned edge
   env: rollout_env.RolloutEnv
   run_chunk_with: Callable  # (key, planner_params) -> the same: one compiled program for every params of a shape
 
@@ -427,25 +337,3 @@ def chunk_seconds(out_dir) -> float:
   for f in sorted(out_dir.glob("chunk_times*.json")):
     times.update(json.loads(f.read_text()))
   return float(sum(v for k, v in times.items() if k in present))
-
-
-# the stage configs a CollectConfig holds, by section name (the config files' sections)
-SECTIONS = {
-    "lidar": perception_lidar.LidarConfig,
-    "cameras": perception_cameras.CameraConfig,
-    "memory": perception_memory.MemoryConfig,
-    "edges": perception_edges.EdgeConfig,
-    "graph": planning_graph.GraphConfig,
-    "tracker": planning_tracker.TrackerConfig,
-    "fall": locomotion_fall.FallConfig,
-}
-
-
-def config_from_dict(c) -> CollectConfig:
-  """A :class:`CollectConfig` from a nested dict / ConfigDict with sections ``collect``,
-  ``lidar``, ``cameras``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
-  ``experiments/configs/collect.py``); unknown keys raise, naming the key."""
-  kw = {
-      name: sections.from_section(cls, c[name], name) for name, cls in SECTIONS.items() if name in c
-  }
-  return sections.from_section(CollectConfig, c["collect"], "collect", **kw)

@@ -29,6 +29,7 @@ from flax import struct
 from mujoco import mjx
 
 from superedge_jax.perception import edges
+from superedge_jax.rollout.config import CollectConfig
 from superedge_jax.sim import effort
 from superedge_jax.planning import graph as planning_graph
 from superedge_jax.perception import lidar
@@ -168,7 +169,7 @@ def yaw_of(quat):
 class RolloutEnv:
   """Static data of the collection's rollouts; its methods are pure functions of the state."""
 
-  cfg: Any  # superedge_jax.rollout.collect.CollectConfig (validated)
+  cfg: CollectConfig  # validated
   scene: sim_scene.Scene
   graph: planning_graph.Graph
   dist: terrain.TerrainDistribution
