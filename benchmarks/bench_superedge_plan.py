@@ -63,15 +63,26 @@ def parse_variant(text: str) -> dict:
   for item in [i for i in text.split(",") if i.strip()]:
     k, _, v = item.partition("=")
     k = k.strip()
+    if k == "env_batch" and v.strip().isdigit():
+      out[k] = int(v)
+      continue
     if k not in fields or not v:
       raise SystemExit(
-          f"config.variants: {item!r} is not key=value with key one of {sorted(fields)}"
+          f"config.variants: {item!r} is not key=value with key one of "
+          f"{sorted([*fields, 'env_batch'])}"
       )
     kind = type(getattr(risk.NavConfig, k))
     if kind is bool and v not in ("true", "false"):
       raise SystemExit(f"config.variants: {item!r}: {k} is true or false")
     out[k] = v if k == "binning" else (v == "true") if kind is bool else kind(v)
   return out
+
+
+def plan_all(plan_one, env_batch: int = 0):
+  """Every robot's replan: ``jax.vmap`` over all of them (``env_batch`` 0), or ``lax.map``
+  over batches of ``env_batch`` robots, each batch's LazySP rounds ending with its own slowest
+  robot's (``planning.risk.plan_envs``)."""
+  return lambda *xs: risk.plan_envs(plan_one, xs, env_batch)
 
 
 def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, difficulty=0.5):
@@ -99,25 +110,16 @@ def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, diff
   bins = edge_bins.build_edge_bins(graph, ecfg)
   first = None
   for text, kw in variants:
+    kw = dict(kw)
+    env_batch = kw.pop("env_batch", 0)
     nav = risk.NavConfig(**kw).validate()
-    plan = jax.jit(
-        jax.vmap(
-            lambda p, v, z, g: risk.superedge_plan(
-                graph,
-                p,
-                v,
-                jnp.zeros(2),
-                z,
-                start,
-                g,
-                model,
-                ecfg,
-                nav,
-                max_path_len=max_path_len,
-                bins=bins,
-            )
-        )
-    )
+
+    def plan_one(p, v, z, g, nav=nav):
+      return risk.superedge_plan(
+          graph, p, v, jnp.zeros(2), z, start, g, model, ecfg, nav, max_path_len, bins=bins
+      )
+
+    plan = jax.jit(plan_all(plan_one, env_batch))
     c, t, r = timed(plan, pts, valid, ref_z, goals, repeats=2)
     done = r.rounds < nav.max_rounds
     if first is None:

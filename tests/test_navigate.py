@@ -887,17 +887,23 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
 
   model, bins = risk.fixed_edge_model(rough), edge_bins.build_edge_bins(g, ecfg)
 
-  def plans(nav):
-    f = jax.vmap(
-        lambda p, v, z, gl: risk.superedge_plan(
-            g, p, v, jnp.zeros(2), z, start, gl, model, ecfg, nav, max_path_len=48, bins=bins
-        )
+  def plans(nav, env_batch=0):
+    one = lambda p, v, z, gl: risk.superedge_plan(
+        g, p, v, jnp.zeros(2), z, start, gl, model, ecfg, nav, max_path_len=48, bins=bins
     )
+    f = lambda *xs: risk.plan_envs(one, xs, env_batch)
     return jax.jit(f)(pts, valid, ref_z, goals)
 
   kw = {"risk_weight": 20.0, "max_rounds": 256}  # every replan runs until its path is fully judged
   base = plans(risk.NavConfig(binning="per_edge", **kw))
   assert int(base.rounds.max()) < 256 and bool(base.plan.found.all())
+  # each robot's LazySP on its own (1), or in batches of 4 of the 6 robots: the same replans
+  for b in (1, 4):
+    alone = plans(risk.NavConfig(binning="per_edge", **kw), env_batch=b)
+    for x, y in zip(jax.tree.leaves(alone), jax.tree.leaves(base)):
+      np.testing.assert_array_equal(x, y)
+  with pytest.raises(ValueError, match="env_batch must be >= 0"):
+    risk.plan_envs(lambda x: x, (jnp.zeros(2),), -1)
   for nav in (
       risk.NavConfig(**kw),
       risk.NavConfig(prefetch=64, eval_batch=47, **kw),

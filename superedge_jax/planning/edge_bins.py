@@ -94,8 +94,10 @@ def all_edge_fields(
   )
   ok = jnp.zeros((n,), bool).at[: points.shape[0]].set(valid).reshape(-1, point_chunk)
 
+  frames = edge_frames(a, b)
+
   def add(acc, chunk):
-    seg, rel = _segments(bins, a, b, n_e, chunk[0], chunk[1], ref_z, cfg)
+    seg, rel = _segments(bins, frames, n_e, chunk[0], chunk[1], ref_z, cfg)
     sums = jax.ops.segment_sum(rel, seg, num_segments=n_e * g * g + 1)
     cnt = jax.ops.segment_sum(
         (seg < n_e * g * g).astype(jnp.float32), seg, num_segments=n_e * g * g + 1
@@ -110,9 +112,18 @@ def all_edge_fields(
   return perception_edges.EdgeField(mean.reshape(n_e, g, g), cnt.reshape(n_e, g, g), n_points)
 
 
-def _segments(bins, a, b, n_e, points, valid, ref_z, cfg):
+def edge_frames(a, b):
+  """Each edge's region frame as ``perception.edges.region_coords`` computes it: the
+  midpoint (E, 2) and the heading's cosine and sine (E,)."""
+  e = b - a
+  th = jnp.arctan2(e[:, 1], e[:, 0])
+  return 0.5 * (a + b), jnp.cos(th), jnp.sin(th)
+
+
+def _segments(bins, frames, n_e, points, valid, ref_z, cfg):
   """Each point's cell in each candidate edge's field ((P * M,) segment ids, E * G * G where
-  it is outside), and its height relative to ``ref_z`` (0 outside)."""
+  it is outside), and its height relative to ``ref_z`` (0 outside); ``frames``: the edges'
+  :func:`edge_frames`, a padding row E last."""
   g, r = int(cfg.grid), cfg.half_side
   q = jnp.floor((points[:, :2] - bins.origin) / bins.cell).astype(jnp.int32)
   in_grid = (
@@ -125,15 +136,15 @@ def _segments(bins, a, b, n_e, points, valid, ref_z, cfg):
   cell = jnp.where(in_grid, q[:, 0] * bins.shape[1] + q[:, 1], 0)
   cand = jnp.where(in_grid[:, None], jnp.asarray(bins.cell_edges)[cell], n_e)  # (P, M)
 
-  def coords(p_xy, e):  # the point in each candidate edge's region frame: (M, 2)
-    return jax.vmap(lambda aa, bb: perception_edges.region_coords(p_xy[None], aa, bb, cfg)[0])(
-        a[e], b[e]
-    )
-
-  d = jax.vmap(coords)(points[:, :2], cand)  # (P, M, 2)
-  inside = (cand < n_e) & (jnp.abs(d[..., 0]) < r) & (jnp.abs(d[..., 1]) < r)
-  ix = jnp.clip(jnp.floor((d[..., 0] + r) / (2 * r) * g), 0, g - 1).astype(jnp.int32)
-  iy = jnp.clip(jnp.floor((d[..., 1] + r) / (2 * r) * g), 0, g - 1).astype(jnp.int32)
+  # each point in each candidate edge's region frame, (P, M): region_coords' arithmetic, its
+  # per-edge part (midpoint, heading) gathered from `frames` instead of recomputed per point
+  mid, cos_t, sin_t = (x[cand] for x in frames)
+  dx, dy = points[:, None, 0] - mid[..., 0], points[:, None, 1] - mid[..., 1]
+  if cfg.frame == "edge":
+    dx, dy = cos_t * dx + sin_t * dy, -sin_t * dx + cos_t * dy
+  inside = (cand < n_e) & (jnp.abs(dx) < r) & (jnp.abs(dy) < r)
+  ix = jnp.clip(jnp.floor((dx + r) / (2 * r) * g), 0, g - 1).astype(jnp.int32)
+  iy = jnp.clip(jnp.floor((dy + r) / (2 * r) * g), 0, g - 1).astype(jnp.int32)
   seg = jnp.where(inside, cand * (g * g) + iy * g + ix, n_e * g * g).ravel()
   rel = jnp.where(inside, (points[:, 2] - ref_z)[:, None], 0.0).ravel()
   return seg, rel

@@ -273,3 +273,17 @@ def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConf
     return res.plan, res.evaluations
 
   return plan
+
+
+def plan_envs(plan_one: Callable, args, env_batch: int = 0):
+  """``plan_one`` (one robot's replan) over the leading axis of every array in ``args``:
+  vmapped over all robots at once (``env_batch`` 0), or ``lax.map`` over batches of
+  ``env_batch`` robots. Under ``vmap`` LazySP's while loop runs until the slowest robot's plan
+  is valid and every round's A* as long as the slowest robot's; in batches each batch stops
+  with its own slowest robot (1: each robot on its own), which pays where the rounds differ
+  and the device has no width to spare (a CPU)."""
+  if int(env_batch) < 0:
+    raise ValueError(f"env_batch must be >= 0 (0: every robot at once), got {env_batch!r}")
+  if not env_batch:
+    return jax.vmap(plan_one)(*args)
+  return jax.lax.map(lambda x: plan_one(*x), tuple(args), batch_size=int(env_batch))

@@ -47,6 +47,10 @@ class CollectConfig:
   # needed); 0: every env draws every replan and keeps the draw where its rollout ended.
   # Same data either way (tested); the blocks add compile time and paid nothing on CPU.
   reset_fraction: float = 0.0
+  # 0: every env replans at once (vmap); b > 0: in batches of b envs (lax.map), each batch's
+  # LazySP rounds ending with its own slowest env (1: each env on its own): faster on a CPU
+  # with the SuperEdge planner, the same plans (planning.risk.plan_envs)
+  plan_batch: int = 0
   sensors: str = "lidar"  # what scans into the point memory: "lidar", "cameras" or "both"
   lidar: perception_lidar.LidarConfig = perception_lidar.LidarConfig(
       azimuth_steps=180, max_range=10.0
@@ -86,6 +90,10 @@ class CollectConfig:
       )
     if self.lookahead_edges > self.max_path_len - 1:
       raise ValueError(f"collect.lookahead_edges={self.lookahead_edges} exceeds max_path_len - 1")
+    if not isinstance(self.plan_batch, (int, np.integer)) or not 0 <= self.plan_batch:
+      raise ValueError(
+          f"collect.plan_batch must be an integer >= 0 (0: every env at once), got {self.plan_batch!r}"
+      )
     if not 0.0 <= self.reset_fraction <= 1.0:
       raise ValueError(f"collect.reset_fraction must be in [0, 1], got {self.reset_fraction!r}")
     for name in ("rollout_timeout_s", "stuck_window_s", "stuck_progress"):

@@ -28,6 +28,7 @@ from superedge_jax.perception import cameras
 from superedge_jax.perception import edges as perception_edges
 from superedge_jax.perception import lidar
 from superedge_jax.data.batch import EdgeLabels
+from superedge_jax.planning import risk
 from superedge_jax.data.dataset import NONFINITE, RUNNING
 from superedge_jax.rollout import blame as rollout_blame
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
@@ -84,7 +85,7 @@ def replan_period(env: RolloutEnv, s: EnvState):
   first one plans between the two, on the memory including its scan. One scan over the
   lidar periods with the plan under a batch-level cond (one predicate for all envs: a branch,
   not a select) puts the lidar and control steps in the program once."""
-  plan_all = jax.vmap(env.plan)
+  plan_all = lambda s: risk.plan_envs(env.plan, (s,), env.cfg.plan_batch)
 
   def lidar_period(c, j):
     s, edges = c
