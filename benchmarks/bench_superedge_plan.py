@@ -22,9 +22,12 @@ from __future__ import annotations
 import sys
 
 
+import hashlib
+
 import jax
 import jax.numpy as jnp
 import ml_collections
+import numpy as np
 
 from experiments.common import print_device, run_config_app, save_results, timed
 from superedge_jax.perception import edges
@@ -138,6 +141,8 @@ def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, diff
         "converged_fraction": float(jnp.mean(done)),
         "same_plans_as_first_where_both_converged": same,
         "path_cost_mean": float(jnp.mean(r.plan.cost)),
+        # the plans' nodes, hashed: equal across runs and code versions means the same plans
+        "plans_sha1": hashlib.sha1(np.asarray(r.plan.nodes).tobytes()).hexdigest(),
         "found_fraction": float(jnp.mean(r.plan.found)),
     }
     row["variants"].append(v)

@@ -107,3 +107,21 @@ def as_example(fields: Mapping) -> Example:
 def edge_batch(ex) -> EdgeBatch:
   """The :class:`EdgeBatch` part of an Example (or of any record with those fields)."""
   return EdgeBatch(*[getattr(ex, k) for k in EdgeBatch._fields])
+
+
+def unlabelled_batch(heights, counts, distance, lookahead=None) -> EdgeBatch:
+  """An :class:`EdgeBatch` of edges to score (no label or cost: zeros; look-ahead 0 unless
+  given), as the planner and the bound hand edges to a classifier."""
+  import jax.numpy as jnp
+
+  n = jnp.shape(heights)[0]
+  z = jnp.zeros((n,), jnp.float32)
+  la = jnp.zeros((n,), jnp.int32) if lookahead is None else jnp.asarray(lookahead, jnp.int32)
+  return EdgeBatch(
+      jnp.asarray(heights, jnp.float32),
+      jnp.asarray(counts, jnp.float32),
+      z,
+      z,
+      la,
+      jnp.asarray(distance, jnp.float32),
+  )

@@ -2,29 +2,23 @@
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 
 from superedge_jax.classifier import train
-from superedge_jax.data.batch import EdgeBatch
+from superedge_jax.data.batch import unlabelled_batch
 from superedge_jax.planning.risk import EdgeModel, fixed_edge_model
-
-
-def _batch(h, c, d):
-  z = jnp.zeros(h.shape[0])
-  return EdgeBatch(h, c, z, z, z.astype(jnp.int32), d)
 
 
 def classifier_edge_model(predict_batch) -> EdgeModel:
   """Wraps a ``predict(EdgeBatch)`` (e.g. ``train.load_classifier``'s) as a model without
   parameters: its weights are constants of every program it enters."""
-  return fixed_edge_model(lambda h, c, d: predict_batch(_batch(h, c, d)))
+  return fixed_edge_model(lambda h, c, d: predict_batch(unlabelled_batch(h, c, d)))
 
 
 def apply_edge_model(cfg: train.TrainConfig) -> EdgeModel:
   """The edge model of every checkpoint of config ``cfg``, without parameters yet: give them
   with ``_replace(params=bundle)`` or as the planner's ``params``."""
   apply = train.classifier_apply(cfg)
-  return EdgeModel(lambda bundle, h, c, d: apply(bundle, _batch(h, c, d)))
+  return EdgeModel(lambda bundle, h, c, d: apply(bundle, unlabelled_batch(h, c, d)))
 
 
 def load_edge_model(path, calibrated: bool = True):

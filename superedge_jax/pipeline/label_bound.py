@@ -36,7 +36,7 @@ import numpy as np
 from superedge_jax.classifier import bound
 from superedge_jax.core import sections
 from superedge_jax.classifier.train import load_classifier
-from superedge_jax.data.batch import EdgeBatch
+from superedge_jax.data.batch import unlabelled_batch
 from superedge_jax.data.dataset import write_json
 from superedge_jax.navigation.study import run_collect_config
 from superedge_jax.pipeline import presets, report
@@ -178,16 +178,7 @@ def _scores(path, d, heights):
   predict, _, _ = load_classifier(path)
   h = d["heights_true"] if heights == "true" else d["heights"]
   c = np.ones_like(d["counts"]) if heights == "true" else d["counts"]
-  n = h.shape[0]
-  b = EdgeBatch(
-      jnp.asarray(h, jnp.float32),
-      jnp.asarray(c, jnp.float32),
-      jnp.zeros(n),
-      jnp.zeros(n),
-      jnp.asarray(d["lookahead"], jnp.int32),
-      jnp.asarray(d["distance"], jnp.float32),
-  )
-  return np.asarray(predict(b))
+  return np.asarray(predict(unlabelled_batch(h, c, d["distance"], d["lookahead"])))
 
 
 def checkpoint_folders(c) -> dict:
