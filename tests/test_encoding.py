@@ -138,3 +138,35 @@ def test_checkpoint_keeps_its_input_and_one_without_it_is_refused(tmp_path):
   (path / train.CONFIG_FILE).write_text(json.dumps(meta))
   with pytest.raises(ValueError, match="lacks config.input"):
     train.load_classifier(path)
+
+
+def test_patch_stats_are_the_tree_baselines_statistics_and_mirror_invariant():
+  """The learned models' statistics inputs (``train.patch_stats``, JAX) equal the tree
+  baseline's NumPy ``patch_features`` (but the distance), on random patches and the edge cases
+  (nothing, one cell, every cell observed); the mirror across the edge axis leaves them as
+  they are, so mirror augmentation keeps inputs and statistics consistent."""
+  from superedge_jax.classifier import baselines
+
+  rng = np.random.default_rng(0)
+  n, g = 40, 8
+  h = rng.normal(0.0, 0.2, (n, g, g)).astype(np.float32)
+  c = (rng.random((n, g, g)) < rng.random((n, 1, 1))) * rng.integers(1, 9, (n, g, g))
+  c[0], c[1], c[2] = 0, 0, 3  # nothing, then one cell, then every cell observed
+  c[1, 3, 4] = 2
+  c = c.astype(np.float32)
+  d = rng.random(n).astype(np.float32)
+  ref = baselines.patch_features(h, c, d)[:, : len(train.STATS)]
+  got = np.asarray(jax.jit(train.patch_stats)(h, c))
+  assert list(baselines.FEATURES[: len(train.STATS)]) == list(train.STATS)
+  np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-6)
+  np.testing.assert_array_equal(got[0], 0.0)
+  flipped = np.asarray(train.patch_stats(np.asarray(train.mirror(h)), np.asarray(train.mirror(c))))
+  np.testing.assert_allclose(flipped, got, rtol=1e-6, atol=1e-7)
+  spec = train.InputSpec(stats=True)
+  b = EdgeBatch(h, c, np.zeros(n), np.zeros(n), np.zeros(n, np.int32), d)
+  x, aux = train.make_inputs(b, spec)
+  assert (x.shape[-1], aux.shape[-1]) == train.input_dims(spec) == (3, 3 + len(train.STATS))
+  plain = train.make_inputs(b, train.InputSpec())
+  np.testing.assert_array_equal(aux[:, :3], plain[1])  # the statistics come after the usual scalars
+  with pytest.raises(ValueError, match="spec.stats=True needs spec.encoding='masked'"):
+    train.InputSpec(stats=True, encoding="paper").validate()
