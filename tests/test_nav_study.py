@@ -29,9 +29,8 @@ def _config(tmp, work, out, **kw):
   c = nav_study.get_config("tiny")
   c.work_dir, c.out = str(tmp / work), str(tmp / out)
   c.pipeline.compile_cache = str(tmp / "cache")
-  c.pipeline.collect.rollout_timeout_s = (
-      0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
-  )
+  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  c.pipeline.collect.rollout_timeout_s = 0.5
   c.pipeline.collect.num_envs = 8
   c.pipeline.train_chunks, c.pipeline.test_chunks = 2, 2
   for k, v in kw.items():

@@ -28,9 +28,8 @@ def tiny(tmp_path_factory):
   c = presets.get_config("tiny")
   c.run_dir = str(tmp_path / "run")
   c.compile_cache = str(tmp_path / "cache")
-  c.collect.rollout_timeout_s = (
-      0.5  # standing robots time out inside the 0.6 s chunk, folding ones fall
-  )
+  # standing robots time out inside the 0.6 s chunk, folding ones fall
+  c.collect.rollout_timeout_s = 0.5
   c.train_chunks, c.test_chunks = 2, 2
   c.collect.num_envs = 8
   c.test_terrain = c.collect.terrain
@@ -84,9 +83,8 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
       m["studies"]["all"]["models"]["linear"]["auc"]
   )
   assert "collection_chunks" in (run / "report.md").read_text()
-  c.memory.policy = (
-      "voxel"  # other collection settings on the same chunks: an error before any work
-  )
+  # other collection settings on the same chunks: an error before any work
+  c.memory.policy = "voxel"
   with pytest.raises(ValueError, match=r"memory.policy: 'ring' there, 'voxel' now"):
     study.run_study(c, policy=_half_falling, log=lines.append)
   c.memory.policy = "ring"

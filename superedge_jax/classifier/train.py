@@ -280,9 +280,8 @@ class TrainResult(NamedTuple):
   train_time_s: float
   num_params: int
   calibration: Optional[dict] = None
-  val_auc: Optional[float] = (
-      None  # the best epoch's ROC AUC on the validation split (bce, both classes there)
-  )
+  # the best epoch's ROC AUC on the validation split (bce, both classes there)
+  val_auc: Optional[float] = None
 
 
 def split(key, n: int, val_fraction: float):

@@ -127,9 +127,8 @@ class HazardConfig:
   terrain: str = "nav_test"  # a distribution of one tiled mixture component
   fields: int = 16
   seed: int = 7
-  config_from: str | None = (
-      None  # the classifier's run folder or config.json: its graph and edge settings
-  )
+  # the classifier's run folder or config.json: its graph and edge settings
+  config_from: str | None = None
   observe_from: tuple = ()  # distances (m) to judge each kind's edges from, as the lidar sees them
   scans: int = 4  # revolutions, 0.5 m apart
   edges_per_kind: int = 200

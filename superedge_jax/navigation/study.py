@@ -70,9 +70,8 @@ class NavigationConfig:
   env_chunks: int = 1
   resume_dir: str | None = None
   naive_from: tuple = ()  # other resume folders to take the naive planner's results from
-  config_from: str | None = (
-      None  # a main-job run folder (or its config.json): its collection settings
-  )
+  # a main-job run folder (or its config.json): its collection settings
+  config_from: str | None = None
   examples_dir: str | None = None  # write each planner's labelled edges here, a dataset per planner
   naive: bool = True  # also run the naive planner (the baseline; not needed to collect)
 

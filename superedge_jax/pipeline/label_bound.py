@@ -73,9 +73,8 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.run = ""  # a main-job run folder: its collection settings, test terrain, classifiers
   c.privileged_run = ""  # a run trained on the terrain's own heights (train.heights='true'), or ""
   c.models = "cnn"  # checkpoints <run>/studies/all/checkpoints/<model>
-  c.out = (
-      ""  # "" = <run>/bound (the run's report then shows the bound), or runs/label_bound_<preset>
-  )
+  # "" = <run>/bound (the run's report then shows the bound), or runs/label_bound_<preset>
+  c.out = ""
   c.seed = 0
   c.policy = ""
   c.envs = {"tiny": 2, "cpu": 16, "gpu": 2048}[preset]

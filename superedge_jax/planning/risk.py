@@ -74,9 +74,8 @@ class NavConfig:
   prefetch: int = 0  # > 0: the first round also judges this many edges nearest the robot
   hysteresis: float = 0.0  # in [0, 1): the last plan's edges cost (1 - hysteresis) times theirs
   unobserved_p: float = 0.0  # the p an unobserved edge is costed at (0: its length)
-  settle_unobserved: bool = (
-      False  # binning "once": edges under min_points count as judged (known cost)
-  )
+  # binning "once": edges under min_points count as judged (known cost)
+  settle_unobserved: bool = False
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"

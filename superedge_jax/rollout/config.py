@@ -36,9 +36,8 @@ class CollectConfig:
   lidar_every: int = 25  # control steps between lidar scans: 0.5 s
   sample_every: int = 5  # control steps between samples: 0.1 s
   lookahead_edges: int = 4  # K: edges of each plan turned into examples
-  rollout_timeout_s: float = (
-      30.0  # at most the chunk's length (checked): a longer rollout could never end in one
-  )
+  # at most the chunk's length (checked): a longer rollout could never end in one
+  rollout_timeout_s: float = 30.0
   stuck_window_s: float = 6.0  # stuck: moved less than stuck_progress in this long
   stuck_progress: float = 0.3
   max_path_len: int = 64

@@ -179,9 +179,8 @@ class RolloutEnv:
   template: mjx.Data  # an empty MJX state on this process's device
   default_joints: jax.Array  # (12,) standing joint targets
   q_stand: jax.Array  # (19,) standing qpos
-  planner_params: Any = (
-      None  # the planner's data (a pytree), e.g. the SuperEdge classifier's weights
-  )
+  # the planner's data (a pytree), e.g. the SuperEdge classifier's weights
+  planner_params: Any = None
 
   @classmethod
   def create(

@@ -50,9 +50,8 @@ class EvalConfig:
   stall_min_speed: float = 0.3  # stalls are judged on episodes commanded at least this fast
   stall_fraction: float = 0.5  # stalled: forward progress under this share of the commanded
   seed: int = 0
-  family_params: Optional[Mapping[str, Mapping[str, float]]] = (
-      None  # {family: params} over the defaults
-  )
+  # {family: params} over the defaults
+  family_params: Optional[Mapping[str, Mapping[str, float]]] = None
   # (name, family, params, weight) per evaluated terrain; when set, it replaces ``families`` and
   # ``family_params`` (``distribution_components`` builds it from a terrain distribution)
   components: Optional[Sequence[Tuple[str, str, Mapping, float]]] = None
