@@ -21,6 +21,7 @@ import numpy as np
 import optax
 from flax.training import train_state
 
+from superedge_jax.classifier import baselines
 from superedge_jax.classifier import calibration as classifier_calibration
 from superedge_jax.core import sections
 from superedge_jax.classifier import metrics
@@ -85,22 +86,9 @@ def masked_reference(heights, counts):
   return jnp.where(share > 0, med, 0.0), share
 
 
-# the statistics of :func:`patch_stats`, in order (``baselines.FEATURES`` but the distance,
-# which every masked input has already)
-STATS = (
-    "observed_share",
-    "log_points",
-    "variance",
-    "range",
-    "max_step",
-    "strip_variance",
-    "strip_range",
-    "strip_max_step",
-    "max_above_median",
-    "max_below_median",
-    "median",
-    "front_share",
-)
+# the statistics of :func:`patch_stats`, in order: the tree baseline's features but the
+# distance, which every masked input has already
+STATS = tuple(f for f in baselines.FEATURES if f != "distance")
 
 
 def _masked_stats(h, m):
