@@ -81,13 +81,6 @@ def parse_variant(text: str) -> dict:
   return out
 
 
-def plan_all(plan_one, env_batch: int = 0):
-  """Every robot's replan: ``jax.vmap`` over all of them (``env_batch`` 0), or ``lax.map``
-  over batches of ``env_batch`` robots, each batch's LazySP rounds ending with its own slowest
-  robot's (``planning.risk.plan_envs``)."""
-  return lambda *xs: risk.plan_envs(plan_one, xs, env_batch)
-
-
 def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, difficulty=0.5):
   graph = planning_graph.build_graph((10.0, 10.0), planning_graph.GraphConfig(num_nodes=400))
   pts, ref_z, goals = jax.jit(lambda k: robots(k, n_envs, points, graph, difficulty=difficulty))(
@@ -122,7 +115,7 @@ def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, diff
           graph, p, v, jnp.zeros(2), z, start, g, model, ecfg, nav, max_path_len, bins=bins
       )
 
-    plan = jax.jit(plan_all(plan_one, env_batch))
+    plan = jax.jit(lambda *xs, one=plan_one, b=env_batch: risk.plan_envs(one, xs, b))
     c, t, r = timed(plan, pts, valid, ref_z, goals, repeats=2)
     done = r.rounds < nav.max_rounds
     if first is None:
