@@ -24,7 +24,7 @@ for f in select_gpu.json curve_gpu.json; do
 done
 timeout "${SELECT_LIMIT:-300}" python -m experiments.select_classifier --config=experiments/configs/selection.py \
   $data --config.train.batch_size=512 --config.out="$out/select_gpu.json" \
-  --config.variants="${VARIANTS:-paper:spec.encoding=paper,train.augment=none,train.dropout=0.0;masked:train.augment=none,train.dropout=0.0;mirror:train.augment=mirror,train.dropout=0.0;mirror_drop:train.augment=mirror,train.dropout=0.3}" \
+  --config.variants="${VARIANTS:-paper:spec.encoding=paper,spec.stats=false,train.augment=none,train.dropout=0.0;masked:spec.stats=false,train.augment=none,train.dropout=0.0;stats:train.augment=none,train.dropout=0.0;mirror:train.augment=mirror,train.dropout=0.0;mirror_drop:train.augment=mirror,train.dropout=0.3}" \
   2>&1 | grep -v -i warn | tee -a "$log"
 timeout "${CURVE_LIMIT:-400}" python -m experiments.learning_curve --config=experiments/configs/selection.py \
   $data --config.train.batch_size=512 --config.out="$out/curve_gpu.json" ${CURVE_ARGS:-} \

@@ -2,7 +2,7 @@
 
   python -m experiments.select_classifier --config=experiments/configs/selection.py \
       --config.data.source=dataset --config.data.train_path=runs/x/dataset/train --config.data.test_path=... \
-      --config.variants="base;paper:spec.encoding=paper;mirror:train.augment=mirror" --config.out=runs/select.json
+      --config.variants="base;paper:spec.encoding=paper,spec.stats=false;mirror:train.augment=mirror" --config.out=runs/select.json
 Re-running the same command resumes: the rows already in config.out are kept.
 """
 

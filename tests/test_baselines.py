@@ -180,11 +180,11 @@ def test_variant_selection_and_learning_curve_resume(tmp_path):
   c.data.n_train, c.data.n_test = 400, 200
   c.train.update(epochs=2, batch_size=32, seeds=2)
   variants = selection.parse_variants(
-      "base;paper:spec.encoding=paper;aug:train.augment=mirror,train.dropout=0.1"
+      "base;paper:spec.encoding=paper,spec.stats=false;aug:train.augment=mirror,train.dropout=0.1"
   )
   assert variants == {
       "base": {},
-      "paper": {"spec.encoding": "paper"},
+      "paper": {"spec.encoding": "paper", "spec.stats": "false"},
       "aug": {"train.augment": "mirror", "train.dropout": "0.1"},
   }
   res = selection.compare_variants(c, variants, tmp_path / "sel.json", log=lambda s: None)

@@ -1,5 +1,6 @@
 """The classifier's input encodings, augmentation and checkpoint input contract."""
 
+import dataclasses
 import json
 
 import jax
@@ -29,7 +30,7 @@ def test_masked_and_paper_encoding_of_hand_built_patches():
   # 2 x 2 patches relative to the base: all seen, mixed, none seen
   h = [[[-0.5, -0.6], [-0.4, -0.1]], [[-0.5, 0.0], [-0.3, 0.0]], [[0.0, 0.0], [0.0, 0.0]]]
   c = [[[1, 2], [1, 3]], [[4, 0], [2, 0]], [[0, 0], [0, 0]]]
-  spec = train.InputSpec(height_scale=0.5, count_scale=3.0, distance_scale=2.0)
+  spec = train.InputSpec(height_scale=0.5, count_scale=3.0, distance_scale=2.0, stats=False)
   x, aux = train.make_inputs(_batch(h, c, d=3.0), spec)
   assert x.shape == (3, 2, 2, 3) and aux.shape == (3, 3)
   # all seen: the median of the four cells (-0.45) is the reference
@@ -45,7 +46,9 @@ def test_masked_and_paper_encoding_of_hand_built_patches():
   np.testing.assert_allclose(aux, [[1.5, 1.0, -0.9], [1.5, 0.5, -0.8], [1.5, 0.0, 0.0]], atol=1e-6)
   assert train.input_dims(spec) == (3, 3)
   # the paper's: heights relative to the base as stored, no mask, the distance alone
-  p = train.InputSpec(encoding="paper", height_scale=0.5, use_counts=False, distance_scale=2.0)
+  p = train.InputSpec(
+      encoding="paper", stats=False, height_scale=0.5, use_counts=False, distance_scale=2.0
+  )
   xp, auxp = train.make_inputs(_batch(h, c, d=3.0), p)
   np.testing.assert_allclose(xp[..., 0], np.array(h) / 0.5, atol=1e-6)
   assert xp.shape == (3, 2, 2, 1) and train.input_dims(p) == (1, 1)
@@ -63,7 +66,7 @@ def test_unseen_cell_looks_like_ground_at_base_height_only_under_the_paper_encod
   c_unseen[0, 2:5, 3:6] = 0.0
   flat[0, 2:5, 3:6] = 0.0  # observed ground at the base's height
   for enc, same in (("paper", True), ("masked", False)):
-    cfg = train.TrainConfig(model=model, spec=train.InputSpec(encoding=enc))
+    cfg = train.TrainConfig(model=model, spec=train.InputSpec(encoding=enc, stats=enc == "masked"))
     a, b = _batch(unseen, c_unseen), _batch(flat, c)
     net = train.build_model(cfg)
     xa, aa = train.make_inputs(a, cfg.spec)
@@ -128,12 +131,21 @@ def test_bad_encoding_and_training_settings_name_the_key():
 
 def test_checkpoint_keeps_its_input_and_one_without_it_is_refused(tmp_path):
   cfg = train.TrainConfig(model="linear")
-  x, aux = jnp.zeros((1, 8, 8, 3)), jnp.zeros((1, 3))
+  channels, n_aux = train.input_dims(cfg.spec)
+  x, aux = jnp.zeros((1, 8, 8, channels)), jnp.zeros((1, n_aux))
   params = train.build_model(cfg).init(jax.random.key(0), x, aux)["params"]
   path = train.save_classifier(tmp_path / "m", params, cfg, 8)
   meta = json.loads((path / train.CONFIG_FILE).read_text())
-  assert meta["config"]["input"] == {"grid": 8, "channels": 3, "aux": 3, "encoding": "masked"}
+  assert meta["config"]["input"] == {"grid": 8, "channels": 3, "aux": 15, "encoding": "masked"}
   assert train.load_classifier(path)[1] == cfg
+  # a spec saved before spec.stats existed had no statistics inputs: it reads as stats=False
+  old = dataclasses.replace(cfg, spec=train.InputSpec(stats=False))
+  o_params = train.build_model(old).init(jax.random.key(0), x[..., :channels], aux[:, :3])["params"]
+  o_path = train.save_classifier(tmp_path / "old", o_params, old, 8)
+  o_meta = json.loads((o_path / train.CONFIG_FILE).read_text())
+  del o_meta["config"]["spec"]["stats"]
+  (o_path / train.CONFIG_FILE).write_text(json.dumps(o_meta))
+  assert train.load_classifier(o_path)[1] == old
   del meta["config"]["input"]
   (path / train.CONFIG_FILE).write_text(json.dumps(meta))
   with pytest.raises(ValueError, match="lacks config.input"):
@@ -162,11 +174,11 @@ def test_patch_stats_are_the_tree_baselines_statistics_and_mirror_invariant():
   np.testing.assert_array_equal(got[0], 0.0)
   flipped = np.asarray(train.patch_stats(np.asarray(train.mirror(h)), np.asarray(train.mirror(c))))
   np.testing.assert_allclose(flipped, got, rtol=1e-6, atol=1e-7)
-  spec = train.InputSpec(stats=True)
+  spec = train.InputSpec()  # the default: the statistics on
   b = EdgeBatch(h, c, np.zeros(n), np.zeros(n), np.zeros(n, np.int32), d)
   x, aux = train.make_inputs(b, spec)
   assert (x.shape[-1], aux.shape[-1]) == train.input_dims(spec) == (3, 3 + len(train.STATS))
-  plain = train.make_inputs(b, train.InputSpec())
+  plain = train.make_inputs(b, train.InputSpec(stats=False))
   np.testing.assert_array_equal(aux[:, :3], plain[1])  # the statistics come after the usual scalars
   with pytest.raises(ValueError, match="spec.stats=True needs spec.encoding='masked'"):
     train.InputSpec(stats=True, encoding="paper").validate()

@@ -33,7 +33,7 @@ def trained_cnn(data):
       patience=9,
       seed=0,
       schedule="constant",
-      spec=classifier_train.InputSpec(encoding="paper"),
+      spec=classifier_train.InputSpec(encoding="paper", stats=False),
   )
   return cfg, classifier_train.fit(cfg, train)
 

@@ -27,7 +27,7 @@ from superedge_jax.data import dataset
 
 
 def parse_variants(text: str) -> dict:
-  """``"base;paper:spec.encoding=paper;aug:train.augment=mirror,train.dropout=0.3"`` -> {name:
+  """``"base;paper:spec.encoding=paper,spec.stats=false;aug:train.augment=mirror,train.dropout=0.3"`` -> {name:
   {dotted key: value string}}: variants split by ';', each ``name`` or ``name:changes`` with
   comma-separated ``key=value`` changes of ``train.<key>``, ``spec.<key>`` or ``models``."""
   out = {}

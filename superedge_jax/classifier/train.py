@@ -54,14 +54,17 @@ class InputSpec:
   cost_scale: float = 10000.0  # regression targets: cost / cost_scale
   # "masked" only: 12 more scalar inputs, the mask-aware patch statistics the tree baseline
   # reads (:func:`patch_stats`: observed shares, point count, variance, range, largest step,
-  # over the patch and its central strip, extremes against the median)
-  stats: bool = False
+  # over the patch and its central strip, extremes against the median); off for "paper"
+  stats: bool = True
 
   def validate(self):
     if self.encoding not in ENCODINGS:
       raise ValueError(f"spec.encoding must be one of {ENCODINGS}, got {self.encoding!r}")
     if self.stats and self.encoding != "masked":
-      raise ValueError("spec.stats=True needs spec.encoding='masked' (the paper's input has none)")
+      raise ValueError(
+          "spec.stats=True needs spec.encoding='masked' (the paper's input has none): "
+          "set spec.stats=False with spec.encoding='paper'"
+      )
     for name in ("height_scale", "count_scale", "distance_scale", "cost_scale"):
       if not float(getattr(self, name)) > 0:
         raise ValueError(f"spec.{name} must be > 0, got {getattr(self, name)!r}")
@@ -576,7 +579,11 @@ def _model_kwargs(d: dict) -> tuple:
 
 
 def config_from_dict(d: dict) -> TrainConfig:
-  """The TrainConfig of a checkpoint's ``classifier.json`` config (its ``input`` aside)."""
+  """The TrainConfig of a checkpoint's ``classifier.json`` config (its ``input`` aside). A
+  spec saved before ``spec.stats`` existed had no statistics inputs: it reads as False."""
+  d = dict(d)
+  if isinstance(d.get("spec"), dict) and "stats" not in d["spec"]:
+    d["spec"] = {**d["spec"], "stats": False}
   return sections.from_section(
       TrainConfig, d, "config", parse={"model_kwargs": _model_kwargs}, ignore=("input",)
   ).validate()

@@ -38,7 +38,12 @@ VARIANTS = {
     # the paper's world-aligned patches, augmented with the square's symmetries (their heading is not an input)
     "world_frame": {"edges.frame": "world", "train.augment": "dihedral"},
     # the paper's input: heights against the base, unseen cells at the base's height, no mask, no augmentation
-    "paper_input": {"spec.encoding": "paper", "train.augment": "none", "train.dropout": 0.0},
+    "paper_input": {
+        "spec.encoding": "paper",
+        "spec.stats": False,
+        "train.augment": "none",
+        "train.dropout": 0.0,
+    },
     "no_counts": {"spec.use_counts": False},
     "counts_cnn": {"models": "cnn_counts"},
     "nodes_200": {"graph.num_nodes": 200},

@@ -112,6 +112,7 @@ PRESET_CHANGES = {
         "models": "cnn,one_conv,mlp,linear",
         "edges.frame": "world",
         "spec.encoding": "paper",
+        "spec.stats": False,
         "train.augment": "none",
     },
 }
