@@ -5,9 +5,11 @@ import json
 
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
 import pytest
 
+from superedge_jax.classifier import study
 from superedge_jax.classifier import train
 from superedge_jax.data.batch import EdgeBatch
 from superedge_jax.perception import edges
@@ -138,14 +140,26 @@ def test_checkpoint_keeps_its_input_and_one_without_it_is_refused(tmp_path):
   meta = json.loads((path / train.CONFIG_FILE).read_text())
   assert meta["config"]["input"] == {"grid": 8, "channels": 3, "aux": 15, "encoding": "masked"}
   assert train.load_classifier(path)[1] == cfg
-  # a spec saved before spec.stats existed had no statistics inputs: it reads as stats=False
+  # a spec saved before spec.stats existed had no statistics inputs: it reads as stats=False,
+  # in a checkpoint and in a run's config alike
   old = dataclasses.replace(cfg, spec=train.InputSpec(stats=False))
-  o_params = train.build_model(old).init(jax.random.key(0), x[..., :channels], aux[:, :3])["params"]
+  o_channels, o_aux = train.input_dims(old.spec)
+  o_params = train.build_model(old).init(
+      jax.random.key(0), jnp.zeros((1, 8, 8, o_channels)), jnp.zeros((1, o_aux))
+  )["params"]
   o_path = train.save_classifier(tmp_path / "old", o_params, old, 8)
   o_meta = json.loads((o_path / train.CONFIG_FILE).read_text())
   del o_meta["config"]["spec"]["stats"]
   (o_path / train.CONFIG_FILE).write_text(json.dumps(o_meta))
   assert train.load_classifier(o_path)[1] == old
+  run_config = study.training_sections()
+  spec = run_config.spec.to_dict()
+  del spec["stats"]
+  run_config.spec = ml_collections.ConfigDict(spec)
+  assert study.train_config(run_config, "linear").spec == old.spec
+  assert (
+      study.train_config(study.training_sections(), "linear").spec == cfg.spec
+  )  # a spec with it: its own
   del meta["config"]["input"]
   (path / train.CONFIG_FILE).write_text(json.dumps(meta))
   with pytest.raises(ValueError, match="lacks config.input"):

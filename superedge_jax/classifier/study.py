@@ -97,7 +97,10 @@ def train_config(config, model: str, seed_index: int = 0) -> classifier_train.Tr
       for f in dataclasses.fields(d)
       if type(getattr(d, f.name)) in (int, float) and f.name != "pos_weight"
   }
-  spec = sections.from_section(classifier_train.InputSpec, config.spec, "config.spec")
+  # a run config saved before a spec key existed reads it as it was trained (``saved_spec``)
+  spec = sections.from_section(
+      classifier_train.InputSpec, classifier_train.saved_spec(config.spec), "config.spec"
+  )
   cfg = sections.from_section(
       classifier_train.TrainConfig,
       config.train,

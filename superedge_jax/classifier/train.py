@@ -578,12 +578,23 @@ def _model_kwargs(d: dict) -> tuple:
   return tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in dict(d).items()))
 
 
+# the keys InputSpec gained after specs were first saved (in checkpoints and run configs),
+# each with the value a spec saved without it was trained under: no statistics inputs
+SPEC_ADDED = {"stats": False}
+
+
+def saved_spec(section) -> dict:
+  """A saved ``spec`` section (a mapping or ConfigDict) with :data:`SPEC_ADDED`'s values for
+  the keys it was saved without; a spec that has them keeps its own."""
+  d = section.to_dict() if hasattr(section, "to_dict") else dict(section)
+  return {**SPEC_ADDED, **d}
+
+
 def config_from_dict(d: dict) -> TrainConfig:
-  """The TrainConfig of a checkpoint's ``classifier.json`` config (its ``input`` aside). A
-  spec saved before ``spec.stats`` existed had no statistics inputs: it reads as False."""
-  d = dict(d)
-  if isinstance(d.get("spec"), dict) and "stats" not in d["spec"]:
-    d["spec"] = {**d["spec"], "stats": False}
+  """The TrainConfig of a checkpoint's ``classifier.json`` config (its ``input`` aside), its
+  spec read by :func:`saved_spec`."""
+  if isinstance(d.get("spec"), dict):
+    d = {**d, "spec": saved_spec(d["spec"])}
   return sections.from_section(
       TrainConfig, d, "config", parse={"model_kwargs": _model_kwargs}, ignore=("input",)
   ).validate()
