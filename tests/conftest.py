@@ -4,13 +4,16 @@ import tempfile
 # headless offscreen rendering for the main job's video (mujoco reads this at import)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-# the suite compiles far more than it runs: LLVM's optimisation level 0 cuts its XLA:CPU time by
-# about a third (measured on a 2-core CPU: 57 -> 37 s for the SuperEdge collector's test, 79 ->
-# 50 s for two lidar tests); set before jax starts its backend, inherited by the tests' subprocesses
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-  os.environ["XLA_FLAGS"] = (
-      os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0"
-  ).strip()
+# the suite compiles far more than it runs: LLVM's optimisation level 0 and XLA:CPU's loop
+# emitters instead of its fusion emitters cut its compile time (measured on a 2-core CPU: 57 ->
+# 37 s for the SuperEdge collector's test with level 0; the tiny main job with an empty compile
+# cache 95-105 s with level 0 alone, 76-79 s with both); set before jax starts its backend,
+# inherited by the tests' subprocesses
+_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
+_flags = os.environ.get("XLA_FLAGS", "")
+os.environ["XLA_FLAGS"] = " ".join(
+    [_flags] + [f for f in _FLAGS if f.split("=")[0] not in _flags]
+).strip()
 
 # one persistent compile cache for the whole run (both xdist workers): the tests that build
 # the same collector program (the tiny preset's, under other tests' names) compile it once
@@ -24,3 +27,23 @@ def pytest_configure(config):
   from superedge_jax.pipeline.cache import enable_compile_cache
 
   enable_compile_cache(os.environ["SUPEREDGE_JAX_CACHE"])
+
+
+# files whose tests build the same compiled programs run on one worker (pytest-xdist's
+# loadgroup; every other file is a group of its own, as under loadfile), so that each program
+# is traced and compiled once per worker process (rollout.collect keeps the last few): the
+# tiny main job's collector of test_pipeline's stand-in policy, and test_collect's standing one
+SHARED = {
+    "test_pipeline.py": "tiny_main_job",
+    "test_campaign.py": "tiny_main_job",
+    "test_collect.py": "standing",
+    "test_label_bound.py": "standing",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+  import pytest
+
+  for item in items:
+    if item.get_closest_marker("xdist_group") is None:
+      item.add_marker(pytest.mark.xdist_group(SHARED.get(item.path.name, item.path.name)))

@@ -5,16 +5,13 @@ holds the finished steps' sections only; bad settings end in one error naming th
 import json
 import os
 
-import jax.numpy as jnp
 import pytest
 
 from superedge_jax.pipeline import campaign
 
-FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0
-
-
-def _half_falling(obs):  # as in test_pipeline: robots asked to turn left fall, the others stand
-  return jnp.where(obs[-1] > 0.1, FOLD, 0.0)
+# test_pipeline's stand-in policy, the same function: with the same settings the main job's
+# collector is test_pipeline's program (both files run on one worker, see conftest.SHARED)
+from test_pipeline import _half_falling
 
 
 def _config(tmp, work, out, **kw):

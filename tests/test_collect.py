@@ -156,6 +156,27 @@ def test_interrupted_collection_resumes(standing, standing_data, tmp_path):
     np.testing.assert_array_equal(x, y)
 
 
+def test_a_second_collector_of_the_same_settings_reuses_the_compiled_chunk(
+    standing, standing_data, tmp_path
+):
+  # the same policy, config and terrains: the traced program of the module's collector (no
+  # new trace, no compile), and the same dataset
+  again = collect.make_collector(_stand, CFG, DIST)
+  assert again.run_chunk_with is standing.run_chunk_with and again.label is standing.label
+  before = standing.run_chunk_with._cache_size()
+  collect.collect(again, tmp_path, 1, seed=3, progress=False, log=lambda *a: None)
+  assert standing.run_chunk_with._cache_size() == before
+  with np.load(standing_data / "chunk_00000.npz") as a, np.load(tmp_path / "chunk_00000.npz") as b:
+    for k in a.files:
+      np.testing.assert_array_equal(a[k], b[k])
+  # other settings, or a policy that is another function, get a program of their own
+  other = collect.make_collector(_stand, dataclasses.replace(CFG, rollout_timeout_s=0.3), DIST)
+  assert other.run_chunk_with is not standing.run_chunk_with
+  assert collect.make_collector(lambda o: _stand(o), CFG, DIST).run_chunk_with is not (
+      standing.run_chunk_with
+  )
+
+
 def _collapse_or_blow_up(obs):
   """Envs whose tracker asks for a left turn get a NaN action (a numerical blow-up), the
   others fold their legs and fall."""

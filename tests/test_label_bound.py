@@ -13,7 +13,9 @@ from sklearn.metrics import roc_auc_score
 from superedge_jax.classifier import bound
 from superedge_jax.pipeline import label_bound
 from superedge_jax.rollout import replay
-from tests.test_collect import standing  # noqa: F401 (the fixture)
+
+# test_collect's fixture: its collector program, shared on one worker (conftest.SHARED)
+from test_collect import standing  # noqa: F401 (the fixture)
 
 FOLD = jnp.array([0, 1, -1, 0, 1, -1, 0, -1, 1, 0, -1, 1], jnp.float32) * 6.0  # belly-flop
 

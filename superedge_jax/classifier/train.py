@@ -10,6 +10,7 @@ predicted cost for regression) that rebuilds the model from ``classifier.json``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from pathlib import Path
@@ -417,6 +418,13 @@ def train_epoch(step_fn, state, data: Arrays, perm, key, batch_size: int):
   return state, jnp.mean(jnp.stack(losses))
 
 
+@functools.partial(jax.jit, static_argnums=0)
+def _apply(model, params, x, aux):
+  """``model`` (a hashable Flax module) on one chunk: the parameters are an argument, so every
+  checkpoint of one architecture and chunk shape runs through one compiled program."""
+  return model.apply({"params": params}, x, aux)
+
+
 def predict_outputs(model, params, x, aux, batch_size: int = 4096):
   """Raw model outputs (logits or costs) in fixed-size chunks (pads the last)."""
   n = x.shape[0]
@@ -424,10 +432,14 @@ def predict_outputs(model, params, x, aux, batch_size: int = 4096):
   pad = nb * batch_size - n
   xp = jnp.pad(x, ((0, pad),) + ((0, 0),) * (x.ndim - 1))
   ap = jnp.pad(aux, ((0, pad), (0, 0)))
-  f = jax.jit(lambda xx, aa: model.apply({"params": params}, xx, aa))
   out = jnp.concatenate(
       [
-          f(xp[i * batch_size : (i + 1) * batch_size], ap[i * batch_size : (i + 1) * batch_size])
+          _apply(
+              model,
+              params,
+              xp[i * batch_size : (i + 1) * batch_size],
+              ap[i * batch_size : (i + 1) * batch_size],
+          )
           for i in range(nb)
       ]
   )

@@ -90,24 +90,17 @@ def make_collector(
   dist = dist if dist is not None else sim_terrain.load_distribution(cfg.terrain)
   scene_cfg = scene_cfg or sim_scene.scene_config_for(dist)
   cfg.validate(scene_cfg.cell)
-  env = rollout_env.RolloutEnv.create(policy, cfg, dist, scene_cfg, planner, planner_params)
-  chunk_s = cfg.replans_per_chunk * replan_period_s(cfg, env.scene.cfg)
+  chunk_s = cfg.replans_per_chunk * replan_period_s(cfg, scene_cfg)
   if cfg.rollout_timeout_s > chunk_s + 1e-6:
     # rollouts cut by the chunk's end are dropped, so one that may run longer than a chunk
     # could never be labelled: the timeout would never fire and long rollouts would be lost
     raise ValueError(
         f"collect.rollout_timeout_s={cfg.rollout_timeout_s} exceeds the chunk's {chunk_s:g} s "
         f"(collect.replans_per_chunk={cfg.replans_per_chunk} x control_per_replan="
-        f"{cfg.control_per_replan} x {env.ctrl_dt:g} s)"
+        f"{cfg.control_per_replan} x {rollout_env.control_dt(scene_cfg):g} s)"
     )
-  block = int(math.ceil(cfg.reset_fraction * cfg.num_envs)) if cfg.reset_fraction > 0 else 0
-  shard = env_sharding(cfg.num_envs)
-  run_chunk_with = jax.jit(
-      lambda key, params: loop.run_chunk(
-          dataclasses.replace(env, planner_params=params), key, block, shard
-      )
-  )
-  label = jax.jit(lambda edges, samples, rolls: loop.label_chunk(cfg.edges, edges, samples, rolls))
+  env, run_chunk_with, label = _program(policy, cfg, dist, scene_cfg, planner)
+  env = dataclasses.replace(env, planner_params=planner_params)
   return Collector(
       cfg,
       env.scene,
@@ -118,6 +111,39 @@ def make_collector(
       env,
       run_chunk_with,
   )
+
+
+# the jitted programs of this process's last few settings: a collector of the same policy,
+# config, terrains, scene and planner (the main job run again from a notebook, an on-policy
+# round, a resumed campaign) reuses the traced and compiled chunk instead of tracing it again
+_PROGRAMS: dict = {}
+_KEPT_PROGRAMS = 4
+
+
+def _program(policy, cfg, dist, scene_cfg, planner):
+  """(rollout env without planner data, jitted ``run_chunk_with``, jitted ``label``) of these
+  settings, built once per process (settings that cannot be hashed are built every time)."""
+  key = (policy, cfg, dist, scene_cfg, planner)
+  try:
+    hash(key)
+  except TypeError:
+    key = None
+  if key is not None and key in _PROGRAMS:
+    return _PROGRAMS[key]
+  env = rollout_env.RolloutEnv.create(policy, cfg, dist, scene_cfg, planner, None)
+  block = int(math.ceil(cfg.reset_fraction * cfg.num_envs)) if cfg.reset_fraction > 0 else 0
+  shard = env_sharding(cfg.num_envs)
+  run_chunk_with = jax.jit(
+      lambda key, params: loop.run_chunk(
+          dataclasses.replace(env, planner_params=params), key, block, shard
+      )
+  )
+  label = jax.jit(lambda edges, samples, rolls: loop.label_chunk(cfg.edges, edges, samples, rolls))
+  if key is not None:
+    while len(_PROGRAMS) >= _KEPT_PROGRAMS:
+      _PROGRAMS.pop(next(iter(_PROGRAMS)))
+    _PROGRAMS[key] = (env, run_chunk_with, label)
+  return env, run_chunk_with, label
 
 
 def _first_keys(chunk_key, num_envs: int) -> jax.Array:
