@@ -41,9 +41,29 @@ SHARED = {
 }
 
 
+# the heaviest groups first (about 250-460 s each on the 2-core CPU, a whole-suite run), so that
+# the two workers end together; every other file after them, in the usual order
+FIRST = (
+    "tiny_main_job",
+    "standing",
+    "test_nav_study.py",
+    "test_navigate_run.py",
+    "test_navigate.py",
+    "test_faults.py",
+    "test_models.py",
+    "test_lidar.py",
+)
+
+
+def _group(item) -> str:
+  return SHARED.get(item.path.name, item.path.name)
+
+
 def pytest_collection_modifyitems(config, items):
   import pytest
 
   for item in items:
     if item.get_closest_marker("xdist_group") is None:
-      item.add_marker(pytest.mark.xdist_group(SHARED.get(item.path.name, item.path.name)))
+      item.add_marker(pytest.mark.xdist_group(_group(item)))
+  rank = {g: i for i, g in enumerate(FIRST)}
+  items.sort(key=lambda item: rank.get(_group(item), len(FIRST)))  # stable: files stay whole

@@ -1,4 +1,5 @@
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -128,6 +129,14 @@ def test_policy_save_load_round_trip(tmp_path):
       obs, jax.random.PRNGKey(0)
   )
   np.testing.assert_allclose(np.asarray(act), np.asarray(ref), atol=1e-6)
+  # the same unchanged file: the same function (its collectors' programs are reused), a fresh
+  # meta; the file written again (other weights): a new function of the new weights
+  again, meta3 = policy_io.load_policy(path)
+  assert again is policy and meta3 == meta and meta3 is not meta2
+  pol2 = jax.tree.map(lambda x: x + 0.5, pol)
+  os.utime(policy_io.save_policy(tmp_path / "p.npz", norm, pol2, meta), ns=(1, 1))
+  other, _ = policy_io.load_policy(path)
+  assert other is not policy and not np.allclose(np.asarray(other(obs)), np.asarray(act))
   (tmp_path / "bad.npz").write_bytes(b"garbage")
   with pytest.raises(ValueError, match="bad.npz"):
     policy_io.load_policy(tmp_path / "bad.npz")

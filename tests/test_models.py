@@ -98,6 +98,15 @@ def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
   losses = [h["train_loss"] for h in res.history]
   assert losses[-1] < 0.7 * losses[0]
   assert res.examples_per_s > 0
+  # other weights of the same architecture: the same compiled program, their own outputs
+  model = classifier_train.build_model(cfg)
+  before = classifier_train._apply._cache_size()
+  other = jax.tree.map(lambda p: p * 0.5, res.params)
+  half = classifier_train.predict_outputs(model, other, x, aux)
+  assert classifier_train._apply._cache_size() == before
+  ref = model.apply({"params": other}, x[:8], aux[:8])
+  np.testing.assert_allclose(np.asarray(half[:8]), np.asarray(ref), rtol=1e-5, atol=1e-5)
+  assert not np.allclose(np.asarray(half), np.asarray(logits))
 
 
 def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn):

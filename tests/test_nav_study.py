@@ -116,11 +116,12 @@ def test_separate_processes_resuming_from_each_others_output_give_the_uninterrup
   assert "stopped before linear seed 0 naive.1" in r.stdout
   nav = {m for m in _members(tmp / "out_b2") if m.startswith("nav/")}
   assert nav == {"nav/linear/seed0/naive.0.json"}
-  r = _script(tmp, "b3", "out_b3", f"--config.resume_from={tmp / 'out_b2'}")
-  assert r.returncode == 0, r.stdout + r.stderr
-  assert (
-      "resumed from" in r.stdout and "env chunk 1/2" not in r.stdout.split("naive env chunk 2/2")[0]
-  )
+  # and this process (whose collectors of these settings are compiled) goes on from its output
+  lines = []
+  c = _config(tmp, "b3", "out_b3", resume_from=str(tmp / "out_b2"))
+  assert nav_study.StagedRun(c, log=lines.append).run()
+  out = "\n".join(lines)
+  assert "resumed from" in out and "env chunk 1/2" not in out.split("naive env chunk 2/2")[0]
   pooled_b = json.loads((tmp / "out_b3" / "pooled.json").read_text())
   assert pooled_b == pooled_a
   log = (tmp / "out_b3" / nav_study.LOG).read_text()

@@ -92,14 +92,29 @@ def save_policy(path, normalizer_params, policy_params, meta: dict) -> Path:
   return path
 
 
+# the policies this process has loaded, by file and its modification time: loading one file
+# again gives the same function, so the collectors built for it reuse their compiled programs
+_LOADED: dict = {}
+
+
 def load_policy(path=None):
   """(policy, meta): ``policy(obs (..., 45)) -> action (..., 12)`` from a policy file
-  (default: the policy shipped in the package)."""
-  from brax.training.agents.ppo import networks as ppo_networks
-
+  (default: the policy shipped in the package). The same unchanged file gives the same
+  function again (and a copy of its meta)."""
   path = Path(path) if path is not None else SHIPPED
   if not path.exists():
     raise FileNotFoundError(f"locomotion policy file {path} does not exist")
+  st = path.stat()
+  key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+  if key not in _LOADED:
+    _LOADED[key] = _read_policy(path)
+  policy, meta = _LOADED[key]
+  return policy, json.loads(json.dumps(meta))
+
+
+def _read_policy(path: Path):
+  from brax.training.agents.ppo import networks as ppo_networks
+
   try:
     with np.load(path, allow_pickle=False) as z:
       flat = {k: z[k] for k in z.files}
@@ -119,9 +134,15 @@ def load_policy(path=None):
   return policy, meta
 
 
+def zero_policy(obs):
+  """A standing stand-in for tests and smoke runs: zero joint offsets. One function, so that
+  collectors built for it again in one process reuse their compiled programs."""
+  return 0.0 * obs[..., :12]
+
+
 def policy_by_name(name: str = ""):
   """The policy a config's ``policy`` value names: "" the shipped one, "zero" a standing
   stand-in for tests and smoke runs (never a default), anything else a policy file."""
   if name == "zero":
-    return lambda obs: 0.0 * obs[..., :12]
+    return zero_policy
   return load_policy(name or None)[0]
