@@ -1,5 +1,4 @@
 import functools
-import os
 
 import jax
 import jax.numpy as jnp
@@ -129,12 +128,14 @@ def test_policy_save_load_round_trip(tmp_path):
       obs, jax.random.PRNGKey(0)
   )
   np.testing.assert_allclose(np.asarray(act), np.asarray(ref), atol=1e-6)
-  # the same unchanged file: the same function (its collectors' programs are reused), a fresh
-  # meta; the file written again (other weights): a new function of the new weights
-  again, meta3 = policy_io.load_policy(path)
+  # the same contents (here under another name): the same function (its collectors' programs
+  # are reused), a fresh meta; the file written again with other weights: a new function
+  copy = tmp_path / "copy.npz"
+  copy.write_bytes(path.read_bytes())
+  again, meta3 = policy_io.load_policy(copy)
   assert again is policy and meta3 == meta and meta3 is not meta2
   pol2 = jax.tree.map(lambda x: x + 0.5, pol)
-  os.utime(policy_io.save_policy(tmp_path / "p.npz", norm, pol2, meta), ns=(1, 1))
+  policy_io.save_policy(tmp_path / "p.npz", norm, pol2, meta)
   other, _ = policy_io.load_policy(path)
   assert other is not policy and not np.allclose(np.asarray(other(obs)), np.asarray(act))
   (tmp_path / "bad.npz").write_bytes(b"garbage")

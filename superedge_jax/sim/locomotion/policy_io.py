@@ -8,6 +8,8 @@ jittable and vmappable.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 from collections.abc import Mapping
 from pathlib import Path
@@ -92,31 +94,31 @@ def save_policy(path, normalizer_params, policy_params, meta: dict) -> Path:
   return path
 
 
-# the policies this process has loaded, by file and its modification time: loading one file
-# again gives the same function, so the collectors built for it reuse their compiled programs
+# the policies this process has loaded, by file contents: loading the same file again gives the
+# same function, so the collectors built for it reuse their compiled programs
 _LOADED: dict = {}
 
 
 def load_policy(path=None):
   """(policy, meta): ``policy(obs (..., 45)) -> action (..., 12)`` from a policy file
-  (default: the policy shipped in the package). The same unchanged file gives the same
+  (default: the policy shipped in the package). A file of the same contents gives the same
   function again (and a copy of its meta)."""
   path = Path(path) if path is not None else SHIPPED
   if not path.exists():
     raise FileNotFoundError(f"locomotion policy file {path} does not exist")
-  st = path.stat()
-  key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+  raw = path.read_bytes()
+  key = hashlib.sha256(raw).hexdigest()
   if key not in _LOADED:
-    _LOADED[key] = _read_policy(path)
+    _LOADED[key] = _read_policy(path, raw)
   policy, meta = _LOADED[key]
   return policy, json.loads(json.dumps(meta))
 
 
-def _read_policy(path: Path):
+def _read_policy(path: Path, raw: bytes):
   from brax.training.agents.ppo import networks as ppo_networks
 
   try:
-    with np.load(path, allow_pickle=False) as z:
+    with np.load(io.BytesIO(raw), allow_pickle=False) as z:
       flat = {k: z[k] for k in z.files}
     meta = json.loads(bytes(flat.pop("meta_json")).decode())
   except Exception as e:
