@@ -333,11 +333,8 @@ def collect_datasets(c, ccfg, run: Path, policy, log=print) -> None:
   ``c.seed``)."""
   col_train = collect.make_collector(policy, ccfg)
   collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
-  col_test = (
-      col_train
-      if c.test_terrain == ccfg.terrain  # the same program: no second compile
-      else collect.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
-  )
+  # on the training terrains this is the training collector's program (make_collector keeps it)
+  col_test = collect.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
   collect.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
 
 
