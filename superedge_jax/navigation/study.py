@@ -10,6 +10,7 @@ so that a killed run goes on inside a planner and loses at most its current chun
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import shutil
@@ -260,38 +261,31 @@ def plan_time(col, state, params=None) -> float:
   return time.perf_counter() - t0
 
 
-_COLLECTORS = (
-    {}
-)  # (policy id, settings) -> (policy, collector): the compiled programs a process reuses
-_KEPT_COLLECTORS = 4
+@functools.lru_cache(maxsize=8)
+def superedge_planner_of(tcfg: train.TrainConfig, edges, nav: risk.NavConfig):
+  """SuperEdge's planner for every checkpoint of classifier config ``tcfg``: one function per
+  (config, edge config, nav config) in a process, so that ``rollout.collect.make_collector``
+  finds its compiled program again; the checkpoint's weights are the collector's
+  ``planner_params``."""
+  return risk.superedge_planner(edge_model.apply_edge_model(tcfg), edges, nav)
 
 
 def shared_collector(
     policy, collect: rollout_collect.CollectConfig, model=None, nav=None, tcfg=None
 ) -> rollout_collect.Collector:
-  """The collector of these settings, built once per process: the naive planner's (``model``
-  None) or SuperEdge's with ``model``'s apply, ``nav`` and a classifier config ``tcfg``. Its
-  ``run_chunk_with(key, params)`` takes each checkpoint's parameters as data, so that every
-  checkpoint of one config runs through one compiled program (the last few settings are kept)."""
-  key = (
-      id(policy),
-      json.dumps(dataclasses.asdict(collect), default=str, sort_keys=True),
-      repr(nav),
-      repr(tcfg),
+  """The collector of these settings: the naive planner's (``model`` None) or SuperEdge's with
+  ``model``'s weights, ``nav`` and its classifier config ``tcfg``. Its ``run_chunk_with(key,
+  params)`` takes each checkpoint's parameters as data, and ``make_collector`` keeps the
+  programs of the last few settings, so every checkpoint of one config runs through one
+  compiled program."""
+  if model is None:
+    return rollout_collect.make_collector(policy, collect, planner=env.naive_planner)
+  return rollout_collect.make_collector(
+      policy,
+      collect,
+      planner=superedge_planner_of(tcfg, collect.edges, nav),
+      planner_params=model.params,
   )
-  if key not in _COLLECTORS:
-    planner = (
-        env.naive_planner if model is None else risk.superedge_planner(model, collect.edges, nav)
-    )
-    while len(_COLLECTORS) >= _KEPT_COLLECTORS:
-      _COLLECTORS.pop(next(iter(_COLLECTORS)))
-    _COLLECTORS[key] = (
-        policy,
-        rollout_collect.make_collector(
-            policy, collect, planner=planner, planner_params=None if model is None else model.params
-        ),
-    )
-  return _COLLECTORS[key][1]
 
 
 class NavigationRun:
