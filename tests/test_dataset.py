@@ -151,3 +151,34 @@ def test_validation_split_by_rollout_keeps_every_rollout_on_one_side():
       train.TrainConfig(model="linear", epochs=1, batch_size=32), a, groups=np.arange(300) // 10
   )
   assert len(res.history) == 1
+
+
+def test_validation_split_by_terrain_family_holds_out_whole_families(tmp_path):
+  import ml_collections
+
+  from superedge_jax.classifier import study, train
+
+  a = synthetic.make_synthetic(jax.random.key(6), 200, grid=8)
+  families = np.array(["bumps", "flat", "stairs", "slopes", "pits"])
+  rollout = np.arange(200) // 10  # 20 rollouts of 10 edges, each on one family
+  dataset.save_chunk(tmp_path / "d", 0, a, rollout=rollout, family=families[rollout % 5])
+  cfg = ml_collections.ConfigDict(
+      {"data": {"source": "dataset", "train_path": str(tmp_path / "d")}, "train": {}}
+  )
+  groups = {}
+  for split in ("rollout", "family"):
+    cfg.train.val_split = split
+    groups[split], _ = study._split_groups_and_weights(cfg)
+  np.testing.assert_array_equal(groups["rollout"], rollout)
+  np.testing.assert_array_equal(groups["family"], families[rollout % 5])
+  tr, va = train.split_groups(jax.random.key(0), groups["family"], 0.2)
+  held = set(groups["family"][va])
+  assert len(held) == 1 and not held & set(groups["family"][tr])  # one family of five, whole
+  assert not set(rollout[va]) & set(rollout[tr])  # so every rollout stays whole too
+  cfg.train.val_split = "terrain"
+  with pytest.raises(ValueError, match="val_split must be one of .*'family'"):
+    study.val_split_of(cfg)
+  dataset.save_chunk(tmp_path / "e", 0, a, rollout=rollout)
+  cfg.data.train_path, cfg.train.val_split = str(tmp_path / "e"), "family"
+  with pytest.raises(ValueError, match="val_split='family' needs the family of every example"):
+    study._split_groups_and_weights(cfg)

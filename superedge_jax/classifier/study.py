@@ -185,12 +185,14 @@ def heights_of(config) -> str:
   return heights
 
 
-VAL_SPLITS = ("rollout", "example")
+VAL_SPLITS = ("rollout", "family", "example")
 
 
 def val_split_of(config) -> str:
   """``config.train.val_split``: "rollout" (default: every edge of a rollout on one side of
-  the validation split, so early stopping never sees copies of a training failure) or
+  the validation split, so early stopping never sees copies of a training failure),
+  "family" (whole terrain families held out, as the test terrains are held out: a validation
+  of the transfer to unseen terrain; rollouts stay whole, each walks one family) or
   "example" (a random share of the examples). Synthetic data have no rollouts: they are
   split by example either way."""
   v = config.train.get("val_split", DATA_KEYS["val_split"])
@@ -214,17 +216,18 @@ def target_of(config) -> str:
 
 
 def _split_groups_and_weights(config):
-  """The training examples' validation-split groups (their rollouts, for val_split 'rollout')
-  and loss weights (the label's, see ``dataset.example_weights``); None for synthetic data."""
+  """The training examples' validation-split groups (their rollouts or terrain families, for
+  val_split 'rollout' or 'family') and loss weights (the label's, see
+  ``dataset.example_weights``); None for synthetic data."""
   if config.data.source != "dataset":
     return None, None
-  groups = None
-  if val_split_of(config) == "rollout":
+  groups, split = None, val_split_of(config)
+  if split != "example":
     try:
-      groups = dataset.load_field(config.data.train_path, "rollout")
+      groups = dataset.load_field(config.data.train_path, split)
     except ValueError as e:
       raise ValueError(
-          f"config.train.val_split='rollout' needs the rollout of every example ({e}); "
+          f"config.train.val_split={split!r} needs the {split} of every example ({e}); "
           f"use config.train.val_split='example'"
       ) from None
   return groups, dataset.example_weights(config.data.train_path, label_of(config))
