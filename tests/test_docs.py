@@ -2,6 +2,7 @@
 docs/, the package or the scripts; every command in the README's tables parses."""
 
 import codecs
+import json
 import os
 import re
 import subprocess
@@ -104,21 +105,28 @@ def test_every_readme_command_parses():
     assert (
         ROOT / (m.replace(".", "/") + ".py")
     ).exists(), f"README names {m}, which does not exist"
+  # each command forked from one process that imported the shared libraries (help_runner.py),
+  # the package's own CLI too: the same exit status and output as one process per command
   env = dict(os.environ, JAX_PLATFORMS="cpu")
-  cmds = [[sys.executable, "-m", m, "--help"] for m in mods] + [
-      [sys.executable, "-m", "superedge_jax.pipeline.cli", "--help"]
+  runner = [sys.executable, str(ROOT / "tests" / "help_runner.py")]
+  r = subprocess.run(
+      runner + mods + ["superedge_jax.pipeline.cli"],
+      cwd=ROOT,
+      env=env,
+      capture_output=True,
+      text=True,
+      timeout=600,
+  )
+  assert r.returncode == 0, r.stderr[-2000:]
+  results = [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
+  assert [x["module"] for x in results] == mods + ["superedge_jax.pipeline.cli"], r.stdout[-2000:]
+  failed = [
+      f"{x['module']} --help: exit {x['returncode']}\n{x['output'][-600:]}"
+      for x in results
+      if x["returncode"] != 0
+      or len(x["output"].strip().splitlines()) < 3
+      or "Failed to import warp" in x["output"]
   ]
-  procs = [
-      subprocess.Popen(
-          c, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-      )
-      for c in cmds
-  ]
-  failed = []
-  for c, p in zip(cmds, procs):
-    out, _ = p.communicate(timeout=300)
-    if p.returncode != 0 or len(out.strip().splitlines()) < 3 or "Failed to import warp" in out:
-      failed.append(f"{' '.join(c[2:])}: exit {p.returncode}\n{out[-600:]}")
   assert not failed, "\n\n".join(failed)
 
 

@@ -12,6 +12,7 @@ from sklearn.metrics import roc_auc_score
 
 from superedge_jax.classifier import bound
 from superedge_jax.pipeline import label_bound
+from superedge_jax.rollout import loop
 from superedge_jax.rollout import replay
 
 # test_collect's fixture: its collector program, shared on one worker (conftest.SHARED)
@@ -137,9 +138,11 @@ def test_replay_zero_is_the_collections_own_run(standing):  # noqa: F811
   s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(key, env.cfg.num_envs), 0)
   periods = replay.periods_to_timeout(env, 0)
   assert periods == 2 and replay.periods_to_timeout(env, 1) == 1  # 0.2 s periods, a 0.4 s timeout
-  rec, lab = jax.jit(
-      lambda x, k: replay.replay_round(env, x, k, replay.ReplayConfig(replays=3), periods)
-  )(s, jax.random.key(1))
+  # the warm-up is traced: one program for every warm-up
+  play = jax.jit(
+      lambda x, k, w: replay.replay_round(env, x, k, replay.ReplayConfig(replays=3), periods, w)
+  )
+  rec, lab = play(s, jax.random.key(1), 0)
   edges, samples, rolls, _ = standing.run_chunk(key)  # the collector's own programs
   ref = standing.label(edges, samples, rolls)
   k = rec.valid.shape[1]
@@ -161,6 +164,13 @@ def test_replay_zero_is_the_collections_own_run(standing):  # noqa: F811
   assert (
       np.asarray(lab["kept"]).any() and np.asarray(lab["corridor"])[np.asarray(lab["kept"])].any()
   )
+  # a warm-up walked by the replays' copies together is the envs' own replan period
+  s1 = jax.jit(lambda x: loop.replan_period(env, x)[0])(s)
+  for a, b in zip(
+      jax.tree.leaves(play(s, jax.random.key(2), 1)),
+      jax.tree.leaves(play(s1, jax.random.key(2), 0)),
+  ):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
   keys = replay.replay_keys(s, jax.random.key(1), 3)
   assert jnp.all(jax.random.key_data(keys[0]) == jax.random.key_data(s.key))
   assert not jnp.array_equal(jax.random.key_data(keys[1]), jax.random.key_data(keys[2]))

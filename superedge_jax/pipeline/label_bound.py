@@ -42,7 +42,6 @@ from superedge_jax.navigation.study import run_collect_config
 from superedge_jax.pipeline import presets, report
 from superedge_jax.pipeline.study import config_changes
 from superedge_jax.rollout import collect
-from superedge_jax.rollout import loop
 from superedge_jax.rollout import replay
 from superedge_jax.sim.locomotion import load_policy
 
@@ -124,8 +123,7 @@ def make_round(env, rcfg: replay.ReplayConfig, periods: int):
   def one_round(key, warmup):
     k_reset, k_rep = jax.random.split(key)
     s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(k_reset, env.cfg.num_envs), 0)
-    s = jax.lax.fori_loop(0, warmup, lambda _, x: loop.replan_period(env, x)[0], s)
-    return replay.replay_round(env, s, k_rep, rcfg, periods)
+    return replay.replay_round(env, s, k_rep, rcfg, periods, warmup)
 
   return one_round
 

@@ -78,14 +78,18 @@ def sample_periods(env: RolloutEnv, s: EnvState):
   return jax.vmap(lambda x: jax.lax.scan(sample_period, x, None, length=env.n_sample))(s)
 
 
-def replan_period(env: RolloutEnv, s: EnvState):
+def replan_period(env: RolloutEnv, s: EnvState, after_plan=None):
   """All envs, one replan period of ``n_lidar`` lidar periods: ``(s, (edges, samples))``.
 
   Each lidar period scans at the batch level, then walks its sample periods per env; the
   first one plans between the two, on the memory including its scan. One scan over the
   lidar periods with the plan under a batch-level cond (one predicate for all envs: a branch,
-  not a select) puts the lidar and control steps in the program once."""
+  not a select) puts the lidar and control steps in the program once. ``after_plan(s,
+  edges) -> (s, edges)``, where given, runs right after the plan (``rollout.replay`` shares
+  one plan between replays there)."""
   plan_all = lambda s: risk.plan_envs(env.plan, (s,), env.cfg.plan_batch)
+  if after_plan is not None:
+    plan_all = lambda s, plan=plan_all: after_plan(*plan(s))
 
   def lidar_period(c, j):
     s, edges = c

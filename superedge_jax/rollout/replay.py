@@ -63,39 +63,60 @@ def _light(rec: EdgeRecord) -> EdgeRecord:
   )
 
 
-def rest_of_period(env: RolloutEnv, s: EnvState):
-  """All envs (batched), right after the plan of lidar period 0: that period's samples and the
-  replan period's later lidar periods, as ``loop.replan_period`` runs them:
-  ``(s, Sample (envs, n_lidar, n_sample))``."""
-  s, first = loop.sample_periods(env, s)
-
-  def lidar_period(c, j):
-    return loop.sample_periods(env, loop.scan_all(env, c, j))
-
-  s, rest = jax.lax.scan(lidar_period, s, jnp.arange(1, env.n_lidar))
-  rest = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), rest)
-  return s, jax.tree.map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first, rest)
+def replay_keys(s: EnvState, key, replays: int):
+  """(M, envs) keys: replay 0 the envs' own (the collection's run), the others drawn from ``key``."""
+  drawn = jax.vmap(lambda m: jax.random.split(jax.random.fold_in(key, m), s.key.shape[0]))(
+      jnp.arange(1, replays)
+  )
+  return jnp.concatenate([s.key[None], drawn], axis=0)
 
 
-def continue_rollouts(env: RolloutEnv, s: EnvState, rec: EdgeRecord, periods: int):
-  """Envs (batched) right after their plan ``rec`` (envs, K) walked on through the
-  collection's loop for ``periods`` replan periods in all (no resets: an ended rollout stays
-  where it ended): ``(edges (envs, periods, K) without their height fields, samples (envs, S),
-  rollouts (envs, 1))``, the records ``loop.label_env`` labels."""
-  s, first = rest_of_period(env, s)
+def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: int, warmup=0):
+  """Every env (batched, at the start of a replan period) walks ``warmup`` replan periods
+  (traced: one program for every warm-up), plans, and its plan is replayed ``cfg.replays``
+  times for ``periods`` replan periods in all (the plan's included): ``(rec (envs, K),
+  labels)`` with ``labels`` a dict of (envs, K, M) arrays: ``corridor`` (the paper's label),
+  ``blame``, ``kept`` (the dataset's filter) and ``n_samples``, each as ``loop.label_env``
+  gives them for the plan's edges.
 
-  def period(c, _):
-    c, (edges, samples) = loop.replan_period(env, c)
-    return c, (_light(edges), samples)
+  One loop of the collection's replan period (``loop.replan_period``) runs the warm-up and
+  the replays, so the program holds the lidar, the planner and the control steps once: the
+  ``replays`` copies of each env walk the warm-up together, and right after the plan every
+  copy takes copy 0's state (so every replay starts from the very plan-time state of the
+  collection's run, whatever the device's arithmetic) and its replay's key."""
+  m, n = int(cfg.replays), s.alive.shape[0]
+  tile = lambda x: jnp.broadcast_to(x[None], (m,) + x.shape).reshape((m * n,) + x.shape[1:])
+  first_copy = lambda t: jax.tree.map(lambda x: x[:n], t)
+  warmup = jnp.asarray(warmup, jnp.int32)
 
-  s, (edges, samples) = jax.lax.scan(period, s, None, length=periods - 1)
+  def synced(args):  # right after the plan: copy 0's state and plan for every replay
+    s, rec = jax.tree.map(first_copy, args)
+    s, rec = s.replace(rid=jnp.zeros_like(s.rid)), rec._replace(rid=jnp.zeros_like(rec.rid))
+    copies = jax.tree.map(tile, s).replace(
+        key=replay_keys(s, key, m).reshape((m * n,) + s.key.shape[1:])
+    )
+    return copies, jax.tree.map(tile, rec)
+
+  def period(i, s):  # the collection's replan period; at period ``warmup`` the plan is shared
+    after_plan = lambda *a: jax.lax.cond(i == warmup, synced, lambda x: x, a)
+    return loop.replan_period(env, s, after_plan=after_plan)
+
+  shapes = jax.eval_shape(lambda x: period(jnp.int32(0), x)[1], jax.tree.map(tile, s))
+  edges0, samples0 = jax.tree.map(lambda x: jnp.zeros((periods,) + x.shape, x.dtype), shapes)
+  rec0 = jax.tree.map(lambda x: jnp.zeros((n,) + x.shape[1:], x.dtype), shapes[0])
+
+  def body(i, c):
+    s, rec, edges, samples = c
+    s, (e, smp) = period(i, s)
+    rec = jax.tree.map(lambda a, b: jnp.where(i == warmup, a, b), first_copy(e), rec)
+    j = jnp.maximum(i - warmup, 0)  # replay period j; the warm-up's periods are not kept
+    put = lambda buf, x: buf.at[j].set(jnp.where(i >= warmup, x, buf[j]))
+    return s, rec, jax.tree.map(put, edges, _light(e)), jax.tree.map(put, samples, smp)
+
+  init = (jax.tree.map(tile, s), rec0, _light(edges0), samples0)
+  s, rec, edges, samples = jax.lax.fori_loop(0, warmup + periods, body, init)
   env_major = lambda t: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), t)
-  edges = jax.tree.map(
-      lambda a, b: jnp.concatenate([a[:, None], b], axis=1), _light(rec), env_major(edges)
-  )
-  samples = jax.tree.map(
-      lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first, env_major(samples)
-  )
+  edges, samples = env_major(edges), env_major(samples)  # (M * N, periods, ...)
   samples = jax.tree.map(
       lambda x: x.reshape((x.shape[0], x.shape[1] * x.shape[2] * x.shape[3]) + x.shape[4:]), samples
   )
@@ -108,32 +129,8 @@ def continue_rollouts(env: RolloutEnv, s: EnvState, rec: EdgeRecord, periods: in
       one(s.time),
       one(s.walked),
   )
-  return edges, samples, rolls
-
-
-def replay_keys(s: EnvState, key, replays: int):
-  """(M, envs) keys: replay 0 the envs' own (the collection's run), the others drawn from ``key``."""
-  drawn = jax.vmap(lambda m: jax.random.split(jax.random.fold_in(key, m), s.key.shape[0]))(
-      jnp.arange(1, replays)
-  )
-  return jnp.concatenate([s.key[None], drawn], axis=0)
-
-
-def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: int):
-  """Every env (batched, at the start of a replan period) plans, and its plan is replayed
-  ``cfg.replays`` times: ``(rec (envs, K), labels)`` with ``labels`` a dict of (envs, K, M)
-  arrays: ``corridor`` (the paper's label), ``blame``, ``kept`` (the dataset's filter) and
-  ``n_samples``, each as ``loop.label_env`` gives them for the plan's edges."""
-  s, rec = jax.vmap(env.plan)(loop.scan_all(env, s, 0))
-  s = s.replace(rid=jnp.zeros_like(s.rid))
-  rec = rec._replace(rid=jnp.zeros_like(rec.rid))
-  m, n, k = int(cfg.replays), rec.valid.shape[0], rec.valid.shape[1]
-  tile = lambda x: jnp.broadcast_to(x[None], (m,) + x.shape).reshape((m * n,) + x.shape[1:])
-  copies = jax.tree.map(tile, s).replace(
-      key=replay_keys(s, key, m).reshape((m * n,) + s.key.shape[1:])
-  )
-  edges, samples, rolls = continue_rollouts(env, copies, jax.tree.map(tile, rec), periods)
   lab = loop.label_chunk(env.cfg.edges, edges, samples, rolls)
+  k = rec.valid.shape[1]
   first = lambda x: jnp.moveaxis(x[:, :k].reshape(m, n, k), 0, -1)  # the plan's edges: period 0
   labels = {
       "corridor": first(lab.label).astype(jnp.uint8),
