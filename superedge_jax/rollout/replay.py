@@ -25,6 +25,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from superedge_jax.planning import risk
 from superedge_jax.rollout import loop
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord
 
@@ -101,9 +102,18 @@ def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: 
     after_plan = lambda *a: jax.lax.cond(i == warmup, synced, lambda x: x, a)
     return loop.replan_period(env, s, after_plan=after_plan)
 
-  shapes = jax.eval_shape(lambda x: period(jnp.int32(0), x)[1], jax.tree.map(tile, s))
-  edges0, samples0 = jax.tree.map(lambda x: jnp.zeros((periods,) + x.shape, x.dtype), shapes)
-  rec0 = jax.tree.map(lambda x: jnp.zeros((n,) + x.shape[1:], x.dtype), shapes[0])
+  # one period's records, shaped as replan_period gives them (envs first, samples (envs,
+  # n_lidar, n_sample, ...)), from the plan and one sample alone: tracing a whole period
+  # for its shapes would trace the control steps twice
+  copies = jax.tree.map(tile, s)
+  plan = jax.eval_shape(lambda x: risk.plan_envs(env.plan, (x,), env.cfg.plan_batch)[1], copies)
+  smp = jax.eval_shape(lambda x: jax.vmap(env.sample)(x, x.alive)[1], copies)
+  lidar_periods = (env.n_lidar, env.n_sample)
+  smp = jax.tree.map(
+      lambda x: jax.ShapeDtypeStruct(x.shape[:1] + lidar_periods + x.shape[1:], x.dtype), smp
+  )
+  edges0, samples0 = jax.tree.map(lambda x: jnp.zeros((periods,) + x.shape, x.dtype), (plan, smp))
+  rec0 = jax.tree.map(lambda x: jnp.zeros((n,) + x.shape[1:], x.dtype), plan)
 
   def body(i, c):
     s, rec, edges, samples = c
@@ -113,7 +123,7 @@ def replay_round(env: RolloutEnv, s: EnvState, key, cfg: ReplayConfig, periods: 
     put = lambda buf, x: buf.at[j].set(jnp.where(i >= warmup, x, buf[j]))
     return s, rec, jax.tree.map(put, edges, _light(e)), jax.tree.map(put, samples, smp)
 
-  init = (jax.tree.map(tile, s), rec0, _light(edges0), samples0)
+  init = (copies, rec0, _light(edges0), samples0)
   s, rec, edges, samples = jax.lax.fori_loop(0, warmup + periods, body, init)
   env_major = lambda t: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), t)
   edges, samples = env_major(edges), env_major(samples)  # (M * N, periods, ...)
