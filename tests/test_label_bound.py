@@ -135,7 +135,9 @@ def test_agreement_with_the_dataset_replay():
 def test_replay_zero_is_the_collections_own_run(standing):  # noqa: F811
   env = standing.env
   key = jax.random.key(5)
-  s, _ = jax.vmap(env.reset, (0, None))(jax.random.split(key, env.cfg.num_envs), 0)
+  # reset under jit, as the collection does: its state is then placed as every jitted output
+  # is, so that the replay program below compiles once for it and for s1
+  s, _ = jax.jit(jax.vmap(env.reset, (0, None)))(jax.random.split(key, env.cfg.num_envs), 0)
   periods = replay.periods_to_timeout(env, 0)
   assert periods == 2 and replay.periods_to_timeout(env, 1) == 1  # 0.2 s periods, a 0.4 s timeout
   # the warm-up is traced: one program for every warm-up
