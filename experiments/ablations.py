@@ -43,9 +43,11 @@ Variants (``--config.variants``, comma-separated; ``base`` is the preset itself)
   lidar_pitch20                             the lidar tilted forward by 20 deg (sees the ground from
                                             0.6 m ahead of the base instead of 2.3 m, and less far)
   pits_pitch20                              both: collected on ``train_pits`` with the lidar tilted 20 deg
+  lidar_only                                the lidar alone (the depth cameras off)
   cameras                                   the four depth cameras alone (perception.cameras) instead
                                             of the lidar
   lidar_cameras                             the lidar and the depth cameras, into one point memory
+                                            (the preset's own sensors)
 Variants combine with ``+`` (``pits_pitch20+voxel+edge_frame``: every part's switches; two parts
 that set one key to different values are an error). Variants that change only training (no_counts,
 counts_cnn, the regressions, fall_labels, privileged) reuse ``base``'s dataset (a symbolic link), and a combination reuses

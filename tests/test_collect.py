@@ -37,6 +37,7 @@ CFG = collect.CollectConfig(
     stuck_window_s=0.25,
     max_path_len=24,
     reset_fraction=0.5,
+    sensors="lidar",
     lidar=lidar.LidarConfig(azimuth_steps=24, max_range=5.0),
     memory=memory.MemoryConfig(capacity=1024),
     graph=graph.GraphConfig(num_nodes=60, goal_band=1.0),

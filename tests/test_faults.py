@@ -16,6 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 ARGS = [
     "--config.collect.terrain=tiny_train",
+    "--config.collect.sensors=lidar",
     "--config.collect.num_envs=2",
     "--config.collect.replans_per_chunk=2",
     "--config.collect.control_per_replan=10",

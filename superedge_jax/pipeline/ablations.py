@@ -66,8 +66,9 @@ VARIANTS = {
     "blame_labels": {
         "train.label": "blame"
     },  # each failure once, on the edge of the plan that led there
-    # the sensors (perception.cameras): the four depth cameras alone, or with the lidar, into one
-    # memory; the naive planner walks the same rollouts whatever the sensors see
+    # the sensors (perception.cameras): the lidar alone, the four depth cameras alone, or both
+    # into one memory (the default); the naive planner walks the same rollouts whatever they see
+    "lidar_only": {"collect.sensors": "lidar"},
     "cameras": {"collect.sensors": "cameras"},
     "lidar_cameras": {"collect.sensors": "both"},
     "with_pits": {"collect.terrain": "train_pits"},

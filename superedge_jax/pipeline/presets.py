@@ -73,6 +73,9 @@ PRESET_CHANGES = {
     "tiny": {
         "collect.terrain": "tiny_train",
         "test_terrain": "tiny_test",
+        # the suite's end-to-end run scans with the lidar alone (a smaller program); the cameras'
+        # scan into memory is checked in tests/test_cameras.py
+        "collect.sensors": "lidar",
         "collect.num_envs": 2,
         "collect.replans_per_chunk": 3,
         "collect.control_per_replan": 10,
@@ -110,6 +113,7 @@ PRESET_CHANGES = {
         "test_chunks": 2,
         "studies": "796:400,all",
         "models": "cnn,one_conv,mlp,linear",
+        "collect.sensors": "lidar",  # the paper's robot scans with its lidar only
         "edges.frame": "world",
         "spec.encoding": "paper",
         "spec.stats": False,

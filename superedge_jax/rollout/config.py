@@ -50,7 +50,10 @@ class CollectConfig:
   # LazySP rounds ending with its own slowest env (1: each env on its own): faster on a CPU
   # with the SuperEdge planner, the same plans (planning.risk.plan_envs)
   plan_batch: int = 0
-  sensors: str = "lidar"  # what scans into the point memory: "lidar", "cameras" or "both"
+  # what scans into the point memory: "lidar", "cameras" or "both" (the ANYmal C's lidar and
+  # its four depth cameras: higher validation AUC than the lidar alone for every model and
+  # seed, docs/results.md)
+  sensors: str = "both"
   lidar: perception_lidar.LidarConfig = perception_lidar.LidarConfig(
       azimuth_steps=180, max_range=10.0
   )
