@@ -33,6 +33,7 @@ def bench(
     memory_policy,
     lidar_method="pooled",
     reset_fraction=None,
+    sensors="both",
 ):
   base = collect.CollectConfig()
   # a chunk of `replans` replan periods (1 s each) holds rollouts of at most that long (make_collector checks it)
@@ -40,6 +41,7 @@ def bench(
       base,
       num_envs=n_envs,
       replans_per_chunk=replans,
+      sensors=sensors,
       lidar_every=lidar_every,
       reset_fraction=base.reset_fraction if reset_fraction is None else reset_fraction,
       rollout_timeout_s=min(base.rollout_timeout_s, replans * collect.replan_period_s(base)),
@@ -69,6 +71,7 @@ def bench(
   return {
       "envs": n_envs,
       "replans_per_chunk": replans,
+      "sensors": sensors,
       "rays_per_scan": cfg.lidar.rays_per_scan,
       "lidar_every": lidar_every,
       "lidar_method": lidar_method,
@@ -98,6 +101,9 @@ def get_config() -> ml_collections.ConfigDict:
           "azimuths": "180",
           "lidar_every": "25",  # comma-separated control steps between scans
           "memory": "ring",
+          # what scans into the memory: lidar, cameras or both (the collection's default); the
+          # CPU and H100 figures in docs/benchmarks.md dated before 2026-12-21: lidar
+          "sensors": "both",
           "lidar_method": "pooled",  # comma-separated lidar casters (pooled, tiered, compact, traverse, columns)
           # comma-separated caster:reset_fraction pairs run instead of lidar_method (e.g.
           # compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)
@@ -123,7 +129,7 @@ def main(args):
         for v in variants
         for e in args.lidar_every.split(",")
     ]:
-      r = bench(policy, n, args.replans, az, every, args.memory, meth, rf)
+      r = bench(policy, n, args.replans, az, every, args.memory, meth, rf, args.sensors)
       rows.append(r)
       print(
           f"{meth:8s} reset_fraction={r['reset_fraction']:g} envs={n:5d} rays={r['rays_per_scan']:5d} lidar_every={every}  full {r['control_steps_per_s']:10.0f} ctrl-steps/s  "
