@@ -1,6 +1,6 @@
 """Presets of the main job (``experiments/pipeline.py``, console command ``superedge``).
 
-- ``cpu_demo`` (default): the whole study on a 2-core CPU in about ten minutes;
+- ``cpu_demo`` (default): the whole study on a 2-core CPU in about 13 minutes;
 - ``tiny``: seconds-to-minutes, for the test suite;
 - ``gpu``: thousands of envs, the full study on one GPU;
 - ``paper``: the paper's data sizes (796 train / 400 test examples drawn from the collection)
