@@ -33,7 +33,7 @@ def bench(
     memory_policy,
     lidar_method="pooled",
     reset_fraction=None,
-    sensors="both",
+    sensors=None,
 ):
   base = collect.CollectConfig()
   # a chunk of `replans` replan periods (1 s each) holds rollouts of at most that long (make_collector checks it)
@@ -41,7 +41,7 @@ def bench(
       base,
       num_envs=n_envs,
       replans_per_chunk=replans,
-      sensors=sensors,
+      sensors=base.sensors if sensors is None else sensors,
       lidar_every=lidar_every,
       reset_fraction=base.reset_fraction if reset_fraction is None else reset_fraction,
       rollout_timeout_s=min(base.rollout_timeout_s, replans * collect.replan_period_s(base)),
@@ -71,7 +71,7 @@ def bench(
   return {
       "envs": n_envs,
       "replans_per_chunk": replans,
-      "sensors": sensors,
+      "sensors": cfg.sensors,
       "rays_per_scan": cfg.lidar.rays_per_scan,
       "lidar_every": lidar_every,
       "lidar_method": lidar_method,
@@ -85,7 +85,7 @@ def bench(
       "ratio_full_to_physics": rate / phys_rate,
       "labelled_edges": n,
       "labelled_edges_per_min": 60 * n / (loop_s + label_s),
-      "positive_fraction": float(ex["label"].mean()) if n else None,
+      "positive_fraction": float(ex.label.mean()) if n else None,
       "rollouts": collect.rollout_counts(rolls, edges),
       "memory": mem,
       "peak_bytes_per_env": mem.get("peak_bytes_in_use", 0) / n_envs,
@@ -101,9 +101,9 @@ def get_config() -> ml_collections.ConfigDict:
           "azimuths": "180",
           "lidar_every": "25",  # comma-separated control steps between scans
           "memory": "ring",
-          # what scans into the memory: lidar, cameras or both (the collection's default); the
+          # what scans into the memory: lidar, cameras or both (default: the collection's); the
           # CPU and H100 figures in docs/benchmarks.md dated before 2026-12-21: lidar
-          "sensors": "both",
+          "sensors": collect.CollectConfig().sensors,
           "lidar_method": "pooled",  # comma-separated lidar casters (pooled, tiered, compact, traverse, columns)
           # comma-separated caster:reset_fraction pairs run instead of lidar_method (e.g.
           # compact:0,tiered:0,tiered:0.0625; reset_fraction 0: every env draws a terrain every replan)
