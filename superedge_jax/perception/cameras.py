@@ -22,6 +22,7 @@ after a 30 deg pitch about y, zero roll. The optical axis is taken as the geom f
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -154,6 +155,9 @@ def frame(key, hf: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=No
   return _returns(key, o, v, dist, cfg)
 
 
+# jitted at module level with the configuration static: a program traced after another of the
+# same shapes in one process reuses this traced cast (see sim.scene.step_n)
+@functools.partial(jax.jit, static_argnames=("cfg", "floor"))
 def frame_batch(
     keys, hfs: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=None
 ) -> lidar.Scan:

@@ -17,6 +17,7 @@ sensor's self-returns are filtered by a body mask, which this models exactly).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple, Optional
 
 import jax
@@ -751,6 +752,9 @@ def scan(
   return _returns(key, origin, dirs, dist, cfg)
 
 
+# jitted at module level with the configuration static: a program traced after another of the
+# same shapes in one process reuses this traced cast (see sim.scene.step_n)
+@functools.partial(jax.jit, static_argnames=("cfg", "floor", "skip_blocks"))
 def scan_batch(
     keys,
     hfs: HeightField,

@@ -243,7 +243,7 @@ class RolloutEnv:
     # the body and geom poses only: the first control step's mjx.step runs the whole forward
     # pass (contacts, constraints, solver) from qpos, qvel and ctrl alone, so a full
     # mjx.forward here changed no result and put a second forward pass in the program
-    d = mjx.kinematics(
+    d = sim_scene.kinematics(
         sim_scene.with_terrain(self.scene.mjx_model, hd),
         self.template.replace(qpos=q, ctrl=self.default_joints),
     )

@@ -8,6 +8,7 @@ from superedge_jax.sim.scene.builder import (
     check_distribution,
     check_heights,
     hfield_data,
+    kinematics,
     scene_config_for,
     scene_xml,
     set_terrain,
