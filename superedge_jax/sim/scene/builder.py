@@ -11,7 +11,6 @@ function, so one compiled step serves every terrain (see :func:`batched_step`).
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Optional, Tuple
 
 import jax
@@ -238,18 +237,18 @@ def standing_data(scene: Scene, ground_height=0.0) -> mjx.Data:
   return jax.device_put(d, jax.devices()[0])
 
 
-# The MJX pieces every program holds are jitted here, at module level, with the model as an
-# argument: a program traced after another of the same shapes in one process (the collectors
-# of other settings, the replays, the suite's tests) reuses their traced jaxprs instead of
-# tracing MJX again (half of a collector's tracing time); XLA inlines the calls, so the
-# compiled programs are unchanged.
-@functools.partial(jax.jit, static_argnums=2)
 def step_n(model: mjx.Model, data: mjx.Data, n_substeps: int) -> mjx.Data:
-  """``n_substeps`` MJX physics steps of one env (one control step)."""
+  """``n_substeps`` MJX physics steps of one env (one control step). Not jitted on its own
+  (unlike :data:`kinematics`): with the model as a jitted function's argument, the label
+  bound's warm-up and the envs' own replan period, two programs that agree bit for bit with
+  the step inline, differ in the last bits of their float sums."""
   return jax.lax.fori_loop(0, n_substeps, lambda _, d: mjx.step(model, d), data)
 
 
-kinematics = jax.jit(mjx.kinematics)  # body and geom poses from qpos (see step_n's note)
+# jitted at module level with the model as an argument: a program traced after another of the
+# same shapes in one process (the collectors of other settings, the replays, the suite's tests)
+# reuses the traced forward kinematics of a reset instead of tracing MJX again
+kinematics = jax.jit(mjx.kinematics)  # body and geom poses from qpos
 
 
 def batched_step(scene: Scene, n_substeps: int = 1):
