@@ -1,5 +1,6 @@
-"""Test-time mirroring and seed ensembles: the mirrored batch, the inputs it gives, and the
-study's AUCs against scikit-learn on the checkpoints' own logits."""
+"""Test-time mirroring and seed ensembles: the network input's mirror against the inputs of a
+patch mirrored by hand, and the study's AUCs against scikit-learn on the checkpoints' own
+logits."""
 
 import dataclasses
 
@@ -14,6 +15,13 @@ from superedge_jax.data import dataset, synthetic
 from superedge_jax.data.batch import EdgeBatch
 
 
+def _mirror_batch(batch: EdgeBatch) -> EdgeBatch:
+  """The reference: every patch mirrored across the edge axis (rows reversed), by hand."""
+  return batch._replace(
+      heights=np.asarray(batch.heights)[:, ::-1], counts=np.asarray(batch.counts)[:, ::-1]
+  )
+
+
 def _patch_batch():
   g = 8
   h = np.zeros((2, g, g), np.float32)
@@ -25,11 +33,11 @@ def _patch_batch():
   return EdgeBatch(h, c, np.array([1.0, 0.0]), z, np.array([0, 1], np.int32), np.array([0.5, 2.0]))
 
 
-def test_mirror_batch_reverses_the_rows_and_the_inputs_follow():
+def test_the_inputs_of_a_mirrored_patch_are_the_mirrored_inputs():
   b = _patch_batch()
-  m = ensembles.mirror_batch(b)
+  m = _mirror_batch(b)
   assert m.heights[0, 6, 2] == 0.3 and m.heights[0, 1, 2] == 0.0 and m.counts[0, 1:3].sum() == 16
-  np.testing.assert_array_equal(ensembles.mirror_batch(m).heights, b.heights)
+  np.testing.assert_array_equal(_mirror_batch(m).heights, b.heights)
   np.testing.assert_array_equal(m.label, b.label)
   spec = classifier_train.InputSpec()
   x, aux = classifier_train.make_inputs(b, spec)
@@ -58,9 +66,7 @@ def test_study_matches_sklearn_on_the_checkpoints_logits(tmp_path):
   for k, row in enumerate(out["seeds"]):
     cfg, bundle = classifier_train.load_classifier_bundle(checkpoint_dir(work, "linear", k))
     t0 = np.asarray(classifier_train.classifier_outputs(cfg, bundle["params"], test))
-    t1 = np.asarray(
-        classifier_train.classifier_outputs(cfg, bundle["params"], ensembles.mirror_batch(test))
-    )
+    t1 = np.asarray(classifier_train.classifier_outputs(cfg, bundle["params"], _mirror_batch(test)))
     logits.append(t0)
     mirrored.append((t0 + t1) / 2)
     assert row["seed"] == k

@@ -25,31 +25,15 @@ from superedge_jax.data import dataset
 from superedge_jax.data.batch import EdgeBatch
 
 
-def mirror_batch(batch: EdgeBatch) -> EdgeBatch:
-  """The batch's patches mirrored across the edge axis (rows reversed, as ``train.mirror``
-  does to the network input); the labels and scalars unchanged."""
-  return batch._replace(
-      heights=np.asarray(batch.heights)[:, ::-1], counts=np.asarray(batch.counts)[:, ::-1]
-  )
-
-
-def checkpoint_logits(path, batch: EdgeBatch, chunk: int = 4096) -> tuple:
-  """(logits of ``batch``, logits of its mirror) of the checkpoint at ``path``, in fixed-size
-  chunks through one compiled program."""
-  cfg, bundle = classifier_train.load_classifier_bundle(path)
-  f = jax.jit(lambda p, b: classifier_train.classifier_outputs(cfg, p, b))
-
-  def run(b):
-    n = len(b.label)
-    pad = -n % chunk
-    b = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], pad, axis=0)]), b)
-    parts = [
-        np.asarray(f(bundle["params"], jax.tree.map(lambda a: a[i : i + chunk], b)))
-        for i in range(0, n + pad, chunk)
-    ]
-    return np.concatenate(parts)[:n]
-
-  return cfg, run(batch), run(mirror_batch(batch))
+def checkpoint_logits(cfg, params, batch: EdgeBatch) -> tuple:
+  """(logits of ``batch``, logits of its mirrored patches) of a trained model: the network
+  input mirrored by ``train.mirror`` (the scalar inputs, the patch statistics among them, do
+  not change under it), through ``train.predict_outputs``' one compiled program per
+  architecture."""
+  model = classifier_train.build_model(cfg)
+  x, aux = classifier_train.make_inputs(batch, cfg.spec)
+  out = lambda v: np.asarray(classifier_train.predict_outputs(model, params, v, aux))  # noqa: E731
+  return out(x), out(classifier_train.mirror(x))
 
 
 def _auc(y, s) -> float:
@@ -79,17 +63,11 @@ def study(
   for name in models:
     rows, plain, mirrored = [], [], []
     for k in range(int(seeds)):
-      ck = checkpoint_dir(workdir, name, k)
-      cfg, t0, t1 = checkpoint_logits(ck, test)
-      k_split = jax.random.split(jax.random.key(cfg.seed), 3)[0]
-      n = len(train.label)
-      _, va = (
-          classifier_train.split(k_split, n, cfg.val_fraction)
-          if groups is None
-          else classifier_train.split_groups(k_split, groups, cfg.val_fraction)
-      )
+      cfg, bundle = classifier_train.load_classifier_bundle(checkpoint_dir(workdir, name, k))
+      t0, t1 = checkpoint_logits(cfg, bundle["params"], test)
+      _, va = classifier_train.validation_split(cfg, len(train.label), groups)
       val = jax.tree.map(lambda a: a[va], train)
-      _, v0, v1 = checkpoint_logits(ck, val)
+      v0, v1 = checkpoint_logits(cfg, bundle["params"], val)
       rows.append(
           {
               "seed": int(cfg.seed),

@@ -297,6 +297,21 @@ def split_groups(key, groups, val_fraction: float):
   return np.nonzero(~val)[0], np.nonzero(val)[0]
 
 
+def _keys(cfg):
+  """(split, init, train) keys of a training run, all from ``cfg.seed``."""
+  return jax.random.split(jax.random.key(cfg.seed), 3)
+
+
+def validation_split(cfg, n: int, groups=None):
+  """(train, validation) indices of :func:`fit` for ``n`` examples under ``cfg`` (its seed and
+  ``val_fraction``; whole ``groups`` on one side where given): the split a checkpoint's early
+  stopping and calibration saw, rebuilt from its config."""
+  k_split = _keys(cfg)[0]
+  if groups is None:
+    return split(k_split, n, cfg.val_fraction)
+  return split_groups(k_split, groups, cfg.val_fraction)
+
+
 def take(batch: EdgeBatch, idx) -> EdgeBatch:
   return jax.tree.map(lambda a: a[idx], batch)
 
@@ -510,12 +525,8 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) 
   classifier's calibration is fitted on the validation split (``calibration.choose``)."""
   cfg.validate()
   n = int(data.label.shape[0])
-  k_split, k_init, k_train = jax.random.split(jax.random.key(cfg.seed), 3)
-  tr, va = (
-      split(k_split, n, cfg.val_fraction)
-      if groups is None
-      else split_groups(k_split, groups, cfg.val_fraction)
-  )
+  _, k_init, k_train = _keys(cfg)
+  tr, va = validation_split(cfg, n, groups)
   if len(tr) < cfg.batch_size:
     raise ValueError(f"train.batch_size={cfg.batch_size} exceeds the {len(tr)} training examples")
   model = build_model(cfg)

@@ -156,7 +156,7 @@ def frame(key, hf: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=No
 
 
 # jitted at module level with the configuration static: a program traced after another of the
-# same shapes in one process reuses this traced cast (see sim.scene.step_n)
+# same shapes in one process reuses this traced cast (as with sim.scene.kinematics)
 @functools.partial(jax.jit, static_argnames=("cfg", "floor"))
 def frame_batch(
     keys, hfs: HeightField, base_pos, base_quat, cfg: CameraConfig, floor=None

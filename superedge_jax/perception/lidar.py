@@ -753,7 +753,7 @@ def scan(
 
 
 # jitted at module level with the configuration static: a program traced after another of the
-# same shapes in one process reuses this traced cast (see sim.scene.step_n)
+# same shapes in one process reuses this traced cast (as with sim.scene.kinematics)
 @functools.partial(jax.jit, static_argnames=("cfg", "floor", "skip_blocks"))
 def scan_batch(
     keys,
