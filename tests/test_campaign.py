@@ -45,9 +45,19 @@ def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
   assert set(bound["labels"]["corridor"]["classifiers"]) == {"observed/linear", "privileged/linear"}
   # cut after the main job, then gone on on a fresh work folder from the output folder alone
   assert run(_config(tmp_path, "b1", "out_b1", pieces="main_job"))
+  # cut inside the curve by the budget (before its second row of a model), the rows done so
+  # far in the state, then gone on from the state (same work folder: its dataset collected
+  # once): no row is lost or run twice
+  cut = _config(
+      tmp_path, "b2a", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b1")
+  )
+  cut.time_budget_s = 1e-3
+  assert not run(cut)
+  first = (tmp_path / "out_b2" / campaign.Campaign.LOG).read_text().count("test AUC")
+  assert first == 2  # one row per model, then stopped before the next
   assert run(
       _config(
-          tmp_path, "b2", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b1")
+          tmp_path, "b2a", "out_b2", pieces="main_job,curve", resume_from=str(tmp_path / "out_b2")
       )
   )
   resumed = json.loads((tmp_path / "out_b2" / campaign.RESULTS).read_text())

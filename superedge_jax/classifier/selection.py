@@ -160,10 +160,13 @@ def fit_trend(sizes, aucs) -> dict:
   }
 
 
-def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) -> dict:
+def learning_curve(
+    config, sizes, out, heights=("observed", "true"), log=print, before_row=None
+) -> dict:
   """Test AUC of ``config.models``' first model and of the tree baseline, for each heights
   source, training size and seed (``config.train.seeds``); rows written to ``out`` as they
-  come; a trend per (heights, model)."""
+  come; a trend per (heights, model). ``before_row(kind, name)``, where given, is called
+  before each row still to do (the campaign writes its state and checks its budget there)."""
   rows = _rows(out)
   done = {(r["heights"], r["model"], r["size"], r["seed"]) for r in rows}
   for hsrc in heights:
@@ -183,6 +186,8 @@ def learning_curve(config, sizes, out, heights=("observed", "true"), log=print) 
         for m in (model, "tree"):
           if (hsrc, m, int(size), k) in done:
             continue
+          if before_row is not None:
+            before_row(f"curve {m}", f"the curve's {hsrc} {m} row at {size} edges, seed {k}")
           if m == "tree":
             s = baselines.tree_scores(sub, test, seed=k, weights=weights[idx])
           else:

@@ -14,7 +14,8 @@ Pieces (``config.pieces``), in order:
 
   main_job   the main job at the preset (collection, the classifiers over seeds beside the
              baselines, the privileged ceiling): ``run/metrics.json``;
-  curve      the learning curve's large end on that dataset (rows resumed one by one);
+  curve      the learning curve's large end on that dataset (the state written before each
+             row, a row resumed only if it did not finish);
   bound      the label-noise bound on the dataset's own labels (``pipeline.label_bound``);
   navigate   per training seed, the naive planner against SuperEdge with that seed's
              checkpoint of the best model, in env chunks (each resumed);
@@ -224,7 +225,10 @@ class Campaign(Staged):
         self.work / "curve.json",
         tuple(str(self.c.curve.heights).split(",")),
         log=self.log,
+        before_row=self.piece,
     )
+    if self.open is not None:
+      self.finished()
     self.record("curve", {"trends": res["trends"], "rows": res["rows"]})
 
   def bound(self):
@@ -342,6 +346,7 @@ class Campaign(Staged):
           raise ValueError("config.pieces: pool needs navigate's results (run it first)")
         if piece not in (
             "main_job",
+            "curve",
             "bound",
             "navigate",
             "speed",
