@@ -38,8 +38,18 @@ def _figures(res):  # every figure but the stamps and the collection's speed (a 
 
 def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
   run = lambda c: campaign.Campaign(c, log=lambda s: None, policy=_half_falling).run()
-  assert run(_config(tmp_path, "a", "out_a", pieces="main_job,curve,bound"))
+  assert run(_config(tmp_path, "a", "out_a", pieces="main_job,navigate,pool,curve,bound"))
   whole = json.loads((tmp_path / "out_a" / campaign.RESULTS).read_text())
+  # navigation: the main job's checkpoint against the naive planner, paired and pooled, with
+  # the planner's time per replan read from the first seed's run
+  assert _figures({"n": whole.pop("navigate")})["n"] == {"seeds": 1}
+  pool = whole.pop("pool")
+  name = pool["planner"]
+  assert name.startswith("superedge") and pool["baseline"] == "naive"
+  assert pool["summary"][name]["rollouts"] == 2 and pool["replan_envs"] == 2
+  assert pool["replan_s"] > 0
+  nav = json.loads((tmp_path / "out_a" / campaign.HEADLINE).read_text())["navigation"]
+  assert nav["paired_per_seed"] == 2 and nav["seeds"] == 1 and nav["replan_s_2"] == pool["replan_s"]
   bound = whole.pop("bound")  # the bound piece: the main job's best model scored beside the bound
   assert set(bound["labels"]) == {"corridor", "blame"} and bound["edges_planned"] > 0
   assert set(bound["labels"]["corridor"]["classifiers"]) == {"observed/linear", "privileged/linear"}

@@ -1,5 +1,5 @@
 """The GPU-sized results in one resumable campaign: the classifier at scale, the navigation
-confirmation, and the speed figures, in that order.
+confirmation, the rest of the classifier's studies and the speed figures, in that order.
 
 In: a config (:func:`get_config`; ``experiments/gpu_campaign.py`` is its entry point). Out,
 in ``config.out`` after every finished piece (:class:`superedge_jax.pipeline.staged.Staged`):
@@ -10,16 +10,17 @@ section not measured yet is absent). ``config.publish`` names a second place for
 headline file (``docs/data/gpu_campaign.json``): a run given ``resume_from`` with nothing left
 to do writes it from the earlier runs' results, never by hand.
 
-Pieces (``config.pieces``), in order:
+Pieces (``config.pieces``), in order (navigation right after the main job: it needs only the
+checkpoints in the state, not the dataset, so a fresh machine starts it at once):
 
   main_job   the main job at the preset (collection, the classifiers over seeds beside the
              baselines, the privileged ceiling): ``run/metrics.json``;
-  curve      the learning curve's large end on that dataset (the state written before each
-             row, a row resumed only if it did not finish);
-  bound      the label-noise bound on the dataset's own labels (``pipeline.label_bound``);
   navigate   per training seed, the naive planner against SuperEdge with that seed's
              checkpoint of the best model, in env chunks (each resumed);
   pool       the seeds pooled and paired (``navigation.pool``);
+  curve      the learning curve's large end on that dataset (the state written before each
+             row, a row resumed only if it did not finish);
+  bound      the label-noise bound on the dataset's own labels (``pipeline.label_bound``);
   speed      the physics, lidar and collection-loop benchmarks (``benchmarks/``).
 
 The dataset is not carried between machines (it is too large): a piece that needs it on a
@@ -55,7 +56,7 @@ from superedge_jax.pipeline import study
 from superedge_jax.pipeline.staged import OutOfTime, Staged
 from superedge_jax.sim.locomotion import policy_by_name
 
-PIECES = ("main_job", "curve", "bound", "navigate", "pool", "speed")
+PIECES = ("main_job", "navigate", "pool", "curve", "bound", "speed")
 RESULTS = "results.json"
 HEADLINE = "gpu_campaign.json"
 COMMAND = "python -m experiments.gpu_campaign --config=experiments/configs/campaign.py:gpu --config.out=OUT"
@@ -292,7 +293,7 @@ class Campaign(Staged):
         )
     )
     res = navigation_pool.pool(dirs, name, vary=("classifier",))
-    first = json.loads((dirs[0] / f"{name}.json").read_text())
+    first = json.loads((dirs[0] / f"{name}.json").read_text())["result"]  # {config, result}
     res["replan_s"] = first.get("planning_s_per_replan_all_envs")
     res["replan_envs"] = first.get("planning_envs")
     self.record("pool", {"planner": name, **res})
