@@ -208,6 +208,7 @@ def test_variant_selection_and_learning_curve_resume(tmp_path):
       c, [100, 300], tmp_path / "curve.json", heights=("observed",), log=lambda s: None
   )
   assert len(curve["rows"]) == 2 * 2 * 2  # sizes x seeds x (model, tree)
+  assert {(r["pool_edges"], r["test_edges"]) for r in curve["rows"]} == {(400, 200)}
   assert {r["edges"] for r in curve["rows"]} == {100, 300} and set(curve["trends"]) == {
       "observed/linear",
       "observed/tree",

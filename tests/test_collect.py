@@ -178,6 +178,22 @@ def test_a_second_collector_of_the_same_settings_reuses_the_compiled_chunk(
   )
 
 
+def test_a_collector_compiled_ahead_gives_the_same_chunks(standing, standing_data, tmp_path):
+  # its program traced and compiled in the background thread (here read back from the
+  # suite's compile cache), then run by the chunks: the same files bit for bit
+  ahead = collect.compile_ahead(standing)
+  assert standing.compiling is None and ahead.compiling is not None
+  lines = []
+  collect.collect(ahead, tmp_path, 2, seed=3, progress=False, log=lines.append)
+  assert ahead.compiling.done() and ahead.compiling.exception() is None
+  assert not any("compiling the collection program" in line for line in lines)
+  for name in ("chunk_00000.npz", "chunk_00001.npz"):
+    with np.load(standing_data / name) as a, np.load(tmp_path / name) as b:
+      assert a.files == b.files
+      for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
 def _collapse_or_blow_up(obs):
   """Envs whose tracker asks for a left turn get a NaN action (a numerical blow-up), the
   others fold their legs and fall."""

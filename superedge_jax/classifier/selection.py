@@ -165,7 +165,8 @@ def learning_curve(
 ) -> dict:
   """Test AUC of ``config.models``' first model and of the tree baseline, for each heights
   source, training size and seed (``config.train.seeds``); rows written to ``out`` as they
-  come; a trend per (heights, model). ``before_row(kind, name)``, where given, is called
+  come, each with the sizes of the training pool and test set it was drawn from and scored
+  on; a trend per (heights, model). ``before_row(kind, name)``, where given, is called
   before each row still to do (the campaign writes its state and checks its budget there)."""
   rows = _rows(out)
   done = {(r["heights"], r["model"], r["size"], r["seed"]) for r in rows}
@@ -207,6 +208,9 @@ def learning_curve(
                   "edges": int(len(idx)),
                   "seed": k,
                   "test_auc": auc,
+                  # the collection drawn from: a resumed curve's rows may come from another
+                  "pool_edges": int(n),
+                  "test_edges": int(len(test.label)),
               }
           )
           log(f"{hsrc:8s} {m:10s} {len(idx):7d} edges seed {k}: test AUC {auc:.3f}")

@@ -1,6 +1,7 @@
 """Presets of the main job (``experiments/pipeline.py``, console command ``superedge``).
 
-- ``cpu_demo`` (default): the whole study on a 2-core CPU in about 13 minutes;
+- ``cpu_demo`` (default): the whole study on a 2-core CPU in about 9 minutes (7 with a warm
+  compile cache);
 - ``tiny``: seconds-to-minutes, for the test suite;
 - ``gpu``: thousands of envs, the full study on one GPU;
 - ``paper``: the paper's data sizes (796 train / 400 test examples drawn from the collection)

@@ -283,7 +283,9 @@ def run_study(c, policy=None, log=print) -> dict:
     policy, _ = load_policy(c.policy or None)
 
   t0 = time.perf_counter()
-  collect_datasets(c, ccfg, run, policy, log)
+  vcol, vsteps, vnote = _video_collector(c, policy, ccfg, log)
+  ahead = collect_datasets(c, ccfg, run, policy, log, [vcol] if vcol is not None else [])
+  vcol = ahead[0] if ahead else None  # the GIF's collector, compiling while the chunks run
   timings["collection_s"] = time.perf_counter() - t0
   # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
   # what the whole collection cost (a chunk's run and labels; the first chunk of each run
@@ -298,7 +300,7 @@ def run_study(c, policy=None, log=print) -> dict:
   results = _run_studies(c, run, timings, log)
 
   t0 = time.perf_counter()
-  video = _video(c, policy, ccfg, run, log)
+  video = vnote if vcol is None else _video(c, vcol, vsteps, run, log)
   timings["video_s"] = time.perf_counter() - t0
   timings["total_s"] = time.perf_counter() - t_all
   cc = classifier_config(c, "-", "-", "-")
@@ -327,15 +329,32 @@ def run_study(c, policy=None, log=print) -> dict:
   return metrics
 
 
-def collect_datasets(c, ccfg, run: Path, policy, log=print) -> None:
+def collect_datasets(c, ccfg, run: Path, policy, log=print, video_ahead=()) -> list:
   """The run's training and test datasets (``run/dataset/{train,test}``), chunk by chunk from
   the chunks already there: the same chunks wherever they are collected (the keys come from
-  ``c.seed``)."""
+  ``c.seed``). The programs still needed compile in the background (``collect.compile_ahead``):
+  the training terrains', then the test terrains' and those of the collectors in
+  ``video_ahead`` while the training chunks run; returns the latter, compiling."""
   col_train = collect.make_collector(policy, ccfg)
-  collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
   # on the training terrains this is the training collector's program (make_collector keeps it)
   col_test = collect.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
+  # one compile at a time, in this order, in the background: the training program's (the
+  # first chunk waits for it), then the test terrains' and the GIF's while the chunks run
+  # (on 2 cores a compile running beside another compile gains nothing: each uses both)
+  if _chunks_missing(run / "dataset" / "train", c.train_chunks):
+    col_train = collect.compile_ahead(col_train)
+  if _chunks_missing(run / "dataset" / "test", c.test_chunks) and (
+      col_test.run_chunk_with is not col_train.run_chunk_with
+  ):
+    col_test = collect.compile_ahead(col_test)
+  ahead = [collect.compile_ahead(col) for col in video_ahead]
+  collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
   collect.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
+  return ahead
+
+
+def _chunks_missing(folder: Path, n) -> bool:
+  return any(not dataset.chunk_file(folder, i).exists() for i in range(int(n)))
 
 
 def _rollouts(folder: Path) -> dict:
@@ -347,29 +366,41 @@ def _rollouts(folder: Path) -> dict:
   return {n: int(v) for n, v in zip(collect.OUTCOMES, tot)}
 
 
-def _video(c, policy, ccfg, run: Path, log) -> dict:
+def _video_collector(c, policy, ccfg, log) -> tuple:
+  """``(collector, replans, None)``: the GIF's collector, a short chunk of ``c.video.robots``
+  robots with their joint traces; or ``(None, 0, note)``, the note saying why there is no GIF."""
   if not c.video.enabled:
-    return {"path": None, "note": "disabled (config.video.enabled=False)"}
+    return None, 0, {"path": None, "note": "disabled (config.video.enabled=False)"}
   from superedge_jax.pipeline import render
 
-  n = int(c.video.robots)
   period = collect.replan_period_s(ccfg)
   steps = max(1, int(round(float(c.video.seconds) / period)))
   vcfg = dataclasses.replace(
       ccfg,
-      num_envs=n,
+      num_envs=int(c.video.robots),
       replans_per_chunk=steps,
       trace=True,  # a short chunk: the GIF's
       rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * period),
   )
   try:
-    render.check_available(
-        int(c.video.width), int(c.video.height)
-    )  # before the trace chunk's compile
-    col = collect.make_collector(policy, vcfg)
+    render.check_available(int(c.video.width), int(c.video.height))  # before the compile
+  except render.RenderUnavailable as e:
+    log(f"video skipped: {e}")
+    return None, 0, {"path": None, "note": f"skipped: {e}"}
+  return collect.make_collector(policy, vcfg), steps, None
+
+
+def _video(c, col, steps: int, run: Path, log) -> dict:
+  """Runs the GIF's chunk with the collector of :func:`_video_collector` and renders it."""
+  from superedge_jax.pipeline import render
+
+  n = int(c.video.robots)
+  try:
     key = jax.random.key(int(c.seed) + 7)
+    wait = col.compiling is not None and not col.compiling.done()
     log(
-        f"video: compiling and running a {steps}-replan chunk of {n} robots with their joint traces"
+        f"video: {'waiting for the compile of' if wait else 'running'} a {steps}-replan chunk of "
+        f"{n} robots with their joint traces"
     )
     edges, samples, rolls, _ = col.run_chunk(key)
     lab = col.label(edges, samples, rolls)

@@ -19,9 +19,12 @@ collection equals an uninterrupted one.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import math
-from typing import Callable, NamedTuple
+import queue
+import threading
+from typing import Callable, NamedTuple, Optional
 
 import jax
 import numpy as np
@@ -53,6 +56,8 @@ class Collector(NamedTuple):
   label: Callable  # (edges, samples, rollouts) -> data.batch.EdgeLabels of every planned edge
   env: rollout_env.RolloutEnv
   run_chunk_with: Callable  # (key, planner_params) -> the same: one compiled program for every params of a shape
+  # with compile_ahead: the compile of ``run_chunk``'s program, running in the background
+  compiling: Optional[concurrent.futures.Future] = None
 
 
 def replan_period_s(cfg: CollectConfig, scene_cfg: sim_scene.SceneConfig = None) -> float:
@@ -144,6 +149,39 @@ def _program(policy, cfg, dist, scene_cfg, planner):
       _PROGRAMS.pop(next(iter(_PROGRAMS)))
     _PROGRAMS[key] = (env, run_chunk_with, label)
   return env, run_chunk_with, label
+
+
+_COMPILES = None  # the background compile thread's queue of (future, compile), made on first use
+
+
+def _compile_worker(jobs):
+  while True:
+    job, fn = jobs.get()
+    if job.set_running_or_notify_cancel():
+      try:
+        job.set_result(fn())
+      except BaseException as e:  # handed to whoever waits on the job
+        job.set_exception(e)
+
+
+def compile_ahead(col: Collector) -> Collector:
+  """The same collector, its chunk program traced and compiled in a background thread (XLA's
+  compile releases the GIL, so it overlaps the run of another program: the test terrains'
+  program while the training chunks run); its ``run_chunk`` waits for that compile, then runs
+  the compiled program: the same chunk as without. The thread compiles one program at a time,
+  in the order asked, and is a daemon: an interrupted run does not wait for it. Settings
+  compiled already (in this process or in the compile cache) cost a trace and a cache read."""
+  global _COMPILES
+  if _COMPILES is None:
+    _COMPILES = queue.SimpleQueue()
+    threading.Thread(
+        target=_compile_worker, args=(_COMPILES,), name="superedge-compile", daemon=True
+    ).start()
+  params = col.env.planner_params
+  job = concurrent.futures.Future()
+  # a chunk key is jax.random.fold_in of a jax.random.key: a typed scalar key like this one
+  _COMPILES.put((job, lambda: col.run_chunk_with.lower(jax.random.key(0), params).compile()))
+  return col._replace(run_chunk=lambda key: job.result()(key, params), compiling=job)
 
 
 def _first_keys(chunk_key, num_envs: int) -> jax.Array:
@@ -316,7 +354,13 @@ def collect(
   # across resumed runs, outside the chunks so that the same seed gives the same files
   times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
   chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
-  if todo and col.run_chunk_with._cache_size() == 0:
+  if todo and col.compiling is not None:
+    if not col.compiling.done():
+      log(
+          f"collect: waiting for the compile of the collection program for {col.cfg.num_envs} envs "
+          f"(started before; minutes on a CPU, a later run reads it from the compile cache)"
+      )
+  elif todo and col.run_chunk_with._cache_size() == 0:
     log(
         f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
         f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)"
