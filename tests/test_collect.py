@@ -187,6 +187,10 @@ def test_a_collector_compiled_ahead_gives_the_same_chunks(standing, standing_dat
   collect.collect(ahead, tmp_path, 2, seed=3, progress=False, log=lines.append)
   assert ahead.compiling.done() and ahead.compiling.exception() is None
   assert not any("compiling the collection program" in line for line in lines)
+  # asked again (a collector of the same settings made again): the same compile, not a new one
+  assert collect.compile_ahead(collect.make_collector(_stand, CFG, DIST)).compiling is (
+      ahead.compiling
+  )
   for name in ("chunk_00000.npz", "chunk_00001.npz"):
     with np.load(standing_data / name) as a, np.load(tmp_path / name) as b:
       assert a.files == b.files

@@ -45,6 +45,9 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.seed = 0
   c.policy = ""  # locomotion policy .npz ("" = the shipped policy)
   c.compile_cache = ""  # "" = ~/.cache/superedge_jax/jax
+  # compile the collection programs in a background thread while the chunks run (off in tiny:
+  # the suite's two workers keep both cores busy, where a third thread only adds contention)
+  c.compile_ahead = True
   c.test_terrain = "test"  # held-out terrain distribution of the test set
   c.train_chunks = 2
   c.test_chunks = 1
@@ -72,6 +75,7 @@ def set_key(c, dotted: str, value) -> None:
 PRESET_CHANGES = {
     "cpu_demo": {},
     "tiny": {
+        "compile_ahead": False,
         "collect.terrain": "tiny_train",
         "test_terrain": "tiny_test",
         # the suite's end-to-end run scans with the lidar alone (a smaller program); the cameras'

@@ -332,25 +332,28 @@ def run_study(c, policy=None, log=print) -> dict:
 def collect_datasets(c, ccfg, run: Path, policy, log=print, video_ahead=()) -> list:
   """The run's training and test datasets (``run/dataset/{train,test}``), chunk by chunk from
   the chunks already there: the same chunks wherever they are collected (the keys come from
-  ``c.seed``). The programs still needed compile in the background (``collect.compile_ahead``):
-  the training terrains', then the test terrains' and those of the collectors in
-  ``video_ahead`` while the training chunks run; returns the latter, compiling."""
+  ``c.seed``). With ``c.compile_ahead`` the programs still needed compile in the background
+  (``collect.compile_ahead``): the training terrains', then the test terrains' and those of the
+  collectors in ``video_ahead`` while the training chunks run; returns the latter."""
   col_train = collect.make_collector(policy, ccfg)
   # on the training terrains this is the training collector's program (make_collector keeps it)
   col_test = collect.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
   # one compile at a time, in this order, in the background: the training program's (the
   # first chunk waits for it), then the test terrains' and the GIF's while the chunks run
   # (on 2 cores a compile running beside another compile gains nothing: each uses both)
-  if _chunks_missing(run / "dataset" / "train", c.train_chunks):
+  ahead = bool(c.get("compile_ahead", True))
+  if ahead and _chunks_missing(run / "dataset" / "train", c.train_chunks):
     col_train = collect.compile_ahead(col_train)
-  if _chunks_missing(run / "dataset" / "test", c.test_chunks) and (
-      col_test.run_chunk_with is not col_train.run_chunk_with
+  if (
+      ahead
+      and _chunks_missing(run / "dataset" / "test", c.test_chunks)
+      and col_test.run_chunk_with is not col_train.run_chunk_with
   ):
     col_test = collect.compile_ahead(col_test)
-  ahead = [collect.compile_ahead(col) for col in video_ahead]
+  video_ahead = [collect.compile_ahead(col) for col in video_ahead] if ahead else list(video_ahead)
   collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
   collect.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
-  return ahead
+  return video_ahead
 
 
 def _chunks_missing(folder: Path, n) -> bool:

@@ -152,6 +152,9 @@ def _program(policy, cfg, dist, scene_cfg, planner):
 
 
 _COMPILES = None  # the background compile thread's queue of (future, compile), made on first use
+# (program, planner params' shapes) -> its compile job: a collector made again in this process
+# (the main job resumed, another test of the same settings) reuses it instead of tracing again
+_AHEAD: dict = {}
 
 
 def _compile_worker(jobs):
@@ -169,8 +172,9 @@ def compile_ahead(col: Collector) -> Collector:
   compile releases the GIL, so it overlaps the run of another program: the test terrains'
   program while the training chunks run); its ``run_chunk`` waits for that compile, then runs
   the compiled program: the same chunk as without. The thread compiles one program at a time,
-  in the order asked, and is a daemon: an interrupted run does not wait for it. Settings
-  compiled already (in this process or in the compile cache) cost a trace and a cache read."""
+  in the order asked, and is a daemon: an interrupted run does not wait for it. The same
+  program asked again in this process reuses its compile; one in the compile cache costs a
+  trace and a cache read."""
   global _COMPILES
   if _COMPILES is None:
     _COMPILES = queue.SimpleQueue()
@@ -178,10 +182,21 @@ def compile_ahead(col: Collector) -> Collector:
         target=_compile_worker, args=(_COMPILES,), name="superedge-compile", daemon=True
     ).start()
   params = col.env.planner_params
-  job = concurrent.futures.Future()
-  # a chunk key is jax.random.fold_in of a jax.random.key: a typed scalar key like this one
-  _COMPILES.put((job, lambda: col.run_chunk_with.lower(jax.random.key(0), params).compile()))
-  return col._replace(run_chunk=lambda key: job.result()(key, params), compiling=job)
+  leaves, tree = jax.tree.flatten(params)
+  key = (
+      col.run_chunk_with,
+      tree,
+      tuple((np.shape(x), str(getattr(x, "dtype", ""))) for x in leaves),
+  )
+  job = _AHEAD.get(key)
+  if job is None or (job.done() and job.exception() is not None):
+    job = concurrent.futures.Future()
+    # a chunk key is jax.random.fold_in of a jax.random.key: a typed scalar key like this one
+    _COMPILES.put((job, lambda: col.run_chunk_with.lower(jax.random.key(0), params).compile()))
+    while len(_AHEAD) >= _KEPT_PROGRAMS:
+      _AHEAD.pop(next(iter(_AHEAD)))
+    _AHEAD[key] = job
+  return col._replace(run_chunk=lambda k: job.result()(k, params), compiling=job)
 
 
 def _first_keys(chunk_key, num_envs: int) -> jax.Array:
