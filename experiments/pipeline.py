@@ -1,6 +1,6 @@
 """The main job: the whole SuperEdge study end to end, with a report.
 
-  python -m experiments.pipeline                                    # cpu_demo (about 13 min on 2 cores)
+  python -m experiments.pipeline                                    # cpu_demo (9 min on 2 cores)
   python -m experiments.pipeline --config=experiments/configs/pipeline.py:gpu
   python -m experiments.pipeline --config.run_dir=runs/demo2 --config.collect.num_envs=32
 Presets: cpu_demo, tiny, gpu, paper (see superedge_jax/pipeline/presets.py). Same as the `superedge` command.

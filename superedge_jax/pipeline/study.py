@@ -342,11 +342,11 @@ def collect_datasets(c, ccfg, run: Path, policy, log=print, video_ahead=()) -> l
   # first chunk waits for it), then the test terrains' and the GIF's while the chunks run
   # (on 2 cores a compile running beside another compile gains nothing: each uses both)
   ahead = bool(c.get("compile_ahead", True))
-  if ahead and _chunks_missing(run / "dataset" / "train", c.train_chunks):
+  if ahead and collect.missing_chunks(run / "dataset" / "train", c.train_chunks):
     col_train = collect.compile_ahead(col_train)
   if (
       ahead
-      and _chunks_missing(run / "dataset" / "test", c.test_chunks)
+      and collect.missing_chunks(run / "dataset" / "test", c.test_chunks)
       and col_test.run_chunk_with is not col_train.run_chunk_with
   ):
     col_test = collect.compile_ahead(col_test)
@@ -354,10 +354,6 @@ def collect_datasets(c, ccfg, run: Path, policy, log=print, video_ahead=()) -> l
   collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
   collect.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
   return video_ahead
-
-
-def _chunks_missing(folder: Path, n) -> bool:
-  return any(not dataset.chunk_file(folder, i).exists() for i in range(int(n)))
 
 
 def _rollouts(folder: Path) -> dict:
@@ -400,11 +396,11 @@ def _video(c, col, steps: int, run: Path, log) -> dict:
   n = int(c.video.robots)
   try:
     key = jax.random.key(int(c.seed) + 7)
-    wait = col.compiling is not None and not col.compiling.done()
-    log(
-        f"video: {'waiting for the compile of' if wait else 'running'} a {steps}-replan chunk of "
-        f"{n} robots with their joint traces"
-    )
+    if col.compiling is not None:  # compiled in the background (collect.compile_ahead)
+      doing = "running" if col.compiling.done() else "waiting for the compile of"
+    else:  # compiled by this call unless this process ran it before
+      doing = "running" if col.run_chunk_with._cache_size() else "compiling and running"
+    log(f"video: {doing} a {steps}-replan chunk of {n} robots with their joint traces")
     edges, samples, rolls, _ = col.run_chunk(key)
     lab = col.label(edges, samples, rolls)
     path = render.render_rollouts(

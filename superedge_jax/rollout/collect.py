@@ -308,6 +308,16 @@ def _my_chunks(num_chunks: int, process_index, process_count):
   return pi, pc, mine
 
 
+def missing_chunks(out_dir, num_chunks: int, process_index=None, process_count=None) -> list:
+  """The chunks of this process (as :func:`collect` splits them) not yet in ``out_dir``."""
+  from pathlib import Path
+
+  from superedge_jax.data import dataset
+
+  _, _, mine = _my_chunks(num_chunks, process_index, process_count)
+  return [c for c in mine if not dataset.chunk_file(Path(out_dir), c).exists()]
+
+
 def _run_chunk(col: "Collector", out_dir, root, c: int) -> dict:
   """Runs, labels and writes chunk ``c``; its line of the run log."""
   import time
@@ -355,7 +365,7 @@ def collect(
   out_dir.mkdir(parents=True, exist_ok=True)
   pi, pc, mine = _my_chunks(num_chunks, process_index, process_count)
   root = jax.random.key(int(seed))
-  todo = [c for c in mine if not dataset.chunk_file(out_dir, c).exists()]
+  todo = missing_chunks(out_dir, num_chunks, pi, pc)
   log(
       f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}"
   )
