@@ -7,9 +7,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # the suite compiles far more than it runs: LLVM's optimisation level 0 and XLA:CPU's loop
 # emitters instead of its fusion emitters cut its compile time (measured on a 2-core CPU: 57 ->
 # 37 s for the SuperEdge collector's test with level 0; the tiny main job with an empty compile
-# cache 95-105 s with level 0 alone, 76-79 s with both); set before jax starts its backend,
-# inherited by the tests' subprocesses
-_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
+# cache 95-105 s with level 0 alone, 76-79 s with both), and so does leaving out XLA's
+# while-loop passes, which move and prune code without changing its arithmetic (the tiny
+# collector's compile at level 0: 35.1 -> 26.7 s and 34.7 -> 31.1 s); set before jax starts its
+# backend, inherited by the tests' subprocesses
+_FLAGS = (
+    "--xla_backend_optimization_level=0",
+    "--xla_cpu_use_fusion_emitters=false",
+    "--xla_disable_hlo_passes=while-loop-invariant-code-motion,simplify-while-loops,"
+    "while-loop-constant-sinking",
+)
 _flags = os.environ.get("XLA_FLAGS", "")
 os.environ["XLA_FLAGS"] = " ".join(
     [_flags] + [f for f in _FLAGS if f.split("=")[0] not in _flags]

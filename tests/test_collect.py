@@ -157,6 +157,20 @@ def test_interrupted_collection_resumes(standing, standing_data, tmp_path):
     np.testing.assert_array_equal(x, y)
 
 
+def test_missing_chunks_are_this_processs_chunks_not_yet_written(tmp_path):
+  assert collect.missing_chunks(tmp_path / "none", 3, 0, 1) == [0, 1, 2]  # no folder yet
+  for c in (0, 3):
+    dataset.chunk_file(tmp_path, c).write_bytes(b"")
+  (tmp_path / ".chunk_00001.tmp.npz").write_bytes(b"half-written")  # not a chunk
+  assert collect.missing_chunks(tmp_path, 5, 0, 1) == [1, 2, 4]
+  assert collect.missing_chunks(tmp_path, 5, 0, 2) == [2, 4]  # chunks 0, 2, 4 are process 0's
+  assert collect.missing_chunks(tmp_path, 5, 1, 2) == [1]  # 1 and 3
+  assert collect.missing_chunks(tmp_path, 4, 1, 2) == [1]
+  assert collect.missing_chunks(tmp_path, 1, 0, 1) == []
+  with pytest.raises(ValueError, match="process_index=2 must be in"):
+    collect.missing_chunks(tmp_path, 5, 2, 2)
+
+
 def test_a_second_collector_of_the_same_settings_reuses_the_compiled_chunk(
     standing, standing_data, tmp_path
 ):
