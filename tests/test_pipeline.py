@@ -299,3 +299,29 @@ def test_presets_are_cpu_demo_and_the_keys_they_change_and_training_has_one_sour
       classifier_study.STUDY_TRAINING["epochs"],
       classifier_study.STUDY_TRAINING["learning_rate"],
   )
+
+
+def test_the_gifs_log_line_says_whether_its_call_compiles(tmp_path):
+  import concurrent.futures
+  import types
+
+  from superedge_jax.pipeline import render
+
+  def stop(key):  # the line is written before the chunk runs: end the GIF there
+    raise render.RenderUnavailable("no renderer in this test")
+
+  def line(compiled: int, compiling=None):
+    jitted = types.SimpleNamespace(_cache_size=lambda: compiled)
+    col = types.SimpleNamespace(compiling=compiling, run_chunk_with=jitted, run_chunk=stop)
+    lines = []
+    out = study._video(presets.get_config("tiny"), col, 2, tmp_path, lines.append)
+    assert out["path"] is None and lines[-1] == "video skipped: no renderer in this test"
+    return lines[0]
+
+  tail = " a 2-replan chunk of 1 robots with their joint traces"
+  assert line(0) == "video: compiling and running" + tail  # compile_ahead off, first call
+  assert line(1) == "video: running" + tail  # compiled by an earlier call of this process
+  job = concurrent.futures.Future()
+  assert line(0, job) == "video: waiting for the compile of" + tail  # compile_ahead, compiling
+  job.set_result(None)
+  assert line(0, job) == "video: running" + tail
