@@ -396,10 +396,11 @@ def _video(c, col, steps: int, run: Path, log) -> dict:
   n = int(c.video.robots)
   try:
     key = jax.random.key(int(c.seed) + 7)
-    if col.compiling is not None:  # compiled in the background (collect.compile_ahead)
-      doing = "running" if col.compiling.done() else "waiting for the compile of"
-    else:  # compiled by this call unless this process ran it before
-      doing = "running" if col.run_chunk_with._cache_size() else "compiling and running"
+    doing = {
+        "waiting": "waiting for the compile of",
+        "to compile": "compiling and running",
+        "compiled": "running",
+    }[collect.compile_state(col)]
     log(f"video: {doing} a {steps}-replan chunk of {n} robots with their joint traces")
     edges, samples, rolls, _ = col.run_chunk(key)
     lab = col.label(edges, samples, rolls)

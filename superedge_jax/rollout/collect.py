@@ -199,6 +199,15 @@ def compile_ahead(col: Collector) -> Collector:
   return col._replace(run_chunk=lambda k: job.result()(k, params), compiling=job)
 
 
+def compile_state(col: Collector) -> str:
+  """Where ``col``'s chunk program stands before its next run: "waiting" (its background
+  compile, :func:`compile_ahead`, still running), "to compile" (the next call compiles it) or
+  "compiled"."""
+  if col.compiling is not None:
+    return "compiled" if col.compiling.done() else "waiting"
+  return "compiled" if col.run_chunk_with._cache_size() else "to compile"
+
+
 def _first_keys(chunk_key, num_envs: int) -> jax.Array:
   """(envs, 4) keys of every env's rollout 0 in the chunk run with ``chunk_key``: terrain, yaw,
   goal, next (keep in step with run_chunk and fresh)."""
@@ -379,13 +388,13 @@ def collect(
   # across resumed runs, outside the chunks so that the same seed gives the same files
   times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
   chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
-  if todo and col.compiling is not None:
-    if not col.compiling.done():
-      log(
-          f"collect: waiting for the compile of the collection program for {col.cfg.num_envs} envs "
-          f"(started before; minutes on a CPU, a later run reads it from the compile cache)"
-      )
-  elif todo and col.run_chunk_with._cache_size() == 0:
+  state = compile_state(col) if todo else "compiled"
+  if state == "waiting":
+    log(
+        f"collect: waiting for the compile of the collection program for {col.cfg.num_envs} envs "
+        f"(started before; minutes on a CPU, a later run reads it from the compile cache)"
+    )
+  elif state == "to compile":
     log(
         f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
         f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)"
