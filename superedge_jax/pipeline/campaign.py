@@ -145,6 +145,7 @@ class Campaign(Staged):
       "curve.json",
       "bound",
       "nav",
+      "speed",  # the benchmarks' rows: a run cut off between two goes on from the next
       RESULTS,
   )
 
