@@ -351,13 +351,16 @@ def loss_value(apply_fn, params, x, aux, y, w, loss: str, smoothing: float = 0.0
 
 
 def make_optimizer(cfg: TrainConfig, steps_per_epoch: int = 1):
-  """AdamW at ``cfg.learning_rate``, constant or decayed along a cosine over every step."""
-  lr = cfg.learning_rate
-  if cfg.schedule == "cosine":
-    lr = optax.cosine_decay_schedule(
-        cfg.learning_rate, max(1, int(cfg.epochs) * int(steps_per_epoch))
-    )
-  return optax.adamw(lr, weight_decay=cfg.weight_decay)
+  """AdamW at ``cfg.learning_rate``, constant or decayed along a cosine over every step (one
+  object per setting: a jitted step that holds it in its state is not traced again)."""
+  steps = max(1, int(cfg.epochs) * int(steps_per_epoch)) if cfg.schedule == "cosine" else 0
+  return _optimizer(float(cfg.learning_rate), steps, float(cfg.weight_decay))
+
+
+@functools.lru_cache(maxsize=64)
+def _optimizer(learning_rate: float, decay_steps: int, weight_decay: float):
+  lr = optax.cosine_decay_schedule(learning_rate, decay_steps) if decay_steps else learning_rate
+  return optax.adamw(lr, weight_decay=weight_decay)
 
 
 def batch_sharding(batch_size: int, devices: int = 0):
@@ -404,9 +407,24 @@ class Arrays(NamedTuple):
   w: jax.Array
 
 
-def train_step(state: train_state.TrainState, data: Arrays, idx, key, cfg: TrainConfig, shard=None):
+class StepSettings(NamedTuple):
+  """The part of a TrainConfig one optimiser step reads (hashable, a static argument): every
+  seed, epoch count and learning rate of one model shares the compiled step."""
+
+  augment: str
+  dropout: float
+  loss: str
+  label_smoothing: float
+
+
+def step_settings(cfg: TrainConfig) -> StepSettings:
+  return StepSettings(cfg.augment, float(cfg.dropout), cfg.loss, float(cfg.label_smoothing))
+
+
+def train_step(state: train_state.TrainState, data: Arrays, idx, key, cfg, shard=None):
   """One optimiser step on the minibatch ``data[idx]`` (augmented, with dropout, from ``key``
-  folded with the step count); ``shard``: a :func:`batch_sharding` to split it over devices."""
+  folded with the step count); ``cfg``: a TrainConfig or its :class:`StepSettings`;
+  ``shard``: a :func:`batch_sharding` to split it over devices."""
   b = Arrays(*(a[idx] for a in data))
   if shard is not None:
     b = Arrays(*(jax.lax.with_sharding_constraint(a, shard) for a in b))
@@ -417,6 +435,13 @@ def train_step(state: train_state.TrainState, data: Arrays, idx, key, cfg: Train
       state.apply_fn, state.params, xb, b.aux, b.y, b.w, cfg.loss, cfg.label_smoothing, rng
   )
   return state.apply_gradients(grads=g), l
+
+
+# one compiled step per model, settings and data shape: the training state's static parts (the
+# model's apply, the optimiser) compare equal across fits of one model (ModelApply, and
+# make_optimizer's memo), so a model's seeds reuse the first one's program
+_train_step = jax.jit(train_step, static_argnames=("cfg", "shard"))
+_val_loss = jax.jit(loss_value, static_argnums=(0, 6))
 
 
 def train_epoch(step_fn, state, data: Arrays, perm, key, batch_size: int):
@@ -467,8 +492,20 @@ def create_state(
   """Flax's TrainState of ``model``, initialised from ``key`` on one example."""
   params = model.init(key, x[:1], aux[:1])["params"]
   return train_state.TrainState.create(
-      apply_fn=model.apply, params=params, tx=make_optimizer(cfg, steps_per_epoch)
+      apply_fn=ModelApply(model), params=params, tx=make_optimizer(cfg, steps_per_epoch)
   )
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelApply:
+  """``model.apply`` as a value that compares equal for equal modules (a bound ``apply`` of
+  two equal modules does not), so a jitted step holding it is not traced again."""
+
+  model: Any
+
+  def __call__(self, variables, *args, **kwargs):
+    return self.model.apply(variables, *args, **kwargs)
+
 
 
 class Trained(NamedTuple):
@@ -482,20 +519,23 @@ class Trained(NamedTuple):
 
 
 def train_loop(
-    cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=None, log=None
+    cfg: TrainConfig, state, train: Arrays, val: Arrays, key, shard=None, log=None, rows=None
 ) -> Trained:
   """Epochs until ``cfg.epochs`` or ``cfg.patience`` epochs without a lower validation loss;
-  keeps the parameters of the best one."""
-  n = int(train.y.shape[0])
+  keeps the parameters of the best one. ``rows``: the indices of the training examples in
+  ``train`` (default: every row), so that fits on other subsets of one set of arrays (the
+  seeds' validation splits) share one compiled step."""
+  rows = np.arange(int(train.y.shape[0])) if rows is None else np.asarray(rows)
+  n = len(rows)
   train = Arrays(*shard_rows(shard, *train))
   # the data are arguments (not constants baked into the executables)
-  step_fn = jax.jit(lambda st, d, i, k: train_step(st, d, i, k, cfg, shard))
-  val_fn = jax.jit(lambda p, d: loss_value(state.apply_fn, p, *d, cfg.loss))
+  step_fn = functools.partial(_train_step, cfg=step_settings(cfg), shard=shard)
+  val_fn = lambda p, d: _val_loss(state.apply_fn, p, *d, cfg.loss)
   k_shuffle, k_epoch = jax.random.split(key)
   best, best_params, best_epoch, bad, history = np.inf, state.params, 0, 0, []
   t_train, seen = 0.0, 0
   for epoch in range(cfg.epochs):
-    perm = jax.random.permutation(jax.random.fold_in(k_shuffle, epoch), n)
+    perm = rows[np.asarray(jax.random.permutation(jax.random.fold_in(k_shuffle, epoch), n))]
     t0 = time.perf_counter()
     state, tl = train_epoch(
         step_fn, state, train, perm, jax.random.fold_in(k_epoch, epoch), cfg.batch_size
@@ -540,7 +580,8 @@ def fit(cfg: TrainConfig, data: EdgeBatch, log=None, groups=None, weights=None) 
   shard = batch_sharding(cfg.batch_size, cfg.devices)
   # on N devices the training rows are split over them (the validation rows stay whole on one)
   val = Arrays(x[va], aux[va], y[va], w[va])
-  res = train_loop(cfg, state, Arrays(x[tr], aux[tr], y[tr], w[tr]), val, k_train, shard, log)
+  # the whole set's arrays with the training rows' indices: every seed's split one shape
+  res = train_loop(cfg, state, Arrays(x, aux, y, w), val, k_train, shard, log, rows=tr)
   calib, val_auc = None, None
   if cfg.loss == "bce":  # Platt scaling of the best model's logits, fitted on the validation split
     logits, yva = predict_outputs(model, res.params, val.x, val.aux), np.asarray(data.label)[va]
@@ -687,10 +728,10 @@ def load_classifier_bundle(path, calibrated: bool = True):
         f"classifier config {meta_file}: config.input has {ch} channels / {na} scalars, its spec "
         f"gives {input_dims(cfg.spec)}"
     )
-  target = build_model(cfg).init(jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, na)))[
-      "params"
-  ]
-  target = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+  # the parameters' shapes and dtypes only: nothing is computed or compiled for them
+  target = jax.eval_shape(
+      build_model(cfg).init, jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, na))
+  )["params"]
   ckpt = path / "params"
   if not ckpt.exists():
     raise FileNotFoundError(f"classifier parameters {ckpt} are missing")
@@ -717,5 +758,23 @@ def load_classifier(path, calibrated: bool = True):
   (``extra.calibration`` of its config; a checkpoint without one, or ``calibrated=False``,
   gives the raw sigmoid of the logits)."""
   cfg, bundle = load_classifier_bundle(path, calibrated)
-  apply = jax.jit(classifier_apply(cfg))
+  apply = _compiled_apply(apply_key(cfg))
   return (lambda batch: apply(bundle, batch)), cfg, bundle["params"]
+
+
+def apply_key(cfg: TrainConfig) -> TrainConfig:
+  """``cfg`` with only the fields :func:`classifier_apply` reads (the model, its kwargs and
+  dropout, the loss, the input spec); the training-only ones (seed, epochs, ...) at their
+  defaults, so that every checkpoint of one architecture keys one compiled apply."""
+  return TrainConfig(
+      model=cfg.model,
+      model_kwargs=cfg.model_kwargs,
+      loss=cfg.loss,
+      dropout=cfg.dropout,
+      spec=cfg.spec,
+  )
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_apply(cfg: TrainConfig):
+  return jax.jit(classifier_apply(cfg))
