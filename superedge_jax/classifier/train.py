@@ -507,7 +507,6 @@ class ModelApply:
     return self.model.apply(variables, *args, **kwargs)
 
 
-
 class Trained(NamedTuple):
   """What :func:`train_loop` found: the best parameters, the history and the timing."""
 
