@@ -325,3 +325,34 @@ def test_the_gifs_log_line_says_whether_its_call_compiles(tmp_path):
   assert line(0, job) == "video: waiting for the compile of" + tail  # compile_ahead, compiling
   job.set_result(None)
   assert line(0, job) == "video: running" + tail
+
+
+def test_the_gif_runs_in_a_thread_beside_the_classifiers_only_with_video_background(monkeypatch):
+  import threading
+
+  ran = []
+
+  def fake_video(c, col, steps, run, log):
+    ran.append(threading.current_thread().name)
+    started.set()
+    gate.wait(5)  # still running while the caller goes on (the classifiers' training)
+    return {"path": "rollouts.gif", "steps": steps}
+
+  monkeypatch.setattr(study, "_video", fake_video)
+  c = presets.get_config("cpu_demo")
+  assert c.video.background and not presets.get_config("tiny").video.background
+  gate, started, timings = threading.Event(), threading.Event(), {}
+  result = study._start_video(c, object(), 3, None, print, timings)
+  assert started.wait(5)  # the thread starts on its own, before its result is asked for
+  assert ran[0].startswith("gif") and "video_s" not in timings
+  gate.set()
+  assert result() == {"path": "rollouts.gif", "steps": 3} and timings["video_s"] >= 0
+  # in the foreground, the GIF runs when its result is asked for, in the caller's thread
+  c.video.background, ran[:], timings = False, [], {}
+  result = study._start_video(c, object(), 3, None, print, timings)
+  assert not ran
+  assert result()["steps"] == 3 and ran == [threading.current_thread().name]
+  # no collector (GIF disabled or no renderer): nothing runs, no time
+  timings = {}
+  assert study._start_video(c, None, 3, None, print, timings)() is None
+  assert timings == {"video_s": 0.0}

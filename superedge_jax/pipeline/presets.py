@@ -55,8 +55,18 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.models = "cnn,mlp,rescnn"
   c.ceiling = False  # also train the models on the terrain's own heights (the privileged ceiling)
   c.update(training_sections())  # train and spec: the classifier study's, one source
+  # background: run and render the GIF in a thread while the classifiers train (off in tiny,
+  # as compile_ahead is)
   c.video = ml_collections.ConfigDict(
-      {"enabled": True, "robots": 3, "seconds": 6.0, "width": 320, "height": 240, "fps": 10}
+      {
+          "enabled": True,
+          "robots": 3,
+          "seconds": 6.0,
+          "width": 320,
+          "height": 240,
+          "fps": 10,
+          "background": True,
+      }
   )
   for key, value in PRESET_CHANGES[preset].items():
     set_key(c, key, value)
@@ -100,6 +110,7 @@ PRESET_CHANGES = {
         "train.seeds": 1,
         "train.bootstrap": 200,
         "video.robots": 1,
+        "video.background": False,
         "video.seconds": 0.4,
         "video.width": 64,
         "video.height": 48,

@@ -15,6 +15,7 @@ their ablations trained and evaluated, a video and a report, in one run folder.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import json
 import time
@@ -297,11 +298,9 @@ def run_study(c, policy=None, log=print) -> dict:
 
   from superedge_jax.classifier import study as classifier_study
 
+  gif = _start_video(c, vcol, vsteps, run, log, timings)
   results = _run_studies(c, run, timings, log)
-
-  t0 = time.perf_counter()
-  video = vnote if vcol is None else _video(c, vcol, vsteps, run, log)
-  timings["video_s"] = time.perf_counter() - t0
+  video = vnote if vcol is None else gif()
   timings["total_s"] = time.perf_counter() - t_all
   cc = classifier_config(c, "-", "-", "-")
   metrics = {
@@ -387,6 +386,30 @@ def _video_collector(c, policy, ccfg, log) -> tuple:
     log(f"video skipped: {e}")
     return None, 0, {"path": None, "note": f"skipped: {e}"}
   return collect.make_collector(policy, vcfg), steps, None
+
+
+def _start_video(c, col, steps: int, run: Path, log, timings: dict):
+  """Starts the GIF (:func:`_video`): with ``c.video.background`` in a thread, beside the
+  classifiers' training (whose small steps leave the CPU's cores part-idle), else when its
+  result is asked for; returns the function that gives that result. The GIF's own wall time
+  goes into ``timings["video_s"]``."""
+
+  def timed():
+    t0 = time.perf_counter()
+    try:
+      return _video(c, col, steps, run, log)
+    finally:
+      timings["video_s"] = time.perf_counter() - t0
+
+  if col is None:
+    timings["video_s"] = 0.0
+    return lambda: None
+  if not c.video.get("background", True):
+    return timed
+  pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gif")
+  future = pool.submit(timed)
+  pool.shutdown(wait=False)
+  return future.result
 
 
 def _video(c, col, steps: int, run: Path, log) -> dict:
