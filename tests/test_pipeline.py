@@ -57,6 +57,12 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   ):
     assert (run / rel).exists(), rel
   assert m["video"]["path"] is None or (run / m["video"]["path"]).stat().st_size > 0
+  if m["video"]["path"] is not None:  # chunk 0's first robot, its first 0.4 s (samples of 0.1 s)
+    from PIL import Image
+
+    frames = [int(l.split(": ")[-1].split()[0]) for l in lines if l.startswith("video: rendering")]
+    assert len(frames) == c.video.robots == 1 and 1 <= frames[0] <= c.video.seconds / 0.1 + 1
+    assert Image.open(run / m["video"]["path"]).n_frames == frames[0]
   summary = json.loads((run / "dataset_summary.json").read_text())
   assert 0 < summary["train"]["positive_fraction"] < 1
   report = (run / "report.md").read_text()
@@ -75,7 +81,8 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   # a re-run resumes (every chunk and model is on disk) and still reports what the chunks cost
   first = m["timings"]["collection_chunks_s"]
   assert 0 < first <= m["timings"]["collection_s"]
-  c.video.enabled = False
+  # (the GIF off, and with it the joint traces: the same examples, so the chunks still count)
+  c.video.enabled, c.collect.trace = False, False
   m2 = study.run_study(c, policy=_half_falling, log=lines.append)
   assert m2["timings"]["collection_chunks_s"] == pytest.approx(first)
   assert m2["timings"]["collection_s"] < first
@@ -200,6 +207,9 @@ def test_the_collection_sections_are_the_dataclass_defaults():
         ("models", " , ", "config.models is empty"),
         ("train.target", "speed", "train.target must be one of"),
         ("train.target", "energy", "needs config.train.loss='mse'"),
+        ("video.robots", 3, r"video.robots must be 1 .. config.collect.num_envs \(2\)"),
+        ("video.seconds", 0.0, "video.seconds must be > 0"),
+        ("collect.trace", False, r"needs config.collect.trace=True"),
     ],
 )
 def test_bad_values_fail_at_start(key, value, match):
@@ -314,11 +324,15 @@ def test_the_gifs_log_line_says_whether_its_call_compiles(tmp_path):
     jitted = types.SimpleNamespace(_cache_size=lambda: compiled)
     col = types.SimpleNamespace(compiling=compiling, run_chunk_with=jitted, run_chunk=stop)
     lines = []
-    out = study._video(presets.get_config("tiny"), col, 2, tmp_path, lines.append)
+    # no kept chunk (a resumed run): the GIF runs training chunk 0 again
+    out = study._video(presets.get_config("tiny"), col, {}, tmp_path, lines.append)
     assert out["path"] is None and lines[-1] == "video skipped: no renderer in this test"
     return lines[0]
 
-  tail = " a 2-replan chunk of 1 robots with their joint traces"
+  tail = (
+      " training chunk 0 again for the joint traces of its first 1 robots"
+      " (the chunk's file is from an earlier run)"
+  )
   assert line(0) == "video: compiling and running" + tail  # compile_ahead off, first call
   assert line(1) == "video: running" + tail  # compiled by an earlier call of this process
   job = concurrent.futures.Future()
@@ -327,32 +341,52 @@ def test_the_gifs_log_line_says_whether_its_call_compiles(tmp_path):
   assert line(0, job) == "video: running" + tail
 
 
+def test_the_gif_keeps_chunk_0s_first_robots_on_the_host():
+  import jax
+  import numpy as np
+
+  first = {}
+  keep = study._keep_first(first, 2)
+  edges = {"a": jnp.arange(12.0).reshape(4, 3)}
+  samples = jnp.arange(8).reshape(4, 2)
+  lab = jnp.array([1, 0, 1, 1])
+  keep(1, "key1", edges, samples, lab)  # another chunk: nothing kept
+  assert first == {}
+  keep(0, "key0", edges, samples, lab)
+  key, e, s, l = first["chunk"]
+  assert key == "key0" and isinstance(s, np.ndarray) and isinstance(e["a"], np.ndarray)
+  np.testing.assert_array_equal(e["a"], np.arange(6.0).reshape(2, 3))
+  np.testing.assert_array_equal(s, [[0, 1], [2, 3]])
+  np.testing.assert_array_equal(l, [1, 0])
+  assert jax.tree.structure((e, s, l)) == jax.tree.structure((edges, samples, lab))
+
+
 def test_the_gif_runs_in_a_thread_beside_the_classifiers_only_with_video_background(monkeypatch):
   import threading
 
   ran = []
 
-  def fake_video(c, col, steps, run, log):
+  def fake_video(c, col, first, run, log):
     ran.append(threading.current_thread().name)
     started.set()
     gate.wait(5)  # still running while the caller goes on (the classifiers' training)
-    return {"path": "rollouts.gif", "steps": steps}
+    return {"path": "rollouts.gif", "steps": first["steps"]}
 
   monkeypatch.setattr(study, "_video", fake_video)
   c = presets.get_config("cpu_demo")
   assert c.video.background and not presets.get_config("tiny").video.background
   gate, started, timings = threading.Event(), threading.Event(), {}
-  result = study._start_video(c, object(), 3, None, print, timings)
+  result = study._start_video(c, object(), {"steps": 3}, None, print, timings)
   assert started.wait(5)  # the thread starts on its own, before its result is asked for
   assert ran[0].startswith("gif") and "video_s" not in timings
   gate.set()
   assert result() == {"path": "rollouts.gif", "steps": 3} and timings["video_s"] >= 0
   # in the foreground, the GIF runs when its result is asked for, in the caller's thread
   c.video.background, ran[:], timings = False, [], {}
-  result = study._start_video(c, object(), 3, None, print, timings)
+  result = study._start_video(c, object(), {"steps": 3}, None, print, timings)
   assert not ran
   assert result()["steps"] == 3 and ran == [threading.current_thread().name]
   # no collector (GIF disabled or no renderer): nothing runs, no time
   timings = {}
-  assert study._start_video(c, None, 3, None, print, timings)() is None
+  assert study._start_video(c, None, {}, None, print, timings)() is None
   assert timings == {"video_s": 0.0}

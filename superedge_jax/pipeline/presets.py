@@ -40,6 +40,9 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   if preset not in PRESETS:
     raise ValueError(f"unknown pipeline preset {preset!r}; known: {PRESETS}")
   c = collect_sections()
+  # the joint traces (19 numbers an env per 0.1 s sample): the GIF draws training chunk 0's
+  # robots from them, and the collection's program is the same whether the GIF is on or off
+  c.collect.trace = True
   c.preset = preset
   c.run_dir = f"runs/{preset}"
   c.seed = 0
@@ -55,8 +58,9 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.models = "cnn,mlp,rescnn"
   c.ceiling = False  # also train the models on the terrain's own heights (the privileged ceiling)
   c.update(training_sections())  # train and spec: the classifier study's, one source
-  # background: run and render the GIF in a thread while the classifiers train (off in tiny,
-  # as compile_ahead is)
+  # the GIF: training chunk 0's first `robots` robots, the first `seconds` of their first
+  # rollouts (the collection records the joint traces); background: rendered in a thread while
+  # the classifiers train (off in tiny, as compile_ahead is)
   c.video = ml_collections.ConfigDict(
       {
           "enabled": True,

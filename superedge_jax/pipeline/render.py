@@ -82,18 +82,38 @@ def _sphere(scn, p, r, rgba):
   scn.ngeom += 1
 
 
+def _rollout0(samples, e: int, seconds=None) -> tuple:
+  """Env ``e``'s joint positions and times over its first rollout (its first ``seconds``)."""
+  ok = np.asarray(samples.valid[e]) & (np.asarray(samples.rid[e]) == 0)
+  if seconds is not None:
+    ok &= np.asarray(samples.time[e]) <= float(seconds) + 1e-6
+  return np.asarray(samples.qpos[e])[ok], np.asarray(samples.time[e])[ok]
+
+
 def render_rollouts(
-    col, chunk_key, edges, samples, lab, path, robots=2, width=320, height=240, fps=10, log=None
+    col,
+    chunk_key,
+    edges,
+    samples,
+    lab,
+    path,
+    robots=2,
+    width=320,
+    height=240,
+    fps=10,
+    log=None,
+    seconds=None,
 ) -> Path:
-  """Renders rollout 0 of the first ``robots`` envs of a chunk run with ``col.cfg.trace``;
-  ``log`` hears one line per robot (its frames) as the rendering goes."""
+  """Renders rollout 0 of the first ``robots`` envs of a chunk run with ``col.cfg.trace``
+  (its first ``seconds`` when given; ``edges``, ``samples`` and ``lab`` may hold only the
+  first envs); ``log`` hears one line per robot (its frames) as the rendering goes."""
   from PIL import Image
 
   from superedge_jax.rollout import collect
 
   if samples.qpos.shape[-1] == 0:
     raise ValueError("render_rollouts needs a chunk collected with CollectConfig(trace=True)")
-  robots = min(int(robots), col.cfg.num_envs)
+  robots = min(int(robots), col.cfg.num_envs, samples.qpos.shape[0])
   panels = []
   K = col.cfg.lookahead_edges
   for e in range(robots):
@@ -102,9 +122,7 @@ def render_rollouts(
     m = scene.mj_model
     r = _renderer(m, height, width)
     d = mujoco.MjData(m)
-    s_ok = np.asarray(samples.valid[e]) & (np.asarray(samples.rid[e]) == 0)
-    q = np.asarray(samples.qpos[e])[s_ok]
-    t = np.asarray(samples.time[e])[s_ok]
+    q, t = _rollout0(samples, e, seconds)
     if log is not None:
       log(f"video: rendering robot {e + 1} of {robots}: {len(q)} frames of {width} x {height}")
     a, b = np.asarray(edges.a[e]), np.asarray(edges.b[e])  # (R, K, 2)

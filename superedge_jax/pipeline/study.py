@@ -109,6 +109,20 @@ def validate(c):
   classifier_study.validate_config(
       classifier_config(c, "-", "-", "-")
   )  # models and training sections; no data paths yet
+  if c.video.enabled:
+    if not ccfg.trace:
+      raise ValueError(
+          "config.video.enabled=True draws training chunk 0's robots from their recorded joint "
+          "traces: it needs config.collect.trace=True (the main job's default), got False; or "
+          "set config.video.enabled=False"
+      )
+    if not 1 <= int(c.video.robots) <= ccfg.num_envs:
+      raise ValueError(
+          f"config.video.robots must be 1 .. config.collect.num_envs ({ccfg.num_envs}): the GIF "
+          f"shows training chunk 0's first robots; got {c.video.robots}"
+      )
+    if not float(c.video.seconds) > 0:
+      raise ValueError(f"config.video.seconds must be > 0, got {c.video.seconds}")
   return ccfg
 
 
@@ -126,6 +140,10 @@ DATA_KEYS = (
     "policy",
     "test_terrain",
 )
+
+# keys of DATA_KEYS' sections that change no example: the joint traces are recorded beside the
+# examples (the same arrays with and without them)
+SAME_DATA = ("collect.trace",)
 
 
 def config_changes(old, new, keys=None) -> list:
@@ -166,7 +184,9 @@ def check_resume(c, run: Path):
   splits = [run / "dataset" / s for s in ("train", "test")]
   if not f.exists() or not any(d.exists() and dataset.chunk_paths(d) for d in splits):
     return
-  changes = config_changes(json.loads(f.read_text()), c, DATA_KEYS)
+  changes = [
+      ch for ch in config_changes(json.loads(f.read_text()), c, DATA_KEYS) if ch[0] not in SAME_DATA
+  ]
   if changes:
     said = "; ".join(f"{k}: {o!r} there, {n!r} now" for k, o, n in changes)
     raise StudyError(
@@ -284,9 +304,11 @@ def run_study(c, policy=None, log=print) -> dict:
     policy, _ = load_policy(c.policy or None)
 
   t0 = time.perf_counter()
-  vcol, vsteps, vnote = _video_collector(c, policy, ccfg, log)
-  ahead = collect_datasets(c, ccfg, run, policy, log, [vcol] if vcol is not None else [])
-  vcol = ahead[0] if ahead else None  # the GIF's collector, compiling while the chunks run
+  vnote = _video_note(c, log)  # None: a GIF is made
+  first = {}  # training chunk 0's first robots, when this run collects that chunk
+  col = collect_datasets(
+      c, ccfg, run, policy, log, _keep_first(first, int(c.video.robots)) if vnote is None else None
+  )
   timings["collection_s"] = time.perf_counter() - t0
   # a resumed run loads the chunks an earlier one wrote: their own wall times, summed, say
   # what the whole collection cost (a chunk's run and labels; the first chunk of each run
@@ -298,9 +320,9 @@ def run_study(c, policy=None, log=print) -> dict:
 
   from superedge_jax.classifier import study as classifier_study
 
-  gif = _start_video(c, vcol, vsteps, run, log, timings)
+  gif = _start_video(c, None if vnote is not None else col, first, run, log, timings)
   results = _run_studies(c, run, timings, log)
-  video = vnote if vcol is None else gif()
+  video = vnote if vnote is not None else gif()
   timings["total_s"] = time.perf_counter() - t_all
   cc = classifier_config(c, "-", "-", "-")
   metrics = {
@@ -328,18 +350,19 @@ def run_study(c, policy=None, log=print) -> dict:
   return metrics
 
 
-def collect_datasets(c, ccfg, run: Path, policy, log=print, video_ahead=()) -> list:
+def collect_datasets(c, ccfg, run: Path, policy, log=print, on_chunk=None):
   """The run's training and test datasets (``run/dataset/{train,test}``), chunk by chunk from
   the chunks already there: the same chunks wherever they are collected (the keys come from
   ``c.seed``). With ``c.compile_ahead`` the programs still needed compile in the background
-  (``collect.compile_ahead``): the training terrains', then the test terrains' and those of the
-  collectors in ``video_ahead`` while the training chunks run; returns the latter."""
+  (``collect.compile_ahead``): the training terrains', then the test terrains' while the
+  training chunks run. ``on_chunk`` hears every training chunk this run collects
+  (``collect.collect``). Returns the training collector."""
   col_train = collect.make_collector(policy, ccfg)
   # on the training terrains this is the training collector's program (make_collector keeps it)
   col_test = collect.make_collector(policy, dataclasses.replace(ccfg, terrain=c.test_terrain))
   # one compile at a time, in this order, in the background: the training program's (the
-  # first chunk waits for it), then the test terrains' and the GIF's while the chunks run
-  # (on 2 cores a compile running beside another compile gains nothing: each uses both)
+  # first chunk waits for it), then the test terrains' while the chunks run (on 2 cores a
+  # compile running beside another compile gains nothing: each uses both)
   ahead = bool(c.get("compile_ahead", True))
   if ahead and collect.missing_chunks(run / "dataset" / "train", c.train_chunks):
     col_train = collect.compile_ahead(col_train)
@@ -349,10 +372,16 @@ def collect_datasets(c, ccfg, run: Path, policy, log=print, video_ahead=()) -> l
       and col_test.run_chunk_with is not col_train.run_chunk_with
   ):
     col_test = collect.compile_ahead(col_test)
-  video_ahead = [collect.compile_ahead(col) for col in video_ahead] if ahead else list(video_ahead)
-  collect.collect(col_train, run / "dataset" / "train", int(c.train_chunks), int(c.seed), log=log)
+  collect.collect(
+      col_train,
+      run / "dataset" / "train",
+      int(c.train_chunks),
+      int(c.seed),
+      log=log,
+      on_chunk=on_chunk,
+  )
   collect.collect(col_test, run / "dataset" / "test", int(c.test_chunks), int(c.seed) + 1, log=log)
-  return video_ahead
+  return col_train
 
 
 def _rollouts(folder: Path) -> dict:
@@ -364,31 +393,33 @@ def _rollouts(folder: Path) -> dict:
   return {n: int(v) for n, v in zip(collect.OUTCOMES, tot)}
 
 
-def _video_collector(c, policy, ccfg, log) -> tuple:
-  """``(collector, replans, None)``: the GIF's collector, a short chunk of ``c.video.robots``
-  robots with their joint traces; or ``(None, 0, note)``, the note saying why there is no GIF."""
+def _video_note(c, log):
+  """None where the run makes its GIF; else the video entry saying why not."""
   if not c.video.enabled:
-    return None, 0, {"path": None, "note": "disabled (config.video.enabled=False)"}
+    return {"path": None, "note": "disabled (config.video.enabled=False)"}
   from superedge_jax.pipeline import render
 
-  period = collect.replan_period_s(ccfg)
-  steps = max(1, int(round(float(c.video.seconds) / period)))
-  vcfg = dataclasses.replace(
-      ccfg,
-      num_envs=int(c.video.robots),
-      replans_per_chunk=steps,
-      trace=True,  # a short chunk: the GIF's
-      rollout_timeout_s=min(ccfg.rollout_timeout_s, steps * period),
-  )
   try:
-    render.check_available(int(c.video.width), int(c.video.height))  # before the compile
+    render.check_available(int(c.video.width), int(c.video.height))  # before the collection
   except render.RenderUnavailable as e:
     log(f"video skipped: {e}")
-    return None, 0, {"path": None, "note": f"skipped: {e}"}
-  return collect.make_collector(policy, vcfg), steps, None
+    return {"path": None, "note": f"skipped: {e}"}
+  return None
 
 
-def _start_video(c, col, steps: int, run: Path, log, timings: dict):
+def _keep_first(first: dict, robots: int):
+  """``collect.collect``'s ``on_chunk`` that keeps chunk 0's key and its first ``robots`` envs'
+  edges, samples (with the joint traces) and labels in ``first["chunk"]``, on the host."""
+
+  def keep(chunk, key, edges, samples, lab):
+    if chunk == 0:
+      head = jax.tree.map(lambda x: np.asarray(x[:robots]), (edges, samples, lab))
+      first["chunk"] = (key, *head)
+
+  return keep
+
+
+def _start_video(c, col, first: dict, run: Path, log, timings: dict):
   """Starts the GIF (:func:`_video`): with ``c.video.background`` in a thread, beside the
   classifiers' training (whose small steps leave the CPU's cores part-idle), else when its
   result is asked for; returns the function that gives that result. The GIF's own wall time
@@ -397,7 +428,7 @@ def _start_video(c, col, steps: int, run: Path, log, timings: dict):
   def timed():
     t0 = time.perf_counter()
     try:
-      return _video(c, col, steps, run, log)
+      return _video(c, col, first, run, log)
     finally:
       timings["video_s"] = time.perf_counter() - t0
 
@@ -412,21 +443,30 @@ def _start_video(c, col, steps: int, run: Path, log, timings: dict):
   return future.result
 
 
-def _video(c, col, steps: int, run: Path, log) -> dict:
-  """Runs the GIF's chunk with the collector of :func:`_video_collector` and renders it."""
+def _video(c, col, first: dict, run: Path, log) -> dict:
+  """Renders the first ``c.video.robots`` robots of training chunk 0 (collector ``col``, run
+  with joint traces), their first ``c.video.seconds``: from ``first["chunk"]``
+  (:func:`_keep_first`) where this run collected that chunk, else running the chunk again
+  (a resumed run; the same chunk, so the same GIF)."""
   from superedge_jax.pipeline import render
 
   n = int(c.video.robots)
   try:
-    key = jax.random.key(int(c.seed) + 7)
-    doing = {
-        "waiting": "waiting for the compile of",
-        "to compile": "compiling and running",
-        "compiled": "running",
-    }[collect.compile_state(col)]
-    log(f"video: {doing} a {steps}-replan chunk of {n} robots with their joint traces")
-    edges, samples, rolls, _ = col.run_chunk(key)
-    lab = col.label(edges, samples, rolls)
+    if "chunk" in first:
+      key, edges, samples, lab = first["chunk"]
+    else:
+      doing = {
+          "waiting": "waiting for the compile of",
+          "to compile": "compiling and running",
+          "compiled": "running",
+      }[collect.compile_state(col)]
+      log(
+          f"video: {doing} training chunk 0 again for the joint traces of its first {n} robots "
+          f"(the chunk's file is from an earlier run)"
+      )
+      key = collect.chunk_key(int(c.seed), 0)
+      edges, samples, rolls, _ = col.run_chunk(key)
+      lab = col.label(edges, samples, rolls)
     path = render.render_rollouts(
         col,
         key,
@@ -439,6 +479,7 @@ def _video(c, col, steps: int, run: Path, log) -> dict:
         height=int(c.video.height),
         fps=int(c.video.fps),
         log=log,
+        seconds=float(c.video.seconds),
     )
     return {
         "path": path.name,

@@ -271,12 +271,15 @@ def save_labelled(
     edges: rollout_env.EdgeRecord,
     samples,
     rolls: rollout_env.RolloutRecord,
+    lab=None,
 ):
-  """Labels one chunk's edges and writes its kept examples (with the chunk's rollout outcome
-  counts) atomically as ``out_dir/chunk_<chunk>.npz``; returns (its EdgeBatch, the counts)."""
+  """Labels one chunk's edges (unless given their labels ``lab``) and writes its kept examples
+  (with the chunk's rollout outcome counts) atomically as ``out_dir/chunk_<chunk>.npz``;
+  returns (its EdgeBatch, the counts)."""
   from superedge_jax.data import dataset
 
-  ex = chunk_examples(col, edges, col.label(edges, samples, rolls), rolls, chunk)
+  lab = col.label(edges, samples, rolls) if lab is None else lab
+  ex = chunk_examples(col, edges, lab, rolls, chunk)
   counts = rollout_counts(rolls, edges)
   rest = {k: v for k, v in ex._asdict().items() if k not in batch.EdgeBatch._fields}
   edge_batch = batch.edge_batch(ex)
@@ -327,13 +330,23 @@ def missing_chunks(out_dir, num_chunks: int, process_index=None, process_count=N
   return [c for c in mine if not dataset.chunk_file(Path(out_dir), c).exists()]
 
 
-def _run_chunk(col: "Collector", out_dir, root, c: int) -> dict:
-  """Runs, labels and writes chunk ``c``; its line of the run log."""
+def chunk_key(seed: int, c: int) -> jax.Array:
+  """The key chunk ``c`` of a :func:`collect` with ``seed`` runs with."""
+  return jax.random.fold_in(jax.random.key(int(seed)), int(c))
+
+
+def _run_chunk(col: "Collector", out_dir, seed: int, c: int, on_chunk=None) -> dict:
+  """Runs, labels and writes chunk ``c`` (and hands it to ``on_chunk``); its line of the run
+  log."""
   import time
 
   t0 = time.perf_counter()
-  edges, samples, rolls, _ = col.run_chunk(jax.random.fold_in(root, c))
-  examples, counts = save_labelled(col, out_dir, c, edges, samples, rolls)
+  key = chunk_key(seed, c)
+  edges, samples, rolls, _ = col.run_chunk(key)
+  lab = col.label(edges, samples, rolls)
+  examples, counts = save_labelled(col, out_dir, c, edges, samples, rolls, lab)
+  if on_chunk is not None:
+    on_chunk(c, key, edges, samples, lab)
   dt = time.perf_counter() - t0
   return {
       "chunk": c,
@@ -354,9 +367,12 @@ def collect(
     log=print,
     process_index: int = None,
     process_count: int = None,
+    on_chunk=None,
 ) -> dict:
   """Runs chunks ``0 .. num_chunks-1`` into ``out_dir`` (one ``chunk_NNNNN.npz`` each, written
-  atomically), skipping chunks already there: a re-run after an interrupt resumes.
+  atomically), skipping chunks already there: a re-run after an interrupt resumes. Each chunk
+  run is also handed to ``on_chunk(chunk, key, edges, samples, labels)`` when given (the main
+  job's GIF takes its robots' joint traces from chunk 0).
 
   Several processes (hosts, after ``jax.distributed.initialize``; by default
   ``jax.process_index()`` of ``jax.process_count()``) share one ``out_dir``: process ``i``
@@ -373,7 +389,6 @@ def collect(
   out_dir = Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
   pi, pc, mine = _my_chunks(num_chunks, process_index, process_count)
-  root = jax.random.key(int(seed))
   todo = missing_chunks(out_dir, num_chunks, pi, pc)
   log(
       f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}"
@@ -400,7 +415,7 @@ def collect(
         f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)"
     )
   for c in todo:
-    st = _run_chunk(col, out_dir, root, c)
+    st = _run_chunk(col, out_dir, seed, c, on_chunk)
     stats.append(st)
     chunk_times[str(c)] = st["wall_s"]
     # after every chunk: a killed run keeps its chunks' times
