@@ -141,8 +141,8 @@ DATA_KEYS = (
     "test_terrain",
 )
 
-# keys of DATA_KEYS' sections that change no example: the joint traces are recorded beside the
-# examples (the same arrays with and without them)
+# keys of DATA_KEYS' sections that change no example: the joint traces are an extra output beside
+# the examples (cpu_demo's training chunk 0 with and without them: its 23 arrays bit for bit)
 SAME_DATA = ("collect.trace",)
 
 
