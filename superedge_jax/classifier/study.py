@@ -343,7 +343,7 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
   for name in models_of(config):
     per_seed = []
     for k in range(seeds_of(config)):
-      predict, cfg, _ = classifier_train.load_classifier(checkpoint_dir(workdir, name, k))
+      predict, cfg, params = classifier_train.load_classifier(checkpoint_dir(workdir, name, k))
       s = np.asarray(predict(jax.tree.map(np.asarray, test)))
       if k == 0:
         thr = (
@@ -354,11 +354,9 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
         scores[name] = s
         results[name] = evaluation.grouped_metrics(test, s, thr)
         if cfg.loss == "bce":  # the probabilities as the planner reads them, and before calibration
-          # the identity's Platt scaling through the same compiled apply (it is data there)
-          raw_predict, _, _ = classifier_train.load_classifier(
-              checkpoint_dir(workdir, name, k), calibrated=False
-          )
-          raw = np.asarray(raw_predict(jax.tree.map(np.asarray, test)))
+          # the same parameters with the identity's Platt scaling, through the same compiled
+          # apply (the scaling is data there)
+          raw = np.asarray(classifier_train.predictor(cfg, params)(jax.tree.map(np.asarray, test)))
           results[name]["calibration"] = evaluation.calibration_metrics(test.label, s, raw)
         if (
             cfg.loss == "mse"

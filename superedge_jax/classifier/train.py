@@ -740,15 +740,12 @@ def load_classifier_bundle(path, calibrated: bool = True):
   except Exception as e:  # orbax raises several types for damaged files
     raise ValueError(f"classifier parameters {ckpt} could not be restored: {e}") from e
   cal = meta.get("extra", {}).get("calibration") if calibrated else None
-  platt = (
-      classifier_calibration.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"]))
-      if cal
-      else classifier_calibration.Platt(
-          jnp.float32(classifier_calibration.IDENTITY.scale),
-          jnp.float32(classifier_calibration.IDENTITY.bias),
-      )
-  )
-  return cfg, {"params": params, "platt": platt}
+  return cfg, {"params": params, "platt": _platt(cal or classifier_calibration.IDENTITY._asdict())}
+
+
+def _platt(cal: dict) -> classifier_calibration.Platt:
+  """A Platt scaling's ``scale`` and ``bias`` as float32 arrays: data of the compiled apply."""
+  return classifier_calibration.Platt(jnp.float32(cal["scale"]), jnp.float32(cal["bias"]))
 
 
 def load_classifier(path, calibrated: bool = True):
@@ -757,8 +754,18 @@ def load_classifier(path, calibrated: bool = True):
   (``extra.calibration`` of its config; a checkpoint without one, or ``calibrated=False``,
   gives the raw sigmoid of the logits)."""
   cfg, bundle = load_classifier_bundle(path, calibrated)
+  return predictor(cfg, bundle["params"], bundle["platt"]), cfg, bundle["params"]
+
+
+def predictor(cfg: TrainConfig, params, platt=None):
+  """``predict(batch)`` of a model of ``cfg`` with ``params``, calibrated by ``platt`` (default:
+  the identity, the raw sigmoid), through the one compiled apply of its architecture."""
   apply = _compiled_apply(apply_key(cfg))
-  return (lambda batch: apply(bundle, batch)), cfg, bundle["params"]
+  bundle = {
+      "params": params,
+      "platt": _platt(classifier_calibration.IDENTITY._asdict()) if platt is None else platt,
+  }
+  return lambda batch: apply(bundle, batch)
 
 
 def apply_key(cfg: TrainConfig) -> TrainConfig:
