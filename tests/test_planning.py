@@ -110,14 +110,55 @@ def test_vmapped_equals_per_env(graph, batched_astar):
     assert float(one.cost) == pytest.approx(float(batched.cost[i])) or np.isinf(float(one.cost))
 
 
+@pytest.mark.parametrize("related", [True, False])
+def test_sweep_matches_astar_and_scipy(graph, batched_astar, related):
+  """The dense sweep's plans: scipy's shortest-path costs, and A*'s very nodes (the shortest
+  path of random float costs is unique), unreachable goals not found."""
+  rng = np.random.default_rng(10 + int(related))
+  s, g, c = _random_instances(graph, rng, 64, related)
+  sweep = jax.jit(
+      jax.vmap(lambda s, g, c: planner.sweep_plan(graph, s, g, c, max_path_len=N_NODES))
+  )(jnp.asarray(s), jnp.asarray(g), jnp.asarray(c))
+  ref = batched_astar(jnp.asarray(s), jnp.asarray(g), jnp.asarray(c), float(related))
+  np.testing.assert_array_equal(np.asarray(sweep.found), np.asarray(ref.found))
+  np.testing.assert_array_equal(np.asarray(sweep.nodes), np.asarray(ref.nodes))
+  np.testing.assert_array_equal(np.asarray(sweep.edges), np.asarray(ref.edges))
+  np.testing.assert_array_equal(np.asarray(sweep.num_nodes), np.asarray(ref.num_nodes))
+  for i in range(64):
+    d = _scipy_dist(graph, c[i], s[i])[g[i]]
+    assert np.isinf(d) == (not bool(sweep.found[i]))
+    if np.isfinite(d):
+      assert abs(float(sweep.cost[i]) - d) <= 1e-5 * max(1.0, d)
+  assert 0 < int(np.sum(~np.asarray(sweep.found))) < 64
+  # the sweeps stop once nothing changes: about the longest shortest path's hop count
+  assert np.asarray(sweep.expanded).max() < N_NODES
+
+
+def test_sweep_edge_cases(graph):
+  length = graph.edge_length
+  far = int(np.argmax(np.linalg.norm(np.asarray(graph.nodes), axis=1)))
+  assert not bool(planner.sweep_plan(graph, 0, far, length, max_path_len=2).found)
+  same = planner.sweep_plan(graph, 3, 3, length, max_path_len=8)  # start is the goal
+  assert bool(same.found) and int(same.num_nodes) == 1 and float(same.cost) == 0.0
+  assert np.asarray(same.nodes)[0] == 3 and np.all(np.asarray(same.edges) == -1)
+  zero = jnp.zeros_like(length)  # zero-cost edges: still a cycle-free path to the goal
+  p = planner.sweep_plan(graph, 0, far, zero, max_path_len=N_NODES)
+  nodes = np.asarray(p.nodes)[: int(p.num_nodes)]
+  assert bool(p.found) and nodes[0] == 0 and nodes[-1] == far and len(set(nodes)) == len(nodes)
+  blocked = jnp.full_like(length, jnp.inf)
+  assert not bool(planner.sweep_plan(graph, 0, far, blocked, max_path_len=N_NODES).found)
+  with pytest.raises(ValueError, match="search"):
+    planner.lazy_plan(graph, 0, 1, length, lambda e, m: length[e], max_path_len=8, search="bfs")
+
+
 def test_path_longer_than_bound_is_not_found(graph):
   far = int(np.argmax(np.linalg.norm(np.asarray(graph.nodes), axis=1)))
   p = planner.astar(graph, 0, far, graph.edge_length, max_path_len=2)
   assert not bool(p.found)
 
 
-@pytest.mark.parametrize("eval_batch", [None, 3])
-def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch):
+@pytest.mark.parametrize("eval_batch,search", [(None, "astar"), (3, "astar"), (3, "sweep")])
+def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch, search):
   rng = np.random.default_rng(3)
   length = graph.edge_length
   b = 32
@@ -136,7 +177,15 @@ def test_lazy_evaluator_same_cost_fewer_evaluations(graph, eval_batch):
       return tc[e]
 
     return planner.lazy_plan(
-        graph, s, g, length, evaluate, max_path_len=N_NODES, max_rounds=256, eval_batch=eval_batch
+        graph,
+        s,
+        g,
+        length,
+        evaluate,
+        max_path_len=N_NODES,
+        max_rounds=256,
+        eval_batch=eval_batch,
+        search=search,
     )
 
   res = jax.jit(jax.vmap(lazy))(starts, goals, true)

@@ -1,10 +1,18 @@
-"""Batched graph search in JAX: A* with a fixed iteration bound, and a LazySP lazy evaluator.
+"""Batched graph search in JAX: A* with a fixed iteration bound, a dense shortest-path sweep,
+and a LazySP lazy evaluator.
 
 Both are written for one env and vmap over envs (per-env start, goal and edge costs; the
 graph is shared). Edge costs must be >= 0; ``inf`` marks a blocked edge. With
 ``heuristic_weight`` = 1 the Euclidean heuristic is admissible and consistent whenever
 every edge costs at least its length (the naive and SuperEdge costs do); use 0 (Dijkstra)
 for arbitrary non-negative costs.
+
+:func:`sweep_plan` finds the same shortest path without a node-by-node loop: Bellman-Ford
+relaxations of every node from all of its neighbours at once (a gather over the padded
+neighbour table, no scatter), from the goal, until no distance changes; the path then follows
+each node's best neighbour from the start. Its iterations are as many as the shortest paths'
+hop counts (tens on the planning graph), each a few wide array operations, where A* runs one
+loop iteration per expanded node; on an accelerator this is the faster search by far.
 """
 
 from __future__ import annotations
@@ -100,6 +108,64 @@ def astar(
   return Plan(path, edges, jnp.where(found, g[goal], INF), found, jnp.where(found, count, 0), iters)
 
 
+SEARCHES = ("astar", "sweep")
+
+
+def goal_distances(graph: Graph, goal, edge_cost, max_iters: Optional[int] = None):
+  """``(dist (N,), next_node (N,) int32, iterations)``: every node's shortest-path cost to
+  ``goal`` under ``edge_cost`` (E,) (``inf`` where unreachable) and its next node on that path
+  (-1 at the goal and where unreachable), by synchronous Bellman-Ford sweeps over the padded
+  neighbour table. A node's next node changes only where its distance strictly improves, so the
+  next-node links form a tree (no cycles, also with zero-cost edges). Costs must be >= 0."""
+  n = graph.num_nodes
+  max_iters = n if max_iters is None else int(max_iters)
+  ok = graph.nbr >= 0
+  nb = jnp.where(ok, graph.nbr, 0)
+  c = jnp.where(ok, jnp.asarray(edge_cost, jnp.float32)[jnp.maximum(graph.nbr_edge, 0)], INF)
+  goal = jnp.asarray(goal, jnp.int32)
+  d0 = jnp.full((n,), INF, jnp.float32).at[goal].set(0.0)
+  nxt0 = jnp.full((n,), -1, jnp.int32)
+
+  def cond(s):
+    return s[2] & (s[3] < max_iters)
+
+  def body(s):
+    d, nxt, _, it = s
+    via = c + d[nb]  # (N, D) cost to the goal through each neighbour
+    k = jnp.argmin(via, axis=1)
+    best = jnp.take_along_axis(via, k[:, None], axis=1)[:, 0]
+    better = best < d
+    return (
+        jnp.where(better, best, d),
+        jnp.where(better, nb[jnp.arange(n), k], nxt),
+        jnp.any(better),
+        it + 1,
+    )
+
+  d, nxt, _, it = jax.lax.while_loop(cond, body, (d0, nxt0, jnp.bool_(True), jnp.int32(0)))
+  return d, nxt, it
+
+
+def sweep_plan(
+    graph: Graph, start, goal, edge_cost, max_path_len: int = 128, max_iters: Optional[int] = None
+) -> Plan:
+  """The shortest path from ``start`` to ``goal`` under ``edge_cost`` (E,), as :func:`astar`
+  gives it (the same path wherever the shortest one is unique), by :func:`goal_distances`;
+  ``expanded`` holds the sweeps it took."""
+  d, nxt, it = goal_distances(graph, goal, edge_cost, max_iters)
+  start = jnp.asarray(start, jnp.int32)
+
+  def step(node, _):
+    return jnp.where(node >= 0, nxt[jnp.maximum(node, 0)], -1), node
+
+  _, path = jax.lax.scan(step, start, None, length=max_path_len)
+  count = jnp.sum(path >= 0).astype(jnp.int32)
+  found = jnp.isfinite(d[start]) & (path[count - 1] == goal)
+  path = jnp.where(found, path, -1)
+  edges = path_edges(graph, path)
+  return Plan(path, edges, jnp.where(found, d[start], INF), found, jnp.where(found, count, 0), it)
+
+
 def path_edges(graph: Graph, path) -> jax.Array:
   """Edge ids between consecutive nodes of a padded path (-1 where either is padding)."""
   a, b = path[:-1], path[1:]
@@ -132,6 +198,7 @@ def lazy_plan(
     evaluated=None,
     cost_estimate=None,
     eval_batch: int = None,
+    search: str = "astar",
 ) -> LazyResult:
   """LazySP: plan on optimistic costs, evaluate the path's unevaluated edges in one batch,
   update, and replan until the best path is fully evaluated.
@@ -145,7 +212,12 @@ def lazy_plan(
   B once the path is fully evaluated (``rounds < max_rounds``).
   Each true cost must be >= its optimistic cost for the result to be optimal.
   ``evaluated`` / ``cost_estimate`` carry knowledge from an earlier call (replanning).
+  ``search``: each round's shortest path by ``"astar"`` (:func:`astar`, with
+  ``heuristic_weight``) or ``"sweep"`` (:func:`sweep_plan`, which needs no heuristic): the same
+  plans wherever the shortest path is unique.
   """
+  if search not in SEARCHES:
+    raise ValueError(f"lazy_plan: search must be one of {SEARCHES}, got {search!r}")
   nb = max_path_len - 1 if eval_batch is None else int(eval_batch)
   if not 1 <= nb <= max_path_len - 1:
     raise ValueError(
@@ -156,6 +228,8 @@ def lazy_plan(
   ev0 = jnp.zeros((e,), bool) if evaluated is None else evaluated
 
   def plan(est):
+    if search == "sweep":
+      return sweep_plan(graph, start, goal, est, max_path_len)
     return astar(graph, start, goal, est, heuristic_weight, max_path_len)
 
   def cond(s):
