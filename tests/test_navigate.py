@@ -909,6 +909,9 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
       risk.NavConfig(prefetch=64, eval_batch=47, **kw),
       risk.NavConfig(settle_unobserved=True, **kw),
       risk.NavConfig(settle_unobserved=True, prefetch=32, **kw),
+      risk.NavConfig(settle_unobserved=True, prefetch=32, search="sweep", **kw),
+      risk.NavConfig(settle_unobserved=True, prefetch=32, judgement="last", **kw),
+      risk.NavConfig(search="sweep", **kw),
       risk.NavConfig(prefetch=10_000, **kw),
   ):
     r = plans(nav)
@@ -952,6 +955,74 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
             risk.NavConfig(),
         )
     )(g.nodes)
+
+
+def test_a_judged_edge_keeps_its_judgement_after_its_points_are_gone(graph):
+  """The block seen once, then forgotten by the point memory: the planner without a kept
+  judgement walks through it again, "last" and "max" keep routing around it; "max" keeps the
+  largest p where a later look says less; a wall across the square leaves no acceptable route,
+  which ``refuse_blocked`` reports as not found."""
+  pts = _world_points()
+  nodes = np.asarray(graph.nodes)
+  start = int(np.argmin(np.linalg.norm(nodes - [-3.0, 0.0], axis=1)))
+  goal = int(np.argmin(np.linalg.norm(nodes - [3.0, 0.0], axis=1)))
+  ecfg = perception_edges.EdgeConfig(half_side=0.5, grid=16)
+  model = _tall_patch_model()
+
+  def replan(nav, valid, belief):
+    return jax.jit(
+        lambda v, b: risk.superedge_plan(
+            graph, pts, v, jnp.asarray(nodes[start]), 0.0, start, goal, model, ecfg, nav, belief=b
+        )
+    )(valid, belief)
+
+  def crosses(plan):
+    path = [int(i) for i in np.asarray(plan.nodes) if i >= 0]
+    return any(_crosses_box(nodes[i], nodes[j]) for i, j in zip(path[:-1], path[1:]))
+
+  seen, forgotten = jnp.ones(pts.shape[0], bool), jnp.zeros(pts.shape[0], bool)
+  empty = jnp.full((graph.num_edges,), jnp.nan, jnp.float32)
+  kw = dict(settle_unobserved=True, prefetch=graph.num_edges, search="sweep")
+  for judgement in ("none", "last", "max"):
+    nav = risk.NavConfig(judgement=judgement, **kw).validate()
+    first = replan(nav, seen, empty)
+    assert bool(first.plan.found) and not crosses(first.plan)
+    b = np.asarray(first.belief)
+    assert np.nanmax(b) == 1.0 and np.isfinite(b).sum() > 0  # the block's edges were judged p = 1
+    second = replan(nav, forgotten, first.belief)
+    assert crosses(second.plan) == (judgement == "none"), judgement
+    if judgement != "none":  # nothing observed now: the belief is kept as it was
+      np.testing.assert_array_equal(np.asarray(second.belief), b)
+  # "max": a later, lower judgement does not lower the kept one; "last" takes it
+  high = jnp.where(jnp.isnan(empty), 0.9, 0.0)
+  p = jnp.zeros((graph.num_edges,), jnp.float32)
+  judged = jnp.arange(graph.num_edges) % 2 == 0
+  for judgement, want in (("max", 0.9), ("last", 0.0)):
+    nav = risk.NavConfig(judgement=judgement, **kw)
+    b = np.asarray(risk.update_belief(high, p, judged, nav))
+    np.testing.assert_allclose(b[np.asarray(judged)], want)
+    np.testing.assert_allclose(b[~np.asarray(judged)], 0.9)
+  # a wall from one border to the other: every route crosses a blocked edge
+  xs = np.arange(-4, 4, CELL) + CELL / 2
+  X, Y = np.meshgrid(xs, xs)
+  wall = np.where(np.abs(X) < 0.6, 0.5, 0.0)
+  wpts = jnp.asarray(np.stack([X.ravel(), Y.ravel(), wall.ravel()], 1), jnp.float32)
+  for refuse in (False, True):
+    nav = risk.NavConfig(refuse_blocked=refuse, **kw)
+    r = jax.jit(
+        lambda: risk.superedge_plan(
+            graph, wpts, seen, jnp.asarray(nodes[start]), 0.0, start, goal, model, ecfg, nav
+        )
+    )()
+    assert bool(r.plan.found) == (not refuse)
+  with pytest.raises(ValueError, match="judgement='last' needs settle_unobserved"):
+    risk.NavConfig(judgement="last").validate()
+  with pytest.raises(ValueError, match="judgement must be one of"):
+    risk.NavConfig(judgement="forever").validate()
+  with pytest.raises(ValueError, match="search must be one of"):
+    risk.NavConfig(search="bfs").validate()
+  with pytest.raises(ValueError, match="refuse_blocked needs block_cost > 0"):
+    risk.NavConfig(refuse_blocked=True, block_cost=0.0).validate()
 
 
 def _scipy_cost(graph, cost, start, goal):

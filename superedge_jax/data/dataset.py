@@ -17,8 +17,10 @@ from superedge_jax.data.batch import EdgeBatch
 FIELDS = EdgeBatch._fields
 
 # the rollout outcome codes of the ``outcome`` field (how an example's rollout ended)
-RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE = 0, 1, 2, 3, 4, 5
-OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite")
+# no_route: the planner found no acceptable route and the robot stopped (navigation with
+# ``collect.end_without_route``; never in a collection with the default settings)
+RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE, NO_ROUTE = 0, 1, 2, 3, 4, 5, 6
+OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite", "no_route")
 # what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
 # as collected: a failure point in the edge's corridor after its plan); "fall" = it fell there
 # (the paper's labels, from the ``outcome`` field); "blame" = the failure of its rollout is

@@ -241,7 +241,7 @@ def plan_time(col, state, params=None) -> float:
 
   def one(s, prm):
     xy = s.data.qpos[:2]
-    p, _ = col.env.planner(
+    p, _, _ = col.env.planner(
         g,
         s.memory,
         xy,

@@ -184,6 +184,7 @@ class LazyResult(NamedTuple):
   rounds: jax.Array  # () int32 plan/evaluate rounds
   cost_estimate: jax.Array  # (E,) costs known at the end (evaluated or optimistic)
   evaluated: jax.Array  # (E,) bool
+  belief: Optional[jax.Array] = None  # (E,) a caller's per-edge judgement (risk.superedge_plan)
 
 
 def lazy_plan(

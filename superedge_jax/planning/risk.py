@@ -40,6 +40,25 @@ of the part of the last plan it leaves. (With the risk cost alone, routes whose 
 as the memory fills make the robot turn back and forth.) A* then runs with the heuristic
 weight 1 - h, which keeps it admissible, and the optimistic costs are scaled alike, so that
 LazySP's result stays the best path under the scaled costs.
+
+``search="sweep"`` runs each LazySP round's shortest path as the dense sweep of
+:func:`superedge_jax.planning.planner.sweep_plan` instead of A* (the same plans, far fewer
+sequential steps on an accelerator). The fast planner is ``search="sweep"``,
+``settle_unobserved`` and a ``prefetch`` of about the edges a robot observes at once: every
+observed edge near the robot judged in one batch, then one sweep, and a further round only
+where the path still crosses an observed edge beyond the prefetch.
+
+``judgement`` keeps what the classifier said of an edge across replans, in the planner's
+``belief`` (E,) (the rollout env's state; NaN: never judged). ``"none"``: each replan judges
+from the current memory alone, so that an edge whose points leave a bounded point memory goes
+back to the unobserved cost. ``"last"``: an edge that now holds fewer than ``min_points``
+points keeps the p it was last judged at (a re-observed edge is judged afresh). ``"max"``: an
+edge costs the largest p it was ever judged at. The belief is updated from the prefetch batch
+(the edges nearest the robot), so these need ``prefetch`` > 0 and ``settle_unobserved``; with
+those two and ``"none"``, the belief holds this replan's judgements alone (for the records).
+
+``refuse_blocked``: where the best route crosses a blocked edge (every route does), the plan
+is not found: the rollout env ends such a rollout as "no route" instead of walking it.
 """
 
 from __future__ import annotations
@@ -56,6 +75,7 @@ from superedge_jax.planning import planner
 from superedge_jax.planning.graph import Graph
 
 BINNINGS = ("once", "per_edge")
+JUDGEMENTS = ("none", "last", "max")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +96,9 @@ class NavConfig:
   unobserved_p: float = 0.0  # the p an unobserved edge is costed at (0: its length)
   # binning "once": edges under min_points count as judged (known cost)
   settle_unobserved: bool = False
+  search: str = "astar"  # each round's shortest path: "astar" or "sweep" (planner.SEARCHES)
+  judgement: str = "none"  # what is kept of an edge's p across replans: JUDGEMENTS, see above
+  refuse_blocked: bool = False  # no plan where the best route crosses a blocked edge
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
@@ -110,6 +133,21 @@ class NavConfig:
       raise ValueError(
           f"navigate: settle_unobserved needs binning='once' (the edges' point counts before the "
           f"first plan); got binning={self.binning!r}"
+      )
+    if self.search not in planner.SEARCHES:
+      raise ValueError(f"navigate: search must be one of {planner.SEARCHES}; got {self.search!r}")
+    if self.judgement not in JUDGEMENTS:
+      raise ValueError(f"navigate: judgement must be one of {JUDGEMENTS}; got {self.judgement!r}")
+    if self.judgement != "none" and not (self.settle_unobserved and int(self.prefetch) > 0):
+      raise ValueError(
+          f"navigate: judgement={self.judgement!r} needs settle_unobserved=True and prefetch > 0 "
+          f"(the belief is updated from the prefetch batch); got settle_unobserved="
+          f"{self.settle_unobserved}, prefetch={self.prefetch}"
+      )
+    if self.refuse_blocked and not self.block_cost > 0:
+      raise ValueError(
+          f"navigate: refuse_blocked needs block_cost > 0 (it tells a blocked edge by its cost); "
+          f"got block_cost={self.block_cost}"
       )
     if int(self.min_points) < 0 or int(self.max_rounds) < 1:
       raise ValueError(
@@ -161,6 +199,15 @@ def route_scale(graph: Graph, previous, start, hysteresis: float) -> jax.Array:
   return jnp.where(on, 1.0 - hysteresis, 1.0).astype(jnp.float32)
 
 
+def update_belief(belief, p, judged, cfg: NavConfig):
+  """The planner's per-edge belief (E,) after judging the edges ``judged`` (E,) bool at ``p``
+  (E,): ``cfg.judgement`` "last" (and "none", whose belief starts empty at every replan) keeps
+  the newest p, "max" the largest (NaN: never judged)."""
+  if cfg.judgement == "max":
+    p = jnp.where(jnp.isnan(belief), p, jnp.maximum(belief, p))
+  return jnp.where(judged, p, belief).astype(jnp.float32)
+
+
 def superedge_plan(
     graph: Graph,
     points,
@@ -175,12 +222,15 @@ def superedge_plan(
     max_path_len: int = 64,
     bins: edge_bins.EdgeBins = None,
     previous=None,
+    belief=None,
 ) -> planner.LazyResult:
   """One replan of one robot with the classifier as lazy edge evaluator (see module doc).
   ``binning="once"`` reads ``bins`` (:func:`superedge_jax.planning.edge_bins.build_edge_bins`
   of this graph and edge config), built here when not given (the graph must then be concrete).
   ``previous``: the last plan's nodes (-1 padded), whose route ahead ``cfg.hysteresis`` favours (None:
-  no last plan). The plan's cost is under the scaled costs."""
+  no last plan). ``belief``: the (E,) p kept from earlier replans (``cfg.judgement``; None: none
+  judged yet); the result's ``belief`` is the updated one (None where ``cfg.judgement`` is
+  "none"). The plan's cost is under the scaled costs."""
   a_all, b_all = edge_bins.oriented_edges(
       graph, robot_xy
   )  # once: the fields and the judge share them
@@ -193,8 +243,9 @@ def superedge_plan(
   keep = cfg.hysteresis > 0 and previous is not None
   scale = route_scale(graph, previous, start, cfg.hysteresis) if keep else None
   optimistic = graph.edge_length * scale if keep else graph.edge_length
+  scaled = lambda c, eids=None: (c * (scale if eids is None else scale[eids])) if keep else c
 
-  def evaluate(eids, mask):
+  def judge(eids):  # (p, observed) of edges eids from the current memory
     a, b = a_all[eids], b_all[eids]
     if cfg.binning == "once":
       f = edges.EdgeField(every.heights[eids], every.counts[eids], every.n_points[eids])
@@ -203,24 +254,39 @@ def superedge_plan(
           a, b
       )
     dist = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
-    p = model.predict(f.heights, f.counts, dist)
-    c = edge_costs(p, graph.edge_length[eids], f.n_points >= cfg.min_points, cfg)
-    return c * scale[eids] if keep else c
+    return model.predict(f.heights, f.counts, dist), f.n_points >= cfg.min_points
 
-  est, ev = None, None
+  def evaluate(eids, mask):
+    p, seen = judge(eids)
+    return scaled(edge_costs(p, graph.edge_length[eids], seen, cfg), eids)
+
+  est, ev, new_belief = None, None, None
   if cfg.settle_unobserved:  # their cost is known without the classifier: nothing to judge
     ev = every.n_points < cfg.min_points
     unseen = edge_costs(
         jnp.zeros_like(graph.edge_length), graph.edge_length, jnp.zeros_like(ev), cfg
     )
-    est = jnp.where(ev, unseen * scale if keep else unseen, optimistic).astype(jnp.float32)
+    est = jnp.where(ev, scaled(unseen), optimistic).astype(jnp.float32)
   k = min(int(cfg.prefetch), graph.num_edges)
   if k > 0:  # the edges nearest the robot (observed ones first where settled), judged in one batch
     d = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
     near = jax.lax.top_k(-d if ev is None else -jnp.where(ev, d + 1e6, d), k)[1]
     est = optimistic.astype(jnp.float32) if est is None else est
-    est = est.at[near].set(evaluate(near, jnp.ones((k,), bool)))
-    ev = (jnp.zeros((graph.num_edges,), bool) if ev is None else ev).at[near].set(True)
+    ev = jnp.zeros((graph.num_edges,), bool) if ev is None else ev
+    if not cfg.settle_unobserved:
+      est = est.at[near].set(evaluate(near, jnp.ones((k,), bool)))
+    else:  # the belief: the p judged now where observed, the kept one elsewhere ("none": none)
+      nan = jnp.full((graph.num_edges,), jnp.nan, jnp.float32)
+      old = nan if belief is None or cfg.judgement == "none" else belief
+      p_near, seen_near = judge(near)
+      judged = jnp.zeros((graph.num_edges,), bool).at[near].set(seen_near)
+      p_all = jnp.zeros((graph.num_edges,), jnp.float32).at[near].set(p_near)
+      new_belief = update_belief(old, p_all, judged, cfg)
+      known = ~jnp.isnan(new_belief)
+      cost = edge_costs(jnp.nan_to_num(new_belief), graph.edge_length, known, cfg)
+      # judged now, or unobserved now and judged before: its cost is the belief's
+      est = jnp.where(judged | (ev & known), scaled(cost), est)
+    ev = ev.at[near].set(True)
   res = planner.lazy_plan(
       graph,
       start,
@@ -233,20 +299,37 @@ def superedge_plan(
       eval_batch=min(int(cfg.eval_batch), max_path_len - 1),
       evaluated=ev,
       cost_estimate=est,
+      search=cfg.search,
   )
-  return res._replace(evaluations=res.evaluations + k)
+  plan = res.plan
+  if cfg.refuse_blocked:  # the best route crosses a blocked edge: no acceptable route
+    pe = jnp.maximum(plan.edges, 0)
+    limit = scaled(graph.edge_length * (1.0 + cfg.risk_weight) + 0.5 * cfg.block_cost)
+    crosses = jnp.any((plan.edges >= 0) & (res.cost_estimate[pe] > limit[pe]))
+    plan = plan._replace(found=plan.found & ~crosses)
+  return res._replace(plan=plan, evaluations=res.evaluations + k, belief=new_belief)
 
 
 def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConfig = NavConfig()):
   """A planner of the rollout env (``superedge_jax.rollout.env.Planner``): one SuperEdge replan
   (:func:`superedge_plan`) from the robot's point memory; the evaluations it made are the
   number of edges it judged. ``params`` given to the planner stand for ``model.params`` (the
-  rollout env passes its ``planner_params``, an argument of the compiled collector)."""
+  rollout env passes its ``planner_params``, an argument of the compiled collector); the planner's
+  ``belief`` (see :func:`superedge_plan`) comes back updated, or as given."""
   cfg = cfg.validate()
   cache = {}  # the edge index of each graph (a concrete one: the rollout env's)
 
   def plan(
-      graph: Graph, memory, xy, ref_z, start, goal, max_path_len: int, previous=None, params=None
+      graph: Graph,
+      memory,
+      xy,
+      ref_z,
+      start,
+      goal,
+      max_path_len: int,
+      previous=None,
+      params=None,
+      belief=None,
   ):
     m = model if params is None else model._replace(params=params)
     bins = None
@@ -268,8 +351,9 @@ def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConf
         max_path_len=max_path_len,
         bins=bins,
         previous=previous,
+        belief=belief,
     )
-    return res.plan, res.evaluations
+    return res.plan, res.evaluations, belief if res.belief is None else res.belief
 
   return plan
 

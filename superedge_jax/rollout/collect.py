@@ -40,7 +40,7 @@ from superedge_jax.sim import terrain as sim_terrain
 from superedge_jax.rollout.config import SECTIONS, SENSORS, CollectConfig, config_from_dict  # noqa: F401
 
 # rollout outcomes (the codes of the dataset's ``outcome`` field)
-from superedge_jax.data.dataset import FELL, GOAL, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
+from superedge_jax.data.dataset import FELL, GOAL, NO_ROUTE, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
 
 
 class Collector(NamedTuple):
@@ -246,6 +246,7 @@ def chunk_examples(
   flat = {
       k: np.asarray(v).reshape((col.cfg.num_envs, -1) + np.asarray(v).shape[3:])
       for k, v in edges._asdict().items()
+      if v is not None
   }
   lab = batch.EdgeLabels(*[np.asarray(v) for v in lab])
   keep = lab.keep

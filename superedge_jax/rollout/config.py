@@ -66,6 +66,9 @@ class CollectConfig:
   )
   fall: locomotion_fall.FallConfig = locomotion_fall.FallConfig()
   trace: bool = False  # also record the full qpos at every sample (for videos)
+  # a plan that is not found (SuperEdge's refuse_blocked: every route crosses a blocked edge)
+  # ends the rollout as "no_route" at once; False: the robot stands until the stuck rule ends it
+  end_without_route: bool = False
 
   def validate(self, terrain_cell=None):
     for name in (

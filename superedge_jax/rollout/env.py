@@ -38,7 +38,7 @@ from superedge_jax.planning import planner as graph_search
 from superedge_jax.sim import scene as sim_scene
 from superedge_jax.sim import terrain
 from superedge_jax.planning import tracker
-from superedge_jax.data.dataset import FELL, GOAL, NONFINITE, RUNNING, STUCK, TIMEOUT
+from superedge_jax.data.dataset import FELL, GOAL, NO_ROUTE, NONFINITE, RUNNING, STUCK, TIMEOUT
 from superedge_jax.sim.locomotion import env
 from superedge_jax.sim.locomotion import fall
 from superedge_jax.sim.scene import anymal_c
@@ -59,6 +59,9 @@ class EnvState:
       jax.Array
   )  # (L,) int32 the current plan's nodes, -1 padded (the planner's ``previous``)
   goal: jax.Array  # () goal node
+  # (E,) the planner's per-edge judgement kept across replans (risk.superedge_plan's belief;
+  # NaN: never judged)
+  edge_belief: jax.Array
   time: jax.Array  # () rollout time, s
   alive: jax.Array  # () bool: the rollout is running
   fell_now: jax.Array  # () bool: fell since the last sample
@@ -89,6 +92,12 @@ class EdgeRecord(NamedTuple):
   heights_true: (
       jax.Array
   )  # (G, G) the terrain itself over the edge's region, same grid and reference
+  # the planner's records (NaN where it keeps no judgement): the p it holds for this edge after
+  # the replan, and for the last plan's first edge (the route it may leave) that edge's p and
+  # point count now, the same for every look-ahead edge of the replan
+  p_held: jax.Array = None
+  left_p: jax.Array = None
+  left_points: jax.Array = None
 
 
 class Sample(NamedTuple):
@@ -132,7 +141,8 @@ class Planner(Protocol):
       max_path_len: int,
       previous=None,
       params=None,
-  ) -> Tuple[graph_search.Plan, jax.Array]:
+      belief=None,
+  ) -> Tuple[graph_search.Plan, jax.Array, jax.Array]:
     ...
 
 
@@ -146,12 +156,15 @@ def naive_planner(
     max_path_len: int,
     previous=None,
     params=None,
+    belief=None,
 ):
   """A* on the edge lengths: the planner of data collection."""
   del memory, xy, ref_z, previous, params
-  return graph_search.astar(
-      graph, start, goal, graph.edge_length, max_path_len=max_path_len
-  ), jnp.int32(0)
+  return (
+      graph_search.astar(graph, start, goal, graph.edge_length, max_path_len=max_path_len),
+      jnp.int32(0),
+      belief,
+  )
 
 
 def control_dt(scene_cfg: sim_scene.SceneConfig = None) -> float:
@@ -259,6 +272,7 @@ class RolloutEnv:
         path_valid=jnp.zeros((L,), bool),
         path_nodes=jnp.full((L,), -1, jnp.int32),
         goal=goal,
+        edge_belief=jnp.full((self.graph.num_edges,), jnp.nan, jnp.float32),
         time=jnp.float32(0),
         alive=jnp.bool_(True),
         fell_now=jnp.bool_(False),
@@ -294,7 +308,7 @@ class RolloutEnv:
     K, e_cfg = self.cfg.lookahead_edges, self.cfg.edges
     xy = s.data.qpos[:2]
     start = planning_graph.nearest_node(self.graph, xy)
-    p, n_eval = self.planner(
+    p, n_eval, belief = self.planner(
         self.graph,
         s.memory,
         xy,
@@ -304,11 +318,15 @@ class RolloutEnv:
         self.cfg.max_path_len,
         s.path_nodes,
         self.planner_params,
+        s.edge_belief,
     )
+    # the planner found no acceptable route: the rollout ends here, as "no_route"
+    no_route = s.alive & ~p.found if self.cfg.end_without_route else jnp.bool_(False)
+    alive = s.alive & ~no_route
     valid = p.nodes >= 0
     path_xy = self.graph.nodes[jnp.maximum(p.nodes, 0)]
     a, b = path_xy[:K], path_xy[1 : K + 1]
-    ok = valid[1 : K + 1] & s.alive
+    ok = valid[1 : K + 1] & alive
     ref_z = s.data.qpos[2]
     fields = jax.vmap(
         lambda aa, bb: edges.edge_heightfield(s.memory.points, s.memory.valid, aa, bb, ref_z, e_cfg)
@@ -316,6 +334,18 @@ class RolloutEnv:
     dist_k = jax.vmap(lambda aa, bb: edges.segment_distance(xy[None], aa, bb)[0])(a, b)
     hf = self.terrain_of(s)
     true = jax.vmap(lambda aa, bb: edges.true_heightfield(hf, aa, bb, ref_z, e_cfg))(a, b)
+    # the last plan's first edge ahead of the robot now (its route's next edge): p and points
+    prev_nodes = s.path_nodes
+    at = prev_nodes[:-1] == start
+    i_left = jnp.where(jnp.any(at), jnp.argmax(at), 0)
+    prev_edges = graph_search.path_edges(self.graph, prev_nodes)
+    left = prev_edges[i_left]
+    la, lb = self.graph.nodes[start], self.graph.nodes[jnp.maximum(prev_nodes[i_left + 1], 0)]
+    left_pts = edges.edge_heightfield(
+        s.memory.points, s.memory.valid, la, lb, ref_z, e_cfg
+    ).n_points
+    nan = jnp.float32(jnp.nan)
+    held = lambda e: jnp.where(e >= 0, belief[jnp.maximum(e, 0)], nan)
     rec = EdgeRecord(
         heights=fields.heights.astype(jnp.float16),
         counts=fields.counts.astype(jnp.float16),
@@ -330,8 +360,19 @@ class RolloutEnv:
         valid=ok,
         evaluations=jnp.broadcast_to(n_eval * s.alive, (K,)),
         heights_true=true.astype(jnp.float16),
+        p_held=held(p.edges[:K]),
+        left_p=jnp.broadcast_to(held(left), (K,)),
+        left_points=jnp.broadcast_to(jnp.where(left >= 0, left_pts, -1), (K,)),
     )
-    return s.replace(path_xy=path_xy, path_valid=valid & p.found, path_nodes=p.nodes), rec
+    s = s.replace(
+        path_xy=path_xy,
+        path_valid=valid & p.found,
+        path_nodes=p.nodes,
+        edge_belief=belief,
+        alive=alive,
+        outcome=jnp.where(no_route, NO_ROUTE, s.outcome).astype(jnp.int32),
+    )
+    return s, rec
 
   def control_step(self, s: EnvState, model: mjx.Model = None) -> EnvState:
     """One control step of one env: pure pursuit, policy, MJX substeps, the end rules. An
