@@ -249,8 +249,36 @@ def test_route_stats_count_route_changes_turn_backs_and_progress():
       "rollouts": 0,
       "route_changes": None,
       "turn_backs": None,
+      **{f"turn_backs_{c}": None for c in records.CAUSES},
       "goal_distance": None,
       "progress_last": None,
       "turn_backs_unobserved": None,
       "first_unobserved": None,
   }
+  assert r["turn_backs_elsewhere"] == [1]  # the SimpleNamespace holds no planner records
+
+
+def test_turn_back_causes_from_the_planners_records():
+  """Four turn-backs, one of each cause, told apart by the left edge's points and p."""
+  from types import SimpleNamespace
+
+  back = np.array([[True, True, True, True, False]])  # replans 1..5 against the one before
+  # the first edge's points at each replan (the route that is left at the next one)
+  n_points = np.array([[50, 50, 50, 50, 50, 50]])[..., None]
+  # at replan r: the left edge's points now, its p now; the p held for the first edge
+  left_points = np.array([[-1, 3, 50, 50, 50, 50]])[..., None]  # replan 1: its points are gone
+  left_p = np.array([[np.nan, 0.9, 0.7, 0.35, 0.2, 0.2]])[..., None]
+  p_held = np.array([[0.1, 0.1, 0.1, 0.1, 0.2, 0.2]])[..., None]
+  edges = SimpleNamespace(n_points=n_points, left_points=left_points, left_p=left_p, p_held=p_held)
+  c = records.turn_back_causes(edges, back, 10, 0.5, 0.1)
+  # replan 1 lost its points (before its p of 0.9 counts), 2 blocked, 3 riskier (0.35 > 0.1 + 0.1),
+  # 4 elsewhere (0.2 is no rise over 0.1 + 0.1)
+  assert c["lost_points"].tolist() == [[True, False, False, False, False]]
+  assert c["blocked"].tolist() == [[False, True, False, False, False]]
+  assert c["riskier"].tolist() == [[False, False, True, False, False]]
+  assert c["elsewhere"].tolist() == [[False, False, False, True, False]]
+  assert sum(v.sum() for v in c.values()) == back.sum()  # each turn-back exactly once
+  # a planner that keeps no p: all but the lost points land elsewhere
+  plain = SimpleNamespace(n_points=n_points, left_points=left_points)
+  c = records.turn_back_causes(plain, back, 10, 0.5, 0.1)
+  assert c["lost_points"].sum() == 1 and c["elsewhere"].sum() == 3

@@ -21,7 +21,15 @@ def _last_sample(samples):
   return mask, mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1)
 
 
-def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int = 10) -> dict:
+def route_stats(
+    edges,
+    samples,
+    rolls,
+    window_s: float = 20.0,
+    min_points: int = 10,
+    block_threshold: float = 0.5,
+    rise: float = 0.1,
+) -> dict:
   """Per env, of rollout 0: how its route changed and how it progressed, the measures of
   over-caution. ``route_changes``: replans whose first edge is neither the last plan's first
   nor its second (not progress along the route); ``turn_backs``: replans whose first edge points
@@ -29,7 +37,16 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int =
   edge holds fewer than ``min_points`` points (SuperEdge's default, below which an edge keeps its
   optimistic cost); ``first_unobserved``: the replans whose first edge does;
   ``goal_distance``: base-to-goal distance at the rollout's last sample; ``progress_last``:
-  how much nearer the goal it came over its last ``window_s`` seconds (negative: farther)."""
+  how much nearer the goal it came over its last ``window_s`` seconds (negative: farther).
+
+  Each turn-back's cause, from the planner's records of the route it left (the last plan's
+  first edge ahead of the robot, ``EdgeRecord.left_p`` / ``left_points``), in this order:
+  ``turn_backs_lost_points``: that edge held at least ``min_points`` points at the last replan
+  and fewer now (the memory forgot it); ``turn_backs_blocked``: its p now is above
+  ``block_threshold``; ``turn_backs_riskier``: its p rose by more than ``rise`` since the last
+  replan; ``turn_backs_elsewhere``: none of these (costs elsewhere changed: another route got
+  cheaper). Records without the planner's fields (a planner that keeps no p) count every
+  turn-back as elsewhere unless its points were lost."""
   eid, a, b = (
       np.asarray(edges.edge_id)[..., 0],
       np.asarray(edges.a)[..., 0, :],
@@ -53,14 +70,38 @@ def route_stats(edges, samples, rolls, window_s: float = 20.0, min_points: int =
   gd = np.where(has, dist[rows, last], np.nan)
   prog = np.where(has, dist[rows, first] - dist[rows, last], np.nan)
   as_list = lambda v: [None if not np.isfinite(x) else float(x) for x in v]
+  causes = turn_back_causes(edges, back, min_points, block_threshold, rise)
   return {
       "route_changes": changed.sum(1).tolist(),
       "turn_backs": back.sum(1).tolist(),
+      **{f"turn_backs_{k}": v.sum(1).tolist() for k, v in causes.items()},
       "turn_backs_unobserved": (back & blind[:, 1:]).sum(1).tolist(),
       "first_unobserved": (ok & blind).sum(1).tolist(),
       "goal_distance": as_list(gd),
       "progress_last": as_list(prog),
   }
+
+
+CAUSES = ("lost_points", "blocked", "riskier", "elsewhere")
+
+
+def turn_back_causes(edges, back, min_points, block_threshold, rise) -> dict:
+  """{cause: (envs, replans - 1) bool}: each turn-back ``back`` of :func:`route_stats` under
+  exactly one of :data:`CAUSES` (see there)."""
+  pts = np.asarray(edges.n_points)[..., 0]
+  nan = np.full(pts.shape, np.nan, np.float32)
+  get = lambda k: nan if getattr(edges, k, None) is None else np.asarray(getattr(edges, k))[..., 0]
+  left_p, left_pts, held = get("left_p"), get("left_points"), get("p_held")
+  with np.errstate(invalid="ignore"):
+    lost = (pts[:, :-1] >= min_points) & (left_pts[:, 1:] >= 0) & (left_pts[:, 1:] < min_points)
+    blocked = left_p[:, 1:] > block_threshold
+    riskier = left_p[:, 1:] > held[:, :-1] + rise
+  out, left = {}, back.copy()
+  for name, hit in zip(CAUSES[:3], (lost, blocked, riskier)):
+    out[name] = left & hit
+    left = left & ~hit
+  out["elsewhere"] = left
+  return out
 
 
 def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
@@ -128,6 +169,8 @@ def caution_summary(records, out) -> dict:
   groups = {
       "reached": out == collect.GOAL,
       "still_walking": (out == collect.RUNNING) | (out == collect.TIMEOUT),
+      "stuck": out == collect.STUCK,
+      "no_route": out == collect.NO_ROUTE,
   }
   res = {}
   for g, sel in groups.items():
@@ -135,6 +178,7 @@ def caution_summary(records, out) -> dict:
     for key in (
         "route_changes",
         "turn_backs",
+        *(f"turn_backs_{c}" for c in CAUSES),
         "turn_backs_unobserved",
         "first_unobserved",
         "goal_distance",
@@ -166,6 +210,7 @@ def summarize(records, graph_edges: int) -> dict:
       "success_rate": float(goal.mean()),
       "fall_rate": float((out == collect.FELL).mean()),
       "stuck_rate": float((out == collect.STUCK).mean()),
+      "no_route_rate": float((out == collect.NO_ROUTE).mean()),
       "timeout_or_running_rate": float(
           ((out == collect.TIMEOUT) | (out == collect.RUNNING)).mean()
       ),

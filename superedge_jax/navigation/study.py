@@ -32,6 +32,33 @@ from superedge_jax.planning import risk
 from superedge_jax.rollout import collect as rollout_collect
 from superedge_jax.rollout import env
 
+# the SuperEdge planner's settings, the one place that sets them for every navigation program
+# (experiments.navigate, nav_study, the campaign, the on-policy rounds): the winners of the
+# comparisons in docs/results.md (navigation). risk_weight, block_threshold and hysteresis are
+# NavigationConfig's swept ones (one value here), the rest are every SuperEdge planner's.
+PLANNER = {
+    "risk_weight": 20.0,
+    "block_threshold": 0.5,
+    "hysteresis": 0.2,
+    "unobserved_p": 0.2,
+    "search": "sweep",
+    "prefetch": 128,
+    "settle_unobserved": True,
+    "judgement": "last",
+    "refuse_blocked": False,
+}
+# the planner keys of the research programs' navigation sections (their defaults from PLANNER)
+SECTION_KEYS = ("risk_weight", "block_threshold", "hysteresis", "unobserved_p")
+# NavigationConfig's planner fields that every SuperEdge planner of a study shares
+SHARED_PLANNER_KEYS = (
+    "unobserved_p",
+    "search",
+    "prefetch",
+    "settle_unobserved",
+    "judgement",
+    "refuse_blocked",
+)
+
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
 SUPEREDGE_KEYS = (
     "classifier",
@@ -40,7 +67,7 @@ SUPEREDGE_KEYS = (
     "risk_weight",
     "block_threshold",
     "hysteresis",
-    "unobserved_p",
+    *SHARED_PLANNER_KEYS,
 )
 
 
@@ -61,10 +88,17 @@ class NavigationConfig:
   terrain: str = "test"
   envs: int = 256
   replans: int = 60  # replan periods per rollout: the rollout budget
-  risk_weights: tuple = (4.0,)  # one SuperEdge planner per (weight, threshold) pair
-  block_thresholds: tuple = (0.5,)
-  hystereses: tuple = (0.0,)  # and per hysteresis (planning.risk.NavConfig.hysteresis)
-  unobserved_p: float = 0.0  # every SuperEdge planner's NavConfig.unobserved_p
+  # one SuperEdge planner per (weight, threshold, hysteresis): planning.risk.NavConfig's fields
+  risk_weights: tuple = (PLANNER["risk_weight"],)
+  block_thresholds: tuple = (PLANNER["block_threshold"],)
+  hystereses: tuple = (PLANNER["hysteresis"],)
+  # every SuperEdge planner's NavConfig fields of these names (see planning.risk)
+  unobserved_p: float = PLANNER["unobserved_p"]
+  search: str = PLANNER["search"]
+  prefetch: int = PLANNER["prefetch"]
+  settle_unobserved: bool = PLANNER["settle_unobserved"]
+  judgement: str = PLANNER["judgement"]
+  refuse_blocked: bool = PLANNER["refuse_blocked"]  # also ends such a rollout as "no_route"
   cost_offset: float | None = None  # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0
@@ -82,14 +116,15 @@ class NavigationConfig:
     for w in self.risk_weights:  # checked before the checkpoint is read
       for t in self.block_thresholds:
         for h in self.hystereses:
-          risk.NavConfig(
-              risk_weight=w,
-              block_threshold=t,
-              cost_scale=1.0,
-              hysteresis=h,
-              unobserved_p=self.unobserved_p,
-          ).validate()
+          self.nav_config(w, t, h, cost_scale=1.0)
     return self
+
+  def nav_config(self, weight, threshold, hysteresis, **kw) -> risk.NavConfig:
+    """The checked NavConfig of one SuperEdge planner of this study."""
+    shared = {k: getattr(self, k) for k in SHARED_PLANNER_KEYS}
+    return risk.NavConfig(
+        risk_weight=weight, block_threshold=threshold, hysteresis=hysteresis, **shared, **kw
+    ).validate()
 
   def key(self) -> dict:
     """The settings every planner's results depend on, as saved beside them (flag names)."""
@@ -102,7 +137,7 @@ class NavigationConfig:
             "risk_weights",
             "block_thresholds",
             "hystereses",
-            "unobserved_p",
+            *SHARED_PLANNER_KEYS,
             "naive",
             "config_from",
             "naive_from",
@@ -229,6 +264,7 @@ def collect_config(cfg: NavigationConfig) -> rollout_collect.CollectConfig:
       base,
       num_envs=cfg.envs // cfg.env_chunks,
       terrain=cfg.terrain,
+      end_without_route=cfg.refuse_blocked,
       replans_per_chunk=cfg.replans,
       rollout_timeout_s=cfg.replans * rollout_collect.replan_period_s(base),
   )
@@ -307,14 +343,7 @@ class NavigationRun:
     for name, (w, t, h) in planner_names(
         cfg.risk_weights, cfg.block_thresholds, cfg.hystereses
     ).items():
-      nav = risk.NavConfig(
-          risk_weight=w,
-          block_threshold=t,
-          cost_scale=scale,
-          cost_offset=offset,
-          hysteresis=h,
-          unobserved_p=cfg.unobserved_p,
-      ).validate()
+      nav = self.cfg.nav_config(w, t, h, cost_scale=scale, cost_offset=offset)
       self.planners[name] = {"edge_model": model, "nav": nav}
     self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
     self.key = jax.random.key(cfg.seed)
@@ -336,12 +365,8 @@ class NavigationRun:
     else:
       nav = self.planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
-      for k in (
-          "hysteresis",
-          "unobserved_p",
-      ):  # (results written before these existed are those of 0)
-        if getattr(nav, k):
-          c[k] = getattr(nav, k)
+      c["hysteresis"] = nav.hysteresis
+      c.update({k: getattr(nav, k) for k in SHARED_PLANNER_KEYS})
     return c
 
   def is_naive(self, name):

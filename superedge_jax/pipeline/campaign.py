@@ -98,10 +98,7 @@ def get_config(preset: str = "gpu") -> ml_collections.ConfigDict:
           "env_chunks": 2,
           "replans": 60,
           "seeds": 2,
-          "risk_weight": 20.0,
-          "block_threshold": 0.5,
-          "hysteresis": 0.2,
-          "unobserved_p": 0.2,
+          **{k: navigation_study.PLANNER[k] for k in navigation_study.SECTION_KEYS},
       }
   )
   c.speed = ml_collections.ConfigDict({"envs": 8192, "limit_s": 240})

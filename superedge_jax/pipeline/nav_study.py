@@ -69,10 +69,9 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
           "envs": 1024,
           "env_chunks": 4,
           "replans": 60,
-          "risk_weight": "20",
-          "block_threshold": "0.5",
-          "hysteresis": "0",
-          "unobserved_p": 0.0,
+          # the planner's settings (navigation.study.PLANNER); the first three as comma lists
+          **{k: f"{navigation_study.PLANNER[k]:g}" for k in navigation_study.SECTION_KEYS[:3]},
+          "unobserved_p": navigation_study.PLANNER["unobserved_p"],
           "policy": "",
       }
   )
@@ -82,9 +81,6 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
     c.nav.update({"terrain": "tiny_test", "envs": 2, "env_chunks": 2, "replans": 3})
   else:  # the switches of the count-channel result: pits in training, lidar tilted 20 deg, voxel memory
     p.collect.terrain, p.lidar.pitch_deg, p.memory.policy = "train_pits", 20.0, "voxel"
-    # the over-caution fix (docs/results.md, navigation): the route kept unless another is 20%
-    # cheaper, unseen edges at about the training data's failure rate instead of free
-    c.nav.update({"hysteresis": "0.2", "unobserved_p": 0.2})
   if preset == "cpu":
     p.train_chunks, p.test_chunks = 20, 3
     c.nav.update({"envs": 64, "env_chunks": 2})

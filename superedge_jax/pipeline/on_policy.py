@@ -59,10 +59,7 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
           "envs": envs,
           "env_chunks": chunks,
           "replans": replans,
-          "risk_weight": 20.0,
-          "block_threshold": 0.5,
-          "hysteresis": 0.0,
-          "unobserved_p": 0.0,
+          **{k: navigation_study.PLANNER[k] for k in navigation_study.SECTION_KEYS},
           "seed": 0,
       }
   )
