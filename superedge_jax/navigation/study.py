@@ -9,11 +9,13 @@ so that a killed run goes on inside a planner and loses at most its current chun
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
 import os
 import shutil
+import threading
 import time
 from pathlib import Path
 
@@ -79,14 +81,22 @@ def parse_numbers(name: str, text) -> tuple:
     raise ValueError(f"{name}={text!r} must be a number or a comma list of numbers") from None
 
 
+# envs=0: this many rollouts per planner by backend (a 2-core CPU runs 32 in minutes)
+DEFAULT_ENVS = {"cpu": 32, "accelerator": 1024}
+
+
+def default_envs() -> int:
+  return DEFAULT_ENVS["cpu" if jax.default_backend() == "cpu" else "accelerator"]
+
+
 @dataclasses.dataclass(frozen=True)
 class NavigationConfig:
   """One navigation study: which classifier, where, how many robots for how long."""
 
   classifier: str  # checkpoint folder: a fall classifier (bce) or a cost regression (mse)
   policy: str = ""  # locomotion policy .npz ("" = shipped; "zero": standing stand-in)
-  terrain: str = "test"
-  envs: int = 256
+  terrain: str = "nav_test"  # the tiled held-out terrains (the end tiles are named)
+  envs: int = 0  # 0: DEFAULT_ENVS of the backend (1,024 on an accelerator, 32 on a CPU)
   replans: int = 60  # replan periods per rollout: the rollout budget
   # one SuperEdge planner per (weight, threshold, hysteresis): planning.risk.NavConfig's fields
   risk_weights: tuple = (PLANNER["risk_weight"],)
@@ -111,6 +121,11 @@ class NavigationConfig:
   naive: bool = True  # also run the naive planner (the baseline; not needed to collect)
 
   def validate(self) -> "NavigationConfig":
+    """The config checked, with ``envs`` 0 resolved for the default backend."""
+    if self.envs == 0:
+      return dataclasses.replace(self, envs=default_envs()).validate()
+    if self.envs < 0:
+      raise ValueError(f"envs must be >= 1 (0: {DEFAULT_ENVS} by backend), got {self.envs}")
     if self.env_chunks < 1 or self.envs % self.env_chunks:
       raise ValueError(f"env_chunks={self.env_chunks} must be >= 1 and divide envs={self.envs}")
     for w in self.risk_weights:  # checked before the checkpoint is read
@@ -324,17 +339,45 @@ def shared_collector(
   )
 
 
+@contextlib.contextmanager
+def heartbeat(log, what: str, t0: float, eta, every_s: float):
+  """While the block runs, ``log`` a line every ``every_s`` seconds (0: never): ``what``, the
+  seconds since ``t0``, and ``eta()``'s seconds left of the run (None: not known yet)."""
+  stop = threading.Event()
+
+  def beat():
+    while not stop.wait(every_s):
+      left = eta()
+      rest = f"about {left / 60:.0f} min left" if left else "time left known after the first chunk"
+      log(f"{what}: compiling or running, {time.perf_counter() - t0:.0f} s so far; {rest}")
+
+  thread = threading.Thread(target=beat, daemon=True) if every_s > 0 else None
+  if thread:
+    thread.start()
+  try:
+    yield
+  finally:
+    stop.set()
+
+
 class NavigationRun:
   """The planners of one study and how each piece of it is named, keyed and resumed."""
 
   def __init__(
-      self, cfg: NavigationConfig, policy, log=print, before_chunk=None, time_planner=True
+      self,
+      cfg: NavigationConfig,
+      policy,
+      log=print,
+      before_chunk=None,
+      time_planner=True,
+      progress_s: float = 30.0,
   ):
     """``before_chunk(name)`` is called before each env chunk that is run (not resumed), and may
     raise to stop the run there; ``time_planner`` false leaves the planning time out (else a
     planner whose chunks were all resumed runs one more chunk to time it)."""
     self.cfg, self.policy, self.log = cfg.validate(), policy, log
     self.before_chunk, self.time_planner = before_chunk, time_planner
+    self.walls, self.progress_s = [], progress_s  # the chunks' wall times so far, for the ETA
     model, self.tcfg = edge_model.load_edge_model(cfg.classifier)
     offset, scale = cost_reading(cfg.classifier, self.tcfg.loss, cfg.cost_offset, cfg.cost_scale)
     self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
@@ -346,6 +389,7 @@ class NavigationRun:
       nav = self.cfg.nav_config(w, t, h, cost_scale=scale, cost_offset=offset)
       self.planners[name] = {"edge_model": model, "nav": nav}
     self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
+    self.total_chunks = len(self.planners) * self.cfg.env_chunks
     self.key = jax.random.key(cfg.seed)
 
   def planner_of(
@@ -418,15 +462,27 @@ class NavigationRun:
         adopt=self.adopt_examples if self.cfg.examples_dir else None,
     )
 
+  def eta_s(self):
+    """Seconds left of the whole run, from the mean time of the chunks run so far (None before
+    the first has ended); a planner's first chunk also compiles, so this errs long."""
+    if not self.walls:
+      return None
+    return (self.total_chunks - len(self.walls)) * sum(self.walls) / len(self.walls)
+
   def run_chunk(self, col, name, c, last) -> dict:
-    """Env chunk ``c`` of planner ``name``: its own keys (the same for every planner)."""
+    """Env chunk ``c`` of planner ``name``: its own keys (the same for every planner). While it
+    compiles and runs, a line every ``progress_s`` seconds says how long it has taken and about
+    how long the run has left."""
     if self.before_chunk is not None:
       self.before_chunk(f"{name}.{c}")
     t0 = time.perf_counter()
     ck = self.key if self.cfg.env_chunks == 1 else jax.random.fold_in(self.key, c)
-    edges, samples, rolls, last["state"] = jax.block_until_ready(
-        col.run_chunk_with(ck, self.params_of(name))
-    )
+    what = f"{name} env chunk {c + 1}/{self.cfg.env_chunks}"
+    with heartbeat(self.log, what, t0, self.eta_s, self.progress_s):
+      edges, samples, rolls, last["state"] = jax.block_until_ready(
+          col.run_chunk_with(ck, self.params_of(name))
+      )
+    self.walls.append(time.perf_counter() - t0)
     rec = records.chunk_record(edges, rolls, records.end_tiles(col.dist, ck, samples), samples)
     if self.cfg.examples_dir:
       rollout_collect.save_labelled(
@@ -434,7 +490,8 @@ class NavigationRun:
       )
       rec["examples"] = str(self.example_file(name, c).resolve())
     rec["wall_s"] = time.perf_counter() - t0
-    self.log(f"{name} env chunk {c + 1}/{self.cfg.env_chunks}: {rec['wall_s']:.1f} s")
+    left = self.eta_s()
+    self.log(f"{what}: {rec['wall_s']:.1f} s; about {left / 60:.1f} min left of the run")
     return rec
 
   def params_of(self, name):
@@ -465,7 +522,7 @@ class NavigationRun:
       r["planning_envs"] = (
           self.collect.num_envs
       )  # the envs of one chunk: the batch the planning time is for
-    self.log(f"{name} {json.dumps(r)}")
+    self.log(summary_line(name, r))
     return r
 
   def run(self) -> dict:
@@ -498,6 +555,23 @@ def run_and_write(c, policy, device: dict, log=print) -> dict:
     )
     log(f"navigation figure: {fig}")
   return rows
+
+
+def summary_line(name: str, r: dict) -> str:
+  """One planner's summary as one short line (the whole of it is in the results JSON)."""
+  route = r.get("route", {}).get("still_walking", {})
+  tb = route.get("turn_backs")
+  return (
+      f"{name}: {r['rollouts']} rollouts, success {r['success_rate']:.3f}, falls "
+      f"{r['fall_rate']:.3f}, stuck {r['stuck_rate']:.3f}, still walking "
+      f"{r['timeout_or_running_rate']:.3f}, no route {r.get('no_route_rate', 0.0):.3f}"
+      + (f", turn-backs of those still walking {tb:.1f}" if tb is not None else "")
+      + (
+          f", one replan of {r['planning_envs']} envs {r['planning_s_per_replan_all_envs'] * 1e3:.1f} ms"
+          if "planning_s_per_replan_all_envs" in r
+          else ""
+      )
+  )
 
 
 def fall_lines(rows) -> list:
