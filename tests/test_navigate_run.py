@@ -41,6 +41,17 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
       examples_dir=str(ex),
   )
   device = {"platform": "cpu"}
+  # the bounds beside the planners: judged on the terrain itself (the plumbing is what is tested:
+  # the privileged planner takes any checkpoint of the same input shape)
+  bounds = args.copy_and_resolve_references()
+  bounds.update(
+      privileged=args.classifier,
+      oracle_relief=0.15,
+      naive=False,
+      out=str(tmp_path / "bounds" / "nav.json"),
+      resume_dir=str(tmp_path / "bounds"),
+      examples_dir="",
+  )
   nav = lambda c: study.run_and_write(c, policy_by_name(c.policy), device, log=lambda s: None)
   nav(args)
   saved = json.loads((tmp_path / "nav.json").read_text())
@@ -50,7 +61,7 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
       and saved["config"]["envs"] == 2
       and saved["config"]["cost_scale"] == 0.0
   )
-  assert (tmp_path / "nav.png").exists()
+  assert (tmp_path / "nav.png").exists() and (tmp_path / "nav_paths.png").exists()
   assert (
       set(res) == {"naive", "superedge"}
       and res["naive"]["rollouts"] == res["superedge"]["rollouts"] == 2
@@ -108,3 +119,10 @@ def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path,
   # the examples read like the collection's datasets (scored by study.evaluate_on: test_pipeline)
   b = dataset.load_labelled(ex / "superedge")
   assert b.label.size == first["superedge"]["label"].size
+  got = nav(bounds)
+  assert set(got) == {"superedge", "privileged", "oracle"}
+  for k in ("success_rate", "fall_rate", "stuck_rate", "evaluations_per_replan"):
+    assert got["superedge"][k] == res["superedge"][k]  # the same rollouts and planner
+  # every edge judged at every replan on the terrain itself
+  assert got["oracle"]["evaluations_per_replan"] == got["oracle"]["graph_edges"]
+  assert (tmp_path / "bounds" / "nav_paths.png").exists()

@@ -59,3 +59,102 @@ def navigation_figure(rows: Dict[str, Dict], path, title: str = ""):
   fig.tight_layout()
   fig.savefig(path, dpi=110)
   plt.close(fig)
+
+
+# how a rollout ended (rollout.collect.OUTCOMES codes): marker and colour of its end point
+_ENDS = {
+    0: ("still walking", ">", "tab:gray"),
+    1: ("goal", "*", "tab:green"),
+    2: ("fell", "X", "tab:red"),
+    3: ("stuck", "s", "tab:orange"),
+    4: ("still walking", ">", "tab:gray"),
+    5: ("non-finite", "x", "k"),
+    6: ("no route", "D", "tab:purple"),
+}
+_PATH_COLOURS = ("tab:blue", "tab:pink", "tab:cyan", "tab:olive", "tab:brown")
+
+
+def paths_figure(tracks: Dict[str, list], heightfields, graph, planners, path, title: str = ""):
+  """Top-down, one panel per robot: its terrain's heights, the planning graph with each edge
+  coloured by the p that the first SuperEdge planner held for it at the end (grey: never
+  judged), every planner's path of that robot (``tracks``: {planner: records.tracks' list}),
+  its goal, and where and how each path ended."""
+  from matplotlib import cm, colors
+  from matplotlib.collections import LineCollection
+  from matplotlib.lines import Line2D
+
+  n = len(heightfields)
+  fig, axes = plt.subplots(1, n, figsize=(4.6 * n + 1.2, 4.8), squeeze=False)
+  nodes, e = np.asarray(graph.nodes), np.asarray(graph.edges)
+  segs = np.stack([nodes[e[:, 0]], nodes[e[:, 1]]], 1)
+  judged_by = next(
+      (
+          p
+          for p in tracks
+          if p != "naive" and any(v is not None for t in tracks[p] for v in t["belief"])
+      ),
+      None,
+  )
+  norm = colors.Normalize(0.0, 1.0)
+  risk_map = cm.get_cmap("RdYlGn_r")
+  lo = min(float(np.min(h.data)) for h in heightfields)
+  hi = max(float(np.max(h.data)) for h in heightfields)
+  for i, (ax, hf) in enumerate(zip(axes[0], heightfields)):
+    sx, sy = hf.size
+    im = ax.imshow(
+        np.asarray(hf.data),
+        origin="lower",
+        extent=(-sx, sx, -sy, sy),
+        cmap="gray",
+        vmin=lo,
+        vmax=hi,
+    )
+    belief = None
+    if judged_by is not None and i < len(tracks[judged_by]):
+      belief = np.array([np.nan if v is None else v for v in tracks[judged_by][i]["belief"]])
+    col = (
+        np.where(
+            np.isfinite(belief)[:, None],
+            risk_map(norm(np.nan_to_num(belief))),
+            (0.6, 0.6, 0.6, 0.25),
+        )
+        if belief is not None
+        else (0.6, 0.6, 0.6, 0.25)
+    )
+    ax.add_collection(LineCollection(segs, colors=col, linewidths=0.6))
+    for j, (name, ts) in enumerate(tracks.items()):
+      if i >= len(ts):
+        continue
+      t = ts[i]
+      xy = np.asarray(t["xy"], float).reshape(-1, 2)
+      c = _PATH_COLOURS[j % len(_PATH_COLOURS)]
+      if len(xy):
+        ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.6, label=name if i == 0 else None)
+        label, marker, mc = _ENDS.get(t["outcome"], ("?", "o", "k"))
+        ax.plot(*xy[-1], marker=marker, color=mc, ms=10, mec=c, mew=1.5)
+      goal = t["goal"]
+    ax.plot(*goal, marker="o", ms=12, mfc="none", mec="k", mew=2)
+    ax.set_xlim(-sx, sx)
+    ax.set_ylim(-sy, sy)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"robot {i}", fontsize=9)
+  fig.colorbar(im, ax=axes[0, -1], fraction=0.046, label="terrain height (m, world z)")
+  if judged_by is not None:
+    sm = cm.ScalarMappable(norm=norm, cmap=risk_map)
+    fig.colorbar(sm, ax=axes[0, 0], fraction=0.046, label=f"edge p held by {judged_by} at the end")
+  ends = [
+      Line2D([], [], ls="", marker=m, color=c, label=l)
+      for l, m, c in dict(((v[0], v) for v in _ENDS.values())).values()
+  ]
+  ends.append(Line2D([], [], ls="", marker="o", mfc="none", mec="k", label="goal"))
+  handles = [
+      Line2D([], [], color=_PATH_COLOURS[j % len(_PATH_COLOURS)], label=n)
+      for j, n in enumerate(tracks)
+  ]
+  fig.legend(handles=handles + ends, loc="lower center", ncol=len(handles) + len(ends), fontsize=8)
+  if title:
+    fig.suptitle(title)
+  fig.tight_layout(rect=(0, 0.08, 1, 1))
+  fig.savefig(path, dpi=100)
+  plt.close(fig)

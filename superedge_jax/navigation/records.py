@@ -123,6 +123,29 @@ def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
   return rec
 
 
+def tracks(samples, rolls, state, n: int, every: int = 5) -> dict:
+  """The first ``n`` envs' rollout 0 for the paths figure: each one's base (x, y) at every
+  ``every``-th sample, its outcome, goal, and the planner's per-edge belief at the chunk's end
+  (NaN where it keeps none; the state's ``edge_belief``), as JSON-able lists."""
+  mask, _ = _last_sample(samples)
+  xy = np.asarray(samples.xy)
+  belief = np.asarray(state.edge_belief)
+  out = []
+  for i in range(min(int(n), mask.shape[0])):
+    pts = xy[i][mask[i]][::every]
+    b = belief[i]
+    out.append(
+        {
+            "env": i,
+            "xy": np.round(pts, 3).tolist(),
+            "outcome": int(np.asarray(rolls.outcome)[i, 0]),
+            "goal": np.asarray(rolls.goal_xy)[i, 0].tolist(),
+            "belief": [None if not np.isfinite(v) else round(float(v), 4) for v in b],
+        }
+    )
+  return {"tracks": out}
+
+
 def end_xy(samples) -> np.ndarray:
   """(envs, 2) base (x, y) at the last sample of every env's rollout 0 (where it fell, got
   stuck or reached its goal; where it is for a rollout still running)."""

@@ -81,6 +81,8 @@ def parse_numbers(name: str, text) -> tuple:
     raise ValueError(f"{name}={text!r} must be a number or a comma list of numbers") from None
 
 
+TRACKED = 4  # robots of env chunk 0 whose paths the chunk record keeps (the paths figure)
+
 # envs=0: this many rollouts per planner by backend (a 2-core CPU runs 32 in minutes)
 DEFAULT_ENVS = {"cpu": 32, "accelerator": 1024}
 
@@ -119,6 +121,12 @@ class NavigationConfig:
   config_from: str | None = None
   examples_dir: str | None = None  # write each planner's labelled edges here, a dataset per planner
   naive: bool = True  # also run the naive planner (the baseline; not needed to collect)
+  # the upper bounds, on the same rollouts: SuperEdge with a classifier trained on the terrain's
+  # own heights (a main job's ``ceiling=True`` checkpoint, studies/all/privileged/checkpoints/<m>)
+  # judging every edge on the terrain itself; and the hazard-map oracle, every edge whose ground
+  # rises or drops by more than ``oracle_relief`` m blocked, known from the start (0: not run)
+  privileged: str | None = None
+  oracle_relief: float = 0.0
 
   def validate(self) -> "NavigationConfig":
     """The config checked, with ``envs`` 0 resolved for the default backend."""
@@ -126,6 +134,8 @@ class NavigationConfig:
       return dataclasses.replace(self, envs=default_envs()).validate()
     if self.envs < 0:
       raise ValueError(f"envs must be >= 1 (0: {DEFAULT_ENVS} by backend), got {self.envs}")
+    if self.oracle_relief < 0:
+      raise ValueError(f"oracle_relief must be >= 0 m (0: no oracle), got {self.oracle_relief}")
     if self.env_chunks < 1 or self.envs % self.env_chunks:
       raise ValueError(f"env_chunks={self.env_chunks} must be >= 1 and divide envs={self.envs}")
     for w in self.risk_weights:  # checked before the checkpoint is read
@@ -157,6 +167,8 @@ class NavigationConfig:
             "config_from",
             "naive_from",
             "examples_dir",
+            "privileged",
+            "oracle_relief",
         )
     }
     return c
@@ -168,7 +180,7 @@ SWEEPS = {
     "block_threshold": "block_thresholds",
     "hysteresis": "hystereses",
 }
-PATHS = ("resume_dir", "config_from", "examples_dir")  # "" in the config: None
+PATHS = ("resume_dir", "config_from", "examples_dir", "privileged")  # "" in the config: None
 
 
 def get_config() -> ml_collections.ConfigDict:
@@ -213,12 +225,12 @@ def config_from_dict(c) -> "NavigationConfig":
 
 def planner_names(weights, thresholds, hystereses=(0.0,)) -> dict:
   """{name: (weight, threshold, hysteresis)}: superedge[_w<weight>][_b<threshold>][_h<hysteresis>],
-  the weight and threshold suffixes where swept, the hysteresis one where it is not 0."""
+  each suffix where its setting is swept."""
   return {
       "superedge"
       + (f"_w{w:g}" if len(weights) > 1 else "")
       + (f"_b{t:g}" if len(thresholds) > 1 else "")
-      + (f"_h{h:g}" if h else ""): (w, t, h)
+      + (f"_h{h:g}" if len(hystereses) > 1 else ""): (w, t, h)
       for w in weights
       for t in thresholds
       for h in hystereses
@@ -279,7 +291,6 @@ def collect_config(cfg: NavigationConfig) -> rollout_collect.CollectConfig:
       base,
       num_envs=cfg.envs // cfg.env_chunks,
       terrain=cfg.terrain,
-      end_without_route=cfg.refuse_blocked,
       replans_per_chunk=cfg.replans,
       rollout_timeout_s=cfg.replans * rollout_collect.replan_period_s(base),
   )
@@ -321,6 +332,18 @@ def superedge_planner_of(tcfg: train.TrainConfig, edges, nav: risk.NavConfig):
   return risk.superedge_planner(edge_model.apply_edge_model(tcfg), edges, nav)
 
 
+_RULES = {}
+
+
+def rule_planner_of(model, edges, nav: risk.NavConfig):
+  """SuperEdge's planner with a rule ``model`` (no parameters), one per (rule, edge config, nav
+  config) in a process."""
+  key = (id(model.apply), edges, nav)
+  if key not in _RULES:
+    _RULES[key] = (model, risk.superedge_planner(model, edges, nav))
+  return _RULES[key][1]
+
+
 def shared_collector(
     policy, collect: rollout_collect.CollectConfig, model=None, nav=None, tcfg=None
 ) -> rollout_collect.Collector:
@@ -331,6 +354,10 @@ def shared_collector(
   compiled program."""
   if model is None:
     return rollout_collect.make_collector(policy, collect, planner=env.naive_planner)
+  if tcfg is None:  # a rule (the oracle's): its planner once per process and settings
+    return rollout_collect.make_collector(
+        policy, collect, planner=rule_planner_of(model, collect.edges, nav)
+    )
   return rollout_collect.make_collector(
       policy,
       collect,
@@ -387,7 +414,22 @@ class NavigationRun:
         cfg.risk_weights, cfg.block_thresholds, cfg.hystereses
     ).items():
       nav = self.cfg.nav_config(w, t, h, cost_scale=scale, cost_offset=offset)
-      self.planners[name] = {"edge_model": model, "nav": nav}
+      self.planners[name] = {"edge_model": model, "nav": nav, "tcfg": self.tcfg}
+    # the bounds: every edge judged at once on the terrain itself, at the first planner's weights
+    w, t, h = (cfg.risk_weights[0], cfg.block_thresholds[0], cfg.hystereses[0])
+    bound = dict(fields="terrain", prefetch=1 << 20, settle_unobserved=True)
+    if cfg.privileged:
+      pm, ptcfg = edge_model.load_edge_model(cfg.privileged)
+      if ptcfg.loss == "mse":
+        raise ValueError(
+            f"privileged: {cfg.privileged} is a regression; a fall classifier is needed"
+        )
+      nav = self.cfg.nav_config(w, t, h, **bound)
+      self.planners["privileged"] = {"edge_model": pm, "nav": nav, "tcfg": ptcfg}
+    if cfg.oracle_relief > 0:
+      nav = self.cfg.nav_config(w, t, h, **bound)
+      model_o = risk.hazard_edge_model(cfg.oracle_relief)
+      self.planners["oracle"] = {"edge_model": model_o, "nav": nav, "tcfg": None}
     self.collect_key = json.loads(json.dumps(dataclasses.asdict(self.collect), default=str))
     self.total_chunks = len(self.planners) * self.cfg.env_chunks
     self.key = jax.random.key(cfg.seed)
@@ -410,7 +452,11 @@ class NavigationRun:
       nav = self.planners[planner]["nav"]
       c.update(risk_weight=nav.risk_weight, block_threshold=nav.block_threshold)
       c["hysteresis"] = nav.hysteresis
-      c.update({k: getattr(nav, k) for k in SHARED_PLANNER_KEYS})
+      c.update({k: getattr(nav, k) for k in SHARED_PLANNER_KEYS + ("prefetch", "fields")})
+      if planner == "privileged":
+        c["classifier"] = self.cfg.privileged
+      elif planner == "oracle":
+        c["classifier"] = f"hazard relief {self.cfg.oracle_relief:g} m"
     return c
 
   def is_naive(self, name):
@@ -484,6 +530,8 @@ class NavigationRun:
       )
     self.walls.append(time.perf_counter() - t0)
     rec = records.chunk_record(edges, rolls, records.end_tiles(col.dist, ck, samples), samples)
+    if c == 0:  # the first few robots' paths, for the paths figure
+      rec.update(records.tracks(samples, rolls, last["state"], TRACKED))
     if self.cfg.examples_dir:
       rollout_collect.save_labelled(
           col, Path(self.cfg.examples_dir) / name, c, edges, samples, rolls
@@ -501,10 +549,16 @@ class NavigationRun:
 
   def run_planner(self, name) -> dict:
     kw = self.planners[name]
+    # a planner that refuses routes over blocked edges ends such a rollout as "no_route"
+    collect = (
+        dataclasses.replace(self.collect, end_without_route=True)
+        if kw and kw["nav"].refuse_blocked
+        else self.collect
+    )
     col = (
-        shared_collector(self.policy, self.collect, kw["edge_model"], kw["nav"], self.tcfg)
+        shared_collector(self.policy, collect, kw["edge_model"], kw["nav"], kw["tcfg"])
         if kw
-        else shared_collector(self.policy, self.collect)
+        else shared_collector(self.policy, collect)
     )
     last = {}
     parts = self.resumed(
@@ -524,6 +578,34 @@ class NavigationRun:
       )  # the envs of one chunk: the batch the planning time is for
     self.log(summary_line(name, r))
     return r
+
+  def paths_figure(self, path) -> bool:
+    """The top-down figure of env chunk 0's first robots (see ``figures.paths_figure``) from
+    the chunk records in ``resume_dir``; False where there are none (no resume_dir)."""
+    from superedge_jax.navigation import figures
+    from superedge_jax.planning import graph as planning_graph
+    from superedge_jax.sim import terrain as sim_terrain
+
+    if not self.cfg.resume_dir:
+      return False
+    found = {}
+    for name in self.planners:
+      f = Path(self.cfg.resume_dir) / f"{name}.0.json"
+      if f.exists():
+        rec = json.loads(f.read_text()).get("result", {})
+        if "tracks" in rec:
+          found[name] = rec["tracks"]
+    if not found:
+      return False
+    n = max(len(t) for t in found.values())
+    ck = self.key if self.cfg.env_chunks == 1 else jax.random.fold_in(self.key, 0)
+    keys = rollout_collect.first_terrain_keys(ck, self.collect.num_envs)[:n]
+    dist = sim_terrain.load_distribution(self.cfg.terrain)
+    hfs = [sim_terrain.sample_terrain(k, dist).heightfield for k in keys]
+    g = planning_graph.build_graph(tuple(dist.size), self.collect.graph)
+    title = f"{self.cfg.terrain}, seed {self.cfg.seed}: env chunk 0's first {n} robots"
+    figures.paths_figure(found, hfs, g, self.planners, path, title=title)
+    return True
 
   def run(self) -> dict:
     """{planner: summary}, naive first; every piece resumed where it was written."""
@@ -551,9 +633,14 @@ def run_and_write(c, policy, device: dict, log=print) -> dict:
     write_json(c.out, {"device": device, "config": saved, "results": rows})
     fig = Path(c.out).with_suffix(".png")
     figures.navigation_figure(
-        rows, fig, title=f"{c.terrain}: {c.envs} rollouts, {run.collect.rollout_timeout_s:g} s each"
+        rows,
+        fig,
+        title=f"{c.terrain}: {run.cfg.envs} rollouts, {run.collect.rollout_timeout_s:g} s each",
     )
     log(f"navigation figure: {fig}")
+    paths = Path(c.out).with_name(Path(c.out).stem + "_paths.png")
+    if run.paths_figure(paths):
+      log(f"paths figure: {paths}")
   return rows
 
 

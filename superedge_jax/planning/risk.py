@@ -57,6 +57,12 @@ edge costs the largest p it was ever judged at. The belief is updated from the p
 (the edges nearest the robot), so these need ``prefetch`` > 0 and ``settle_unobserved``; with
 those two and ``"none"``, the belief holds this replan's judgements alone (for the records).
 
+``fields="terrain"`` judges every edge on the terrain's own heights instead of the point
+memory (every cell known, counts 1: the input of a classifier trained with
+``train.heights="true"``), the privileged planner beside SuperEdge; with
+:func:`hazard_edge_model` as the model it is the hazard-map oracle: an edge is blocked where
+the terrain under it rises or drops by more than a relief, known everywhere from the start.
+
 ``refuse_blocked``: where the best route crosses a blocked edge (every route does), the plan
 is not found: the rollout env ends such a rollout as "no route" instead of walking it.
 """
@@ -64,6 +70,7 @@ is not found: the rollout env ends such a rollout as "no route" instead of walki
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -76,6 +83,7 @@ from superedge_jax.planning.graph import Graph
 
 BINNINGS = ("once", "per_edge")
 JUDGEMENTS = ("none", "last", "max")
+FIELDS = ("memory", "terrain")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +107,7 @@ class NavConfig:
   search: str = "astar"  # each round's shortest path: "astar" or "sweep" (planner.SEARCHES)
   judgement: str = "none"  # what is kept of an edge's p across replans: JUDGEMENTS, see above
   refuse_blocked: bool = False  # no plan where the best route crosses a blocked edge
+  fields: str = "memory"  # what the edges are judged on: FIELDS ("terrain": privileged)
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
@@ -144,6 +153,13 @@ class NavConfig:
           f"(the belief is updated from the prefetch batch); got settle_unobserved="
           f"{self.settle_unobserved}, prefetch={self.prefetch}"
       )
+    if self.fields not in FIELDS:
+      raise ValueError(f"navigate: fields must be one of {FIELDS}; got {self.fields!r}")
+    if self.fields == "terrain" and self.binning != "once":
+      raise ValueError(
+          f"navigate: fields='terrain' needs binning='once' (every edge's field at once); got "
+          f"binning={self.binning!r}"
+      )
     if self.refuse_blocked and not self.block_cost > 0:
       raise ValueError(
           f"navigate: refuse_blocked needs block_cost > 0 (it tells a blocked edge by its cost); "
@@ -173,6 +189,29 @@ class EdgeModel(NamedTuple):
 def fixed_edge_model(predict: Callable) -> EdgeModel:
   """A rule without parameters, ``predict(heights, counts, distance) -> p``, as an EdgeModel."""
   return EdgeModel(lambda _, h, c, d: predict(h, c, d))
+
+
+@functools.lru_cache(maxsize=8)
+def hazard_edge_model(relief: float = 0.15) -> EdgeModel:
+  """The oracle's rule on the terrain's own heights: p = 1 where the ground over the edge's
+  region rises or drops by more than ``relief`` metres (highest minus lowest cell), else 0."""
+  if not relief > 0:
+    raise ValueError(f"hazard_edge_model: relief must be > 0 m, got {relief}")
+  return fixed_edge_model(
+      lambda h, c, d: (jnp.max(h, axis=(1, 2)) - jnp.min(h, axis=(1, 2)) > relief).astype(
+          jnp.float32
+      )
+  )
+
+
+def terrain_fields(hf, a_all, b_all, ref_z, edge_cfg: edges.EdgeConfig) -> edges.EdgeField:
+  """Every edge's field on the terrain ``hf`` itself (one sample per cell; counts 1; every edge
+  observed): the privileged planner's input."""
+  h = jax.vmap(lambda aa, bb: edges.true_heightfield(hf, aa, bb, ref_z, edge_cfg, sub=1))(
+      a_all, b_all
+  )
+  g = int(edge_cfg.grid)
+  return edges.EdgeField(h, jnp.ones_like(h), jnp.full(h.shape[:1], g * g, jnp.int32))
 
 
 def edge_costs(p, length, observed, cfg: NavConfig):
@@ -223,6 +262,7 @@ def superedge_plan(
     bins: edge_bins.EdgeBins = None,
     previous=None,
     belief=None,
+    terrain=None,
 ) -> planner.LazyResult:
   """One replan of one robot with the classifier as lazy edge evaluator (see module doc).
   ``binning="once"`` reads ``bins`` (:func:`superedge_jax.planning.edge_bins.build_edge_bins`
@@ -230,11 +270,16 @@ def superedge_plan(
   ``previous``: the last plan's nodes (-1 padded), whose route ahead ``cfg.hysteresis`` favours (None:
   no last plan). ``belief``: the (E,) p kept from earlier replans (``cfg.judgement``; None: none
   judged yet); the result's ``belief`` is the updated one (None where ``cfg.judgement`` is
-  "none"). The plan's cost is under the scaled costs."""
+  "none"). ``terrain``: the rollout's HeightField, which ``cfg.fields="terrain"`` judges on. The
+  plan's cost is under the scaled costs."""
   a_all, b_all = edge_bins.oriented_edges(
       graph, robot_xy
   )  # once: the fields and the judge share them
-  if cfg.binning == "once":
+  if cfg.fields == "terrain":
+    if terrain is None:
+      raise ValueError("superedge_plan: fields='terrain' needs the rollout's terrain")
+    every = terrain_fields(terrain, a_all, b_all, ref_z, edge_cfg)
+  elif cfg.binning == "once":
     # a concrete graph's index where none is given
     bins = edge_bins.build_edge_bins(graph, edge_cfg) if bins is None else bins
     every = edge_bins.all_edge_fields(
@@ -330,10 +375,11 @@ def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConf
       previous=None,
       params=None,
       belief=None,
+      terrain=None,
   ):
     m = model if params is None else model._replace(params=params)
     bins = None
-    if cfg.binning == "once":
+    if cfg.binning == "once" and cfg.fields == "memory":
       if id(graph) not in cache:
         cache[id(graph)] = (graph, edge_bins.build_edge_bins(graph, edge_cfg))
       bins = cache[id(graph)][1]
@@ -352,6 +398,7 @@ def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConf
         bins=bins,
         previous=previous,
         belief=belief,
+        terrain=terrain,
     )
     return res.plan, res.evaluations, belief if res.belief is None else res.belief
 

@@ -142,6 +142,7 @@ class Planner(Protocol):
       previous=None,
       params=None,
       belief=None,
+      terrain=None,
   ) -> Tuple[graph_search.Plan, jax.Array, jax.Array]:
     ...
 
@@ -157,9 +158,10 @@ def naive_planner(
     previous=None,
     params=None,
     belief=None,
+    terrain=None,
 ):
   """A* on the edge lengths: the planner of data collection."""
-  del memory, xy, ref_z, previous, params
+  del memory, xy, ref_z, previous, params, terrain
   return (
       graph_search.astar(graph, start, goal, graph.edge_length, max_path_len=max_path_len),
       jnp.int32(0),
@@ -319,6 +321,7 @@ class RolloutEnv:
         s.path_nodes,
         self.planner_params,
         s.edge_belief,
+        self.terrain_of(s),
     )
     # the planner found no acceptable route: the rollout ends here, as "no_route"
     no_route = s.alive & ~p.found if self.cfg.end_without_route else jnp.bool_(False)
