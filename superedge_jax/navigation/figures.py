@@ -74,6 +74,18 @@ _ENDS = {
 _PATH_COLOURS = ("tab:blue", "tab:pink", "tab:cyan", "tab:olive", "tab:brown")
 
 
+def _paths_legend(names):
+  from matplotlib.lines import Line2D
+
+  paths = [
+      Line2D([], [], color=_PATH_COLOURS[j % len(_PATH_COLOURS)], label=n)
+      for j, n in enumerate(names)
+  ]
+  kinds = {v[0]: v for v in _ENDS.values()}  # one entry per kind of end
+  ends = [Line2D([], [], ls="", marker=m, color=c, label=lab) for lab, m, c in kinds.values()]
+  return paths + ends + [Line2D([], [], ls="", marker="o", mfc="none", mec="k", label="goal")]
+
+
 def paths_figure(tracks: Dict[str, list], heightfields, graph, planners, path, title: str = ""):
   """Top-down, one panel per robot: its terrain's heights, the planning graph with each edge
   coloured by the p that the first SuperEdge planner held for it at the end (grey: never
@@ -81,7 +93,6 @@ def paths_figure(tracks: Dict[str, list], heightfields, graph, planners, path, t
   its goal, and where and how each path ended."""
   from matplotlib import cm, colors
   from matplotlib.collections import LineCollection
-  from matplotlib.lines import Line2D
 
   n = len(heightfields)
   fig, axes = plt.subplots(1, n, figsize=(4.6 * n + 1.2, 4.8), squeeze=False)
@@ -96,7 +107,7 @@ def paths_figure(tracks: Dict[str, list], heightfields, graph, planners, path, t
       None,
   )
   norm = colors.Normalize(0.0, 1.0)
-  risk_map = cm.get_cmap("RdYlGn_r")
+  risk_map = matplotlib.colormaps["RdYlGn_r"]
   lo = min(float(np.min(h.data)) for h in heightfields)
   hi = max(float(np.max(h.data)) for h in heightfields)
   for i, (ax, hf) in enumerate(zip(axes[0], heightfields)):
@@ -143,16 +154,8 @@ def paths_figure(tracks: Dict[str, list], heightfields, graph, planners, path, t
   if judged_by is not None:
     sm = cm.ScalarMappable(norm=norm, cmap=risk_map)
     fig.colorbar(sm, ax=axes[0, 0], fraction=0.046, label=f"edge p held by {judged_by} at the end")
-  ends = [
-      Line2D([], [], ls="", marker=m, color=c, label=l)
-      for l, m, c in dict(((v[0], v) for v in _ENDS.values())).values()
-  ]
-  ends.append(Line2D([], [], ls="", marker="o", mfc="none", mec="k", label="goal"))
-  handles = [
-      Line2D([], [], color=_PATH_COLOURS[j % len(_PATH_COLOURS)], label=n)
-      for j, n in enumerate(tracks)
-  ]
-  fig.legend(handles=handles + ends, loc="lower center", ncol=len(handles) + len(ends), fontsize=8)
+  handles = _paths_legend(list(tracks))
+  fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
   if title:
     fig.suptitle(title)
   fig.tight_layout(rect=(0, 0.08, 1, 1))

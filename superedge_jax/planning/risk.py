@@ -275,16 +275,9 @@ def superedge_plan(
   a_all, b_all = edge_bins.oriented_edges(
       graph, robot_xy
   )  # once: the fields and the judge share them
-  if cfg.fields == "terrain":
-    if terrain is None:
-      raise ValueError("superedge_plan: fields='terrain' needs the rollout's terrain")
-    every = terrain_fields(terrain, a_all, b_all, ref_z, edge_cfg)
-  elif cfg.binning == "once":
-    # a concrete graph's index where none is given
-    bins = edge_bins.build_edge_bins(graph, edge_cfg) if bins is None else bins
-    every = edge_bins.all_edge_fields(
-        bins, graph, points, valid, robot_xy, ref_z, edge_cfg, oriented=(a_all, b_all)
-    )
+  every = _every_field(
+      graph, points, valid, robot_xy, ref_z, edge_cfg, cfg, bins, terrain, (a_all, b_all)
+  )
   keep = cfg.hysteresis > 0 and previous is not None
   scale = route_scale(graph, previous, start, cfg.hysteresis) if keep else None
   optimistic = graph.edge_length * scale if keep else graph.edge_length
@@ -292,7 +285,7 @@ def superedge_plan(
 
   def judge(eids):  # (p, observed) of edges eids from the current memory
     a, b = a_all[eids], b_all[eids]
-    if cfg.binning == "once":
+    if every is not None:
       f = edges.EdgeField(every.heights[eids], every.counts[eids], every.n_points[eids])
     else:
       f = jax.vmap(lambda aa, bb: edges.edge_heightfield(points, valid, aa, bb, ref_z, edge_cfg))(
@@ -305,33 +298,9 @@ def superedge_plan(
     p, seen = judge(eids)
     return scaled(edge_costs(p, graph.edge_length[eids], seen, cfg), eids)
 
-  est, ev, new_belief = None, None, None
-  if cfg.settle_unobserved:  # their cost is known without the classifier: nothing to judge
-    ev = every.n_points < cfg.min_points
-    unseen = edge_costs(
-        jnp.zeros_like(graph.edge_length), graph.edge_length, jnp.zeros_like(ev), cfg
-    )
-    est = jnp.where(ev, scaled(unseen), optimistic).astype(jnp.float32)
-  k = min(int(cfg.prefetch), graph.num_edges)
-  if k > 0:  # the edges nearest the robot (observed ones first where settled), judged in one batch
-    d = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
-    near = jax.lax.top_k(-d if ev is None else -jnp.where(ev, d + 1e6, d), k)[1]
-    est = optimistic.astype(jnp.float32) if est is None else est
-    ev = jnp.zeros((graph.num_edges,), bool) if ev is None else ev
-    if not cfg.settle_unobserved:
-      est = est.at[near].set(evaluate(near, jnp.ones((k,), bool)))
-    else:  # the belief: the p judged now where observed, the kept one elsewhere ("none": none)
-      nan = jnp.full((graph.num_edges,), jnp.nan, jnp.float32)
-      old = nan if belief is None or cfg.judgement == "none" else belief
-      p_near, seen_near = judge(near)
-      judged = jnp.zeros((graph.num_edges,), bool).at[near].set(seen_near)
-      p_all = jnp.zeros((graph.num_edges,), jnp.float32).at[near].set(p_near)
-      new_belief = update_belief(old, p_all, judged, cfg)
-      known = ~jnp.isnan(new_belief)
-      cost = edge_costs(jnp.nan_to_num(new_belief), graph.edge_length, known, cfg)
-      # judged now, or unobserved now and judged before: its cost is the belief's
-      est = jnp.where(judged | (ev & known), scaled(cost), est)
-    ev = ev.at[near].set(True)
+  est, ev, new_belief, k = _known_costs(
+      graph, every, robot_xy, (a_all, b_all), optimistic, judge, evaluate, belief, scaled, cfg
+  )
   res = planner.lazy_plan(
       graph,
       start,
@@ -348,11 +317,75 @@ def superedge_plan(
   )
   plan = res.plan
   if cfg.refuse_blocked:  # the best route crosses a blocked edge: no acceptable route
-    pe = jnp.maximum(plan.edges, 0)
     limit = scaled(graph.edge_length * (1.0 + cfg.risk_weight) + 0.5 * cfg.block_cost)
-    crosses = jnp.any((plan.edges >= 0) & (res.cost_estimate[pe] > limit[pe]))
-    plan = plan._replace(found=plan.found & ~crosses)
+    plan = plan._replace(found=plan.found & ~crosses_above(plan, res.cost_estimate, limit))
   return res._replace(plan=plan, evaluations=res.evaluations + k, belief=new_belief)
+
+
+def _every_field(
+    graph, points, valid, robot_xy, ref_z, edge_cfg, cfg: NavConfig, bins, terrain, oriented
+):
+  """Every edge's field: on the terrain (``fields="terrain"``), binned from the memory in one
+  pass (``binning="once"``; ``bins`` built where not given: a concrete graph's index), or None
+  (``"per_edge"``: each judged edge bins the memory itself)."""
+  if cfg.fields == "terrain":
+    if terrain is None:
+      raise ValueError("superedge_plan: fields='terrain' needs the rollout's terrain")
+    return terrain_fields(terrain, *oriented, ref_z, edge_cfg)
+  if cfg.binning != "once":
+    return None
+  bins = edge_bins.build_edge_bins(graph, edge_cfg) if bins is None else bins
+  return edge_bins.all_edge_fields(
+      bins, graph, points, valid, robot_xy, ref_z, edge_cfg, oriented=oriented
+  )
+
+
+def _known_costs(
+    graph, every, robot_xy, oriented, optimistic, judge, evaluate, belief, scaled, cfg
+):
+  """What is known before LazySP's first plan: ``(est, ev, belief, k)``, the costs and
+  judged-or-settled mask (None, None where nothing is), the belief, and the prefetch size."""
+  a_all, b_all = oriented
+  est, ev, new_belief = None, None, None
+  if cfg.settle_unobserved:  # their cost is known without the classifier: nothing to judge
+    ev = every.n_points < cfg.min_points
+    unseen = edge_costs(
+        jnp.zeros_like(graph.edge_length), graph.edge_length, jnp.zeros_like(ev), cfg
+    )
+    est = jnp.where(ev, scaled(unseen), optimistic).astype(jnp.float32)
+  k = min(int(cfg.prefetch), graph.num_edges)
+  if k > 0:  # the edges nearest the robot (observed ones first where settled), judged in one batch
+    d = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a_all, b_all)
+    near = jax.lax.top_k(-d if ev is None else -jnp.where(ev, d + 1e6, d), k)[1]
+    est = optimistic.astype(jnp.float32) if est is None else est
+    ev = jnp.zeros((graph.num_edges,), bool) if ev is None else ev
+    if not cfg.settle_unobserved:
+      est = est.at[near].set(evaluate(near, jnp.ones((k,), bool)))
+    else:  # the belief: the p judged now where observed, the kept one elsewhere ("none": none)
+      est, new_belief = _judge_with_belief(graph, near, judge, ev, est, belief, scaled, cfg)
+    ev = ev.at[near].set(True)
+  return est, ev, new_belief, k
+
+
+def crosses_above(plan: planner.Plan, cost, limit) -> jax.Array:
+  """() bool: an edge of ``plan`` costs more than its ``limit`` (E,)."""
+  pe = jnp.maximum(plan.edges, 0)
+  return jnp.any((plan.edges >= 0) & (cost[pe] > limit[pe]))
+
+
+def _judge_with_belief(graph, near, judge, ev, est, belief, scaled, cfg: NavConfig):
+  """The prefetch batch ``near`` judged, the belief updated from it, and the costs ``est`` of
+  every edge the belief knows (judged now, or unobserved now and judged before):
+  ``(est, belief)``. ``ev``: the edges settled as unobserved."""
+  nan = jnp.full((graph.num_edges,), jnp.nan, jnp.float32)
+  old = nan if belief is None or cfg.judgement == "none" else belief
+  p_near, seen_near = judge(near)
+  judged = jnp.zeros((graph.num_edges,), bool).at[near].set(seen_near)
+  p_all = jnp.zeros((graph.num_edges,), jnp.float32).at[near].set(p_near)
+  new_belief = update_belief(old, p_all, judged, cfg)
+  known = ~jnp.isnan(new_belief)
+  cost = edge_costs(jnp.nan_to_num(new_belief), graph.edge_length, known, cfg)
+  return jnp.where(judged | (ev & known), scaled(cost), est), new_belief
 
 
 def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConfig = NavConfig()):
