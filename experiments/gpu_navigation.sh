@@ -4,13 +4,15 @@
 # On a GPU machine, after `. experiments/gpu_setup.sh`:
 #   STATE=.nav_state SEED=7 bash experiments/gpu_navigation.sh "$OUT"
 # 1. the classifier, unless $STATE/rescnn.tar holds it: the gpu main job at 2,048 envs, 1 training
-#    and 1 test chunk, the residual CNN at one seed (rescnn.tar, config.json, report.md);
+#    and 1 test chunk, the residual CNN at one seed, and the same on the terrain's own heights
+#    (ceiling=True: the privileged classifier) (rescnn.tar, config.json, report.md);
 # 2. the replan benchmark, unless $STATE/bench.json holds it: LazySP with A* (the earlier
 #    planner) against the sweep planner (navigation.study.PLANNER) at 1,024 envs (bench.json);
-# 3. navigation on nav_test, $NAV_ENVS paired rollouts, navigation seed $SEED: the naive planner
-#    and SuperEdge with PLANNER's settings, then SuperEdge with the earlier settings (A*, no kept
-#    judgement, nothing settled or prefetched) against the same naive rollouts (nav.tar: the
-#    resume folders; nav_new.json, nav_old.json).
+# 3. navigation on nav_test, $NAV_ENVS paired rollouts, navigation seed $SEED: the naive planner,
+#    SuperEdge with PLANNER's settings and the two bounds (the privileged classifier on the
+#    terrain itself, the hazard-map oracle), then SuperEdge with the earlier settings (A*, no
+#    kept judgement, nothing settled or prefetched) against the same naive rollouts (nav.tar:
+#    the resume folders; nav_new.json, nav_old.json and their figures in nav.tar).
 set -o pipefail
 out=$1
 state=${STATE:-.nav_state}
@@ -21,16 +23,18 @@ end=$((SECONDS + ${BUDGET:-560}))  # every step ends by then, so that the call r
 left() { local l=$((end - SECONDS - 10)); [ "$1" -lt "$l" ] && l=$1; echo $((l > 1 ? l : 1)); }
 mkdir -p "$run" /tmp/nav
 [ -f "$state/nav.tar" ] && tar xf "$state/nav.tar" -C /tmp/nav
-for f in rescnn.tar config.json report.md bench.json nav.tar; do [ -f "$state/$f" ] && cp "$state/$f" "$out/"; done
+for f in rescnn.tar config.json report.md bench.json nav.tar nav.log nav_new.json nav_old.json; do [ -f "$state/$f" ] && cp "$state/$f" "$out/"; done
 if [ -f "$state/rescnn.tar" ]; then
   mkdir -p "$run/ck" && tar xf "$state/rescnn.tar" -C "$run/ck" && cp "$state/config.json" "$run/"
 else
   timeout "$(left 480)" python -m experiments.pipeline --config=experiments/configs/pipeline.py:gpu \
     --config.run_dir="$run" --config.video.enabled=False --config.collect.num_envs=2048 \
-    --config.train_chunks=1 --config.test_chunks=1 --config.models=rescnn --config.train.seeds=1 2>&1 \
+    --config.train_chunks=1 --config.test_chunks=1 --config.models=rescnn --config.train.seeds=1 \
+    --config.ceiling=True 2>&1 \
     | grep -v -i warning | tail -25 || exit 1
-  mkdir -p "$run/ck" && cp -r "$run/studies/all/checkpoints/rescnn" "$run/ck/"
-  tar cf "$out/rescnn.tar" -C "$run/ck" rescnn && cp "$run/config.json" "$run/report.md" "$out/"
+  mkdir -p "$run/ck/privileged" && cp -r "$run/studies/all/checkpoints/rescnn" "$run/ck/"
+  cp -r "$run/studies/all/privileged/checkpoints/rescnn" "$run/ck/privileged/"
+  tar cf "$out/rescnn.tar" -C "$run/ck" rescnn privileged && cp "$run/config.json" "$run/report.md" "$out/"
 fi
 ck="$run/ck/rescnn"
 if [ ! -f "$state/bench.json" ]; then
@@ -44,9 +48,10 @@ nav() {  # $1: name, then navigate keys
     --config.envs="$envs" --config.env_chunks="${NAV_CHUNKS:-2}" --config.seed="$seed" --config.resume_dir="/tmp/nav/$name" --config.out="$out/nav_$name.json" "$@" 2>&1 \
     | grep -v -i warning | tee -a "$out/nav.log"
   local rc=$?
+  cp "$out"/nav_*.png /tmp/nav/ 2>/dev/null; rm -f "$out"/nav_*.png  # the figures travel in nav.tar
   tar cf "$out/nav.tar" -C /tmp/nav .
   return $rc
 }
-nav new || exit 1
+[ -f "$state/nav_new.json" ] || nav new --config.privileged="$run/ck/privileged/rescnn" --config.oracle_relief=0.15 || exit 1
 nav old --config.naive_from=/tmp/nav/new --config.search=astar --config.prefetch=0 \
   --config.settle_unobserved=False --config.judgement=none

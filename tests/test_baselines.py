@@ -159,6 +159,94 @@ def test_grouped_bootstrap_resamples_whole_groups():
     intervals.grouped_bootstrap(y, s[:10], g)
 
 
+def test_full_features_extend_patch_features_with_nan_for_unseen_cells():
+  rng = np.random.default_rng(5)
+  n, g = 6, 8
+  h = rng.normal(0, 0.1, (n, g, g))
+  c = (rng.random((n, g, g)) < 0.6) * rng.integers(1, 5, (n, g, g))
+  c[0] = 0  # a patch without observed cells
+  d = rng.uniform(0, 3, n)
+  f = baselines.full_features(h, c, d)
+  k = len(baselines.FEATURES)
+  assert f.shape == (n, k + len(baselines.EXTRA_FEATURES) + g * g)
+  np.testing.assert_allclose(f[:, :k], baselines.patch_features(h, c, d))
+  raw = f[:, k + len(baselines.EXTRA_FEATURES) :].reshape(n, g, g)
+  np.testing.assert_array_equal(np.isnan(raw), c == 0)  # unseen cells are missing values
+  np.testing.assert_allclose(raw[c > 0], h[c > 0])
+  for i in range(1, n):  # the extra statistics against a loop over the observed cells
+    seen = c[i] > 0
+    extra = dict(zip(baselines.EXTRA_FEATURES, f[i, k : k + len(baselines.EXTRA_FEATURES)]))
+    assert extra["mean"] == pytest.approx(h[i][seen].mean())
+    front = h[i][:, g // 2 :][seen[:, g // 2 :]]
+    back = h[i][:, : g // 2][seen[:, : g // 2]]
+    assert extra["front_mean"] == pytest.approx(front.mean() if front.size else 0.0)
+    assert extra["front_minus_back"] == pytest.approx(
+        (front.mean() if front.size else 0) - (back.mean() if back.size else 0)
+    )
+    strip = h[i][g // 4 : g - g // 4][seen[g // 4 : g - g // 4]]
+    assert extra["strip_median"] == pytest.approx(np.median(strip))
+    assert extra["log_max_count"] == pytest.approx(np.log1p(c[i].max()))
+  assert np.isnan(f[0, k + baselines.EXTRA_FEATURES.index("strip_median")])
+
+
+def test_full_trees_learn_a_step_in_half_seen_patches_and_stop_on_the_validation_edges():
+  rng = np.random.default_rng(6)
+  n, g = 2000, 8
+
+  def make(n):
+    h = rng.normal(-0.5, 0.01, (n, g, g))
+    y = rng.random(n) < 0.3
+    for i in np.nonzero(y)[0]:
+      h[i, :, g // 2 :] += 0.15
+    c = (rng.random((n, g, g)) < 0.5).astype(np.float32)
+    h = np.where(c > 0, h, 0.0)  # unseen cells read 0 m: only the mask tells them apart
+    return EdgeBatch(
+        h.astype(np.float32),
+        c,
+        y.astype(np.float32),
+        np.zeros(n),
+        np.zeros(n, np.int32),
+        np.zeros(n, np.float32),
+    )
+
+  from sklearn.metrics import roc_auc_score
+
+  tr, te = make(n), make(600)
+  val = np.arange(0, n, 5)
+  s = baselines.baseline_scores("tree_full", tr, te, seed=0, val=val)
+  assert roc_auc_score(te.label, s) > 0.97
+  with pytest.raises(ValueError, match="needs the validation edges"):
+    baselines.baseline_scores("tree_full", tr, te)
+  one = tr._replace(label=np.zeros(n, np.float32))
+  with pytest.raises(ValueError, match="single class"):
+    baselines.baseline_scores("tree_full", one, te, val=val)
+
+
+def test_paired_bootstrap_of_two_scores_against_a_loop():
+  from sklearn.metrics import roc_auc_score
+
+  rng = np.random.default_rng(7)
+  y = (rng.random(500) < 0.3).astype(float)
+  a, b = rng.normal(y, 1.5), rng.normal(y, 0.8)  # b is the better score
+  g = np.arange(500) // 10
+  r = intervals.paired_bootstrap(y, a, b, g, n_boot=300, seed=1)
+  assert r["delta_auc"] == pytest.approx(roc_auc_score(y, b) - roc_auc_score(y, a))
+  assert 0 < r["delta_auc_ci"][0] < r["delta_auc"] < r["delta_auc_ci"][1]
+  assert r["p_auc_not_above"] == 0.0 and r["groups"] == 50
+  # the same draws for both scores: a loop over the draws with sklearn's weighted AUC
+  rng2 = np.random.default_rng(1)
+  draws = rng2.integers(0, 50, (300, 50))
+  deltas = []
+  for d in draws:
+    w = np.bincount(d, minlength=50)[g].astype(float)
+    deltas.append(roc_auc_score(y, b, sample_weight=w) - roc_auc_score(y, a, sample_weight=w))
+  np.testing.assert_allclose(r["delta_auc_ci"], np.percentile(deltas, [2.5, 97.5]), rtol=1e-9)
+  same = intervals.paired_bootstrap(y, a, a, g, n_boot=50)
+  assert same["delta_auc"] == 0.0 and same["delta_auc_ci"] == [0.0, 0.0]
+  with pytest.raises(ValueError, match="must be equal"):
+    intervals.paired_bootstrap(y, a[:9], b, g)
+
+
 def test_seed_summary():
   s = intervals.seed_summary([0.7, 0.8, 0.9])
   assert (s["mean"], s["std"], s["seeds"]) == pytest.approx((0.8, 0.1, 3)) and s["values"] == [

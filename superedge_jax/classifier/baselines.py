@@ -9,7 +9,11 @@ a look-ahead prior, and gradient-boosted trees on mask-aware patch statistics.
   heights) and the robot-to-edge distance: the inputs a planner has for every edge, as the
   learned models;
 - ``tree_lookahead``: the same trees with the look-ahead index added (the planner judges
-  edges off any one plan, so no learned model reads it; shown as what it adds).
+  edges off any one plan, so no learned model reads it; shown as what it adds);
+- ``tree_full``: the trees at full strength: :func:`full_features` (the statistics above, more
+  mask-aware ones, and the raw G x G patch with every unseen cell a missing value, NaN, which
+  the trees route natively), early stopping on a validation split of the training edges
+  (whole rollouts, the split a learned model of the same seed holds out), up to 1,000 rounds.
 
 Everything here is NumPy / scikit-learn: the baselines are scored offline, never inside a
 compiled rollout.
@@ -21,7 +25,7 @@ import warnings
 
 import numpy as np
 
-BASELINES = ("variance", "lookahead", "tree", "tree_lookahead")
+BASELINES = ("variance", "lookahead", "tree", "tree_lookahead", "tree_full")
 FEATURES = (
     "observed_share",
     "log_points",
@@ -116,6 +120,87 @@ def patch_features(heights, counts, distance) -> np.ndarray:
   return np.stack(cols, axis=1)
 
 
+EXTRA_FEATURES = (
+    "mean",
+    "front_mean",
+    "back_mean",
+    "strip_median",
+    "strip_observed_share",
+    "log_max_count",
+    "front_minus_back",
+)
+# the full-strength trees: more rounds, early stopping on the given validation edges
+TREE_FULL_SETTINGS = {
+    **TREE_SETTINGS,
+    "max_iter": 1000,
+    "max_leaf_nodes": 63,
+    "early_stopping": True,
+    "n_iter_no_change": 40,
+}
+
+
+def _masked_mean(h, m):
+  n = m.reshape(len(h), -1).sum(axis=1)
+  return np.where(n > 0, np.where(m, h, 0.0).reshape(len(h), -1).sum(axis=1) / np.maximum(n, 1), 0)
+
+
+def full_features(heights, counts, distance) -> np.ndarray:
+  """(N, len(FEATURES) + len(EXTRA_FEATURES) + G * G): :func:`patch_features`, the
+  :data:`EXTRA_FEATURES` (the observed cells' mean height, over the patch's front (x > 0) and
+  back halves and their difference, the central strip's median and observed share, the log of
+  the largest count), then the raw patch row by row with NaN in every unseen cell."""
+  h = np.asarray(heights, np.float64)
+  c = np.asarray(counts, np.float64)
+  base = patch_features(h, c, distance)
+  m = c > 0
+  n, g = h.shape[0], h.shape[-1]
+  lo, hi = g // 4, g - g // 4
+  front, back = _masked_mean(h[:, :, g // 2 :], m[:, :, g // 2 :]), _masked_mean(
+      h[:, :, : g // 2], m[:, :, : g // 2]
+  )
+  with warnings.catch_warnings():  # a strip without observed cells: NaN, a missing value
+    warnings.simplefilter("ignore", RuntimeWarning)
+    strip_med = np.nanmedian(np.where(m[:, lo:hi], h[:, lo:hi], np.nan).reshape(n, -1), axis=1)
+  extra = np.stack(
+      [
+          _masked_mean(h, m),
+          front,
+          back,
+          strip_med,
+          m[:, lo:hi].reshape(n, -1).mean(axis=1),
+          np.log1p(c.reshape(n, -1).max(axis=1)),
+          front - back,
+      ],
+      axis=1,
+  )
+  raw = np.where(m, h, np.nan).reshape(n, -1)
+  return np.concatenate([base, extra, raw], axis=1)
+
+
+def tree_full_scores(train, test, val, seed: int = 0, weights=None) -> np.ndarray:
+  """The full-strength trees (:data:`TREE_FULL_SETTINGS` on :func:`full_features`), fitted on
+  the training edges outside ``val`` (indices into ``train``) and stopped early on those in
+  it, scoring ``test``; classes balanced as for the learned models."""
+  from sklearn.ensemble import HistGradientBoostingClassifier
+
+  val = np.asarray(val, np.int64)
+  fit = np.setdiff1d(np.arange(len(train.label)), val)
+  y = np.asarray(train.label) > 0.5
+  if y[fit].all() or not y[fit].any() or y[val].all() or not y[val].any():
+    raise ValueError(
+        "tree_full baseline: its training or validation labels hold a single class "
+        f"({int(y[fit].sum())} of {fit.size} and {int(y[val].sum())} of {val.size} positive)"
+    )
+  w = np.ones(len(y)) if weights is None else np.asarray(weights, np.float64)
+  w = np.where(y, w * w[~y].sum() / max(w[y].sum(), 1e-12), w)
+  X = full_features(train.heights, train.counts, train.distance)
+  clf = HistGradientBoostingClassifier(random_state=int(seed), **TREE_FULL_SETTINGS)
+  clf.fit(
+      X[fit], y[fit], sample_weight=w[fit], X_val=X[val], y_val=y[val], sample_weight_val=w[val]
+  )
+  return clf.predict_proba(full_features(test.heights, test.counts, test.distance))[:, 1]
+
+
 def lookahead_prior(train_lookahead, train_labels, test_lookahead) -> np.ndarray:
   """Each test edge's score: the training failure rate at its look-ahead index (the overall
   training rate where the training set has no edge at that index)."""
@@ -151,14 +236,19 @@ def tree_scores(train, test, seed: int = 0, lookahead: bool = False, weights=Non
   return clf.predict_proba(feats(test))[:, 1]
 
 
-def baseline_scores(name: str, train, test, seed: int = 0, weights=None) -> np.ndarray:
-  """Test scores of baseline ``name`` (see :data:`BASELINES`), fitted on ``train``."""
+def baseline_scores(name: str, train, test, seed: int = 0, weights=None, val=None) -> np.ndarray:
+  """Test scores of baseline ``name`` (see :data:`BASELINES`), fitted on ``train``; ``val``:
+  the validation edges of ``train`` that ``tree_full`` stops on (needed there)."""
   from superedge_jax.classifier import models
 
   if name == "variance":
     return np.asarray(models.variance_score(test.heights, test.counts))
   if name == "lookahead":
     return lookahead_prior(train.lookahead, train.label, test.lookahead)
+  if name == "tree_full":
+    if val is None:
+      raise ValueError("tree_full baseline: needs the validation edges of the training set (val)")
+    return tree_full_scores(train, test, val, seed, weights)
   if name in ("tree", "tree_lookahead"):
     return tree_scores(train, test, seed, lookahead=name == "tree_lookahead", weights=weights)
   raise ValueError(f"unknown baseline {name!r}; known: {BASELINES}")

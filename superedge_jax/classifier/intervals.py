@@ -89,6 +89,44 @@ def grouped_bootstrap(
   }
 
 
+def paired_bootstrap(
+    labels, scores_a, scores_b, groups, n_boot: int = 1000, seed: int = 0, level: float = 0.95
+) -> dict:
+  """AUC and AP of ``scores_b`` minus those of ``scores_a`` on the same edges, with ``level``
+  percentile intervals over ``n_boot`` draws of whole ``groups`` (the same draws for both),
+  and the share of draws in which ``b``'s AUC is not above ``a``'s (``p_auc_not_above``)."""
+  y, g = np.asarray(labels), np.asarray(groups)
+  if not (y.shape == np.shape(scores_a) == np.shape(scores_b) == g.shape) or y.ndim != 1:
+    raise ValueError(
+        f"paired_bootstrap: labels {y.shape}, scores {np.shape(scores_a)}, {np.shape(scores_b)} "
+        f"and groups {g.shape} must be equal 1-D"
+    )
+  if int(n_boot) < 1 or not 0 < level < 1:
+    raise ValueError(f"paired_bootstrap: n_boot >= 1 and level in (0, 1), got {n_boot}, {level}")
+  uniq, inv = np.unique(g, return_inverse=True)
+  rng = np.random.default_rng(int(seed))
+  mult = np.zeros((int(n_boot), len(uniq)))
+  np.add.at(mult, (np.arange(int(n_boot))[:, None], rng.integers(0, len(uniq), mult.shape)), 1.0)
+  w = np.concatenate([np.ones((1, len(y))), mult[:, inv]])
+  auc_a, ap_a = weighted_auc_ap(y, scores_a, w)
+  auc_b, ap_b = weighted_auc_ap(y, scores_b, w)
+  d_auc, d_ap = auc_b - auc_a, ap_b - ap_a
+  ok = np.isfinite(d_auc[1:])
+  q = [(1 - level) / 2 * 100, (1 + level) / 2 * 100]
+  ci = lambda v: [float(x) for x in np.percentile(v[1:][ok], q)] if ok.any() else [None, None]  # noqa: E731
+  return {
+      "delta_auc": float(d_auc[0]),
+      "delta_auc_ci": ci(d_auc),
+      "delta_ap": float(d_ap[0]),
+      "delta_ap_ci": ci(d_ap),
+      "p_auc_not_above": float(np.mean(d_auc[1:][ok] <= 0)) if ok.any() else None,
+      "groups": int(len(uniq)),
+      "n_boot": int(n_boot),
+      "dropped": int((~ok).sum()),
+      "level": level,
+  }
+
+
 def seed_summary(values) -> dict:
   """Mean, standard deviation (ddof 1; 0 for one seed) and the values of a metric over seeds."""
   v = np.asarray([x for x in values if x is not None], np.float64)

@@ -69,7 +69,7 @@ STUDY_TRAINING = {"epochs": 30, "learning_rate": 2e-3, "patience": 8, "augment":
 DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_split": "rollout"}
 # the study's own keys of config.train: training seeds (seed, seed + 1, ...: every model and
 # tree trained once per seed), the baselines scored beside the models, the bootstrap draws
-STUDY_KEYS = {"seeds": 3, "baselines": "variance,lookahead,tree", "bootstrap": 1000}
+STUDY_KEYS = {"seeds": 3, "baselines": "variance,lookahead,tree,tree_full", "bootstrap": 1000}
 # TrainConfig's fields that config.train does not hold (the model and its kwargs are per model,
 # spec a section of its own)
 NOT_IN_TRAIN = ("model", "model_kwargs", "spec")
@@ -367,17 +367,50 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
   return scores, results
 
 
+def _validation_edges(config, n: int, groups, seed_index: int):
+  """The training edges the first model of ``config`` holds out for validation at its
+  ``seed_index``-th seed (the split the full-strength trees stop on)."""
+  cfg = train_config(config, models_of(config)[0], seed_index)
+  return classifier_train.validation_split(cfg, n, groups)[1]
+
+
+STRONGEST = ("tree_full", "tree")  # the baseline each model is compared with, the first present
+
+
+def paired_with_strongest(test, scores, results, groups, n_boot: int) -> dict:
+  """{model: its AUC and AP minus the strongest baseline's on the same test edges, with paired
+  intervals by test rollout}: each learned model against the first of :data:`STRONGEST` that
+  was scored; {} where none was."""
+  ref = next((b for b in STRONGEST if b in scores), None)
+  if ref is None:
+    return {}
+  y = np.asarray(test.label)
+  return {
+      name: {"against": ref, **intervals.paired_bootstrap(y, scores[ref], s, groups, n_boot)}
+      for name, s in scores.items()
+      if name not in baselines.BASELINES
+  }
+
+
 def _score_baselines(config, train, test, groups) -> tuple:
   """(scores, results) of every baseline of ``config.train.baselines``; the trees at every
   training seed."""
   scores, results = {}, {}
   n_boot = int(config.train.get("bootstrap", STUDY_KEYS["bootstrap"]))
-  weights = _split_groups_and_weights(config)[1]
+  val_groups, weights = _split_groups_and_weights(config)
   for name in baselines_of(config):
     seeds = range(seeds_of(config)) if name.startswith("tree") else range(1)
     base = int(config.train.seed)
     per_seed = [
-        baselines.baseline_scores(name, train, test, seed=base + k, weights=weights) for k in seeds
+        baselines.baseline_scores(
+            name,
+            train,
+            test,
+            seed=base + k,
+            weights=weights,
+            val=_validation_edges(config, len(train.label), val_groups, k),
+        )
+        for k in seeds
     ]
     s = per_seed[0]
     if name == "variance":
@@ -441,6 +474,10 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
       k: {b: {"n": r["n"], "auc": r.get("auc")} for b, r in v["by_lookahead"].items()}
       for k, v in results.items()
   }
+  n_boot = int(config.train.get("bootstrap", STUDY_KEYS["bootstrap"]))
+  summary["paired_vs_strongest_baseline"] = paired_with_strongest(
+      test, scores, results, groups, n_boot
+  )
   for k, v in results.items():
     if "regression" in v:
       summary["models"][k]["regression"] = v["regression"]

@@ -113,6 +113,8 @@ PRESET_CHANGES = {
         "train.batch_size": 8,
         "train.seeds": 1,
         "train.bootstrap": 200,
+        # a handful of edges: too few for the full-strength trees' validation split
+        "train.baselines": "variance,lookahead,tree",
         "video.robots": 1,
         "video.background": False,
         "video.seconds": 0.4,
