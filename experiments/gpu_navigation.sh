@@ -38,14 +38,14 @@ else
 fi
 ck="$run/ck/rescnn"
 if [ ! -f "$state/bench.json" ]; then
-  timeout "$(left 200)" python -m benchmarks.bench_superedge_plan --config.classifier="$ck" --config.envs=1024 \
+  timeout "$(left 200)" python -m benchmarks.bench_superedge_plan --config.classifier="$ck" --config.envs="${BENCH_ENVS:-1024}" \
     --config.variants="eval_batch=16;search=sweep,settle_unobserved=true,prefetch=128,eval_batch=16" \
     --config.out="$out/bench.json" 2>&1 | grep -v -i warning
 fi
 nav() {  # $1: name, then navigate keys
   local name=$1; shift
   timeout "$(left 560)" python -m experiments.navigate --config.classifier="$ck" --config.config_from="$run/config.json" \
-    --config.envs="$envs" --config.env_chunks="${NAV_CHUNKS:-2}" --config.seed="$seed" --config.resume_dir="/tmp/nav/$name" --config.out="$out/nav_$name.json" "$@" 2>&1 \
+    --config.envs="$envs" --config.env_chunks="${NAV_CHUNKS:-2}" --config.seed="$seed" --config.resume_dir="/tmp/nav/$name" --config.out="$out/nav_$name.json" ${NAV_ARGS:-} "$@" 2>&1 \
     | grep -v -i warning | tee -a "$out/nav.log"
   local rc=$?
   cp "$out"/nav_*.png /tmp/nav/ 2>/dev/null; rm -f "$out"/nav_*.png  # the figures travel in nav.tar

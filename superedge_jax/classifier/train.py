@@ -709,7 +709,9 @@ def load_classifier_bundle(path, calibrated: bool = True):
   ``calibrated=False``), the data :func:`classifier_apply` reads."""
   import orbax.checkpoint as ocp
 
-  path = Path(path).absolute()
+  from superedge_jax.classifier import shipped
+
+  path = shipped.resolve(path).absolute()  # a folder, or a shipped classifier's name
   meta_file = path / CONFIG_FILE
   if not meta_file.exists():
     raise FileNotFoundError(
@@ -750,6 +752,7 @@ def _platt(cal: dict) -> classifier_calibration.Platt:
 
 def load_classifier(path, calibrated: bool = True):
   """(predict, cfg, params): ``predict(batch: EdgeBatch) -> probability`` (bce) or cost (mse).
+  ``path``: a checkpoint folder or a shipped classifier's name (``classifier.shipped``).
   A classifier's probability is calibrated with the Platt scaling its training chose
   (``extra.calibration`` of its config; a checkpoint without one, or ``calibrated=False``,
   gives the raw sigmoid of the logits)."""

@@ -23,6 +23,7 @@ import jax
 import ml_collections
 from ml_collections import config_dict
 
+from superedge_jax.classifier import shipped
 from superedge_jax.classifier import train
 from superedge_jax.core import sections
 from superedge_jax.data import dataset
@@ -95,7 +96,9 @@ def default_envs() -> int:
 class NavigationConfig:
   """One navigation study: which classifier, where, how many robots for how long."""
 
-  classifier: str  # checkpoint folder: a fall classifier (bce) or a cost regression (mse)
+  # checkpoint folder or shipped name (classifier.shipped): a fall classifier (bce) or a cost
+  # regression (mse); "" in the config: the shipped default
+  classifier: str
   policy: str = ""  # locomotion policy .npz ("" = shipped; "zero": standing stand-in)
   terrain: str = "nav_test"  # the tiled held-out terrains (the end tiles are named)
   envs: int = 0  # 0: DEFAULT_ENVS of the backend (1,024 on an accelerator, 32 on a CPU)
@@ -146,9 +149,9 @@ class NavigationConfig:
 
   def nav_config(self, weight, threshold, hysteresis, **kw) -> risk.NavConfig:
     """The checked NavConfig of one SuperEdge planner of this study."""
-    shared = {k: getattr(self, k) for k in SHARED_PLANNER_KEYS}
+    shared = {**{k: getattr(self, k) for k in SHARED_PLANNER_KEYS}, **kw}
     return risk.NavConfig(
-        risk_weight=weight, block_threshold=threshold, hysteresis=hysteresis, **shared, **kw
+        risk_weight=weight, block_threshold=threshold, hysteresis=hysteresis, **shared
     ).validate()
 
   def key(self) -> dict:
@@ -219,7 +222,12 @@ def config_from_dict(c) -> "NavigationConfig":
       classifier=dict(c).get("classifier") or "",
   )
   if not cfg.classifier:
-    raise ValueError("config.classifier: a classifier checkpoint folder is required")
+    if shipped.DEFAULT not in shipped.names():
+      raise ValueError(
+          "config.classifier: a classifier checkpoint folder or a shipped classifier's name is "
+          f"required (this install ships {shipped.names() or 'none'})"
+      )
+    cfg = dataclasses.replace(cfg, classifier=shipped.DEFAULT)
   return cfg.validate()
 
 
@@ -247,7 +255,7 @@ def cost_reading(checkpoint, loss: str, offset, scale):
           f"classifier"
       )
     return 0.0, 0.0
-  q = json.loads((Path(checkpoint) / train.CONFIG_FILE).read_text())["extra"].get(
+  q = json.loads((shipped.resolve(checkpoint) / train.CONFIG_FILE).read_text())["extra"].get(
       "target_quantiles"
   )
   if q is None and (offset is None or scale is None):
@@ -313,6 +321,8 @@ def plan_time(col, state, params=None) -> float:
         col.cfg.max_path_len,
         None,
         prm,
+        None,
+        col.env.terrain_of(s),
     )
     return p.cost
 
@@ -406,6 +416,9 @@ class NavigationRun:
     self.before_chunk, self.time_planner = before_chunk, time_planner
     self.walls, self.progress_s = [], progress_s  # the chunks' wall times so far, for the ETA
     model, self.tcfg = edge_model.load_edge_model(cfg.classifier)
+    run_cfg = shipped.run_config(shipped.resolve(cfg.classifier))
+    if self.cfg.config_from is None and run_cfg is not None:  # a shipped classifier's own run
+      self.cfg = dataclasses.replace(self.cfg, config_from=str(run_cfg))
     offset, scale = cost_reading(cfg.classifier, self.tcfg.loss, cfg.cost_offset, cfg.cost_scale)
     self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
     self.collect = collect_config(self.cfg)
