@@ -49,6 +49,7 @@ PLANNER = {
     "settle_unobserved": True,
     "judgement": "last",
     "refuse_blocked": False,
+    "judge_distance": -1.0,
 }
 # the planner keys of the research programs' navigation sections (their defaults from PLANNER)
 SECTION_KEYS = ("risk_weight", "block_threshold", "hysteresis", "unobserved_p")
@@ -60,6 +61,7 @@ SHARED_PLANNER_KEYS = (
     "settle_unobserved",
     "judgement",
     "refuse_blocked",
+    "judge_distance",
 )
 
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
@@ -114,6 +116,7 @@ class NavigationConfig:
   settle_unobserved: bool = PLANNER["settle_unobserved"]
   judgement: str = PLANNER["judgement"]
   refuse_blocked: bool = PLANNER["refuse_blocked"]  # also ends such a rollout as "no_route"
+  judge_distance: float = PLANNER["judge_distance"]
   cost_offset: float | None = None  # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0

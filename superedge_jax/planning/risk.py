@@ -63,6 +63,12 @@ memory (every cell known, counts 1: the input of a classifier trained with
 :func:`hazard_edge_model` as the model it is the hazard-map oracle: an edge is blocked where
 the terrain under it rises or drops by more than a relief, known everywhere from the start.
 
+``judge_distance`` >= 0 gives the classifier this robot-to-edge distance for every edge instead of
+its own. A classifier trained on plan-time labels learns that near edges fail more often (a far
+edge's corridor is walked later, often after the rollout ended), so that the edge the robot
+heads for looks riskier than the same ground on another route further away; when the robot
+turns to that route, its edges become the near ones, and the routes' costs cross back.
+
 ``refuse_blocked``: where the best route crosses a blocked edge (every route does), the plan
 is not found: the rollout env ends such a rollout as "no route" instead of walking it.
 """
@@ -108,6 +114,9 @@ class NavConfig:
   judgement: str = "none"  # what is kept of an edge's p across replans: JUDGEMENTS, see above
   refuse_blocked: bool = False  # no plan where the best route crosses a blocked edge
   fields: str = "memory"  # what the edges are judged on: FIELDS ("terrain": privileged)
+  # < 0: the classifier reads each edge's own distance from the robot; >= 0: every edge's p as
+  # at this distance, so that nearer edges do not look riskier for being near (see module doc)
+  judge_distance: float = -1.0
 
   def validate(self):
     top = "" if self.cost_scale > 0 else ", <= 1 for a probability model"
@@ -292,6 +301,8 @@ def superedge_plan(
           a, b
       )
     dist = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
+    if cfg.judge_distance >= 0:  # every edge judged as if the robot stood this far from it
+      dist = jnp.full_like(dist, cfg.judge_distance)
     return model.predict(f.heights, f.counts, dist), f.n_points >= cfg.min_points
 
   def evaluate(eids, mask):
