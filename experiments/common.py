@@ -115,9 +115,63 @@ def wait_for_all_processes(name: str, timeout_s: float):
   distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
 
 
+# what a bad setting or input raises: a bad value, a path that is missing, of the wrong kind, not
+# readable or writable; every script ends on one of these in one line and exit status 2
+INPUT_ERRORS = (
+    ValueError,
+    FileNotFoundError,
+    FileExistsError,
+    NotADirectoryError,
+    IsADirectoryError,
+    PermissionError,
+)
+USAGE_EXIT = 2  # the exit status of a bad setting or input, every script's
+
+
+def script_name() -> str:
+  import sys
+  from pathlib import Path
+
+  main = sys.modules.get("__main__")
+  spec = getattr(main, "__spec__", None)
+  return (spec.name.rsplit(".", 1)[-1] if spec else Path(sys.argv[0]).stem) or "script"
+
+
+def usage_exit(message) -> None:
+  """Ends the script: ``<script>: error: <message>`` as one line on stderr, exit status 2."""
+  import sys
+
+  text = " ".join(str(message).split())  # one line, whatever the message held
+  prefix = f"{script_name()}: error: "
+  print(text if text.startswith(prefix) else prefix + text, file=sys.stderr, flush=True)
+  sys.exit(USAGE_EXIT)
+
+
+def guarded(main):
+  """``main(argv)`` whose bad settings and inputs (:data:`INPUT_ERRORS`, or a ``sys.exit`` with a
+  message) end in one line and exit status 2 (:func:`usage_exit`); SUPEREDGE_TRACEBACK=1 shows
+  the whole traceback instead."""
+  import os
+
+  def run(argv):
+    try:
+      return main(argv)
+    except INPUT_ERRORS as e:
+      if os.environ.get("SUPEREDGE_TRACEBACK"):
+        raise
+      usage_exit(e)
+    except SystemExit as e:
+      if isinstance(e.code, str):
+        usage_exit(e.code)
+      raise
+
+  return run
+
+
 def run_app(main) -> None:
   """``absl.app.run(main)`` for a script with absl flags, except that ``--help`` (or ``-h``)
-  prints the calling script's docstring and its flags and exits 0 (absl's own help exits 1)."""
+  prints the calling script's docstring and its flags and exits 0 (absl's own help exits 1),
+  and a bad setting or input ends in one line and exit status 2 (:func:`guarded`)."""
   import sys
 
   from absl import app, flags
@@ -126,7 +180,7 @@ def run_app(main) -> None:
     doc = sys.modules["__main__"].__doc__ or ""
     print(doc.strip() + "\n\nflags:\n" + flags.FLAGS.main_module_help())
     sys.exit(0)
-  app.run(main)
+  app.run(guarded(main))
 
 
 def config_main(config, name: str, run, show):
@@ -165,7 +219,7 @@ def define_config(default):
 
   msg = override_error(sys.argv[1:], default)
   if msg:
-    sys.exit(f"{Path(sys.argv[0]).stem}: error: {msg}")
+    usage_exit(msg)
   if isinstance(default, str):
     return config_flags.DEFINE_config_file("config", default, lock_config=True)
   return config_flags.DEFINE_config_dict("config", default, lock_config=True)

@@ -1,7 +1,8 @@
 """Runs ``python -m <module> --help`` for every module named on the command line, as separate
 processes forked from one parent that has imported the libraries they share (JAX, MuJoCo,
 Flax, the package), so each one pays for its own script only. Prints one JSON line per module:
-``{"module", "returncode", "output"}``. Started as a subprocess by tests/test_docs.py (never
+``{"module", "returncode", "output"}``. With ``--args JSON`` (a list of ``[module, [arg, ...]]``)
+each module runs with its own arguments instead of ``--help``. Started as a subprocess by tests/test_docs.py (never
 forked from a process whose JAX backend is running: the parent starts none)."""
 
 import importlib
@@ -20,10 +21,10 @@ def _preimport():
     importlib.import_module(m.name)
 
 
-def _child(module: str, write_fd: int) -> None:
+def _child(module: str, write_fd: int, args=("--help",)) -> None:
   os.dup2(write_fd, 1)
   os.dup2(write_fd, 2)
-  sys.argv = [module, "--help"]
+  sys.argv = [module, *args]
   code = 0
   try:
     runpy.run_module(module, run_name="__main__", alter_sys=True)
@@ -41,12 +42,12 @@ def _child(module: str, write_fd: int) -> None:
   os._exit(code)
 
 
-def _run(module: str) -> dict:
+def _run(module: str, args=("--help",)) -> dict:
   r, w = os.pipe()
   pid = os.fork()
   if pid == 0:
     os.close(r)
-    _child(module, w)
+    _child(module, w, args)
   os.close(w)
   chunks = []
   while chunk := os.read(r, 65536):
@@ -63,5 +64,9 @@ def _run(module: str) -> dict:
 if __name__ == "__main__":
   sys.path.insert(0, os.getcwd())
   _preimport()
-  for m in sys.argv[1:]:
-    print(json.dumps(_run(m)), flush=True)
+  if sys.argv[1:2] == ["--args"]:  # one JSON list of [module, [arg, ...]] pairs
+    for m, args in json.loads(sys.argv[2]):
+      print(json.dumps({**_run(m, args), "args": args}), flush=True)
+  else:
+    for m in sys.argv[1:]:
+      print(json.dumps(_run(m)), flush=True)

@@ -210,15 +210,21 @@ def main(argv=None) -> int:
   from superedge_jax.pipeline import study
   from superedge_jax.pipeline.cache import enable_compile_cache
 
+  # a bad value, a path that is missing, of the wrong kind or not writable: one line, exit 2
+  bad_input = (
+      ValueError,
+      FileNotFoundError,
+      FileExistsError,
+      NotADirectoryError,
+      IsADirectoryError,
+      PermissionError,
+  )
   try:
     study.validate(cfg)
-  except ValueError as e:
-    return _fail(str(e))
-  enable_compile_cache(cfg.compile_cache)
-  try:
+    enable_compile_cache(cfg.compile_cache)
     study.run_study(cfg)
-  except study.StudyError as e:
-    return _fail(str(e))
+  except (study.StudyError, *bad_input) as e:
+    return _fail(" ".join(str(e).split()))
   return 0
 
 
