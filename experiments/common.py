@@ -22,6 +22,35 @@ def device_info() -> dict:
   return info
 
 
+def provenance() -> dict:
+  """Where a figure comes from: the device, the date (UTC), the checkout's commit (with
+  "+changes" where the working tree differs from it) and the command line that made it."""
+  import datetime
+  import shlex
+  import subprocess
+  import sys
+
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  try:
+    git = lambda *a: subprocess.run(  # noqa: E731
+        ["git", *a], cwd=root, capture_output=True, text=True, timeout=10
+    ).stdout.strip()
+    commit = git("rev-parse", "--short=12", "HEAD") or None
+    if commit and git("status", "--porcelain", "--untracked-files=no"):
+      commit += "+changes"
+  except (OSError, subprocess.SubprocessError):
+    commit = None
+  main = sys.modules.get("__main__")
+  spec = getattr(main, "__spec__", None)
+  argv = (["python", "-m", spec.name] if spec else [sys.argv[0]]) + sys.argv[1:]
+  return {
+      "device": device_info(),
+      "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
+      "commit": commit,
+      "command": shlex.join(argv),
+  }
+
+
 def device_memory_bytes() -> dict:
   try:
     stats = jax.devices()[0].memory_stats() or {}

@@ -10,7 +10,7 @@
 ``seed`` (and ``envs``, ``env_chunks``); every key: ``experiments/configs/nav_pool.py``.
 """
 
-from experiments.common import define_config, run_app
+from experiments.common import define_config, provenance, run_app
 from superedge_jax.navigation import pool
 
 _CONFIG = define_config("experiments/configs/nav_pool.py")
@@ -19,7 +19,7 @@ _CONFIG = define_config("experiments/configs/nav_pool.py")
 def main(argv):
   del argv
   try:
-    pool.pool_config(_CONFIG.value)
+    pool.pool_config(_CONFIG.value, meta=provenance())
   except (ValueError, FileNotFoundError) as e:
     raise SystemExit(f"nav_pool: error: {e}") from None
 

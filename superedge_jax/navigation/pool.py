@@ -199,9 +199,9 @@ def get_config() -> ml_collections.ConfigDict:
   )
 
 
-def pool_config(c, log=print) -> dict:
+def pool_config(c, log=print, meta=None) -> dict:
   """:func:`pool` of a :func:`get_config` config, its :func:`report` logged, written to ``c.out``
-  where set."""
+  where set (with ``meta``, e.g. where and how it was made, first)."""
   split = lambda v: [x for x in str(v).split(",") if x]
   if not split(c.runs):
     raise ValueError(
@@ -221,5 +221,5 @@ def pool_config(c, log=print) -> dict:
   if c.out:
     from superedge_jax.data.dataset import write_json
 
-    write_json(c.out, res)
+    write_json(c.out, {**(meta or {}), **res})
   return res
