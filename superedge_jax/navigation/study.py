@@ -44,13 +44,27 @@ PLANNER = {
     "block_threshold": 0.5,
     "hysteresis": 0.2,
     "unobserved_p": 0.2,
-    "search": "sweep",
-    "prefetch": 128,
+    "search": "auto",  # "auto", prefetch -1: SPEED's settings of the backend
+    "prefetch": -1,
     "settle_unobserved": True,
-    "judgement": "last",
+    "judgement": "none",
     "refuse_blocked": False,
     "judge_distance": -1.0,
 }
+# how the planner does its work by backend (the same plans either way, tests/test_navigate.py):
+# on an accelerator the dense sweep and one batch of the edges nearest the robot, so that few
+# sequential LazySP rounds remain; on a CPU, whose classifier work grows with every edge judged,
+# A* and the lazy rounds alone (docs/benchmarks.md, planning)
+SPEED = {
+    "cpu": {"search": "astar", "prefetch": 0},
+    "accelerator": {"search": "sweep", "prefetch": 256},
+}
+
+
+def backend_kind() -> str:
+  return "cpu" if jax.default_backend() == "cpu" else "accelerator"
+
+
 # the planner keys of the research programs' navigation sections (their defaults from PLANNER)
 SECTION_KEYS = ("risk_weight", "block_threshold", "hysteresis", "unobserved_p")
 # NavigationConfig's planner fields that every SuperEdge planner of a study shares
@@ -91,7 +105,7 @@ DEFAULT_ENVS = {"cpu": 32, "accelerator": 1024}
 
 
 def default_envs() -> int:
-  return DEFAULT_ENVS["cpu" if jax.default_backend() == "cpu" else "accelerator"]
+  return DEFAULT_ENVS[backend_kind()]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,6 +118,7 @@ class NavigationConfig:
   policy: str = ""  # locomotion policy .npz ("" = shipped; "zero": standing stand-in)
   terrain: str = "nav_test"  # the tiled held-out terrains (the end tiles are named)
   envs: int = 0  # 0: DEFAULT_ENVS of the backend (1,024 on an accelerator, 32 on a CPU)
+  # search "auto" and prefetch -1 (the defaults): SPEED's settings of the backend
   replans: int = 60  # replan periods per rollout: the rollout budget
   # one SuperEdge planner per (weight, threshold, hysteresis): planning.risk.NavConfig's fields
   risk_weights: tuple = (PLANNER["risk_weight"],)
@@ -138,6 +153,9 @@ class NavigationConfig:
     """The config checked, with ``envs`` 0 resolved for the default backend."""
     if self.envs == 0:
       return dataclasses.replace(self, envs=default_envs()).validate()
+    auto = {k: v for k, v in SPEED[backend_kind()].items() if getattr(self, k) in ("auto", -1)}
+    if auto:  # the work settings of this backend
+      return dataclasses.replace(self, **auto).validate()
     if self.envs < 0:
       raise ValueError(f"envs must be >= 1 (0: {DEFAULT_ENVS} by backend), got {self.envs}")
     if self.oracle_relief < 0:

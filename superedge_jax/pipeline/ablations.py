@@ -273,14 +273,14 @@ def nav_settings(nav) -> dict | None:
       raise ValueError(
           f"config.nav.{k} is each variant's own (set by the ablations); leave it unset"
       )
-  c = ml_collections.ConfigDict(nav.to_dict())
-  c.classifier = "each variant's"
-  cfg = navigation_study.config_from_dict(c)
-  if max(len(cfg.risk_weights), len(cfg.block_thresholds), len(cfg.hystereses)) > 1:
+  if any("," in str(nav[k]) for k in navigation_study.SWEEPS if k in nav):
     raise ValueError(
         f"config.nav takes one risk_weight, block_threshold and hysteresis per run, got "
         f"{nav.risk_weight!r}, {nav.block_threshold!r}, {nav.hysteresis!r}"
     )
+  c = ml_collections.ConfigDict(nav.to_dict())
+  c.classifier = "each variant's"
+  cfg = navigation_study.config_from_dict(c)
   return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in OWN_NAV_KEYS}
 
 
