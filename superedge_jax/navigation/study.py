@@ -87,6 +87,7 @@ SUPEREDGE_KEYS = (
     "block_threshold",
     "hysteresis",
     *SHARED_PLANNER_KEYS,
+    "fields",
 )
 
 
