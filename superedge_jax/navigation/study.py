@@ -51,7 +51,9 @@ PLANNER = {
     "refuse_blocked": False,
     "judge_distance": -1.0,
 }
-# how the planner does its work by backend (the same plans either way, tests/test_navigate.py):
+# how the planner does its work by backend (the same plans wherever LazySP converges inside its
+# max_rounds, tests/test_navigate.py; a replan cut off at max_rounds keeps its best path so far,
+# which the work settings change: 13 of 32 rollouts of docs/results.md's seed 0 ended otherwise):
 # on an accelerator the dense sweep and one batch of the edges nearest the robot, so that few
 # sequential LazySP rounds remain; on a CPU, whose classifier work grows with every edge judged,
 # A* and the lazy rounds alone (docs/benchmarks.md, planning)
