@@ -144,17 +144,7 @@ def wait_for_all_processes(name: str, timeout_s: float):
   distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
 
 
-# what a bad setting or input raises: a bad value, a path that is missing, of the wrong kind, not
-# readable or writable; every script ends on one of these in one line and exit status 2
-INPUT_ERRORS = (
-    ValueError,
-    FileNotFoundError,
-    FileExistsError,
-    NotADirectoryError,
-    IsADirectoryError,
-    PermissionError,
-)
-USAGE_EXIT = 2  # the exit status of a bad setting or input, every script's
+from superedge_jax.core.errors import INPUT_ERRORS, USAGE_EXIT  # noqa: E402
 
 
 def script_name() -> str:

@@ -2,5 +2,6 @@
 
 In: a stage's frozen config dataclass (its fields and defaults, the one source of its keys).
 Out: its ``ml_collections.ConfigDict`` section and the dataclass read back from a section
-(``sections.to_section`` / ``sections.from_section``), one error naming the key.
+(``sections.to_section`` / ``sections.from_section``), one error naming the key; the errors
+that count as a bad setting or input at every entry point (``errors``).
 """

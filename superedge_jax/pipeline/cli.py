@@ -174,8 +174,10 @@ def config_first(args):
 
 
 def _fail(message: str) -> int:
+  from superedge_jax.core.errors import USAGE_EXIT
+
   print(f"{PROG}: error: {message}", file=sys.stderr)
-  return 2
+  return USAGE_EXIT
 
 
 def main(argv=None) -> int:
@@ -210,20 +212,13 @@ def main(argv=None) -> int:
   from superedge_jax.pipeline import study
   from superedge_jax.pipeline.cache import enable_compile_cache
 
-  # a bad value, a path that is missing, of the wrong kind or not writable: one line, exit 2
-  bad_input = (
-      ValueError,
-      FileNotFoundError,
-      FileExistsError,
-      NotADirectoryError,
-      IsADirectoryError,
-      PermissionError,
-  )
+  from superedge_jax.core.errors import INPUT_ERRORS
+
   try:
     study.validate(cfg)
     enable_compile_cache(cfg.compile_cache)
     study.run_study(cfg)
-  except (study.StudyError, *bad_input) as e:
+  except (study.StudyError, *INPUT_ERRORS) as e:
     return _fail(" ".join(str(e).split()))
   return 0
 
