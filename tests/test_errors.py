@@ -39,6 +39,7 @@ def test_bad_inputs_end_in_one_line_and_exit_status_2(tmp_path):
           "judgement",
       ),
       ("experiments.navigate", ["--config.nope=1"], "nope"),
+      ("experiments.navigate", ["--config.classifier=x", f"--config.out={empty}"], "config.out"),
       (
           "experiments.train_classifier",
           [

@@ -556,9 +556,10 @@ def test_the_navigate_config_is_navigation_configs_defaults():
   with pytest.raises(ValueError, match="config.classifier"):
     navigation_study.config_from_dict(c)
   c.classifier = "ck/cnn"
-  assert navigation_study.config_from_dict(c) == navigation_study.NavigationConfig(
-      classifier="ck/cnn"
-  ).validate()  # envs 0 resolved for the backend: 32 on this CPU
+  assert (
+      navigation_study.config_from_dict(c)
+      == navigation_study.NavigationConfig(classifier="ck/cnn").validate()
+  )  # envs 0 resolved for the backend: 32 on this CPU
   assert navigation_study.config_from_dict(c).envs == navigation_study.DEFAULT_ENVS["cpu"]
   c.naive_from, c.resume_dir, c.risk_weight = "a,b", "r", "4,20"
   got = navigation_study.config_from_dict(c)

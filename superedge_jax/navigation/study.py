@@ -657,8 +657,21 @@ def navigate(cfg: NavigationConfig, policy, log=print) -> dict:
 def run_and_write(c, policy, device: dict, log=print) -> dict:
   """The study of a :func:`get_config` config: {planner: summary}, and where ``c.out`` is set,
   the results JSON there (``device``, the config with the cost reading used, the results)
-  with the navigation figure beside it (``.png``)."""
-  run = NavigationRun(config_from_dict(c), policy, log=log)
+  with the navigation figure beside it (``.png``). ``c.out`` is checked before any work (a
+  file path in a writable folder); without a ``resume_dir``, each planner's results are kept
+  as they are made in ``<out without .json>_planners/``, so a failure after a planner keeps it."""
+  cfg = config_from_dict(c)
+  if c.out:
+    out = Path(c.out)
+    if out.is_dir():
+      raise IsADirectoryError(f"config.out={c.out} is a folder: give the results JSON's file path")
+    out.parent.mkdir(parents=True, exist_ok=True)  # a parent that is a file: NotADirectoryError
+    if not os.access(out.parent, os.W_OK):
+      raise PermissionError(f"config.out={c.out}: its folder {out.parent} is not writable")
+    if cfg.resume_dir is None:
+      cfg = dataclasses.replace(cfg, resume_dir=str(out.with_suffix("")) + "_planners")
+      log(f"each planner's results kept in {cfg.resume_dir} (config.resume_dir)")
+  run = NavigationRun(cfg, policy, log=log)
   rows = run.run()
   for line in fall_lines(rows):
     log(line)
