@@ -503,6 +503,16 @@ def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_t
       ValueError, match=r"memory.policy: 'voxel' there, 'ring' now.*mix two datasets"
   ):
     study.check_resume(_variant("tiny", "base", tmp_path), run)
+  # a run collected before collect.end_without_route and route_records existed: the same data
+  old = c.to_dict()
+  for k in ("end_without_route", "route_records"):
+    del old["collect"][k]
+  (run / "config.json").write_text(_json.dumps(old))
+  study.check_resume(c, run)
+  ends = _variant("tiny", "voxel", tmp_path, {"models": "linear"})
+  ends.collect.end_without_route = True
+  with pytest.raises(ValueError, match=r"collect.end_without_route: None there, True now"):
+    study.check_resume(ends, run)
 
 
 def test_navigation_takes_a_runs_collection_settings(tmp_path):

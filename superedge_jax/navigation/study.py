@@ -323,6 +323,7 @@ def collect_config(cfg: NavigationConfig) -> rollout_collect.CollectConfig:
       base,
       num_envs=cfg.envs // cfg.env_chunks,
       terrain=cfg.terrain,
+      route_records=True,  # the turn-back causes (navigation.records)
       replans_per_chunk=cfg.replans,
       rollout_timeout_s=cfg.replans * rollout_collect.replan_period_s(base),
   )

@@ -143,7 +143,10 @@ DATA_KEYS = (
 
 # keys of DATA_KEYS' sections that change no example: the joint traces are an extra output beside
 # the examples (cpu_demo's training chunk 0 with and without them: its 23 arrays bit for bit)
-SAME_DATA = ("collect.trace",)
+SAME_DATA = ("collect.trace", "collect.route_records")
+# keys added after runs were collected without them: missing there and at this value now is no
+# change (the data were collected as this value collects them)
+ADDED_KEYS = {"collect.end_without_route": False}
 
 
 def config_changes(old, new, keys=None) -> list:
@@ -185,7 +188,9 @@ def check_resume(c, run: Path):
   if not f.exists() or not any(d.exists() and dataset.chunk_paths(d) for d in splits):
     return
   changes = [
-      ch for ch in config_changes(json.loads(f.read_text()), c, DATA_KEYS) if ch[0] not in SAME_DATA
+      (k, o, n)
+      for k, o, n in config_changes(json.loads(f.read_text()), c, DATA_KEYS)
+      if k not in SAME_DATA and not (o is None and k in ADDED_KEYS and n == ADDED_KEYS[k])
   ]
   if changes:
     said = "; ".join(f"{k}: {o!r} there, {n!r} now" for k, o, n in changes)

@@ -69,6 +69,9 @@ class CollectConfig:
   # a plan that is not found (SuperEdge's refuse_blocked: every route crosses a blocked edge)
   # ends the rollout as "no_route" at once; False: the robot stands until the stuck rule ends it
   end_without_route: bool = False
+  # also bin the left route's next edge at every replan (EdgeRecord.left_points, the turn-back
+  # causes of navigation.records); navigation sets it, a collection need not pay for it
+  route_records: bool = False
 
   def validate(self, terrain_cell=None):
     for name in (

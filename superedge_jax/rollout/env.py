@@ -344,9 +344,11 @@ class RolloutEnv:
     prev_edges = graph_search.path_edges(self.graph, prev_nodes)
     left = prev_edges[i_left]
     la, lb = self.graph.nodes[start], self.graph.nodes[jnp.maximum(prev_nodes[i_left + 1], 0)]
-    left_pts = edges.edge_heightfield(
-        s.memory.points, s.memory.valid, la, lb, ref_z, e_cfg
-    ).n_points
+    left_pts = (
+        edges.edge_heightfield(s.memory.points, s.memory.valid, la, lb, ref_z, e_cfg).n_points
+        if self.cfg.route_records
+        else jnp.int32(-1)
+    )
     nan = jnp.float32(jnp.nan)
     held = lambda e: jnp.where(e >= 0, belief[jnp.maximum(e, 0)], nan)
     rec = EdgeRecord(
