@@ -39,7 +39,7 @@ fi
 ck="$run/ck/rescnn"
 if [ ! -f "$state/bench.json" ]; then
   timeout "$(left 200)" python -m benchmarks.bench_superedge_plan --config.classifier="$ck" --config.envs="${BENCH_ENVS:-1024}" \
-    --config.variants="eval_batch=16;search=sweep,settle_unobserved=true,prefetch=128,eval_batch=16" \
+    --config.variants="eval_batch=16;search=sweep,settle_unobserved=true,prefetch=256,eval_batch=16" \
     --config.out="$out/bench.json" 2>&1 | grep -v -i warning
 fi
 nav() {  # $1: name, then navigate keys
