@@ -174,7 +174,7 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   cfg.train.epochs, cfg.train.batch_size, cfg.train.seeds = 2, 64, 2
   train_classifiers(cfg, tmp_path, log=lambda s: None)
   summary = evaluate_classifiers(cfg, tmp_path, log=lambda s: None)
-  assert set(summary["models"]) == {"linear", "mlp", "variance", "lookahead", "tree"}
+  assert set(summary["models"]) == {"linear", "mlp", "variance", "lookahead", "tree", "tree_full"}
   assert (
       summary["learned"] == ["linear", "mlp"] and summary["test_rollouts"] == 300
   )  # synthetic: one per edge

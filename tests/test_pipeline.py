@@ -230,7 +230,7 @@ def test_bad_values_fail_at_start(key, value, match):
                 "--config.pipeline.collect.envs=3",
             ],
             "ablations: error: unknown config key 'pipeline.collect.envs': config.pipeline.collect has keys "
-            "control_per_replan, lidar_every",
+            "control_per_replan, end_without_route, lidar_every",
         ),
         (
             ["experiments.dataset_summary", "--config.pth=x"],
@@ -252,7 +252,7 @@ def test_a_scripts_unknown_config_key_ends_it_in_one_line(argv, expected):
       env=env,
       cwd=os.path.dirname(os.path.dirname(__file__)),
   )
-  assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+  assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr  # every script's usage exit
   assert r.stderr.strip().splitlines()[-1].startswith(expected), r.stderr
 
 

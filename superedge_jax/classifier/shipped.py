@@ -26,12 +26,13 @@ def names() -> list:
 
 
 def resolve(path_or_name) -> Path:
-  """A checkpoint folder: ``path_or_name`` itself where it exists, else the shipped classifier
-  of that name; a FileNotFoundError naming both and the shipped names otherwise."""
+  """A checkpoint folder: ``path_or_name`` itself where it exists or is a path (with a folder
+  in it: its loader names the missing file), else the shipped classifier of that name; a
+  FileNotFoundError naming it and the shipped names for a bare name that is neither."""
   p = Path(path_or_name)
-  if p.exists():
+  if p.exists() or p.name != str(path_or_name):
     return p
-  if p.name == str(path_or_name) and (SHIPPED_DIR / p.name / "classifier.json").is_file():
+  if (SHIPPED_DIR / p.name / "classifier.json").is_file():
     return SHIPPED_DIR / p.name
   raise FileNotFoundError(
       f"classifier {str(path_or_name)!r}: no such checkpoint folder, and no shipped classifier of "
