@@ -5,14 +5,15 @@
 #   STATE=.nav_state SEED=7 bash experiments/gpu_navigation.sh "$OUT"
 # 1. the classifier, unless $STATE/rescnn.tar holds it: the gpu main job at 2,048 envs, 1 training
 #    and 1 test chunk, the residual CNN at one seed, and the same on the terrain's own heights
-#    (ceiling=True: the privileged classifier) (rescnn.tar, config.json, report.md);
+#    (ceiling=True: the privileged classifier) (rescnn.tar with the run's report.md, config.json);
 # 2. the replan benchmark, unless $STATE/bench.json holds it: LazySP with A* (the earlier
 #    planner) against the sweep planner (navigation.study.PLANNER) at 1,024 envs (bench.json);
 # 3. navigation on nav_test, $NAV_ENVS paired rollouts, navigation seed $SEED: the naive planner,
 #    SuperEdge with PLANNER's settings and the two bounds (the privileged classifier on the
-#    terrain itself, the hazard-map oracle), then SuperEdge with the earlier settings (A*, no
-#    kept judgement, nothing settled or prefetched) against the same naive rollouts (nav.tar:
-#    the resume folders; nav_new.json, nav_old.json and their figures in nav.tar).
+#    terrain itself, the hazard-map oracle), then SuperEdge committing to its route after
+#    $COMMIT_AFTER (default 2) turn-backs, then SuperEdge with the earlier settings (A*, no kept
+#    judgement, nothing settled or prefetched), each against the same naive rollouts (nav.tar:
+#    the resume folders; nav_new.json, nav_commit.json, nav_old.json; figures in nav.tar).
 set -o pipefail
 out=$1
 state=${STATE:-.nav_state}
@@ -23,7 +24,7 @@ end=$((SECONDS + ${BUDGET:-560}))  # every step ends by then, so that the call r
 left() { local l=$((end - SECONDS - 10)); [ "$1" -lt "$l" ] && l=$1; echo $((l > 1 ? l : 1)); }
 mkdir -p "$run" /tmp/nav
 [ -f "$state/nav.tar" ] && tar xf "$state/nav.tar" -C /tmp/nav
-for f in rescnn.tar config.json report.md bench.json nav.tar nav.log nav_new.json nav_old.json; do [ -f "$state/$f" ] && cp "$state/$f" "$out/"; done
+for f in rescnn.tar config.json bench.json nav.tar nav.log nav_new.json nav_commit.json nav_old.json; do [ -f "$state/$f" ] && cp "$state/$f" "$out/"; done
 if [ -f "$state/rescnn.tar" ]; then
   mkdir -p "$run/ck" && tar xf "$state/rescnn.tar" -C "$run/ck" && cp "$state/config.json" "$run/"
 else
@@ -34,7 +35,7 @@ else
     | grep -v -i warning | tail -25 || exit 1
   mkdir -p "$run/ck/privileged" && cp -r "$run/studies/all/checkpoints/rescnn" "$run/ck/"
   cp -r "$run/studies/all/privileged/checkpoints/rescnn" "$run/ck/privileged/"
-  tar cf "$out/rescnn.tar" -C "$run/ck" rescnn privileged && cp "$run/config.json" "$run/report.md" "$out/"
+  tar cf "$out/rescnn.tar" -C "$run/ck" rescnn privileged -C "$run" report.md && cp "$run/config.json" "$out/"
 fi
 ck="$run/ck/rescnn"
 if [ ! -f "$state/bench.json" ]; then
@@ -53,5 +54,7 @@ nav() {  # $1: name, then navigate keys
   return $rc
 }
 [ -f "$state/nav_new.json" ] || nav new --config.privileged="$run/ck/privileged/rescnn" --config.oracle_relief=0.15 || exit 1
+[ -f "$state/nav_commit.json" ] || nav commit --config.naive_from=/tmp/nav/new \
+  --config.commit_after="${COMMIT_AFTER:-2}" || exit 1
 nav old --config.naive_from=/tmp/nav/new --config.search=astar --config.prefetch=0 \
   --config.settle_unobserved=False --config.judgement=none

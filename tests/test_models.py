@@ -52,6 +52,9 @@ def _cnn_params(g):
         ("linear", G * G + 1),
         ("cnn_counts", _cnn_params(G) + 9 * 16),  # its first conv reads two channels
         ("rescnn", None),
+        ("rescnn_m", None),
+        ("rescnn_xl", None),
+        ("cellformer", None),
     ],
 )
 def test_output_shape_and_parameter_count(name, expected):
@@ -67,6 +70,22 @@ def test_output_shape_and_parameter_count(name, expected):
     # residual CNN reads the count channel and the distance: changing them changes the output
     x2 = x.at[..., 1].set(1.0)
     assert not np.allclose(model.apply({"params": params}, x2, aux + 1.0), out)
+
+
+def test_model_sizes_grow_and_cellformer_needs_whole_tokens():
+  x, aux = jnp.zeros((2, G, G, 3)), jnp.zeros((2, 1))
+  count = lambda n: models.param_count(models.make_model(n).init(jax.random.key(0), x, aux)["params"])
+  sizes = [count(n) for n in ("rescnn", "rescnn_m", "rescnn_l", "rescnn_xl")]
+  assert sizes == sorted(sizes) and sizes[0] < 20_000 and sizes[-1] > 2_000_000, sizes
+  assert count("cellformer_l") > 5 * count("cellformer")
+  # a token is 4 x 4 cells: each token's cells, and only those, move its own embedding
+  m = models.make_model("cellformer")
+  params = m.init(jax.random.key(0), x, aux)["params"]
+  poke = lambda r, c: m.apply({"params": params}, x.at[0, r, c, 0].set(1.0), aux)[0]
+  base = m.apply({"params": params}, x, aux)[0]
+  assert not np.isclose(poke(0, 0), base) and not np.isclose(poke(15, 15), base)
+  with pytest.raises(ValueError, match="patch=5 must divide the edge grid 16"):
+    models.make_model("cellformer", patch=5).init(jax.random.key(0), x, aux)
 
 
 def test_paper_models_ignore_count_channel():

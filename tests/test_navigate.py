@@ -1136,3 +1136,71 @@ def test_hysteresis_plan_is_the_best_path_under_the_scaled_costs(graph, h):
   assert (
       (branches == ["left"] * 3) if h == 0 else ("kept" in branches)
   ), branches  # both cases are met
+
+
+def test_commit_after_turn_backs_plans_as_the_commit_hysteresis(graph):
+  """With ``commit_after`` n, a rollout that turned back fewer than n times plans as with the
+  hysteresis, one that turned back n times or more as with ``commit_hysteresis`` (the count is
+  traced: one compiled planner serves both), and a route dearer than the best by less than
+  the committed share is kept."""
+  pts = _world_points()
+  valid = jnp.ones(pts.shape[0], bool)
+  nodes = np.asarray(graph.nodes)
+  ecfg = perception_edges.EdgeConfig(half_side=0.5, grid=16)
+  model = _tall_patch_model()
+  base = dict(risk_weight=4.0, min_points=0)
+  commit = risk.NavConfig(**base, hysteresis=0.1, commit_after=2, commit_hysteresis=0.6)
+  rng = np.random.default_rng(1)
+  navs = {h: risk.NavConfig(**base, hysteresis=h) for h in (0.1, 0.6)}
+  jitted = {
+      k: jax.jit(
+          lambda p, t, s, g, r, nav=nav: risk.superedge_plan(
+              graph, pts, valid, r, 0.0, s, g, model, ecfg, nav, previous=p, turn_backs=t
+          )
+      )
+      for k, nav in (("commit", commit), *navs.items())
+  }
+  plan_as = lambda k, prev, tb: jitted[k](prev, tb, start, goal, robot)
+  differ = 0
+  for trial in range(4):
+    start = int(np.argmin(np.linalg.norm(nodes - [-3.0, rng.uniform(-2, 2)], axis=1)))
+    goal = int(np.argmin(np.linalg.norm(nodes - [3.0, rng.uniform(-2, 2)], axis=1)))
+    robot = jnp.asarray(nodes[start])
+    prev = planner.astar(
+        graph,
+        start,
+        goal,
+        graph.edge_length * jnp.asarray(rng.uniform(1, 3, graph.num_edges)),
+        max_path_len=64,
+    ).nodes
+    for tb, h in ((0, 0.1), (1, 0.1), (2, 0.6), (5, 0.6)):
+      got = plan_as("commit", prev, jnp.int32(tb))
+      want = plan_as(h, prev, jnp.int32(0))
+      np.testing.assert_array_equal(np.asarray(got.plan.nodes), np.asarray(want.plan.nodes))
+      np.testing.assert_allclose(float(got.plan.cost), float(want.plan.cost), rtol=1e-6)
+    low = plan_as("commit", prev, jnp.int32(1)).plan.nodes
+    high = plan_as("commit", prev, jnp.int32(2)).plan.nodes
+    differ += not np.array_equal(np.asarray(low), np.asarray(high))
+    if not np.array_equal(np.asarray(low), np.asarray(prev)):
+      shared = np.intersect1d(np.asarray(high), np.asarray(prev)[np.asarray(prev) >= 0])
+      assert shared.size >= 2  # committed: along at least part of the last route
+  assert differ > 0  # the committed plan differs from the uncommitted one somewhere
+  assert float(risk.route_hysteresis(commit, None)) == 0.1  # outside a rollout: no count
+  for bad in (dict(commit_after=-1), dict(hysteresis=0.3, commit_hysteresis=0.2)):
+    with pytest.raises(ValueError, match="commit_after >= 0"):
+      risk.NavConfig(**{"hysteresis": 0.1, "commit_after": 1, **bad}).validate()
+
+
+def test_turned_back_counts_a_first_edge_against_the_last_ones():
+  from superedge_jax.rollout.env import turned_back
+
+  path = lambda *xy: jnp.asarray(xy, jnp.float32)
+  ok = jnp.ones(3, bool)
+  east = path([0, 0], [1, 0], [2, 0])
+  assert bool(turned_back(east, ok, path([1, 0], [0, 0], [-1, 0]), ok))  # straight back
+  assert bool(turned_back(east, ok, path([1, 0], [0.2, 0.3], [0, 1]), ok))  # cosine -0.94
+  assert not bool(turned_back(east, ok, path([1, 0], [1, 1], [2, 1]), ok))  # a right angle
+  assert not bool(turned_back(east, ok, path([1, 0], [2, 0], [3, 0]), ok))  # on along it
+  first = jnp.array([True, False, False])  # before the first plan / no plan found
+  assert not bool(turned_back(east, first, path([1, 0], [0, 0], [-1, 0]), ok))
+  assert not bool(turned_back(east, ok, path([1, 0], [0, 0], [-1, 0]), first))

@@ -11,7 +11,12 @@ Registry ``MODELS``: the paper's CNN and its three ablations, and one stronger m
   and, with ``spec.use_counts``, the point-count channel), so that the count channel's worth
   is measured on the paper's architecture (``cnn`` against ``cnn_counts``);
 - ``rescnn`` (beyond the paper): a small residual CNN over the height and point-count
-  channels, with the look-ahead distance fed to its head.
+  channels, with the look-ahead distance fed to its head (17.5k parameters on 16 x 16 edges);
+  ``rescnn_m`` / ``rescnn_l`` / ``rescnn_xl``: the same, wider and deeper (about 0.14M, 0.72M
+  and 2.9M parameters), the capacity sweep of a GPU-sized dataset;
+- ``cellformer`` (another kind): a transformer over the patch's cells, in 4 x 4-cell tokens
+  with learned position embeddings and a class token, whose attention relates distant cells of
+  the patch in one layer (a step's two sides, a gap's rim) where a CNN needs depth; ``_l`` wider.
 
 All map ``(x (N, G, G, C), aux (N, A), train) -> logits (N,)`` (``train``: dropout on).
 Under the paper's input encoding (``paper_input=True``, ``InputSpec.encoding="paper"``) the
@@ -123,6 +128,50 @@ class ResCNN(nn.Module):
     return _head(h, aux, (self.hidden,), False, self.dropout, train)
 
 
+class TransformerBlock(nn.Module):
+  """Pre-norm self-attention and a 4x MLP, each with a residual connection."""
+
+  dim: int
+  heads: int
+
+  @nn.compact
+  def __call__(self, h):
+    a = nn.LayerNorm()(h)
+    h = h + nn.MultiHeadDotProductAttention(num_heads=self.heads, qkv_features=self.dim)(a, a)
+    m = nn.Dense(self.dim)(nn.gelu(nn.Dense(4 * self.dim)(nn.LayerNorm()(h))))
+    return h + m
+
+
+class CellFormer(nn.Module):
+  """A transformer over the edge patch: ``patch`` x ``patch`` cells of every channel make one
+  token, embedded with a learned position, a class token read by the head with the scalar
+  inputs."""
+
+  dim: int = 64
+  depth: int = 4
+  heads: int = 4
+  patch: int = 4
+  hidden: int = 64
+  paper_input: bool = True  # unused: it always reads every channel and the scalars
+  dropout: float = 0.0
+
+  @nn.compact
+  def __call__(self, x, aux=None, train: bool = False):
+    n, g, _, c = x.shape
+    p = int(self.patch)
+    if g % p:
+      raise ValueError(f"cellformer: patch={p} must divide the edge grid {g}")
+    t = x.reshape(n, g // p, p, g // p, p, c).transpose(0, 1, 3, 2, 4, 5)
+    t = nn.Dense(self.dim)(t.reshape(n, (g // p) ** 2, p * p * c))
+    pos = self.param("position", nn.initializers.normal(0.02), (1, t.shape[1], self.dim))
+    cls = self.param("class_token", nn.initializers.zeros, (1, 1, self.dim))
+    h = jnp.concatenate([jnp.broadcast_to(cls, (n, 1, self.dim)), t + pos], axis=1)
+    for _ in range(self.depth):
+      h = TransformerBlock(self.dim, self.heads)(h)
+    h = nn.LayerNorm()(h[:, 0])
+    return _head(h, aux, (self.hidden,), False, self.dropout, train)
+
+
 MODELS = {
     "cnn": lambda **kw: PaperCNN(**kw),
     "one_conv": lambda **kw: PaperCNN(conv_features=(16,), **kw),
@@ -130,6 +179,11 @@ MODELS = {
     "linear": lambda **kw: Linear(**kw),
     "cnn_counts": lambda **kw: PaperCNN(all_channels=True, **kw),
     "rescnn": lambda **kw: ResCNN(**kw),
+    "rescnn_m": lambda **kw: ResCNN(**{"features": 48, "blocks": 3, "hidden": 128, **kw}),
+    "rescnn_l": lambda **kw: ResCNN(**{"features": 96, "blocks": 4, "hidden": 256, **kw}),
+    "rescnn_xl": lambda **kw: ResCNN(**{"features": 192, "blocks": 4, "hidden": 512, **kw}),
+    "cellformer": lambda **kw: CellFormer(**kw),
+    "cellformer_l": lambda **kw: CellFormer(**{"dim": 128, "depth": 6, "heads": 8, **kw}),
 }
 PAPER_MODELS = ("cnn", "one_conv", "mlp", "linear")
 BASELINES = ("variance",)

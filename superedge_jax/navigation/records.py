@@ -104,9 +104,9 @@ def turn_back_causes(edges, back, min_points, block_threshold, rise) -> dict:
   return out
 
 
-def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
-  """One env chunk's run as JSON-able lists (``end_tile``: see :func:`end_tiles`; with
-  ``samples``, the :func:`route_stats` too)."""
+def chunk_record(edges, rolls, end_tile=None, samples=None, goal_tile=None) -> dict:
+  """One env chunk's run as JSON-able lists (``end_tile`` / ``goal_tile``: see
+  :func:`end_tiles`, :func:`goal_tiles`; with ``samples``, the :func:`route_stats` too)."""
   valid = np.asarray(edges.valid)[..., 0] & (np.asarray(edges.rid)[..., 0] == 0)
   ev = np.asarray(edges.evaluations)[..., 0]
   rec = {
@@ -118,6 +118,8 @@ def chunk_record(edges, rolls, end_tile=None, samples=None) -> dict:
   }
   if end_tile is not None:
     rec["end_tile"] = list(end_tile)
+  if goal_tile is not None:
+    rec["goal_tile"] = list(goal_tile)
   if samples is not None:
     rec.update(route_stats(edges, samples, rolls))
   return rec
@@ -158,10 +160,22 @@ def end_xy(samples) -> np.ndarray:
 def end_tiles(dist, chunk_key, samples):
   """The family of the tile each env's rollout 0 ended on, for a distribution of one tiled
   ``mixture`` component (``nav_test``); None for any other distribution."""
+  return tiles_at(dist, chunk_key, end_xy(samples))
+
+
+def goal_tiles(dist, chunk_key, rolls):
+  """The family of the tile under each env's rollout 0's goal (as :func:`end_tiles`)."""
+  return tiles_at(dist, chunk_key, np.asarray(rolls.goal_xy)[:, 0])
+
+
+def tiles_at(dist, chunk_key, xy):
+  """The family of the tile under (envs, 2) points ``xy``, one per env of the chunk of key
+  ``chunk_key`` (its first rollouts' terrains), for a distribution of one tiled ``mixture``
+  component; None for any other distribution."""
   p = terrain.tiled_mixture(dist)
   if p is None:
     return None
-  xy = end_xy(samples)
+  xy = np.asarray(xy)
   keys = collect.first_terrain_keys(chunk_key, xy.shape[0])
   grid = np.asarray(jax.vmap(lambda k: terrain.sample_tiles(k, dist))(keys))  # (envs, tiles, tiles)
   r, c = (np.asarray(v) for v in terrain.tile_of(xy, dist.size, grid.shape[1]))
@@ -185,11 +199,13 @@ def column(records, key, dtype=np.float64) -> np.ndarray:
 
 
 def caution_summary(records, out) -> dict:
-  """The :func:`route_stats` means over the rollouts that reached the goal and over those
-  still walking at the end (running or timed out); {} for records without them."""
+  """The :func:`route_stats` means over all rollouts, those that reached the goal, those still
+  walking at the end (running or timed out), the stuck and the no-route ones; {} for records
+  without them."""
   if not all("route_changes" in r for r in records):
     return {}
   groups = {
+      "all": np.ones(out.shape, bool),
       "reached": out == collect.GOAL,
       "still_walking": (out == collect.RUNNING) | (out == collect.TIMEOUT),
       "stuck": out == collect.STUCK,
@@ -249,6 +265,15 @@ def summarize(records, graph_edges: int) -> dict:
               )
           }
           if all("end_tile" in r for r in records)
+          else {}
+      ),
+      **(
+          {
+              "outcomes_by_goal_tile": outcomes_by_tile(
+                  out, np.concatenate([r["goal_tile"] for r in records])
+              )
+          }
+          if all("goal_tile" in r for r in records)
           else {}
       ),
   }

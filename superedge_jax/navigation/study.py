@@ -50,6 +50,8 @@ PLANNER = {
     "judgement": "none",
     "refuse_blocked": False,
     "judge_distance": -1.0,
+    "commit_after": 0,
+    "commit_hysteresis": 0.8,
 }
 # how the planner does its work by backend (the same plans wherever LazySP converges inside its
 # max_rounds, tests/test_navigate.py; a replan cut off at max_rounds keeps its best path so far,
@@ -78,6 +80,8 @@ SHARED_PLANNER_KEYS = (
     "judgement",
     "refuse_blocked",
     "judge_distance",
+    "commit_after",
+    "commit_hysteresis",
 )
 
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
@@ -135,6 +139,9 @@ class NavigationConfig:
   judgement: str = PLANNER["judgement"]
   refuse_blocked: bool = PLANNER["refuse_blocked"]  # also ends such a rollout as "no_route"
   judge_distance: float = PLANNER["judge_distance"]
+  # after this many turn-backs of a rollout its route is kept at commit_hysteresis (0: never)
+  commit_after: int = PLANNER["commit_after"]
+  commit_hysteresis: float = PLANNER["commit_hysteresis"]
   cost_offset: float | None = None  # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0
@@ -567,7 +574,13 @@ class NavigationRun:
           col.run_chunk_with(ck, self.params_of(name))
       )
     self.walls.append(time.perf_counter() - t0)
-    rec = records.chunk_record(edges, rolls, records.end_tiles(col.dist, ck, samples), samples)
+    rec = records.chunk_record(
+        edges,
+        rolls,
+        records.end_tiles(col.dist, ck, samples),
+        samples,
+        records.goal_tiles(col.dist, ck, rolls),
+    )
     if c == 0:  # the first few robots' paths, for the paths figure
       rec.update(records.tracks(samples, rolls, last["state"], TRACKED))
     if self.cfg.examples_dir:

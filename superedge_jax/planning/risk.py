@@ -41,6 +41,11 @@ as the memory fills make the robot turn back and forth.) A* then runs with the h
 weight 1 - h, which keeps it admissible, and the optimistic costs are scaled alike, so that
 LazySP's result stays the best path under the scaled costs.
 
+``commit_after`` n > 0 detects an oscillating route: once a rollout's route has turned back n
+times (the rollout env's count, see ``rollout.env.turned_back``), the last plan's edges ahead
+cost (1 - ``commit_hysteresis``) times theirs instead, so that the robot keeps its route unless an
+edge on it is blocked or another route is cheaper by most of the rest of it.
+
 ``search="sweep"`` runs each LazySP round's shortest path as the dense sweep of
 :func:`superedge_jax.planning.planner.sweep_plan` instead of A* (the same plans, far fewer
 sequential steps on an accelerator). The fast planner is ``search="sweep"``,
@@ -107,6 +112,8 @@ class NavConfig:
   binning: str = "once"  # "once": every edge's field in one pass per replan (edge_bins); "per_edge"
   prefetch: int = 0  # > 0: the first round also judges this many edges nearest the robot
   hysteresis: float = 0.0  # in [0, 1): the last plan's edges cost (1 - hysteresis) times theirs
+  commit_after: int = 0  # > 0: after this many turn-backs the hysteresis is commit_hysteresis
+  commit_hysteresis: float = 0.8
   unobserved_p: float = 0.0  # the p an unobserved edge is costed at (0: its length)
   # binning "once": edges under min_points count as judged (known cost)
   settle_unobserved: bool = False
@@ -147,6 +154,11 @@ class NavConfig:
       )
     if not 0.0 <= self.hysteresis < 1.0:
       raise ValueError(f"navigate: hysteresis must be in [0, 1); got {self.hysteresis}")
+    if int(self.commit_after) < 0 or not self.hysteresis <= self.commit_hysteresis < 1.0:
+      raise ValueError(
+          f"navigate: commit_after >= 0 (0: off) and commit_hysteresis in [hysteresis = "
+          f"{self.hysteresis}, 1) required; got {self.commit_after}, {self.commit_hysteresis}"
+      )
     if self.settle_unobserved and self.binning != "once":
       raise ValueError(
           f"navigate: settle_unobserved needs binning='once' (the edges' point counts before the "
@@ -247,6 +259,16 @@ def route_scale(graph: Graph, previous, start, hysteresis: float) -> jax.Array:
   return jnp.where(on, 1.0 - hysteresis, 1.0).astype(jnp.float32)
 
 
+def route_hysteresis(cfg: NavConfig, turn_backs=None):
+  """The hysteresis of this replan: ``cfg.commit_hysteresis`` once ``turn_backs`` reached
+  ``cfg.commit_after`` (> 0), else ``cfg.hysteresis``."""
+  if cfg.commit_after <= 0 or turn_backs is None:
+    return cfg.hysteresis
+  return jnp.where(
+      jnp.asarray(turn_backs) >= cfg.commit_after, cfg.commit_hysteresis, cfg.hysteresis
+  ).astype(jnp.float32)
+
+
 def update_belief(belief, p, judged, cfg: NavConfig):
   """The planner's per-edge belief (E,) after judging the edges ``judged`` (E,) bool at ``p``
   (E,): ``cfg.judgement`` "last" (and "none", whose belief starts empty at every replan) keeps
@@ -272,6 +294,7 @@ def superedge_plan(
     previous=None,
     belief=None,
     terrain=None,
+    turn_backs=None,
 ) -> planner.LazyResult:
   """One replan of one robot with the classifier as lazy edge evaluator (see module doc).
   ``binning="once"`` reads ``bins`` (:func:`superedge_jax.planning.edge_bins.build_edge_bins`
@@ -279,16 +302,18 @@ def superedge_plan(
   ``previous``: the last plan's nodes (-1 padded), whose route ahead ``cfg.hysteresis`` favours (None:
   no last plan). ``belief``: the (E,) p kept from earlier replans (``cfg.judgement``; None: none
   judged yet); the result's ``belief`` is the updated one (None where ``cfg.judgement`` is
-  "none"). ``terrain``: the rollout's HeightField, which ``cfg.fields="terrain"`` judges on. The
-  plan's cost is under the scaled costs."""
+  "none"). ``terrain``: the rollout's HeightField, which ``cfg.fields="terrain"`` judges on.
+  ``turn_backs``: the rollout's turn-backs so far (``cfg.commit_after``; None: 0). The plan's
+  cost is under the scaled costs."""
   a_all, b_all = edge_bins.oriented_edges(
       graph, robot_xy
   )  # once: the fields and the judge share them
   every = _every_field(
       graph, points, valid, robot_xy, ref_z, edge_cfg, cfg, bins, terrain, (a_all, b_all)
   )
-  keep = cfg.hysteresis > 0 and previous is not None
-  scale = route_scale(graph, previous, start, cfg.hysteresis) if keep else None
+  keep = (cfg.hysteresis > 0 or cfg.commit_after > 0) and previous is not None
+  h = route_hysteresis(cfg, turn_backs)
+  scale = route_scale(graph, previous, start, h) if keep else None
   optimistic = graph.edge_length * scale if keep else graph.edge_length
   scaled = lambda c, eids=None: (c * (scale if eids is None else scale[eids])) if keep else c
 
@@ -319,7 +344,7 @@ def superedge_plan(
       optimistic,
       evaluate,
       max_path_len=max_path_len,
-      heuristic_weight=1.0 - cfg.hysteresis if keep else 1.0,
+      heuristic_weight=1.0 - h if keep else 1.0,
       max_rounds=cfg.max_rounds,
       eval_batch=min(int(cfg.eval_batch), max_path_len - 1),
       evaluated=ev,
@@ -420,6 +445,7 @@ def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConf
       params=None,
       belief=None,
       terrain=None,
+      turn_backs=None,
   ):
     m = model if params is None else model._replace(params=params)
     bins = None
@@ -443,6 +469,7 @@ def superedge_planner(model: EdgeModel, edge_cfg: edges.EdgeConfig, cfg: NavConf
         previous=previous,
         belief=belief,
         terrain=terrain,
+        turn_backs=turn_backs,
     )
     return res.plan, res.evaluations, belief if res.belief is None else res.belief
 

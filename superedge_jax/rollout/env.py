@@ -62,6 +62,7 @@ class EnvState:
   # (E,) the planner's per-edge judgement kept across replans (risk.superedge_plan's belief;
   # NaN: never judged)
   edge_belief: jax.Array
+  turn_backs: jax.Array  # () int32 replans of this rollout whose route turned against the last
   time: jax.Array  # () rollout time, s
   alive: jax.Array  # () bool: the rollout is running
   fell_now: jax.Array  # () bool: fell since the last sample
@@ -125,10 +126,13 @@ class RolloutRecord(NamedTuple):
 
 
 class Planner(Protocol):
-  """One replan of one robot: ``(plan, evaluations)``. ``previous`` is the last plan's nodes
-  (-1 padded; all -1 before the first plan, None outside a rollout); ``params`` the planner's
-  data (the rollout env's ``planner_params``: a classifier's weights, None for a planner
-  without any); ``evaluations`` the number of edges it judged (0 for the naive one)."""
+  """One replan of one robot: ``(plan, evaluations, belief)``. ``previous`` is the last plan's
+  nodes (-1 padded; all -1 before the first plan, None outside a rollout); ``params`` the
+  planner's data (the rollout env's ``planner_params``: a classifier's weights, None for a
+  planner without any); ``belief`` the (E,) per-edge judgement it keeps across replans, given
+  back updated; ``terrain`` the rollout's height field (for a privileged planner);
+  ``turn_backs`` how often this rollout's route has turned back so far (:func:`turned_back`);
+  ``evaluations`` the number of edges it judged (0 for the naive one)."""
 
   def __call__(
       self,
@@ -143,6 +147,7 @@ class Planner(Protocol):
       params=None,
       belief=None,
       terrain=None,
+      turn_backs=None,
   ) -> Tuple[graph_search.Plan, jax.Array, jax.Array]:
     ...
 
@@ -159,14 +164,24 @@ def naive_planner(
     params=None,
     belief=None,
     terrain=None,
+    turn_backs=None,
 ):
   """A* on the edge lengths: the planner of data collection."""
-  del memory, xy, ref_z, previous, params, terrain
+  del memory, xy, ref_z, previous, params, terrain, turn_backs
   return (
       graph_search.astar(graph, start, goal, graph.edge_length, max_path_len=max_path_len),
       jnp.int32(0),
       belief,
   )
+
+
+def turned_back(old_xy, old_valid, new_xy, new_valid) -> jax.Array:
+  """() bool: the new plan's first edge points against the last plan's (cosine below -0.5;
+  False where either has no edge): a turn-back, as ``navigation.records.route_stats`` counts
+  them."""
+  unit = lambda xy: (xy[1] - xy[0]) / jnp.maximum(jnp.linalg.norm(xy[1] - xy[0]), 1e-9)
+  both = old_valid[1] & new_valid[1]
+  return both & (jnp.dot(unit(old_xy), unit(new_xy)) < -0.5)
 
 
 def control_dt(scene_cfg: sim_scene.SceneConfig = None) -> float:
@@ -275,6 +290,7 @@ class RolloutEnv:
         path_nodes=jnp.full((L,), -1, jnp.int32),
         goal=goal,
         edge_belief=jnp.full((self.graph.num_edges,), jnp.nan, jnp.float32),
+        turn_backs=jnp.int32(0),
         time=jnp.float32(0),
         alive=jnp.bool_(True),
         fell_now=jnp.bool_(False),
@@ -309,6 +325,7 @@ class RolloutEnv:
     """Replans one env; its first K edges become edge height fields from the memory."""
     K, e_cfg = self.cfg.lookahead_edges, self.cfg.edges
     xy = s.data.qpos[:2]
+    hf = self.terrain_of(s)
     start = planning_graph.nearest_node(self.graph, xy)
     p, n_eval, belief = self.planner(
         self.graph,
@@ -321,7 +338,8 @@ class RolloutEnv:
         s.path_nodes,
         self.planner_params,
         s.edge_belief,
-        self.terrain_of(s),
+        hf,
+        s.turn_backs,
     )
     # the planner found no acceptable route: the rollout ends here, as "no_route"
     no_route = s.alive & ~p.found if self.cfg.end_without_route else jnp.bool_(False)
@@ -335,7 +353,6 @@ class RolloutEnv:
         lambda aa, bb: edges.edge_heightfield(s.memory.points, s.memory.valid, aa, bb, ref_z, e_cfg)
     )(a, b)
     dist_k = jax.vmap(lambda aa, bb: edges.segment_distance(xy[None], aa, bb)[0])(a, b)
-    hf = self.terrain_of(s)
     true = jax.vmap(lambda aa, bb: edges.true_heightfield(hf, aa, bb, ref_z, e_cfg))(a, b)
     # the last plan's first edge ahead of the robot now (its route's next edge): p and points
     prev_nodes = s.path_nodes
@@ -374,6 +391,10 @@ class RolloutEnv:
         path_valid=valid & p.found,
         path_nodes=p.nodes,
         edge_belief=belief,
+        turn_backs=s.turn_backs
+        + (
+            alive & turned_back(s.path_xy, s.path_valid, path_xy, valid & p.found)
+        ),
         alive=alive,
         outcome=jnp.where(no_route, NO_ROUTE, s.outcome).astype(jnp.int32),
     )
