@@ -74,7 +74,9 @@ def test_output_shape_and_parameter_count(name, expected):
 
 def test_model_sizes_grow_and_cellformer_needs_whole_tokens():
   x, aux = jnp.zeros((2, G, G, 3)), jnp.zeros((2, 1))
-  count = lambda n: models.param_count(models.make_model(n).init(jax.random.key(0), x, aux)["params"])
+  count = lambda n: models.param_count(
+      models.make_model(n).init(jax.random.key(0), x, aux)["params"]
+  )
   sizes = [count(n) for n in ("rescnn", "rescnn_m", "rescnn_l", "rescnn_xl")]
   assert sizes == sorted(sizes) and sizes[0] < 20_000 and sizes[-1] > 2_000_000, sizes
   assert count("cellformer_l") > 5 * count("cellformer")

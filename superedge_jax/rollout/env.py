@@ -392,9 +392,7 @@ class RolloutEnv:
         path_nodes=p.nodes,
         edge_belief=belief,
         turn_backs=s.turn_backs
-        + (
-            alive & turned_back(s.path_xy, s.path_valid, path_xy, valid & p.found)
-        ),
+        + (alive & turned_back(s.path_xy, s.path_valid, path_xy, valid & p.found)),
         alive=alive,
         outcome=jnp.where(no_route, NO_ROUTE, s.outcome).astype(jnp.int32),
     )

@@ -26,11 +26,12 @@ from superedge_jax.sim.terrain.heightfield import HeightField, grid_shape
 
 
 def terrains_dir() -> Path:
-  """The folder of distribution files: $SUPEREDGE_TERRAINS, else the repository's terrains/."""
+  """The folder of distribution files: $SUPEREDGE_TERRAINS, else the package's terrains/ (in a
+  checkout a link to the repository's terrains/, in a wheel a copy of it)."""
   env = os.environ.get("SUPEREDGE_TERRAINS")
   if env:
     return Path(env)
-  return Path(__file__).resolve().parents[3] / "terrains"  # the repository's terrains/
+  return Path(__file__).resolve().parents[2] / "terrains"
 
 
 @struct.dataclass
