@@ -207,7 +207,7 @@ def test_the_collection_sections_are_the_dataclass_defaults():
         ("models", " , ", "config.models is empty"),
         ("train.target", "speed", "train.target must be one of"),
         ("train.target", "energy", "needs config.train.loss='mse'"),
-        ("video.robots", 3, r"video.robots must be 1 .. config.collect.num_envs \(2\)"),
+        ("video.robots", 9, r"video.robots must be 1 .. config.collect.num_envs \(8\)"),
         ("video.seconds", 0.0, "video.seconds must be > 0"),
         ("collect.trace", False, r"needs config.collect.trace=True"),
     ],

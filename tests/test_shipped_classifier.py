@@ -54,3 +54,44 @@ def test_navigation_defaults_to_the_shipped_classifier_and_its_run(assets, monke
   monkeypatch.setattr(shipped, "SHIPPED_DIR", assets.parent / "none")  # an install without one
   with pytest.raises(ValueError, match=r"config.classifier: .* \(this install ships none\)"):
     study.config_from_dict(study.get_config())
+
+
+def test_a_checkpoint_carries_its_collection_settings_and_navigation_builds_inputs_from_them(
+    tmp_path,
+):
+  """The classifier study saves the main job's collection sections in each checkpoint; navigation
+  without config_from builds the classifier's input from them (a world-frame model gets world
+  frame patches), and a config_from whose input settings differ is one error naming the key."""
+  from superedge_jax.classifier import study
+  from superedge_jax.navigation import study as nav_study
+  from superedge_jax.pipeline import presets
+
+  run = presets.get_config("paper")  # world-frame patches, the lidar alone
+  extra = study.collection_settings(run)
+  assert extra["collection"]["edges"]["frame"] == "world"
+  assert study.collection_settings(run.train) == {}  # a config without collection sections
+  cfg = train.TrainConfig(model="linear")
+  ch, na = train.input_dims(cfg.spec)
+  params = train.build_model(cfg).init(
+      jax.random.key(0), jnp.zeros((1, 16, 16, ch)), jnp.zeros((1, na))
+  )["params"]
+  ck = train.save_classifier(tmp_path / "ck", params, cfg, grid=16, extra=extra)
+  own = nav_study.checkpoint_collection(ck)
+  assert own.edges.frame == "world" and own.sensors == "lidar"
+  nav = nav_study.NavigationConfig(classifier=str(ck), envs=4)
+  got = nav_study.collect_config(nav, own)
+  assert got.edges == own.edges and got.sensors == "lidar" and got.num_envs == 4
+  (tmp_path / "same.json").write_text(json.dumps(run.to_dict()))
+  same = nav_study.collect_config(
+      nav_study.NavigationConfig(classifier=str(ck), envs=4, config_from=str(tmp_path / "same.json")),
+      own,
+  )
+  assert same == got
+  (tmp_path / "demo.json").write_text(json.dumps(presets.get_config("cpu_demo").to_dict()))
+  other = nav_study.NavigationConfig(
+      classifier=str(ck), envs=4, config_from=str(tmp_path / "demo.json")
+  )
+  with pytest.raises(ValueError, match=r"config_from: collect.sensors is 'both' there and 'lidar'"):
+    nav_study.collect_config(other, own)
+  bare = train.save_classifier(tmp_path / "bare", params, cfg, grid=16)
+  assert nav_study.checkpoint_collection(bare) is None  # saved without them: the defaults

@@ -25,6 +25,7 @@ from superedge_jax.classifier import models
 from superedge_jax.classifier import figures as plots
 from superedge_jax.data import synthetic
 from superedge_jax.classifier import train as classifier_train
+from superedge_jax.rollout import config as rollout_config
 
 
 def models_of(config):
@@ -36,6 +37,22 @@ def models_of(config):
     if m not in models.MODELS:
       raise ValueError(f"config.models: unknown model {m!r}; known: {sorted(models.MODELS)}")
   return names
+
+
+def collection_settings(config) -> dict:
+  """``{"collection": {section: keys}}``: the collection settings the examples of ``config`` (a
+  main-job config) were made under, saved in each checkpoint so that it alone says how to build
+  its inputs (edge frame, grid, sensors, memory); {} for a config without them."""
+  if "collect" not in config:
+    return {}
+  names = ("collect", *rollout_config.SECTIONS)
+  return {
+      "collection": {
+          k: (config[k].to_dict() if hasattr(config[k], "to_dict") else dict(config[k]))
+          for k in names
+          if k in config
+      }
+  }
 
 
 def validate_config(config):
@@ -275,7 +292,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
           log(f"kept    {ckpt.name:9s} (trained before on the same data and config: {done})")
           continue
       res = classifier_train.fit(cfg, train, log=None, groups=groups, weights=weights)
-      extra = {}
+      extra = collection_settings(config)
       if res.calibration is not None:
         extra["calibration"] = res.calibration
       if (

@@ -2,7 +2,8 @@
 
 - ``cpu_demo`` (default): the whole study on a 2-core CPU in about 9 minutes (7 with a warm
   compile cache);
-- ``tiny``: seconds-to-minutes, for the test suite;
+- ``tiny``: a smoke run of every stage in about a minute once compiled (a stand-in policy whose
+  robots fall when turned left, so that both classes occur);
 - ``gpu``: thousands of envs, the full study on one GPU;
 - ``paper``: the paper's data sizes (796 train / 400 test examples drawn from the collection)
   and then the same study on all collected data.
@@ -19,7 +20,7 @@ from superedge_jax.rollout import config as rollout_config
 PRESETS = ("cpu_demo", "tiny", "gpu", "paper")
 PRESET_HELP = {
     "cpu_demo": "the whole study on a 2-core CPU: 16 envs, 2 train + 1 test chunks of 30 s, 3 models x 3 seeds",
-    "tiny": "2 envs, seconds of simulated time: the test suite's end-to-end run",
+    "tiny": "8 envs of a stand-in policy that falls when turned left, a second of simulated time: a smoke run of every stage",
     "gpu": "4,096 envs, 12 train + 4 test chunks of 40 s, five classifiers: the full study on one GPU",
     "paper": "the paper's sizes (796 train / 400 test examples drawn from the data), patches and input, then all data",
 }
@@ -95,11 +96,13 @@ PRESET_CHANGES = {
         # the suite's end-to-end run scans with the lidar alone (a smaller program); the cameras'
         # scan into memory is checked in tests/test_cameras.py
         "collect.sensors": "lidar",
-        "collect.num_envs": 2,
+        # robots that stand, and fall once turned left: both classes in a second of simulated time
+        "policy": "fold_left",
+        "collect.num_envs": 8,
         "collect.replans_per_chunk": 3,
         "collect.control_per_replan": 10,
         "collect.lidar_every": 5,
-        "collect.rollout_timeout_s": 0.6,
+        "collect.rollout_timeout_s": 0.5,
         "collect.max_path_len": 24,
         "lidar.azimuth_steps": 24,
         "lidar.max_range": 5.0,

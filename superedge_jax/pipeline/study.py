@@ -295,7 +295,7 @@ def _run_studies(c, run: Path, timings: dict, log) -> dict:
 
 def run_study(c, policy=None, log=print) -> dict:
   """Runs the whole study for config ``c``; ``policy`` (a jittable ``obs -> action``)
-  defaults to the policy file ``c.policy`` or the shipped one."""
+  defaults to the one ``c.policy`` names (a file, a stand-in, or "" the shipped one)."""
   t_all = time.perf_counter()
   ccfg = validate(c)
   run = Path(c.run_dir)
@@ -304,9 +304,9 @@ def run_study(c, policy=None, log=print) -> dict:
   dataset.write_json(run / "config.json", c.to_dict(), default=str)
   timings = {}
   if policy is None:
-    from superedge_jax.sim.locomotion import load_policy
+    from superedge_jax.sim.locomotion import policy_by_name
 
-    policy, _ = load_policy(c.policy or None)
+    policy = policy_by_name(c.policy)
 
   t0 = time.perf_counter()
   vnote = _video_note(c, log)  # None: a GIF is made

@@ -142,9 +142,25 @@ def zero_policy(obs):
   return 0.0 * obs[..., :12]
 
 
+# joint offsets that fold the legs under the body: the robot drops onto its belly
+FOLD = (0.0, 1.0, -1.0, 0.0, 1.0, -1.0, 0.0, -1.0, 1.0, 0.0, -1.0, 1.0)
+
+
+def fold_left_policy(obs):
+  """A stand-in whose robot stands, and folds its legs and falls once its command turns it left
+  (yaw rate above 0.1 rad/s, the observation's last value): falls and safe edges in a second of
+  simulated time, so that a smoke run (the ``tiny`` preset) has both classes to learn."""
+  fold = 6.0 * jnp.asarray(FOLD, jnp.float32)
+  return jnp.where(obs[..., -1:] > 0.1, fold, 0.0 * obs[..., :12])
+
+
+STAND_INS = {"zero": zero_policy, "fold_left": fold_left_policy}
+
+
 def policy_by_name(name: str = ""):
-  """The policy a config's ``policy`` value names: "" the shipped one, "zero" a standing
-  stand-in for tests and smoke runs (never a default), anything else a policy file."""
-  if name == "zero":
-    return zero_policy
+  """The policy a config's ``policy`` value names: "" the shipped one, a stand-in of
+  :data:`STAND_INS` for tests and smoke runs ("zero": standing; "fold_left": falls when turned
+  left; never a default), anything else a policy file."""
+  if name in STAND_INS:
+    return STAND_INS[name]
   return load_policy(name or None)[0]
