@@ -5,15 +5,19 @@
 #   STATE=.nav_state SEED=7 bash experiments/gpu_navigation.sh "$OUT"
 # 1. the classifier, unless $STATE/rescnn.tar holds it: the gpu main job at 2,048 envs, 1 training
 #    and 1 test chunk, the residual CNN at one seed, and the same on the terrain's own heights
-#    (ceiling=True: the privileged classifier) (rescnn.tar with the run's report.md, config.json);
+#    (ceiling=True: the privileged classifier), the tabular baselines variance and tree alone
+#    ($PIPELINE_ARGS; the full-strength trees take minutes at this size) (rescnn.tar with the
+#    run's report.md, config.json);
 # 2. the replan benchmark, unless $STATE/bench.json holds it: LazySP with A* (the earlier
-#    planner) against the sweep planner (navigation.study.PLANNER) at 1,024 envs (bench.json);
+#    planner), with the sweep, and with the sweep, unobserved edges settled and the 256 nearest
+#    judged at once (SPEED's accelerator settings) at 1,024 envs (bench.json);
 # 3. navigation on nav_test, $NAV_ENVS paired rollouts, navigation seed $SEED: the naive planner,
 #    SuperEdge with PLANNER's settings and the two bounds (the privileged classifier on the
-#    terrain itself, the hazard-map oracle), then SuperEdge committing to its route after
-#    $COMMIT_AFTER (default 2) turn-backs, then SuperEdge with the earlier settings (A*, no kept
-#    judgement, nothing settled or prefetched), each against the same naive rollouts (nav.tar:
-#    the resume folders; nav_new.json, nav_commit.json, nav_old.json; figures in nav.tar).
+#    terrain itself, the hazard-map oracle) ("new"), SuperEdge giving up after $GIVE_UP_AFTER
+#    (default 4) turn-backs ("giveup"), committing to its route after $COMMIT_AFTER (default 2)
+#    ("commit"), and with the earlier settings (A*, nothing settled or prefetched: "old"), each
+#    against the same naive rollouts (nav.tar: the resume folders, and results/nav_<name>.json
+#    with its figures; nav.log).
 set -o pipefail
 out=$1
 state=${STATE:-.nav_state}
@@ -24,14 +28,14 @@ end=$((SECONDS + ${BUDGET:-560}))  # every step ends by then, so that the call r
 left() { local l=$((end - SECONDS - 10)); [ "$1" -lt "$l" ] && l=$1; echo $((l > 1 ? l : 1)); }
 mkdir -p "$run" /tmp/nav
 [ -f "$state/nav.tar" ] && tar xf "$state/nav.tar" -C /tmp/nav
-for f in rescnn.tar config.json bench.json nav.tar nav.log nav_new.json nav_commit.json nav_old.json; do [ -f "$state/$f" ] && cp "$state/$f" "$out/"; done
+for f in rescnn.tar config.json bench.json nav.tar nav.log; do [ -f "$state/$f" ] && cp "$state/$f" "$out/"; done
 if [ -f "$state/rescnn.tar" ]; then
   mkdir -p "$run/ck" && tar xf "$state/rescnn.tar" -C "$run/ck" && cp "$state/config.json" "$run/"
 else
   timeout "$(left 480)" python -m experiments.pipeline --config=experiments/configs/pipeline.py:gpu \
     --config.run_dir="$run" --config.video.enabled=False --config.collect.num_envs=2048 \
     --config.train_chunks=1 --config.test_chunks=1 --config.models=rescnn --config.train.seeds=1 \
-    --config.ceiling=True 2>&1 \
+    --config.ceiling=True ${PIPELINE_ARGS:---config.train.baselines=variance,tree} 2>&1 \
     | grep -v -i warning | tail -25 || exit 1
   mkdir -p "$run/ck/privileged" && cp -r "$run/studies/all/checkpoints/rescnn" "$run/ck/"
   cp -r "$run/studies/all/privileged/checkpoints/rescnn" "$run/ck/privileged/"
@@ -40,21 +44,23 @@ fi
 ck="$run/ck/rescnn"
 if [ ! -f "$state/bench.json" ]; then
   timeout "$(left 200)" python -m benchmarks.bench_superedge_plan --config.classifier="$ck" --config.envs="${BENCH_ENVS:-1024}" \
-    --config.variants="eval_batch=16;search=sweep,settle_unobserved=true,prefetch=256,eval_batch=16" \
+    --config.variants="eval_batch=16;search=sweep,eval_batch=16;search=sweep,settle_unobserved=true,prefetch=256,eval_batch=16" \
     --config.out="$out/bench.json" 2>&1 | grep -v -i warning
 fi
-nav() {  # $1: name, then navigate keys
+mkdir -p /tmp/nav/results
+nav() {  # $1: name, then navigate keys; its results JSON and figures travel in nav.tar
   local name=$1; shift
   timeout "$(left 560)" python -m experiments.navigate --config.classifier="$ck" --config.config_from="$run/config.json" \
-    --config.envs="$envs" --config.env_chunks="${NAV_CHUNKS:-2}" --config.seed="$seed" --config.resume_dir="/tmp/nav/$name" --config.out="$out/nav_$name.json" ${NAV_ARGS:-} "$@" 2>&1 \
+    --config.envs="$envs" --config.env_chunks="${NAV_CHUNKS:-2}" --config.seed="$seed" --config.resume_dir="/tmp/nav/$name" \
+    --config.out="/tmp/nav/results/nav_$name.json" ${NAV_ARGS:-} "$@" 2>&1 \
     | grep -v -i warning | tee -a "$out/nav.log"
   local rc=$?
-  cp "$out"/nav_*.png /tmp/nav/ 2>/dev/null; rm -f "$out"/nav_*.png  # the figures travel in nav.tar
   tar cf "$out/nav.tar" -C /tmp/nav .
   return $rc
 }
-[ -f "$state/nav_new.json" ] || nav new --config.privileged="$run/ck/privileged/rescnn" --config.oracle_relief=0.15 || exit 1
-[ -f "$state/nav_commit.json" ] || nav commit --config.naive_from=/tmp/nav/new \
-  --config.commit_after="${COMMIT_AFTER:-2}" || exit 1
-nav old --config.naive_from=/tmp/nav/new --config.search=astar --config.prefetch=0 \
+done_() { [ -f "/tmp/nav/results/nav_$1.json" ]; }
+done_ new || nav new --config.privileged="$run/ck/privileged/rescnn" --config.oracle_relief=0.15 || exit 1
+done_ giveup || nav giveup --config.naive_from=/tmp/nav/new --config.give_up_after="${GIVE_UP_AFTER:-4}" || exit 1
+done_ commit || nav commit --config.naive_from=/tmp/nav/new --config.commit_after="${COMMIT_AFTER:-2}" || exit 1
+done_ old || nav old --config.naive_from=/tmp/nav/new --config.search=astar --config.prefetch=0 \
   --config.settle_unobserved=False --config.judgement=none

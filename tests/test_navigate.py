@@ -1204,3 +1204,54 @@ def test_turned_back_counts_a_first_edge_against_the_last_ones():
   first = jnp.array([True, False, False])  # before the first plan / no plan found
   assert not bool(turned_back(east, first, path([1, 0], [0, 0], [-1, 0]), ok))
   assert not bool(turned_back(east, ok, path([1, 0], [0, 0], [-1, 0]), first))
+
+
+def test_terrain_fields_in_batches_are_each_edges_own_field(graph, monkeypatch):
+  """The privileged planner's fields, made a batch of edges at a time (a batch that does not
+  divide the edge count included), are each edge's ``true_heightfield`` on the terrain."""
+  from superedge_jax.planning import edge_bins
+  from superedge_jax.sim import terrain
+
+  hf = terrain.sample_terrain(jax.random.key(2), terrain.load_distribution("test")).heightfield
+  ecfg = perception_edges.EdgeConfig(half_side=0.5, grid=8)
+  a, b = edge_bins.oriented_edges(graph, jnp.array([0.3, -0.2]))
+  monkeypatch.setattr(risk, "TERRAIN_BATCH", 37)
+  assert graph.num_edges % 37
+  got = jax.jit(lambda a, b: risk.terrain_fields(hf, a, b, 0.1, ecfg))(a, b)
+  idx = np.random.default_rng(0).choice(graph.num_edges, 25, replace=False)
+  for e in idx:
+    want = perception_edges.true_heightfield(hf, a[e], b[e], 0.1, ecfg, sub=1)
+    np.testing.assert_allclose(np.asarray(got.heights[e]), np.asarray(want), atol=1e-6)
+  assert np.all(np.asarray(got.counts) == 1) and np.all(np.asarray(got.n_points) == 64)
+  assert float(np.ptp(np.asarray(got.heights))) > 0.01  # the terrain is not flat there
+
+
+def test_a_planner_gives_up_after_its_turn_backs(graph):
+  """``give_up_after`` n: the same plan below n turn-backs, no plan (found False) from n on."""
+  pts = _world_points()
+  valid = jnp.ones(pts.shape[0], bool)
+  nodes = np.asarray(graph.nodes)
+  ecfg = perception_edges.EdgeConfig(half_side=0.5, grid=16)
+  nav = risk.NavConfig(risk_weight=4.0, min_points=0, give_up_after=3)
+  start = int(np.argmin(np.linalg.norm(nodes - [-3.0, 0.0], axis=1)))
+  goal = int(np.argmin(np.linalg.norm(nodes - [3.0, 0.0], axis=1)))
+  run = jax.jit(
+      lambda t: risk.superedge_plan(
+          graph,
+          pts,
+          valid,
+          jnp.asarray(nodes[start]),
+          0.0,
+          start,
+          goal,
+          _tall_patch_model(),
+          ecfg,
+          nav,
+          turn_backs=t,
+      ).plan
+  )
+  plans = [run(jnp.int32(t)) for t in (0, 2, 3, 7)]
+  assert [bool(p.found) for p in plans] == [True, True, False, False]
+  np.testing.assert_array_equal(np.asarray(plans[0].nodes), np.asarray(plans[2].nodes))
+  with pytest.raises(ValueError, match="give_up_after >= 0"):
+    risk.NavConfig(give_up_after=-1).validate()

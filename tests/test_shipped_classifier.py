@@ -83,7 +83,9 @@ def test_a_checkpoint_carries_its_collection_settings_and_navigation_builds_inpu
   assert got.edges == own.edges and got.sensors == "lidar" and got.num_envs == 4
   (tmp_path / "same.json").write_text(json.dumps(run.to_dict()))
   same = nav_study.collect_config(
-      nav_study.NavigationConfig(classifier=str(ck), envs=4, config_from=str(tmp_path / "same.json")),
+      nav_study.NavigationConfig(
+          classifier=str(ck), envs=4, config_from=str(tmp_path / "same.json")
+      ),
       own,
   )
   assert same == got

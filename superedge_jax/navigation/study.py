@@ -51,6 +51,7 @@ PLANNER = {
     "refuse_blocked": False,
     "judge_distance": -1.0,
     "commit_after": 0,
+    "give_up_after": 0,
     "commit_hysteresis": 0.8,
 }
 # how the planner does its work by backend (the same plans wherever LazySP converges inside its
@@ -82,6 +83,7 @@ SHARED_PLANNER_KEYS = (
     "judge_distance",
     "commit_after",
     "commit_hysteresis",
+    "give_up_after",
 )
 
 # the settings only the SuperEdge planners' results depend on (left out of the naive one's key)
@@ -142,6 +144,8 @@ class NavigationConfig:
   # after this many turn-backs of a rollout its route is kept at commit_hysteresis (0: never)
   commit_after: int = PLANNER["commit_after"]
   commit_hysteresis: float = PLANNER["commit_hysteresis"]
+  # after this many turn-backs the rollout ends as "no_route" (0: never)
+  give_up_after: int = PLANNER["give_up_after"]
   cost_offset: float | None = None  # regression models only (default: from the training targets)
   cost_scale: float | None = None
   seed: int = 0
@@ -639,10 +643,10 @@ class NavigationRun:
 
   def run_planner(self, name) -> dict:
     kw = self.planners[name]
-    # a planner that refuses routes over blocked edges ends such a rollout as "no_route"
+    # a planner that refuses routes over blocked edges or gives up ends such a rollout as "no_route"
     collect = (
         dataclasses.replace(self.collect, end_without_route=True)
-        if kw and kw["nav"].refuse_blocked
+        if kw and (kw["nav"].refuse_blocked or kw["nav"].give_up_after > 0)
         else self.collect
     )
     col = (

@@ -74,6 +74,11 @@ edge's corridor is walked later, often after the rollout ended), so that the edg
 heads for looks riskier than the same ground on another route further away; when the robot
 turns to that route, its edges become the near ones, and the routes' costs cross back.
 
+``give_up_after`` n > 0: once a rollout's route has turned back n times the planner says there is
+no acceptable route (the plan is not found; the rollout env ends the rollout as "no route"): a
+robot that keeps turning between routes into ground it judges too risky stops and says so
+instead of walking until the rollout's time is up.
+
 ``refuse_blocked``: where the best route crosses a blocked edge (every route does), the plan
 is not found: the rollout env ends such a rollout as "no route" instead of walking it.
 """
@@ -120,6 +125,7 @@ class NavConfig:
   search: str = "astar"  # each round's shortest path: "astar" or "sweep" (planner.SEARCHES)
   judgement: str = "none"  # what is kept of an edge's p across replans: JUDGEMENTS, see above
   refuse_blocked: bool = False  # no plan where the best route crosses a blocked edge
+  give_up_after: int = 0  # > 0: no plan once the rollout has turned back this many times
   fields: str = "memory"  # what the edges are judged on: FIELDS ("terrain": privileged)
   # < 0: the classifier reads each edge's own distance from the robot; >= 0: every edge's p as
   # at this distance, so that nearer edges do not look riskier for being near (see module doc)
@@ -181,6 +187,10 @@ class NavConfig:
           f"navigate: fields='terrain' needs binning='once' (every edge's field at once); got "
           f"binning={self.binning!r}"
       )
+    if int(self.give_up_after) < 0:
+      raise ValueError(
+          f"navigate: give_up_after >= 0 required (0: never); got {self.give_up_after}"
+      )
     if self.refuse_blocked and not self.block_cost > 0:
       raise ValueError(
           f"navigate: refuse_blocked needs block_cost > 0 (it tells a blocked edge by its cost); "
@@ -225,11 +235,18 @@ def hazard_edge_model(relief: float = 0.15) -> EdgeModel:
   )
 
 
+# edges whose terrain fields are made at once: a sequential map over batches of this many keeps
+# the lookups of every edge of every env (1,790 x 512 on a GPU) from being held at once
+TERRAIN_BATCH = 128
+
+
 def terrain_fields(hf, a_all, b_all, ref_z, edge_cfg: edges.EdgeConfig) -> edges.EdgeField:
   """Every edge's field on the terrain ``hf`` itself (one sample per cell; counts 1; every edge
-  observed): the privileged planner's input."""
-  h = jax.vmap(lambda aa, bb: edges.true_heightfield(hf, aa, bb, ref_z, edge_cfg, sub=1))(
-      a_all, b_all
+  observed): the privileged planner's input, made :data:`TERRAIN_BATCH` edges at a time."""
+  h = jax.lax.map(
+      lambda ab: edges.true_heightfield(hf, ab[0], ab[1], ref_z, edge_cfg, sub=1),
+      (a_all, b_all),
+      batch_size=min(TERRAIN_BATCH, int(a_all.shape[0])),
   )
   g = int(edge_cfg.grid)
   return edges.EdgeField(h, jnp.ones_like(h), jnp.full(h.shape[:1], g * g, jnp.int32))
@@ -355,6 +372,8 @@ def superedge_plan(
   if cfg.refuse_blocked:  # the best route crosses a blocked edge: no acceptable route
     limit = scaled(graph.edge_length * (1.0 + cfg.risk_weight) + 0.5 * cfg.block_cost)
     plan = plan._replace(found=plan.found & ~crosses_above(plan, res.cost_estimate, limit))
+  if cfg.give_up_after > 0 and turn_backs is not None:  # oscillating: no acceptable route
+    plan = plan._replace(found=plan.found & (jnp.asarray(turn_backs) < cfg.give_up_after))
   return res._replace(plan=plan, evaluations=res.evaluations + k, belief=new_belief)
 
 
