@@ -104,6 +104,12 @@ def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, diff
       "variants": [],
   }
   bins = edge_bins.build_edge_bins(graph, ecfg)
+  row["stages_s"] = stage_times(graph, bins, ecfg, model, pts, valid, ref_z, start, goals)
+  print(
+      f"envs={n_envs} stages of a replan, each over all envs: "
+      + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in row["stages_s"].items()),
+      flush=True,
+  )
   first = None
   for text, kw in variants:
     kw = dict(kw)
@@ -147,6 +153,27 @@ def bench(n_envs, variants, predict, points=16384, max_path_len=64, seed=0, diff
         flush=True,
     )
   return row
+
+
+def stage_times(graph, bins, ecfg, model, pts, valid, ref_z, start, goals, judged=256) -> dict:
+  """Warm seconds of a replan's stages, each alone over every env: binning every edge's field
+  from the memory (``binning``), the classifier on ``judged`` edges of each env (``judge``),
+  one dense sweep and one A* on the edge lengths (``sweep``, ``astar``)."""
+  xy = jnp.zeros(2)
+  fields = jax.jit(
+      jax.vmap(lambda p, v, z: edge_bins.all_edge_fields(bins, graph, p, v, xy, z, ecfg))
+  )
+  _, t_bin, f = timed(fields, pts, valid, ref_z, repeats=2)
+  k = min(int(judged), graph.num_edges)
+  dist = jnp.ones((pts.shape[0], k))
+  judge = jax.jit(jax.vmap(lambda h, c, d: model.predict(h, c, d)))
+  _, t_judge, _ = timed(judge, f.heights[:, :k], f.counts[:, :k], dist, repeats=2)
+  cost = graph.edge_length
+  sweep = jax.jit(jax.vmap(lambda g: planner.sweep_plan(graph, start, g, cost, 64)))
+  astar = jax.jit(jax.vmap(lambda g: planner.astar(graph, start, g, cost, max_path_len=64)))
+  _, t_sweep, _ = timed(sweep, goals, repeats=2)
+  _, t_astar, _ = timed(astar, goals, repeats=2)
+  return {"binning": t_bin, f"judge_{k}": t_judge, "sweep": t_sweep, "astar": t_astar}
 
 
 def get_config() -> ml_collections.ConfigDict:

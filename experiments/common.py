@@ -197,9 +197,28 @@ def run_app(main) -> None:
 
   if any(a in ("-h", "--help", "--helpshort", "--helpfull") for a in sys.argv[1:]):
     doc = sys.modules["__main__"].__doc__ or ""
-    print(doc.strip() + "\n\nflags:\n" + flags.FLAGS.main_module_help())
+    keys = config_keys_help(flags.FLAGS["config"].value) if "config" in flags.FLAGS else ""
+    own = flags.FLAGS.main_module_help().strip()
+    print(
+        doc.strip()
+        + (f"\n\nkeys (--config.<key>=<value>), with their defaults:\n{keys}" if keys else "")
+        + (f"\n\nflags:\n{own}" if own else "")
+    )
     sys.exit(0)
   app.run(guarded(main))
+
+
+def config_keys_help(config, prefix: str = "") -> str:
+  """Every key of a ConfigDict, nested ones dotted, with its default: one line each."""
+  if config is None or not hasattr(config, "items"):
+    return ""
+  lines = []
+  for k, v in sorted(config.items()):
+    if hasattr(v, "items"):
+      lines.append(config_keys_help(v, f"{prefix}{k}."))
+    else:
+      lines.append(f"  {prefix}{k} = {v!r}")
+  return "\n".join(x for x in lines if x)
 
 
 def config_main(config, name: str, run, show):

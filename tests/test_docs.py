@@ -126,6 +126,13 @@ def test_every_readme_command_parses():
       if x["returncode"] != 0
       or len(x["output"].strip().splitlines()) < 3
       or "Failed to import warp" in x["output"]
+      # a script configured by --config.<key> lists its keys and their defaults (the main job's
+      # CLI its main keys with their meanings, and its config sections)
+      or (
+          "--config." in x["output"]
+          and "keys (--config.<key>=<value>)" not in x["output"]
+          and "config sections:" not in x["output"]
+      )
   ]
   assert not failed, "\n\n".join(failed)
 
