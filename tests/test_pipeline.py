@@ -390,3 +390,30 @@ def test_the_gif_runs_in_a_thread_beside_the_classifiers_only_with_video_backgro
   timings = {}
   assert study._start_video(c, None, {}, None, print, timings)() is None
   assert timings == {"video_s": 0.0}
+
+
+def test_the_tiny_preset_finishes_as_documented(tmp_path):
+  """``superedge --config=experiments/configs/pipeline.py:tiny`` as a user runs it: both classes
+  in its training and test sets, every stage to the report, exit status 0."""
+  from pathlib import Path
+
+  run = tmp_path / "run"
+  r = subprocess.run(
+      [
+          sys.executable,
+          "-m",
+          "experiments.pipeline",
+          "--config=experiments/configs/pipeline.py:tiny",
+      ]
+      + [f"--config.run_dir={run}", f"--config.compile_cache={tmp_path / 'cache'}"],
+      cwd=Path(__file__).resolve().parents[1],
+      env={**os.environ, "JAX_PLATFORMS": "cpu"},
+      capture_output=True,
+      text=True,
+      timeout=1200,
+  )
+  assert r.returncode == 0, r.stderr[-2000:]
+  summary = json.loads((run / "dataset_summary.json").read_text())
+  for split in ("train", "test"):
+    assert 0 < summary[split]["positive_fraction"] < 1, summary[split]
+  assert (run / "report.md").exists() and "linear" in (run / "report.md").read_text()
