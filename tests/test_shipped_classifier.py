@@ -76,7 +76,7 @@ def test_a_checkpoint_carries_its_collection_settings_and_navigation_builds_inpu
       jax.random.key(0), jnp.zeros((1, 16, 16, ch)), jnp.zeros((1, na))
   )["params"]
   ck = train.save_classifier(tmp_path / "ck", params, cfg, grid=16, extra=extra)
-  own = nav_study.checkpoint_collection(ck)
+  own = shipped.collection_of(ck)
   assert own.edges.frame == "world" and own.sensors == "lidar"
   nav = nav_study.NavigationConfig(classifier=str(ck), envs=4)
   got = nav_study.collect_config(nav, own)
@@ -96,4 +96,21 @@ def test_a_checkpoint_carries_its_collection_settings_and_navigation_builds_inpu
   with pytest.raises(ValueError, match=r"config_from: collect.sensors is 'both' there and 'lidar'"):
     nav_study.collect_config(other, own)
   bare = train.save_classifier(tmp_path / "bare", params, cfg, grid=16)
-  assert nav_study.checkpoint_collection(bare) is None  # saved without them: the defaults
+  assert shipped.collection_of(bare) is None  # saved without them: the defaults
+
+
+def test_the_shipped_gpu_classifier_loads_on_a_cpu_and_tells_flat_from_a_step():
+  """The package's own classifier (trained on a GPU): restored on this CPU whatever the device
+  it was saved from, self-describing (its collection settings), navigation's default; a flat
+  observed patch scores low and a 0.35 m step across the edge high, near and far."""
+  assert shipped.DEFAULT in shipped.names()
+  predict, cfg, _ = train.load_classifier(shipped.DEFAULT)
+  own = shipped.collection_of(shipped.DEFAULT)
+  assert own is not None and own.edges.grid == 16 and own.sensors == "both"
+  g = 16
+  flat, step = np.zeros((2, g, g)), np.zeros((2, g, g))
+  step[:, :, g // 2 :] = 0.35
+  counts, dist = np.full((2, g, g), 4.0), np.array([0.5, 3.0])
+  p_flat = np.asarray(predict(unlabelled_batch(flat, counts, dist)))
+  p_step = np.asarray(predict(unlabelled_batch(step, counts, dist)))
+  assert cfg.model == "rescnn" and np.all(p_flat < 0.05) and np.all(p_step > 0.5), (p_flat, p_step)

@@ -30,6 +30,12 @@ def test_an_installed_wheel_loads_the_terrain_distributions(tmp_path):
   shipped = {Path(n).name for n in names if n.startswith("superedge_jax/terrains/")}
   assert shipped == {p.name for p in (ROOT / "terrains").glob("*.json")}
   assert "superedge_jax/assets/anymal_policy.npz" in names
+  shipped = [
+      p.relative_to(ROOT).as_posix()
+      for p in (ROOT / "superedge_jax/assets/classifiers").rglob("*")
+      if p.is_file()
+  ]
+  assert shipped and set(shipped) <= set(names), sorted(set(shipped) - set(names))[:5]
   site = tmp_path / "site"
   zipfile.ZipFile(wheel).extractall(site)
   probe = (

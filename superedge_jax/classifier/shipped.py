@@ -11,7 +11,10 @@ navigation uses when no classifier is given.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+
+from superedge_jax.rollout import config as rollout_config
 
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "assets" / "classifiers"
 DEFAULT = "rescnn_gpu"  # the shipped classifier navigation uses when none is given
@@ -44,3 +47,13 @@ def run_config(checkpoint) -> Path | None:
   """The training run's config.json shipped beside ``checkpoint`` (None where there is none)."""
   f = Path(checkpoint) / RUN_CONFIG
   return f if f.is_file() else None
+
+
+def collection_of(checkpoint):
+  """The collection settings a checkpoint records (``classifier.json``'s ``extra.collection``,
+  written by the classifier study) as a ``CollectConfig``, or None for one saved without them."""
+  f = resolve(checkpoint) / "classifier.json"
+  if not f.is_file():
+    return None
+  sec = json.loads(f.read_text()).get("extra", {}).get("collection")
+  return rollout_config.config_from_dict(sec) if sec else None

@@ -444,9 +444,35 @@ def _score_baselines(config, train, test, groups) -> tuple:
   return scores, results
 
 
+def _score_shipped(config, test, groups, log=print) -> tuple:
+  """(scores, results) of the shipped default classifier (``classifier.shipped``) on the run's
+  own test edges, as ``shipped_<name>``, where the package ships one and the run's collection
+  made its inputs under the same settings (edge patch, sensors, memory); ({}, {}) otherwise."""
+  from superedge_jax.classifier import shipped
+
+  name = shipped.DEFAULT
+  if "collect" not in config or name not in shipped.names():
+    return {}, {}
+  own = shipped.collection_of(name)
+  diff = (
+      rollout_config.input_differences(rollout_config.config_from_dict(config), own) if own else []
+  )
+  if own is None or diff:
+    why = "records no collection settings" if own is None else f"{diff[0][0]} differs"
+    log(f"shipped classifier {name}: not scored here ({why})")
+    return {}, {}
+  predict, cfg, _ = classifier_train.load_classifier(name)
+  s = np.asarray(predict(test), np.float64)
+  res = evaluation.grouped_metrics(test, s, 0.5)  # calibrated probabilities: 0.5
+  n_boot = int(config.train.get("bootstrap", STUDY_KEYS["bootstrap"]))
+  res.update(_spread(test.label, [s], groups, n_boot))
+  return {f"shipped_{name}": s}, {f"shipped_{name}": res}
+
+
 def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
-  """Scores the models of ``config`` trained under ``workdir/checkpoints`` and the baselines
-  of ``config.train.baselines`` on its test data, each with its 95% bootstrap interval by test
+  """Scores the models of ``config`` trained under ``workdir/checkpoints``, the shipped
+  classifier (where it reads this run's inputs: :func:`_score_shipped`) and the baselines of
+  ``config.train.baselines`` on its test data, each with its 95% bootstrap interval by test
   rollout and its mean and spread over the training seeds; writes ``metrics.json`` and
   figures to ``out`` (default: ``workdir``)."""
   validate_config(config)
@@ -457,6 +483,9 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
   groups = _test_groups(config, len(test.label))
   scores, results = _score_models(config, workdir, train, test, groups)
   calibrated = {k: scores[k] for k, v in results.items() if "calibration" in v}
+  sh_scores, sh_results = _score_shipped(config, test, groups, log)
+  scores.update(sh_scores)
+  results.update(sh_results)
   b_scores, b_results = _score_baselines(config, train, test, groups)
   scores.update(b_scores)
   results.update(b_results)

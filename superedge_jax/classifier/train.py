@@ -733,6 +733,10 @@ def load_classifier_bundle(path, calibrated: bool = True):
   target = jax.eval_shape(
       build_model(cfg).init, jax.random.key(0), jnp.zeros((1, g, g, ch)), jnp.zeros((1, na))
   )["params"]
+  # on this process's first device, whatever the device it was saved from (a GPU's checkpoint
+  # restored on a CPU: without a sharding orbax asks for the saved topology)
+  here = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+  target = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=here), target)
   ckpt = path / "params"
   if not ckpt.exists():
     raise FileNotFoundError(f"classifier parameters {ckpt} are missing")

@@ -33,6 +33,7 @@ from superedge_jax.navigation.resume import resumable_results, saved_result
 from superedge_jax.planning import graph
 from superedge_jax.planning import risk
 from superedge_jax.rollout import collect as rollout_collect
+from superedge_jax.rollout import config as rollout_config
 from superedge_jax.rollout import env
 
 # the SuperEdge planner's settings, the one place that sets them for every navigation program
@@ -325,35 +326,14 @@ def run_collect_config(path) -> rollout_collect.CollectConfig:
   return rollout_collect.config_from_dict(c)  # reads the collection sections only
 
 
-# the collection settings a classifier's input is built from: a config_from run that differs
-# from the checkpoint's own settings in one of these is an error
-INPUT_SECTIONS = ("lidar", "cameras", "memory", "edges")
-INPUT_COLLECT_KEYS = ("sensors", "lidar_every", "control_per_replan")
-
-
-def checkpoint_collection(classifier) -> rollout_collect.CollectConfig | None:
-  """The collection settings a checkpoint records (``classifier.json``'s ``extra.collection``,
-  written by the classifier study), or None for a checkpoint saved without them."""
-  f = shipped.resolve(classifier) / "classifier.json"
-  if not f.is_file():
-    return None
-  sec = json.loads(f.read_text()).get("extra", {}).get("collection")
-  return rollout_collect.config_from_dict(sec) if sec else None
-
-
 def same_inputs(given, own, where: str) -> None:
-  """One ValueError naming the first input setting (:data:`INPUT_SECTIONS`,
-  :data:`INPUT_COLLECT_KEYS`) in which the collection config ``given`` differs from ``own``."""
-  pairs = [(f"collect.{k}", getattr(given, k), getattr(own, k)) for k in INPUT_COLLECT_KEYS]
-  for sec in INPUT_SECTIONS:
-    a, b = dataclasses.asdict(getattr(given, sec)), dataclasses.asdict(getattr(own, sec))
-    pairs += [(f"{sec}.{k}", a[k], b[k]) for k in a]
-  for key, a, b in pairs:
-    if a != b:
-      raise ValueError(
-          f"config_from: {key} is {a!r} there and {b!r} in {where}'s own collection settings (the "
-          f"classifier's input is built from them); drop config_from or name the run it came from"
-      )
+  """One ValueError naming the first input setting (``rollout.config.input_differences``) in
+  which the collection config ``given`` differs from ``own``."""
+  for key, a, b in rollout_config.input_differences(given, own)[:1]:
+    raise ValueError(
+        f"config_from: {key} is {a!r} there and {b!r} in {where}'s own collection settings (the "
+        f"classifier's input is built from them); drop config_from or name the run it came from"
+    )
 
 
 def collect_config(
@@ -496,7 +476,7 @@ class NavigationRun:
       self.cfg = dataclasses.replace(self.cfg, config_from=str(run_cfg))
     offset, scale = cost_reading(cfg.classifier, self.tcfg.loss, cfg.cost_offset, cfg.cost_scale)
     self.cfg = dataclasses.replace(self.cfg, cost_offset=offset, cost_scale=scale)
-    self.collect = collect_config(self.cfg, checkpoint_collection(cfg.classifier))
+    self.collect = collect_config(self.cfg, shipped.collection_of(cfg.classifier))
     self.planners = {"naive": {}} if cfg.naive else {}
     for name, (w, t, h) in planner_names(
         cfg.risk_weights, cfg.block_thresholds, cfg.hystereses

@@ -71,7 +71,13 @@ def _study_section(name, r):
   ]
   for m, v in r["models"].items():
     ece = f"{_fmt(v['ece'])} ({_fmt(v['ece_raw'])})" if "ece" in v else "-"
-    kind = "" if m in r.get("learned", r["models"]) else " (baseline)"
+    kind = (
+        " (shipped, trained on another run's data)"
+        if m.startswith("shipped_")
+        else ""
+        if m in r.get("learned", r["models"])
+        else " (baseline)"
+    )
     lines.append(
         f"| {m}{kind} | {_fmt(v['auc'])}{_ci(v, 'auc')} | {_seeds(v, 'auc')} | {_fmt(v['ap'])}{_ci(v, 'ap')} "
         f"| {_seeds(v, 'ap')} | {_fmt(v['accuracy'])} | {_fmt(v['precision'])} | {_fmt(v['recall'])} | {ece} |"

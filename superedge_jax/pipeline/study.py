@@ -25,6 +25,7 @@ import jax
 import ml_collections
 import numpy as np
 
+from superedge_jax.rollout import config as rollout_config
 from superedge_jax.rollout import collect
 from superedge_jax.data import dataset
 from superedge_jax.pipeline import presets
@@ -69,6 +70,11 @@ def classifier_config(c, train_path, test_path, workdir) -> ml_collections.Confi
   cc.models = c.models
   cc.train = ml_collections.ConfigDict(c.train.to_dict())
   cc.spec = ml_collections.ConfigDict(c.spec.to_dict())
+  # the collection settings the examples were made under: saved in each checkpoint, and the
+  # shipped classifier is scored where they are its own
+  for k in ("collect", *rollout_config.SECTIONS):
+    if k in c:
+      cc[k] = ml_collections.ConfigDict(c[k].to_dict())
   return cc
 
 
@@ -345,7 +351,12 @@ def run_study(c, policy=None, log=print) -> dict:
 
   path = report.write_report(run, metrics)
   best = max(
-      ((s, m, v["auc"]) for s, r in results.items() for m, v in r["models"].items()),
+      (
+          (s, m, v["auc"])
+          for s, r in results.items()
+          for m, v in r["models"].items()
+          if not m.startswith("shipped_")
+      ),
       key=lambda x: x[2],
   )
   log(

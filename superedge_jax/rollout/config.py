@@ -136,6 +136,22 @@ SECTIONS = {
 }
 
 
+# the collection settings an edge's classifier input is built from (its sensors, memory and
+# patch): a classifier is used only on inputs made under the same ones
+INPUT_SECTIONS = ("lidar", "cameras", "memory", "edges")
+INPUT_COLLECT_KEYS = ("sensors", "lidar_every", "control_per_replan")
+
+
+def input_differences(given: CollectConfig, own: CollectConfig) -> list:
+  """``[(key, given's value, own's value)]`` of every input setting (:data:`INPUT_SECTIONS`,
+  :data:`INPUT_COLLECT_KEYS`) in which two collection configs differ, keys dotted."""
+  pairs = [(f"collect.{k}", getattr(given, k), getattr(own, k)) for k in INPUT_COLLECT_KEYS]
+  for sec in INPUT_SECTIONS:
+    a, b = dataclasses.asdict(getattr(given, sec)), dataclasses.asdict(getattr(own, sec))
+    pairs += [(f"{sec}.{k}", a[k], b[k]) for k in a]
+  return [p for p in pairs if p[1] != p[2]]
+
+
 def config_from_dict(c) -> CollectConfig:
   """A :class:`CollectConfig` from a nested dict / ConfigDict with sections ``collect``,
   ``lidar``, ``cameras``, ``memory``, ``edges``, ``graph``, ``tracker``, ``fall`` (see
