@@ -1071,6 +1071,17 @@ def test_route_scale_favours_the_last_plan_ahead_of_the_robot_only(graph):
     risk.NavConfig(hysteresis=1.0).validate()
 
 
+def _random_trip(graph, rng):
+  """A start on the graph's left, a goal on its right, the robot at the start, and a last plan
+  between them: a shortest path on randomly perturbed lengths (another route)."""
+  nodes = np.asarray(graph.nodes)
+  start = int(np.argmin(np.linalg.norm(nodes - [-3.0, rng.uniform(-2, 2)], axis=1)))
+  goal = int(np.argmin(np.linalg.norm(nodes - [3.0, rng.uniform(-2, 2)], axis=1)))
+  lengths = graph.edge_length * jnp.asarray(rng.uniform(1, 3, graph.num_edges))
+  prev = planner.astar(graph, start, goal, lengths, max_path_len=64)
+  return start, goal, jnp.asarray(nodes[start]), prev
+
+
 @pytest.mark.parametrize("h", [0.0, 0.15, 0.4])
 def test_hysteresis_plan_is_the_best_path_under_the_scaled_costs(graph, h):
   """LazySP with the scaled costs and heuristic weight 1 - h returns scipy's shortest path cost
@@ -1087,17 +1098,7 @@ def test_hysteresis_plan_is_the_best_path_under_the_scaled_costs(graph, h):
   rng = np.random.default_rng(0)
   branches = []
   for trial in range(3):
-    start = int(np.argmin(np.linalg.norm(nodes - [-3.0, rng.uniform(-2, 2)], axis=1)))
-    goal = int(np.argmin(np.linalg.norm(nodes - [3.0, rng.uniform(-2, 2)], axis=1)))
-    robot = jnp.asarray(nodes[start])
-    # the last plan: a shortest path on randomly perturbed lengths (another route)
-    prev = planner.astar(
-        graph,
-        start,
-        goal,
-        graph.edge_length * jnp.asarray(rng.uniform(1, 3, graph.num_edges)),
-        max_path_len=64,
-    )
+    start, goal, robot, prev = _random_trip(graph, rng)
     res = jax.jit(
         lambda p: risk.superedge_plan(
             graph, pts, valid, robot, 0.0, start, goal, model, ecfg, nav, previous=p
@@ -1163,16 +1164,8 @@ def test_commit_after_turn_backs_plans_as_the_commit_hysteresis(graph):
   plan_as = lambda k, prev, tb: jitted[k](prev, tb, start, goal, robot)
   differ = 0
   for trial in range(4):
-    start = int(np.argmin(np.linalg.norm(nodes - [-3.0, rng.uniform(-2, 2)], axis=1)))
-    goal = int(np.argmin(np.linalg.norm(nodes - [3.0, rng.uniform(-2, 2)], axis=1)))
-    robot = jnp.asarray(nodes[start])
-    prev = planner.astar(
-        graph,
-        start,
-        goal,
-        graph.edge_length * jnp.asarray(rng.uniform(1, 3, graph.num_edges)),
-        max_path_len=64,
-    ).nodes
+    start, goal, robot, prev = _random_trip(graph, rng)
+    prev = prev.nodes
     for tb, h in ((0, 0.1), (1, 0.1), (2, 0.6), (5, 0.6)):
       got = plan_as("commit", prev, jnp.int32(tb))
       want = plan_as(h, prev, jnp.int32(0))
