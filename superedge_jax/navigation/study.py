@@ -52,7 +52,7 @@ PLANNER = {
     "refuse_blocked": False,
     "judge_distance": -1.0,
     "commit_after": 0,
-    "give_up_after": 0,
+    "give_up_after": 4,  # a rollout that turned back 4 times ends as "no_route" (docs/results.md)
     "commit_hysteresis": 0.8,
 }
 # how the planner does its work by backend (the same plans wherever LazySP converges inside its
