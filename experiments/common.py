@@ -161,7 +161,10 @@ def usage_exit(message) -> None:
   import sys
 
   text = " ".join(str(message).split())  # one line, whatever the message held
-  prefix = f"{script_name()}: error: "
+  name = script_name()
+  prefix = f"{name}: error: "
+  if not text.startswith(prefix) and text.startswith(f"{name}: "):
+    text = text[len(name) + 2 :]  # a library message that names the script already
   print(text if text.startswith(prefix) else prefix + text, file=sys.stderr, flush=True)
   sys.exit(USAGE_EXIT)
 

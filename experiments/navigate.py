@@ -14,8 +14,6 @@ and its figure. Reports per planner: success, fall, stuck and timeout rates, tim
 walked length, route statistics, edges judged per replan.
 """
 
-import sys
-
 from absl import logging
 from experiments.common import define_config, enable_compile_cache, print_device, run_app
 from superedge_jax.navigation import study
@@ -27,10 +25,7 @@ _CONFIG = define_config("experiments/configs/navigate.py")
 def main(argv):
   del argv
   c = _CONFIG.value
-  try:
-    study.config_from_dict(c)  # every value checked before anything is compiled
-  except ValueError as e:
-    sys.exit(f"navigate: error: {e}")
+  study.config_from_dict(c)  # every value checked before anything is compiled (one line: run_app)
   logging.set_verbosity(logging.WARNING)  # orbax's INFO lines on every checkpoint restore
   enable_compile_cache()
   study.run_and_write(
