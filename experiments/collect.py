@@ -17,6 +17,7 @@ from absl import logging
 import jax
 
 from experiments.common import (
+    check_out_folder,
     define_config,
     enable_compile_cache,
     init_distributed,
@@ -34,6 +35,7 @@ def main(argv):
   del argv
   logging.set_verbosity(logging.WARNING)
   cfg = _CONFIG.value
+  check_out_folder(cfg.out, "out")
   enable_compile_cache(cfg.compile_cache)
   distributed = init_distributed(cfg.distributed)
   ccfg = collect.config_from_dict(cfg)

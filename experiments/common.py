@@ -156,6 +156,23 @@ def script_name() -> str:
   return (spec.name.rsplit(".", 1)[-1] if spec else Path(sys.argv[0]).stem) or "script"
 
 
+def check_out_folder(path, key: str) -> None:
+  """Before any work: ``path`` (the config key ``key``) can be a folder this process writes,
+  else one ValueError naming the key (a file there or above it, or a folder not writable)."""
+  import os
+  from pathlib import Path
+
+  p = Path(path)
+  for q in (p, *p.parents):
+    if q.exists():
+      if not q.is_dir():
+        what = "is a file" if q == p else f"lies under the file {q}"
+        raise ValueError(f"config.{key} {str(p)!r} {what}: name a folder")
+      if not os.access(q, os.W_OK | os.X_OK):
+        raise ValueError(f"config.{key} {str(p)!r}: {q} is not writable")
+      return
+
+
 def usage_exit(message) -> None:
   """Ends the script: ``<script>: error: <message>`` as one line on stderr, exit status 2."""
   import sys

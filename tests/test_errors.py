@@ -50,6 +50,12 @@ def test_bad_inputs_end_in_one_line_and_exit_status_2(tmp_path):
           str(empty),
       ),
       ("experiments.collect", [f"--config.out={a_file}/ds", "--config.num_chunks=1"], "a_file"),
+      ("experiments.collect", [f"--config.out={a_file}"], "config.out"),
+      (
+          "experiments.navigate",
+          ["--config.classifier=x", "--config.give_up_after=-1"],
+          "give_up_after",
+      ),
       ("benchmarks.bench_superedge_plan", [], "classifier"),
       ("superedge_jax.pipeline.cli", ["--config.collect.terrain=nope"], "nope"),
   ]
