@@ -204,3 +204,13 @@ def _one_line_error(argv, expected, capsys):
   lines = err.strip().splitlines()
   assert len(lines) == 1 and lines[0].startswith("superedge: error: ") and expected in lines[0], err
   assert "Traceback" not in err
+
+
+def test_every_script_is_listed_in_the_readme_or_docs_scripts():
+  listed = set(readme_table_modules())
+  scripts = {
+      f"experiments.{p.stem}"
+      for p in (ROOT / "experiments").glob("*.py")
+      if p.stem not in ("__init__", "common")
+  } | {f"benchmarks.{p.stem}" for p in (ROOT / "benchmarks").glob("bench_*.py")}
+  assert scripts - listed == set(), sorted(scripts - listed)
