@@ -100,9 +100,10 @@ def start_policy_bench(config):
 
 
 def save_results(path, info, rows) -> None:
-  """Writes a benchmark's rows with its device info (no-op when ``path`` is None)."""
+  """Writes a benchmark's rows with its device info, date, commit and command line
+  (:func:`provenance`; no-op when ``path`` is None)."""
   if path:
-    write_json(path, {"device": info, "results": rows})
+    write_json(path, {**provenance(), "device": info, "results": rows})
 
 
 from superedge_jax.pipeline.cache import enable_compile_cache  # noqa: E402,F401  (re-exported for the scripts)
