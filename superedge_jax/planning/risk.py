@@ -320,8 +320,8 @@ def superedge_plan(
   no last plan). ``belief``: the (E,) p kept from earlier replans (``cfg.judgement``; None: none
   judged yet); the result's ``belief`` is the updated one (None where ``cfg.judgement`` is
   "none"). ``terrain``: the rollout's HeightField, which ``cfg.fields="terrain"`` judges on.
-  ``turn_backs``: the rollout's turn-backs so far (``cfg.commit_after``; None: 0). The plan's
-  cost is under the scaled costs."""
+  ``turn_backs``: the rollout's turn-backs so far (``cfg.commit_after``, ``cfg.give_up_after``;
+  None: none counted). The plan's cost is under the scaled costs."""
   a_all, b_all = edge_bins.oriented_edges(
       graph, robot_xy
   )  # once: the fields and the judge share them
