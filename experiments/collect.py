@@ -16,15 +16,8 @@ import json
 from absl import logging
 import jax
 
-from experiments.common import (
-    check_out_folder,
-    define_config,
-    enable_compile_cache,
-    init_distributed,
-    policy_from_flag,
-    run_app,
-    wait_for_all_processes,
-)
+from experiments.common import check_out_folder, define_config, enable_compile_cache, run_app
+from experiments.common import init_distributed, policy_from_flag, wait_for_all_processes
 from superedge_jax.rollout import collect
 from superedge_jax.data import dataset
 

@@ -557,14 +557,19 @@ def _nav(**kw):
   return navigation_study.config_from_dict(c)
 
 
-def test_the_navigate_config_is_navigation_configs_defaults():
-  """One source of the navigation defaults: the config file converts to NavigationConfig's own."""
+def test_the_navigate_config_is_navigation_configs_defaults(tmp_path, monkeypatch):
+  """One source of the navigation defaults: the config file converts to NavigationConfig's own;
+  no classifier given is the shipped default, or one error where none is shipped."""
   from experiments.configs.navigate import get_config
+  from superedge_jax.classifier import shipped
   from superedge_jax.navigation import study as navigation_study
 
   c = get_config()
-  with pytest.raises(ValueError, match="config.classifier"):
-    navigation_study.config_from_dict(c)
+  assert navigation_study.config_from_dict(c).classifier == shipped.DEFAULT
+  with monkeypatch.context() as m:
+    m.setattr(shipped, "SHIPPED_DIR", tmp_path / "none")
+    with pytest.raises(ValueError, match="config.classifier"):
+      navigation_study.config_from_dict(c)
   c.classifier = "ck/cnn"
   assert (
       navigation_study.config_from_dict(c)
