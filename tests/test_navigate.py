@@ -1233,21 +1233,9 @@ def test_a_planner_gives_up_after_its_turn_backs(graph):
   nav = risk.NavConfig(risk_weight=4.0, min_points=0, give_up_after=3)
   start = int(np.argmin(np.linalg.norm(nodes - [-3.0, 0.0], axis=1)))
   goal = int(np.argmin(np.linalg.norm(nodes - [3.0, 0.0], axis=1)))
-  run = jax.jit(
-      lambda t: risk.superedge_plan(
-          graph,
-          pts,
-          valid,
-          jnp.asarray(nodes[start]),
-          0.0,
-          start,
-          goal,
-          _tall_patch_model(),
-          ecfg,
-          nav,
-          turn_backs=t,
-      ).plan
-  )
+  robot, model = jnp.asarray(nodes[start]), _tall_patch_model()
+  args = (graph, pts, valid, robot, 0.0, start, goal, model, ecfg, nav)
+  run = jax.jit(lambda t: risk.superedge_plan(*args, turn_backs=t).plan)
   plans = [run(jnp.int32(t)) for t in (0, 2, 3, 7)]
   assert [bool(p.found) for p in plans] == [True, True, False, False]
   np.testing.assert_array_equal(np.asarray(plans[0].nodes), np.asarray(plans[2].nodes))
