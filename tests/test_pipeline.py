@@ -68,6 +68,11 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
   report = (run / "report.md").read_text()
   assert "AUC" in report and "linear" in report and "look-ahead" in report.lower()
   assert "AUC by robot-to-edge distance" in report
+  # the model to use, chosen on validation, with its checkpoint and the navigate command
+  assert "## What to use" in report and "validation AUC" in report
+  assert (
+      f"experiments.navigate --config.classifier={run / 'studies/all/checkpoints/linear'}" in report
+  )
   assert lines[-1].startswith("superedge: report at ") and str(run / "report.md") in lines[-1]
   assert set(m["studies"]["all"]["models"]) == {"linear", "variance", "lookahead", "tree"}
   assert "AUC [95% CI]" in report and "tree (baseline)" in report

@@ -203,6 +203,45 @@ def _bound_section(b: dict):
   return lines
 
 
+def _next_step_section(run: Path, metrics: dict) -> list:
+  """Which of the run's models to use, chosen on its validation split (mean validation AUC over
+  the training seeds; never the test set), its checkpoint and the navigate command for it."""
+  name = next(iter(metrics["studies"]), None)
+  f = run / "studies" / str(name) / "train_metrics.json"
+  if name is None or not f.exists():
+    return []
+  rows = json.loads(f.read_text())
+  val = lambda v: (v.get("val_auc_seeds") or {}).get("mean", v.get("val_auc"))
+  scored = {m: val(v) for m, v in rows.items() if val(v) is not None}
+  if not scored:
+    return []
+  best = max(scored, key=scored.get)
+  ck = run / "studies" / str(name) / "checkpoints" / best
+  n = (rows[best].get("val_auc_seeds") or {}).get("seeds", 1)
+  meta = ck / "classifier.json"
+  own = meta.exists() and "collection" in json.loads(meta.read_text()).get("extra", {})
+  where = (
+      "which records this run's collection settings"
+      if own
+      else f"saved without the collection settings, which `--config.config_from={run}` gives"
+  )
+  cmd = f"python -m experiments.navigate --config.classifier={ck}" + (
+      "" if own else f" --config.config_from={run}"
+  )
+  return [
+      "## What to use",
+      "",
+      f"`{best}`: the highest validation AUC of study `{name}` ({scored[best]:.3f}, the mean over "
+      f"{n} training seed(s), on the validation split of the training terrains; the test figures "
+      f"above take no part in the choice). Its checkpoint, {where}: `{ck}`. Navigate with it:",
+      "",
+      "```bash",
+      cmd,
+      "```",
+      "",
+  ]
+
+
 def write_report(run: Path, metrics: dict) -> Path:
   run = Path(run)
   hw = metrics["hardware"]
@@ -234,6 +273,7 @@ def write_report(run: Path, metrics: dict) -> Path:
   ]
   for name, r in metrics["studies"].items():
     lines += _study_section(name, r)
+  lines += _next_step_section(run, metrics)
   bound = run / "bound" / "bound.json"
   if bound.exists():
     lines += _bound_section(json.loads(bound.read_text()))
