@@ -11,6 +11,7 @@ import jax
 import numpy as np
 
 from superedge_jax.rollout import collect
+from superedge_jax.rollout import env
 from superedge_jax.sim import terrain
 
 
@@ -33,7 +34,8 @@ def route_stats(
   """Per env, of rollout 0: how its route changed and how it progressed, the measures of
   over-caution. ``route_changes``: replans whose first edge is neither the last plan's first
   nor its second (not progress along the route); ``turn_backs``: replans whose first edge points
-  against the last plan's (cosine below -0.5); ``turn_backs_unobserved``: those whose new first
+  against the last plan's (cosine below ``rollout.env.TURN_BACK_COSINE``, -0.5);
+  ``turn_backs_unobserved``: those whose new first
   edge holds fewer than ``min_points`` points (SuperEdge's default, below which an edge keeps its
   optimistic cost); ``first_unobserved``: the replans whose first edge does;
   ``goal_distance``: base-to-goal distance at the rollout's last sample; ``progress_last``:
@@ -58,7 +60,7 @@ def route_stats(
   d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
   both = ok[:, 1:] & ok[:, :-1]
   changed = both & (eid[:, 1:] != eid[:, :-1]) & (eid[:, 1:] != second[:, :-1])
-  back = both & (np.sum(d[:, 1:] * d[:, :-1], -1) < -0.5)
+  back = both & (np.sum(d[:, 1:] * d[:, :-1], -1) < env.TURN_BACK_COSINE)
   blind = np.asarray(edges.n_points)[..., 0] < min_points
   mask, last = _last_sample(samples)
   t, xy = np.asarray(samples.time), np.asarray(samples.xy)

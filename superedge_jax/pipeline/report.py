@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from superedge_jax.classifier import shipped
+
 
 def _fmt(x, nd=3):
   return "-" if x is None else (f"{x:.{nd}f}" if isinstance(x, float) else str(x))
@@ -218,8 +220,7 @@ def _next_step_section(run: Path, metrics: dict) -> list:
   best = max(scored, key=scored.get)
   ck = run / "studies" / str(name) / "checkpoints" / best
   n = (rows[best].get("val_auc_seeds") or {}).get("seeds", 1)
-  meta = ck / "classifier.json"
-  own = meta.exists() and "collection" in json.loads(meta.read_text()).get("extra", {})
+  own = shipped.collection_of(ck) is not None
   where = (
       "which records this run's collection settings"
       if own

@@ -25,7 +25,6 @@ import jax
 import ml_collections
 import numpy as np
 
-from superedge_jax.rollout import config as rollout_config
 from superedge_jax.rollout import collect
 from superedge_jax.data import dataset
 from superedge_jax.pipeline import presets
@@ -72,9 +71,10 @@ def classifier_config(c, train_path, test_path, workdir) -> ml_collections.Confi
   cc.spec = ml_collections.ConfigDict(c.spec.to_dict())
   # the collection settings the examples were made under: saved in each checkpoint, and the
   # shipped classifier is scored where they are its own
-  for k in ("collect", *rollout_config.SECTIONS):
-    if k in c:
-      cc[k] = ml_collections.ConfigDict(c[k].to_dict())
+  from superedge_jax.classifier import study as classifier_study
+
+  for k, sec in classifier_study.collection_settings(c).get("collection", {}).items():
+    cc[k] = ml_collections.ConfigDict(sec)
   return cc
 
 

@@ -175,13 +175,17 @@ def naive_planner(
   )
 
 
+# a new plan whose first edge's direction has a cosine below this with the last plan's turned back
+TURN_BACK_COSINE = -0.5
+
+
 def turned_back(old_xy, old_valid, new_xy, new_valid) -> jax.Array:
-  """() bool: the new plan's first edge points against the last plan's (cosine below -0.5;
-  False where either has no edge): a turn-back, as ``navigation.records.route_stats`` counts
-  them."""
+  """() bool: the new plan's first edge points against the last plan's (cosine below
+  :data:`TURN_BACK_COSINE`; False where either has no edge): a turn-back, as
+  ``navigation.records.route_stats`` counts them."""
   unit = lambda xy: (xy[1] - xy[0]) / jnp.maximum(jnp.linalg.norm(xy[1] - xy[0]), 1e-9)
   both = old_valid[1] & new_valid[1]
-  return both & (jnp.dot(unit(old_xy), unit(new_xy)) < -0.5)
+  return both & (jnp.dot(unit(old_xy), unit(new_xy)) < TURN_BACK_COSINE)
 
 
 def control_dt(scene_cfg: sim_scene.SceneConfig = None) -> float:
