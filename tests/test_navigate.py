@@ -1224,6 +1224,24 @@ def test_terrain_fields_in_batches_are_each_edges_own_field(graph, monkeypatch):
   assert float(np.ptp(np.asarray(got.heights))) > 0.01  # the terrain is not flat there
 
 
+def test_judging_many_edges_in_batches_equals_one_batch(monkeypatch):
+  """More edges than ``JUDGE_BATCH`` (a batch that does not divide them included) are judged a
+  batch at a time, with the p of judging them all at once."""
+  rng = np.random.default_rng(3)
+  h = jnp.asarray(rng.normal(0, 0.1, (53, 8, 8)), jnp.float32)
+  c = jnp.asarray(rng.integers(0, 3, (53, 8, 8)), jnp.float32)
+  d = jnp.asarray(rng.uniform(0, 5, 53), jnp.float32)
+  model = risk.fixed_edge_model(
+      lambda hh, cc, dd: jax.nn.sigmoid(jnp.std(hh, axis=(1, 2)) * 10 + jnp.mean(cc, axis=(1, 2)) - dd)
+  )
+  want = np.asarray(model.predict(h, c, d))
+  monkeypatch.setattr(risk, "JUDGE_BATCH", 16)
+  got = np.asarray(jax.jit(lambda *x: risk.batched_predict(model, *x))(h, c, d))
+  assert got.shape == (53,)
+  np.testing.assert_allclose(got, want, rtol=1e-6)
+  assert np.ptp(want) > 0.1  # the edges differ
+
+
 def test_a_planner_gives_up_after_its_turn_backs(graph):
   """``give_up_after`` n: the same plan below n turn-backs, no plan (found False) from n on."""
   pts = _world_points()

@@ -238,6 +238,20 @@ def hazard_edge_model(relief: float = 0.15) -> EdgeModel:
 # edges whose terrain fields are made at once: a sequential map over batches of this many keeps
 # the lookups of every edge of every env (1,790 x 512 on a GPU) from being held at once
 TERRAIN_BATCH = 128
+# edges the classifier judges at once where more are asked (the bounds judge every edge): a
+# sequential map over batches of this many keeps every env's activations of 1,790 edges apart
+JUDGE_BATCH = 256
+
+
+def batched_predict(model: EdgeModel, heights, counts, dist) -> jax.Array:
+  """``model.predict`` of edges (n, ...), in :data:`JUDGE_BATCH` edges at a time where n is larger."""
+  if heights.shape[0] <= JUDGE_BATCH:
+    return model.predict(heights, counts, dist)
+  return jax.lax.map(
+      lambda x: model.predict(x[0][None], x[1][None], x[2][None])[0],
+      (heights, counts, dist),
+      batch_size=JUDGE_BATCH,
+  )
 
 
 def terrain_fields(hf, a_all, b_all, ref_z, edge_cfg: edges.EdgeConfig) -> edges.EdgeField:
@@ -345,7 +359,7 @@ def superedge_plan(
     dist = jax.vmap(lambda aa, bb: edges.segment_distance(robot_xy[None], aa, bb)[0])(a, b)
     if cfg.judge_distance >= 0:  # every edge judged as if the robot stood this far from it
       dist = jnp.full_like(dist, cfg.judge_distance)
-    return model.predict(f.heights, f.counts, dist), f.n_points >= cfg.min_points
+    return batched_predict(model, f.heights, f.counts, dist), f.n_points >= cfg.min_points
 
   def evaluate(eids, mask):
     p, seen = judge(eids)
