@@ -1,4 +1,4 @@
-"""The label bound's round program (``pipeline.label_bound.make_round``): its trace, lowering
+"""The label bound's round program (``superedge_studies.label_bound.make_round``): its trace, lowering
 and XLA compile times, and a warm round, under a label_bound preset's collection settings.
 
   python -m benchmarks.bench_label_bound                                  # the tiny preset (CPU)
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import ml_collections
 
 from experiments.common import run_config_app, save_results, start_policy_bench
-from superedge_jax.pipeline import label_bound
+from superedge_studies import label_bound
 from superedge_jax.rollout import collect, replay
 
 

@@ -61,7 +61,7 @@ shared between a variant's models. Writes ``<root>/ablations.json`` and ``<root>
 """
 
 from experiments.common import config_main, define_config, run_app
-from superedge_jax.pipeline import ablations
+from superedge_studies import ablations
 
 _CONFIG = define_config("experiments/configs/ablations.py")
 main = config_main(_CONFIG, "ablations", ablations.run_ablations, ablations.table)

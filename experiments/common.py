@@ -301,7 +301,7 @@ def run_config_app(default, main) -> None:
 
 
 def staged_main(flag, run_class, name: str):
-  """``main(argv)`` of a script whose config runs as pieces (``pipeline.staged``): absl's
+  """``main(argv)`` of a script whose config runs as pieces (``superedge_studies.staged``): absl's
   INFO lines off, the compile cache on, the run; exit 0 once every piece is done, 3 when the
   time budget stopped it, one line for a bad setting."""
 

@@ -1,4 +1,4 @@
-"""The GPU-sized results in one resumable campaign (``superedge_jax.pipeline.campaign``): the
+"""The GPU-sized results in one resumable campaign (``superedge_studies.campaign``): the
 classifier at scale, the navigation confirmation, the speed figures, in that order.
 
   python -m experiments.gpu_campaign --config=experiments/configs/campaign.py:gpu --config.out=$OUT \
@@ -15,7 +15,7 @@ when the time budget stopped it (run it again to go on).
 """
 
 from experiments.common import define_config, run_app, staged_main
-from superedge_jax.pipeline import campaign
+from superedge_studies import campaign
 
 _CONFIG = define_config("experiments/configs/campaign.py:gpu")
 main = staged_main(_CONFIG, campaign.Campaign, "gpu_campaign")

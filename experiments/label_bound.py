@@ -1,4 +1,4 @@
-"""The label-noise bound (``superedge_jax.pipeline.label_bound``): plans on the test terrain
+"""The label-noise bound (``superedge_studies.label_bound``): plans on the test terrain
 replayed several times each; the Bayes bound of any classifier's AUC beside the run's
 observed and privileged classifiers on the same edges.
 
@@ -13,7 +13,7 @@ scored). Rounds already on disk are not run again (the same command resumes).
 import json
 
 from experiments.common import config_main, define_config, run_app
-from superedge_jax.pipeline import label_bound
+from superedge_studies import label_bound
 
 _CONFIG = define_config("experiments/configs/label_bound.py:cpu")
 main = config_main(

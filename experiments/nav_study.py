@@ -1,5 +1,5 @@
 """The navigation confirmation in stages that each fit a short run (train, navigate, pool;
-``superedge_jax.pipeline.nav_study``): naive against SuperEdge on nav_test, pooled over seeds.
+``superedge_studies.nav_study``): naive against SuperEdge on nav_test, pooled over seeds.
 
   python -m experiments.nav_study --config=experiments/configs/nav_study.py:gpu --config.out=$OUT \
       --config.time_budget_s=540                                   # the first run
@@ -14,7 +14,7 @@ when every stage is done and 3 when its time budget stopped it (run it again to 
 """
 
 from experiments.common import define_config, run_app, staged_main
-from superedge_jax.pipeline import nav_study
+from superedge_studies import nav_study
 
 _CONFIG = define_config("experiments/configs/nav_study.py:cpu")
 main = staged_main(_CONFIG, nav_study.StagedRun, "nav_study")

@@ -1,4 +1,4 @@
-"""On-policy data rounds (``superedge_jax.pipeline.on_policy``): the SuperEdge planner walks
+"""On-policy data rounds (``superedge_studies.on_policy``): the SuperEdge planner walks
 the training terrain with the current classifier, which is trained again on the union of the
 run's data and the planner's own labelled edges, then navigates against the naive planner.
 
@@ -9,7 +9,7 @@ disk are not run again (the same command resumes).
 """
 
 from experiments.common import config_main, define_config, run_app
-from superedge_jax.pipeline import on_policy
+from superedge_studies import on_policy
 
 _CONFIG = define_config("experiments/configs/on_policy.py:cpu")
 main = config_main(_CONFIG, "on_policy", on_policy.run, on_policy.table)

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from superedge_jax.pipeline import campaign
+from superedge_studies import campaign
 
 # test_pipeline's stand-in policy, the same function: with the same settings the main job's
 # collector is test_pipeline's program (both files run on one worker, see conftest.SHARED)

@@ -11,7 +11,7 @@ import pytest
 from sklearn.metrics import roc_auc_score
 
 from superedge_jax.classifier import bound
-from superedge_jax.pipeline import label_bound
+from superedge_studies import label_bound
 from superedge_jax.rollout import loop
 from superedge_jax.rollout import replay
 

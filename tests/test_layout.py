@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "superedge_jax"
+# the research programs: a package of their own on top of the library's stages
+STUDIES = PKG.parent / "superedge_studies"
 
 # the stages in the order data flows through them
 STAGES = (
@@ -34,9 +36,9 @@ def stage_of(module: str):
   return parts[1]
 
 
-def _modules():
-  for p in sorted(PKG.rglob("*.py")):
-    rel = p.relative_to(PKG.parent).with_suffix("")
+def _modules(pkg=PKG):
+  for p in sorted(pkg.rglob("*.py")):
+    rel = p.relative_to(pkg.parent).with_suffix("")
     name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
     yield p, name
 
@@ -58,6 +60,32 @@ def imports_of(path: Path, module: str):
       if base.startswith("superedge_jax"):
         out |= {f"{base}.{a.name}" for a in node.names} | {base}
   return out
+
+
+def top_level_imports(path: Path) -> set:
+  """The top-level package of every import of ``path`` (any depth; relative ones as ".")."""
+  out = set()
+  for node in ast.walk(ast.parse(path.read_text())):
+    if isinstance(node, ast.Import):
+      out |= {a.name.split(".")[0] for a in node.names}
+    elif isinstance(node, ast.ImportFrom):
+      out.add("." if node.level else (node.module or "").split(".")[0])
+  return out
+
+
+def test_the_library_reaches_no_program_script_or_subprocess():
+  """superedge_jax imports neither the research programs nor the scripts, and starts no
+  process; the programs import the library and each other, never the scripts."""
+  wrong = []
+  for path, module in _modules():
+    bad = top_level_imports(path) & {"superedge_studies", "experiments", "benchmarks", "subprocess"}
+    wrong += [f"{module} imports {b}" for b in sorted(bad)]
+  for path, module in _modules(STUDIES):
+    wrong += [
+        f"{module} imports {b}"
+        for b in sorted(top_level_imports(path) & {"experiments", "benchmarks"})
+    ]
+  assert not wrong, "\n".join(wrong)
 
 
 def test_every_module_is_in_a_stage_and_imports_only_earlier_stages():
@@ -85,7 +113,7 @@ def test_every_stage_says_what_comes_in_and_goes_out():
 
 def test_no_function_in_the_package_is_over_80_lines():
   long = []
-  for path, module in _modules():
+  for path, module in [*_modules(), *_modules(STUDIES)]:
     for node in ast.walk(ast.parse(path.read_text())):
       if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
         n = node.end_lineno - node.lineno + 1
@@ -218,7 +246,10 @@ def test_code_is_formatted():
   """The package, scripts and tests are as pyink formats them (``[tool.pyink]`` in
   pyproject.toml: 2-space indents, 100 columns); ``pyink .`` applies it."""
   root = PKG.parent
-  paths = [str(root / d) for d in ("superedge_jax", "experiments", "benchmarks", "tests")]
+  paths = [
+      str(root / d)
+      for d in ("superedge_jax", "superedge_studies", "experiments", "benchmarks", "tests")
+  ]
   r = subprocess.run(
       [sys.executable, "-m", "pyink", "--check", "--quiet", *paths],
       capture_output=True,

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from superedge_jax.navigation import study as navigation_study
-from superedge_jax.pipeline import nav_study
+from superedge_studies import nav_study
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -325,7 +325,7 @@ def test_navigation_summary_of_env_chunks_equals_one_chunk():
 def _variant(preset, name, root, keys=None):
   """Variant ``name`` of the ablations' ``preset`` with main-job ``keys`` set for every variant
   (``--config.pipeline.<key>=<value>``)."""
-  from superedge_jax.pipeline import ablations
+  from superedge_studies import ablations
   from superedge_jax.pipeline.presets import set_key
 
   c = ablations.get_config(preset)
@@ -335,7 +335,7 @@ def _variant(preset, name, root, keys=None):
 
 
 def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
-  from superedge_jax.pipeline import ablations
+  from superedge_studies import ablations
   from superedge_jax.pipeline import study
 
   c = _variant("tiny", "voxel", tmp_path, {"collect.num_envs": 4, "models": "linear,mlp"})
@@ -474,7 +474,7 @@ def test_finished_variants_rerun_for_new_models_only_and_datasets_resume_under_t
     tmp_path,
 ):
   import json as _json
-  from superedge_jax.pipeline import ablations
+  from superedge_studies import ablations
   from superedge_jax.pipeline import study
 
   c = _variant("tiny", "voxel", tmp_path, {"models": "linear"})
@@ -1232,7 +1232,9 @@ def test_judging_many_edges_in_batches_equals_one_batch(monkeypatch):
   c = jnp.asarray(rng.integers(0, 3, (53, 8, 8)), jnp.float32)
   d = jnp.asarray(rng.uniform(0, 5, 53), jnp.float32)
   model = risk.fixed_edge_model(
-      lambda hh, cc, dd: jax.nn.sigmoid(jnp.std(hh, axis=(1, 2)) * 10 + jnp.mean(cc, axis=(1, 2)) - dd)
+      lambda hh, cc, dd: jax.nn.sigmoid(
+          jnp.std(hh, axis=(1, 2)) * 10 + jnp.mean(cc, axis=(1, 2)) - dd
+      )
   )
   want = np.asarray(model.predict(h, c, d))
   monkeypatch.setattr(risk, "JUDGE_BATCH", 16)

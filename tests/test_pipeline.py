@@ -133,7 +133,7 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
 
 def test_on_policy_rounds_train_on_the_planners_own_edges_and_resume(tiny):
   from superedge_jax.data import dataset
-  from superedge_jax.pipeline import on_policy
+  from superedge_studies import on_policy
 
   tmp_path, c, _, _ = tiny
   oc = on_policy.get_config("tiny")

@@ -1,4 +1,4 @@
 """Presets of the staged navigation study: ``--config=experiments/configs/nav_study.py:<preset>``
-with preset one of tiny, cpu (default), gpu; defined in superedge_jax/pipeline/nav_study.py."""
+with preset one of tiny, cpu (default), gpu; defined in superedge_studies/nav_study.py."""
 
-from superedge_jax.pipeline.nav_study import get_config  # noqa: F401
+from superedge_studies.nav_study import get_config  # noqa: F401

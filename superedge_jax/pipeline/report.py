@@ -160,7 +160,7 @@ def _ceiling_section(r):
 
 
 def _bound_section(b: dict):
-  """The label-noise bound (``pipeline.label_bound``) beside the look-ahead prior and the
+  """The label-noise bound (``superedge_studies.label_bound``) beside the look-ahead prior and the
   classifiers on the same replayed edges, per label."""
   lines = [
       "## The label-noise bound",

@@ -2,7 +2,7 @@
 confirmation, the rest of the classifier's studies and the speed figures, in that order.
 
 In: a config (:func:`get_config`; ``experiments/gpu_campaign.py`` is its entry point). Out,
-in ``config.out`` after every finished piece (:class:`superedge_jax.pipeline.staged.Staged`):
+in ``config.out`` after every finished piece (:class:`superedge_studies.staged.Staged`):
 ``state.tar`` (the checkpoints, the run's config and metrics, the pieces' results and
 resumable rows), ``campaign.log``, ``results.json`` (every finished piece's figures) and
 ``gpu_campaign.json`` (the headline figures, a section per step once its pieces are done; a
@@ -20,7 +20,7 @@ checkpoints in the state, not the dataset, so a fresh machine starts it at once)
   pool       the seeds pooled and paired (``navigation.pool``);
   curve      the learning curve's large end on that dataset (the state written before each
              row, a row resumed only if it did not finish);
-  bound      the label-noise bound on the dataset's own labels (``pipeline.label_bound``);
+  bound      the label-noise bound on the dataset's own labels (``superedge_studies.label_bound``);
   speed      the physics, lidar and collection-loop benchmarks (``benchmarks/``).
 
 The dataset is not carried between machines (it is too large): a piece that needs it on a
@@ -50,10 +50,10 @@ from superedge_jax.data import dataset as data_dataset
 from superedge_jax.data.dataset import write_json
 from superedge_jax.navigation import pool as navigation_pool
 from superedge_jax.navigation import study as navigation_study
-from superedge_jax.pipeline import label_bound
+from superedge_studies import label_bound
 from superedge_jax.pipeline import presets
 from superedge_jax.pipeline import study
-from superedge_jax.pipeline.staged import OutOfTime, Staged
+from superedge_studies.staged import OutOfTime, Staged
 from superedge_jax.sim.locomotion import policy_by_name
 
 PIECES = ("main_job", "navigate", "pool", "curve", "bound", "speed")

@@ -35,7 +35,7 @@ from superedge_jax.data.dataset import write_json
 from superedge_jax.navigation import pool as navigation_pool
 from superedge_jax.navigation import study as navigation_study
 from superedge_jax.pipeline import presets
-from superedge_jax.pipeline.staged import OutOfTime, Staged  # noqa: F401 (OutOfTime: this module's runs raise it)
+from superedge_studies.staged import OutOfTime, Staged  # noqa: F401 (OutOfTime: this module's runs raise it)
 from superedge_jax.sim.locomotion import policy_by_name
 
 STAGES = ("train", "navigate", "pool")

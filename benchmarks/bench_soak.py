@@ -1,26 +1,29 @@
-"""Soak run of the collection loop: many small chunks of the tiny preset's collection, the
-resident memory after each one.
+"""Soak benchmark of the collection loop: many small chunks of the tiny preset's collection,
+the resident memory after each one.
 
-In: a config (:func:`get_config`). Out: ``<out>/soak.json``: per-chunk wall time and RSS,
-rollouts ended, and the RSS growth per chunk fitted over the second half of the run (after
-compilation and the allocator's warm-up).
+  python -m benchmarks.bench_soak --config.chunks=60 --config.out=runs/soak      # CPU, tiny shapes
+
+Writes ``<out>/soak.json``: per-chunk wall time and RSS, rollouts ended, and the RSS growth per
+chunk fitted over the second half of the run (after compilation and the allocator's warm-up).
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
 import ml_collections
 import numpy as np
 
+from experiments.common import define_config, enable_compile_cache, policy_from_flag, print_device, run_app
 from superedge_jax.data.dataset import write_json
 from superedge_jax.pipeline import presets
 from superedge_jax.rollout import collect
 
 
 def get_config() -> ml_collections.ConfigDict:
-  """The config of ``experiments/soak_collect.py``."""
+  """The benchmark's config."""
   return ml_collections.ConfigDict(
       {"chunks": 60, "envs": 4, "replans": 4, "out": "runs/soak", "policy": "zero"}
   )  # "zero": the standing stand-in; "" the shipped policy
@@ -72,3 +75,18 @@ def soak(c, policy, device: dict) -> dict:
   }
   write_json(out / "soak.json", res)
   return res
+
+
+_CONFIG = define_config(get_config())
+
+
+def main(argv):
+  del argv
+  c = _CONFIG.value
+  enable_compile_cache("")  # the default cache folder
+  res = soak(c, policy_from_flag(c.policy), print_device())
+  print(json.dumps({k: v for k, v in res.items() if k != "per_chunk"}, indent=2))
+
+
+if __name__ == "__main__":
+  run_app(main)
