@@ -88,6 +88,18 @@ TRAINING_ONLY = (
 )
 
 
+# the keys of navigate's config that are each variant's own (set here: config.nav has none of them)
+OWN_NAV_KEYS = (
+    "classifier",
+    "config_from",
+    "resume_dir",
+    "naive_from",
+    "examples_dir",
+    "out",
+    "policy",
+)
+
+
 def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   """The ablations' config on the main job's ``preset`` (``presets.PRESETS``): every variant
   (``variants``, a comma list; combine parts with '+'), ``root``, ``pipeline`` (the preset's
@@ -101,8 +113,7 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   c.root = "runs/ablations"
   c.pipeline = presets.get_config(c.preset)
   c.pipeline.video.enabled = False
-  c.nav = navigation_study.get_config()
-  c.nav.envs, c.nav.replans = 0, 60
+  c.nav = navigation_study.section(drop=OWN_NAV_KEYS, envs=0, replans=60)
   return c
 
 
@@ -228,8 +239,10 @@ def _navigate(n, c, run: Path, study_name: str, nav: dict, log) -> dict:
   model = nav_model(c)
   out, resume = run / f"nav_{model}.json", run / f"nav_{model}"
   others = tuple(str(d) for d in sorted(run.glob("nav_*")) if d.is_dir() and d != resume)
-  cfg = navigation_study.NavigationConfig(
-      **{"policy": c.policy, **nav},
+  cfg = navigation_study.config_from_dict(
+      nav,
+      "config.nav",
+      policy=str(c.policy),
       classifier=str(run / "studies" / study_name / "checkpoints" / model),
       config_from=str(run),
       resume_dir=str(resume),
@@ -249,39 +262,18 @@ def _navigate(n, c, run: Path, study_name: str, nav: dict, log) -> dict:
   return {"nav_model": model, "navigation": res[superedge], "navigation_naive": res["naive"]}
 
 
-# the keys of ``config.nav`` that are each variant's own (set here, never by the user)
-OWN_NAV_KEYS = (
-    "classifier",
-    "config_from",
-    "resume_dir",
-    "naive_from",
-    "examples_dir",
-    "out",
-    "policy",
-)
-
-
-def nav_settings(nav) -> dict | None:
-  """The NavigationConfig settings of every variant's navigation from ``config.nav`` (None for
-  ``nav.envs`` 0); one ValueError naming a key that is each variant's own, or a sweep (one risk
-  weight, threshold and hysteresis per run)."""
+def nav_settings(nav):
+  """``config.nav`` checked (None for ``nav.envs`` 0: no navigation); one ValueError naming the
+  key for a bad value or a sweep (one risk weight, threshold and hysteresis per run)."""
   if int(nav.envs) == 0:
     return None
-  default = navigation_study.get_config()
-  for k in OWN_NAV_KEYS:
-    if k in nav and nav[k] != default[k]:
-      raise ValueError(
-          f"config.nav.{k} is each variant's own (set by the ablations); leave it unset"
-      )
-  if any("," in str(nav[k]) for k in navigation_study.SWEEPS if k in nav):
+  if any("," in str(nav[k]) for k in navigation_study.SWEEPS):
     raise ValueError(
         f"config.nav takes one risk_weight, block_threshold and hysteresis per run, got "
         f"{nav.risk_weight!r}, {nav.block_threshold!r}, {nav.hysteresis!r}"
     )
-  c = ml_collections.ConfigDict(nav.to_dict())
-  c.classifier = "each variant's"
-  cfg = navigation_study.config_from_dict(c)
-  return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in OWN_NAV_KEYS}
+  navigation_study.config_from_dict(nav, "config.nav", classifier="each variant's")
+  return nav
 
 
 def run_ablations(c, log=print) -> dict:

@@ -56,6 +56,8 @@ from superedge_jax.pipeline import study
 from superedge_studies.staged import OutOfTime, Staged
 from superedge_jax.sim.locomotion import policy_by_name
 
+# the navigation keys the campaign sets itself (per training seed)
+NAV_SET = ("classifier", "policy", "seed", "resume_dir", "config_from", "out")
 PIECES = ("main_job", "navigate", "pool", "curve", "bound", "speed")
 RESULTS = "results.json"
 HEADLINE = "gpu_campaign.json"
@@ -91,16 +93,8 @@ def get_config(preset: str = "gpu") -> ml_collections.ConfigDict:
   c.bound = label_bound.get_config("gpu" if preset == "gpu" else "tiny")
   if preset == "gpu":
     c.bound.envs = 512  # 4,096 rollouts continued per round: a round inside a run of a few minutes
-  c.nav = ml_collections.ConfigDict(
-      {
-          "terrain": "nav_test",
-          "envs": 1024,
-          "env_chunks": 2,
-          "replans": 60,
-          "seeds": 2,
-          **{k: navigation_study.PLANNER[k] for k in navigation_study.SECTION_KEYS},
-      }
-  )
+  # navigate's keys but those set per seed here; seeds: the training seeds navigated
+  c.nav = navigation_study.section(drop=NAV_SET, envs=1024, env_chunks=2, seeds=2)
   c.speed = ml_collections.ConfigDict({"envs": 8192, "limit_s": 240})
   if preset == "tiny":
     c.nav.update({"terrain": "tiny_test", "envs": 2, "env_chunks": 1, "replans": 3, "seeds": 1})
@@ -115,14 +109,12 @@ def validate(c) -> list:
     raise ValueError(f"config.pieces={c.pieces!r}: each of {PIECES}, comma-separated")
   if not c.out:
     raise ValueError("config.out: a folder to write the campaign's state into is required")
-  if not 1 <= int(c.nav.seeds) <= int(c.pipeline.train.seeds) or int(c.nav.envs) % int(
-      c.nav.env_chunks
-  ):
+  if not 1 <= int(c.nav.seeds) <= int(c.pipeline.train.seeds):
     raise ValueError(
-        f"config.nav: 1 <= seeds <= config.pipeline.train.seeds (one checkpoint per training seed) "
-        f"and env_chunks dividing envs required, got seeds {c.nav.seeds}, env_chunks "
-        f"{c.nav.env_chunks}, envs {c.nav.envs}"
+        f"config.nav.seeds: 1 <= seeds <= config.pipeline.train.seeds (one checkpoint per "
+        f"training seed) required, got {c.nav.seeds}"
     )
+  navigation_study.config_from_dict(c.nav, "config.nav", ignore=("seeds",), classifier="unused")
   return pieces
 
 
@@ -249,18 +241,13 @@ class Campaign(Staged):
   def nav_config(self, seed: int) -> navigation_study.NavigationConfig:
     n = self.c.nav
     ck = classifier_study.checkpoint_dir(self.run_dir / "studies" / "all", self.best_model(), seed)
-    return navigation_study.NavigationConfig(
+    return navigation_study.config_from_dict(
+        n,
+        "config.nav",
+        ignore=("seeds",),
         classifier=str(ck),
         policy=str(self.c.pipeline.policy),
-        terrain=str(n.terrain),
-        envs=int(n.envs),
-        replans=int(n.replans),
-        risk_weights=(float(n.risk_weight),),
-        block_thresholds=(float(n.block_threshold),),
-        hystereses=(float(n.hysteresis),),
-        unobserved_p=float(n.unobserved_p),
         seed=seed,
-        env_chunks=int(n.env_chunks),
         resume_dir=str(self.work / "nav" / f"seed{seed}"),
         config_from=str(self.run_dir / "config.json"),
     )
@@ -281,14 +268,9 @@ class Campaign(Staged):
 
   def pool(self):
     dirs = [self.work / "nav" / f"seed{s}" for s in range(int(self.c.nav.seeds))]
+    cfg = self.nav_config(0)
     name = next(
-        iter(
-            navigation_study.planner_names(
-                (float(self.c.nav.risk_weight),),
-                (float(self.c.nav.block_threshold),),
-                (float(self.c.nav.hysteresis),),
-            )
-        )
+        iter(navigation_study.planner_names(cfg.risk_weights, cfg.block_thresholds, cfg.hystereses))
     )
     res = navigation_pool.pool(dirs, name, vary=("classifier",))
     first = json.loads((dirs[0] / f"{name}.json").read_text())["result"]  # {config, result}

@@ -41,6 +41,8 @@ from superedge_jax.sim.locomotion import policy_by_name
 STAGES = ("train", "navigate", "pool")
 STATE = "state.tar"
 LOG = "study.log"
+# the navigation keys the study sets itself (per model and seed)
+NAV_SET = ("classifier", "seed", "resume_dir", "config_from", "out")
 KEPT = ("classifiers", "nav", "pooled.json", "report.md")  # what state.tar holds of the work folder
 
 
@@ -63,18 +65,8 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   p.video.enabled = False
   p.models = c.models
   p.studies = "all"
-  c.nav = ml_collections.ConfigDict(
-      {
-          "terrain": "nav_test",
-          "envs": 1024,
-          "env_chunks": 4,
-          "replans": 60,
-          # the planner's settings (navigation.study.PLANNER); the first three as comma lists
-          **{k: f"{navigation_study.PLANNER[k]:g}" for k in navigation_study.SECTION_KEYS[:3]},
-          "unobserved_p": navigation_study.PLANNER["unobserved_p"],
-          "policy": "",
-      }
-  )
+  # navigate's keys but those set per model and seed here (the swept ones as comma lists)
+  c.nav = navigation_study.section(drop=NAV_SET, envs=1024, env_chunks=4)
   if preset == "tiny":
     p.models = c.models = "linear"
     p.test_terrain = p.collect.terrain  # one collector program for both sets
@@ -113,37 +105,24 @@ def validate(c) -> dict:
     )
   if not c.out:
     raise ValueError("config.out: a folder to write the run's state into is required")
-  weights = navigation_study.parse_numbers("config.nav.risk_weight", c.nav.risk_weight)
-  thresholds = navigation_study.parse_numbers("config.nav.block_threshold", c.nav.block_threshold)
-  hystereses = navigation_study.parse_numbers("config.nav.hysteresis", c.nav.hysteresis)
-  for s in seeds:
-    _nav_config(c, "unused", s, "unused", weights, thresholds, hystereses).validate()
+  nav = _nav_config(c, "unused", seeds[0], "unused")
   return {
       "stages": stages,
       "seeds": seeds,
       "models": models,
-      "weights": weights,
-      "thresholds": thresholds,
-      "hystereses": hystereses,
+      "weights": nav.risk_weights,
+      "thresholds": nav.block_thresholds,
+      "hystereses": nav.hystereses,
   }
 
 
-def _nav_config(
-    c, model, seed, work, weights, thresholds, hystereses=(0.0,)
-) -> navigation_study.NavigationConfig:
+def _nav_config(c, model, seed, work) -> navigation_study.NavigationConfig:
   w = Path(work)
-  return navigation_study.NavigationConfig(
+  return navigation_study.config_from_dict(
+      c.nav,
+      "config.nav",
       classifier=str(w / "classifiers" / f"seed{seed}" / model),
-      policy=str(c.nav.policy),
-      terrain=str(c.nav.terrain),
-      envs=int(c.nav.envs),
-      replans=int(c.nav.replans),
-      risk_weights=weights,
-      block_thresholds=thresholds,
-      hystereses=hystereses,
-      unobserved_p=float(c.nav.unobserved_p),
       seed=seed,
-      env_chunks=int(c.nav.env_chunks),
       resume_dir=str(w / "nav" / model / f"seed{seed}"),
       config_from=str(w / "classifiers" / "config.json"),
   )
@@ -186,15 +165,7 @@ class StagedRun(Staged):
     self.log(f"training seed {seed}: done ({self.last['train']:.0f} s)")
 
   def navigate(self, model, seed):
-    cfg = _nav_config(
-        self.c,
-        model,
-        seed,
-        self.work,
-        self.p["weights"],
-        self.p["thresholds"],
-        self.p["hystereses"],
-    )
+    cfg = _nav_config(self.c, model, seed, self.work)
     names = [
         "naive",
         *navigation_study.planner_names(

@@ -37,6 +37,19 @@ from superedge_jax.sim.locomotion import policy_by_name
 PRESETS = ("tiny", "cpu", "gpu")
 
 
+# the navigation keys each round sets itself
+NAV_SET = (
+    "classifier",
+    "policy",
+    "resume_dir",
+    "config_from",
+    "out",
+    "naive_from",
+    "examples_dir",
+    "naive",
+)
+
+
 def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   """``tiny`` (the test suite), ``cpu`` (a 2-core measurement) or ``gpu`` (one GPU)."""
   if preset not in PRESETS:
@@ -53,15 +66,9 @@ def get_config(preset: str = "cpu") -> ml_collections.ConfigDict:
   c.collect = ml_collections.ConfigDict(
       {"terrain": "train", "envs": envs, "env_chunks": chunks, "replans": replans, "seed": 100}
   )
-  c.nav = ml_collections.ConfigDict(
-      {
-          "terrain": "nav_test",
-          "envs": envs,
-          "env_chunks": chunks,
-          "replans": replans,
-          **{k: navigation_study.PLANNER[k] for k in navigation_study.SECTION_KEYS},
-          "seed": 0,
-      }
+  # navigate's keys but those each round sets; collect's terrain .. seed replace them while collecting
+  c.nav = navigation_study.section(
+      drop=NAV_SET, envs=envs, env_chunks=chunks, replans=replans, seed=0
   )
   if preset == "tiny":
     c.collect.terrain, c.nav.terrain = "tiny_train", "tiny_test"
@@ -96,21 +103,17 @@ def validate(c) -> dict:
 
 
 def _nav_config(c, sec, classifier, resume_dir, **kw) -> navigation_study.NavigationConfig:
-  s, n = c[sec], c.nav
-  return navigation_study.NavigationConfig(
+  """Section ``sec``'s navigation (``collect``'s terrain, envs, env_chunks, replans and seed
+  replace ``nav``'s while collecting) with ``nav``'s planner."""
+  own = {k: c[sec][k] for k in c[sec]} if sec != "nav" else {}
+  return navigation_study.config_from_dict(
+      c.nav,
+      "config.nav",
       classifier=str(classifier),
       policy=str(c.policy),
-      terrain=str(s.terrain),
-      envs=int(s.envs),
-      env_chunks=int(s.env_chunks),
-      replans=int(s.replans),
-      seed=int(s.seed),
-      risk_weights=(float(n.risk_weight),),
-      block_thresholds=(float(n.block_threshold),),
-      hystereses=(float(n.hysteresis),),
-      unobserved_p=float(n.unobserved_p),
       resume_dir=str(resume_dir),
       config_from=str(c.run),
+      **own,
       **kw,
   )
 
@@ -150,14 +153,9 @@ class Rounds:
     self.c, self.rc, self.out, self.log = c, p["run_config"], p["out"], log
     self.run = Path(c.run)
     self.policy = policy_by_name(str(c.policy)) if policy is None else policy
+    nav = _nav_config(c, "nav", "unused", "unused")
     self.planner = next(
-        iter(
-            navigation_study.planner_names(
-                (float(c.nav.risk_weight),),
-                (float(c.nav.block_threshold),),
-                (float(c.nav.hysteresis),),
-            )
-        )
+        iter(navigation_study.planner_names(nav.risk_weights, nav.block_thresholds, nav.hystereses))
     )
 
   def classifier_config(self, train_path, test_path, workdir):

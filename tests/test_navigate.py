@@ -425,10 +425,10 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
       "0.2",
   )
   got = ablations.nav_settings(nav)
-  assert (got["terrain"], got["risk_weights"], got["hystereses"], got["envs"], got["replans"]) == (
+  assert (got.terrain, got.risk_weight, got.hysteresis, got.envs, got.replans) == (
       "nav_test",
-      (20.0,),
-      (0.2,),
+      "20",
+      "0.2",
       8,
       30,
   ) and not set(got) & set(ablations.OWN_NAV_KEYS)
@@ -438,8 +438,8 @@ def test_ablation_variants_are_config_switches_of_the_main_job(tmp_path):
     with pytest.raises(ValueError, match="one risk_weight, block_threshold and hysteresis"):
       ablations.nav_settings(bad)
   bad = ablations.get_config("tiny").nav
-  bad.envs, bad.examples_dir = 2, "ex"
-  with pytest.raises(ValueError, match=r"config.nav.examples_dir is each variant's own"):
+  bad.envs, bad.unobserved_p = 2, -0.5
+  with pytest.raises(ValueError, match=r"unobserved_p"):
     ablations.nav_settings(bad)
   with pytest.raises(ValueError, match="unknown ablation variant 'sparse'"):
     _variant("tiny", "sparse", tmp_path)

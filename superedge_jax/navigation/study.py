@@ -71,8 +71,6 @@ def backend_kind() -> str:
   return "cpu" if jax.default_backend() == "cpu" else "accelerator"
 
 
-# the planner keys of the research programs' navigation sections (their defaults from PLANNER)
-SECTION_KEYS = ("risk_weight", "block_threshold", "hysteresis", "unobserved_p")
 # NavigationConfig's planner fields that every SuperEdge planner of a study shares
 SHARED_PLANNER_KEYS = (
     "unobserved_p",
@@ -98,14 +96,6 @@ SUPEREDGE_KEYS = (
     *SHARED_PLANNER_KEYS,
     "fields",
 )
-
-
-def parse_numbers(name: str, text) -> tuple:
-  """``"20,100"`` -> ``(20.0, 100.0)``; one ValueError naming ``name`` for anything else."""
-  try:
-    return tuple(float(v) for v in str(text).split(","))
-  except ValueError:
-    raise ValueError(f"{name}={text!r} must be a number or a comma list of numbers") from None
 
 
 TRACKED = 4  # robots of env chunk 0 whose paths the chunk record keeps (the paths figure)
@@ -240,31 +230,46 @@ def get_config() -> ml_collections.ConfigDict:
   )
 
 
-def config_from_dict(c) -> "NavigationConfig":
-  """The :class:`NavigationConfig` of a :func:`get_config`-shaped config (``out`` aside), checked;
-  one ValueError naming the key for an unknown key or a bad value."""
+def config_from_dict(c, where: str = "config", ignore=("out",), **given) -> "NavigationConfig":
+  """The :class:`NavigationConfig` of a :func:`get_config`-shaped config or a program's
+  navigation section (:func:`section`; named ``where`` in messages), checked: ``ignore``'s keys
+  left out (the program's own ones), ``given`` fields set by the program (its classifier,
+  resume folder, seed); one ValueError naming the key for an unknown key or a bad value. The
+  one place a NavigationConfig is made from a config."""
   parse = {
       **{k: sections.comma_list(float, min_items=1) for k in SWEEPS},
       "naive_from": sections.comma_list(str),
       **{k: (lambda v: v or None) for k in PATHS},
   }
+  d = {k: v for k, v in dict(c).items() if k not in given}
   cfg = sections.from_section(
       NavigationConfig,
-      c,
-      "config",
+      d,
+      where,
       parse,
-      ignore=("out",),
+      ignore=ignore,
       rename=SWEEPS,
-      classifier=dict(c).get("classifier") or "",
+      **{"classifier": d.get("classifier") or "", **given},
   )
   if not cfg.classifier:
     if shipped.DEFAULT not in shipped.names():
       raise ValueError(
-          "config.classifier: a classifier checkpoint folder or a shipped classifier's name is "
+          f"{where}.classifier: a classifier checkpoint folder or a shipped classifier's name is "
           f"required (this install ships {shipped.names() or 'none'})"
       )
     cfg = dataclasses.replace(cfg, classifier=shipped.DEFAULT)
   return cfg.validate()
+
+
+def section(drop=(), **changes) -> ml_collections.ConfigDict:
+  """A research program's navigation section: navigate's keys (:func:`get_config`, one default
+  each) but ``drop`` (those the program sets itself: they cannot be set here), with
+  ``changes``, the program's own keys among them; :func:`config_from_dict` reads it back."""
+  c = get_config().to_dict()
+  for k in drop:
+    del c[k]
+  c.update(changes)
+  return ml_collections.ConfigDict(c)
 
 
 def planner_names(weights, thresholds, hystereses=(0.0,)) -> dict:
