@@ -17,7 +17,7 @@ import ml_collections
 import numpy as np
 
 from experiments.common import define_config, enable_compile_cache, policy_from_flag, print_device, run_app
-from superedge_jax.data.dataset import write_json
+from superedge_jax.core.files import write_json
 from superedge_jax.pipeline import presets
 from superedge_jax.rollout import collect
 

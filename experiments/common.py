@@ -72,7 +72,7 @@ def timed(fn, *args, repeats=3):
   return compile_s, best, out
 
 
-from superedge_jax.data.dataset import write_json  # noqa: E402,F401  (re-exported for the scripts)
+from superedge_jax.core.files import write_json  # noqa: E402,F401  (re-exported for the scripts)
 
 
 def policy_from_flag(name: str):

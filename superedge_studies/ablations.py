@@ -19,7 +19,7 @@ from pathlib import Path
 import ml_collections
 
 from superedge_jax.classifier.study import models_of
-from superedge_jax.data.dataset import write_json
+from superedge_jax.core.files import write_json
 from superedge_jax.navigation import study as navigation_study
 from superedge_jax.pipeline import presets, study
 from superedge_jax.pipeline.cache import enable_compile_cache

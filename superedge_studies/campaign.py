@@ -47,7 +47,7 @@ from superedge_jax.classifier import selection
 from superedge_jax.classifier import study as classifier_study
 from superedge_jax.classifier import train
 from superedge_jax.data import dataset as data_dataset
-from superedge_jax.data.dataset import write_json
+from superedge_jax.core.files import write_json
 from superedge_jax.navigation import pool as navigation_pool
 from superedge_jax.navigation import study as navigation_study
 from superedge_studies import label_bound

@@ -37,7 +37,7 @@ from superedge_jax.classifier import bound
 from superedge_jax.core import sections
 from superedge_jax.classifier.train import load_classifier
 from superedge_jax.data.batch import unlabelled_batch
-from superedge_jax.data.dataset import write_json
+from superedge_jax.core.files import write_json
 from superedge_jax.navigation.study import run_collect_config
 from superedge_jax.pipeline import presets, report
 from superedge_jax.pipeline.study import config_changes

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import ml_collections
 
-from superedge_jax.data.dataset import write_json
+from superedge_jax.core.files import write_json
 from superedge_jax.navigation import pool as navigation_pool
 from superedge_jax.navigation import study as navigation_study
 from superedge_jax.pipeline import presets

@@ -28,6 +28,7 @@ from pathlib import Path
 import ml_collections
 import numpy as np
 
+from superedge_jax.core.files import write_json
 from superedge_jax.classifier import study
 from superedge_jax.data import dataset
 from superedge_jax.navigation import study as navigation_study
@@ -225,7 +226,7 @@ class Rounds:
     if not (own / "metrics.json").exists():
       y = dataset.load_field(edges, "label")
       if np.unique(y).size < 2:  # no AUC: the planner's edges hold one class only
-        dataset.write_json(
+        write_json(
             own / "metrics.json",
             {
                 "summary": {
@@ -271,7 +272,7 @@ class Rounds:
       )
       rows.append(self.row(r, test, self.navigate(r)))
       self.log(f"round {r}: {json.dumps(rows[-1])}")
-    dataset.write_json(self.out / "rounds.json", {"config": self.c.to_dict(), "rounds": rows})
+    write_json(self.out / "rounds.json", {"config": self.c.to_dict(), "rounds": rows})
     (self.out / "rounds.md").write_text(table(rows))
     return rows
 

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superedge_jax.data.dataset import FELL, GOAL, STUCK
+from superedge_jax.data.batch import FELL, GOAL, STUCK
 from superedge_jax.perception import edges as perception_edges
 from superedge_jax.rollout import blame as rollout_blame
 from superedge_jax.rollout.env import EdgeRecord, RolloutRecord, Sample

@@ -2,6 +2,7 @@ import jax
 import numpy as np
 import pytest
 
+from superedge_jax.data import batch
 from superedge_jax.data import dataset
 from superedge_jax.data import synthetic
 
@@ -86,12 +87,12 @@ def test_corrupt_or_missing_chunks_name_the_file(tmp_path):
 
 def test_fall_labels_keep_only_the_positives_of_rollouts_that_fell(tmp_path):
   a = synthetic.make_synthetic(jax.random.key(2), 40, grid=8)
-  out = np.array([dataset.FELL] * 15 + [dataset.STUCK] * 15 + [dataset.GOAL] * 10)
+  out = np.array([batch.FELL] * 15 + [batch.STUCK] * 15 + [batch.GOAL] * 10)
   dataset.save_chunk(tmp_path / "d", 0, a, outcome=out)
   y = np.asarray(a.label)
   assert y[:30].sum() > 0 and y[15:30].sum() > 0  # both failures have positives to tell apart
   fall = dataset.load_labelled(tmp_path / "d", "fall")
-  np.testing.assert_array_equal(fall.label, np.where(out == dataset.FELL, y, 0))
+  np.testing.assert_array_equal(fall.label, np.where(out == batch.FELL, y, 0))
   np.testing.assert_array_equal(fall.heights, a.heights)
   np.testing.assert_array_equal(
       dataset.load_labelled(tmp_path / "d").label, y
@@ -121,7 +122,7 @@ def test_blame_labels_load_with_their_weights(tmp_path):
 def test_true_heights_replace_the_observed_ones_with_every_cell_known(tmp_path):
   a = synthetic.make_synthetic(jax.random.key(3), 20, grid=8)
   true = np.asarray(jax.random.normal(jax.random.key(4), (20, 8, 8)), np.float16)
-  dataset.save_chunk(tmp_path / "d", 0, a, heights_true=true, outcome=np.full(20, dataset.FELL))
+  dataset.save_chunk(tmp_path / "d", 0, a, heights_true=true, outcome=np.full(20, batch.FELL))
   b = dataset.load_labelled(tmp_path / "d", heights="true")
   np.testing.assert_array_equal(b.heights, true.astype(np.asarray(a.heights).dtype))
   np.testing.assert_array_equal(b.counts, 1.0)

@@ -64,7 +64,7 @@ def _trained(tmp, work, seeds=(0, 1)):
   for every seed: the SuperEdge collectors of all seeds are one program (one compile)."""
   from experiments.configs.classifier import get_config
   from superedge_jax.classifier.study import train_classifiers
-  from superedge_jax.data.dataset import write_json
+  from superedge_jax.core.files import write_json
 
   cfg = get_config()
   cfg.models, cfg.data.n_train, cfg.data.n_test = "linear", 400, 100

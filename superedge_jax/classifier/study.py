@@ -16,6 +16,7 @@ import jax
 import ml_collections
 import numpy as np
 
+from superedge_jax.core.files import write_json
 from superedge_jax.core import sections
 from superedge_jax.data import dataset
 from superedge_jax.classifier import baselines
@@ -328,7 +329,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
         "seeds": records,
         "val_auc_seeds": intervals.seed_summary([r.get("val_auc") for r in records]),
     }
-  dataset.write_json(workdir / "train_metrics.json", out)
+  write_json(workdir / "train_metrics.json", out)
   return out
 
 
@@ -529,7 +530,7 @@ def evaluate_classifiers(config, workdir, log=print, out=None) -> dict:
       summary["models"][k]["regression"] = v["regression"]
     if "calibration" in v:
       summary["models"][k].update(ece=v["calibration"]["ece"], ece_raw=v["calibration"]["ece_raw"])
-  dataset.write_json(out / "metrics.json", {"summary": summary, "details": results})
+  write_json(out / "metrics.json", {"summary": summary, "details": results})
   _figures(out / "figures", test, y, scores, results, calibrated)
   for k, v in summary["models"].items():
     lo, hi = v["auc_ci"]

@@ -10,6 +10,12 @@ from typing import Mapping, NamedTuple
 import jax
 import numpy as np
 
+# the rollout outcome codes of the ``outcome`` field (how an example's rollout ended)
+# no_route: the planner found no acceptable route and the robot stopped (navigation with
+# ``collect.end_without_route``; never in a collection with the default settings)
+RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE, NO_ROUTE = 0, 1, 2, 3, 4, 5, 6
+OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite", "no_route")
+
 
 class EdgeBatch(NamedTuple):
   """A batch of edge examples: height fields, point counts, labels, costs, look-ahead and distance."""
@@ -30,7 +36,7 @@ class EdgeLabels(NamedTuple):
   label: jax.Array  # 0/1: the rollout failed in the edge's corridor after its plan time
   cost: jax.Array  # the mean sample cost in the corridor after the plan time
   n_samples: jax.Array  # samples in the corridor
-  outcome: jax.Array  # the edge's rollout outcome code (``dataset.OUTCOMES``)
+  outcome: jax.Array  # the edge's rollout outcome code (``OUTCOMES``)
   blame: jax.Array  # 0/1: the rollout's failure is blamed on this edge (``rollout.blame``)
   blame_weight: jax.Array  # the blame label's weight (each failure counts once)
   energy: jax.Array  # actuators' energy in the corridor per metre of edge, J/m

@@ -12,15 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from superedge_jax.data.batch import EdgeBatch
+from superedge_jax.core.files import write_json
+from superedge_jax.data.batch import FELL, EdgeBatch
 
 FIELDS = EdgeBatch._fields
 
-# the rollout outcome codes of the ``outcome`` field (how an example's rollout ended)
-# no_route: the planner found no acceptable route and the robot stopped (navigation with
-# ``collect.end_without_route``; never in a collection with the default settings)
-RUNNING, GOAL, FELL, STUCK, TIMEOUT, NONFINITE, NO_ROUTE = 0, 1, 2, 3, 4, 5, 6
-OUTCOMES = ("running", "goal", "fell", "stuck", "timeout", "nonfinite", "no_route")
 # what a positive label means: "failure" = the rollout failed on the edge (fell or got stuck,
 # as collected: a failure point in the edge's corridor after its plan); "fall" = it fell there
 # (the paper's labels, from the ``outcome`` field); "blame" = the failure of its rollout is
@@ -36,18 +32,6 @@ TARGETS = ("cost", "energy", "tracking")
 # ``heights`` and ``counts`` fields); "true" = the terrain itself over the same cells
 # (``heights_true``, privileged: every cell known, counts 1 everywhere)
 HEIGHTS = ("observed", "true")
-
-
-def write_json(path, obj, default=None) -> None:
-  """Writes ``obj`` as JSON atomically (a temporary file, then a rename): a killed run
-  leaves the old file or the new one, never half of one. ``default`` as in ``json.dump``."""
-  import json
-
-  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-  tmp = f"{path}.tmp"
-  with open(tmp, "w") as f:
-    json.dump(obj, f, indent=2, default=default)
-  os.replace(tmp, path)
 
 
 def chunk_file(folder, index: int) -> Path:

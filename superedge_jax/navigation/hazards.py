@@ -168,7 +168,7 @@ def run_and_write(c, log=print) -> dict:
   """The hazard table of a :func:`get_config` config, written to ``c.out`` where set."""
   res = hazard_table(config_from_dict(c), log=log)
   if c.out:
-    from superedge_jax.data.dataset import write_json
+    from superedge_jax.core.files import write_json
 
     write_json(c.out, {"config": c.to_dict(), **res})
   return res

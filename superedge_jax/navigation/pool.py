@@ -219,7 +219,7 @@ def pool_config(c, log=print, meta=None) -> dict:
   for line in report(res):
     log(line)
   if c.out:
-    from superedge_jax.data.dataset import write_json
+    from superedge_jax.core.files import write_json
 
     write_json(c.out, {**(meta or {}), **res})
   return res

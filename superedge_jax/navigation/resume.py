@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from superedge_jax.data.dataset import write_json
+from superedge_jax.core.files import write_json
 
 
 def saved_result(f, name):

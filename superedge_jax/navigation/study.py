@@ -718,7 +718,7 @@ def run_and_write(c, policy, device: dict, log=print) -> dict:
   for line in fall_lines(rows):
     log(line)
   if c.out:
-    from superedge_jax.data.dataset import write_json
+    from superedge_jax.core.files import write_json
     from superedge_jax.navigation import figures
 
     saved = {**c.to_dict(), "cost_offset": run.cfg.cost_offset, "cost_scale": run.cfg.cost_scale}

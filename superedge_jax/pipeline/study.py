@@ -25,6 +25,7 @@ import jax
 import ml_collections
 import numpy as np
 
+from superedge_jax.core.files import write_json
 from superedge_jax.rollout import collect
 from superedge_jax.data import dataset
 from superedge_jax.pipeline import presets
@@ -254,7 +255,7 @@ def _dataset_summary(run: Path) -> dict:
   """Counts of the run's two datasets (``dataset_summary.json``); refuses a one-class dataset."""
   summary = {k: dataset.summarize(run / "dataset" / k, collect.OUTCOMES) for k in ("train", "test")}
   summary["rollouts"] = {s: _rollouts(run / "dataset" / s) for s in ("train", "test")}
-  dataset.write_json(run / "dataset_summary.json", summary)
+  write_json(run / "dataset_summary.json", summary)
   for s in ("train", "test"):
     lab = dataset.load_examples(run / "dataset" / s).label
     if lab.size == 0 or lab.min() == lab.max():
@@ -307,7 +308,7 @@ def run_study(c, policy=None, log=print) -> dict:
   run = Path(c.run_dir)
   check_resume(c, run)
   run.mkdir(parents=True, exist_ok=True)
-  dataset.write_json(run / "config.json", c.to_dict(), default=str)
+  write_json(run / "config.json", c.to_dict(), default=str)
   timings = {}
   if policy is None:
     from superedge_jax.sim.locomotion import policy_by_name
@@ -346,7 +347,7 @@ def run_study(c, policy=None, log=print) -> dict:
       "studies": results,
       "video": video,
   }
-  dataset.write_json(run / "metrics.json", metrics, default=str)
+  write_json(run / "metrics.json", metrics, default=str)
   from superedge_jax.pipeline import report
 
   path = report.write_report(run, metrics)
@@ -560,7 +561,7 @@ def reevaluate(run, log=print) -> dict:
     if "train" in metrics["studies"][name]:
       new["train"] = metrics["studies"][name]["train"]
     metrics["studies"][name] = new
-  dataset.write_json(run / "metrics.json", metrics)
+  write_json(run / "metrics.json", metrics)
   from superedge_jax.pipeline import report
 
   report.write_report(run, metrics)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from superedge_jax.data.dataset import STUCK
+from superedge_jax.data.batch import STUCK
 from superedge_jax.rollout.env import EdgeRecord, RolloutRecord, Sample
 
 STUCK_AHEAD_M = 0.5  # about one body length of the ANYmal C

@@ -29,6 +29,7 @@ from typing import Callable, NamedTuple, Optional
 import jax
 import numpy as np
 
+from superedge_jax.core.files import write_json
 from superedge_jax.planning import graph as planning_graph
 from superedge_jax.data import batch
 from superedge_jax.rollout import env as rollout_env
@@ -40,7 +41,7 @@ from superedge_jax.sim import terrain as sim_terrain
 from superedge_jax.rollout.config import SECTIONS, SENSORS, CollectConfig, config_from_dict  # noqa: F401
 
 # rollout outcomes (the codes of the dataset's ``outcome`` field)
-from superedge_jax.data.dataset import FELL, GOAL, NO_ROUTE, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
+from superedge_jax.data.batch import FELL, GOAL, NO_ROUTE, NONFINITE, OUTCOMES, RUNNING, STUCK, TIMEOUT  # noqa: E402,F401
 
 
 class Collector(NamedTuple):
@@ -420,7 +421,7 @@ def collect(
     stats.append(st)
     chunk_times[str(c)] = st["wall_s"]
     # after every chunk: a killed run keeps its chunks' times
-    dataset.write_json(times_file, chunk_times)
+    write_json(times_file, chunk_times)
     if bar is not None:
       bar.update(1)
       bar.set_postfix(examples=st["examples"], pos=st["positives"])
@@ -437,7 +438,7 @@ def collect(
       "this_run": stats,
   }
   name = "collect.json" if pi == 0 else f"collect.{pi}.json"
-  dataset.write_json(out_dir / name, meta, default=str)
+  write_json(out_dir / name, meta, default=str)
   return meta
 
 

@@ -38,7 +38,7 @@ from superedge_jax.planning import planner as graph_search
 from superedge_jax.sim import scene as sim_scene
 from superedge_jax.sim import terrain
 from superedge_jax.planning import tracker
-from superedge_jax.data.dataset import FELL, GOAL, NO_ROUTE, NONFINITE, RUNNING, STUCK, TIMEOUT
+from superedge_jax.data.batch import FELL, GOAL, NO_ROUTE, NONFINITE, RUNNING, STUCK, TIMEOUT
 from superedge_jax.sim.locomotion import env
 from superedge_jax.sim.locomotion import fall
 from superedge_jax.sim.scene import anymal_c

@@ -29,7 +29,7 @@ from superedge_jax.perception import edges as perception_edges
 from superedge_jax.perception import lidar
 from superedge_jax.data.batch import EdgeLabels
 from superedge_jax.planning import risk
-from superedge_jax.data.dataset import NONFINITE, RUNNING
+from superedge_jax.data.batch import NONFINITE, RUNNING
 from superedge_jax.rollout import blame as rollout_blame
 from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutRecord, Sample
 
@@ -37,7 +37,7 @@ from superedge_jax.rollout.env import EdgeRecord, EnvState, RolloutEnv, RolloutR
 class RolloutTables(NamedTuple):
   """One env's rollout tables over a chunk, indexed by rollout id (one slot per replan + 1)."""
 
-  outcome: jax.Array  # int32: how each rollout ended (``dataset.OUTCOMES``)
+  outcome: jax.Array  # int32: how each rollout ended (``data.batch.OUTCOMES``)
   end_time: jax.Array  # float32: its end time, s
   walked: jax.Array  # float32: the distance it walked, m
 
