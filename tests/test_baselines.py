@@ -87,6 +87,7 @@ def test_lookahead_prior_is_the_training_rate_per_index():
     baselines.lookahead_prior(np.zeros(0), np.zeros(0), look)
 
 
+@pytest.mark.slow
 def test_tree_baseline_finds_a_step_the_variance_misses():
   rng = np.random.default_rng(1)
   n, g = 3000, 8
@@ -189,6 +190,7 @@ def test_full_features_extend_patch_features_with_nan_for_unseen_cells():
   assert np.isnan(f[0, k + baselines.EXTRA_FEATURES.index("strip_median")])
 
 
+@pytest.mark.slow
 def test_full_trees_learn_a_step_in_half_seen_patches_and_stop_on_the_validation_edges():
   rng = np.random.default_rng(6)
   n, g = 2000, 8
@@ -259,6 +261,7 @@ def test_seed_summary():
   )
 
 
+@pytest.mark.slow
 def test_variant_selection_and_learning_curve_resume(tmp_path):
   from experiments.configs.selection import get_config
   from superedge_jax.classifier import selection

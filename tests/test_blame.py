@@ -1,6 +1,7 @@
 """Blame labels on hand-built rollouts: a failure counts once, for the edge it happened on;
 the paper's corridor labels blame every edge near the failure point."""
 
+import pytest
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -91,6 +92,7 @@ def test_a_fall_on_an_edge_walked_past_and_returned_to_blames_only_that_edge():
   assert corridor == [1.0, 1.0, 0.0]
 
 
+@pytest.mark.slow
 def test_every_plan_that_led_there_holds_the_positive_and_the_failure_counts_once():
   xy, t = _walk_past_and_back()
   blame, weight = rollout_blame.blame_labels(

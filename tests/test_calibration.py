@@ -64,6 +64,7 @@ def test_platt_scaling_undoes_a_logit_distortion_and_is_chosen_only_if_it_helps(
   )
 
 
+@pytest.mark.slow
 def test_a_trained_classifier_stores_and_applies_its_calibration(tmp_path):
   from superedge_jax.classifier import train
   from superedge_jax.data import synthetic

@@ -107,6 +107,7 @@ def test_camera_rays_match_mujoco_mj_ray(method):
   assert n_valid > 1000
 
 
+@pytest.mark.slow
 def test_cameras_see_the_near_ground_the_lidar_misses():
   # a staged scene: flat ground, a 12 cm block 0.8-1.4 m ahead of a robot standing at the origin
   x, y = terrain.grid_xy(SHAPE, CFG.size, CFG.cell)
@@ -190,6 +191,7 @@ def test_config_errors_name_the_key():
     collect.config_from_dict({"collect": {}, "cameras": {"fov": 3}})
 
 
+@pytest.mark.slow
 def test_scan_all_writes_the_chosen_sensors_into_memory():
   from superedge_jax.rollout import loop
   from superedge_jax.rollout.env import RolloutEnv

@@ -36,6 +36,7 @@ def _figures(res):  # every figure but the stamps and the collection's speed (a 
   }
 
 
+@pytest.mark.slow
 def test_cut_and_resumed_campaign_gives_the_uninterrupted_result(tmp_path):
   run = lambda c: campaign.Campaign(c, log=lambda s: None, policy=_half_falling).run()
   assert run(_config(tmp_path, "a", "out_a", pieces="main_job,navigate,pool,curve,bound"))

@@ -62,6 +62,7 @@ def standing_data(standing, tmp_path_factory):
   return out
 
 
+@pytest.mark.slow
 def test_records_are_self_consistent(standing, standing_data):
   b = dataset.load_examples(standing_data)
   with np.load(standing_data / "chunk_00000.npz") as z:
@@ -133,6 +134,7 @@ def test_records_are_self_consistent(standing, standing_data):
   assert dataset.load_labelled(standing_data, "blame").label.size == b.label.size
 
 
+@pytest.mark.slow
 def test_same_seed_same_dataset(standing, standing_data, tmp_path):
   collect.collect(standing, tmp_path, 2, seed=3, progress=False, log=lambda *a: None)
   for name in ("chunk_00000.npz", "chunk_00001.npz"):
@@ -142,6 +144,7 @@ def test_same_seed_same_dataset(standing, standing_data, tmp_path):
         np.testing.assert_array_equal(a[k], b[k])
 
 
+@pytest.mark.slow
 def test_interrupted_collection_resumes(standing, standing_data, tmp_path):
   collect.collect(standing, tmp_path, 1, seed=3, progress=False, log=lambda *a: None)
   first = (tmp_path / "chunk_00000.npz").stat().st_mtime_ns
@@ -171,6 +174,7 @@ def test_missing_chunks_are_this_processs_chunks_not_yet_written(tmp_path):
     collect.missing_chunks(tmp_path, 5, 2, 2)
 
 
+@pytest.mark.slow
 def test_a_second_collector_of_the_same_settings_reuses_the_compiled_chunk(
     standing, standing_data, tmp_path
 ):
@@ -192,6 +196,7 @@ def test_a_second_collector_of_the_same_settings_reuses_the_compiled_chunk(
   )
 
 
+@pytest.mark.slow
 def test_a_collector_compiled_ahead_gives_the_same_chunks(standing, standing_data, tmp_path):
   # its program traced and compiled in the background thread (here read back from the
   # suite's compile cache), then run by the chunks: the same files bit for bit
@@ -218,6 +223,7 @@ def _collapse_or_blow_up(obs):
   return jnp.where(obs[-1] > 0, jnp.nan, FOLD)
 
 
+@pytest.mark.slow
 def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
   col = collect.make_collector(
       _collapse_or_blow_up,
@@ -282,6 +288,7 @@ def test_real_falls_are_labelled_and_blown_up_rollouts_are_discarded():
       assert (s_cost[e][m] > 0).sum() == (1 if out[e, r] == collect.FELL else 0)
 
 
+@pytest.mark.slow
 def test_ended_env_resets_and_pooled_scans_equal_every_env_drawing_and_per_env_scans(standing):
   # CFG draws terrains only for the envs whose rollout ended, one env a block (2 envs: up to
   # two blocks a replan), and casts both envs' rays together (the default pooled caster);

@@ -98,6 +98,7 @@ def readme_table_modules():
   return sorted(mods)
 
 
+@pytest.mark.slow
 def test_every_readme_command_parses():
   mods = readme_table_modules()
   assert len(mods) >= 15 and "experiments.pipeline" in mods, mods

@@ -1,6 +1,7 @@
 """The effort measures (mechanical power, speed-tracking error) against MuJoCo's C engine,
 and the edges' energy and tracking error against a NumPy reference over the samples."""
 
+import pytest
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -13,6 +14,7 @@ from superedge_jax.perception.edges import EdgeConfig, edge_effort, edge_travers
 from superedge_jax.sim.scene import anymal_c
 
 
+@pytest.mark.slow
 def test_power_and_tracking_error_match_the_c_engine():
   sc = scene.build_scene(scene.SceneConfig(size=(4.0, 4.0), cell=0.1, z_min=-0.5, z_max=1.0))
   m = sc.mj_model

@@ -2,6 +2,7 @@
 patch mirrored by hand, and the study's AUCs against scikit-learn on the checkpoints' own
 logits."""
 
+import pytest
 import dataclasses
 
 import jax
@@ -47,6 +48,7 @@ def test_the_inputs_of_a_mirrored_patch_are_the_mirrored_inputs():
   np.testing.assert_allclose(np.asarray(auxm), np.asarray(aux), rtol=1e-6, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_study_matches_sklearn_on_the_checkpoints_logits(tmp_path):
   data = jax.tree.map(np.asarray, synthetic.make_synthetic(jax.random.key(0), 900, grid=8))
   for name, sl, base in (("train", slice(0, 600), 0), ("test", slice(600, 900), 1000)):

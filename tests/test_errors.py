@@ -1,6 +1,7 @@
 """Every entry point's error edge: a bad setting or input ends the script in one line naming the
 key or path, with exit status 2 (``experiments.common.guarded``; the ``superedge`` CLI's own)."""
 
+import pytest
 import json
 import os
 import subprocess
@@ -25,6 +26,7 @@ def _run_all(cases):
   return [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
 
 
+@pytest.mark.slow
 def test_bad_inputs_end_in_one_line_and_exit_status_2(tmp_path):
   a_file = tmp_path / "a_file"
   a_file.write_text("x")

@@ -79,6 +79,7 @@ def _assert_same_dataset(ref, other):
           np.testing.assert_array_equal(a[k], b[k], err_msg=f"{n}:{k}")
 
 
+@pytest.mark.slow
 def test_killed_collection_resumes_to_the_uninterrupted_dataset(reference, tmp_path):
   ref, cache = reference
   cut = tmp_path / "cut"
@@ -99,6 +100,7 @@ def test_killed_collection_resumes_to_the_uninterrupted_dataset(reference, tmp_p
   _assert_same_dataset(ref, cut)
 
 
+@pytest.mark.slow
 def test_two_processes_with_jax_distributed_write_the_same_dataset(reference, tmp_path):
   ref, cache = reference
   out = tmp_path / "dist"

@@ -132,6 +132,7 @@ def test_agreement_with_the_dataset_replay():
   assert ag["kept_same"] == pytest.approx((3 / 4 + 2 / 4) / 2) and ag["dataset_positives"] == 2
 
 
+@pytest.mark.slow
 def test_replay_zero_is_the_collections_own_run(standing):  # noqa: F811
   env = standing.env
   key = jax.random.key(5)
@@ -195,6 +196,7 @@ def test_replay_config_errors_name_the_key():
     label_bound.validate(c)
 
 
+@pytest.mark.slow
 def test_replay_study_of_collapsing_robots_resumes(tmp_path):
   c = label_bound.get_config("tiny")
   c.out = str(tmp_path)

@@ -50,6 +50,7 @@ def _random_rays(rng, hf, n):
   return o.astype(np.float32), v.astype(np.float32)
 
 
+@pytest.mark.slow
 def test_matches_mujoco_mj_ray(caster):
   rng = np.random.default_rng(0)
   agree, total, max_err, hits = 0, 0, 0.0, 0
@@ -111,6 +112,7 @@ def test_thin_spike_is_hit_by_grazing_ray(caster):
   assert abs(ref - t[0]) < 1e-3
 
 
+@pytest.mark.slow
 def test_range_limits_and_miss_sentinel():
   hf = terrain.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
   o = jnp.array([[0.0, 0.0, 1.0]] * 3)
@@ -169,6 +171,7 @@ def test_pitched_lidar_looks_down_ahead_and_up_behind():
     lidar.LidarConfig(pitch_deg=95.0).validate()
 
 
+@pytest.mark.slow
 def test_noise_and_dropout():
   cfg = lidar.LidarConfig(azimuth_steps=180, range_noise=0.02, dropout=0.3)
   hf = terrain.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
@@ -184,6 +187,7 @@ def test_noise_and_dropout():
   assert 0.01 < dev.std() < 0.03
 
 
+@pytest.mark.slow
 def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
   hf = terrain.HeightField(jnp.zeros(SHAPE), CFG.size, CFG.cell)
   rng = np.random.default_rng(5)
@@ -221,6 +225,7 @@ def test_flat_ground_oblique_rays_hit_and_block_skipping_changes_nothing():
     lidar.cast_rays(hf, o, v, method="march")
 
 
+@pytest.mark.slow
 def test_pooled_caster_reads_each_rays_own_field_in_small_batches():
   """Three different fields (flat, rough, rough): the pooled caster, with tiny batches that
   send rays of all three envs through many gathered batches together, gives each ray its

@@ -57,6 +57,7 @@ def test_fall_rule_fires_on_back_not_standing(scene):
   assert bool(fall.fell(*_fall_inputs(scene, tilted, flat)))
 
 
+@pytest.mark.slow
 def test_env_reset_step_through_brax_wrappers(scene):
   from brax.envs.wrappers import training
 

@@ -40,6 +40,7 @@ def test_voxel_pruning_skips_occupied_voxels():
   assert float(mem.points[3, 0]) == pytest.approx(2.5)
 
 
+@pytest.mark.slow
 def test_vmapped_insert_equals_per_env():
   cfg = memory.MemoryConfig(capacity=64, policy="voxel", voxel_size=0.2)
   keys = jax.random.split(jax.random.key(0), 3)
@@ -52,6 +53,7 @@ def test_vmapped_insert_equals_per_env():
     assert int(one.count) == int(mems.count[i])
 
 
+@pytest.mark.slow
 def test_voxel_memory_covers_more_of_the_world_after_a_long_walk():
   size, cell = (6.0, 6.0), 0.1
   shape = terrain.grid_shape(size, cell)

@@ -72,6 +72,7 @@ def test_output_shape_and_parameter_count(name, expected):
     assert not np.allclose(model.apply({"params": params}, x2, aux + 1.0), out)
 
 
+@pytest.mark.slow
 def test_model_sizes_grow_and_cellformer_needs_whole_tokens():
   x, aux = jnp.zeros((2, G, G, 3)), jnp.zeros((2, 1))
   count = lambda n: models.param_count(
@@ -107,6 +108,7 @@ def test_paper_models_ignore_count_channel():
   np.testing.assert_allclose(a, model.apply({"params": params}, x, jnp.ones((3, 1))))
 
 
+@pytest.mark.slow
 def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
@@ -154,6 +156,7 @@ def test_corrupted_or_missing_checkpoint_names_the_file(tmp_path, trained_cnn):
     classifier_train.load_classifier(path)
 
 
+@pytest.mark.slow
 def test_deterministic_for_a_seed_and_regression_loss(data):
   train, _ = data
   small = jax.tree.map(lambda a: a[:600], train)
@@ -185,6 +188,7 @@ def test_bad_train_config_rejected():
     classifier_train.TrainConfig(val_fraction=1.5).validate()
 
 
+@pytest.mark.slow
 def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   from experiments.configs.classifier import get_config
   from superedge_jax.classifier.study import evaluate_classifiers, train_classifiers
@@ -267,6 +271,7 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
     train_classifiers(cfg, tmp_path)
 
 
+@pytest.mark.slow
 def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_path):
   from experiments.configs.classifier import get_config
   from superedge_jax.navigation.study import cost_reading

@@ -99,6 +99,7 @@ def whole(tmp_path_factory):
   return tmp
 
 
+@pytest.mark.slow
 def test_separate_processes_resuming_from_each_others_output_give_the_uninterrupted_result(whole):
   tmp = whole
   pooled_a = json.loads((tmp / "out_a" / "pooled.json").read_text())
@@ -128,6 +129,7 @@ def test_separate_processes_resuming_from_each_others_output_give_the_uninterrup
   assert log.index("resumed from") < log.index("stopped before") < log.rindex("every stage done")
 
 
+@pytest.mark.slow
 def test_a_run_killed_inside_an_env_chunk_loses_that_chunk_only(whole, monkeypatch):
   tmp = whole
   calls, real, kill = [], navigation_study.NavigationRun.run_chunk, [3]

@@ -129,6 +129,7 @@ def _linear_bundles(grid):
   return tcfg, {"params": params, "platt": platt}, {"params": risky, "platt": platt}
 
 
+@pytest.mark.slow
 def test_one_compiled_superedge_rollout_serves_every_checkpoint():
   import test_collect  # pytest puts tests/ on sys.path
   from superedge_jax.classifier import train
@@ -727,6 +728,7 @@ def test_end_tiles_name_the_tile_under_each_rollouts_last_sample():
   assert end_tiles(terrain.load_distribution("test"), key, samples) is None  # not one tiled mixture
 
 
+@pytest.mark.slow
 def test_approach_observation_sees_flat_ground_from_behind_the_edge():
   from superedge_jax.navigation.hazards import approach_observation
   from superedge_jax.perception import lidar
@@ -889,6 +891,7 @@ def test_every_edges_field_in_one_pass_equals_each_edges_own_binning(frame):
     )
 
 
+@pytest.mark.slow
 def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
   from superedge_jax.planning import edge_bins
 
@@ -974,6 +977,7 @@ def test_replan_with_one_binning_pass_and_prefetch_returns_the_per_edge_plans():
     )(g.nodes)
 
 
+@pytest.mark.slow
 def test_a_judged_edge_keeps_its_judgement_after_its_points_are_gone(graph):
   """The block seen once, then forgotten by the point memory: the planner without a kept
   judgement walks through it again, "last" and "max" keep routing around it; "max" keeps the
@@ -1087,6 +1091,7 @@ def _random_trip(graph, rng):
   return start, goal, jnp.asarray(nodes[start]), prev
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("h", [0.0, 0.15, 0.4])
 def test_hysteresis_plan_is_the_best_path_under_the_scaled_costs(graph, h):
   """LazySP with the scaled costs and heuristic weight 1 - h returns scipy's shortest path cost
@@ -1144,6 +1149,7 @@ def test_hysteresis_plan_is_the_best_path_under_the_scaled_costs(graph, h):
   ), branches  # both cases are met
 
 
+@pytest.mark.slow
 def test_commit_after_turn_backs_plans_as_the_commit_hysteresis(graph):
   """With ``commit_after`` n, a rollout that turned back fewer than n times plans as with the
   hysteresis, one that turned back n times or more as with ``commit_hysteresis`` (the count is
@@ -1204,6 +1210,7 @@ def test_turned_back_counts_a_first_edge_against_the_last_ones():
   assert not bool(turned_back(east, ok, path([1, 0], [0, 0], [-1, 0]), first))
 
 
+@pytest.mark.slow
 def test_terrain_fields_in_batches_are_each_edges_own_field(graph, monkeypatch):
   """The privileged planner's fields, made a batch of edges at a time (a batch that does not
   divide the edge count included), are each edge's ``true_heightfield`` on the terrain."""

@@ -2,6 +2,7 @@
 periods): both planners' results, their resume records, and the labelled examples of the
 edges each planner's robots planned (``--examples_dir``)."""
 
+import pytest
 import json
 
 import numpy as np
@@ -10,6 +11,7 @@ from superedge_jax.data import dataset
 from superedge_jax.pipeline import presets
 
 
+@pytest.mark.slow
 def test_navigate_writes_each_planners_labelled_edges_and_resumes_them(tmp_path, monkeypatch):
   from experiments.configs.classifier import get_config
   from experiments.configs.navigate import get_config as nav_config

@@ -1,11 +1,13 @@
 """The example notebook runs on CPU (its code cells, in order, in one namespace)."""
 
+import pytest
 import json
 from pathlib import Path
 
 NB = Path(__file__).resolve().parent.parent / "experiments" / "notebooks" / "quickstart.ipynb"
 
 
+@pytest.mark.slow
 def test_quickstart_notebook_runs():
   cells = [c for c in json.loads(NB.read_text())["cells"] if c["cell_type"] == "code"]
   ns = {}

@@ -39,6 +39,7 @@ def tiny(tmp_path_factory):
   return tmp_path, c, m, lines
 
 
+@pytest.mark.slow
 def test_tiny_pipeline_writes_every_artifact(tiny):
   tmp_path, c, m, lines = tiny
   run = tmp_path / "run"
@@ -131,6 +132,7 @@ def test_tiny_pipeline_writes_every_artifact(tiny):
     study.evaluate_on(run, tmp_path / "empty", tmp_path / "x")
 
 
+@pytest.mark.slow
 def test_on_policy_rounds_train_on_the_planners_own_edges_and_resume(tiny):
   from superedge_jax.data import dataset
   from superedge_studies import on_policy
@@ -397,6 +399,7 @@ def test_the_gif_runs_in_a_thread_beside_the_classifiers_only_with_video_backgro
   assert timings == {"video_s": 0.0}
 
 
+@pytest.mark.slow
 def test_the_tiny_preset_finishes_as_documented(tmp_path):
   """``superedge --config=experiments/configs/pipeline.py:tiny`` as a user runs it: both classes
   in its training and test sets, every stage to the report, exit status 0."""

@@ -74,6 +74,7 @@ def test_model_matches_physical_facts(scene):
     assert m.geom_friction[g, 0] == pytest.approx(0.8)
 
 
+@pytest.mark.slow
 def test_stands_on_flat_and_mild_terrain(step, scene):
   flat, mild = _terrains()
   d, traj = _run(step, scene, [flat, mild], 2.0)
@@ -330,6 +331,7 @@ _TRAIN_S8 = {
 }
 
 
+@pytest.mark.slow
 def test_deep_foot_contact_steps_finite_and_bounded():
   dist = terrain.distribution_from_dict(
       _TRAIN_S8

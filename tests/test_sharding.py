@@ -2,6 +2,7 @@
 1-device run for the same seed (the training rows split over the devices), and a batch size
 that does not split is refused."""
 
+import pytest
 import json
 import os
 import subprocess
@@ -35,6 +36,7 @@ print(json.dumps({"diff": diff, "loss1": out["loss1"], "loss2": out["loss2"], "e
 """
 
 
+@pytest.mark.slow
 def test_two_device_classifier_training_matches_one_device():
   env = dict(os.environ, JAX_PLATFORMS="cpu")
   env["XLA_FLAGS"] = (

@@ -52,6 +52,7 @@ def test_shipped_policy_loads_and_is_jittable(shipped):
   assert act.shape == (3, locomotion_env.ACT_SIZE) and bool(jnp.all(jnp.isfinite(act)))
 
 
+@pytest.mark.slow
 def test_walks_two_metres_in_four_seconds_at_0_8_m_s(rollouts):
   fell, err, moved = rollouts
   assert not fell[0]
@@ -65,6 +66,7 @@ def test_stands_still_under_a_zero_command(rollouts):
   assert np.linalg.norm(moved[1]) < 0.3, f"drifted {moved[1]} m"
 
 
+@pytest.mark.slow
 def test_evaluation_table_counts_a_robot_that_stands_still_as_stalled():
   """A policy that only holds the standing pose does not fall on flat ground and makes no
   forward progress, so every episode commanded forward is a stall and none is a fall. Evaluated
