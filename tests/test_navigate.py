@@ -827,6 +827,7 @@ def test_navigation_figure_draws_every_planner(tmp_path):
       {
           "naive": row(0.3, 0.25, 0.0),
           "superedge": row(0.4, 0.1, 0.3),
+          "gives_up": {**row(0.3, 0.1, 0.0), "stuck_rate": 0.2, "no_route_rate": 0.4},
           "none_arrived": row(0.0, 0.5, 0.0),
       },
       path,

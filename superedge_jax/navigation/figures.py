@@ -24,11 +24,12 @@ def navigation_figure(rows: Dict[str, Dict], path, title: str = ""):
       ("success_rate", "goal", "tab:green"),
       ("fall_rate", "fell", "tab:red"),
       ("stuck_rate", "stuck", "tab:orange"),
-      ("timeout_or_running_rate", "timeout", "tab:gray"),
+      ("timeout_or_running_rate", "still walking", "tab:gray"),
+      ("no_route_rate", "no route", "tab:purple"),
   )
-  w = 0.2
+  w = 0.16
   for i, (key, label, color) in enumerate(kinds):
-    rate = np.array([rows[n][key] for n in names])
+    rate = np.array([rows[n].get(key, 0.0) for n in names])
     err = None
     if key in ("success_rate", "fall_rate"):
       lo_hi = [
@@ -36,7 +37,7 @@ def navigation_figure(rows: Dict[str, Dict], path, title: str = ""):
           for n in names
       ]
       err = np.abs(np.array(lo_hi).T - rate)
-    a.bar(x + (i - 1.5) * w, rate, w, yerr=err, capsize=3, color=color, label=label)
+    a.bar(x + (i - 2) * w, rate, w, yerr=err, capsize=3, color=color, label=label)
   a.set_xticks(x, names, rotation=15, fontsize=8)
   a.set_ylabel("share of rollouts")
   a.set_ylim(0, 1)
