@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-NUMBER = re.compile(r"(?<![\w.])-?\d[\d,]*(?:\.\d+)?")
+NUMBER = re.compile(r"(?<![\d.A-Za-wyz_])-?\d[\d,]*(?:\.\d+)?(?:[Mk](?![a-zA-Z]))?")
+SCALE = {"M": 1e6, "k": 1e3}
 LINK = re.compile(r"\((docs/data/[^)\s]+\.json|data/[^)\s]+\.json)\)")
 PROVENANCE = ("device", "date", "commit", "command")
 
@@ -43,11 +44,13 @@ def numbers_of(obj) -> list:
 
 
 def shown_as(token: str, values) -> bool:
-  """``token`` (as printed: "0.894", "1,024", "43.3") is one of ``values`` rounded to the
-  digits it shows, or one of them as a percentage."""
-  x = float(token.replace(",", ""))
+  """``token`` (as printed: "0.894", "1,024", "43.3", "1.19M") is one of ``values`` rounded to
+  the digits it shows, or one of them as a percentage."""
+  scale = SCALE.get(token[-1], 1.0)
+  token = token.rstrip("Mk")
+  x = float(token.replace(",", "")) * scale
   digits = len(token.split(".")[1]) if "." in token else 0
-  tol = 0.5 * 10**-digits + 1e-9
+  tol = 0.5 * 10**-digits * scale + 1e-9
   return any(abs(v - x) <= tol or abs(100 * v - x) <= tol for v in values)
 
 
@@ -99,6 +102,8 @@ def test_the_check_sees_a_figure_that_is_not_in_the_file(tmp_path):
   with pytest.raises(AssertionError, match="the figure 0.897 is not a value of a.json"):
     check_rows(table_rows("## Results\n" + bad, "## Results"), "t", tmp_path)
   assert shown_as("89.4", [0.8943]) and shown_as("1,024", [1024]) and not shown_as("0.9", [0.8])
+  assert shown_as("1.19M", [1186495.0]) and not shown_as("1.2M", [1.1e6])
+  assert NUMBER.findall("x0.26 [0.21, 0.32], 1.19M steps/s, -0.001") == ["0.26", "0.21", "0.32", "1.19M", "-0.001"]
   del data["commit"]
   (tmp_path / "docs" / "data" / "a.json").write_text(json.dumps(data))
   with pytest.raises(AssertionError, match=r"lacks \['commit'\]"):
