@@ -108,3 +108,11 @@ def test_the_check_sees_a_figure_that_is_not_in_the_file(tmp_path):
   (tmp_path / "docs" / "data" / "a.json").write_text(json.dumps(data))
   with pytest.raises(AssertionError, match=r"lacks \['commit'\]"):
     check_rows(table_rows("## Results\n" + good, "## Results"), "t", tmp_path)
+
+
+def test_the_documents_keep_their_sizes():
+  """The front page and the two documents hold current figures only (history lives in git)."""
+  limits = {"README.md": 12_500, "docs/results.md": 30_000, "docs/benchmarks.md": 15_000}
+  for name, limit in limits.items():
+    n = len((ROOT / name).read_text())
+    assert n <= limit, f"{name} is {n} characters; at most {limit}"
