@@ -103,7 +103,13 @@ def test_the_check_sees_a_figure_that_is_not_in_the_file(tmp_path):
     check_rows(table_rows("## Results\n" + bad, "## Results"), "t", tmp_path)
   assert shown_as("89.4", [0.8943]) and shown_as("1,024", [1024]) and not shown_as("0.9", [0.8])
   assert shown_as("1.19M", [1186495.0]) and not shown_as("1.2M", [1.1e6])
-  assert NUMBER.findall("x0.26 [0.21, 0.32], 1.19M steps/s, -0.001") == ["0.26", "0.21", "0.32", "1.19M", "-0.001"]
+  assert NUMBER.findall("x0.26 [0.21, 0.32], 1.19M steps/s, -0.001") == [
+      "0.26",
+      "0.21",
+      "0.32",
+      "1.19M",
+      "-0.001",
+  ]
   del data["commit"]
   (tmp_path / "docs" / "data" / "a.json").write_text(json.dumps(data))
   with pytest.raises(AssertionError, match=r"lacks \['commit'\]"):
