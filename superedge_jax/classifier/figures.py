@@ -58,58 +58,115 @@ def variance_histogram(labels, variance, path):
   plt.close(fig)
 
 
-def gallery(batch, path, n=9, seed=0):
+def gallery(batch, path, n=9, seed=0, p=None):
+  """``n`` test edges' observed height fields, positives and negatives balanced (as far as each
+  class has edges), on one colour scale in metres relative to the edge's reference height (the
+  robot base at plan time), unseen cells blank; each title gives the label, the look-ahead
+  and, with ``p`` (the first model's scores), the predicted probability."""
   rng = np.random.default_rng(seed)
-  idx = rng.choice(len(batch.label), size=min(n, len(batch.label)), replace=False)
-  fig, axes = plt.subplots(3, 3, figsize=(7.5, 7.5))
-  for ax, i in zip(axes.flat, idx):
-    h = np.asarray(batch.heights[i], np.float64)
-    seen = np.asarray(batch.counts[i]) > 0
-    im = ax.imshow(np.where(seen, h, np.nan), origin="lower", cmap="viridis")
-    ax.set_title(f"label {int(batch.label[i])}, look-ahead {int(batch.lookahead[i])}", fontsize=8)
+  y = np.asarray(batch.label) > 0.5
+  pos, neg = np.flatnonzero(y), np.flatnonzero(~y)
+  k = min(n // 2 + n % 2, len(pos))
+  pick = [
+      rng.choice(pos, size=k, replace=False),
+      rng.choice(neg, size=min(n - k, len(neg)), replace=False),
+  ]
+  idx = np.concatenate(pick).astype(int)
+  fields = [
+      np.where(np.asarray(batch.counts[i]) > 0, np.asarray(batch.heights[i], np.float64), np.nan)
+      for i in idx
+  ]
+  seen = [f[np.isfinite(f)] for f in fields]
+  allv = np.concatenate(seen) if any(x.size for x in seen) else np.zeros(1)
+  lo, hi = np.percentile(allv, [2, 98]) if allv.size > 1 else (-0.5, 0.5)
+  fig, axes = plt.subplots(3, 3, figsize=(8, 7.5))
+  im = None
+  for ax, i, f in zip(axes.flat, idx, fields):
+    im = ax.imshow(f, origin="lower", cmap="viridis", vmin=lo, vmax=hi)
+    title = f"label {int(batch.label[i])}, look-ahead {int(batch.lookahead[i])}"
+    if p is not None:
+      title += f", p = {float(p[i]):.2f}"
+    ax.set_title(title, fontsize=8)
     ax.set_xticks([])
     ax.set_yticks([])
-    fig.colorbar(im, ax=ax, fraction=0.046).ax.tick_params(labelsize=6)
-  fig.suptitle("edge height fields (blank: unobserved)")
-  fig.tight_layout()
+  for ax in list(axes.flat)[len(idx) :]:
+    ax.axis("off")
+  if im is not None:
+    bar = fig.colorbar(im, ax=axes, fraction=0.03)
+    bar.set_label("height relative to the base at plan time (m)")
+  fig.suptitle("test edges' observed height fields (blank: unobserved; +x along the edge)")
   fig.savefig(path, dpi=110)
   plt.close(fig)
 
 
-def auc_vs_lookahead(results: Dict[str, Dict], path):
-  fig, ax = plt.subplots(figsize=(5.5, 4))
+# a per-bin figure draws a bin's AUC only with at least this many edges and 5 of each class
+MIN_BIN = 30
+
+
+def _bin_auc(r, n_min=MIN_BIN):
+  """A bin's AUC, or NaN where it is too small to say (fewer than ``n_min`` edges or 5 of a
+  class), with its edge count."""
+  n = int(r.get("n") or 0)
+  pos = round(float(r.get("positive_fraction") or 0.0) * n)
+  auc = r.get("auc")
+  ok = n >= n_min and min(pos, n - pos) >= 5 and auc is not None
+  return (float(auc) if ok else np.nan), n, ok
+
+
+def _per_bin(results, key, path, xlabel, title, label_of):
+  fig, ax = plt.subplots(figsize=(6, 4.2))
+  bins, counts, ok_any = None, {}, {}
   for name, r in results.items():
-    ks = sorted(r["by_lookahead"], key=int)
-    auc = [r["by_lookahead"][k].get("auc", np.nan) for k in ks]
-    ks = [int(k) for k in ks]
-    ax.plot(ks, auc, marker="o", label=name)
+    by = r[key]
+    bins = list(by) if bins is None else bins
+    vals = [_bin_auc(by[b]) if b in by else (np.nan, 0, False) for b in bins]
+    ax.plot(np.arange(len(bins)), [v[0] for v in vals], marker="o", label=name)
+    for b, v in zip(bins, vals):
+      counts[b] = max(counts.get(b, 0), v[1])
+      ok_any[b] = ok_any.get(b, False) or v[2]
+  ticks = [f"{label_of(b)}\n(n={counts[b]:,})" for b in bins]
+  ax.set_xticks(np.arange(len(bins)), ticks, fontsize=7)
+  for t, b in zip(ax.get_xticklabels(), bins):
+    if not ok_any[b]:
+      t.set_color("0.6")  # too few edges: no AUC drawn
   ax.axhline(0.5, color="k", ls="--", lw=0.8)
-  ax.set_xlabel("look-ahead index (0 = current edge)")
-  ax.set_ylabel("ROC AUC")
+  ax.set_xlabel(xlabel)
+  ax.set_ylabel("ROC AUC (test)")
+  ax.set_title(f"{title} (grey: under {MIN_BIN} edges or 5 of a class, not drawn)", fontsize=9)
   ax.legend(fontsize=7)
   ax.grid(alpha=0.3)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
+
+
+def auc_vs_lookahead(results: Dict[str, Dict], path):
+  """ROC AUC of each model per look-ahead index, with each bin's edge count."""
+  ordered = {
+      k: {**r, "by_lookahead": dict(sorted(r["by_lookahead"].items(), key=lambda kv: int(kv[0])))}
+      for k, r in results.items()
+  }
+  _per_bin(
+      ordered,
+      "by_lookahead",
+      path,
+      "look-ahead index (0 = the edge the robot is on)",
+      "AUC by look-ahead",
+      lambda b: str(int(b)),
+  )
 
 
 def auc_vs_distance(results: Dict[str, Dict], path):
-  """ROC AUC of each model per distance bin (``grouped_metrics``' ``by_distance``); a bin
-  with one class only is left out of its line."""
-  fig, ax = plt.subplots(figsize=(5.5, 4))
-  for name, r in results.items():
-    bins = list(r["by_distance"])
-    auc = [r["by_distance"][b].get("auc", np.nan) for b in bins]
-    ax.plot(np.arange(len(bins)), auc, marker="o", label=name)
-  ax.set_xticks(np.arange(len(bins)), [f"{b} m" for b in bins], fontsize=7)
-  ax.axhline(0.5, color="k", ls="--", lw=0.8)
-  ax.set_xlabel("robot-to-edge distance at plan time")
-  ax.set_ylabel("ROC AUC")
-  ax.legend(fontsize=7)
-  ax.grid(alpha=0.3)
-  fig.tight_layout()
-  fig.savefig(path, dpi=120)
-  plt.close(fig)
+  """ROC AUC of each model per distance bin (``grouped_metrics``' ``by_distance``), with
+  each bin's edge count."""
+  _per_bin(
+      results,
+      "by_distance",
+      path,
+      "robot-to-edge distance at plan time",
+      "AUC by distance",
+      lambda b: f"{b} m",
+  )
 
 
 def reliability_figure(labels, probs: Dict[str, np.ndarray], path, n_bins: int = 15):

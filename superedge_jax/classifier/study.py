@@ -554,7 +554,8 @@ def _figures(figs, test, y, scores, results, calibrated):
   plots.roc_pr_figure(y, scores, figs / "roc_pr.png")
   if "variance" in scores:
     plots.variance_histogram(y, scores["variance"], figs / "variance_hist.png")
-  plots.gallery(test, figs / "gallery.png")
+  first = next((k for k in scores if k in results and k not in ("variance", "lookahead")), None)
+  plots.gallery(test, figs / "gallery.png", p=None if first is None else scores[first])
   plots.auc_vs_lookahead(results, figs / "auc_vs_lookahead.png")
   plots.auc_vs_distance(results, figs / "auc_vs_distance.png")
   if calibrated:

@@ -23,6 +23,7 @@ import concurrent.futures
 import dataclasses
 import math
 import queue
+import sys
 import threading
 from typing import Callable, NamedTuple, Optional
 
@@ -396,7 +397,7 @@ def collect(
       f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}"
   )
   bar = None
-  if progress:
+  if progress and sys.stderr.isatty():  # a bar on a terminal; plain lines in a log file
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), desc="collect chunks", unit="chunk")
@@ -425,6 +426,13 @@ def collect(
     if bar is not None:
       bar.update(1)
       bar.set_postfix(examples=st["examples"], pos=st["positives"])
+    elif progress:
+      done = len(stats)
+      left = (len(todo) - done) * sum(x["wall_s"] for x in stats) / done
+      log(
+          f"collect: chunk {c} written ({done} of {len(todo)}): {st['examples']} examples, "
+          f"{st['positives']} positive, {st['wall_s']:.0f} s; about {left / 60:.1f} min left"
+      )
   if bar is not None:
     bar.close()
   meta = {
