@@ -226,8 +226,17 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
       "figures/gallery.png",
       "figures/auc_vs_lookahead.png",
       "figures/auc_vs_distance.png",
+      "figures/training_curves.png",
+      "training_curves.csv",
   ):
     assert (tmp_path / f).exists(), f
+  import csv
+
+  curves = list(csv.DictReader(open(tmp_path / "training_curves.csv")))
+  trained = json.loads((tmp_path / "train_metrics.json").read_text())
+  assert len(curves) == sum(len(r["history"]) for v in trained.values() for r in v["seeds"])
+  best = [(c["model"], int(c["seed"]), int(c["epoch"])) for c in curves if c["best"] == "1"]
+  assert best == [(m, r["seed"], r["best_epoch"]) for m, v in trained.items() for r in v["seeds"]]
   details = json.loads((tmp_path / "metrics.json").read_text())["details"]
   assert set(details["mlp"]["by_lookahead"]) == {"0", "1", "2", "3", "4"}
   # a re-run on the same data and config keeps the trained models (an interrupted study resumes)

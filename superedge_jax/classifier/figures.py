@@ -196,3 +196,32 @@ def reliability_figure(labels, probs: Dict[str, np.ndarray], path, n_bins: int =
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
+
+
+def training_curves(rows, path):
+  """Training and validation loss per epoch of each model (a panel each) and seed, the best
+  epoch (the checkpoint kept) marked."""
+  models = list(dict.fromkeys(r["model"] for r in rows))
+  fig, axes = plt.subplots(
+      1, max(len(models), 1), figsize=(4.2 * max(len(models), 1), 3.6), squeeze=False
+  )
+  for ax, m in zip(axes[0], models):
+    mine = [r for r in rows if r["model"] == m]
+    for i, seed in enumerate(dict.fromkeys(r["seed"] for r in mine)):
+      rs = [r for r in mine if r["seed"] == seed]
+      ep = [r["epoch"] for r in rs]
+      c = f"C{i}"
+      ax.plot(ep, [r["train_loss"] for r in rs], color=c, ls="--", lw=1, label=f"seed {seed} train")
+      ax.plot(ep, [r["val_loss"] for r in rs], color=c, lw=1.5, label=f"seed {seed} validation")
+      best = [r for r in rs if r["best"]]
+      if best:
+        ax.plot(best[0]["epoch"], best[0]["val_loss"], "o", color=c)
+    ax.set_title(f"{m} (dot: the epoch kept)", fontsize=9)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)

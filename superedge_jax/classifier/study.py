@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import jax
@@ -330,7 +331,37 @@ def train_classifiers(config, workdir, log=print) -> dict:
         "val_auc_seeds": intervals.seed_summary([r.get("val_auc") for r in records]),
     }
   write_json(workdir / "train_metrics.json", out)
+  write_training_curves(out, workdir)
   return out
+
+
+def write_training_curves(trained: dict, workdir) -> Path:
+  """Every model's and seed's per-epoch losses as ``training_curves.csv`` (model, seed, epoch,
+  train_loss, val_loss, best) and ``figures/training_curves.png``; the CSV's path."""
+  import csv
+
+  workdir = Path(workdir)
+  rows = [
+      {
+          **{k: h[k] for k in ("epoch", "train_loss", "val_loss")},
+          "model": name,
+          "seed": r["seed"],
+          "best": int(h["epoch"] == r["best_epoch"]),
+      }
+      for name, v in trained.items()
+      for r in v["seeds"]
+      for h in r["history"]
+  ]
+  f = workdir / "training_curves.csv"
+  workdir.mkdir(parents=True, exist_ok=True)
+  with open(f"{f}.tmp", "w", newline="") as fh:
+    w = csv.DictWriter(fh, ["model", "seed", "epoch", "train_loss", "val_loss", "best"])
+    w.writeheader()
+    w.writerows(rows)
+  os.replace(f"{f}.tmp", f)
+  (workdir / "figures").mkdir(parents=True, exist_ok=True)
+  plots.training_curves(rows, workdir / "figures" / "training_curves.png")
+  return f
 
 
 def _test_groups(config, n: int) -> np.ndarray:
