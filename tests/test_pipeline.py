@@ -425,3 +425,15 @@ def test_the_tiny_preset_finishes_as_documented(tmp_path):
   for split in ("train", "test"):
     assert 0 < summary[split]["positive_fraction"] < 1, summary[split]
   assert (run / "report.md").exists() and "linear" in (run / "report.md").read_text()
+
+
+def test_the_gifs_legend_names_every_colour():
+  import numpy as np
+
+  from superedge_jax.pipeline import render
+
+  strip = render.legend_strip(640)
+  assert strip.shape == (22, 640, 3) and strip.dtype == np.uint8
+  pixels = {tuple(p) for p in strip.reshape(-1, 3)}
+  assert all(rgb in pixels for rgb, _ in render.LEGEND)  # a swatch of each colour
+  assert [name for _, name in render.LEGEND][-1] == "goal"

@@ -90,6 +90,29 @@ def _rollout0(samples, e: int, seconds=None) -> tuple:
   return np.asarray(samples.qpos[e])[ok], np.asarray(samples.time[e])[ok]
 
 
+# the GIF's legend: each edge colour and the goal's, as drawn above
+LEGEND = (
+    ((230, 26, 26), "edge: the robot failed there"),
+    ((26, 204, 51), "edge: traversed"),
+    ((153, 153, 153), "edge: dropped (too few samples)"),
+    ((51, 102, 255), "goal"),
+)
+
+
+def legend_strip(width: int, height: int = 22) -> np.ndarray:
+  """(height, width, 3) uint8: the GIF's legend, a swatch and a name for each colour."""
+  from PIL import Image, ImageDraw
+
+  img = Image.new("RGB", (width, height), (255, 255, 255))
+  draw = ImageDraw.Draw(img)
+  x = 4
+  for rgb, name in LEGEND:
+    draw.rectangle([x, 6, x + 10, 16], fill=rgb)
+    draw.text((x + 14, 5), name, fill=(0, 0, 0))
+    x += 14 + int(draw.textlength(name)) + 12
+  return np.asarray(img)
+
+
 def render_rollouts(
     col,
     chunk_key,
@@ -163,6 +186,8 @@ def render_rollouts(
     panels.append(frames)
   n = max(len(f) for f in panels)
   tiles = [np.concatenate([f[min(i, len(f) - 1)] for f in panels], axis=1) for i in range(n)]
+  strip = legend_strip(tiles[0].shape[1])
+  tiles = [np.concatenate([x[..., :3], strip], axis=0) for x in tiles]
   path = Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
   imgs = [Image.fromarray(x) for x in tiles]
