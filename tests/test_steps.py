@@ -157,14 +157,12 @@ def test_a_resuming_step_goes_on_in_its_folder_under_the_same_key_only(tmp_path)
   steps.run_steps(prog({"n": 1}), tmp_path, log=logs.append)
   assert seen == [[], ["part0"]] and "going on" in logs[0]
   assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["part0", "part1", "step.json"]
-  with pytest.raises(RuntimeError):  # begun under another key: started afresh
+  with pytest.raises(RuntimeError):  # b's first part, begun under b's key
     steps.run_steps(
         prog({"n": 1}) + [steps.Step("b", long, {"m": 1}, resumes=True)],
         tmp_path,
         log=lambda m: None,
     )
-  steps.run_steps(
-      [steps.Step("b", long, {"m": 2}, resumes=True)], tmp_path / "other", log=lambda m: None
   (tmp_path / ".b.tmp" / steps.BEGUN_FILE).write_text('{"key": "elsewhere"}')
   with pytest.raises(RuntimeError):
     steps.run_steps(
