@@ -361,6 +361,31 @@ def _run_chunk(col: "Collector", out_dir, seed: int, c: int, on_chunk=None) -> d
   }
 
 
+def _log_compile_state(col, todo, log):
+  """Says, before the first chunk, whether the collection program still has to compile."""
+  state = compile_state(col) if todo else "compiled"
+  if state == "waiting":
+    log(
+        f"collect: waiting for the compile of the collection program for {col.cfg.num_envs} envs "
+        f"(started before; minutes on a CPU, a later run reads it from the compile cache)"
+    )
+  elif state == "to compile":
+    log(
+        f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
+        f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)"
+    )
+
+
+def _progress_line(chunk, stats, todo: int) -> str:
+  """The line a collection logs after each chunk where no progress bar is drawn."""
+  st, done = stats[-1], len(stats)
+  left = (todo - done) * sum(x["wall_s"] for x in stats) / done
+  return (
+      f"collect: chunk {chunk} written ({done} of {todo}): {st['examples']} examples, "
+      f"{st['positives']} positive, {st['wall_s']:.0f} s; about {left / 60:.1f} min left"
+  )
+
+
 def collect(
     col: Collector,
     out_dir,
@@ -406,17 +431,7 @@ def collect(
   # across resumed runs, outside the chunks so that the same seed gives the same files
   times_file = out_dir / ("chunk_times.json" if pi == 0 else f"chunk_times.{pi}.json")
   chunk_times = json.loads(times_file.read_text()) if times_file.exists() else {}
-  state = compile_state(col) if todo else "compiled"
-  if state == "waiting":
-    log(
-        f"collect: waiting for the compile of the collection program for {col.cfg.num_envs} envs "
-        f"(started before; minutes on a CPU, a later run reads it from the compile cache)"
-    )
-  elif state == "to compile":
-    log(
-        f"collect: compiling the collection program for {col.cfg.num_envs} envs before the first chunk "
-        f"(minutes on a CPU; a later run with the same settings reads it from the compile cache)"
-    )
+  _log_compile_state(col, todo, log)
   for c in todo:
     st = _run_chunk(col, out_dir, seed, c, on_chunk)
     stats.append(st)
@@ -427,12 +442,7 @@ def collect(
       bar.update(1)
       bar.set_postfix(examples=st["examples"], pos=st["positives"])
     elif progress:
-      done = len(stats)
-      left = (len(todo) - done) * sum(x["wall_s"] for x in stats) / done
-      log(
-          f"collect: chunk {c} written ({done} of {len(todo)}): {st['examples']} examples, "
-          f"{st['positives']} positive, {st['wall_s']:.0f} s; about {left / 60:.1f} min left"
-      )
+      log(_progress_line(c, stats, len(todo)))
   if bar is not None:
     bar.close()
   meta = {
