@@ -229,16 +229,57 @@ def run_app(main) -> None:
   app.run(guarded(main))
 
 
-def config_keys_help(config, prefix: str = "") -> str:
-  """Every key of a ConfigDict, nested ones dotted, with its default: one line each."""
+def key_meanings() -> dict:
+  """``{dotted key: meaning}`` of the stage configs' keys, from the comments beside their
+  definitions (``superedge_jax.core.meanings``)."""
+  from superedge_jax.classifier import study as classifier_study
+  from superedge_jax.classifier import train
+  from superedge_jax.core import meanings
+  from superedge_jax.navigation import study as navigation_study
+  from superedge_jax.pipeline import presets
+  from superedge_jax.planning import risk
+  from superedge_jax.rollout import config as rollout_config
+
+  sections = {name: [cls] for name, cls in rollout_config.SECTIONS.items()}
+  sections.update(
+      collect=[rollout_config.CollectConfig],
+      train=[train.TrainConfig, classifier_study],
+      spec=[train.InputSpec],
+      video=[presets.get_config],
+      pipeline=[presets.get_config],  # a program's main-job section
+      nav=[navigation_study.NavigationConfig, risk.NavConfig, navigation_study.get_config],
+  )
+  top = [presets.get_config, navigation_study.NavigationConfig, risk.NavConfig]
+  top += [navigation_study.get_config]
+  out = meanings.meanings(sections, top)
+  for key, field in navigation_study.SWEEPS.items():  # a swept field's config key
+    for k in [k for k in out if k == field or k.endswith(f".{field}")]:
+      out.setdefault(k[: -len(field)] + key, out[k])
+  return out
+
+
+def _meaning(key: str, known: dict):
+  """A key's meaning: of its section and name (the deepest such pair), or of a top-level name."""
+  parts = key.split(".")
+  for i in range(len(parts) - 1):
+    if ".".join(parts[i:]) in known:
+      return known[".".join(parts[i:])]
+  return known.get(key)
+
+
+def config_keys_help(config, prefix: str = "", known=None) -> str:
+  """Every key of a ConfigDict, nested ones dotted, with its default and (where its definition
+  says) its meaning: one line each."""
   if config is None or not hasattr(config, "items"):
     return ""
+  known = key_meanings() if known is None else known
   lines = []
   for k, v in sorted(config.items()):
     if hasattr(v, "items"):
-      lines.append(config_keys_help(v, f"{prefix}{k}."))
+      lines.append(config_keys_help(v, f"{prefix}{k}.", known))
     else:
-      lines.append(f"  {prefix}{k} = {v!r}")
+      what = _meaning(f"{prefix}{k}", known)
+      lines.append(f"  {prefix}{k} = {v!r}" + (f"  # {what}" if what else ""))
   return "\n".join(x for x in lines if x)
 
 

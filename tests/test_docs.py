@@ -215,3 +215,41 @@ def test_every_script_is_listed_in_the_readme_or_docs_scripts():
       if p.stem not in ("__init__", "common")
   } | {f"benchmarks.{p.stem}" for p in (ROOT / "benchmarks").glob("bench_*.py")}
   assert scripts - listed == set(), sorted(scripts - listed)
+
+
+def test_every_key_of_the_main_job_and_navigate_has_a_meaning_in_help():
+  """``--help`` gives each key's default and its meaning, read from the comment beside the
+  key's definition (``superedge_jax.core.meanings``): a key defined without one fails here."""
+  from experiments.common import config_keys_help
+  from superedge_jax.navigation import study
+  from superedge_jax.pipeline import presets
+
+  for name, c in (
+      ("navigate", study.get_config()),
+      ("the main job", presets.get_config("cpu_demo")),
+  ):
+    lines = config_keys_help(c).splitlines()
+    bare = [line.split("=")[0].strip() for line in lines if "  # " not in line]
+    assert len(lines) > 25 and not bare, f"{name}: keys without a meaning: {bare}"
+  text = config_keys_help(study.get_config())
+  assert "give_up_after = 4  # after this many turn-backs the rollout ends as" in text
+
+
+def test_meanings_are_read_from_fields_assignments_and_comment_blocks():
+  from superedge_jax.core import meanings
+
+  def get_config():
+    c = {}
+    c.alpha = 1  # the first
+    # the second, said
+    # over two lines
+    c.beta = 2
+    c.gamma = 3
+    return c
+
+  got = meanings.meanings_of(get_config)
+  assert got == {"alpha": "the first", "beta": "the second, said over two lines"}
+  assert (
+      meanings.one_line("word " * 40, 30).endswith(" ...")
+      and len(meanings.one_line("x " * 40, 30)) <= 30
+  )

@@ -85,10 +85,19 @@ def validate_config(config):
 # the study's training, where it differs from TrainConfig's defaults
 STUDY_TRAINING = {"epochs": 30, "learning_rate": 2e-3, "patience": 8, "augment": "mirror"}
 # the dataset keys of config.train and their defaults (label_of, target_of, heights_of, val_split_of)
-DATA_KEYS = {"label": "failure", "target": "cost", "heights": "observed", "val_split": "rollout"}
+DATA_KEYS = {
+    "label": "failure",  # a positive: "failure" (fell or stuck in the corridor), "fall", "blame"
+    "target": "cost",  # a regression's target: "cost", "energy" or "tracking"
+    "heights": "observed",  # "observed" (binned from the point memory) or "true" (the terrain's)
+    "val_split": "rollout",  # validation: whole rollouts, or "family" (held-out terrain families)
+}
 # the study's own keys of config.train: training seeds (seed, seed + 1, ...: every model and
 # tree trained once per seed), the baselines scored beside the models, the bootstrap draws
-STUDY_KEYS = {"seeds": 3, "baselines": "variance,lookahead,tree,tree_full", "bootstrap": 1000}
+STUDY_KEYS = {
+    "seeds": 3,  # training seeds: seed, seed + 1, ...; every model and tree trained once per seed
+    "baselines": "variance,lookahead,tree,tree_full",  # scored beside the models (baselines.py)
+    "bootstrap": 1000,  # bootstrap draws of every interval (whole test rollouts resampled)
+}
 # TrainConfig's fields that config.train does not hold (the model and its kwargs are per model,
 # spec a section of its own)
 NOT_IN_TRAIN = ("model", "model_kwargs", "spec")

@@ -47,10 +47,11 @@ SCHEDULES = ("constant", "cosine")
 class InputSpec:
   """How an EdgeBatch becomes network input; saved with the checkpoint (same at test time)."""
 
+  # "masked" (unseen cells marked, heights against the observed median) or "paper"
   encoding: str = "masked"
   height_scale: float = 0.3  # heights are divided by this (m)
   use_counts: bool = True  # one more channel: log(1 + count) / log(1 + count_scale)
-  count_scale: float = 8.0
+  count_scale: float = 8.0  # counts are read as log(1 + count) / log(1 + count_scale)
   distance_scale: float = 5.0  # aux input: distance / distance_scale
   cost_scale: float = 10000.0  # regression targets: cost / cost_scale
   # "masked" only: 12 more scalar inputs, the mask-aware patch statistics the tree baseline
@@ -202,19 +203,20 @@ class TrainConfig:
 
   model: str = "cnn"
   model_kwargs: tuple = ()
-  loss: str = "bce"
+  loss: str = "bce"  # "bce": a fall classifier; "mse": a cost regression
   pos_weight: Any = "balanced"  # "none", "balanced" or a float
-  learning_rate: float = 1e-3
-  weight_decay: float = 1e-4
+  learning_rate: float = 1e-3  # AdamW's peak learning rate
+  weight_decay: float = 1e-4  # AdamW's weight decay
   schedule: str = "cosine"  # learning rate: constant, or cosine decay over the epochs
   dropout: float = 0.0  # after each hidden dense layer
   label_smoothing: float = 0.0  # bce targets y (1 - s) + s / 2
   augment: str = "none"  # see AUGMENTS
-  batch_size: int = 128
-  epochs: int = 30
-  patience: int = 5
+  batch_size: int = 128  # examples per minibatch
+  epochs: int = 30  # at most this many epochs (early stopping on the validation loss)
+  patience: int = 5  # epochs without a better validation loss before training stops
+  # share of the training rollouts held out for validation (whole rollouts)
   val_fraction: float = 0.2
-  seed: int = 0
+  seed: int = 0  # training seed: the validation split and the initialisation
   devices: int = 0  # data-parallel over this many local devices (0: all of them)
   spec: InputSpec = InputSpec()
 

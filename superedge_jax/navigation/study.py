@@ -122,7 +122,9 @@ class NavigationConfig:
   replans: int = 60  # replan periods per rollout: the rollout budget
   # one SuperEdge planner per (weight, threshold, hysteresis): planning.risk.NavConfig's fields
   risk_weights: tuple = (PLANNER["risk_weight"],)
+  # p above which an edge is blocked (one planner per value)
   block_thresholds: tuple = (PLANNER["block_threshold"],)
+  # the last route's edges ahead cost 1 - h times theirs (one planner per value)
   hystereses: tuple = (PLANNER["hysteresis"],)
   # every SuperEdge planner's NavConfig fields of these names (see planning.risk)
   unobserved_p: float = PLANNER["unobserved_p"]
@@ -134,13 +136,15 @@ class NavigationConfig:
   judge_distance: float = PLANNER["judge_distance"]
   # after this many turn-backs of a rollout its route is kept at commit_hysteresis (0: never)
   commit_after: int = PLANNER["commit_after"]
+  # the hysteresis once committed (commit_after)
   commit_hysteresis: float = PLANNER["commit_hysteresis"]
   # after this many turn-backs the rollout ends as "no_route" (0: never)
   give_up_after: int = PLANNER["give_up_after"]
   cost_offset: float | None = None  # regression models only (default: from the training targets)
   cost_scale: float | None = None
-  seed: int = 0
-  env_chunks: int = 1
+  seed: int = 0  # navigation seed: terrains, starts and goals (the same for every planner)
+  env_chunks: int = 1  # rollouts run in this many chunks (each resumed apart)
+  # write each planner's and chunk's results here and take them back on a re-run
   resume_dir: str | None = None
   naive_from: tuple = ()  # other resume folders to take the naive planner's results from
   # a main-job run folder (or its config.json): its collection settings
@@ -152,6 +156,7 @@ class NavigationConfig:
   # judging every edge on the terrain itself; and the hazard-map oracle, every edge whose ground
   # rises or drops by more than ``oracle_relief`` m blocked, known from the start (0: not run)
   privileged: str | None = None
+  # > 0: the hazard-map oracle blocks edges crossing more relief than this, m
   oracle_relief: float = 0.0
 
   def validate(self) -> "NavigationConfig":
@@ -226,7 +231,7 @@ def get_config() -> ml_collections.ConfigDict:
       cost_offset=config_dict.placeholder(float),
       cost_scale=config_dict.placeholder(float),
       **{k: "" for k in PATHS},
-      out="",
+      out="",  # a results JSON ("" none)
   )
 
 

@@ -49,12 +49,12 @@ class CameraConfig:
   """Depth cameras (defaults: the ANYmal C's four, RealSense D435 class, 32 x 18 rays each)."""
 
   mounts: str = "anymal_c"  # a key of MOUNTS
-  hfov_deg: float = 87.0
-  vfov_deg: float = 58.0
+  hfov_deg: float = 87.0  # horizontal field of view, deg
+  vfov_deg: float = 58.0  # vertical field of view, deg
   width: int = 32  # rays per image row (the sensor's 848 columns subsampled)
   height: int = 18  # rays per image column (of 480 rows)
-  min_depth: float = 0.3
-  max_depth: float = 3.0
+  min_depth: float = 0.3  # returns nearer than this are dropped, m
+  max_depth: float = 3.0  # returns farther than this are misses, m
   every: int = 1  # scan periods (collect.lidar_every control steps) between frames
   depth_noise: float = 0.0  # std of the depth noise at 1 m depth, m; scales with depth^2
   dropout: float = 0.0  # probability that a pixel's return is lost

@@ -44,7 +44,7 @@ class EdgeConfig:
   frame: str = "edge"  # edge-aligned patches (x along the edge); "world": the paper's
   fill: float = 0.0  # value of empty cells (after subtracting ref_z)
   corridor_width: float = 0.4  # m, for traversal costs
-  min_samples: int = 3
+  min_samples: int = 3  # samples in its corridor for an edge to be an example
   fall_cost: float = 10000.0  # cost of the sample where a rollout ends in a fall
   stuck_cost: float = 10000.0  # ... and where it ends stuck (0: fall-only labels, as in the paper)
 

@@ -647,13 +647,13 @@ def cast_rays(
 class LidarConfig:
   """A spinning multi-channel lidar (defaults: Velodyne VLP-16 class)."""
 
-  channels: int = 16
-  min_elevation_deg: float = -15.0
-  max_elevation_deg: float = 15.0
+  channels: int = 16  # laser channels, spread evenly over the elevation range
+  min_elevation_deg: float = -15.0  # lowest channel's elevation, deg (negative: below the horizon)
+  max_elevation_deg: float = 15.0  # highest channel's elevation, deg
   azimuth_steps: int = 360  # rays per channel per revolution (360 -> 1 deg)
   rate_hz: float = 10.0  # revolutions per second; one scan = one revolution
-  min_range: float = 0.3
-  max_range: float = 15.0
+  min_range: float = 0.3  # returns nearer than this are dropped, m
+  max_range: float = 15.0  # returns farther than this are misses, m
   range_noise: float = 0.0  # std of additive Gaussian range noise, m
   dropout: float = 0.0  # probability that a return is lost
   mount: tuple = (-0.364, 0.0, 0.142)  # lidar optical centre in the base frame (ANYmal C)

@@ -30,10 +30,10 @@ _EMPTY = -1  # a Python constant: no device array (and no backend start) at impo
 class MemoryConfig:
   """Point memory capacity and policy: ring (newest points) or voxel (one point per voxel)."""
 
-  capacity: int = 20000
-  policy: str = "ring"
-  voxel_size: float = 0.1
-  table_factor: int = 4
+  capacity: int = 20000  # points the memory holds
+  policy: str = "ring"  # "ring": the newest points; "voxel": one point per voxel, newest kept
+  voxel_size: float = 0.1  # voxel side of the voxel policy, m
+  table_factor: int = 4  # the voxel policy's hash table holds this many slots per point
 
   def validate(self):
     if self.policy not in POLICIES:

@@ -44,19 +44,19 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   # the joint traces (19 numbers an env per 0.1 s sample): the GIF draws training chunk 0's
   # robots from them, and the collection's program is the same whether the GIF is on or off
   c.collect.trace = True
-  c.preset = preset
-  c.run_dir = f"runs/{preset}"
-  c.seed = 0
+  c.preset = preset  # the preset these defaults came from
+  c.run_dir = f"runs/{preset}"  # the run folder (resumed where it holds chunks)
+  c.seed = 0  # the collection's seed (chunk keys from it and the chunk index)
   c.policy = ""  # locomotion policy .npz ("" = the shipped policy)
   c.compile_cache = ""  # "" = ~/.cache/superedge_jax/jax
   # compile the collection programs in a background thread while the chunks run (off in tiny:
   # the suite's two workers keep both cores busy, where a third thread only adds contention)
   c.compile_ahead = True
   c.test_terrain = "test"  # held-out terrain distribution of the test set
-  c.train_chunks = 2
-  c.test_chunks = 1
+  c.train_chunks = 2  # chunks collected on the training mixture
+  c.test_chunks = 1  # chunks collected on the held-out test terrains
   c.studies = "all"  # "796:400,all": train/test subsets drawn from the data, "all" = everything
-  c.models = "cnn,mlp,rescnn"
+  c.models = "cnn,mlp,rescnn"  # the models trained (classifier.models.MODELS)
   c.ceiling = False  # also train the models on the terrain's own heights (the privileged ceiling)
   c.update(training_sections())  # train and spec: the classifier study's, one source
   # the GIF: training chunk 0's first `robots` robots, the first `seconds` of their first
@@ -64,13 +64,13 @@ def get_config(preset: str = "cpu_demo") -> ml_collections.ConfigDict:
   # the classifiers train (off in tiny, as compile_ahead is)
   c.video = ml_collections.ConfigDict(
       {
-          "enabled": True,
-          "robots": 3,
-          "seconds": 6.0,
-          "width": 320,
-          "height": 240,
-          "fps": 10,
-          "background": True,
+          "enabled": True,  # write rollouts.gif
+          "robots": 3,  # robots drawn side by side
+          "seconds": 6.0,  # of their first rollouts
+          "width": 320,  # pixels per robot
+          "height": 240,  # pixels
+          "fps": 10,  # frames per second (one frame per 0.1 s sample)
+          "background": True,  # rendered in a thread while the classifiers train
       }
   )
   for key, value in PRESET_CHANGES[preset].items():

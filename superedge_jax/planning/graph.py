@@ -47,7 +47,7 @@ def halton(n: int, dims: int = 2, skip: int = 1, scramble_seed=None) -> np.ndarr
 class GraphConfig:
   """A Halton planning graph's size, connectivity and start and goal areas."""
 
-  num_nodes: int = 1000
+  num_nodes: int = 1000  # Halton nodes of the graph
   k: int = 8  # neighbours per node (the union of both directions is kept)
   margin: float = 0.5  # nodes stay this far inside the terrain square, m
   goal_band: float = 1.5  # goal nodes lie within this distance of the square's border, m

@@ -19,7 +19,7 @@ class TrackerConfig:
 
   lookahead: float = 0.8  # m
   max_speed: float = 1.0  # m/s, policy's forward command limit
-  min_speed: float = 0.0
+  min_speed: float = 0.0  # the slowest forward command while walking, m/s
   max_yaw_rate: float = 1.0  # rad/s, policy's yaw command limit
   turn_slowdown: float = 1.0  # speed scale 1 / (1 + turn_slowdown * |curvature|)
   turn_in_place_angle: float = 1.2  # rad: above this heading error, stop and turn

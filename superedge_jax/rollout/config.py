@@ -29,7 +29,7 @@ SENSORS = ("lidar", "cameras", "both")
 class CollectConfig:
   """Settings of the collection loop (sizes, periods, end rules) and of its stages."""
 
-  num_envs: int = 2
+  num_envs: int = 2  # robots walking at once (on an accelerator: divisible by the devices)
   terrain: str = "train"  # terrain distribution (terrains/<name>.json)
   replans_per_chunk: int = 40  # replan periods per chunk (one jitted call)
   control_per_replan: int = 50  # control steps (50 Hz) between replans: 1 s
@@ -39,8 +39,9 @@ class CollectConfig:
   # at most the chunk's length (checked): a longer rollout could never end in one
   rollout_timeout_s: float = 30.0
   stuck_window_s: float = 6.0  # stuck: moved less than stuck_progress in this long
+  # metres of progress toward the goal that a rollout must make in stuck_window_s
   stuck_progress: float = 0.3
-  max_path_len: int = 64
+  max_path_len: int = 64  # nodes a plan may hold
   # > 0: every replan, only the envs whose rollout ended draw their next terrain, start and
   # goal, in blocks of ceil(reset_fraction * num_envs) envs (a loop of as many blocks as
   # needed); 0: every env draws every replan and keeps the draw where its rollout ended.

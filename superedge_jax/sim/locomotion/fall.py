@@ -25,9 +25,9 @@ from superedge_jax.sim.terrain.heightfield import HeightField, grid_shape, heigh
 class FallConfig:
   """The fall rule: base tilt limit and which bodies touching the ground count as a fall."""
 
-  max_tilt_deg: float = 60.0
-  contact_margin: float = 0.02
-  knee_contact: bool = True
+  max_tilt_deg: float = 60.0  # a base tilted more than this has fallen, deg
+  contact_margin: float = 0.02  # a base or knee geom this near the ground touches it, m
+  knee_contact: bool = True  # a knee touching the ground counts as a fall
 
   def validate(self):
     if not 0 < self.max_tilt_deg < 180:
