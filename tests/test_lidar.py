@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from superedge_jax.perception import lidar
+from superedge_jax.perception import ray_reference
 from superedge_jax.sim import scene
 from superedge_jax.sim import terrain
 
@@ -265,7 +266,9 @@ def test_compact_caster_finishes_every_ray_in_small_batches():
   ref = np.asarray(lidar.cast_rays(rough, o, v, 0.3, 8.0))
   got = np.asarray(
       jax.jit(
-          lambda o, v: lidar.cast_rays_compact(rough, b, o, v, 0.3, 8.0, first_iters=2, batch=7)
+          lambda o, v: ray_reference.cast_rays_compact(
+              rough, b, o, v, 0.3, 8.0, first_iters=2, batch=7
+          )
       )(o, v)
   )
   assert (ref >= 0).mean() > 0.3 and (ref < 0).mean() > 0.05  # hits and misses both present
@@ -275,18 +278,18 @@ def test_compact_caster_finishes_every_ray_in_small_batches():
   tiers = ((5, 4), (3, 9), (2, None))
   got = np.asarray(
       jax.jit(
-          lambda o, v: lidar.cast_rays_compact(
+          lambda o, v: ray_reference.cast_rays_compact(
               rough, b, o, v, 0.3, 8.0, first_iters=2, levels=tiers
           )
       )(o, v)
   )
   np.testing.assert_allclose(got, ref, atol=1e-5)
   with pytest.raises(ValueError, match="batch"):
-    lidar.cast_rays_compact(rough, b, o, v, batch=-1)
+    ray_reference.cast_rays_compact(rough, b, o, v, batch=-1)
   with pytest.raises(ValueError, match="without a cap"):
-    lidar.cast_rays_compact(rough, b, o, v, levels=((5, 4),))
+    ray_reference.cast_rays_compact(rough, b, o, v, levels=((5, 4),))
   with pytest.raises(ValueError, match="caps must grow"):
-    lidar.cast_rays_compact(rough, b, o, v, first_iters=8, levels=((5, 4), (2, None)))
+    ray_reference.cast_rays_compact(rough, b, o, v, first_iters=8, levels=((5, 4), (2, None)))
 
 
 def _wall_rays():
