@@ -163,7 +163,7 @@ def test_interrupted_collection_resumes(standing, standing_data, tmp_path):
 def test_missing_chunks_are_this_processs_chunks_not_yet_written(tmp_path):
   assert collect.missing_chunks(tmp_path / "none", 3, 0, 1) == [0, 1, 2]  # no folder yet
   for c in (0, 3):
-    dataset.chunk_file(tmp_path, c).write_bytes(b"")
+    np.savez(dataset.chunk_file(tmp_path, c), label=np.zeros(3))
   (tmp_path / ".chunk_00001.tmp.npz").write_bytes(b"half-written")  # not a chunk
   assert collect.missing_chunks(tmp_path, 5, 0, 1) == [1, 2, 4]
   assert collect.missing_chunks(tmp_path, 5, 0, 2) == [2, 4]  # chunks 0, 2, 4 are process 0's
@@ -172,6 +172,13 @@ def test_missing_chunks_are_this_processs_chunks_not_yet_written(tmp_path):
   assert collect.missing_chunks(tmp_path, 1, 0, 1) == []
   with pytest.raises(ValueError, match="process_index=2 must be in"):
     collect.missing_chunks(tmp_path, 5, 2, 2)
+  # a chunk cut short (its zip directory, written last, missing) or empty is collected again
+  whole = dataset.chunk_file(tmp_path, 3).read_bytes()
+  dataset.chunk_file(tmp_path, 3).write_bytes(whole[: len(whole) // 2])
+  dataset.chunk_file(tmp_path, 4).write_bytes(b"")
+  assert collect.missing_chunks(tmp_path, 5, 0, 1) == [1, 2, 3, 4]
+  assert collect.readable_chunk(dataset.chunk_file(tmp_path, 0))
+  assert not collect.readable_chunk(tmp_path / "absent.npz")
 
 
 @pytest.mark.slow

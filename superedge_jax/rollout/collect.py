@@ -324,13 +324,26 @@ def _my_chunks(num_chunks: int, process_index, process_count):
 
 
 def missing_chunks(out_dir, num_chunks: int, process_index=None, process_count=None) -> list:
-  """The chunks of this process (as :func:`collect` splits them) not yet in ``out_dir``."""
+  """The chunks of this process (as :func:`collect` splits them) not yet in ``out_dir``, or
+  there but unreadable (:func:`readable_chunk`: a truncated or corrupt file, to collect again)."""
   from pathlib import Path
 
   from superedge_jax.data import dataset
 
   _, _, mine = _my_chunks(num_chunks, process_index, process_count)
-  return [c for c in mine if not dataset.chunk_file(Path(out_dir), c).exists()]
+  return [c for c in mine if not readable_chunk(dataset.chunk_file(Path(out_dir), c))]
+
+
+def readable_chunk(path) -> bool:
+  """A chunk file that exists and opens as an ``.npz`` (its zip directory, written last, is
+  whole): chunks are written atomically, so one that fails came from elsewhere (a cut copy)."""
+  import zipfile
+
+  try:
+    with zipfile.ZipFile(path) as z:
+      return bool(z.namelist())
+  except (OSError, zipfile.BadZipFile):
+    return False
 
 
 def chunk_key(seed: int, c: int) -> jax.Array:
@@ -418,6 +431,10 @@ def collect(
   out_dir.mkdir(parents=True, exist_ok=True)
   pi, pc, mine = _my_chunks(num_chunks, process_index, process_count)
   todo = missing_chunks(out_dir, num_chunks, pi, pc)
+  for c in todo:
+    f = dataset.chunk_file(out_dir, c)
+    if f.exists():
+      log(f"collect: {f} is unreadable (truncated or corrupt); collecting chunk {c} again")
   log(
       f"collect: {len(mine) - len(todo)} of this process's {len(mine)} chunks (of {num_chunks}) already in {out_dir}"
   )
