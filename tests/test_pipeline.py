@@ -437,3 +437,26 @@ def test_the_gifs_legend_names_every_colour():
   pixels = {tuple(p) for p in strip.reshape(-1, 3)}
   assert all(rgb in pixels for rgb, _ in render.LEGEND)  # a swatch of each colour
   assert [name for _, name in render.LEGEND][-1] == "goal"
+
+
+def test_a_finished_runs_gif_is_not_drawn_again_under_the_same_settings(tmp_path):
+  import types
+
+  from superedge_jax.core.files import write_json
+
+  def never(key):
+    raise AssertionError("the chunk ran again")
+
+  jitted = types.SimpleNamespace(_cache_size=lambda: 1)
+  col = types.SimpleNamespace(compiling=None, run_chunk=never, run_chunk_with=jitted)
+  c = presets.get_config("tiny")
+  (tmp_path / "rollouts.gif").write_bytes(b"GIF89a")
+  write_json(tmp_path / "rollouts.gif.json", c.video.to_dict())
+  lines = []
+  out = study._video(c, col, {}, tmp_path, lines.append)
+  assert out["path"] == "rollouts.gif" and lines == [
+      "video: rollouts.gif is there from an earlier run with the same settings; not drawn again"
+  ]
+  c.video.robots = 2  # other settings: drawn again (here: the chunk runs, and this test stops it)
+  with pytest.raises(AssertionError, match="the chunk ran again"):
+    study._video(c, col, {}, tmp_path, lambda m: None)

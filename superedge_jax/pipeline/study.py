@@ -468,6 +468,14 @@ def _video(c, col, first: dict, run: Path, log) -> dict:
   from superedge_jax.pipeline import render
 
   n = int(c.video.robots)
+  made = run / "rollouts.gif.json"  # the settings the GIF there was drawn under
+  settings = json.loads(json.dumps(c.video.to_dict()))
+  if "chunk" not in first and (run / "rollouts.gif").exists() and made.exists():
+    if json.loads(made.read_text()) == settings:
+      log(
+          "video: rollouts.gif is there from an earlier run with the same settings; not drawn again"
+      )
+      return {"path": "rollouts.gif", "note": "from an earlier run of this folder"}
   try:
     if "chunk" in first:
       key, edges, samples, lab = first["chunk"]
@@ -498,6 +506,7 @@ def _video(c, col, first: dict, run: Path, log) -> dict:
         log=log,
         seconds=float(c.video.seconds),
     )
+    write_json(made, settings)
     return {
         "path": path.name,
         "note": f"MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL', '(unset)')}",
