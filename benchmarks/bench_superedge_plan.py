@@ -37,7 +37,7 @@ from superedge_jax.navigation import edge_model
 from superedge_jax.planning import risk
 from superedge_jax.planning import planner
 from superedge_jax.sim import terrain
-from superedge_jax.classifier import train
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
 
 
 def robots(key, n, points, graph, size=(10.0, 10.0), cell=0.1, difficulty=0.5):
@@ -180,7 +180,7 @@ def get_config() -> ml_collections.ConfigDict:
   """The benchmark's settings: ``--config.<key>=<value>``."""
   return ml_collections.ConfigDict(
       {
-          "classifier": "",  # classifier checkpoint folder (train.save_classifier)
+          "classifier": "",  # classifier checkpoint folder (classifier_checkpoints.save_classifier)
           "envs": "16",
           # ';'-separated NavConfig settings, the first the reference (eval_batch 63: every path edge
           # of a 64-node path)
@@ -198,7 +198,7 @@ def main(args):
         "bench_superedge_plan: error: config.classifier (a classifier checkpoint folder) is required"
     )
   info = print_device()
-  predict, _, _ = train.load_classifier(args.classifier)
+  predict, _, _ = classifier_checkpoints.load_classifier(args.classifier)
   variants = [(v.strip(), parse_variant(v)) for v in args.variants.split(";")]
   rows = [
       bench(int(n), variants, predict, args.points, difficulty=args.difficulty)

@@ -233,6 +233,7 @@ def key_meanings() -> dict:
   """``{dotted key: meaning}`` of the stage configs' keys, from the comments beside their
   definitions (``superedge_jax.core.meanings``)."""
   from superedge_jax.classifier import study as classifier_study
+  from superedge_jax.classifier import encoding as classifier_encoding
   from superedge_jax.classifier import train
   from superedge_jax.core import meanings
   from superedge_jax.navigation import study as navigation_study
@@ -244,7 +245,7 @@ def key_meanings() -> dict:
   sections.update(
       collect=[rollout_config.CollectConfig],
       train=[train.TrainConfig, classifier_study],
-      spec=[train.InputSpec],
+      spec=[classifier_encoding.InputSpec],
       video=[presets.get_config],
       pipeline=[presets.get_config],  # a program's main-job section
       nav=[navigation_study.NavigationConfig, risk.NavConfig, navigation_study.get_config],

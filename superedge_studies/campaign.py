@@ -45,6 +45,7 @@ import numpy as np
 from superedge_jax.classifier import metrics as classifier_metrics
 from superedge_jax.classifier import selection
 from superedge_jax.classifier import study as classifier_study
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
 from superedge_jax.classifier import train
 from superedge_jax.data import dataset as data_dataset
 from superedge_jax.core.files import write_json
@@ -360,7 +361,7 @@ def classifier_figures(metrics: dict, run: Path) -> dict:
   best = max(s["learned"], key=lambda m: s["models"][m]["auc"])
   test = data_dataset.load_labelled(run / "dataset" / "test", metrics.get("label", "failure"))
   near = np.asarray(test.lookahead) <= 1
-  predict, _, _ = train.load_classifier(
+  predict, _, _ = classifier_checkpoints.load_classifier(
       classifier_study.checkpoint_dir(run / "studies" / "all", best, 0)
   )
   p = np.asarray(predict(jax.tree.map(lambda a: np.asarray(a)[near], test)))

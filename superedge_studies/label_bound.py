@@ -35,7 +35,7 @@ import numpy as np
 
 from superedge_jax.classifier import bound
 from superedge_jax.core import sections
-from superedge_jax.classifier.train import load_classifier
+from superedge_jax.classifier.checkpoints import load_classifier
 from superedge_jax.data.batch import unlabelled_batch
 from superedge_jax.core.files import write_json
 from superedge_jax.navigation.study import run_collect_config

@@ -66,6 +66,7 @@ def test_platt_scaling_undoes_a_logit_distortion_and_is_chosen_only_if_it_helps(
 
 @pytest.mark.slow
 def test_a_trained_classifier_stores_and_applies_its_calibration(tmp_path):
+  from superedge_jax.classifier import checkpoints as classifier_checkpoints
   from superedge_jax.classifier import train
   from superedge_jax.data import synthetic
 
@@ -74,9 +75,9 @@ def test_a_trained_classifier_stores_and_applies_its_calibration(tmp_path):
   res = train.fit(cfg, data)
   c = res.calibration
   assert set(c) >= {"scale", "bias", "val_ece_raw", "val_ece_calibrated", "used"}
-  train.save_classifier(tmp_path / "m", res.params, cfg, 8, {"calibration": c})
-  cal, _, _ = train.load_classifier(tmp_path / "m")
-  raw, _, _ = train.load_classifier(tmp_path / "m", calibrated=False)
+  classifier_checkpoints.save_classifier(tmp_path / "m", res.params, cfg, 8, {"calibration": c})
+  cal, _, _ = classifier_checkpoints.load_classifier(tmp_path / "m")
+  raw, _, _ = classifier_checkpoints.load_classifier(tmp_path / "m", calibrated=False)
   p_cal, p_raw = np.asarray(cal(data)), np.asarray(raw(data))
   logit = np.log(p_raw) - np.log1p(-p_raw)
   np.testing.assert_allclose(p_cal, 1 / (1 + np.exp(-(c["scale"] * logit + c["bias"]))), atol=2e-5)

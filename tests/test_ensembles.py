@@ -10,6 +10,8 @@ import numpy as np
 from sklearn.metrics import roc_auc_score
 
 from superedge_jax.classifier import ensembles
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
+from superedge_jax.classifier import encoding as classifier_encoding
 from superedge_jax.classifier import train as classifier_train
 from superedge_jax.classifier.study import checkpoint_dir
 from superedge_jax.data import dataset, synthetic
@@ -40,10 +42,10 @@ def test_the_inputs_of_a_mirrored_patch_are_the_mirrored_inputs():
   assert m.heights[0, 6, 2] == 0.3 and m.heights[0, 1, 2] == 0.0 and m.counts[0, 1:3].sum() == 16
   np.testing.assert_array_equal(_mirror_batch(m).heights, b.heights)
   np.testing.assert_array_equal(m.label, b.label)
-  spec = classifier_train.InputSpec()
-  x, aux = classifier_train.make_inputs(b, spec)
-  xm, auxm = classifier_train.make_inputs(m, spec)
-  np.testing.assert_array_equal(np.asarray(xm), np.asarray(classifier_train.mirror(x)))
+  spec = classifier_encoding.InputSpec()
+  x, aux = classifier_encoding.make_inputs(b, spec)
+  xm, auxm = classifier_encoding.make_inputs(m, spec)
+  np.testing.assert_array_equal(np.asarray(xm), np.asarray(classifier_encoding.mirror(x)))
   # the scalar inputs (the patch statistics among them) do not change under the mirror
   np.testing.assert_allclose(np.asarray(auxm), np.asarray(aux), rtol=1e-6, atol=1e-7)
 
@@ -61,14 +63,18 @@ def test_study_matches_sklearn_on_the_checkpoints_logits(tmp_path):
   for k in range(2):
     cfg = dataclasses.replace(base, seed=k)
     res = classifier_train.fit(cfg, train, groups=groups)
-    classifier_train.save_classifier(checkpoint_dir(work, "linear", k), res.params, cfg, 8, {})
+    classifier_checkpoints.save_classifier(
+        checkpoint_dir(work, "linear", k), res.params, cfg, 8, {}
+    )
   out = ensembles.study(tmp_path / "train", tmp_path / "test", work, ["linear"], 2)["linear"]
   test = jax.tree.map(np.asarray, dataset.load_labelled(tmp_path / "test"))
   logits, mirrored = [], []
   for k, row in enumerate(out["seeds"]):
-    cfg, bundle = classifier_train.load_classifier_bundle(checkpoint_dir(work, "linear", k))
-    t0 = np.asarray(classifier_train.classifier_outputs(cfg, bundle["params"], test))
-    t1 = np.asarray(classifier_train.classifier_outputs(cfg, bundle["params"], _mirror_batch(test)))
+    cfg, bundle = classifier_checkpoints.load_classifier_bundle(checkpoint_dir(work, "linear", k))
+    t0 = np.asarray(classifier_checkpoints.classifier_outputs(cfg, bundle["params"], test))
+    t1 = np.asarray(
+        classifier_checkpoints.classifier_outputs(cfg, bundle["params"], _mirror_batch(test))
+    )
     logits.append(t0)
     mirrored.append((t0 + t1) / 2)
     assert row["seed"] == k
@@ -78,7 +84,7 @@ def test_study_matches_sklearn_on_the_checkpoints_logits(tmp_path):
     )
     _, va = classifier_train.split_groups(jax.random.split(jax.random.key(k), 3)[0], groups, 0.2)
     v = np.asarray(
-        classifier_train.classifier_outputs(
+        classifier_checkpoints.classifier_outputs(
             cfg, bundle["params"], jax.tree.map(lambda a: np.asarray(a)[va], train)
         )
     )

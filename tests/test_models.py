@@ -8,6 +8,8 @@ import pytest
 from superedge_jax.classifier import metrics
 from superedge_jax.classifier import models
 from superedge_jax.data import synthetic
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
+from superedge_jax.classifier import encoding as classifier_encoding
 from superedge_jax.classifier import train as classifier_train
 
 G = 16
@@ -33,7 +35,7 @@ def trained_cnn(data):
       patience=9,
       seed=0,
       schedule="constant",
-      spec=classifier_train.InputSpec(encoding="paper", stats=False),
+      spec=classifier_encoding.InputSpec(encoding="paper", stats=False),
   )
   return cfg, classifier_train.fit(cfg, train)
 
@@ -112,7 +114,7 @@ def test_paper_models_ignore_count_channel():
 def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  x, aux = classifier_train.make_inputs(test, cfg.spec)
+  x, aux = classifier_encoding.make_inputs(test, cfg.spec)
   logits = classifier_train.predict_outputs(classifier_train.build_model(cfg), res.params, x, aux)
   auc = metrics.evaluate(test.label, logits)["auc"]
   var_auc = metrics.evaluate(test.label, models.variance_score(test.heights, test.counts))["auc"]
@@ -135,10 +137,10 @@ def test_cnn_learns_rule_and_beats_variance_baseline(data, trained_cnn):
 def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn):
   _, test = data
   cfg, res = trained_cnn
-  path = classifier_train.save_classifier(tmp_path / "clf", res.params, cfg, G)
-  predict, cfg2, _ = classifier_train.load_classifier(path)
+  path = classifier_checkpoints.save_classifier(tmp_path / "clf", res.params, cfg, G)
+  predict, cfg2, _ = classifier_checkpoints.load_classifier(path)
   assert cfg2 == cfg
-  x, aux = classifier_train.make_inputs(test, cfg.spec)
+  x, aux = classifier_encoding.make_inputs(test, cfg.spec)
   ref = jax.nn.sigmoid(
       classifier_train.predict_outputs(classifier_train.build_model(cfg), res.params, x, aux)
   )
@@ -149,11 +151,11 @@ def test_checkpoint_round_trip_identical_predictions(tmp_path, data, trained_cnn
 def test_corrupted_or_missing_checkpoint_names_the_file(tmp_path, trained_cnn):
   cfg, res = trained_cnn
   with pytest.raises(FileNotFoundError, match="classifier.json"):
-    classifier_train.load_classifier(tmp_path / "nothing")
-  path = classifier_train.save_classifier(tmp_path / "clf", res.params, cfg, G)
+    classifier_checkpoints.load_classifier(tmp_path / "nothing")
+  path = classifier_checkpoints.save_classifier(tmp_path / "clf", res.params, cfg, G)
   (path / "classifier.json").write_text("{not json")
   with pytest.raises(ValueError, match="classifier.json is corrupt"):
-    classifier_train.load_classifier(path)
+    classifier_checkpoints.load_classifier(path)
 
 
 @pytest.mark.slow
@@ -213,10 +215,10 @@ def test_study_trains_and_evaluates_from_config(tmp_path, monkeypatch):
   assert (tmp_path / "checkpoints" / "mlp").is_dir() and (
       tmp_path / "checkpoints" / "mlp_seed1"
   ).is_dir()
-  first = classifier_train.load_classifier(tmp_path / "checkpoints" / "mlp")[1]
+  first = classifier_checkpoints.load_classifier(tmp_path / "checkpoints" / "mlp")[1]
   assert (
       first.seed,
-      classifier_train.load_classifier(tmp_path / "checkpoints" / "mlp_seed1")[1].seed,
+      classifier_checkpoints.load_classifier(tmp_path / "checkpoints" / "mlp_seed1")[1].seed,
   ) == (0, 1)
   for f in (
       "metrics.json",
@@ -325,7 +327,7 @@ def test_energy_regression_study_on_a_dataset_and_its_cost_reading(data, tmp_pat
   ]
   assert reg["n"] == 300 and abs(reg["target_mean"] - float(e_te.mean())) < 1e-3 and reg["mae"] > 0
   ckpt = tmp_path / "study" / "checkpoints" / "mlp"
-  extra = json.loads((ckpt / classifier_train.CONFIG_FILE).read_text())["extra"]
+  extra = json.loads((ckpt / classifier_checkpoints.CONFIG_FILE).read_text())["extra"]
   assert extra["target"] == "energy"
   np.testing.assert_allclose(
       [extra["target_quantiles"][k] for k in ("q10", "q50", "q90")],

@@ -116,10 +116,12 @@ def _linear_bundles(grid):
   """Two parameter bundles of one linear classifier config: random weights, and the same with
   a bias that makes every edge risky."""
   from superedge_jax.classifier import calibration
+  from superedge_jax.classifier import checkpoints as classifier_checkpoints
+  from superedge_jax.classifier import encoding as classifier_encoding
   from superedge_jax.classifier import train
 
   tcfg = train.TrainConfig(model="linear")
-  ch, na = train.input_dims(tcfg.spec)
+  ch, na = classifier_encoding.input_dims(tcfg.spec)
   params = train.build_model(tcfg).init(
       jax.random.key(3), jnp.zeros((1, grid, grid, ch)), jnp.zeros((1, na))
   )["params"]
@@ -158,7 +160,9 @@ def test_one_compiled_superedge_rollout_serves_every_checkpoint():
       np.asarray(other.evaluations), np.asarray(edges.evaluations)
   )  # the params matter
   # the same as a collector whose classifier weights are constants of its program
-  fixed = edge_model.classifier_edge_model(lambda batch: train.classifier_apply(tcfg)(a, batch))
+  fixed = edge_model.classifier_edge_model(
+      lambda batch: classifier_checkpoints.classifier_apply(tcfg)(a, batch)
+  )
   alone = collect.make_collector(
       test_collect._stand,
       cfg,

@@ -290,6 +290,7 @@ def test_presets_are_cpu_demo_and_the_keys_they_change_and_training_has_one_sour
   import dataclasses
 
   from superedge_jax.classifier import study as classifier_study
+  from superedge_jax.classifier import encoding as classifier_encoding
   from superedge_jax.classifier import train
   from superedge_jax.pipeline.cli import load_config
 
@@ -303,7 +304,7 @@ def test_presets_are_cpu_demo_and_the_keys_they_change_and_training_has_one_sour
   for c in (base, clf):
     assert (
         c.train.to_dict() == classifier_study.training_sections().train.to_dict()
-        and c.spec.to_dict() == dataclasses.asdict(train.InputSpec())
+        and c.spec.to_dict() == dataclasses.asdict(classifier_encoding.InputSpec())
     )
   made = classifier_study.train_config(base, "cnn")
   assert (

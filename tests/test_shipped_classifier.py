@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from superedge_jax.classifier import shipped
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
+from superedge_jax.classifier import encoding as classifier_encoding
 from superedge_jax.classifier import train
 from superedge_jax.data.batch import unlabelled_batch
 
@@ -21,11 +23,11 @@ def assets(tmp_path, monkeypatch):
 
   root = tmp_path / "classifiers"
   cfg = train.TrainConfig(model="linear")
-  ch, na = train.input_dims(cfg.spec)
+  ch, na = classifier_encoding.input_dims(cfg.spec)
   params = train.build_model(cfg).init(
       jax.random.key(0), jnp.zeros((1, 16, 16, ch)), jnp.zeros((1, na))
   )["params"]
-  ck = train.save_classifier(root / shipped.DEFAULT, params, cfg, grid=16)
+  ck = classifier_checkpoints.save_classifier(root / shipped.DEFAULT, params, cfg, grid=16)
   (ck / shipped.RUN_CONFIG).write_text(json.dumps(presets.get_config("cpu_demo").to_dict()))
   monkeypatch.setattr(shipped, "SHIPPED_DIR", root)
   return ck
@@ -34,14 +36,16 @@ def assets(tmp_path, monkeypatch):
 def test_a_shipped_classifier_loads_by_name_and_predicts(assets):
   assert shipped.names() == [shipped.DEFAULT]
   assert shipped.resolve(shipped.DEFAULT) == assets
-  predict, cfg, _ = train.load_classifier(shipped.DEFAULT)
+  predict, cfg, _ = classifier_checkpoints.load_classifier(shipped.DEFAULT)
   p = np.asarray(predict(unlabelled_batch(np.zeros((3, 16, 16)), np.ones((3, 16, 16)), np.ones(3))))
   assert cfg.model == "linear" and p.shape == (3,) and np.all((p > 0) & (p < 1))
-  direct, _, _ = train.load_classifier(assets)  # the folder itself gives the same model
+  direct, _, _ = classifier_checkpoints.load_classifier(
+      assets
+  )  # the folder itself gives the same model
   q = np.asarray(direct(unlabelled_batch(np.zeros((3, 16, 16)), np.ones((3, 16, 16)), np.ones(3))))
   np.testing.assert_array_equal(p, q)
   with pytest.raises(FileNotFoundError, match=r"no shipped classifier of that name \(shipped: \["):
-    train.load_classifier("no_such_model")
+    classifier_checkpoints.load_classifier("no_such_model")
 
 
 def test_navigation_defaults_to_the_shipped_classifier_and_its_run(assets, monkeypatch):
@@ -71,11 +75,11 @@ def test_a_checkpoint_carries_its_collection_settings_and_navigation_builds_inpu
   assert extra["collection"]["edges"]["frame"] == "world"
   assert study.collection_settings(run.train) == {}  # a config without collection sections
   cfg = train.TrainConfig(model="linear")
-  ch, na = train.input_dims(cfg.spec)
+  ch, na = classifier_encoding.input_dims(cfg.spec)
   params = train.build_model(cfg).init(
       jax.random.key(0), jnp.zeros((1, 16, 16, ch)), jnp.zeros((1, na))
   )["params"]
-  ck = train.save_classifier(tmp_path / "ck", params, cfg, grid=16, extra=extra)
+  ck = classifier_checkpoints.save_classifier(tmp_path / "ck", params, cfg, grid=16, extra=extra)
   own = shipped.collection_of(ck)
   assert own.edges.frame == "world" and own.sensors == "lidar"
   nav = nav_study.NavigationConfig(classifier=str(ck), envs=4)
@@ -95,7 +99,7 @@ def test_a_checkpoint_carries_its_collection_settings_and_navigation_builds_inpu
   )
   with pytest.raises(ValueError, match=r"config_from: collect.sensors is 'both' there and 'lidar'"):
     nav_study.collect_config(other, own)
-  bare = train.save_classifier(tmp_path / "bare", params, cfg, grid=16)
+  bare = classifier_checkpoints.save_classifier(tmp_path / "bare", params, cfg, grid=16)
   assert shipped.collection_of(bare) is None  # saved without them: the defaults
 
 
@@ -104,7 +108,7 @@ def test_the_shipped_gpu_classifier_loads_on_a_cpu_and_tells_flat_from_a_step():
   it was saved from, self-describing (its collection settings), navigation's default; a flat
   observed patch scores low and a 0.35 m step across the edge high, near and far."""
   assert shipped.DEFAULT in shipped.names()
-  predict, cfg, _ = train.load_classifier(shipped.DEFAULT)
+  predict, cfg, _ = classifier_checkpoints.load_classifier(shipped.DEFAULT)
   own = shipped.collection_of(shipped.DEFAULT)
   assert own is not None and own.edges.grid == 16 and own.sensors == "both"
   g = 16

@@ -19,6 +19,8 @@ import numpy as np
 
 from superedge_jax.classifier import intervals
 from superedge_jax.classifier import metrics
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
+from superedge_jax.classifier import encoding as classifier_encoding
 from superedge_jax.classifier import train as classifier_train
 from superedge_jax.classifier.study import checkpoint_dir
 from superedge_jax.data import dataset
@@ -27,13 +29,13 @@ from superedge_jax.data.batch import EdgeBatch
 
 def checkpoint_logits(cfg, params, batch: EdgeBatch) -> tuple:
   """(logits of ``batch``, logits of its mirrored patches) of a trained model: the network
-  input mirrored by ``train.mirror`` (the scalar inputs, the patch statistics among them, do
+  input mirrored by ``encoding.mirror`` (the scalar inputs, the patch statistics among them, do
   not change under it), through ``train.predict_outputs``' one compiled program per
   architecture."""
   model = classifier_train.build_model(cfg)
-  x, aux = classifier_train.make_inputs(batch, cfg.spec)
+  x, aux = classifier_encoding.make_inputs(batch, cfg.spec)
   out = lambda v: np.asarray(classifier_train.predict_outputs(model, params, v, aux))  # noqa: E731
-  return out(x), out(classifier_train.mirror(x))
+  return out(x), out(classifier_encoding.mirror(x))
 
 
 def _auc(y, s) -> float:
@@ -63,7 +65,7 @@ def study(
   for name in models:
     rows, plain, mirrored = [], [], []
     for k in range(int(seeds)):
-      cfg, bundle = classifier_train.load_classifier_bundle(checkpoint_dir(workdir, name, k))
+      cfg, bundle = classifier_checkpoints.load_classifier_bundle(checkpoint_dir(workdir, name, k))
       t0, t1 = checkpoint_logits(cfg, bundle["params"], test)
       _, va = classifier_train.validation_split(cfg, len(train.label), groups)
       val = jax.tree.map(lambda a: a[va], train)

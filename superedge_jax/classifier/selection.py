@@ -22,6 +22,7 @@ from superedge_jax.classifier import baselines
 from superedge_jax.classifier import intervals
 from superedge_jax.classifier import metrics
 from superedge_jax.classifier import study
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
 from superedge_jax.classifier import train as classifier_train
 from superedge_jax.data import dataset
 
@@ -195,7 +196,7 @@ def learning_curve(
             cfg = study.train_config(c, m, k)
             res = classifier_train.fit(cfg, sub, groups=groups[idx], weights=weights[idx])
             s = np.asarray(
-                jax.jit(classifier_train.classifier_outputs, static_argnums=0)(
+                jax.jit(classifier_checkpoints.classifier_outputs, static_argnums=0)(
                     cfg, res.params, test
                 )
             )

@@ -1,5 +1,5 @@
 """Classifiers shipped with the package (``superedge_jax/assets/classifiers/<name>/``): each a
-checkpoint of :func:`superedge_jax.classifier.train.save_classifier` with the main job's
+checkpoint of :func:`superedge_jax.classifier.checkpoints.save_classifier` with the main job's
 ``config.json`` of the run that trained it beside it as ``run_config.json`` (its collection
 settings: the edge frame, grid, sensors and memory its inputs were made with). Its card, with
 the command that trained it, its data and its test figures, is in docs/results.md.

@@ -26,6 +26,8 @@ from superedge_jax.classifier import intervals
 from superedge_jax.classifier import models
 from superedge_jax.classifier import figures as plots
 from superedge_jax.data import synthetic
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
+from superedge_jax.classifier import encoding as classifier_encoding
 from superedge_jax.classifier import train as classifier_train
 from superedge_jax.rollout import config as rollout_config
 
@@ -127,7 +129,7 @@ def train_config(config, model: str, seed_index: int = 0) -> classifier_train.Tr
   }
   # a run config saved before a spec key existed reads it as it was trained (``saved_spec``)
   spec = sections.from_section(
-      classifier_train.InputSpec, classifier_train.saved_spec(config.spec), "config.spec"
+      classifier_encoding.InputSpec, classifier_checkpoints.saved_spec(config.spec), "config.spec"
   )
   cfg = sections.from_section(
       classifier_train.TrainConfig,
@@ -289,7 +291,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
       ckpt = checkpoint_dir(workdir, name, k)
       done = ckpt.parent / f"{ckpt.name}.trained.json"
       key = {
-          "config": classifier_train._config_dict(cfg),
+          "config": classifier_checkpoints._config_dict(cfg),
           "data": data_key,
           "label": label_of(config),
           "target": target_of(config),
@@ -314,7 +316,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
             target=target_of(config),
             target_quantiles={f"q{q}": float(np.quantile(y, q / 100)) for q in (10, 50, 90)},
         )
-      classifier_train.save_classifier(ckpt, res.params, cfg, grid, extra)
+      classifier_checkpoints.save_classifier(ckpt, res.params, cfg, grid, extra)
       rec = {
           "seed": cfg.seed,
           "best_epoch": res.best_epoch,
@@ -401,7 +403,9 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
   for name in models_of(config):
     per_seed = []
     for k in range(seeds_of(config)):
-      predict, cfg, params = classifier_train.load_classifier(checkpoint_dir(workdir, name, k))
+      predict, cfg, params = classifier_checkpoints.load_classifier(
+          checkpoint_dir(workdir, name, k)
+      )
       s = np.asarray(predict(jax.tree.map(np.asarray, test)))
       if k == 0:
         thr = (
@@ -414,7 +418,9 @@ def _score_models(config, workdir, train, test, groups) -> tuple:
         if cfg.loss == "bce":  # the probabilities as the planner reads them, and before calibration
           # the same parameters with the identity's Platt scaling, through the same compiled
           # apply (the scaling is data there)
-          raw = np.asarray(classifier_train.predictor(cfg, params)(jax.tree.map(np.asarray, test)))
+          raw = np.asarray(
+              classifier_checkpoints.predictor(cfg, params)(jax.tree.map(np.asarray, test))
+          )
           results[name]["calibration"] = evaluation.calibration_metrics(test.label, s, raw)
         if (
             cfg.loss == "mse"
@@ -502,7 +508,7 @@ def _score_shipped(config, test, groups, log=print) -> tuple:
     why = "records no collection settings" if own is None else f"{diff[0][0]} differs"
     log(f"shipped classifier {name}: not scored here ({why})")
     return {}, {}
-  predict, cfg, _ = classifier_train.load_classifier(name)
+  predict, cfg, _ = classifier_checkpoints.load_classifier(name)
   s = np.asarray(predict(test), np.float64)
   res = evaluation.grouped_metrics(test, s, 0.5)  # calibrated probabilities: 0.5
   n_boot = int(config.train.get("bootstrap", STUDY_KEYS["bootstrap"]))

@@ -20,7 +20,8 @@ import ml_collections
 import numpy as np
 from ml_collections import config_dict
 
-from superedge_jax.classifier import train
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
+
 from superedge_jax.core import sections
 from superedge_jax.navigation import edge_model
 from superedge_jax.navigation.study import run_collect_config
@@ -186,7 +187,7 @@ def hazard_table(a: HazardConfig, log=print) -> dict:
         f"got {[c.family for c in dist.components]}"
     )
   names = list(p["families"])
-  predict, _, _ = train.load_classifier(a.classifier)
+  predict, _, _ = classifier_checkpoints.load_classifier(a.classifier)
   model = edge_model.classifier_edge_model(predict)
   cfg = run_collect_config(a.config_from)
   if a.lidar_pitch_deg is not None:

@@ -24,6 +24,7 @@ import ml_collections
 from ml_collections import config_dict
 
 from superedge_jax.classifier import shipped
+from superedge_jax.classifier import checkpoints as classifier_checkpoints
 from superedge_jax.classifier import train
 from superedge_jax.core import sections
 from superedge_jax.data import dataset
@@ -301,9 +302,9 @@ def cost_reading(checkpoint, loss: str, offset, scale):
           f"classifier"
       )
     return 0.0, 0.0
-  q = json.loads((shipped.resolve(checkpoint) / train.CONFIG_FILE).read_text())["extra"].get(
-      "target_quantiles"
-  )
+  q = json.loads((shipped.resolve(checkpoint) / classifier_checkpoints.CONFIG_FILE).read_text())[
+      "extra"
+  ].get("target_quantiles")
   if q is None and (offset is None or scale is None):
     raise ValueError(
         f"{checkpoint} holds no training-target quantiles (the 'target_quantiles' field of its "
