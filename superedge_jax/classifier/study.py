@@ -326,6 +326,7 @@ def train_classifiers(config, workdir, log=print) -> dict:
           "history": res.history,
           "calibration": res.calibration,
           "val_auc": res.val_auc,
+          **peak_memory(),
       }
       records.append(rec)
       tmp = done.with_suffix(".tmp")
@@ -344,6 +345,22 @@ def train_classifiers(config, workdir, log=print) -> dict:
   write_json(workdir / "train_metrics.json", out)
   write_training_curves(out, workdir)
   return out
+
+
+def peak_memory() -> dict:
+  """The process's peak resident host memory so far and the default device's peak allocation
+  (None where the backend keeps no count, as a CPU), in MiB: what holding the data and training
+  took."""
+  import resource
+  import sys
+
+  rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
+  stats = jax.devices()[0].memory_stats() or {}
+  peak = stats.get("peak_bytes_in_use")
+  return {
+      "peak_host_mib": rss / (1 << 20) if sys.platform == "darwin" else rss / 1024,
+      "peak_device_mib": None if peak is None else peak / (1 << 20),
+  }
 
 
 def write_training_curves(trained: dict, workdir) -> Path:

@@ -121,13 +121,16 @@ def _study_section(name, r):
     lines += _ceiling_section(r)
   if "train" in r:
     lines += [
-        "| model | parameters | training examples/s | training time (s) |",
-        "| --- | ---: | ---: | ---: |",
+        "| model | parameters | training examples/s | training time (s) | peak host / device memory (MiB) |",
+        "| --- | ---: | ---: | ---: | ---: |",
     ]
+    mib = lambda x: "-" if x is None else f"{x:,.0f}"
     lines += [
-        f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} |"
+        f"| {m} | {v['num_params']} | {v['examples_per_s']:,.0f} | {v['train_time_s']:.1f} | "
+        f"{mib(v.get('peak_host_mib'))} / {mib(v.get('peak_device_mib'))} |"
         for m, v in r["train"].items()
     ]
+    lines += ["", f"Training curves (`training_curves.csv`): ![curves]({fig}/training_curves.png)"]
   lines += ["", f"Examples: ![gallery]({fig}/gallery.png)", ""]
   return lines
 
