@@ -134,6 +134,7 @@ def _linear_bundles(grid):
 @pytest.mark.slow
 def test_one_compiled_superedge_rollout_serves_every_checkpoint():
   import test_collect  # pytest puts tests/ on sys.path
+  from superedge_jax.classifier import checkpoints as classifier_checkpoints
   from superedge_jax.classifier import train
   from superedge_jax.navigation import edge_model
 
