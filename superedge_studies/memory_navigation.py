@@ -7,7 +7,6 @@ refused when its settings changed; the main jobs and the navigation resume where
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import ml_collections
@@ -81,7 +80,7 @@ def navigate(c, run: Path, folder: Path) -> dict:
 
 
 def compare(navs: dict, folder: Path) -> dict:
-  rows = {name[4:]: json.loads((d / "step.json").read_text())["result"] for name, d in navs.items()}
+  rows = {name[4:]: steps.read_step(d)["result"] for name, d in navs.items()}
   write_json(folder / "compare.json", rows)
   return rows
 

@@ -41,7 +41,7 @@ def meanings_of(obj) -> dict:
     m = _FIELD.match(code) or _ASSIGN.match(code)
     if not m:
       continue
-    name = next(g for g in m.groups() if g) if m.groups() else m.group(1)
+    name = next(g for g in m.groups() if g)
     if text is None:  # the block of comment lines just above
       block, j = [], i - 1
       while j in comments and not comments[j][0].strip():

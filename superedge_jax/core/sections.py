@@ -113,3 +113,20 @@ def comma_list(cast: Callable = str, min_items: int = 0) -> Callable[[Any], tupl
     return out
 
   return parse
+
+
+def flat_changes(old: Mapping, new: Mapping) -> list:
+  """``[(dotted key, old value, new value)]`` of every leaf where two nested dicts differ, in
+  key order; a key on one side only counts, with ``None`` for the missing value."""
+
+  def flat(d, pre=""):
+    out = {}
+    for k, v in d.items():
+      if isinstance(v, dict):
+        out.update(flat(v, f"{pre}{k}."))
+      else:
+        out[f"{pre}{k}"] = v
+    return out
+
+  a, b = flat(old), flat(new)
+  return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]

@@ -27,6 +27,8 @@ import shutil
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from superedge_jax.core import sections
+
 STEP_FILE = "step.json"
 BEGUN_FILE = "step.begun.json"  # in a temporary folder: the key it was begun under
 ON_CHANGE = ("refuse", "rerun")
@@ -52,14 +54,11 @@ def key_of(config, input_keys: Mapping[str, str]) -> str:
   return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def changed_keys(old, new, prefix: str = "") -> list:
+def changed_keys(old, new) -> list:
   """The dotted keys at which two JSON values differ (the whole value where not both dicts)."""
   if isinstance(old, dict) and isinstance(new, dict):
-    out = []
-    for k in sorted(set(old) | set(new), key=str):
-      out += changed_keys(old.get(k), new.get(k), f"{prefix}.{k}" if prefix else str(k))
-    return out
-  return [] if old == new else [prefix or "(the whole slice)"]
+    return [k for k, _, _ in sections.flat_changes(old, new)]
+  return [] if old == new else ["(the whole slice)"]
 
 
 def read_step(folder: Path) -> dict | None:

@@ -25,6 +25,7 @@ import jax
 import ml_collections
 import numpy as np
 
+from superedge_jax.core import sections
 from superedge_jax.core.files import write_json
 from superedge_jax.rollout import collect
 from superedge_jax.data import dataset
@@ -161,25 +162,12 @@ def config_changes(old, new, keys=None) -> list:
   as JSON) differ, over the top-level ``keys`` (default: all); a key on one side only counts,
   with ``None`` for the missing value."""
 
-  def flat(d, pre=""):
-    out = {}
-    for k, v in d.items():
-      if isinstance(v, dict):
-        out.update(flat(v, f"{pre}{k}."))
-      else:
-        out[f"{pre}{k}"] = v
-    return out
-
   a, b = (
-      flat(json.loads(json.dumps(x.to_dict() if hasattr(x, "to_dict") else x, default=str)))
+      json.loads(json.dumps(x.to_dict() if hasattr(x, "to_dict") else x, default=str))
       for x in (old, new)
   )
   top = lambda k: k.split(".", 1)[0]
-  return [
-      (k, a.get(k), b.get(k))
-      for k in sorted(set(a) | set(b))
-      if (keys is None or top(k) in keys) and a.get(k) != b.get(k)
-  ]
+  return [c for c in sections.flat_changes(a, b) if keys is None or top(c[0]) in keys]
 
 
 class StudyError(ValueError):
