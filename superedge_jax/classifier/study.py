@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import jax
 import ml_collections
 import numpy as np
 
-from superedge_jax.core.files import write_json
+from superedge_jax.core.files import write_json, write_text
 from superedge_jax.core import sections
 from superedge_jax.data import dataset
 from superedge_jax.classifier import baselines
@@ -367,6 +366,7 @@ def write_training_curves(trained: dict, workdir) -> Path:
   """Every model's and seed's per-epoch losses as ``training_curves.csv`` (model, seed, epoch,
   train_loss, val_loss, best) and ``figures/training_curves.png``; the CSV's path."""
   import csv
+  import io
 
   workdir = Path(workdir)
   rows = [
@@ -381,12 +381,11 @@ def write_training_curves(trained: dict, workdir) -> Path:
       for h in r["history"]
   ]
   f = workdir / "training_curves.csv"
-  workdir.mkdir(parents=True, exist_ok=True)
-  with open(f"{f}.tmp", "w", newline="") as fh:
-    w = csv.DictWriter(fh, ["model", "seed", "epoch", "train_loss", "val_loss", "best"])
-    w.writeheader()
-    w.writerows(rows)
-  os.replace(f"{f}.tmp", f)
+  text = io.StringIO()
+  w = csv.DictWriter(text, ["model", "seed", "epoch", "train_loss", "val_loss", "best"])
+  w.writeheader()
+  w.writerows(rows)
+  write_text(f, text.getvalue())
   (workdir / "figures").mkdir(parents=True, exist_ok=True)
   plots.training_curves(rows, workdir / "figures" / "training_curves.png")
   return f
